@@ -1,0 +1,94 @@
+"""Every diagnostic text of the project, keyed by its stable code.
+
+A stage never writes a message inline: it calls `make(code, span, **values)`. Codes are part
+of the interface (tests, CI annotations, suppressions), so they never change meaning.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rulelang.diagnostics import Diagnostic, Severity, Span
+
+# code -> (severity, message template, help template or None)
+MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
+    # ---- the language: syntax
+    "syntax-error": ("error", "unexpected {found}", "expected {expected}"),
+    "unterminated-string": ("error", "string is not closed before the end of the line",
+                            "close it with a double quote"),
+    "bad-character": ("error", "unexpected character {found!r}", None),
+    # ---- the language: names and structure
+    "import-not-found": ("error", "cannot import {name!r}: no file {file!r}",
+                         "imports name a file beside the rule, without its .rl suffix"),
+    "import-cycle": ("error", "import cycle through {name!r}", None),
+    "duplicate-name": ("error", "{what} {name!r} is declared twice", "the first is at {first}"),
+    "unknown-event": ("error", "unknown event {name!r}", "{hint}"),
+    "unknown-command": ("error", "unknown command {name!r}", "{hint}"),
+    "unknown-state": ("error", "unknown state {name!r}", "{hint}"),
+    "unknown-name": ("error", "unknown name {name!r}", "{hint}"),
+    "unknown-timer": ("error", "timer {name!r} is never started in this behaviour", "{hint}"),
+    "unknown-net": ("error", "no behaviour or task named {name!r}", "{hint}"),
+    "unknown-function": ("error", "unknown function {name!r}", "{hint}"),
+    "unknown-field": ("error", "{type} has no field {field!r}", "{hint}"),
+    "unknown-message-type": ("warning", "message type {type!r} is not known here; its fields "
+                             "are not checked", "declare its package with `messages from`"),
+    "bad-message-type": ("error", "{type!r} is not a ROS 2 message type name",
+                         "write it as package/msg/Type"),
+    "bad-topic": ("error", "{topic!r} is not a valid ROS 2 topic name", "{hint}"),
+    "one-behaviour-per-file": ("error", "a file holds one behaviour or task; {name!r} is the "
+                               "second one here", "move it to a file of its own"),
+    "file-name-mismatch": ("error", "behaviour {name!r} is in file {file!r}",
+                           "name the file {expected!r}, one behaviour per file"),
+    "no-states": ("error", "behaviour {name!r} has no states", None),
+    "no-initial-state": ("error", "behaviour {name!r} has no initial state",
+                         "mark the first state `initial state`"),
+    "missing-end": ("error", "behaviour {name!r} never reaches END",
+                    "add a transition `-> END`, or declare the net `forever`"),
+    "forever-with-end": ("error", "{name!r} is declared forever but has transitions to END",
+                         None),
+    "end-is-reserved": ("error", "END is the end place and cannot be declared as a state", None),
+    "activation-on-task": ("error", "a task cannot have an activation; only behaviours are "
+                           "started by the selector", "write `behaviour` instead of `task`"),
+    "no-activation": ("error", "behaviour {name!r} has no activation, so the selector can "
+                      "never start it", "add `activate on EVENT when ...`, or make it a task"),
+    "self-run": ("error", "{name!r} runs itself", None),
+    "timer-never-started": ("warning", "a transition waits for timer {name!r}, which is never "
+                            "started", None),
+    # ---- the language: types
+    "type-mismatch": ("error", "{op} needs {expected}, got {got}", "{hint}"),
+    "guard-not-bool": ("error", "a condition must be true or false, this is {got}", None),
+    "bad-arity": ("error", "{name}() takes {expected} arguments, got {got}", None),
+    "bad-param-value": ("error", "parameter {name!r}: {problem}", None),
+    "field-on-scalar": ("error", "{name!r} is a {type}, it has no fields", None),
+    "assign-type": ("error", "{target} is {expected}, cannot take {got}", None),
+    # ---- compile driver / I/O
+    "io-error": ("error", "{message}", None),
+    "no-rules": ("error", "no rule files (*.rl) in {path!r}", None),
+    "generated-stale": ("error", "{file} is not what the rules compile to ({why})",
+                        "run `rulelang compile {rules} -o {out}` and commit the result"),
+}
+
+
+def make(code: str, span: Span | None = None, *, net: str | None = None,
+         element: str | None = None, witness: tuple[str, ...] | None = None,
+         notes: tuple[str, ...] = (), **values: Any) -> Diagnostic:
+    """Build the diagnostic `code` with its message filled in from `values`."""
+    severity, text, help_text = MESSAGES[code]
+    help_str = help_text.format(**values) if help_text else None
+    return Diagnostic(code=code, severity=severity, message=text.format(**values), span=span,
+                      help=help_str or None, net=net, element=element, witness=witness,
+                      notes=notes)
+
+
+def hint_for(name: str, candidates: list[str] | set[str] | tuple[str, ...], what: str) -> str:
+    """A did-you-mean hint, or the list of what there is."""
+    from rulelang.diagnostics import did_you_mean
+
+    close = did_you_mean(name, candidates)
+    if close:
+        return f"did you mean {close!r}?"
+    names = sorted(set(candidates))
+    if not names:
+        return f"no {what} is declared"
+    shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+    return f"known {what}: {shown}"

@@ -1,0 +1,439 @@
+"""The interpreted binary Petri net: the data every stage after the compiler shares.
+
+A `Net` is what one PNML file holds: P/T structure (places, transitions, arcs as the
+transitions' input/output place lists) plus the interpretation RoboGraph adds to it
+(triggers, guards, actions, timers, globals, parameters, sub-net calls, priorities) and a
+source map back to the rule. Guards and field values are expression *trees*, never source
+text: the dispatcher interprets them, nothing evaluates them as Python.
+
+This module imports nothing from the rest of the project, so the dispatcher (which must not
+import the compiler) and the checker can both build on it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Union
+
+# --------------------------------------------------------------------------- source map
+
+
+@dataclass(frozen=True, slots=True)
+class SourceRef:
+    """Where an element of a net came from: `file:line:col` in a rule (1-based)."""
+
+    file: str
+    line: int
+    col: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.col}"
+
+
+# --------------------------------------------------------------------------- expressions
+
+Scalar = Union[bool, int, float, str]
+ValueType = Literal["bool", "int", "float", "string", "message", "any"]
+
+
+@dataclass(frozen=True, slots=True)
+class Const:
+    """A literal value."""
+
+    value: Scalar
+
+
+@dataclass(frozen=True, slots=True)
+class Ref:
+    """A name read at run time.
+
+    kind:
+      - ``event``: a field of the latest message of an event (for the event that triggers the
+        transition, the triggering message itself); ``name`` is the event, ``path`` the field
+        path inside the message (empty: the whole message).
+      - ``param``: a net parameter (default in the net, overridable by a deployment).
+      - ``global``: a global variable of the running instance.
+      - ``input``: start data passed by the run request that started this instance.
+    """
+
+    kind: Literal["event", "param", "global", "input"]
+    name: str
+    path: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class Unary:
+    op: Literal["not", "-"]
+    operand: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Binary:
+    op: Literal["and", "or", "==", "!=", "<", "<=", ">", ">=", "+", "-", "*", "/", "%"]
+    left: Expr
+    right: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Call:
+    """A call of one of the named functions in `FUNCTIONS`."""
+
+    fn: str
+    args: tuple[Expr, ...]
+
+
+Expr = Union[Const, Ref, Unary, Binary, Call]
+
+# Named functions a guard may call: name -> (argument types, result type). The engine
+# implements exactly these; the compiler type-checks calls against this table.
+FUNCTIONS: dict[str, tuple[tuple[ValueType, ...], ValueType]] = {
+    "distance": (("message", "message"), "float"),  # planar distance of two points/poses
+    "abs": (("float",), "float"),
+    "min": (("float", "float"), "float"),
+    "max": (("float", "float"), "float"),
+    "sqrt": (("float",), "float"),
+}
+
+# --------------------------------------------------------------------------- actions
+
+
+@dataclass(frozen=True, slots=True)
+class Publish:
+    """Publish a command message; `fields` are (field path, value) pairs."""
+
+    command: str
+    topic: str
+    type: str
+    fields: tuple[tuple[tuple[str, ...], Expr], ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class SetGlobal:
+    name: str
+    value: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class StartTimer:
+    """(Re)start a named timer of the instance; its expiry is a `Timeout` trigger."""
+
+    timer: str
+    seconds: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class CancelTimer:
+    timer: str
+
+
+@dataclass(frozen=True, slots=True)
+class RunNet:
+    """Request a run of another net with start data; `Ended(net)` fires when it reaches END.
+
+    mode ``serial`` waits until the requesting instance's previous run of that net ends;
+    ``parallel`` starts at once.
+    """
+
+    net: str
+    args: tuple[tuple[str, Expr], ...] = ()
+    mode: Literal["serial", "parallel"] = "parallel"
+
+
+@dataclass(frozen=True, slots=True)
+class KillNet:
+    """Kill the instance of `net` this instance started (and its sub-nets)."""
+
+    net: str
+
+
+Action = Union[Publish, SetGlobal, StartTimer, CancelTimer, RunNet, KillNet]
+
+# --------------------------------------------------------------------------- triggers
+
+
+@dataclass(frozen=True, slots=True)
+class MessageTrigger:
+    """Fires on the arrival of a message of `event` (topic+type, optionally filtered by the
+    event's own `where` condition) when `guard` holds."""
+
+    event: str
+    guard: Expr | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class TimeoutTrigger:
+    timer: str
+    guard: Expr | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class EndedTrigger:
+    """Fires when the sub-net `net` that this instance started reaches END."""
+
+    net: str
+    guard: Expr | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class ImmediateTrigger:
+    """Fires as soon as the transition is enabled and `guard` (if any) holds on the current
+    globals and latest values: no message is needed."""
+
+    guard: Expr | None = None
+
+
+Trigger = Union[MessageTrigger, TimeoutTrigger, EndedTrigger, ImmediateTrigger]
+
+# --------------------------------------------------------------------------- declarations
+
+
+@dataclass(frozen=True, slots=True)
+class EventBinding:
+    """A named event: messages of `type` on `topic`, optionally only those where `where` holds
+    (evaluated with the message as the event's own latest value)."""
+
+    name: str
+    topic: str
+    type: str
+    where: Expr | None = None
+    module: str = ""
+    source: SourceRef | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class CommandBinding:
+    name: str
+    topic: str
+    type: str
+    module: str = ""
+    source: SourceRef | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Param:
+    name: str
+    type: ValueType
+    default: Scalar
+    source: SourceRef | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Variable:
+    """A global variable (``kind='global'``) or a start-data input (``kind='input'``)."""
+
+    name: str
+    type: ValueType
+    initial: Scalar | None = None
+    message_type: str = ""  # for message-typed inputs, e.g. rulelang_msgs/msg/RegulatoryElement
+    kind: Literal["global", "input"] = "global"
+    source: SourceRef | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Activation:
+    """When the selector starts this behaviour: a message trigger plus a priority; `args`
+    are the start data the selector passes (values over the activating message)."""
+
+    trigger: MessageTrigger
+    priority: int
+    timeout: Expr
+    args: tuple[tuple[str, Expr], ...] = ()
+    source: SourceRef | None = None
+
+
+# --------------------------------------------------------------------------- properties
+
+
+@dataclass(frozen=True, slots=True)
+class Marked:
+    """State formula atom: the place is marked."""
+
+    place: str
+
+
+@dataclass(frozen=True, slots=True)
+class StateNot:
+    operand: StateFormula
+
+
+@dataclass(frozen=True, slots=True)
+class StateAnd:
+    left: StateFormula
+    right: StateFormula
+
+
+@dataclass(frozen=True, slots=True)
+class StateOr:
+    left: StateFormula
+    right: StateFormula
+
+
+StateFormula = Union[Marked, StateNot, StateAnd, StateOr]
+
+
+@dataclass(frozen=True, slots=True)
+class Never:
+    """Invariant: no reachable marking satisfies `formula`."""
+
+    name: str
+    formula: StateFormula
+    source: SourceRef | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class NeverSendAfter:
+    """No firing publishes `command` while the most recent of the events `after` + `until`
+    was one of `after` (e.g. never `proceed` while the last monitor report was a pedestrian)."""
+
+    name: str
+    command: str
+    after: tuple[str, ...]
+    until: tuple[str, ...]
+    source: SourceRef | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class LeadsTo:
+    """After `after` (an event fired, or a place becoming marked), `reach` becomes marked
+    before `before` does (and it is always still possible to reach it)."""
+
+    name: str
+    after: str
+    after_kind: Literal["event", "place"]
+    reach: str
+    before: str
+    source: SourceRef | None = None
+
+
+Property = Union[Never, NeverSendAfter, LeadsTo]
+
+# --------------------------------------------------------------------------- structure
+
+
+@dataclass(frozen=True, slots=True)
+class Place:
+    id: str
+    name: str
+    initial: bool = False
+    end: bool = False
+    entry: tuple[Action, ...] = ()
+    source: SourceRef | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Transition:
+    id: str
+    name: str
+    inputs: tuple[str, ...]  # place ids
+    outputs: tuple[str, ...]  # place ids
+    trigger: Trigger
+    actions: tuple[Action, ...] = ()
+    priority: int = 0
+    source: SourceRef | None = None
+
+
+NetKind = Literal["behaviour", "task", "selector", "plain"]
+
+
+@dataclass(frozen=True, slots=True)
+class Net:
+    """One net. `kind`: a selector-activated ``behaviour``, a ``task`` started by hand (the
+    start net), the generated ``selector``, or ``plain`` PNML from another tool."""
+
+    name: str
+    kind: NetKind
+    places: tuple[Place, ...]
+    transitions: tuple[Transition, ...]
+    forever: bool = False
+    doc: str = ""
+    events: tuple[EventBinding, ...] = ()
+    commands: tuple[CommandBinding, ...] = ()
+    params: tuple[Param, ...] = ()
+    variables: tuple[Variable, ...] = ()
+    activation: Activation | None = None
+    properties: tuple[Property, ...] = ()
+    source_file: str = ""
+    source: SourceRef | None = None
+    # Declared bindings that the interface offered but no element of this net uses are not
+    # kept here; the compiler reports them instead.
+    extra: dict[str, str] = field(default_factory=dict, compare=False, hash=False)
+
+    # ---- lookups (small helpers that every consumer would otherwise rewrite)
+
+    def place(self, place_id: str) -> Place:
+        for p in self.places:
+            if p.id == place_id:
+                return p
+        raise KeyError(place_id)
+
+    def transition(self, transition_id: str) -> Transition:
+        for t in self.transitions:
+            if t.id == transition_id:
+                return t
+        raise KeyError(transition_id)
+
+    def event(self, name: str) -> EventBinding | None:
+        return next((e for e in self.events if e.name == name), None)
+
+    def command(self, name: str) -> CommandBinding | None:
+        return next((c for c in self.commands if c.name == name), None)
+
+    @property
+    def end_places(self) -> tuple[Place, ...]:
+        return tuple(p for p in self.places if p.end)
+
+    @property
+    def initial_places(self) -> tuple[Place, ...]:
+        return tuple(p for p in self.places if p.initial)
+
+
+def place_id(net: str, name: str) -> str:
+    """Ids come from names, never from counters, so output is stable across edits."""
+    return f"{net}.p.{name}"
+
+
+def transition_id(net: str, name: str) -> str:
+    return f"{net}.t.{name}"
+
+
+def arc_id(source: str, target: str) -> str:
+    return f"a.{source}.to.{target}"
+
+
+def guard_of(trigger: Trigger) -> Expr | None:
+    return trigger.guard
+
+
+def refs_in(expr: Expr | None) -> list[Ref]:
+    """Every `Ref` in an expression, in reading order."""
+    out: list[Ref] = []
+
+    def walk(e: Expr | None) -> None:
+        if e is None:
+            return
+        if isinstance(e, Ref):
+            out.append(e)
+        elif isinstance(e, Unary):
+            walk(e.operand)
+        elif isinstance(e, Binary):
+            walk(e.left)
+            walk(e.right)
+        elif isinstance(e, Call):
+            for a in e.args:
+                walk(a)
+
+    walk(expr)
+    return out
+
+
+def action_exprs(action: Action) -> list[Expr]:
+    """The expressions an action evaluates."""
+    if isinstance(action, Publish):
+        return [v for _, v in action.fields]
+    if isinstance(action, SetGlobal):
+        return [action.value]
+    if isinstance(action, StartTimer):
+        return [action.seconds]
+    if isinstance(action, RunNet):
+        return [v for _, v in action.args]
+    return []
