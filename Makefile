@@ -31,7 +31,7 @@ $(VENV)/.apt-stamp:
 	bash scripts/install_apt.sh
 	touch $@
 
-$(VENV)/.msgs-stamp: $(VENV)/.deps-stamp $(MSG_SOURCES) scripts/build_msgs.sh
+$(VENV)/.msgs-stamp: $(VENV)/.deps-stamp $(MSG_SOURCES) scripts/build_msgs.sh dispatcher/ros_env.py
 	bash scripts/build_msgs.sh $(VENV) $(MSGS_PREFIX)
 	touch $@
 

@@ -1,0 +1,5 @@
+# Ask the dispatcher to kill running instances (RoboGraph's "PN cancellation" message).
+string net
+# The instance id (from NetStatus); 0 kills every running instance of `net`.
+int64 instance
+string owner
