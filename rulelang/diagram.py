@@ -1,0 +1,451 @@
+"""Net diagrams: a net (as read from its PNML) to Graphviz DOT, laid out to SVG/PNG.
+
+Places are circles (a dot for the initial marking, a double circle for END), transitions are
+black bars labelled with their event, guard and actions, timers with their duration, place
+entry actions are compact annotations beside the place, and sub-net runs link to the called
+net's diagram. `hierarchy_dot` draws which net starts which.
+
+Builders (`net_dot`, `hierarchy_dot`) return DOT text; `render_dot` runs the layout engine
+and `write_diagrams` writes files. The SVG carries the net's own ids (`<g id="stop.p.wait"
+class="node place">`) and a hidden token in every place, so the monitor can show any marking
+on the same picture by toggling the class `marked` (and `enabled` on transitions).
+
+Layout engine: the pip package `graphviz-pure` (a `dot` drop-in, installed into the venv by
+the project's set-up; see docs/diagrams.md for why), else a `dot` on PATH.
+"""
+
+from __future__ import annotations
+
+import html
+import importlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from lxml import etree
+
+from rulelang.exprtext import action_text, seconds_text, trigger_text
+from rulelang.netmodel import (
+    Action,
+    Net,
+    Place,
+    RunNet,
+    StartTimer,
+    TimeoutTrigger,
+    Transition,
+)
+from rulelang.pnml import PnmlError, read_pnml, render_pnml
+
+Format = Literal["svg", "png"]
+Linker = Callable[[str], str]
+
+SVG_NS = "http://www.w3.org/2000/svg"
+_S = f"{{{SVG_NS}}}"
+FONT = "Helvetica"
+RENDER_TIMEOUT_S = 120.0
+# Graphviz's own default for the DOT language's XML-ish labels is not needed: every text
+# reaches DOT through `_q` (quoted strings) or `_h` (HTML-like labels), both escaped.
+_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
+
+# Shown inside every SVG so a standalone file already draws its marking; the monitor and the
+# review pages add their own styles on top.
+SVG_STYLE = """
+.place .token { display: none; }
+.place.marked .token { display: inline; }
+.transition.enabled polygon { fill: #e8590c; stroke: #e8590c; }
+.annotation text { fill: #444444; }
+"""
+
+
+class DiagramError(Exception):
+    """The layout engine is missing or failed; the message says what to do."""
+
+
+# =========================================================================== DOT text
+
+
+def _clean(text: str) -> str:
+    return _CONTROL.sub("?", text.replace("\r", " ").replace("\n", " ").replace("\t", " "))
+
+
+def _q(text: str) -> str:
+    """A DOT quoted string (escString): backslashes and quotes escaped."""
+    return '"' + _clean(text).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _h(text: str) -> str:
+    """Text for an HTML-like label."""
+    return html.escape(_clean(text), quote=True)
+
+
+def _attrs(**attrs: str) -> str:
+    return "[" + ", ".join(f"{k}={_q(v)}" for k, v in attrs.items()) + "]"
+
+
+def _html_attr(name: str, value: str) -> str:
+    return f"{name}=<{value}>"
+
+
+def _lines_label(lines: Sequence[tuple[str, str | None, str]], size: int) -> str:
+    """A left-aligned table of lines: (text, link or None, colour)."""
+    rows = []
+    for text, link, colour in lines:
+        attrs = 'align="left"'
+        if link is not None:
+            attrs += f' href="{_h(link)}" title="open {_h(link)}"'
+        body = f'<font color="{colour}">{_h(text)}</font>'
+        if link is not None:
+            body = f"<u>{body}</u>"
+        rows.append(f"<tr><td {attrs}>{body}</td></tr>")
+    table = (f'<table border="0" cellborder="0" cellspacing="0" cellpadding="1">'
+             f'{"".join(rows)}</table>')
+    return f'<font point-size="{size}">{table}</font>'
+
+
+def timer_durations(net: Net) -> dict[str, list[str]]:
+    """Timer name -> the durations it is started with (usually one), as text."""
+    out: dict[str, list[str]] = {}
+    actions: list[Action] = [a for p in net.places for a in p.entry]
+    actions += [a for t in net.transitions for a in t.actions]
+    for a in actions:
+        if isinstance(a, StartTimer):
+            text = seconds_text(a.seconds)
+            if text not in out.setdefault(a.timer, []):
+                out[a.timer].append(text)
+    return out
+
+
+def transition_label_lines(t: Transition, timers: dict[str, list[str]]) -> list[str]:
+    """The trigger (with the timer's duration), then `/ action` lines."""
+    head = trigger_text(t.trigger)
+    if isinstance(t.trigger, TimeoutTrigger) and timers.get(t.trigger.timer):
+        head += f" ({' | '.join(timers[t.trigger.timer])})"
+    if t.priority:
+        head += f", priority {t.priority}"
+    return [head] + [f"/ {action_text(a)}" for a in t.actions]
+
+
+def _action_lines(actions: Iterable[Action], known: set[str], link: Linker,
+                  colour: str) -> list[tuple[str, str | None, str]]:
+    lines: list[tuple[str, str | None, str]] = []
+    for a in actions:
+        target = link(a.net) if isinstance(a, RunNet) and a.net in known else None
+        lines.append((action_text(a), target, colour))
+    return lines
+
+
+def _place_node(p: Place, glyph_tokens: bool) -> str:
+    classes = ["place"] + (["marked", "initial"] if p.initial else []) + (["end"] if p.end else [])
+    tip = p.name + (f" ({p.source})" if p.source else "")
+    return (f"  {_q(p.id)} "
+            + _attrs(shape="doublecircle" if p.end else "circle", width="0.42" if p.end else "0.5",
+                     fixedsize="true", label="\u25cf" if glyph_tokens and p.initial else "",
+                     xlabel=p.name, id=p.id,
+                     **{"class": " ".join(classes)}, tooltip=tip)
+            + ";")
+
+
+def net_dot(net: Net, *, link: Linker = lambda name: f"{name}.svg",
+            known: Iterable[str] | None = None, glyph_tokens: bool = False) -> str:
+    """The DOT text of one net. `link(net)` is the address a sub-net run links to; runs of
+    nets not in `known` (when given) are not linked, so a site never has dead links.
+    `glyph_tokens` draws the initial marking as a text dot, for formats (PNG) that do not go
+    through `finish_svg`."""
+    known_set = set(known) if known is not None else {r.net for r in runs_of(net)}
+    timers = timer_durations(net)
+    title = f"{net.name} ({net.kind}{', forever' if net.forever else ''})"
+    out = [
+        f"digraph {_q(net.name)} {{",
+        "  graph " + _attrs(rankdir="TB", fontname=FONT, fontsize="13", labelloc="t",
+                            label=title, nodesep="0.3", ranksep="0.35", forcelabels="true",
+                            id=f"net.{net.name}", tooltip=net.doc or net.name) + ";",
+        "  node " + _attrs(fontname=FONT, fontsize="11") + ";",
+        "  edge " + _attrs(arrowsize="0.7") + ";",
+    ]
+    for p in net.places:
+        out.append(_place_node(p, glyph_tokens))
+        if p.entry:
+            note = f"{p.id}.actions"
+            label = _lines_label(_action_lines(p.entry, known_set, link, "#444444"), 9)
+            out.append(f"  {_q(note)} [shape=plain, {_html_attr('label', label)}, "
+                       f"id={_q(note)}, class=\"annotation\"];")
+            out.append(f"  {{rank=same; {_q(p.id)}; {_q(note)}}}")
+            out.append(f"  {_q(p.id)} -> {_q(note)} [style=dotted, arrowhead=none, "
+                       f"color=\"#888888\", id={_q(note + '.link')}];")
+    for t in net.transitions:
+        tip = t.name + (f" ({t.source})" if t.source else "")
+        out.append(f"  {_q(t.id)} "
+                   + _attrs(shape="box", style="filled", fillcolor="black", color="black",
+                            width="0.55", height="0.07", fixedsize="true", label="",
+                            id=t.id, tooltip=tip, **{"class": "transition"}) + ";")
+        lines: list[tuple[str, str | None, str]] = [
+            (text, None, "#000000" if i == 0 else "#555555")
+            for i, text in enumerate(transition_label_lines(t, timers))]
+        for line_no, a in enumerate(t.actions, start=1):
+            if isinstance(a, RunNet) and a.net in known_set:
+                lines[line_no] = (lines[line_no][0], link(a.net), "#555555")
+        label_id = f"{t.id}.label"
+        out.append(f"  {_q(label_id)} [shape=plain, "
+                   f"{_html_attr('label', _lines_label(lines, 10))}, id={_q(label_id)}, "
+                   f"class=\"transition-label\"];")
+        out.append(f"  {{rank=same; {_q(t.id)}; {_q(label_id)}}}")
+        out.append(f"  {_q(t.id)} -> {_q(label_id)} [style=invis];")
+        for src in t.inputs:
+            out.append(f"  {_q(src)} -> {_q(t.id)} [id={_q(f'a.{src}.to.{t.id}')}];")
+        for dst in t.outputs:
+            out.append(f"  {_q(t.id)} -> {_q(dst)} [id={_q(f'a.{t.id}.to.{dst}')}];")
+    out.append("}")
+    return "\n".join(out) + "\n"
+
+
+def runs_of(net: Net) -> list[RunNet]:
+    """Every sub-net run a net can request, in declaration order."""
+    runs = [a for p in net.places for a in p.entry if isinstance(a, RunNet)]
+    runs += [a for t in net.transitions for a in t.actions if isinstance(a, RunNet)]
+    return runs
+
+
+def hierarchy_edges(nets: Sequence[Net]) -> list[tuple[str, str]]:
+    """(caller, called) pairs, each once, in net order."""
+    edges: list[tuple[str, str]] = []
+    for net in nets:
+        for run in runs_of(net):
+            if (net.name, run.net) not in edges:
+                edges.append((net.name, run.net))
+    return edges
+
+
+def hierarchy_dot(nets: Sequence[Net], *, link: Linker = lambda name: f"{file_stem(name)}.svg",
+                  start: Sequence[str] = ()) -> str:
+    """Which net starts which (start -> selector -> behaviours); every net box links to its
+    diagram. Nets named in `start` (the manifest's) are drawn bold."""
+    names = {n.name for n in nets}
+    out = [
+        'digraph "hierarchy" {',
+        "  graph " + _attrs(rankdir="LR", fontname=FONT, fontsize="13", labelloc="t",
+                            label="which net starts which", id="hierarchy",
+                            nodesep="0.25", ranksep="0.6") + ";",
+        "  node " + _attrs(fontname=FONT, fontsize="11", shape="box", style="rounded") + ";",
+        "  edge " + _attrs(arrowsize="0.7", fontname=FONT, fontsize="9") + ";",
+    ]
+    for net in nets:
+        bold = net.name in start
+        label = f"<b>{_h(net.name)}</b>" if bold else _h(net.name)
+        label += f'<br/><font point-size="9" color="#555555">{_h(net.kind)}</font>'
+        out.append(f"  {_q('net:' + net.name)} [{_html_attr('label', label)}, "
+                   f"id={_q('net.' + net.name)}, URL={_q(link(net.name))}, "
+                   f"tooltip={_q(net.doc or net.name)}, class=\"net {_h(net.kind)}\""
+                   + (", penwidth=2" if bold else "") + "];")
+    for caller, called in hierarchy_edges(nets):
+        if called not in names:
+            out.append(f"  {_q('net:' + called)} [label={_q(called + ' (missing)')}, "
+                       "color=red, fontcolor=red];")
+            names.add(called)
+        out.append(f"  {_q('net:' + caller)} -> {_q('net:' + called)} "
+                   f"[id={_q(f'run.{caller}.{called}')}];")
+    out.append("}")
+    return "\n".join(out) + "\n"
+
+
+# =========================================================================== layout
+
+
+def find_layout_engine() -> list[str]:
+    """The command that lays out DOT: $RULELANG_DOT, the venv's `graphviz-pure`, or `dot`."""
+    override = os.environ.get("RULELANG_DOT")
+    if override:
+        return [override]
+    beside = Path(sys.executable).parent / "graphviz-pure"
+    if beside.is_file():
+        return [str(beside)]
+    for name in ("graphviz-pure", "dot"):
+        found = shutil.which(name)
+        if found:
+            return [found]
+    raise DiagramError("no Graphviz layout engine found: install the project "
+                       "(`pip install -e .` brings graphviz-pure) or set RULELANG_DOT")
+
+
+def render_dot(dot: str, fmt: Format = "svg") -> bytes:
+    """Lay out DOT text with the engine; SVG output is post-processed (`finish_svg`)."""
+    cmd = find_layout_engine() + [f"-T{fmt}", "-q"]
+    try:
+        done = subprocess.run(cmd, input=dot.encode("utf-8"), capture_output=True,
+                              timeout=RENDER_TIMEOUT_S, check=False)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise DiagramError(f"layout engine {cmd[0]} failed: {exc}") from None
+    if done.returncode != 0 or not done.stdout:
+        err = done.stderr.decode("utf-8", "replace").strip() or f"exit code {done.returncode}"
+        raise DiagramError(f"layout engine {cmd[0]} failed: {err}")
+    return finish_svg(done.stdout) if fmt == "svg" else done.stdout
+
+
+_PARSER = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False,
+                          huge_tree=False, remove_blank_text=False)
+
+
+def parse_svg(data: bytes) -> etree._Element:
+    """Parse an SVG of ours (no DTD, no entities, no network)."""
+    return etree.fromstring(data, _PARSER)
+
+
+def finish_svg(data: bytes) -> bytes:
+    """Add a hidden token to every place and the marking styles; drop the DOCTYPE so the SVG
+    can be inlined into an HTML page as it is."""
+    root = parse_svg(data)
+    style = etree.Element(_S + "style")
+    style.text = SVG_STYLE
+    root.insert(0, style)
+    for group in root.iter(_S + "g"):
+        if "place" not in (group.get("class") or "").split():
+            continue
+        ellipse = next(group.iter(_S + "ellipse"), None)
+        if ellipse is None:
+            continue
+        rx = float(ellipse.get("rx", "10"))
+        token = etree.SubElement(group, _S + "circle", {
+            "class": "token", "cx": ellipse.get("cx", "0"), "cy": ellipse.get("cy", "0"),
+            "r": f"{max(rx * 0.3, 3.0):.2f}", "fill": "black"})
+        token.tail = "\n"
+    out: bytes = etree.tostring(root, encoding="UTF-8", xml_declaration=True)
+    return out
+
+
+def svg_ids(svg: bytes) -> dict[str, set[str]]:
+    """class -> ids of the node groups of that class (`place`, `transition`, ...)."""
+    root = parse_svg(svg)
+    out: dict[str, set[str]] = {}
+    for group in root.iter(_S + "g"):
+        gid = group.get("id")
+        for cls in (group.get("class") or "").split():
+            if gid:
+                out.setdefault(cls, set()).add(gid)
+    return out
+
+
+def inline_svg(svg: bytes) -> str:
+    """SVG text without the XML declaration, for pasting into HTML."""
+    text = svg.decode("utf-8")
+    return re.sub(r"^<\?xml[^>]*\?>\s*", "", text)
+
+
+# =========================================================================== loading
+
+
+@dataclass
+class LoadedNets:
+    """Nets with where they came from; `problems` are readable one-line errors."""
+
+    nets: list[Net] = field(default_factory=list)
+    start: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    # Set when the nets were compiled from rules in memory, for the caller to report.
+    diagnostics: list[object] = field(default_factory=list)
+
+
+def _read_pnml_file(path: Path, out: LoadedNets) -> None:
+    try:
+        out.nets.extend(read_pnml(path.read_bytes()))
+    except PnmlError as exc:
+        out.problems.append(f"{path}: {exc}")
+    except OSError as exc:
+        out.problems.append(f"{path}: {exc.strerror or exc}")
+
+
+def _read_manifest_start(folder: Path, out: LoadedNets) -> None:
+    manifest = folder / "manifest.json"
+    if not manifest.is_file():
+        return
+    try:
+        data = json.loads(manifest.read_text(encoding="utf-8"))
+        start = data.get("start", []) if isinstance(data, dict) else []
+        out.start.extend(str(s) for s in start if isinstance(s, str))
+    except (OSError, ValueError) as exc:
+        out.problems.append(f"{manifest}: not readable JSON ({exc})")
+
+
+def _compile_rules(paths: list[Path], out: LoadedNets) -> None:
+    """Compile rules in memory, then write and re-read their PNML, so the diagram shows
+    exactly what a deployment of these rules would hold."""
+    try:
+        # A later stage may use an earlier one; imported by name so this module also works
+        # (on compiled nets) where the compiler is absent.
+        compiler = importlib.import_module("rulelang.compiler")
+    except ImportError:
+        out.problems.append("rule files given but the compiler is not available; "
+                            "pass compiled nets (a folder of .pnml files) instead")
+        return
+    result = compiler.compile_paths(paths)
+    out.diagnostics.extend(result.diagnostics)
+    if any(getattr(d, "severity", "") == "error" for d in result.diagnostics):
+        out.problems.append("the rules have errors (run `rulelang compile` to see them)")
+        return
+    for net in result.nets:
+        out.nets.extend(read_pnml(render_pnml(net)))
+    out.start.extend(n.name for n in out.nets if n.kind == "task" and n.name == "start")
+
+
+def load_nets(paths: Sequence[Path]) -> LoadedNets:
+    """Nets from .pnml files, folders of them (with manifest.json), or rule files/folders."""
+    out = LoadedNets()
+    rules: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            pnml = sorted(path.glob("*.pnml"))
+            found_rules = sorted(path.glob("*.rl"))
+            if pnml:
+                for file in pnml:
+                    _read_pnml_file(file, out)
+                _read_manifest_start(path, out)
+            elif found_rules:
+                rules.append(path)
+            else:
+                out.problems.append(f"{path}: no .pnml or .rl files in this folder")
+        elif path.suffix == ".rl":
+            rules.append(path)
+        elif path.is_file():
+            _read_pnml_file(path, out)
+        else:
+            out.problems.append(f"{path}: no such file or folder")
+    if rules:
+        _compile_rules(rules, out)
+    return out
+
+
+# =========================================================================== writing
+
+
+def file_stem(net_name: str) -> str:
+    """A file name for a net: its name when that is a plain word (it always is for compiled
+    nets), otherwise a sanitised form, so a hostile net name cannot write outside the folder."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", net_name).lstrip(".") or "net"
+    return stem[:100]
+
+
+def write_diagrams(nets: Sequence[Net], out_dir: Path, formats: Sequence[Format] = ("svg",),
+                   start: Sequence[str] = ()) -> list[Path]:
+    """One file per net and format, plus `hierarchy.<fmt>`; returns the paths written."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    known = [n.name for n in nets]
+    written: list[Path] = []
+    for fmt in formats:
+        ext = fmt
+
+        def link(name: str, ext: str = ext) -> str:
+            return f"{file_stem(name)}.{ext}"
+
+        jobs = [(n.name, net_dot(n, link=link, known=known, glyph_tokens=fmt == "png"))
+                for n in nets]
+        jobs.append(("hierarchy", hierarchy_dot(nets, link=link, start=start)))
+        for name, dot in jobs:
+            target = out_dir / f"{file_stem(name)}.{ext}"
+            target.write_bytes(render_dot(dot, fmt))
+            written.append(target)
+    return written

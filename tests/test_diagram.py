@@ -1,0 +1,218 @@
+"""Diagrams: nets to DOT to SVG/PNG, readable expression text, the `diagram` command."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from lxml import etree
+from review_nets import all_nets, crosswalk_net
+
+from rulelang import cli, diagram
+from rulelang.exprtext import action_text, expr_text, trigger_text
+from rulelang.netmodel import (
+    Binary,
+    Call,
+    Const,
+    MessageTrigger,
+    Net,
+    Place,
+    Publish,
+    Ref,
+    RunNet,
+    StartTimer,
+    TimeoutTrigger,
+    Transition,
+    Unary,
+)
+from rulelang.pnml import read_pnml, render_pnml
+
+REPO = Path(__file__).resolve().parent.parent
+SVG = "{http://www.w3.org/2000/svg}"
+
+
+def _texts(root: etree._Element) -> str:
+    return "\n".join("".join(t.itertext()) for t in root.iter(SVG + "text"))
+
+
+@pytest.fixture(scope="module")
+def nets() -> list[Net]:
+    # Through PNML and back: diagrams are drawn from what a deployment holds.
+    return [read_pnml(render_pnml(n))[0] for n in all_nets()]
+
+
+@pytest.fixture(scope="module")
+def rendered(nets: list[Net], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("diagrams")
+    diagram.write_diagrams(nets, out, ("svg", "png"), start=["start"])
+    return out
+
+
+# --------------------------------------------------------------------------- expression text
+
+
+def test_expressions_read_like_guards_with_only_the_needed_parentheses() -> None:
+    a, b, c = Ref("event", "e", ("a",)), Ref("param", "b"), Ref("global", "c")
+    assert expr_text(Binary("and", Binary("<", a, Const(30.0)),
+                            Binary("==", Ref("event", "e", ("kind",)), Const("stop")))) \
+        == 'e.a < 30.0 and e.kind == "stop"'
+    assert expr_text(Binary("*", Binary("+", a, b), c)) == "(e.a + b) * c"
+    assert expr_text(Binary("-", a, Binary("-", b, c))) == "e.a - (b - c)"
+    assert expr_text(Binary("-", Binary("-", a, b), c)) == "e.a - b - c"
+    assert expr_text(Unary("not", Binary("or", a, b))) == "not (e.a or b)"
+    assert expr_text(Binary("and", Unary("not", a), b)) == "not e.a and b"
+    assert expr_text(Unary("-", Binary("+", a, b))) == "-(e.a + b)"
+    assert expr_text(Call("distance", (Ref("event", "pose"), Ref("input", "element",
+                                                                 ("position",))))) \
+        == "distance(pose, element.position)"
+    assert expr_text(Const(True)) == "true"
+    assert expr_text(Const('say "hi"')) == '"say \\"hi\\""'
+
+
+def test_actions_and_triggers_read_as_one_line_each() -> None:
+    assert action_text(Publish("follow_path", "/t", "std_msgs/msg/Float64",
+                               ((("data",), Const(9.0)),))) == "follow_path(data=9.0)"
+    assert action_text(StartTimer("ini", Const(0.3))) == "start timer ini (0.3 s)"
+    assert action_text(RunNet("stop", (("element", Ref("event", "next_element")),),
+                              mode="serial")) == "run stop(element=next_element) (serial)"
+    assert trigger_text(MessageTrigger("next_element", Binary(
+        "<", Ref("event", "next_element", ("distance",)), Const(30.0))))  \
+        == "next_element [next_element.distance < 30.0]"
+    assert trigger_text(TimeoutTrigger("confirm")) == "timeout confirm"
+
+
+# --------------------------------------------------------------------------- SVG content
+
+
+@pytest.mark.parametrize("name", ["start", "selector", "crosswalk"])
+def test_every_place_and_transition_of_the_net_is_in_its_svg(
+        nets: list[Net], rendered: Path, name: str) -> None:
+    net = next(n for n in nets if n.name == name)
+    svg = (rendered / f"{name}.svg").read_bytes()
+    ids = diagram.svg_ids(svg)  # parses as XML or raises
+    assert ids["place"] == {p.id for p in net.places}
+    assert ids["transition"] == {t.id for t in net.transitions}
+    text = _texts(diagram.parse_svg(svg))
+    for p in net.places:
+        assert p.name in text
+
+
+def test_the_initial_marking_is_drawn_as_a_visible_token(nets: list[Net], rendered: Path) -> None:
+    root = diagram.parse_svg((rendered / "crosswalk.svg").read_bytes())
+    groups = {g.get("id"): g for g in root.iter(SVG + "g")}
+    ini = groups["crosswalk.p.ini"]
+    assert "marked" in ini.get("class", "").split()
+    assert ini.find(f"{SVG}circle[@class='token']") is not None
+    watch = groups["crosswalk.p.watch"]
+    assert "marked" not in watch.get("class", "").split()
+    # END is a double circle: two ellipses.
+    assert len(list(groups["crosswalk.p.END"].iter(SVG + "ellipse"))) == 2
+
+
+def test_transitions_show_event_guard_and_timer_duration(rendered: Path) -> None:
+    text = _texts(diagram.parse_svg((rendered / "crosswalk.svg").read_bytes()))
+    assert "timeout ini (0.3 s)" in text
+    assert "timeout confirm (confirm_timeout s)" in text
+    assert "element_passed [element_passed.id == element.id" in text
+    assert "pedestrian, priority 1" in text
+    # place entry actions as annotations
+    assert 'watch(kind="pedestrian", enable=true)' in text
+    assert "follow_path(data=slow_speed)" in text
+
+
+def test_sub_net_runs_link_to_the_called_nets_diagram(rendered: Path) -> None:
+    root = diagram.parse_svg((rendered / "start.svg").read_bytes())
+    links = [a.get("{http://www.w3.org/1999/xlink}href") for a in root.iter(SVG + "a")]
+    assert "selector.svg" in links
+    sel = diagram.parse_svg((rendered / "selector.svg").read_bytes())
+    assert "crosswalk.svg" in [a.get("{http://www.w3.org/1999/xlink}href")
+                               for a in sel.iter(SVG + "a")]
+
+
+def test_the_hierarchy_overview_shows_which_net_starts_which(rendered: Path) -> None:
+    root = diagram.parse_svg((rendered / "hierarchy.svg").read_bytes())
+    ids = {g.get("id") for g in root.iter(SVG + "g")}
+    assert {"run.start.selector", "run.selector.crosswalk"} <= ids
+    assert {"net.start", "net.selector", "net.crosswalk"} <= ids
+
+
+def test_png_is_written_on_request(rendered: Path) -> None:
+    for name in ("start", "selector", "crosswalk", "hierarchy"):
+        assert (rendered / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_hostile_names_are_escaped_into_valid_svg() -> None:
+    evil = 'we"ird\\ <b>&amp; \n\x01name'
+    p0 = Place("x.p.a", evil, initial=True, entry=(Publish(evil, "/t", "std_msgs/msg/String",
+                                                           ((("data",), Const(evil)),)),))
+    p1 = Place('x.p."b"', "b}; digraph {", end=True)
+    t = Transition("x.t.<t>", evil, (p0.id,), (p1.id,), MessageTrigger(evil, Binary(
+        "==", Ref("event", evil, ("data",)), Const(evil))))
+    net = Net("x", "plain", (p0, p1), (t,))
+    svg = diagram.render_dot(diagram.net_dot(net))
+    ids = diagram.svg_ids(svg)
+    assert ids["place"] == {p0.id, p1.id}
+    assert ids["transition"] == {t.id}
+    assert 'we"ird\\ <b>&amp;' in _texts(diagram.parse_svg(svg))
+
+
+def test_a_hostile_net_name_cannot_escape_the_output_folder() -> None:
+    assert diagram.file_stem("../../etc/passwd") == "_.._etc_passwd"
+    assert "/" not in diagram.file_stem("a/b")
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def _pnml_dir(tmp_path: Path, nets: list[Net]) -> Path:
+    folder = tmp_path / "nets"
+    folder.mkdir()
+    for n in nets:
+        (folder / f"{n.name}.pnml").write_bytes(render_pnml(n))
+    (folder / "manifest.json").write_text(json.dumps({"format": 1, "start": ["start"]}))
+    return folder
+
+
+def test_the_command_draws_a_folder_of_nets(tmp_path: Path, nets: list[Net],
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    folder = _pnml_dir(tmp_path, nets)
+    assert cli.main(["diagram", str(folder), "-o", str(tmp_path / "out")]) == 0
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "crosswalk.svg", "hierarchy.svg", "selector.svg", "start.svg"]
+    assert "wrote 4 files for 3 nets" in capsys.readouterr().out
+
+
+def test_a_broken_net_file_is_a_clear_error_and_the_others_are_still_drawn(
+        tmp_path: Path, nets: list[Net], capsys: pytest.CaptureFixture[str]) -> None:
+    folder = _pnml_dir(tmp_path, nets)
+    (folder / "broken.pnml").write_text("<pnml><net")
+    assert cli.main(["diagram", str(folder), "-o", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "broken.pnml" in err and "Traceback" not in err
+    assert (tmp_path / "out" / "crosswalk.svg").is_file()
+
+
+def test_a_missing_input_is_a_clear_error(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["diagram", str(tmp_path / "nope"), "-o", str(tmp_path / "o")]) == 1
+    assert "no such file or folder" in capsys.readouterr().err
+
+
+def test_no_layout_engine_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("RULELANG_DOT", "/nonexistent/dot")
+    with pytest.raises(diagram.DiagramError, match="failed"):
+        diagram.render_dot(diagram.net_dot(crosswalk_net()))
+
+
+def test_the_shipped_nets_all_draw_with_every_element(tmp_path: Path) -> None:
+    shipped = REPO / "generated_nets"
+    if not list(shipped.glob("*.pnml")):
+        pytest.skip("generated_nets/ holds no nets yet (the compiler has not landed)")
+    loaded = diagram.load_nets([shipped])
+    assert not loaded.problems
+    diagram.write_diagrams(loaded.nets, tmp_path)
+    for net in loaded.nets:
+        ids = diagram.svg_ids((tmp_path / f"{diagram.file_stem(net.name)}.svg").read_bytes())
+        assert ids["place"] == {p.id for p in net.places}
+        assert ids["transition"] == {t.id for t in net.transitions}
