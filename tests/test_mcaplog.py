@@ -1,0 +1,169 @@
+"""The dispatcher's MCAP log: rosbag2 layout, readable by standard readers, survives SIGKILL."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from dispatcher.mcaplog import Decoder, LogError, LogWriter, MsgDefs, encoder, read_log
+
+
+@pytest.fixture(scope="module")
+def msgdefs() -> MsgDefs:
+    return MsgDefs()
+
+
+def write_sample(bag: Path, msgdefs: MsgDefs, n: int = 20) -> list[tuple[str, str, dict]]:
+    """A log with an input topic of ours, a std type and a status topic; returns what went in."""
+    written: list[tuple[str, str, dict]] = []
+    enc_el = encoder("rulelang_msgs/msg/RegulatoryElement", msgdefs)
+    enc_f = encoder("std_msgs/msg/Float64", msgdefs)
+    enc_st = encoder("rulelang_msgs/msg/NetStatus", msgdefs)
+    with LogWriter(bag, msgdefs) as log:
+        for i in range(n):
+            el = {"header": {"stamp": {"sec": i, "nanosec": 5}, "frame_id": "map"},
+                  "kind": "stop", "id": i, "distance": 100.0 - i,
+                  "position": {"x": 1.0 * i, "y": 2.0, "z": 0.0}}
+            st = {"stamp": {"sec": i, "nanosec": 0}, "event": "evolve", "instance": 3,
+                  "net": "stop", "parent": 1, "marking": ["stop.p.a", "stop.p.b"],
+                  "transition": "stop.t.go", "cause": "next_element", "bundle_version": "v1"}
+            for topic, type_, enc, msg in (
+                    ("/map_manager/next_element", "rulelang_msgs/msg/RegulatoryElement", enc_el, el),
+                    ("/local_nav/max_speed", "std_msgs/msg/Float64", enc_f, {"data": 0.5 * i}),
+                    ("/rulelang/status", "rulelang_msgs/msg/NetStatus", enc_st, st)):
+                log.write(topic, type_, enc(msg), log_time_ns=(i + 1) * 1_000_000)
+                written.append((topic, type_, msg))
+    return written
+
+
+def test_a_log_reads_back_every_record_with_its_topic_type_and_content(tmp_path, msgdefs):
+    bag = tmp_path / "run1"
+    written = write_sample(bag, msgdefs)
+    log = read_log(bag)
+    assert not log.truncated
+    assert log.topics == {"/map_manager/next_element": "rulelang_msgs/msg/RegulatoryElement",
+                          "/local_nav/max_speed": "std_msgs/msg/Float64",
+                          "/rulelang/status": "rulelang_msgs/msg/NetStatus"}
+    dec = Decoder(log.schemas)
+    got = [(r.topic, r.type, dec.decode(r.type, r.data)) for r in log.records]
+    assert got == written
+    assert [r.sequence for r in log.records] == list(range(len(written)))
+
+
+def test_the_log_is_in_rosbag2_layout_with_metadata(tmp_path, msgdefs):
+    bag = tmp_path / "run2"
+    write_sample(bag, msgdefs, n=4)
+    assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", "run2_0.mcap"]
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["storage_identifier"] == "mcap"
+    assert meta["message_count"] == 12
+    assert {t["topic_metadata"]["name"]: t["message_count"]
+            for t in meta["topics_with_message_count"]} == {
+        "/map_manager/next_element": 4, "/local_nav/max_speed": 4, "/rulelang/status": 4}
+
+
+def test_the_standard_mcap_reader_with_the_ros2_decoder_opens_the_log(tmp_path, msgdefs):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    bag = tmp_path / "run3"
+    write_sample(bag, msgdefs, n=3)
+    with open(bag / "run3_0.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None
+        assert {c.topic for c in summary.channels.values()} >= {"/rulelang/status"}
+        decoded = [(ch.topic, msg) for _, ch, _, msg in reader.iter_decoded_messages()]
+    statuses = [m for t, m in decoded if t == "/rulelang/status"]
+    assert [s.marking for s in statuses][0] == ["stop.p.a", "stop.p.b"]
+
+
+def test_the_rosbags_rosbag2_reader_opens_the_bag_folder(tmp_path, msgdefs):
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "run4"
+    write_sample(bag, msgdefs, n=5)
+    with Reader(bag) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        count = sum(1 for _ in reader.messages())
+    assert topics["/local_nav/max_speed"] == "std_msgs/msg/Float64"
+    assert count == 15
+
+
+def test_a_file_cut_anywhere_reads_up_to_the_cut_without_error(tmp_path, msgdefs):
+    bag = tmp_path / "full"
+    write_sample(bag, msgdefs, n=10)
+    data = (bag / "full_0.mcap").read_bytes()
+    full = read_log(bag).records
+    # Every cut position in the first records, then a spread over the rest of the file.
+    cuts = list(range(0, 400)) + list(range(400, len(data), 37))
+    for cut in cuts:
+        cut_file = tmp_path / "cut.mcap"
+        cut_file.write_bytes(data[:cut])
+        log = read_log(cut_file)
+        assert log.truncated
+        assert log.records == full[: len(log.records)]  # a prefix, never garbage
+
+
+def test_a_folder_holding_a_log_is_not_overwritten(tmp_path, msgdefs):
+    bag = tmp_path / "used"
+    write_sample(bag, msgdefs, n=1)
+    before = (bag / "used_0.mcap").read_bytes()
+    with pytest.raises(LogError, match="already holds files"):
+        LogWriter(bag, msgdefs)
+    assert (bag / "used_0.mcap").read_bytes() == before
+
+
+def test_an_unknown_message_type_is_a_clear_error(tmp_path, msgdefs):
+    with LogWriter(tmp_path / "x", msgdefs) as log:
+        with pytest.raises(LogError, match="no_such_pkg/msg/Thing"):
+            log.write("/t", "no_such_pkg/msg/Thing", b"", 1)
+
+
+def test_reading_a_missing_log_is_a_clear_error(tmp_path):
+    with pytest.raises(LogError, match="no log at"):
+        read_log(tmp_path / "nothing")
+
+
+WRITER_CHILD = textwrap.dedent("""
+    import sys, itertools
+    from dispatcher.mcaplog import LogWriter, encoder
+    enc = encoder("std_msgs/msg/Int64")
+    log = LogWriter(sys.argv[1])
+    for i in itertools.count():
+        log.write("/counter", "std_msgs/msg/Int64", enc({"data": i}), log_time_ns=i + 1)
+        print(i, flush=True)  # acknowledged: the record was flushed before this line
+""")
+
+
+def test_a_writer_killed_with_sigkill_leaves_every_acknowledged_record_readable(tmp_path):
+    bag = tmp_path / "killed"
+    child = subprocess.Popen([sys.executable, "-c", WRITER_CHILD, str(bag)],
+                             stdout=subprocess.PIPE, text=True, cwd=Path(__file__).parent.parent)
+    assert child.stdout is not None
+    acknowledged = -1
+    deadline = time.monotonic() + 120
+    try:
+        while acknowledged < 3000 and time.monotonic() < deadline:
+            line = child.stdout.readline()
+            if not line:
+                break
+            acknowledged = int(line)
+    finally:
+        os.kill(child.pid, signal.SIGKILL)
+        child.wait()
+    assert acknowledged >= 3000, "the writer did not get going"
+    log = read_log(bag)
+    assert log.truncated  # no footer: the writer never finished
+    dec = Decoder(log.schemas)
+    values = [dec.decode(r.type, r.data)["data"] for r in log.records]
+    assert len(values) >= acknowledged + 1
+    assert values == list(range(len(values)))
