@@ -21,10 +21,11 @@ from __future__ import annotations
 import os
 import struct
 import sys
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
-from typing import IO, Any, Callable, Iterator
+from typing import IO, Any, Self
 
 import yaml
 from mcap.exceptions import McapError
@@ -96,7 +97,7 @@ class MsgDefs:
             try:
                 text, _ = self._store.generate_msgdef(type_name, ros_version=2)
                 break
-            except Exception as exc:  # rosbags raises its own TypesysError/KeyError kinds
+            except Exception as exc:  # noqa: BLE001 - rosbags raises several kinds for unknown types
                 missing = _missing_type(exc, type_name)
                 if missing is None or attempt == 33:
                     raise LogError(f"cannot describe message type {type_name!r}: {exc}") from None
@@ -138,7 +139,8 @@ class LogWriter:
                            "choose a new folder for each run")
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
-            self._file: IO[bytes] = open(bag_file(self.dir), "wb")
+            # Held open for the writer's life; closed in close().
+            self._file: IO[bytes] = open(bag_file(self.dir), "wb")  # noqa: SIM115
         except OSError as exc:
             raise LogError(f"cannot write the log {str(self.dir)!r}: {exc.strerror}") from None
         self._defs = msgdefs or MsgDefs()
@@ -204,7 +206,7 @@ class LogWriter:
         finally:
             self._write_metadata()
 
-    def __enter__(self) -> LogWriter:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -354,7 +356,7 @@ class Decoder:
             self._fns[type_name] = fn
         try:
             return _to_plain(fn(data))  # type: ignore[no-any-return]
-        except Exception as exc:  # a corrupt payload: report, never crash the reader
+        except Exception as exc:  # noqa: BLE001 - a corrupt payload: report, never crash
             raise LogError(f"cannot decode a {type_name} record: {exc}") from None
 
 

@@ -83,7 +83,7 @@ def test_the_standard_mcap_reader_with_the_ros2_decoder_opens_the_log(tmp_path, 
         assert {c.topic for c in summary.channels.values()} >= {"/rulelang/status"}
         decoded = [(ch.topic, msg) for _, ch, _, msg in reader.iter_decoded_messages()]
     statuses = [m for t, m in decoded if t == "/rulelang/status"]
-    assert [s.marking for s in statuses][0] == ["stop.p.a", "stop.p.b"]
+    assert statuses[0].marking == ["stop.p.a", "stop.p.b"]
 
 
 def test_the_rosbags_rosbag2_reader_opens_the_bag_folder(tmp_path, msgdefs):
@@ -104,7 +104,7 @@ def test_a_file_cut_anywhere_reads_up_to_the_cut_without_error(tmp_path, msgdefs
     data = (bag / "full_0.mcap").read_bytes()
     full = read_log(bag).records
     # Every cut position in the first records, then a spread over the rest of the file.
-    cuts = list(range(0, 400)) + list(range(400, len(data), 37))
+    cuts = list(range(400)) + list(range(400, len(data), 37))
     for cut in cuts:
         cut_file = tmp_path / "cut.mcap"
         cut_file.write_bytes(data[:cut])
@@ -123,9 +123,9 @@ def test_a_folder_holding_a_log_is_not_overwritten(tmp_path, msgdefs):
 
 
 def test_an_unknown_message_type_is_a_clear_error(tmp_path, msgdefs):
-    with LogWriter(tmp_path / "x", msgdefs) as log:
-        with pytest.raises(LogError, match="no_such_pkg/msg/Thing"):
-            log.write("/t", "no_such_pkg/msg/Thing", b"", 1)
+    with LogWriter(tmp_path / "x", msgdefs) as log, pytest.raises(
+            LogError, match="no_such_pkg/msg/Thing"):
+        log.write("/t", "no_such_pkg/msg/Thing", b"", 1)
 
 
 def test_reading_a_missing_log_is_a_clear_error(tmp_path):
