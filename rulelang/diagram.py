@@ -37,6 +37,7 @@ from rulelang.netmodel import (
     Net,
     Place,
     RunNet,
+    SourceRef,
     StartTimer,
     TimeoutTrigger,
     Transition,
@@ -45,6 +46,7 @@ from rulelang.pnml import PnmlError, read_pnml, render_pnml
 
 Format = Literal["svg", "png"]
 Linker = Callable[[str], str]
+SourceLinker = Callable[[SourceRef], str]
 
 SVG_NS = "http://www.w3.org/2000/svg"
 _S = f"{{{SVG_NS}}}"
@@ -141,23 +143,32 @@ def _action_lines(actions: Iterable[Action], known: set[str], link: Linker,
     return lines
 
 
-def _place_node(p: Place, glyph_tokens: bool) -> str:
+def _source_url(src: SourceRef | None, source_link: SourceLinker | None) -> dict[str, str]:
+    if src is None or source_link is None:
+        return {}
+    return {"URL": source_link(src)}
+
+
+def _place_node(p: Place, glyph_tokens: bool, source_link: SourceLinker | None) -> str:
     classes = ["place"] + (["marked", "initial"] if p.initial else []) + (["end"] if p.end else [])
     tip = p.name + (f" ({p.source})" if p.source else "")
     return (f"  {_q(p.id)} "
             + _attrs(shape="doublecircle" if p.end else "circle", width="0.42" if p.end else "0.5",
                      fixedsize="true", label="\u25cf" if glyph_tokens and p.initial else "",
                      xlabel=p.name, id=p.id,
-                     **{"class": " ".join(classes)}, tooltip=tip)
+                     **{"class": " ".join(classes)}, tooltip=tip,
+                     **_source_url(p.source, source_link))
             + ";")
 
 
 def net_dot(net: Net, *, link: Linker = lambda name: f"{name}.svg",
-            known: Iterable[str] | None = None, glyph_tokens: bool = False) -> str:
+            known: Iterable[str] | None = None, glyph_tokens: bool = False,
+            source_link: SourceLinker | None = None) -> str:
     """The DOT text of one net. `link(net)` is the address a sub-net run links to; runs of
     nets not in `known` (when given) are not linked, so a site never has dead links.
     `glyph_tokens` draws the initial marking as a text dot, for formats (PNG) that do not go
-    through `finish_svg`."""
+    through `finish_svg`. `source_link(ref)`, when given, links places and transitions to
+    their rule source (the review site links them to its line-numbered listing)."""
     known_set = set(known) if known is not None else {r.net for r in runs_of(net)}
     timers = timer_durations(net)
     title = f"{net.name} ({net.kind}{', forever' if net.forever else ''})"
@@ -170,7 +181,7 @@ def net_dot(net: Net, *, link: Linker = lambda name: f"{name}.svg",
         "  edge " + _attrs(arrowsize="0.7") + ";",
     ]
     for p in net.places:
-        out.append(_place_node(p, glyph_tokens))
+        out.append(_place_node(p, glyph_tokens, source_link))
         if p.entry:
             note = f"{p.id}.actions"
             label = _lines_label(_action_lines(p.entry, known_set, link, "#444444"), 9)
@@ -184,7 +195,8 @@ def net_dot(net: Net, *, link: Linker = lambda name: f"{name}.svg",
         out.append(f"  {_q(t.id)} "
                    + _attrs(shape="box", style="filled", fillcolor="black", color="black",
                             width="0.55", height="0.07", fixedsize="true", label="",
-                            id=t.id, tooltip=tip, **{"class": "transition"}) + ";")
+                            id=t.id, tooltip=tip, **{"class": "transition"},
+                            **_source_url(t.source, source_link)) + ";")
         lines: list[tuple[str, str | None, str]] = [
             (text, None, "#000000" if i == 0 else "#555555")
             for i, text in enumerate(transition_label_lines(t, timers))]

@@ -40,8 +40,6 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "file-name-mismatch": ("error", "behaviour {name!r} is in file {file!r}",
                            "name the file {expected!r}, one behaviour per file"),
     "no-states": ("error", "behaviour {name!r} has no states", None),
-    "no-initial-state": ("error", "behaviour {name!r} has no initial state",
-                         "mark the first state `initial state`"),
     "missing-end": ("error", "behaviour {name!r} never reaches END",
                     "add a transition `-> END`, or declare the net `forever`"),
     "forever-with-end": ("error", "{name!r} is declared forever but has transitions to END",
@@ -66,6 +64,45 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "no-rules": ("error", "no rule files (*.rl) in {path!r}", None),
     "generated-stale": ("error", "{file} is not what the rules compile to ({why})",
                         "run `rulelang compile {rules} -o {out}` and commit the result"),
+    # ---- checker (rulelang check): the state space
+    "not-1-safe": ("error", "firing {transition!r} puts a second token in place {place!r}",
+                   "nets must be binary: at most one token per place"),
+    "deadlock": ("error", "the net can get stuck in marking {marking}: no transition is "
+                 "enabled and END is not marked", "give this state a way out (a timeout, or a "
+                 "transition towards END)"),
+    "no-termination": ("error", "from marking {marking} the net can never reach END",
+                       "add a way out of this loop towards END, or declare the net `forever`"),
+    "no-home-marking": ("error", "from marking {marking} this forever net can never return to "
+                        "its waiting state {home}", None),
+    "dead-transition": ("error", "transition {name!r} can never fire: it is enabled in no "
+                        "reachable marking", None),
+    "unreachable-place": ("error", "place {name!r} is marked in no reachable marking", None),
+    "state-space-limit": ("error", "the state space of {name!r} has more than {limit} markings; "
+                          "it was not fully checked", "raise the limit with --max-markings"),
+    "no-end-place": ("note", "net {name!r} has no place named END; termination is not checked",
+                     None),
+    "conflict": ("warning", "{first!r} and {second!r} both fire on {trigger}, take the token of "
+                 "{place!r}, have one priority and guards that can both be true",
+                 "which one fires depends on declaration order: give one a priority or make "
+                 "the guards exclusive"),
+    "property-violated": ("error", "property {name!r} fails: {why}", None),
+    "property-unknown": ("error", "property {name!r} names an unknown {what} {item!r}", None),
+    # ---- checker: structure and bindings
+    "timer-without-timeout": ("warning", "timer {name!r} is started but no transition waits "
+                              "for its timeout", "remove the timer or add a timeout transition"),
+    "ended-never-run": ("warning", "transition {transition!r} waits for the END of {subnet!r}, "
+                        "which this net never runs", None),
+    "unbound-event": ("error", "{what} uses event {event!r}, which has no binding",
+                      "declare the event with its topic and type"),
+    "unbound-command": ("error", "{what} publishes command {command!r}, which has no binding",
+                        "declare the command with its topic and type"),
+    "unused-event": ("warning", "event {name!r} is declared but nothing uses it", None),
+    "unused-command": ("warning", "command {name!r} is declared but never published", None),
+    "binding": ("error", "{what}", None),
+    "binding-unchecked": ("note", "message package {package!r} cannot be imported here; the "
+                          "fields of its types are not checked", "run with the project's "
+                          "environment (see the Makefile) to check them"),
+    "unreadable-net": ("error", "{file} cannot be checked: {message}", None),
 }
 
 
@@ -74,7 +111,9 @@ def make(code: str, span: Span | None = None, *, net: str | None = None,
          notes: tuple[str, ...] = (), **values: Any) -> Diagnostic:
     """Build the diagnostic `code` with its message filled in from `values`."""
     severity, text, help_text = MESSAGES[code]
-    help_str = help_text.format(**values) if help_text else None
+    # A help that is only a computed hint is left out when there is no hint.
+    hint_only = help_text == "{hint}" and not values.get("hint")
+    help_str = help_text.format(**values) if help_text and not hint_only else None
     return Diagnostic(code=code, severity=severity, message=text.format(**values), span=span,
                       help=help_str or None, net=net, element=element, witness=witness,
                       notes=notes)

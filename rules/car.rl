@@ -1,0 +1,55 @@
+# The car interface: every message the executive hears (events) or sends (commands),
+# grouped by the car module that publishes or obeys it. Declared once; rules `import car`.
+
+interface car {
+  # The project's own message package (interfaces/rulelang_msgs), beside the standard ones.
+  messages from "../interfaces"
+
+  module map_manager {
+    event next_element : rulelang_msgs/msg/RegulatoryElement on /map_manager/next_element
+    event element_passed : rulelang_msgs/msg/RegulatoryElement on /map_manager/element_passed
+    # Remaining distance, in metres, in which overtaking is allowed (0 outside a legal zone).
+    event overtaking_zone : std_msgs/msg/Float64 on /map_manager/overtaking_allowed_distance
+    command plan_route : geometry_msgs/msg/PoseStamped on /map_manager/plan_route
+  }
+
+  module event_monitor {
+    event pedestrian : std_msgs/msg/Bool on /event_monitor/pedestrian where data == true
+    event no_pedestrian : std_msgs/msg/Bool on /event_monitor/pedestrian where data == false
+    event safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == true
+    event not_safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == false
+    event traffic_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light
+    event left_lane : rulelang_msgs/msg/LaneInfo on /event_monitor/left_lane
+    # Speed of the car in front, m/s.
+    event front_car : std_msgs/msg/Float64 on /event_monitor/front_car_speed
+    command watch : rulelang_msgs/msg/MonitorRequest on /event_monitor/request
+  }
+
+  module local_nav {
+    # The car's current speed, m/s.
+    event velocity : std_msgs/msg/Float64 on /local_nav/velocity
+    # "left" or "right" once a lane change is complete.
+    event lane_switched : std_msgs/msg/String on /local_nav/lane_switched
+    # Follow the planned path at up to `data` m/s.
+    command follow_path : std_msgs/msg/Float64 on /local_nav/follow_path
+    command reduce_speed : std_msgs/msg/Float64 on /local_nav/max_speed
+    command stop_at_line : rulelang_msgs/msg/StopAt on /local_nav/stop_at
+    command switch_lane : rulelang_msgs/msg/LaneChange on /local_nav/switch_lane
+    command emergency_stop : std_msgs/msg/Empty on /local_nav/emergency_stop
+    command manual_mode : std_msgs/msg/Bool on /local_nav/manual_mode
+  }
+
+  module localization {
+    event pose : geometry_msgs/msg/PoseStamped on /localization/pose
+  }
+
+  module user_gui {
+    event go_to_point : geometry_msgs/msg/PoseStamped on /user_gui/go_to_point
+    event start_button : std_msgs/msg/Empty on /user_gui/start
+    event manual_drive : std_msgs/msg/Bool on /user_gui/manual_drive where data == true
+    event auto_drive : std_msgs/msg/Bool on /user_gui/manual_drive where data == false
+    event stop_button : std_msgs/msg/Empty on /user_gui/stop
+    command user_error : std_msgs/msg/String on /user_gui/error
+    command user_info : std_msgs/msg/String on /user_gui/info
+  }
+}

@@ -1,0 +1,50 @@
+# Pedestrian crossing (paper, Fig. 6): watch for pedestrians, slow down near the crosswalk,
+# stop while someone is on it. No confirmation from the monitors means stop.
+import car
+
+behaviour crosswalk {
+  doc "Slow down near a crosswalk; stop in front of it while a pedestrian is crossing."
+  activate on next_element when next_element.kind == "crosswalk" and next_element.distance < activation_distance
+  priority 50
+  deadline end_timeout
+
+  input element : rulelang_msgs/msg/RegulatoryElement
+
+  param activation_distance = 30.0   # m: the selector starts this behaviour within it
+  param close_distance = 15.0        # m: slow down from here on
+  param slow_speed = 3.0             # m/s near the crosswalk
+  param cruise_speed = 9.0           # m/s once past it
+  param confirm_timeout = 2.0        # s to wait for the monitors' first report
+  param end_timeout = 90.0           # s the selector waits for END before killing it
+
+  initial state watch_for_pedestrians {
+    entry {
+      send watch(monitor = "pedestrians", enable = true, element_id = element.id, position = element.position)
+      start timer confirm after confirm_timeout
+    }
+    on no_pedestrian -> follow_path
+    on pedestrian -> stop
+    on timeout confirm -> stop        # no confirmation from the monitors: stop
+  }
+
+  state follow_path {
+    on pedestrian -> stop
+    on pose when distance(pose, element.position) < close_distance -> reduce_speed
+    on element_passed when element_passed.id == element.id -> END
+  }
+
+  state reduce_speed {
+    entry { send reduce_speed(data = slow_speed) }
+    on pedestrian -> stop
+    on element_passed when element_passed.id == element.id -> END
+  }
+
+  state stop {
+    entry { send stop_at_line(element_id = element.id, distance = element.distance, position = element.position) }
+    on no_pedestrian -> reduce_speed
+  }
+
+  property never_moving_while_stopped: never stop and reduce_speed
+  property stops_for_pedestrians: never send reduce_speed after pedestrian until no_pedestrian
+  property pedestrian_means_stop: after pedestrian reach stop before END
+}
