@@ -18,7 +18,12 @@ interface car {
     event no_pedestrian : std_msgs/msg/Bool on /event_monitor/pedestrian where data == false
     event safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == true
     event not_safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == false
+    # One traffic-light reading, and the same readings split by colour.
     event traffic_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light
+    event red_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "red"
+    event amber_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "amber"
+    event green_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "green"
+    event unknown_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color != "red" and color != "amber" and color != "green"
     event left_lane : rulelang_msgs/msg/LaneInfo on /event_monitor/left_lane
     # Speed of the car in front, m/s.
     event front_car : std_msgs/msg/Float64 on /event_monitor/front_car_speed

@@ -13,7 +13,6 @@ behaviour crosswalk {
   param activation_distance = 30.0   # m: the selector starts this behaviour within it
   param close_distance = 15.0        # m: slow down from here on
   param slow_speed = 3.0             # m/s near the crosswalk
-  param cruise_speed = 9.0           # m/s once past it
   param confirm_timeout = 2.0        # s to wait for the monitors' first report
   param end_timeout = 90.0           # s the selector waits for END before killing it
 

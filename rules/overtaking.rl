@@ -1,0 +1,56 @@
+# Overtaking (paper, Fig. 9): only in a legal zone, with the left lane clear and a slower car
+# ahead; abort when the left lane closes; return before the legal zone ends.
+import car
+
+behaviour overtaking {
+  doc "Pass a slower car in a legal zone with a clear left lane, and be back before the zone ends."
+  activate on front_car when front_car.data < desired_speed - min_speed_gain
+  priority 10
+  deadline end_timeout
+
+  param desired_speed = 9.0          # m/s the car would drive
+  param min_speed_gain = 2.0         # m/s: slower than desired by this much is worth passing
+  param min_free_distance = 150.0    # m of clear left lane needed
+  param min_zone_distance = 250.0    # m of legal zone needed to start
+  param return_margin = 80.0         # m of legal zone left when the car must head back
+  param overtaking_speed = 11.0      # m/s while passing
+  param wait_timeout = 20.0          # s to wait for the conditions
+  param end_timeout = 90.0           # s
+
+  # The paper's start/evaluateCond: every report re-evaluates the conditions.
+  initial state evaluate {
+    entry {
+      send watch(monitor = "left_lane", enable = true)
+      start timer give_up after wait_timeout
+    }
+    on immediately when left_lane.clear and left_lane.free_distance >= min_free_distance and front_car.data < desired_speed - min_speed_gain and overtaking_zone.data >= min_zone_distance -> switch_left as conditions_met
+    on front_car when front_car.data >= desired_speed - min_speed_gain -> END as not_slower
+    on timeout give_up -> END as gave_up
+  }
+
+  state switch_left {
+    entry { send switch_lane(direction = "left", max_distance = overtaking_zone.data) }
+    on lane_switched when lane_switched.data == "left" -> overtaking
+    on left_lane when not left_lane.clear -> return_right as abort
+  }
+
+  state overtaking {
+    entry {
+      send follow_path(data = overtaking_speed)
+      send watch(monitor = "right_gap", enable = true)
+    }
+    on safe_merge -> return_right as passed
+    on left_lane when not left_lane.clear -> return_right as lane_closing
+    on overtaking_zone when overtaking_zone.data < return_margin -> return_right as zone_ending
+  }
+
+  state return_right {
+    entry {
+      send switch_lane(direction = "right", max_distance = 0.0)
+      send watch(monitor = "left_lane", enable = false)
+    }
+    on lane_switched when lane_switched.data == "right" -> END as back
+  }
+
+  property back_before_end: after switch_left reach return_right before END
+}

@@ -1,0 +1,49 @@
+# Entering a roundabout: slow on the approach and yield to the traffic already circulating;
+# enter when the monitors report a gap. Inside, the circulating car has the right of way.
+import car
+
+behaviour roundabout {
+  doc "Approach slowly, yield to circulating traffic at the entry line, enter on a gap."
+  activate on next_element when next_element.kind == "roundabout" and next_element.distance < activation_distance
+  priority 55
+  deadline end_timeout
+
+  input element : rulelang_msgs/msg/RegulatoryElement
+
+  param activation_distance = 30.0   # m
+  param approach_speed = 4.0         # m/s on the approach
+  param entry_distance = 8.0         # m before the line the gap must be known
+  param entry_speed = 3.0            # m/s entering and inside
+  param confirm_timeout = 2.0        # s for a report at the line
+  param end_timeout = 120.0          # s
+
+  initial state approach {
+    entry {
+      send reduce_speed(data = approach_speed)
+      send watch(monitor = "roundabout", enable = true, element_id = element.id, position = element.position)
+    }
+    on next_element when next_element.id == element.id and next_element.distance < entry_distance -> yield_entry as near_line
+  }
+
+  state yield_entry {
+    entry { start timer confirm after confirm_timeout }
+    on safe_merge -> enter
+    on not_safe_merge -> wait_gap
+    on timeout confirm -> wait_gap
+  }
+
+  state wait_gap {
+    entry { send stop_at_line(element_id = element.id, distance = element.distance, position = element.position) }
+    on safe_merge -> enter
+  }
+
+  state enter {
+    entry {
+      send follow_path(data = entry_speed)
+      send watch(monitor = "roundabout", enable = false, element_id = element.id, position = element.position)
+    }
+    on element_passed when element_passed.id == element.id -> END as inside
+  }
+
+  property yields_to_circulating: never send follow_path after not_safe_merge until safe_merge
+}

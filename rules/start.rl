@@ -1,0 +1,55 @@
+# The latent net (paper, Fig. 3): always running, it waits for the user. A destination and
+# the start button hand the car to the executive: run the selector and follow the path.
+import car
+
+task start {
+  doc "Wait for a destination and the start button, then drive autonomously; manual drive and the stop button take the car back."
+  forever
+
+  param cruise_speed = 9.0   # m/s: the default behaviour, follow the path
+
+  initial state wait {
+    on go_to_point -> wait_start {
+      send plan_route(header = go_to_point.header, pose = go_to_point.pose)
+    }
+    on manual_drive -> manual
+  }
+
+  state wait_start {
+    on start_button -> run_start
+    on go_to_point -> wait_start as new_goal {
+      send plan_route(header = go_to_point.header, pose = go_to_point.pose)
+    }
+    on manual_drive -> manual
+  }
+
+  # RUN_start in the paper: run the selector and start the default behaviour.
+  state run_start {
+    entry {
+      run selector()
+      send follow_path(data = cruise_speed)
+      send user_info(data = "autonomous driving")
+    }
+    on manual_drive -> manual { kill selector }
+    on stop_button -> stopped { kill selector }
+  }
+
+  state manual {
+    entry { send manual_mode(data = true) }
+    on auto_drive -> wait { send manual_mode(data = false) }
+  }
+
+  state stopped {
+    entry {
+      send emergency_stop()
+      send user_info(data = "stopped by the stop button")
+    }
+    on start_button -> run_start
+    on go_to_point -> wait_start {
+      send plan_route(header = go_to_point.header, pose = go_to_point.pose)
+    }
+    on manual_drive -> manual
+  }
+
+  property one_mode_at_a_time: never (run_start and manual) or (run_start and stopped)
+}

@@ -1,0 +1,53 @@
+# Stop sign (paper, Fig. 7): stop at the line, hold a full stop for at least hold_time, then
+# wait for a safe merge. Not safe again before entering: stop again. Past the line: cross.
+import car
+
+behaviour stop {
+  doc "Full stop at the line, held at least one second, then cross when the intersection is clear."
+  activate on next_element when next_element.kind == "stop" and next_element.distance < activation_distance
+  priority 60
+  deadline end_timeout
+
+  input element : rulelang_msgs/msg/RegulatoryElement
+
+  param activation_distance = 30.0   # m
+  param stopped_speed = 0.05         # m/s: at or below this the car has stopped
+  param hold_time = 1.0              # s of full stop before the intersection is checked
+  param crossing_speed = 3.0         # m/s through the intersection
+  param end_timeout = 120.0          # s the selector waits for END
+
+  initial state stop {
+    entry {
+      send watch(monitor = "merge", enable = true, element_id = element.id, position = element.position)
+      send stop_at_line(element_id = element.id, distance = element.distance, position = element.position)
+    }
+    on velocity when velocity.data <= stopped_speed -> wait_for_safety as stopped
+  }
+
+  # "wait 1 s for safety": the stop must be held; rolling on starts it again.
+  state wait_for_safety {
+    entry { start timer safety after hold_time }
+    on velocity when velocity.data > stopped_speed -> stop as rolled
+    on timeout safety -> wait_safe_merge
+  }
+
+  state wait_safe_merge {
+    on safe_merge -> follow_path
+  }
+
+  state follow_path {
+    entry { send follow_path(data = crossing_speed) }
+    on not_safe_merge -> stop_again
+    on element_passed when element_passed.id == element.id -> END as crossed
+  }
+
+  # Not safe any more before the line: stop again, without a new full-stop hold.
+  state stop_again {
+    entry { send stop_at_line(element_id = element.id, distance = 0.0, position = element.position) }
+    on safe_merge -> follow_path
+  }
+
+  property full_stop_first: after stop reach wait_for_safety before follow_path
+  property no_go_while_unsafe: never send follow_path after not_safe_merge until safe_merge
+  property stopped_or_going: never follow_path and (stop or stop_again)
+}

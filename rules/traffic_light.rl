@@ -1,0 +1,52 @@
+# Traffic light (paper, Fig. 8). Red, an unknown reading or no reading at all: stop. Green:
+# go. Amber: stop only if the stopping distance allows, otherwise the car is committed.
+import car
+
+behaviour traffic_light {
+  doc "Stop for red, unknown or missing readings; go on green; on amber stop only if there is room to."
+  activate on next_element when next_element.kind == "traffic_light" and next_element.distance < activation_distance
+  priority 70
+  deadline end_timeout
+
+  input element : rulelang_msgs/msg/RegulatoryElement
+
+  param activation_distance = 40.0   # m
+  param reading_timeout = 2.0        # s without a reading means stop
+  param comfortable_decel = 3.0      # m/s^2 the car may brake with on amber
+  param decide_timeout = 0.5         # s to learn the speed on amber; none: stop
+  param end_timeout = 180.0          # s (a long red)
+
+  initial state check_traffic_light {
+    entry {
+      send watch(monitor = "traffic_light", enable = true, element_id = element.id, position = element.position)
+      start timer reading after reading_timeout
+    }
+    on red_light -> stop as red
+    on unknown_light -> stop as unknown
+    on timeout reading -> stop as no_reading
+    on green_light -> follow_path as green
+    on amber_light -> amber
+  }
+
+  # Room to stop: the distance to the line covers v^2 / (2 a) at the current speed.
+  state amber {
+    entry { start timer decide after decide_timeout }
+    on immediately when amber_light.distance >= velocity.data * velocity.data / (2.0 * comfortable_decel) -> stop as safe_stop
+    on immediately when amber_light.distance < velocity.data * velocity.data / (2.0 * comfortable_decel) -> follow_path as not_safe_stop
+    on timeout decide -> stop as no_speed
+  }
+
+  state stop {
+    entry { send stop_at_line(element_id = element.id, distance = element.distance, position = element.position) }
+    on green_light -> follow_path as green_again
+  }
+
+  state follow_path {
+    on red_light -> stop as turned_red
+    on amber_light -> amber as turned_amber
+    on element_passed when element_passed.id == element.id -> END as crossed
+  }
+
+  property no_go_on_red: never send follow_path after red_light or unknown_light until green_light or amber_light
+  property red_means_stop: after red_light reach stop before END
+}

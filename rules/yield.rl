@@ -1,0 +1,48 @@
+# Give way (paper, Fig. 17): like the stop sign without the full stop. Safe: go on, slowing
+# near the line; not safe: stop at the line until it is.
+import car
+
+behaviour yield {
+  doc "Give way: slow near the line, stop only while merging is not safe."
+  activate on next_element when next_element.kind == "yield" and next_element.distance < activation_distance
+  priority 40
+  deadline end_timeout
+
+  input element : rulelang_msgs/msg/RegulatoryElement
+
+  param activation_distance = 30.0   # m
+  param close_distance = 10.0        # m: "yieldClose", slow down from here
+  param slow_speed = 3.0             # m/s near the line
+  param confirm_timeout = 3.0        # s for the monitors' first report
+  param end_timeout = 120.0          # s
+
+  initial state check_merge {
+    entry {
+      send watch(monitor = "merge", enable = true, element_id = element.id, position = element.position)
+      start timer confirm after confirm_timeout
+    }
+    on safe_merge -> follow_path
+    on not_safe_merge -> stop
+    on timeout confirm -> stop       # no report from the monitors: do not merge blind
+  }
+
+  state follow_path {
+    on not_safe_merge -> stop
+    on next_element when next_element.id == element.id and next_element.distance < close_distance -> slow as yield_close
+    on element_passed when element_passed.id == element.id -> END as passed
+  }
+
+  state slow {
+    entry { send reduce_speed(data = slow_speed) }
+    on not_safe_merge -> stop
+    on element_passed when element_passed.id == element.id -> END as passed_slowly
+  }
+
+  state stop {
+    entry { send stop_at_line(element_id = element.id, distance = element.distance, position = element.position) }
+    on safe_merge -> slow
+  }
+
+  property no_merge_while_unsafe: never send reduce_speed after not_safe_merge until safe_merge
+  property unsafe_means_stop: after not_safe_merge reach stop before END
+}
