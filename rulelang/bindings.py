@@ -225,9 +225,8 @@ def expr_category(expr: Expr, net: Net, types: MessageTypes) -> Category | None:
                 return None
             leaf, _ = types.resolve(ev.type, expr.path)
             return category(leaf) if leaf else None
-    if isinstance(expr, Binary):
-        if expr.op in ("and", "or", "==", "!=", "<", "<=", ">", ">="):
-            return "bool"
+    if isinstance(expr, Binary) and expr.op in ("and", "or", "==", "!=", "<", "<=", ">", ">="):
+        return "bool"
     if isinstance(expr, Unary) and expr.op == "not":
         return "bool"
     return None
@@ -306,6 +305,8 @@ def _usage_problems(net: Net) -> Iterator[Problem]:
             yield _problem("unbound-event", t.id, t.source, what=f"transition {t.name!r}",
                            event=t.trigger.event)
     for u in uses(net):
+        if u.kind == "activation":
+            continue  # the selector listens for the activation, with its own bindings
         for x in subexprs(u.expr):
             if isinstance(x, Ref) and x.kind == "event" and x.name not in declared:
                 yield _problem("unbound-event", u.element, u.source,
@@ -338,8 +339,7 @@ def _field_problems(net: Net, types: MessageTypes) -> Iterator[Problem]:
         for x in subexprs(u.expr):
             if not isinstance(x, Ref) or not x.path:
                 continue
-            type_name = net.event(x.name).type if x.kind == "event" and net.event(x.name) \
-                else inputs.get(x.name) if x.kind == "input" else None  # type: ignore[union-attr]
+            type_name = _ref_type(x, net, inputs)
             if type_name and not type_problem(type_name):
                 _, why = types.resolve(type_name, x.path)
                 if why:
@@ -363,6 +363,14 @@ def _field_problems(net: Net, types: MessageTypes) -> Iterator[Problem]:
                     yield _problem("binding", element, source,
                                    what=f"command {pub.command!r} field {target} is a {leaf}, "
                                    f"but gets {describe(value)} (a {have})")
+
+
+def _ref_type(ref: Ref, net: Net, inputs: dict[str, str]) -> str | None:
+    """The message type a ref with a field path reads, where the net declares it."""
+    if ref.kind == "event":
+        ev = net.event(ref.name)
+        return ev.type if ev else None
+    return inputs.get(ref.name) if ref.kind == "input" else None
 
 
 def _comparison_problems(u: Use, net: Net, types: MessageTypes) -> Iterator[Problem]:

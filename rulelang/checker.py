@@ -76,6 +76,12 @@ class _At:
         return messages.make(code, span_of(source), net=self.net.name, element=element,
                              witness=witness, notes=notes, **values)
 
+    def with_values(self, code: str, element: str | None, source: SourceRef | None,
+                    values: dict[str, str], witness: tuple[str, ...] | None = None
+                    ) -> Diagnostic:
+        return messages.make(code, span_of(source), net=self.net.name, element=element,
+                             witness=witness, **values)  # type: ignore[arg-type]
+
     def place(self, code: str, index: int, **kw: Any) -> Diagnostic:
         p = self.net.places[index]
         return self(code, p.id, p.source, **kw)
@@ -95,7 +101,7 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
         started = time.perf_counter()
         at = _At(net)
         result.diagnostics += structural(net, at)
-        result.diagnostics += [at(p.code, p.element, p.source, **dict(p.values))
+        result.diagnostics += [at.with_values(p.code, p.element, p.source, dict(p.values))
                                for p in binding_problems(net, types)]
         ss = explore(net, max_markings=max_markings, forever_nets=forever)
         result.diagnostics += behavioural(ss, at, max_markings)
@@ -196,7 +202,7 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int) -> list[Diagnostic]:
     if net.kind != "plain" and ss.num_states <= MAX_CONFLICT_STATES:
         out += conflicts(ss, at)
     for v in check_properties(ss):
-        out.append(at(v.code, None, v.prop.source, witness=v.witness, **dict(v.values)))
+        out.append(at.with_values(v.code, None, v.prop.source, dict(v.values), v.witness))
     return out
 
 
@@ -204,8 +210,8 @@ def home_state(ss: StateSpace) -> int:
     """The waiting state of a forever net: the marking after its starting sequence (the only
     successor of the initial marking), or the initial marking itself."""
     succ = {d for _, d in ss.successors(0)}
-    if len(succ) == 1 and 0 not in ss.can_reach(succ):
-        return next(iter(succ))
+    if len(succ) == 1 and not succ & ss.can_reach([0]):
+        return next(iter(succ))  # the initial marking is left for good: a starting sequence
     return 0
 
 

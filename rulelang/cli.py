@@ -16,6 +16,7 @@ from typing import Protocol, Sequence
 # `rulelang compile` never pays for matplotlib or the engine.
 COMMANDS: dict[str, str] = {
     "compile": "rulelang.cmd_compile",
+    "check": "rulelang.cmd_check",
     "diagram": "rulelang.cmd_diagram",
 }
 

@@ -103,6 +103,7 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                           "fields of its types are not checked", "run with the project's "
                           "environment (see the Makefile) to check them"),
     "unreadable-net": ("error", "{file} cannot be checked: {message}", None),
+    "no-input": ("error", "no rule files (*.rl) or nets (*.pnml) in {path!r}", None),
 }
 
 
