@@ -235,7 +235,7 @@ class Engine:
             "messages", "ignored_messages", "malformed_messages", "matched_messages",
             "fired", "effects", "timer_expiries", "dropped_expiries", "no_value",
             "missing_field", "type_error", "field_errors", "unsafe_markings", "livelocks",
-            "run_errors", "topic_type_conflicts"), 0)
+            "run_errors", "topic_type_conflicts", "guards_evaluated"), 0)
         self._latest: dict[BindingKey, Value] = {}
         self._where_scope = Scope(self._latest)
         self._instances: dict[int, _Instance] = {}
@@ -555,6 +555,7 @@ class Engine:
     def _guard(self, inst: _Instance, t: XTransition) -> bool:
         if t.guard is None:
             return True
+        self.stats["guards_evaluated"] += 1
         value = self._eval(inst, t.guard)
         if value is _FAILED:
             return False

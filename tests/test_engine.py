@@ -1,0 +1,546 @@
+"""The engine on nets built in Python: firing, receptivity, timers, sub-nets, owners, params."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, Iterable
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from dispatcher.engine import Effect, Engine, ParamError, Receptivity, Status
+from dispatcher.program import ProgramError
+from helpers_nets import ini, make_net, place, publish, trans
+from rulelang.netmodel import (
+    Binary,
+    CancelTimer,
+    Const,
+    EndedTrigger,
+    ImmediateTrigger,
+    KillNet,
+    MessageTrigger,
+    Net,
+    Param,
+    Ref,
+    RunNet,
+    SetGlobal,
+    StartTimer,
+    TimeoutTrigger,
+    Variable,
+)
+
+PED, MERGE = "/event_monitor/pedestrian", "/event_monitor/merge"
+
+
+class Harness:
+    """An engine on a virtual clock that records everything it emits."""
+
+    def __init__(self, nets: Iterable[Net], params: dict[str, Any] | None = None) -> None:
+        self.t = 0.0
+        self.effects: list[Effect] = []
+        self.statuses: list[Status] = []
+        self.recept: list[Receptivity] = []
+        self.engine = Engine(nets, clock=lambda: self.t, on_effect=self.effects.append,
+                             on_status=self.statuses.append, on_receptivity=self.recept.append,
+                             params=params)
+
+    def at(self, t: float) -> Engine:
+        self.t = t
+        self.engine.advance()
+        return self.engine
+
+    def send(self, t: float, topic: str, **data: Any) -> None:
+        self.at(t).on_message(topic, data)
+
+    def commands(self) -> list[tuple[float, str, dict[str, Any]]]:
+        return [(round(e.time, 6), e.command, e.fields) for e in self.effects]
+
+    def fired(self) -> list[str]:
+        return [f"{s.net}.{s.transition}" for s in self.statuses if s.kind == "evolved"]
+
+    def kinds(self, net: str) -> list[str]:
+        return [s.kind for s in self.statuses if s.net == net]
+
+
+def crosswalk() -> Net:
+    return make_net(
+        "crosswalk", ini("watch"),
+        place("watch", publish("follow_path", data=9.0)),
+        place("stop", publish("reduce_speed", data=0.0)),
+        place("END", end=True),
+        trans("pedestrian", "watch", "stop", MessageTrigger("pedestrian")),
+        trans("no_pedestrian", "stop", "END", MessageTrigger("no_pedestrian")))
+
+
+@pytest.fixture
+def cw() -> Harness:
+    return Harness([crosswalk()])
+
+
+# --------------------------------------------------------------------------- basic firing
+
+
+def test_a_run_sets_the_initial_marking_and_the_ini_timer_fires_after_300_ms(cw: Harness) -> None:
+    ticket = cw.engine.request_run("crosswalk", owner="gui")
+    assert ticket.instance == 1
+    assert cw.engine.marking("crosswalk") == [("ini",)]
+    cw.at(0.29)
+    assert cw.engine.marking("crosswalk") == [("ini",)]
+    cw.at(0.31)
+    assert cw.engine.marking("crosswalk") == [("watch",)]
+    assert cw.commands() == [(0.3, "follow_path", {"data": 9.0})]
+
+
+def test_a_message_fires_only_enabled_transitions_that_listen_to_it(cw: Harness) -> None:
+    cw.engine.request_run("crosswalk")
+    cw.send(0.1, PED, data=True)  # still in ini: not receptive yet
+    assert cw.engine.marking("crosswalk") == [("ini",)]
+    cw.send(0.5, PED, data=False)  # watch does not listen to no_pedestrian
+    assert cw.engine.marking("crosswalk") == [("watch",)]
+    cw.send(0.6, PED, data=True)
+    assert cw.engine.marking("crosswalk") == [("stop",)]
+    assert cw.commands()[-1] == (0.6, "reduce_speed", {"data": 0.0})
+
+
+def test_an_event_filter_splits_one_topic_into_two_events(cw: Harness) -> None:
+    cw.engine.request_run("crosswalk")
+    cw.send(0.5, PED, data=True)
+    cw.send(0.7, PED, data=False)
+    assert cw.engine.marking("crosswalk") == []
+    assert cw.kinds("crosswalk")[-1] == "ended"
+    trig = [s.trigger for s in cw.statuses if s.transition == "no_pedestrian"][0]
+    assert trig == {"kind": "message", "event": "no_pedestrian", "topic": PED,
+                    "data": {"data": False}}
+
+
+def test_status_records_carry_time_transition_trigger_and_new_marking(cw: Harness) -> None:
+    cw.engine.request_run("crosswalk", owner="gui", priority=3)
+    cw.send(1.0, PED, data=True)
+    evolved = [s for s in cw.statuses if s.kind == "evolved"]
+    assert [(s.time, s.transition, s.marking) for s in evolved] == [
+        (0.3, "ini_timeout", ("watch",)), (1.0, "pedestrian", ("stop",))]
+    started = cw.statuses[0].to_json()
+    assert started["status"] == "started" and started["owner"] == "gui"
+    json.dumps([s.to_json() for s in cw.statuses])  # serialisable for the monitor
+
+
+def test_conflicts_resolve_by_priority_then_declaration_order() -> None:
+    net = make_net("race", ini("a"), place("a"), place("low"), place("high"), place("second"),
+                   trans("first_declared", "a", "second", MessageTrigger("velocity")),
+                   trans("low", "a", "low", MessageTrigger("velocity")),
+                   trans("high", "a", "high", MessageTrigger("velocity"), priority=5),
+                   forever=True)
+    h = Harness([net])
+    h.engine.request_run("race")
+    h.send(1.0, "/local_nav/velocity", data=0.0)
+    assert h.engine.marking("race") == [("high",)]
+    net2 = make_net("race", ini("a"), place("a"), place("low"), place("second"),
+                    trans("first_declared", "a", "second", MessageTrigger("velocity")),
+                    trans("low", "a", "low", MessageTrigger("velocity")), forever=True)
+    h2 = Harness([net2])
+    h2.engine.request_run("race")
+    h2.send(1.0, "/local_nav/velocity", data=0.0)
+    assert h2.engine.marking("race") == [("second",)]
+
+
+def test_a_transition_disabled_by_an_earlier_firing_of_the_same_message_is_skipped() -> None:
+    # two parallel branches listen to one message; the first consumes the shared token
+    net = make_net("share", ini("a"), place("a"), place("b"), place("c"),
+                   trans("one", "a", "b", MessageTrigger("velocity")),
+                   trans("two", "a", "c", MessageTrigger("velocity")),
+                   trans("back", "b", "a", MessageTrigger("velocity")), forever=True)
+    h = Harness([net])
+    h.engine.request_run("share")
+    h.send(1.0, "/local_nav/velocity", data=1.0)
+    # `back` was not enabled before the message, so it does not fire on the same message
+    assert h.engine.marking("share") == [("b",)]
+    assert h.fired()[-1] == "share.one"
+
+
+def test_a_guard_reads_the_triggering_message_and_the_latest_value_of_another_event() -> None:
+    close = Binary("<", Ref("event", "velocity", ("data",)), Const(1.0))
+    guard = Binary("and", Binary("==", Ref("event", "safe_merge", ("data",)), Const(True)), close)
+    net = make_net("g", ini("wait"), place("wait"), place("go"),
+                   trans("go", "wait", "go", MessageTrigger("safe_merge", guard)), forever=True)
+    h = Harness([net])
+    h.engine.request_run("g")
+    h.send(1.0, MERGE, data=True)  # no velocity yet: guard false, counted
+    assert h.engine.marking("g") == [("wait",)] and h.engine.stats["no_value"] == 1
+    h.send(1.1, "/local_nav/velocity", data=5.0)
+    h.send(1.2, MERGE, data=True)
+    assert h.engine.marking("g") == [("wait",)]
+    h.send(1.3, "/local_nav/velocity", data=0.2)
+    h.send(1.4, MERGE, data=True)
+    assert h.engine.marking("g") == [("go",)]
+
+
+# --------------------------------------------------------------------------- follow-ups and timers
+
+
+def test_an_immediate_transition_fires_as_soon_as_its_guard_holds_on_latest_values() -> None:
+    slow = Binary("<", Ref("event", "velocity", ("data",)), Const(0.1))
+    net = make_net("imm", ini("moving"), place("moving"), place("stopped", publish(
+        "user_info", data="stopped")), trans("halt", "moving", "stopped", ImmediateTrigger(slow)),
+        forever=True)
+    h = Harness([net])
+    h.engine.request_run("imm")
+    h.send(0.1, "/local_nav/velocity", data=0.0)  # arrives while still in ini
+    h.at(0.3)  # entering `moving`, the guard already holds: fires without another message
+    assert h.engine.marking("imm") == [("stopped",)]
+    assert h.commands() == [(0.3, "user_info", {"data": "stopped"})]
+
+
+def test_an_immediate_transition_waiting_on_a_value_fires_when_the_value_arrives() -> None:
+    slow = Binary("<", Ref("event", "velocity", ("data",)), Const(0.1))
+    net = make_net("imm", ini("moving"), place("moving"), place("stopped"),
+                   trans("halt", "moving", "stopped", ImmediateTrigger(slow)), forever=True)
+    h = Harness([net])
+    h.engine.request_run("imm")
+    h.send(0.5, "/local_nav/velocity", data=4.0)
+    assert h.engine.marking("imm") == [("moving",)]
+    h.send(0.6, "/local_nav/velocity", data=0.0)
+    assert h.engine.marking("imm") == [("stopped",)]
+
+
+def test_a_zero_timer_fires_in_the_same_step() -> None:
+    net = make_net("z", ini("a"), place("a", StartTimer("t", Const(0.0))), place("b"),
+                   trans("t", "a", "b", TimeoutTrigger("t")), forever=True)
+    h = Harness([net])
+    h.engine.request_run("z")
+    h.at(0.3)
+    assert h.engine.marking("z") == [("b",)]
+    assert h.engine.next_deadline() is None
+
+
+def test_a_timer_started_in_a_place_is_cancelled_when_the_place_loses_its_token() -> None:
+    net = make_net("c", ini("wait"), place("wait", StartTimer("late", Const(5.0))),
+                   place("left"), place("timedout"),
+                   trans("leave", "wait", "left", MessageTrigger("velocity")),
+                   trans("late", ["wait"], "timedout", TimeoutTrigger("late")),
+                   forever=True)
+    h = Harness([net])
+    h.engine.request_run("c")
+    h.at(1.0)
+    assert h.engine.next_deadline() == pytest.approx(5.3)
+    h.send(2.0, "/local_nav/velocity", data=1.0)
+    assert h.engine.next_deadline() is None
+    h.at(10.0)
+    assert h.engine.marking("c") == [("left",)]
+
+
+def test_an_expiry_with_no_enabled_timeout_transition_is_dropped() -> None:
+    net = make_net("d", ini("a"), place("a"), place("b"), place("c"),
+                   trans("go", "a", "b", MessageTrigger("velocity"), StartTimer("x", Const(1.0))),
+                   trans("x", "c", "a", TimeoutTrigger("x")), forever=True)
+    h = Harness([net])
+    h.engine.request_run("d")
+    h.send(0.5, "/local_nav/velocity", data=1.0)
+    h.at(2.0)
+    assert h.engine.marking("d") == [("b",)]
+    assert h.engine.stats["dropped_expiries"] == 1
+
+
+def test_cancel_timer_and_set_global_actions() -> None:
+    moving = Binary("==", Ref("global", "mode"), Const("go"))
+    net = make_net("gl", ini("a"),
+                   place("a", StartTimer("x", Const(1.0)), SetGlobal("mode", Const("go"))),
+                   place("b"), place("c"),
+                   trans("cancel", "a", "b", ImmediateTrigger(moving), CancelTimer("x")),
+                   trans("x", "b", "c", TimeoutTrigger("x")),
+                   variables=(Variable("mode", "string", "wait"),), forever=True)
+    h = Harness([net])
+    h.engine.request_run("gl")
+    h.at(5.0)
+    assert h.engine.marking("gl") == [("b",)]
+    assert h.engine.instances()[0]["globals"] == {"mode": "go"}
+
+
+def test_an_immediate_cycle_is_reported_as_a_livelock_not_looped_forever() -> None:
+    net = make_net("loop", ini("a"), place("a"), place("b"),
+                   trans("ab", "a", "b", ImmediateTrigger()),
+                   trans("ba", "b", "a", ImmediateTrigger()), forever=True)
+    h = Harness([net])
+    h.engine.request_run("loop")
+    h.at(0.5)
+    assert h.engine.stats["livelocks"] == 1
+    assert any(s.kind == "error" and "livelock" in s.detail for s in h.statuses)
+
+
+# --------------------------------------------------------------------------- sub-nets
+
+
+def parent_and_child(child_end_on: str = "velocity") -> list[Net]:
+    child = make_net("child", ini("work"), place("work"), place("END", end=True),
+                     trans("done", "work", "END", MessageTrigger(child_end_on)))
+    parent = make_net("parent", ini("run"),
+                      place("run", RunNet("child", (("speed", Const(3.0)),))),
+                      place("after"),
+                      trans("child_ended", "run", "after", EndedTrigger("child"),
+                            publish("user_info", data="child ended")),
+                      trans("stop_it", "run", "after", MessageTrigger("start_button"),
+                            KillNet("child")),
+                      forever=True)
+    return [child, parent]
+
+
+def test_a_sub_net_reaching_end_notifies_its_parent() -> None:
+    h = Harness(parent_and_child())
+    h.engine.request_run("parent")
+    h.at(0.3)
+    (child,) = [i for i in h.engine.instances() if i["net"] == "child"]
+    assert child["parent"] == 1 and child["owner"] == "parent#1"
+    h.at(0.6)
+    h.send(1.0, "/local_nav/velocity", data=0.0)
+    assert h.engine.marking("child") == []
+    assert h.engine.marking("parent") == [("after",)]
+    assert h.commands() == [(1.0, "user_info", {"data": "child ended"})]
+
+
+def test_kill_net_stops_the_child_and_its_children() -> None:
+    grandchild = make_net("grandchild", ini("x"), place("x"), forever=True)
+    nets = parent_and_child()
+    nets[0] = make_net("child", ini("work"), place("work", RunNet("grandchild")),
+                       place("END", end=True),
+                       trans("done", "work", "END", MessageTrigger("velocity")))
+    h = Harness(nets + [grandchild])
+    h.engine.request_run("parent")
+    h.at(1.0)
+    assert {i["net"] for i in h.engine.instances()} == {"parent", "child", "grandchild"}
+    h.send(2.0, "/user_gui/start")
+    assert [i["net"] for i in h.engine.instances()] == ["parent"]
+    assert h.kinds("grandchild")[-1] == "killed" and h.kinds("child")[-1] == "killed"
+    assert h.engine.marking("parent") == [("after",)]
+    assert not any(c[1] == "user_info" for c in h.commands())  # a kill is no END
+
+
+def test_an_end_the_parent_cannot_take_yet_waits_for_it() -> None:
+    child = make_net("child", ini("END"), place("END", end=True))
+    parent = make_net("parent", ini("run"), place("run", RunNet("child")), place("busy"),
+                      place("waiting"), place("done"),
+                      trans("busy", "run", "busy", ImmediateTrigger()),
+                      trans("free", "busy", "waiting", MessageTrigger("velocity")),
+                      trans("ended", "waiting", "done", EndedTrigger("child")),
+                      forever=True)
+    h = Harness([child, parent])
+    h.engine.request_run("parent")
+    h.at(0.3)  # child runs, parent moves to `busy` immediately
+    h.at(0.7)  # child ends while the parent is busy
+    assert h.engine.marking("parent") == [("busy",)]
+    h.send(1.0, "/local_nav/velocity", data=0.0)
+    assert h.engine.marking("parent") == [("done",)]
+
+
+def test_inputs_reach_the_child_and_a_missing_net_is_an_error_not_a_crash() -> None:
+    speed = Ref("input", "speed")
+    child = make_net("child", ini("go"), place("go", publish("follow_path", data=speed)),
+                     variables=(Variable("speed", "float", kind="input"),), forever=True)
+    parent = make_net("parent", ini("a"), place("a", RunNet("child", (("speed", Const(3.0)),)),
+                                               RunNet("ghost")), forever=True)
+    h = Harness([child, parent])
+    h.engine.request_run("parent")
+    h.at(1.0)
+    assert h.commands() == [(0.6, "follow_path", {"data": 3.0})]
+    assert h.engine.stats["run_errors"] == 1
+    assert any(s.kind == "error" and "ghost" in s.net for s in h.statuses)
+
+
+# --------------------------------------------------------------------------- owners and modes
+
+
+def forever_net(name: str) -> Net:
+    return make_net(name, ini("a"), place("a"), place("END", end=True),
+                    trans("end", "a", "END", MessageTrigger("start_button")))
+
+
+def test_serial_runs_wait_for_the_owners_previous_run() -> None:
+    h = Harness([forever_net("job")])
+    first = h.engine.request_run("job", owner="gui", mode="serial")
+    second = h.engine.request_run("job", owner="gui", mode="serial")
+    other = h.engine.request_run("job", owner="other", mode="serial")
+    assert first.instance == 1 and second.queued and other.instance == 2
+    h.send(1.0, "/user_gui/start")  # both running instances end; the queued one starts
+    assert [i["owner"] for i in h.engine.instances()] == ["gui"]
+    assert h.kinds("job").count("queued") == 1
+
+
+def test_parallel_runs_start_at_once() -> None:
+    h = Harness([forever_net("job")])
+    assert h.engine.request_run("job", owner="gui").instance == 1
+    assert h.engine.request_run("job", owner="gui").instance == 2
+
+
+def test_only_the_owner_or_a_higher_priority_may_kill() -> None:
+    h = Harness([forever_net("job")])
+    iid = h.engine.request_run("job", owner="gui", priority=5).instance
+    assert h.engine.request_kill("job", owner="intruder", priority=5) == []
+    assert h.kinds("job")[-1] == "refused"
+    assert h.engine.request_kill("job", owner="intruder", priority=6) == [iid]
+    iid2 = h.engine.request_run("job", owner="gui", priority=5).instance
+    assert h.engine.request_kill(iid2 or 0, owner="gui") == [iid2]
+
+
+def test_higher_priority_instances_react_first() -> None:
+    nets = [make_net(n, ini("a"), place("a"), place("b", publish("user_info", data=n)),
+                     trans("go", "a", "b", MessageTrigger("velocity")), forever=True)
+            for n in ("low", "high")]
+    h = Harness(nets)
+    h.engine.request_run("low", priority=1)
+    h.engine.request_run("high", priority=9)
+    h.send(1.0, "/local_nav/velocity", data=1.0)
+    assert [c[2]["data"] for c in h.commands()] == ["high", "low"]
+
+
+# --------------------------------------------------------------------------- params
+
+
+def param_net(name: str = "crosswalk", kind: str = "behaviour") -> Net:
+    return make_net(name, ini("a"),
+                    place("a", publish("follow_path", data=Ref("param", "speed"))),
+                    params=(Param("speed", "float", 3.0),), kind=kind, forever=True)
+
+
+def test_deployment_params_override_net_defaults() -> None:
+    h = Harness([param_net()], params={"crosswalk": {"speed": 2}})
+    h.engine.request_run("crosswalk")
+    h.at(1.0)
+    assert h.commands() == [(0.3, "follow_path", {"data": 2.0})]
+
+
+def test_a_behaviour_param_override_also_reaches_the_selectors_copy() -> None:
+    selector = make_net("selector", ini("a"), place("a", publish(
+        "follow_path", data=Ref("param", "crosswalk.activation_distance"))),
+        params=(Param("crosswalk.activation_distance", "float", 30.0),), kind="selector",
+        forever=True)
+    h = Harness([selector, param_net()], params={"crosswalk": {"activation_distance": 25}})
+    h.engine.request_run("selector")
+    h.at(1.0)
+    assert h.commands() == [(0.3, "follow_path", {"data": 25.0})]
+    explicit = {"crosswalk": {"activation_distance": 25},
+                "selector": {"crosswalk.activation_distance": 40}}
+    h2 = Harness([selector, param_net()], params=explicit)
+    h2.engine.request_run("selector")
+    h2.at(1.0)
+    assert h2.commands()[0][2] == {"data": 40.0}
+
+
+@pytest.mark.parametrize("bad, fragment", [
+    ({"crosswalk": {"sped": 1.0}}, "no parameter 'sped'"),
+    ({"crosswalk": {"speed": "fast"}}, "is a float"),
+    ({"crosswalk": 3}, "must be a mapping"),
+])
+def test_bad_params_are_a_clear_error(bad: dict[str, Any], fragment: str) -> None:
+    with pytest.raises(ParamError, match=fragment):
+        Harness([param_net()], params=bad)
+
+
+# --------------------------------------------------------------------------- robustness
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.one_of(st.none(), st.integers(), st.text(max_size=5),
+                 st.dictionaries(st.sampled_from(["data", "x", "pose"]),
+                                 st.one_of(st.none(), st.booleans(), st.floats(allow_nan=True),
+                                           st.text(max_size=3), st.lists(st.integers(),
+                                                                         max_size=2)),
+                                 max_size=3)))
+def test_malformed_message_data_never_raises_and_decides_nothing(data: Any) -> None:
+    h = Harness([crosswalk()])
+    h.engine.request_run("crosswalk")
+    h.at(0.5)
+    h.engine.on_message(PED, data)
+    expected = [("stop",)] if isinstance(data, dict) and data.get("data") is True else [("watch",)]
+    assert h.engine.marking("crosswalk") == expected
+
+
+def test_malformed_messages_are_counted_per_engine(cw: Harness) -> None:
+    cw.engine.request_run("crosswalk")
+    cw.at(0.5)
+    cw.engine.on_message(PED, "not a dict")
+    cw.engine.on_message(PED, {"data": "yes"})
+    cw.engine.on_message(PED, {})
+    s = cw.engine.stats
+    assert (s["malformed_messages"], s["type_error"], s["missing_field"]) == (1, 2, 2)
+    assert cw.engine.marking("crosswalk") == [("watch",)]
+
+
+def test_a_field_that_cannot_be_computed_is_left_out_and_reported() -> None:
+    net = make_net("f", ini("a"), place("a", publish("follow_path", data=Ref(
+        "event", "velocity", ("data",)))), forever=True)
+    h = Harness([net])
+    h.engine.request_run("f")
+    h.at(1.0)
+    assert h.commands() == [(0.3, "follow_path", {})]
+    assert h.engine.stats["field_errors"] == 1
+
+
+def test_a_net_using_an_undeclared_name_is_refused_before_it_runs() -> None:
+    bad = make_net("bad", ini("a"), place("a", publish("follow_path", data=Ref("param", "nope"))),
+                   forever=True)
+    with pytest.raises(ProgramError, match="parameter 'nope'"):
+        Engine([bad], clock=lambda: 0.0)
+
+
+# --------------------------------------------------------------------------- receptivity and cost
+
+
+def test_receptivity_reports_subscriptions_listening_topics_and_monitors(cw: Harness) -> None:
+    cw.engine.request_run("crosswalk")
+    assert PED in cw.engine.subscriptions() and cw.engine.receptive_topics() == set()
+    cw.at(0.5)
+    assert cw.engine.receptive_topics() == {PED} and cw.engine.monitors() == {"pedestrian"}
+    assert cw.recept[-1].monitors_on == ("pedestrian",)
+    cw.send(1.0, PED, data=True)
+    cw.send(2.0, PED, data=False)
+    assert cw.engine.subscriptions() == {} and cw.engine.monitors() == set()
+    assert PED in cw.recept[-1].unsubscribe and cw.recept[-1].monitors_off == ("pedestrian",)
+
+
+def test_messages_on_topics_no_running_net_binds_are_ignored(cw: Harness) -> None:
+    cw.engine.on_message(PED, {"data": True})
+    assert cw.engine.stats["ignored_messages"] == 1
+
+
+def test_idle_instances_are_never_visited_by_an_event() -> None:
+    guard = Binary(">=", Ref("event", "velocity", ("data",)), Const(0.0))
+    busy = make_net("busy", ini("a"), place("a"), place("b"),
+                    trans("go", "a", "b", MessageTrigger("velocity", guard)),
+                    trans("back", "b", "a", MessageTrigger("velocity", guard)), forever=True)
+    # idle nets bind the same topic with guards, but nothing enabled listens to it
+    idle = make_net("idle", ini("a"), place("a"), place("b"), place("c"),
+                    trans("go", "b", "c", MessageTrigger("velocity", guard)), forever=True)
+    h = Harness([busy, idle])
+    h.engine.request_run("busy")
+    for _ in range(100):
+        h.engine.request_run("idle")
+    h.at(1.0)
+    before = h.engine.stats["guards_evaluated"]
+    for k in range(10):
+        h.engine.on_message("/local_nav/velocity", {"data": float(k)})
+    assert h.engine.stats["guards_evaluated"] - before == 10
+    assert h.engine.stats["fired"] == 101 + 10
+
+
+def test_swap_gives_new_runs_the_new_version_while_running_ones_keep_theirs() -> None:
+    old = param_net("job")
+    new = make_net("job", ini("a"), place("a", publish("follow_path", data=7.0)), forever=True)
+    h = Harness([old])
+    h.engine.request_run("job")
+    h.engine.swap([new])
+    h.engine.request_run("job")
+    h.at(1.0)
+    assert sorted(c[2]["data"] for c in h.commands()) == [3.0, 7.0]
+
+
+def test_the_engine_and_simulator_import_no_ros() -> None:
+    code = ("import sys, dispatcher.engine, dispatcher.loader, dispatcher.scenario, "
+            "dispatcher.expr, rulelang.cmd_simulate; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'rosidl_runtime_py', 'rclpy_message_converter')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1], timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]"
