@@ -18,6 +18,7 @@ COMMANDS: dict[str, str] = {
     "compile": "rulelang.cmd_compile",
     "check": "rulelang.cmd_check",
     "diagram": "rulelang.cmd_diagram",
+    "review": "rulelang.cmd_review",
 }
 
 

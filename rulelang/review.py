@@ -207,6 +207,14 @@ def _actions_by_element(net: Net) -> list[tuple[str, tuple[Action, ...]]]:
             + [(f"firing {t.name}", t.actions) for t in net.transitions])
 
 
+def _starts(timer: str) -> Callable[[Action], bool]:
+    return lambda a: isinstance(a, StartTimer) and a.timer == timer
+
+
+def _cancels(timer: str) -> Callable[[Action], bool]:
+    return lambda a: isinstance(a, CancelTimer) and a.timer == timer
+
+
 def timer_rows(net: Net) -> list[Row]:
     durations = timer_durations(net)
     names = list(durations)
@@ -214,9 +222,8 @@ def timer_rows(net: Net) -> list[Row]:
               if isinstance(t.trigger, TimeoutTrigger) and t.trigger.timer not in names]
     rows = []
     for name in names:
-        started = _where_used(net, lambda a, n=name: isinstance(a, StartTimer) and a.timer == n)
-        cancelled = _where_used(net, lambda a, n=name: isinstance(a, CancelTimer)
-                                and a.timer == n)
+        started = _where_used(net, _starts(name))
+        cancelled = _where_used(net, _cancels(name))
         waits = [t.name for t in net.transitions
                  if isinstance(t.trigger, TimeoutTrigger) and t.trigger.timer == name]
         rows.append(Row([name, " | ".join(durations.get(name, ["never started"])),
@@ -292,10 +299,11 @@ def source_lines(net: Net, lines: list[str] | None) -> list[SourceLine] | None:
     if lines is None:
         return None
     out = [SourceLine(i, text) for i, text in enumerate(lines, start=1)]
-    for el in [*net.places, *net.transitions]:
-        src = el.source
+    elements: list[tuple[str, SourceRef | None]] = [(p.name, p.source) for p in net.places]
+    elements += [(t.name, t.source) for t in net.transitions]
+    for name, src in elements:
         if src is not None and src.file == net.source_file and 0 < src.line <= len(out):
-            out[src.line - 1].elements.append(el.name)
+            out[src.line - 1].elements.append(name)
     return out
 
 
