@@ -15,11 +15,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rulelang.netmodel import Binary, Const, Expr, Ref, Scalar, Unary
+from rulelang.netmodel import Binary, Call, Const, Expr, Ref, Scalar, Unary
 
 MAX_CLAUSES = 64  # a bound on the disjunctive normal form; beyond it: "may overlap"
 
-Var = tuple[str, str, tuple[str, ...]]  # (ref kind, name, path)
+# A variable: a ref (kind, name, path), or two expressions compared with each other, read as
+# the sign of their difference (so `a >= e` and `a < e` are disjoint whatever `e` is).
+Var = tuple[object, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +53,18 @@ class Context:
         name = self.same_message.get(ref.name, ref.name) if ref.kind == "event" else ref.name
         return (ref.kind, name, ref.path)
 
+    def canon(self, expr: Expr) -> Expr:
+        """`expr` with event names read through `same_message`, for structural equality."""
+        if isinstance(expr, Ref) and expr.kind == "event":
+            return Ref("event", self.same_message.get(expr.name, expr.name), expr.path)
+        if isinstance(expr, Unary):
+            return Unary(expr.op, self.canon(expr.operand))
+        if isinstance(expr, Binary):
+            return Binary(expr.op, self.canon(expr.left), self.canon(expr.right))
+        if isinstance(expr, Call):
+            return Call(expr.fn, tuple(self.canon(a) for a in expr.args))
+        return expr
+
 
 def _value(expr: Expr, ctx: Context) -> Scalar | None:
     if isinstance(expr, Const):
@@ -70,9 +84,14 @@ def _atom(expr: Binary, ctx: Context, negate: bool) -> list[Clause]:
     if isinstance(right, Ref) and right.kind != "param":
         left, right, op = right, left, _FLIP[op]
     value = _value(right, ctx)
-    if not isinstance(left, Ref) or left.kind == "param" or value is None:
-        return [()]  # unreadable: may be true
-    return [(Atom(ctx.var(left), op, value),)]
+    if isinstance(left, Ref) and left.kind != "param" and value is not None:
+        return [(Atom(ctx.var(left), op, value),)]
+    if value is None and _value(left, ctx) is None:
+        a, b = ctx.canon(left), ctx.canon(right)
+        if repr(a) > repr(b):  # one orientation per pair of expressions
+            a, b, op = b, a, _FLIP[op]
+        return [(Atom(("diff", a, b), op, 0.0),)]
+    return [()]  # unreadable: may be true
 
 
 def _and(a: list[Clause], b: list[Clause]) -> list[Clause]:

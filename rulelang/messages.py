@@ -87,6 +87,8 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                  "the guards exclusive"),
     "property-violated": ("error", "property {name!r} fails: {why}", None),
     "property-unknown": ("error", "property {name!r} names an unknown {what} {item!r}", None),
+    "property-vacuous": ("note", "property {name!r} cannot fail: this net never {what} "
+                         "{item}", "check that the property names what the rule does"),
     # ---- checker: structure and bindings
     "timer-without-timeout": ("warning", "timer {name!r} is started but no transition waits "
                               "for its timeout", "remove the timer or add a timeout transition"),
@@ -104,6 +106,18 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                           "environment (see the Makefile) to check them"),
     "unreadable-net": ("error", "{file} cannot be checked: {message}", None),
     "no-input": ("error", "no rule files (*.rl) or nets (*.pnml) in {path!r}", None),
+    # ---- dispatcher: loading compiled nets, scenarios (dispatcher/loader.py, scenario.py)
+    "manifest-unreadable": ("error", "cannot load the nets in {dir!r}: {reason}",
+                            "run `rulelang compile rules -o {dir}` to write them"),
+    "net-rejected": ("error", "net file {file!r} is rejected: {reason}",
+                     "the other nets are loaded without it; recompile the rules"),
+    "net-hash-mismatch": ("error", "net file {file!r} is not the file the manifest lists "
+                          "(sha256 {actual}, expected {expected})",
+                          "the file was changed after compiling; recompile the rules"),
+    "net-not-loaded": ("warning", "{net!r} {what} {other!r}, which is not loaded",
+                       "that run will fail while the rest keeps running"),
+    "start-not-loaded": ("error", "start net {name!r} is not loaded", None),
+    "scenario-invalid": ("error", "scenario {file!r}: {reason}", None),
 }
 
 

@@ -61,6 +61,11 @@ def _unknown(prop: Property, what: str, item: str) -> Verdict:
                                               ("what", what)))
 
 
+def _vacuous(prop: Property, what: str, item: str) -> Verdict:
+    return Verdict(prop, "property-vacuous", (("item", item), ("name", prop.name),
+                                              ("what", what)))
+
+
 def _violated(prop: Property, why: str, witness: tuple[str, ...]) -> Verdict:
     return Verdict(prop, "property-violated", (("name", prop.name), ("why", why)), witness)
 
@@ -178,13 +183,14 @@ def _product_path(parent: list[int], via: list[int], i: int) -> list[int]:
 
 
 def _never_send(ss: StateSpace, prop: NeverSendAfter) -> list[Verdict]:
+    # The compiler keeps only the bindings a net uses, so a command it never publishes or
+    # events it never fires on are not "unknown": the property just cannot fail here.
     net = ss.net
-    if net.command(prop.command) is None:
-        return [_unknown(prop, "command", prop.command)]
-    for ev in (*prop.after, *prop.until):
-        if net.event(ev) is None:
-            return [_unknown(prop, "event", ev)]
     sends, events = _publishes(net, prop.command), _event_of(net)
+    if not any(sends):
+        return [_vacuous(prop, "publishes", prop.command)]
+    if not set(prop.after) & set(events):
+        return [_vacuous(prop, "fires on", " or ".join(prop.after))]
     after, until = set(prop.after), set(prop.until)
 
     def step(q: int, t: int, dst: int) -> tuple[int, str | None]:
@@ -214,9 +220,9 @@ def _leads_to(ss: StateSpace, prop: LeadsTo) -> list[Verdict]:
     after_place = place_index(net, prop.after) if prop.after_kind == "place" else None
     if prop.after_kind == "place" and after_place is None:
         return [_unknown(prop, "place", prop.after)]
-    if prop.after_kind == "event" and net.event(prop.after) is None:
-        return [_unknown(prop, "event", prop.after)]
     events = _event_of(net)
+    if prop.after_kind == "event" and prop.after not in events:
+        return [_vacuous(prop, "fires on", prop.after)]
     reach_bit, before_id = 1 << reach, net.places[before].id
     after_id = net.places[after_place].id if after_place is not None else None
     marks = [set(t.outputs) for t in net.transitions]

@@ -8,6 +8,7 @@ bag and, one step per firing, to a `codeFlow` so that viewers can step through t
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
 from typing import Any
 
@@ -19,17 +20,21 @@ SCHEMA = "https://json.schemastore.org/sarif-2.1.0.json"
 _LEVEL = {"error": "error", "warning": "warning", "note": "note"}
 
 
+def _template(text: str) -> str:
+    """A message template with its {placeholders} shown as <placeholders>."""
+    return re.sub(r"\{(\w+)(?:![rsa])?\}", r"<\1>", text)
+
+
 def _rule(code: str) -> dict[str, Any]:
     severity, text, help_text = MESSAGES.get(code, ("error", code, None))
     rule: dict[str, Any] = {
         "id": code,
         "name": "".join(w.capitalize() for w in code.split("-")),
-        # Templates hold {placeholders}; the short description names the code's meaning.
-        "shortDescription": {"text": text.replace("{", "").replace("}", "")},
+        "shortDescription": {"text": _template(text)},
         "defaultConfiguration": {"level": _LEVEL[severity]},
     }
     if help_text:
-        rule["help"] = {"text": help_text.replace("{", "").replace("}", "")}
+        rule["help"] = {"text": _template(help_text)}
     return rule
 
 

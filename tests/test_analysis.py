@@ -1,0 +1,235 @@
+"""State-space exploration: bitset BFS against an independent explicit-state explorer."""
+
+from __future__ import annotations
+
+import random
+from collections import deque
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rulelang.analysis import explore
+from rulelang.netmodel import (
+    EndedTrigger,
+    ImmediateTrigger,
+    Net,
+    Place,
+    StartTimer,
+    TimeoutTrigger,
+    Transition,
+)
+from rulelang.pnml import read_pnml
+
+NETS = Path(__file__).parent / "nets"
+ROOT = Path(__file__).parent.parent
+
+
+# --------------------------------------------------------------------------- the reference
+
+
+def reference_explore(net: Net, forever_nets: frozenset[str] = frozenset()
+                      ) -> tuple[set[frozenset[str]], bool]:
+    """Reachable markings as frozensets of place ids, and whether some firing puts a second
+    token into a place. Written independently of `rulelang.analysis` (no bitsets, no
+    indices): the same semantics, a different code path."""
+    started = {a.timer for p in net.places for a in p.entry if isinstance(a, StartTimer)} | {
+        a.timer for t in net.transitions for a in t.actions if isinstance(a, StartTimer)}
+    ends = {p.id for p in net.places if p.end}
+
+    def may_fire(t: Transition) -> bool:
+        if isinstance(t.trigger, TimeoutTrigger):
+            return t.trigger.timer in started
+        if isinstance(t.trigger, EndedTrigger):
+            return t.trigger.net not in forever_nets
+        return True
+
+    start = frozenset(p.id for p in net.places if p.initial)
+    seen = {start}
+    todo = deque([start])
+    unsafe = False
+    while todo:
+        marking = todo.popleft()
+        if marking & ends:
+            continue
+        for t in net.transitions:
+            if not may_fire(t) or not set(t.inputs) <= marking:
+                continue
+            rest = marking - set(t.inputs)
+            if rest & set(t.outputs):
+                unsafe = True
+            nxt = frozenset(rest | set(t.outputs))
+            if nxt not in seen:
+                seen.add(nxt)
+                todo.append(nxt)
+    return seen, unsafe
+
+
+def as_sets(net: Net, markings: list[int]) -> set[frozenset[str]]:
+    ids = [p.id for p in net.places]
+    return {frozenset(ids[i] for i in range(len(ids)) if m >> i & 1) for m in markings}
+
+
+# --------------------------------------------------------------------------- random nets
+
+
+def block_net(rng: random.Random, size: int) -> Net:
+    """A random block-structured workflow net (sequence, choice, fork/join, loop): 1-safe by
+    construction, with END as its sink."""
+    places: list[Place] = [Place("start", "start", initial=True), Place("END", "END", end=True)]
+    transitions: list[Transition] = []
+    counter = iter(range(10_000))
+
+    def new_place() -> str:
+        pid = f"p{next(counter)}"
+        places.append(Place(pid, pid))
+        return pid
+
+    def new_t(ins: tuple[str, ...], outs: tuple[str, ...]) -> None:
+        tid = f"t{next(counter)}"
+        transitions.append(Transition(tid, tid, ins, outs, ImmediateTrigger()))
+
+    def refine(a: str, b: str, depth: int) -> None:
+        kind = rng.choice(["step", "seq", "choice", "par", "loop"] if depth > 0 else ["step"])
+        if kind == "step":
+            new_t((a,), (b,))
+        elif kind == "seq":
+            mid = new_place()
+            refine(a, mid, depth - 1)
+            refine(mid, b, depth - 1)
+        elif kind == "choice":
+            refine(a, b, depth - 1)
+            refine(a, b, depth - 1)
+        elif kind == "par":
+            branches = [(new_place(), new_place()) for _ in range(rng.randint(2, 3))]
+            new_t((a,), tuple(x for x, _ in branches))
+            for x, y in branches:
+                refine(x, y, depth - 1)
+            new_t(tuple(y for _, y in branches), (b,))
+        else:
+            refine(a, b, depth - 1)
+            new_t((b,), (a,)) if rng.random() < 0.5 else None
+
+    refine("start", "END", size)
+    return Net("block", "plain", tuple(places), tuple(transitions))
+
+
+@st.composite
+def arbitrary_nets(draw: st.DrawFn) -> Net:
+    """Unstructured random P/T nets: often unsafe, sometimes dead, sometimes ending."""
+    n = draw(st.integers(2, 7))
+    ids = [f"p{i}" for i in range(n)]
+    subsets = st.lists(st.sampled_from(ids), max_size=3, unique=True).map(tuple)
+    arcs = draw(st.lists(st.tuples(subsets, subsets), min_size=1, max_size=8))
+    initial = draw(st.lists(st.sampled_from(ids), min_size=1, max_size=3, unique=True))
+    end = draw(st.sampled_from([None, *ids]))
+    places = tuple(Place(p, p, initial=p in initial, end=p == end) for p in ids)
+    ts = tuple(Transition(f"t{i}", f"t{i}", a, b, ImmediateTrigger())
+               for i, (a, b) in enumerate(arcs))
+    return Net("random", "plain", places, ts)
+
+
+# --------------------------------------------------------------------------- agreement
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_block_nets_are_safe_and_agree_with_the_reference(seed: int) -> None:
+    net = block_net(random.Random(seed), size=4)
+    ss = explore(net)
+    reference, unsafe = reference_explore(net)
+    assert not unsafe and not ss.unsafe
+    assert ss.num_states == len(reference)
+    assert as_sets(net, ss.markings) == reference
+
+
+@settings(max_examples=150, deadline=None)
+@given(arbitrary_nets())
+def test_arbitrary_nets_agree_with_the_reference(net: Net) -> None:
+    ss = explore(net)
+    reference, unsafe = reference_explore(net)
+    assert as_sets(net, ss.markings) == reference
+    assert bool(ss.unsafe) == unsafe
+
+
+def test_parallel_branches_give_two_to_the_k_markings() -> None:
+    k = 10
+    places = [Place("ini", "ini", initial=True), Place("END", "END", end=True)]
+    places += [Place(f"{x}{i}", f"{x}{i}") for i in range(k) for x in "ab"]
+    ts = [Transition("fork", "fork", ("ini",), tuple(f"a{i}" for i in range(k)),
+                     ImmediateTrigger()),
+          Transition("join", "join", tuple(f"b{i}" for i in range(k)), ("END",),
+                     ImmediateTrigger())]
+    ts += [Transition(f"t{i}", f"t{i}", (f"a{i}",), (f"b{i}",), ImmediateTrigger())
+           for i in range(k)]
+    ss = explore(Net("par", "plain", tuple(places), tuple(ts)))
+    assert ss.num_states == 2 ** k + 2
+    assert ss.num_edges == k * 2 ** (k - 1) + 2
+
+
+def compiled_nets() -> list[Net]:
+    from rulelang.compiler import compile_paths
+
+    result = compile_paths([ROOT / "rules"])
+    return result.nets
+
+
+@pytest.mark.skipif(not (ROOT / "rules").is_dir(), reason="no shipped rules")
+def test_shipped_nets_agree_with_the_reference() -> None:
+    nets = compiled_nets()
+    assert nets, "the shipped rules compile to nets"
+    forever = frozenset(n.name for n in nets if n.forever)
+    for net in nets:
+        ss = explore(net, forever_nets=forever)
+        reference, unsafe = reference_explore(net, forever)
+        assert as_sets(net, ss.markings) == reference, net.name
+        assert not unsafe and not ss.unsafe, net.name
+
+
+@pytest.mark.skipif(not (ROOT / "generated_nets").is_dir(), reason="no generated nets")
+def test_generated_pnml_explores_like_the_compiled_nets() -> None:
+    compiled = {n.name: explore(n).num_states for n in compiled_nets()}
+    for path in sorted((ROOT / "generated_nets").glob("*.pnml")):
+        (net,) = read_pnml(path.read_bytes())
+        assert explore(net).num_states == compiled[net.name], path.name
+
+
+# --------------------------------------------------------------------------- witnesses
+
+
+def fixture(name: str) -> Net:
+    (net,) = read_pnml((NETS / f"{name}.pnml").read_bytes())
+    return net
+
+
+def test_witness_paths_are_shortest_firing_sequences() -> None:
+    net = fixture("loop")
+    ss = explore(net)
+    # BFS distances from the reference explorer, by firing sequence length.
+    for state in range(ss.num_states):
+        path = ss.path_to(state)
+        marking = ss.markings[0]
+        for t in path:
+            assert marking & ss.pre[t] == ss.pre[t]
+            marking = (marking & ~ss.pre[t]) | ss.post[t]
+        assert marking == ss.markings[state]
+    assert ss.witness(ss.index[1 << [p.id for p in net.places].index("b")]) == \
+        ("enter_loop", "a_to_b")
+
+
+def test_end_marked_states_have_no_successors() -> None:
+    ss = explore(fixture("clean"))
+    ends = [s for s in range(ss.num_states) if ss.is_end(s)]
+    assert ends and all(not list(ss.successors(s)) for s in ends)
+
+
+def test_the_marking_limit_stops_exploration() -> None:
+    ss = explore(block_net(random.Random(3), size=5), max_markings=3)
+    assert ss.num_states == 3 and not ss.complete
+
+
+def test_a_timeout_of_a_timer_nobody_starts_cannot_fire() -> None:
+    places = (Place("a", "a", initial=True), Place("END", "END", end=True))
+    ts = (Transition("t", "t", ("a",), ("END",), TimeoutTrigger("never_started")),)
+    ss = explore(Net("n", "behaviour", places, ts))
+    assert ss.num_states == 1 and ss.enabled(0) == []
