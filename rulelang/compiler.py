@@ -590,7 +590,11 @@ def compile_paths(paths: list[Path], *, start_delay: float = START_DELAY) -> Com
         if selector is not None:
             nets.append(selector)
     result.nets = sorted(nets, key=lambda n: n.name) if not sink.has_errors else []
-    result.diagnostics = sink.items
+    # Reading order within each file, files in the order given; file-less ones last.
+    order = {f: i for i, f in enumerate(dict.fromkeys(
+        d.span.file for d in sink.items if d.span is not None))}
+    result.diagnostics = sorted(sink.items, key=lambda d: (
+        (len(order), 0, 0) if d.span is None else (order[d.span.file], d.span.line, d.span.col)))
     return result
 
 

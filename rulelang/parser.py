@@ -41,10 +41,36 @@ _FRIENDLY = {
 }
 
 
+class _GluedKeyword(Exception):
+    def __init__(self, keyword: Token, rest: Token) -> None:
+        super().__init__(f"{keyword}{rest}")
+        self.keyword = keyword
+        self.rest = rest
+
+
+class _KeywordBoundary:
+    """Lark's contextual lexer matches a keyword as a prefix of a longer word when no name
+    is expected there (`sendd_x` would lex as `send d_x`); this post-lexer refuses a keyword
+    glued to the word that follows it."""
+
+    always_accept: tuple[str, ...] = ()
+
+    def process(self, stream: Any) -> Any:
+        prev: Token | None = None
+        for tok in stream:
+            if (prev is not None and prev.end_pos == tok.start_pos and str(prev).isalpha()
+                    and str(prev).lower() == str(prev) and prev.type != "NAME"
+                    and (str(tok)[:1].isalnum() or str(tok)[:1] == "_")):
+                raise _GluedKeyword(prev, tok)
+            prev = tok
+            yield tok
+
+
 @functools.cache
 def _lark() -> Lark:
     text = (resources.files("rulelang") / "grammar.lark").read_text(encoding="utf-8")
-    return Lark(text, parser="lalr", propagate_positions=True, maybe_placeholders=True)
+    return Lark(text, parser="lalr", propagate_positions=True, maybe_placeholders=True,
+                postlex=_KeywordBoundary())  # type: ignore[arg-type]
 
 
 def _describe_terminal(name: str) -> str:
@@ -109,28 +135,46 @@ def _syntax_diagnostic(file: str, text: str, err: UnexpectedInput) -> Diagnostic
 
 
 def parse(text: str, file: str) -> ParseResult:
-    """Parse one rule file; every syntax error is reported (up to a cap), none raised."""
+    """Parse one rule file; every syntax error is reported (up to a cap), none raised.
+
+    Recovery is by line: after an error the offending line is blanked (its braces kept, so
+    blocks stay balanced) and the file parsed again. Lark's token-skipping recovery reports
+    every later token of a broken clause; rule files are line-structured, so this finds the
+    next *real* mistake instead.
+    """
     errors: list[Diagnostic] = []
-    seen_lines: set[int] = set()
+    lines = text.split("\n")
+    blanked: set[int] = set()
+    while True:
+        try:
+            tree = _lark().parse("\n".join(lines))
+        except (_GluedKeyword, UnexpectedInput) as err:
+            diag, line, at_end = _error_at(file, text, err)
+            if line in blanked:  # an artefact of the blanking, not a mistake of its own
+                return ParseResult(None, errors)
+            errors.append(diag)
+            if at_end or not 0 < line <= len(lines) or len(errors) >= MAX_SYNTAX_ERRORS:
+                return ParseResult(None, errors)
+            blanked.add(line)
+            lines[line - 1] = "".join(c if c in "{}" else " " for c in lines[line - 1])
+            continue
+        if errors:
+            return ParseResult(None, errors)
+        return ParseResult(_Build(file).transform(tree), [])
 
-    def on_error(err: UnexpectedInput) -> bool:
-        # One error per line: after the first, the skipped tokens of that line would each
-        # add an error that says nothing new.
-        line = getattr(err, "line", 0)
-        if line not in seen_lines:
-            seen_lines.add(line)
-            errors.append(_syntax_diagnostic(file, text, err))
-        return len(errors) < MAX_SYNTAX_ERRORS and not isinstance(err, UnexpectedEOF)
 
-    try:
-        tree = _lark().parse(text, on_error=on_error)
-    except UnexpectedInput as err:
-        if not errors or getattr(err, "line", 0) not in seen_lines:
-            errors.append(_syntax_diagnostic(file, text, err))
-        return ParseResult(None, errors)
-    if errors:
-        return ParseResult(None, errors)
-    return ParseResult(_Build(file).transform(tree), [])
+def _error_at(file: str, text: str,
+              err: _GluedKeyword | UnexpectedInput) -> tuple[Diagnostic, int, bool]:
+    """The diagnostic for a parse error, its line, and whether it is at the end of input."""
+    if isinstance(err, _GluedKeyword):
+        line = err.keyword.line or 0
+        span = Span(file, line, err.keyword.column or 1, err.rest.end_line or line,
+                    (err.rest.end_column or 2) - 1)
+        return make("syntax-error", span, found=f"name {str(err)!r}",
+                    expected="a keyword here; is it misspelt?"), line, False
+    at_end = isinstance(err, UnexpectedEOF) or (
+        isinstance(err, UnexpectedToken) and err.token.type == "$END")
+    return _syntax_diagnostic(file, text, err), getattr(err, "line", 0), at_end
 
 
 # =========================================================================== transformer

@@ -1,0 +1,340 @@
+"""The compiler: the shipped rules' nets, pinned structure, determinism, the selector."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from rulelang import netmodel as nm
+from rulelang.compiler import CompileResult, compile_paths
+from rulelang.output import build_output, compare_output, write_output
+from rulelang.pnml import parse_document, read_pnml, validate
+
+ROOT = Path(__file__).resolve().parent.parent
+RULES = ROOT / "rules"
+
+
+@pytest.fixture(scope="module")
+def shipped() -> CompileResult:
+    result = compile_paths([RULES])
+    assert result.ok, [str(d) for d in result.diagnostics]
+    return result
+
+
+def _net(result: CompileResult, name: str) -> nm.Net:
+    return next(n for n in result.nets if n.name == name)
+
+
+def _trigger(t: nm.Transition) -> str:
+    tr = t.trigger
+    guarded = " when" if tr.guard is not None else ""
+    if isinstance(tr, nm.MessageTrigger):
+        return f"on {tr.event}{guarded}"
+    if isinstance(tr, nm.TimeoutTrigger):
+        return f"timeout {tr.timer}{guarded}"
+    if isinstance(tr, nm.EndedTrigger):
+        return f"end of {tr.net}{guarded}"
+    return f"immediately{guarded}"
+
+
+def structure(net: nm.Net) -> dict[str, tuple[list[str], list[str], str]]:
+    name = {p.id: p.name for p in net.places}
+    return {t.name: ([name[i] for i in t.inputs], [name[i] for i in t.outputs], _trigger(t))
+            for t in net.transitions}
+
+
+def entry_commands(net: nm.Net) -> dict[str, list[str]]:
+    return {p.name: [a.command for a in p.entry if isinstance(a, nm.Publish)]
+            for p in net.places if any(isinstance(a, nm.Publish) for a in p.entry)}
+
+
+def test_the_seven_behaviours_and_the_selector_are_compiled(shipped: CompileResult) -> None:
+    assert sorted(n.name for n in shipped.nets) == [
+        "crosswalk", "overtaking", "roundabout", "selector", "start", "stop",
+        "traffic_light", "yield"]
+    kinds = {n.name: n.kind for n in shipped.nets}
+    assert kinds["start"] == "task" and kinds["selector"] == "selector"
+    assert {n.name for n in shipped.nets if n.forever} == {"start", "selector"}
+
+
+def test_every_net_begins_with_the_starting_sequence(shipped: CompileResult) -> None:
+    for net in shipped.nets:
+        (ini,) = net.initial_places
+        assert ini.name == "ini"
+        assert ini.entry == (nm.StartTimer("ini", nm.Const(0.3)),)
+        first = next(t for t in net.transitions if t.inputs == (ini.id,))
+        assert first.trigger == nm.TimeoutTrigger("ini")
+
+
+def test_the_crosswalk_net_is_the_papers_figure_6(shipped: CompileResult) -> None:
+    net = _net(shipped, "crosswalk")
+    assert structure(net) == {
+        "ini_timeout": (["ini"], ["watch_for_pedestrians"], "timeout ini"),
+        "watch_for_pedestrians_no_pedestrian": (["watch_for_pedestrians"], ["follow_path"],
+                                                "on no_pedestrian"),
+        "watch_for_pedestrians_pedestrian": (["watch_for_pedestrians"], ["stop"],
+                                             "on pedestrian"),
+        "watch_for_pedestrians_timeout_confirm": (["watch_for_pedestrians"], ["stop"],
+                                                  "timeout confirm"),
+        "follow_path_pedestrian": (["follow_path"], ["stop"], "on pedestrian"),
+        "follow_path_pose": (["follow_path"], ["reduce_speed"], "on pose when"),
+        "follow_path_element_passed": (["follow_path"], ["END"], "on element_passed when"),
+        "reduce_speed_pedestrian": (["reduce_speed"], ["stop"], "on pedestrian"),
+        "reduce_speed_element_passed": (["reduce_speed"], ["END"], "on element_passed when"),
+        "stop_no_pedestrian": (["stop"], ["reduce_speed"], "on no_pedestrian"),
+    }
+    assert entry_commands(net) == {"watch_for_pedestrians": ["watch"],
+                                   "reduce_speed": ["reduce_speed"], "stop": ["stop_at_line"]}
+    watch = net.place(nm.place_id("crosswalk", "watch_for_pedestrians"))
+    assert nm.StartTimer("confirm", nm.Ref("param", "confirm_timeout")) in watch.entry
+    close = net.transition(nm.transition_id("crosswalk", "follow_path_pose"))
+    assert close.trigger.guard == nm.Binary(
+        "<", nm.Call("distance", (nm.Ref("event", "pose"), nm.Ref("input", "element",
+                                                                 ("position",)))),
+        nm.Ref("param", "close_distance"))
+
+
+def test_the_stop_net_holds_a_full_stop_before_checking_the_merge(
+        shipped: CompileResult) -> None:
+    net = _net(shipped, "stop")
+    assert structure(net) == {
+        "ini_timeout": (["ini"], ["stop"], "timeout ini"),
+        "stopped": (["stop"], ["wait_for_safety"], "on velocity when"),
+        "rolled": (["wait_for_safety"], ["stop"], "on velocity when"),
+        "wait_for_safety_timeout_safety": (["wait_for_safety"], ["wait_safe_merge"],
+                                           "timeout safety"),
+        "wait_safe_merge_safe_merge": (["wait_safe_merge"], ["follow_path"], "on safe_merge"),
+        "follow_path_not_safe_merge": (["follow_path"], ["stop_again"], "on not_safe_merge"),
+        "crossed": (["follow_path"], ["END"], "on element_passed when"),
+        "stop_again_safe_merge": (["stop_again"], ["follow_path"], "on safe_merge"),
+    }
+    assert entry_commands(net) == {"stop": ["watch", "stop_at_line"],
+                                   "follow_path": ["follow_path"], "stop_again": ["stop_at_line"]}
+    hold = net.place(nm.place_id("stop", "wait_for_safety"))
+    assert hold.entry == (nm.StartTimer("safety", nm.Ref("param", "hold_time")),)
+    assert dict((p.name, p.default) for p in net.params)["hold_time"] == 1.0
+
+
+def test_the_yield_net_stops_only_while_merging_is_unsafe(shipped: CompileResult) -> None:
+    net = _net(shipped, "yield")
+    assert structure(net) == {
+        "ini_timeout": (["ini"], ["check_merge"], "timeout ini"),
+        "check_merge_safe_merge": (["check_merge"], ["follow_path"], "on safe_merge"),
+        "check_merge_not_safe_merge": (["check_merge"], ["stop"], "on not_safe_merge"),
+        "check_merge_timeout_confirm": (["check_merge"], ["stop"], "timeout confirm"),
+        "follow_path_not_safe_merge": (["follow_path"], ["stop"], "on not_safe_merge"),
+        "yield_close": (["follow_path"], ["slow"], "on next_element when"),
+        "passed": (["follow_path"], ["END"], "on element_passed when"),
+        "slow_not_safe_merge": (["slow"], ["stop"], "on not_safe_merge"),
+        "passed_slowly": (["slow"], ["END"], "on element_passed when"),
+        "stop_safe_merge": (["stop"], ["slow"], "on safe_merge"),
+    }
+    assert entry_commands(net) == {"check_merge": ["watch"], "slow": ["reduce_speed"],
+                                   "stop": ["stop_at_line"]}
+
+
+def test_the_traffic_light_net_stops_unless_green_or_committed_on_amber(
+        shipped: CompileResult) -> None:
+    net = _net(shipped, "traffic_light")
+    assert structure(net) == {
+        "ini_timeout": (["ini"], ["check_traffic_light"], "timeout ini"),
+        "red": (["check_traffic_light"], ["stop"], "on red_light"),
+        "unknown": (["check_traffic_light"], ["stop"], "on unknown_light"),
+        "no_reading": (["check_traffic_light"], ["stop"], "timeout reading"),
+        "green": (["check_traffic_light"], ["follow_path"], "on green_light"),
+        "check_traffic_light_amber_light": (["check_traffic_light"], ["amber"],
+                                            "on amber_light"),
+        "safe_stop": (["amber"], ["stop"], "immediately when"),
+        "not_safe_stop": (["amber"], ["follow_path"], "immediately when"),
+        "no_speed": (["amber"], ["stop"], "timeout decide"),
+        "green_again": (["stop"], ["follow_path"], "on green_light"),
+        "turned_red": (["follow_path"], ["stop"], "on red_light"),
+        "turned_amber": (["follow_path"], ["amber"], "on amber_light"),
+        "crossed": (["follow_path"], ["END"], "on element_passed when"),
+    }
+    safe = net.transition(nm.transition_id("traffic_light", "safe_stop")).trigger.guard
+    speed = nm.Ref("event", "velocity", ("data",))
+    assert safe == nm.Binary(">=", nm.Ref("event", "amber_light", ("distance",)), nm.Binary(
+        "/", nm.Binary("*", speed, speed),
+        nm.Binary("*", nm.Const(2.0), nm.Ref("param", "comfortable_decel"))))
+    unknown = net.event("unknown_light")
+    assert unknown is not None and unknown.where is not None
+
+
+def test_the_roundabout_net_yields_to_circulating_traffic(shipped: CompileResult) -> None:
+    net = _net(shipped, "roundabout")
+    assert structure(net) == {
+        "ini_timeout": (["ini"], ["approach"], "timeout ini"),
+        "near_line": (["approach"], ["yield_entry"], "on next_element when"),
+        "yield_entry_safe_merge": (["yield_entry"], ["enter"], "on safe_merge"),
+        "yield_entry_not_safe_merge": (["yield_entry"], ["wait_gap"], "on not_safe_merge"),
+        "yield_entry_timeout_confirm": (["yield_entry"], ["wait_gap"], "timeout confirm"),
+        "wait_gap_safe_merge": (["wait_gap"], ["enter"], "on safe_merge"),
+        "inside": (["enter"], ["END"], "on element_passed when"),
+    }
+    assert entry_commands(net) == {"approach": ["reduce_speed", "watch"],
+                                   "wait_gap": ["stop_at_line"],
+                                   "enter": ["follow_path", "watch"]}
+
+
+def test_the_overtaking_net_is_the_papers_figure_9(shipped: CompileResult) -> None:
+    net = _net(shipped, "overtaking")
+    assert structure(net) == {
+        "ini_timeout": (["ini"], ["evaluate"], "timeout ini"),
+        "conditions_met": (["evaluate"], ["switch_left"], "immediately when"),
+        "not_slower": (["evaluate"], ["END"], "on front_car when"),
+        "gave_up": (["evaluate"], ["END"], "timeout give_up"),
+        "switch_left_lane_switched": (["switch_left"], ["overtaking"], "on lane_switched when"),
+        "abort": (["switch_left"], ["return_right"], "on left_lane when"),
+        "passed": (["overtaking"], ["return_right"], "on safe_merge"),
+        "lane_closing": (["overtaking"], ["return_right"], "on left_lane when"),
+        "zone_ending": (["overtaking"], ["return_right"], "on overtaking_zone when"),
+        "back": (["return_right"], ["END"], "on lane_switched when"),
+    }
+    met = net.transition(nm.transition_id("overtaking", "conditions_met")).trigger.guard
+    assert {r.name for r in nm.refs_in(met) if r.kind == "event"} == {
+        "left_lane", "front_car", "overtaking_zone"}
+    assert net.activation is not None
+    assert net.activation.trigger.event == "front_car"
+
+
+def test_the_start_net_runs_the_selector_and_the_default_behaviour(
+        shipped: CompileResult) -> None:
+    net = _net(shipped, "start")
+    run = net.place(nm.place_id("start", "run_start"))
+    assert nm.RunNet("selector", ()) in run.entry
+    assert [a.command for a in run.entry if isinstance(a, nm.Publish)] == [
+        "follow_path", "user_info"]
+    assert structure(net)["wait_go_to_point"] == (["wait"], ["wait_start"], "on go_to_point")
+    assert structure(net)["wait_start_start_button"] == (["wait_start"], ["run_start"],
+                                                         "on start_button")
+    manual = net.transition(nm.transition_id("start", "run_start_manual_drive"))
+    assert manual.actions == (nm.KillNet("selector"),)
+    assert net.end_places == ()
+
+
+def test_the_selector_is_generated_from_the_activations(shipped: CompileResult) -> None:
+    net = _net(shipped, "selector")
+    acts = [t for t in net.transitions if t.name.startswith("activate_")]
+    # highest priority first, each with the behaviour's priority
+    assert [(t.name, t.priority) for t in acts] == [
+        ("activate_traffic_light", 70), ("activate_stop", 60), ("activate_roundabout", 55),
+        ("activate_crosswalk", 50), ("activate_yield", 40), ("activate_overtaking", 10)]
+    stop = net.transition(nm.transition_id("selector", "activate_stop")).trigger
+    assert stop == nm.MessageTrigger("next_element", nm.Binary(
+        "and", nm.Binary("==", nm.Ref("event", "next_element", ("kind",)), nm.Const("stop")),
+        nm.Binary("<", nm.Ref("event", "next_element", ("distance",)),
+                  nm.Ref("param", "stop.activation_distance"))))
+    run_stop = net.place(nm.place_id("selector", "run_stop"))
+    assert nm.RunNet("stop", (("element", nm.Ref("event", "next_element")),)) in run_stop.entry
+    assert nm.StartTimer("stop_deadline", nm.Ref("param", "stop.end_timeout")) in run_stop.entry
+    timeout = net.transition(nm.transition_id("selector", "stop_timeout"))
+    assert timeout.actions[0] == nm.KillNet("stop")
+    assert isinstance(timeout.actions[1], nm.Publish)
+    assert timeout.actions[1].command == "user_error"
+    params = {p.name: p.default for p in net.params}
+    assert params["stop.activation_distance"] == 30.0 and params["default_speed"] == 9.0
+
+
+def test_a_new_rule_file_appears_in_the_selector_with_no_other_change(tmp_path: Path) -> None:
+    rules = tmp_path / "rules"
+    shutil.copytree(RULES, rules)
+    (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
+    (rules / "school_zone.rl").write_text('''import car
+behaviour school_zone {
+  activate on next_element when next_element.kind == "school_zone" and next_element.distance < 50.0
+  priority 45
+  input element : rulelang_msgs/msg/RegulatoryElement
+  param school_speed = 8.0
+  initial state inside {
+    entry { send reduce_speed(data = school_speed) }
+    on element_passed when element_passed.id == element.id -> END
+  }
+}
+''')
+    result = compile_paths([rules])
+    assert result.ok, [str(d) for d in result.diagnostics]
+    selector = _net(result, "selector")
+    names = [t.name for t in selector.transitions]
+    assert {"activate_school_zone", "school_zone_ended", "school_zone_timeout"} <= set(names)
+    act = selector.transition(nm.transition_id("selector", "activate_school_zone"))
+    assert act.priority == 45
+    assert "school_zone.pnml" in build_output(result)
+
+
+def test_fork_and_join_compile_to_one_transition_with_several_places(tmp_path: Path) -> None:
+    (tmp_path / "car.rl").write_text((RULES / "car.rl").read_text().replace(
+        'messages from "../interfaces"', f'messages from "{ROOT / "interfaces"}"'))
+    (tmp_path / "both.rl").write_text('''import car
+task both {
+  initial state a { on start_button -> b, c }
+  state b { on safe_merge -> b_done }
+  state c { on pedestrian -> c_done }
+  state b_done
+  state c_done
+  from b_done, c_done on immediately -> END
+}
+''')
+    result = compile_paths([tmp_path / "both.rl"])
+    assert result.ok, [str(d) for d in result.diagnostics]
+    s = structure(_net(result, "both"))
+    assert s["a_start_button"] == (["a"], ["b", "c"], "on start_button")
+    assert s["b_done_c_done_immediately"] == (["b_done", "c_done"], ["END"], "immediately")
+
+
+def test_every_output_file_validates_against_the_pnml_grammar(shipped: CompileResult) -> None:
+    files = build_output(shipped)
+    for name, data in files.items():
+        if name.endswith(".pnml"):
+            assert validate(parse_document(data)) == [], name
+
+
+def test_the_pnml_reads_back_to_the_same_nets(shipped: CompileResult) -> None:
+    files = build_output(shipped)
+    for net in shipped.nets:
+        (back,) = read_pnml(files[f"{net.name}.pnml"])
+        assert back == net
+
+
+def test_compiling_twice_gives_identical_bytes() -> None:
+    first = build_output(compile_paths([RULES]))
+    second = build_output(compile_paths([RULES]))
+    assert first == second
+
+
+def test_generated_nets_is_exactly_what_the_rules_compile_to(shipped: CompileResult) -> None:
+    assert compare_output(build_output(shipped), ROOT / "generated_nets") == []
+
+
+def test_the_check_names_a_stale_and_an_extra_file(shipped: CompileResult,
+                                                   tmp_path: Path) -> None:
+    files = build_output(shipped)
+    write_output(files, tmp_path)
+    assert compare_output(files, tmp_path) == []
+    (tmp_path / "stop.pnml").write_bytes(b"<pnml/>")
+    (tmp_path / "old.pnml").write_bytes(b"<pnml/>")
+    (tmp_path / "yield.pnml").unlink()
+    assert compare_output(files, tmp_path) == [
+        (str(tmp_path / "old.pnml"), "no rule produces it any more"),
+        (str(tmp_path / "stop.pnml"), "content differs"),
+        (str(tmp_path / "yield.pnml"), "missing")]
+    write_output(files, tmp_path)
+    assert not (tmp_path / "old.pnml").exists()
+    assert compare_output(files, tmp_path) == []
+
+
+def test_the_manifest_lists_nets_hashes_and_every_topic(shipped: CompileResult) -> None:
+    import hashlib
+    import json
+
+    files = build_output(shipped)
+    manifest = json.loads(files["manifest.json"])
+    assert manifest["start"] == ["start"]
+    for entry in manifest["nets"]:
+        assert entry["sha256"] == hashlib.sha256(files[entry["file"]]).hexdigest()
+    topics = {e["topic"] for e in manifest["events"]}
+    assert "/event_monitor/pedestrian" in topics and "/localization/pose" in topics
+    assert {"name": "stop_at_line", "topic": "/local_nav/stop_at",
+            "type": "rulelang_msgs/msg/StopAt"} in manifest["commands"]

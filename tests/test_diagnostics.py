@@ -1,0 +1,167 @@
+"""Diagnostics for mistakes in rules: codes, positions, hints, and the rendered text."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rulelang.compiler import compile_paths
+from rulelang.diagnostics import Diagnostic, SourceCache, render_all
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def rules(tmp_path: Path) -> Path:
+    """A rules folder with the shipped car interface, for broken behaviours to import."""
+    folder = tmp_path / "rules"
+    folder.mkdir()
+    (folder / "car.rl").write_text((ROOT / "rules" / "car.rl").read_text())
+    (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
+    return folder
+
+
+def diagnose(rules: Path, name: str, text: str) -> list[Diagnostic]:
+    (rules / f"{name}.rl").write_text(text)
+    return compile_paths([rules / f"{name}.rl"]).diagnostics
+
+
+def where(d: Diagnostic) -> tuple[str, int, int]:
+    assert d.span is not None
+    return d.code, d.span.line, d.span.col
+
+
+BASE = """import car
+behaviour b {{
+  activate on next_element when next_element.kind == "b"
+  input element : rulelang_msgs/msg/RegulatoryElement
+  param slow_speed = 3.0
+{body}
+}}
+"""
+
+
+def test_a_misspelt_event_gets_its_position_and_a_did_you_mean(rules: Path) -> None:
+    (d,) = diagnose(rules, "b", BASE.format(body="  state s {\n    on pedestrain -> END\n  }"))
+    assert where(d) == ("unknown-event", 7, 8)
+    assert d.help == "did you mean 'pedestrian'?"
+
+
+def test_a_misspelt_state_and_parameter_get_hints(rules: Path) -> None:
+    body = ("  state slow {\n    entry { send reduce_speed(data = slow_sped) }\n"
+            "    on pedestrian -> sloww\n    on no_pedestrian -> END\n  }")
+    ds = diagnose(rules, "b", BASE.format(body=body))
+    assert [where(d) for d in ds] == [("unknown-name", 7, 38), ("unknown-state", 8, 22)]
+    assert ds[0].help == "did you mean 'slow_speed'?"
+    assert ds[1].help == "did you mean 'slow'?"
+
+
+def test_an_unknown_command_field_and_function_are_reported(rules: Path) -> None:
+    body = ("  state s {\n    entry { sendd_x() }\n    on pose -> END\n  }")
+    ds = diagnose(rules, "b", BASE.format(body=body))
+    assert [d.code for d in ds] == ["syntax-error"]
+    body = ("  state s {\n    entry { send reduce_sped(data = 1.0) }\n"
+            "    on velocity when velocity.speed > 1.0 -> END\n"
+            "    on pose when distanse(pose, element.position) < 3.0 -> END\n  }")
+    ds = diagnose(rules, "b", BASE.format(body=body))
+    assert [where(d) for d in ds] == [("unknown-command", 7, 18), ("unknown-field", 8, 31),
+                                      ("unknown-function", 9, 18)]
+    assert ds[0].help == "did you mean 'reduce_speed'?"
+    assert ds[1].help == "known fields: data"
+    assert ds[2].help == "did you mean 'distance'?"
+
+
+def test_type_errors_in_guards_are_reported_with_what_was_expected(rules: Path) -> None:
+    body = ('  state s {\n    on velocity when velocity.data == "zero" -> END\n'
+            "    on pose when pose.pose.position.x -> END\n"
+            "    on next_element when next_element.kind < 3 -> END\n"
+            "    on velocity when velocity.data > 1 and 2 -> END\n  }")
+    ds = diagnose(rules, "b", BASE.format(body=body))
+    assert [where(d) for d in ds] == [("type-mismatch", 7, 22), ("guard-not-bool", 8, 18),
+                                      ("type-mismatch", 9, 26), ("type-mismatch", 10, 44)]
+    assert "a float and a string" in ds[0].message
+
+
+def test_a_command_field_of_the_wrong_type_is_an_assign_type_error(rules: Path) -> None:
+    body = '  state s {\n    entry { send reduce_speed(data = "fast") }\n    on pose -> END\n  }'
+    (d,) = diagnose(rules, "b", BASE.format(body=body))
+    assert where(d) == ("assign-type", 7, 38)
+    assert d.message == "reduce_speed.data is a float, cannot take a string"
+
+
+def test_a_behaviour_that_never_ends_is_told_to_reach_end(rules: Path) -> None:
+    (d,) = diagnose(rules, "b", BASE.format(body="  state s {\n    on pose -> s\n  }"))
+    assert where(d) == ("missing-end", 2, 11)
+
+
+def test_several_errors_in_one_file_are_all_reported(rules: Path) -> None:
+    body = ("  state s {\n    on pedestrain -> stp\n"
+            "    on timeout nothing -> END\n"
+            "    on velocity when velocity.data == true -> END\n  }")
+    ds = diagnose(rules, "b", BASE.format(body=body))
+    assert [d.code for d in ds] == ["unknown-event", "unknown-state", "unknown-timer",
+                                    "type-mismatch"]
+    assert all(d.span is not None and d.span.file.endswith("b.rl") for d in ds)
+
+
+def test_interface_mistakes_bad_topic_and_type_names(rules: Path) -> None:
+    (rules / "extra.rl").write_text("interface extra {\n  module m {\n"
+                                    "    event e1 : std_msgs/Float64 on /a/b\n"
+                                    "    event e2 : std_msgs/msg/Float64 on /a//b\n"
+                                    "    event e3 : std_msgs/msg/Float64 on /2a\n  }\n}\n")
+    ds = compile_paths([rules / "extra.rl"]).diagnostics
+    assert [where(d) for d in ds] == [("bad-message-type", 3, 16), ("bad-topic", 4, 40),
+                                      ("bad-topic", 5, 40)]
+
+
+def test_an_import_of_a_missing_file_and_a_file_name_mismatch(rules: Path) -> None:
+    ds = diagnose(rules, "wrong", "import cars\ntask other { forever\n  state s }\n")
+    assert [d.code for d in ds] == ["import-not-found", "file-name-mismatch"]
+    assert ds[0].help is not None
+
+
+def test_the_rendered_text_has_location_caret_code_and_help(rules: Path) -> None:
+    text = BASE.format(body="  state s {\n    on pedestrain -> END\n  }")
+    ds = diagnose(rules, "b", text)
+    rendered = render_all(ds, SourceCache({ds[0].span.file: text}))  # type: ignore[union-attr]
+    file = ds[0].span.file  # type: ignore[union-attr]
+    assert rendered == (
+        f"{file}:7:8: error[unknown-event] unknown event 'pedestrain'\n"
+        "  |\n"
+        "7 |     on pedestrain -> END\n"
+        "  |        ^^^^^^^^^^\n"
+        "  = help: did you mean 'pedestrian'?\n"
+        "\n"
+        "1 error, 0 warnings")
+
+
+BROKEN = [
+    "behaviour {",
+    "behaviour b { state s { on e -> } }",
+    'import car\nbehaviour b { doc "x\n}',
+    "\x00\x01binary",
+    "import car\nbehaviour b { activate on pose when 1 + true state s { on pose -> END } }",
+    "task t { state s { on e when (((((((( -> END } }",
+]
+
+
+@pytest.mark.parametrize("text", BROKEN)
+def test_the_command_line_never_prints_a_traceback(rules: Path, text: str) -> None:
+    (rules / "b.rl").write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "rulelang.cli", "compile", str(rules / "b.rl"),
+                           "-o", str(rules.parent / "out")], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    assert "error[" in proc.stderr
+
+
+def test_a_missing_rules_folder_is_a_usage_error_with_exit_code_2(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "rulelang.cli", "compile",
+                           str(tmp_path / "nope"), "-o", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "no such file or folder" in proc.stderr and "Traceback" not in proc.stderr
