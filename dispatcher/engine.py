@@ -41,8 +41,9 @@ from __future__ import annotations
 
 import heapq
 from collections import deque
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Literal, Mapping
+from typing import Any, Literal
 
 from dispatcher.expr import EvalError, Scope, Value
 from dispatcher.program import (
@@ -649,8 +650,12 @@ class Engine:
                 if known != b.type and delta > 0:
                     self.stats["topic_type_conflicts"] += 1
             else:
+                # Nobody listens any more: its latest value would go stale unseen, so a
+                # later run must wait for a fresh message (a left lane "clear" from minutes
+                # ago must not start an overtaking).
                 keys.pop(b.key, None)
                 self._wheres.pop(b.key, None)
+                self._latest.pop(b.key, None)
             if not keys:
                 self._recept_changed = True
                 del self._topic_keys[b.topic]

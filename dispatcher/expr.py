@@ -14,8 +14,9 @@ declare) raise `ExprError`, which the loader reports as a rejected net.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Hashable
+from typing import Any
 
 from rulelang.netmodel import FUNCTIONS, Binary, Call, Const, Expr, Ref, Unary, refs_in
 

@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "check": "rulelang.cmd_check",
     "diagram": "rulelang.cmd_diagram",
     "review": "rulelang.cmd_review",
+    "simulate": "rulelang.cmd_simulate",
 }
 
 

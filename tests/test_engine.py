@@ -5,16 +5,17 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import pytest
+from helpers_nets import ini, make_net, place, publish, trans
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dispatcher.engine import Effect, Engine, ParamError, Receptivity, Status
 from dispatcher.program import ProgramError
-from helpers_nets import ini, make_net, place, publish, trans
 from rulelang.netmodel import (
     Binary,
     CancelTimer,
@@ -112,7 +113,7 @@ def test_an_event_filter_splits_one_topic_into_two_events(cw: Harness) -> None:
     cw.send(0.7, PED, data=False)
     assert cw.engine.marking("crosswalk") == []
     assert cw.kinds("crosswalk")[-1] == "ended"
-    trig = [s.trigger for s in cw.statuses if s.transition == "no_pedestrian"][0]
+    trig = next(s.trigger for s in cw.statuses if s.transition == "no_pedestrian")
     assert trig == {"kind": "message", "event": "no_pedestrian", "topic": PED,
                     "data": {"data": False}}
 
@@ -540,7 +541,7 @@ def test_the_engine_and_simulator_import_no_ros() -> None:
             "dispatcher.expr, rulelang.cmd_simulate; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
             "('rclpy', 'rosidl_runtime_py', 'rclpy_message_converter')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False,
                          cwd=Path(__file__).resolve().parents[1], timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "[]"
