@@ -75,8 +75,7 @@ def collect_rule_files(paths: list[Path], sink: Sink) -> list[Path]:
             files.append(p)
         else:
             sink.add(make("io-error", None, message=f"{p}: no such file or folder"))
-    seen: set[Path] = set()
-    return [f for f in files if not (f.resolve() in seen or seen.add(f.resolve()))]
+    return list({f.resolve(): f for f in files}.values())
 
 
 # =========================================================================== loading
@@ -263,8 +262,9 @@ class _NetBuilder:
                             ("input", self.scope.inputs)):
             for n in names:
                 if n in self.iface.events:
-                    span = next(d.name.span for d in (*self.b.params, *self.b.variables,
-                                                      *self.b.inputs) if d.name.name == n)
+                    decls: list[ast.ParamDecl | ast.VarDecl | ast.InputDecl] = [
+                        *self.b.params, *self.b.variables, *self.b.inputs]
+                    span = next(d.name.span for d in decls if d.name.name == n)
                     self.sink.add(make("duplicate-name", span, what=what, name=n,
                                        first=str(self.iface.events[n].source or "the interface")))
         for key, span in self.b.repeated:

@@ -120,7 +120,7 @@ def _syntax_diagnostic(file: str, text: str, err: UnexpectedInput) -> Diagnostic
             return make("unterminated-string", span)
         return make("bad-character", span, found=ch)
     if isinstance(err, UnexpectedToken):
-        tok = err.token
+        tok: Token = err.token  # type: ignore[attr-defined]
         if tok.type == "$END":
             lines = text.splitlines() or [""]
             span = Span.point(file, len(lines), len(lines[-1]) + 1)
@@ -173,7 +173,7 @@ def _error_at(file: str, text: str,
         return make("syntax-error", span, found=f"name {str(err)!r}",
                     expected="a keyword here; is it misspelt?"), line, False
     at_end = isinstance(err, UnexpectedEOF) or (
-        isinstance(err, UnexpectedToken) and err.token.type == "$END")
+        isinstance(err, UnexpectedToken) and err.token.type == "$END")  # type: ignore[attr-defined]
     return _syntax_diagnostic(file, text, err), getattr(err, "line", 0), at_end
 
 
@@ -206,7 +206,7 @@ _SINGLE_MEMBERS = ("doc", "activate", "priority", "deadline", "forever")
 
 
 @v_args(inline=True, meta=True)
-class _Build(Transformer[Token, ast.RuleFile]):
+class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
     """Lark tree -> `rulelang.ast`. One method per grammar rule (or alias)."""
 
     def __init__(self, file: str) -> None:
@@ -415,7 +415,9 @@ class _Build(Transformer[Token, ast.RuleFile]):
     # ---- properties
     def property(self, meta: Meta, name: Token, body: Any) -> ast.PropertyDecl:
         # The body was built without its name; attach name and the whole span here.
-        return dataclasses.replace(body, name=self._ident(name), span=self._span(meta))
+        prop: ast.PropertyDecl = dataclasses.replace(body, name=self._ident(name),
+                                                     span=self._span(meta))
+        return prop
 
     def never(self, meta: Meta, formula: ast.StateFormula) -> ast.NeverProp:
         return ast.NeverProp(_NO_NAME, formula, self._span(meta))

@@ -236,7 +236,7 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
 
 def build_pnml(net: Net) -> etree._ElementTree:
     """The PNML document of one net (a builder: no I/O)."""
-    root = etree.Element(_P + "pnml", nsmap={None: PNML_NS, "rl": NS})
+    root = etree.Element(_P + "pnml", nsmap={None: PNML_NS, "rl": NS})  # type: ignore[dict-item]
     net_el = etree.SubElement(root, _P + "net", id=net.name, type=PTNET_TYPE)
     _name(net_el, net.name)
     _write_net_info(net_el, net)
@@ -289,7 +289,7 @@ def validate(doc: etree._ElementTree) -> list[str]:
     schema = _schema()
     if schema.validate(doc):
         return []
-    return [f"line {e.line}: {e.message}" for e in schema.error_log]  # type: ignore[attr-defined]
+    return [f"line {e.line}: {e.message}" for e in schema.error_log]
 
 
 def parse_document(data: bytes, max_bytes: int = MAX_BYTES) -> etree._ElementTree:
@@ -306,11 +306,16 @@ def parse_document(data: bytes, max_bytes: int = MAX_BYTES) -> etree._ElementTre
     return etree.ElementTree(root)
 
 
+def _line(el: etree._Element) -> int | None:
+    line = getattr(el, "sourceline", None)  # the stubs type it oddly; it is an int or None
+    return line if isinstance(line, int) else None
+
+
 def _req(el: etree._Element, attr: str) -> str:
     value = el.get(attr)
     if value is None:
         raise PnmlError("pnml-ext", f"<{etree.QName(el).localname}> lacks attribute {attr!r}",
-                        where=el.get("id", ""), line=el.sourceline)
+                        where=el.get("id", ""), line=_line(el))
     return value
 
 
@@ -328,7 +333,7 @@ def _parse_scalar(text: str, type_: str, el: etree._Element) -> Scalar:
             return text
     except ValueError:
         pass
-    raise PnmlError("pnml-ext", f"bad {type_} value {text!r}", line=el.sourceline)
+    raise PnmlError("pnml-ext", f"bad {type_} value {text!r}", line=_line(el))
 
 
 def _children(el: etree._Element, tag: str | None = None) -> list[etree._Element]:
@@ -348,7 +353,7 @@ _MAX_DEPTH = 64  # expression nesting; the compiler never comes near it
 
 def _read_expr(el: etree._Element, depth: int = 0) -> Expr:
     if depth > _MAX_DEPTH:
-        raise PnmlError("pnml-ext", "expression nested too deeply", line=el.sourceline)
+        raise PnmlError("pnml-ext", "expression nested too deeply", line=_line(el))
     tag = etree.QName(el).localname
     kids = _children(el)
     if tag == "const":
@@ -356,7 +361,7 @@ def _read_expr(el: etree._Element, depth: int = 0) -> Expr:
     if tag == "ref":
         kind = _req(el, "kind")
         if kind not in ("event", "param", "global", "input"):
-            raise PnmlError("pnml-ext", f"unknown ref kind {kind!r}", line=el.sourceline)
+            raise PnmlError("pnml-ext", f"unknown ref kind {kind!r}", line=_line(el))
         path = tuple(p for p in el.get("path", "").split(".") if p)
         return Ref(kind, _req(el, "name"), path)  # type: ignore[arg-type]
     if tag == "unary" and len(kids) == 1 and el.get("op") in _UNARY:
@@ -366,7 +371,7 @@ def _read_expr(el: etree._Element, depth: int = 0) -> Expr:
                       _read_expr(kids[1], depth + 1))
     if tag == "call":
         return Call(_req(el, "fn"), tuple(_read_expr(k, depth + 1) for k in kids))
-    raise PnmlError("pnml-ext", f"malformed expression <{tag}>", line=el.sourceline)
+    raise PnmlError("pnml-ext", f"malformed expression <{tag}>", line=_line(el))
 
 
 def _read_single_expr(el: etree._Element | None) -> Expr | None:
@@ -375,7 +380,7 @@ def _read_single_expr(el: etree._Element | None) -> Expr | None:
     kids = _children(el)
     if len(kids) != 1:
         raise PnmlError("pnml-ext", f"<{etree.QName(el).localname}> needs one expression",
-                        line=el.sourceline)
+                        line=_line(el))
     return _read_expr(kids[0])
 
 
@@ -386,7 +391,7 @@ def _read_source(el: etree._Element) -> SourceRef | None:
     try:
         return SourceRef(_req(src, "file"), int(_req(src, "line")), int(_req(src, "col")))
     except ValueError:
-        raise PnmlError("pnml-ext", "bad source position", line=src.sourceline) from None
+        raise PnmlError("pnml-ext", "bad source position", line=_line(src)) from None
 
 
 def _read_actions(box: etree._Element | None) -> tuple[Action, ...]:
@@ -408,20 +413,20 @@ def _read_actions(box: etree._Element | None) -> tuple[Action, ...]:
         elif tag == "run":
             mode = a.get("mode", "parallel")
             if mode not in ("serial", "parallel"):
-                raise PnmlError("pnml-ext", f"unknown run mode {mode!r}", line=a.sourceline)
+                raise PnmlError("pnml-ext", f"unknown run mode {mode!r}", line=_line(a))
             args = tuple((_req(g, "name"), _need(_read_single_expr(g), g))
                          for g in _children(a, "arg"))
             out.append(RunNet(_req(a, "net"), args, mode))  # type: ignore[arg-type]
         elif tag == "kill":
             out.append(KillNet(_req(a, "net")))
         else:
-            raise PnmlError("pnml-ext", f"unknown action <{tag}>", line=a.sourceline)
+            raise PnmlError("pnml-ext", f"unknown action <{tag}>", line=_line(a))
     return tuple(out)
 
 
 def _need(expr: Expr | None, el: etree._Element) -> Expr:
     if expr is None:
-        raise PnmlError("pnml-ext", "missing expression", line=el.sourceline)
+        raise PnmlError("pnml-ext", "missing expression", line=_line(el))
     return expr
 
 
@@ -438,7 +443,7 @@ def _read_trigger(el: etree._Element | None) -> Trigger:
         return EndedTrigger(_req(el, "net"), guard)
     if kind == "immediate":
         return ImmediateTrigger(guard)
-    raise PnmlError("pnml-ext", f"unknown trigger kind {kind!r}", line=el.sourceline)
+    raise PnmlError("pnml-ext", f"unknown trigger kind {kind!r}", line=_line(el))
 
 
 def _read_formula(el: etree._Element) -> StateFormula:
@@ -451,7 +456,7 @@ def _read_formula(el: etree._Element) -> StateFormula:
     if tag in ("and", "or") and len(kids) == 2:
         cls = StateAnd if tag == "and" else StateOr
         return cls(_read_formula(kids[0]), _read_formula(kids[1]))
-    raise PnmlError("pnml-ext", f"malformed state formula <{tag}>", line=el.sourceline)
+    raise PnmlError("pnml-ext", f"malformed state formula <{tag}>", line=_line(el))
 
 
 def _read_properties(info: etree._Element) -> tuple[Property, ...]:
@@ -461,7 +466,7 @@ def _read_properties(info: etree._Element) -> tuple[Property, ...]:
         if tag == "never":
             kids = [k for k in _children(el) if k.tag != _R + "source"]
             if len(kids) != 1:
-                raise PnmlError("pnml-ext", "<never> needs one formula", line=el.sourceline)
+                raise PnmlError("pnml-ext", "<never> needs one formula", line=_line(el))
             out.append(Never(_req(el, "name"), _read_formula(kids[0]), _read_source(el)))
         elif tag == "never-send":
             out.append(NeverSendAfter(_req(el, "name"), _req(el, "command"),
@@ -470,7 +475,7 @@ def _read_properties(info: etree._Element) -> tuple[Property, ...]:
         elif tag == "leads-to":
             kind = _req(el, "after-kind")
             if kind not in ("event", "place"):
-                raise PnmlError("pnml-ext", f"bad after-kind {kind!r}", line=el.sourceline)
+                raise PnmlError("pnml-ext", f"bad after-kind {kind!r}", line=_line(el))
             out.append(LeadsTo(_req(el, "name"), _req(el, "after"), kind,  # type: ignore[arg-type]
                                _req(el, "reach"), _req(el, "before"), _read_source(el)))
     return tuple(out)
@@ -498,7 +503,7 @@ def _read_net(net_el: etree._Element) -> Net:
     net_name = _req(net_el, "id")
     if net_el.get("type") != PTNET_TYPE:
         raise PnmlError("pnml-net-type", f"unsupported net type {net_el.get('type')!r}; "
-                        "only P/T nets are supported", where=net_name, line=net_el.sourceline)
+                        "only P/T nets are supported", where=net_name, line=_line(net_el))
     info = _tool_info(net_el, "net")
     elements = list(_flatten_pages(net_el))
     places: list[Place] = []
@@ -514,7 +519,7 @@ def _read_net(net_el: etree._Element) -> Net:
             arcs.append(el)
         elif tag in ("referencePlace", "referenceTransition"):
             raise PnmlError("pnml-unsupported", "reference nodes are not supported",
-                            where=el.get("id", ""), line=el.sourceline)
+                            where=el.get("id", ""), line=_line(el))
     transitions = _read_transitions(trans_els, arcs, {p.id for p in places}, net_name)
     if info is None:
         return Net(name=net_name, kind="plain", places=tuple(places),
@@ -551,11 +556,11 @@ def _read_place(el: etree._Element, plain: bool) -> Place:
             tokens = int((marking.text or "0").strip())
         except ValueError:
             raise PnmlError("pnml-marking", "initial marking is not a number",
-                            where=pid, line=el.sourceline) from None
+                            where=pid, line=_line(el)) from None
     if tokens not in (0, 1):
         raise PnmlError("not-1-safe", f"initial marking puts {tokens} tokens in place {pid!r}; "
                         "nets must be binary (at most one token per place)",
-                        where=pid, line=el.sourceline)
+                        where=pid, line=_line(el))
     name = _text_name(el)
     info = _tool_info(el, "place")
     if info is None:
@@ -574,7 +579,7 @@ def _read_transitions(els: list[etree._Element], arcs: list[etree._Element],
         weight = arc.find(f"{_P}inscription/{_P}text")
         if weight is not None and (weight.text or "").strip() not in ("1", ""):
             raise PnmlError("pnml-unsupported", f"arc weight {weight.text!r}: only weight 1 "
-                            "arcs are supported in binary nets", where=aid, line=arc.sourceline)
+                            "arcs are supported in binary nets", where=aid, line=_line(arc))
         if src in place_ids and dst in trans_ids:
             ins.setdefault(dst, []).append(src)
         elif src in trans_ids and dst in place_ids:
@@ -582,7 +587,7 @@ def _read_transitions(els: list[etree._Element], arcs: list[etree._Element],
         else:
             raise PnmlError("pnml-arc", f"arc {aid!r} must join a place and a transition "
                             f"of net {net_name!r} ({src!r} -> {dst!r})",
-                            where=aid, line=arc.sourceline)
+                            where=aid, line=_line(arc))
     result = []
     for el in els:
         tid = _req(el, "id")
@@ -629,7 +634,7 @@ def _read_activation(el: etree._Element | None) -> Activation | None:
         return None
     trigger = _read_trigger(_one(el, "trigger"))
     if not isinstance(trigger, MessageTrigger):
-        raise PnmlError("pnml-ext", "an activation needs a message trigger", line=el.sourceline)
+        raise PnmlError("pnml-ext", "an activation needs a message trigger", line=_line(el))
     return Activation(trigger, int(_req(el, "priority")),
                       _need(_read_single_expr(_one(el, "timeout")), el),
                       tuple((_req(a, "name"), _need(_read_single_expr(a), a))
@@ -645,7 +650,7 @@ def read_pnml(data: bytes, *, check_grammar: bool = True,
     if root.tag != _P + "pnml":
         raise PnmlError("pnml-root", f"root element is <{etree.QName(root).localname}> in "
                         f"namespace {etree.QName(root).namespace!r}, not PNML 2009 <pnml>",
-                        line=root.sourceline)
+                        line=_line(root))
     if check_grammar:
         errors = validate(doc)
         if errors:
