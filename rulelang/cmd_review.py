@@ -35,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
     roots += [p.resolve().parent for p in args.inputs] + [p.resolve().parent.parent
                                                           for p in args.inputs]
     try:
-        site = build_site(loaded.nets, start=loaded.start, source_roots=roots)
+        site = build_site(loaded.nets, start=loaded.start, source_roots=roots,
+                          sources=loaded.sources)
         written = write_site(site, args.output)
     except DiagramError as exc:
         print(f"error: {exc}", file=sys.stderr)

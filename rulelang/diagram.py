@@ -17,13 +17,13 @@ the project's set-up; see docs/diagrams.md for why), else a `dot` on PATH.
 from __future__ import annotations
 
 import html
-import importlib
 import json
 import os
 import re
 import shutil
 import subprocess
 import sys
+import textwrap
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +31,7 @@ from typing import Literal
 
 from lxml import etree
 
+from rulelang.diagnostics import Diagnostic
 from rulelang.exprtext import action_text, seconds_text, trigger_text
 from rulelang.netmodel import (
     Action,
@@ -52,6 +53,9 @@ SVG_NS = "http://www.w3.org/2000/svg"
 _S = f"{{{SVG_NS}}}"
 FONT = "Helvetica"
 RENDER_TIMEOUT_S = 120.0
+WRAP = 64  # characters of one annotation line
+MAX_ACTION_LINES = 2
+WIDE = 5  # a place with more outgoing transitions than this is laid out left to right
 # Graphviz's own default for the DOT language's XML-ish labels is not needed: every text
 # reaches DOT through `_q` (quoted strings) or `_h` (HTML-like labels), both escaped.
 _CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
@@ -95,20 +99,34 @@ def _html_attr(name: str, value: str) -> str:
     return f"{name}=<{value}>"
 
 
-def _lines_label(lines: Sequence[tuple[str, str | None, str]], size: int) -> str:
+def _wrapped(text: str, first: bool) -> tuple[list[str], bool]:
+    """A line wrapped at word boundaries. The trigger line (`first`) is never cut: its guard
+    is what a reviewer reads; action lines (long selector error texts) keep MAX_ACTION_LINES
+    and say so with an ellipsis (the full text is in the tooltip and the review tables)."""
+    parts = textwrap.wrap(text, WRAP, break_long_words=False, break_on_hyphens=False) or [""]
+    if first or len(parts) <= MAX_ACTION_LINES:
+        return parts, False
+    return parts[: MAX_ACTION_LINES - 1] + [parts[MAX_ACTION_LINES - 1] + " \u2026"], True
+
+
+def _lines_table(lines: Sequence[tuple[str, str | None, str]], size: int,
+                 first_is_trigger: bool = False) -> str:
     """A left-aligned table of lines: (text, link or None, colour)."""
     rows = []
-    for text, link, colour in lines:
+    for i, (text, link, colour) in enumerate(lines):
+        parts, cut = _wrapped(text, first_is_trigger and i == 0)
         attrs = 'align="left"'
         if link is not None:
             attrs += f' href="{_h(link)}" title="open {_h(link)}"'
-        body = f'<font color="{colour}">{_h(text)}</font>'
-        if link is not None:
-            body = f"<u>{body}</u>"
-        rows.append(f"<tr><td {attrs}>{body}</td></tr>")
-    table = (f'<table border="0" cellborder="0" cellspacing="0" cellpadding="1">'
-             f'{"".join(rows)}</table>')
-    return f'<font point-size="{size}">{table}</font>'
+        elif cut:
+            attrs += f' title="{_h(text)}"'
+        for part in parts:
+            body = f'<font color="{colour}" point-size="{size}">{_h(part)}</font>'
+            if link is not None:
+                body = f"<u>{body}</u>"
+            rows.append(f"<tr><td {attrs}>{body}</td></tr>")
+    return (f'<table border="0" cellborder="0" cellspacing="0" cellpadding="1">'
+            f'{"".join(rows)}</table>')
 
 
 def timer_durations(net: Net) -> dict[str, list[str]]:
@@ -161,6 +179,38 @@ def _place_node(p: Place, glyph_tokens: bool, source_link: SourceLinker | None) 
             + ";")
 
 
+def _transition_node(t: Transition, lines: Sequence[tuple[str, str | None, str]],
+                     source_link: SourceLinker | None, across: bool) -> str:
+    """The bar and its label in one node (an HTML-like table), so the label always sits
+    right beside its bar: as separate nodes, the layout could put other nodes between."""
+    tip = t.name + (f" ({t.source})" if t.source else "")
+    # A bar lies across the flow: horizontal when the net flows downwards, vertical when it
+    # flows left to right (`across`).
+    size = 'width="6" height="40"' if across else 'width="40" height="6"'
+    bar = f'port="bar" {size} fixedsize="true" bgcolor="black"'
+    bar += f' title="{_h(tip)}"'
+    if t.source is not None and source_link is not None:
+        bar += f' href="{_h(source_link(t.source))}"'
+    # The bar sits in a table of its own so that it keeps its height when the label is
+    # several lines high (a fixed-size cell alone is stretched to the row).
+    label = ('<table border="0" cellborder="0" cellspacing="0" cellpadding="0"><tr>'
+             '<td><table border="0" cellborder="0" cellspacing="0" cellpadding="0">'
+             f'<tr><td {bar}></td></tr></table></td><td width="6"></td>'
+             f"<td>{_lines_table(lines, 10, first_is_trigger=True)}</td></tr></table>")
+    return (f"  {_q(t.id)} [shape=plain, {_html_attr('label', label)}, id={_q(t.id)}, "
+            f'class="transition"];')
+
+
+def is_wide(net: Net) -> bool:
+    """A star such as the selector (one place choosing among many branches) reads better
+    left to right: top to bottom it becomes a picture many screens wide."""
+    fan_out: dict[str, int] = {}
+    for t in net.transitions:
+        for src in t.inputs:
+            fan_out[src] = fan_out.get(src, 0) + 1
+    return max(fan_out.values(), default=0) > WIDE
+
+
 def net_dot(net: Net, *, link: Linker = lambda name: f"{name}.svg",
             known: Iterable[str] | None = None, glyph_tokens: bool = False,
             source_link: SourceLinker | None = None) -> str:
@@ -171,10 +221,11 @@ def net_dot(net: Net, *, link: Linker = lambda name: f"{name}.svg",
     their rule source (the review site links them to its line-numbered listing)."""
     known_set = set(known) if known is not None else {r.net for r in runs_of(net)}
     timers = timer_durations(net)
+    rankdir = "LR" if is_wide(net) else "TB"
     title = f"{net.name} ({net.kind}{', forever' if net.forever else ''})"
     out = [
         f"digraph {_q(net.name)} {{",
-        "  graph " + _attrs(rankdir="TB", fontname=FONT, fontsize="13", labelloc="t",
+        "  graph " + _attrs(rankdir=rankdir, fontname=FONT, fontsize="13", labelloc="t",
                             label=title, nodesep="0.3", ranksep="0.35", forcelabels="true",
                             id=f"net.{net.name}", tooltip=net.doc or net.name) + ";",
         "  node " + _attrs(fontname=FONT, fontsize="11") + ";",
@@ -184,35 +235,25 @@ def net_dot(net: Net, *, link: Linker = lambda name: f"{name}.svg",
         out.append(_place_node(p, glyph_tokens, source_link))
         if p.entry:
             note = f"{p.id}.actions"
-            label = _lines_label(_action_lines(p.entry, known_set, link, "#444444"), 9)
+            label = _lines_table(_action_lines(p.entry, known_set, link, "#444444"), 9)
             out.append(f"  {_q(note)} [shape=plain, {_html_attr('label', label)}, "
                        f"id={_q(note)}, class=\"annotation\"];")
             out.append(f"  {{rank=same; {_q(p.id)}; {_q(note)}}}")
             out.append(f"  {_q(p.id)} -> {_q(note)} [style=dotted, arrowhead=none, "
                        f"color=\"#888888\", id={_q(note + '.link')}];")
     for t in net.transitions:
-        tip = t.name + (f" ({t.source})" if t.source else "")
-        out.append(f"  {_q(t.id)} "
-                   + _attrs(shape="box", style="filled", fillcolor="black", color="black",
-                            width="0.55", height="0.07", fixedsize="true", label="",
-                            id=t.id, tooltip=tip, **{"class": "transition"},
-                            **_source_url(t.source, source_link)) + ";")
         lines: list[tuple[str, str | None, str]] = [
             (text, None, "#000000" if i == 0 else "#555555")
             for i, text in enumerate(transition_label_lines(t, timers))]
         for line_no, a in enumerate(t.actions, start=1):
             if isinstance(a, RunNet) and a.net in known_set:
                 lines[line_no] = (lines[line_no][0], link(a.net), "#555555")
-        label_id = f"{t.id}.label"
-        out.append(f"  {_q(label_id)} [shape=plain, "
-                   f"{_html_attr('label', _lines_label(lines, 10))}, id={_q(label_id)}, "
-                   f"class=\"transition-label\"];")
-        out.append(f"  {{rank=same; {_q(t.id)}; {_q(label_id)}}}")
-        out.append(f"  {_q(t.id)} -> {_q(label_id)} [style=invis];")
+        out.append(_transition_node(t, lines, source_link, rankdir == "LR"))
+        # Arcs end at the bar (port `bar`), not at the label beside it.
         for src in t.inputs:
-            out.append(f"  {_q(src)} -> {_q(t.id)} [id={_q(f'a.{src}.to.{t.id}')}];")
+            out.append(f"  {_q(src)} -> {_q(t.id)}:bar [id={_q(f'a.{src}.to.{t.id}')}];")
         for dst in t.outputs:
-            out.append(f"  {_q(t.id)} -> {_q(dst)} [id={_q(f'a.{t.id}.to.{dst}')}];")
+            out.append(f"  {_q(t.id)}:bar -> {_q(dst)} [id={_q(f'a.{t.id}.to.{dst}')}];")
     out.append("}")
     return "\n".join(out) + "\n"
 
@@ -359,7 +400,8 @@ class LoadedNets:
     start: list[str] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
     # Set when the nets were compiled from rules in memory, for the caller to report.
-    diagnostics: list[object] = field(default_factory=list)
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+    sources: dict[str, str] = field(default_factory=dict)  # rule file (as nets name it) -> text
 
 
 def _read_pnml_file(path: Path, out: LoadedNets) -> None:
@@ -386,22 +428,22 @@ def _read_manifest_start(folder: Path, out: LoadedNets) -> None:
 def _compile_rules(paths: list[Path], out: LoadedNets) -> None:
     """Compile rules in memory, then write and re-read their PNML, so the diagram shows
     exactly what a deployment of these rules would hold."""
-    try:
-        # A later stage may use an earlier one; imported by name so this module also works
-        # (on compiled nets) where the compiler is absent.
-        compiler = importlib.import_module("rulelang.compiler")
-    except ImportError:
-        out.problems.append("rule files given but the compiler is not available; "
-                            "pass compiled nets (a folder of .pnml files) instead")
-        return
-    result = compiler.compile_paths(paths)
+    # Imported here, not at the top: the monitor draws compiled nets and should not pay for
+    # (or depend on) the compiler.
+    from rulelang.compiler import compile_paths
+
+    result = compile_paths(paths)
     out.diagnostics.extend(result.diagnostics)
-    if any(getattr(d, "severity", "") == "error" for d in result.diagnostics):
-        out.problems.append("the rules have errors (run `rulelang compile` to see them)")
+    out.sources.update(result.sources)
+    errors = [d for d in result.diagnostics if d.severity == "error"]
+    if errors:
+        out.problems.append(f"the rules have {len(errors)} error(s); "
+                            "run `rulelang compile` to see them")
         return
     for net in result.nets:
         out.nets.extend(read_pnml(render_pnml(net)))
-    out.start.extend(n.name for n in out.nets if n.kind == "task" and n.name == "start")
+    # As the manifest does (rulelang/output.py): the tasks start on their own.
+    out.start.extend(sorted(n.name for n in out.nets if n.kind == "task"))
 
 
 def load_nets(paths: Sequence[Path]) -> LoadedNets:

@@ -11,7 +11,6 @@ open from the file system: no server, no scripts from elsewhere, CSS inline.
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +18,7 @@ from typing import Any
 
 import jinja2
 
-from rulelang import __version__
+from rulelang import __version__, checker
 from rulelang.diagnostics import Diagnostic
 from rulelang.diagram import (
     file_stem,
@@ -108,54 +107,35 @@ class Site:
     hierarchy_svg: str
     start: list[str]
     checker_note: str
+    general_findings: list[Diagnostic] = field(default_factory=list)
     version: str = __version__
 
 
 # =========================================================================== the checker
 
 
-def _checker() -> Any | None:
-    """The checker module, when it is installed; the site is still built without it."""
+def check_nets(nets: Sequence[Net]) -> tuple[dict[str, CheckerResult], list[Diagnostic]]:
+    """Run the checker on the nets: per net its findings and statistics, plus the findings
+    that belong to no net (e.g. a message package that is not installed). A checker failure
+    is reported on the pages, never loses the site."""
     try:
-        return importlib.import_module("rulelang.checker")
-    except ImportError:
-        return None
-
-
-def check_nets(nets: Sequence[Net]) -> dict[str, CheckerResult]:
-    """Run the checker on every net; a net it cannot analyse gets a note, not a crash."""
-    checker = _checker()
-    fn: Callable[..., Any] | None = getattr(checker, "check_net", None) if checker else None
-    if fn is None:
-        return {n.name: CheckerResult(False, "the checker (rulelang.checker) is not "
-                                             "available in this installation") for n in nets}
-    out: dict[str, CheckerResult] = {}
-    for net in nets:
-        try:
-            result = fn(net)
-        except Exception as exc:  # noqa: BLE001 - one net's failure must not lose the site
-            out[net.name] = CheckerResult(False, f"the checker failed on this net: {exc}")
-            continue
-        findings = list(getattr(result, "diagnostics", None) or getattr(result, "findings", []))
-        stats_obj = getattr(result, "stats", None)
-        stats = _stats_dict(stats_obj)
-        out[net.name] = CheckerResult(True, "", findings, stats)
-    return out
-
-
-def _stats_dict(stats: Any) -> dict[str, Any]:
-    if stats is None:
-        return {}
-    if isinstance(stats, dict):
-        return dict(stats)
-    to_json = getattr(stats, "to_json", None)
-    if callable(to_json):
-        data = to_json()
-        return dict(data) if isinstance(data, dict) else {}
-    slots = getattr(stats, "__dataclass_fields__", None)
-    if slots:
-        return {k: getattr(stats, k) for k in slots}
-    return {}
+        result = checker.check_nets(list(nets))
+    except Exception as exc:  # noqa: BLE001 - the site is still useful without the checker
+        note = f"the checker failed: {exc}"
+        return {n.name: CheckerResult(False, note) for n in nets}, []
+    out = {n.name: CheckerResult(True) for n in nets}
+    general: list[Diagnostic] = []
+    for d in result.diagnostics:
+        if d.net in out:
+            out[d.net].findings.append(d)
+        else:
+            general.append(d)
+    for stats in result.stats:
+        if stats.net in out:
+            data = stats.to_json()
+            data.pop("net", None)
+            out[stats.net].stats = data
+    return out, general
 
 
 # =========================================================================== tables
@@ -248,7 +228,9 @@ def property_text(prop: Property, names: dict[str, str]) -> str:
         return (f"never send {prop.command} after {' or '.join(prop.after)} "
                 f"until {' or '.join(prop.until)}")
     assert isinstance(prop, LeadsTo)
-    return f"after {prop.after} reach {prop.reach} before {prop.before}"
+    after = names.get(prop.after, prop.after) if prop.after_kind == "place" else prop.after
+    return (f"after {after} reach {names.get(prop.reach, prop.reach)} "
+            f"before {names.get(prop.before, prop.before)}")
 
 
 def _net_tables(net: Net) -> dict[str, list[Row]]:
@@ -281,10 +263,14 @@ def activation_rows(net: Net) -> list[tuple[str, str]]:
 # =========================================================================== sources
 
 
-def read_source(file: str, roots: Sequence[Path]) -> list[str] | None:
-    """The rule file's lines, looked up as given and under each root; None when absent."""
+def read_source(file: str, roots: Sequence[Path],
+                texts: dict[str, str] | None = None) -> list[str] | None:
+    """The rule file's lines: from `texts` (what the compiler read), else looked up as given
+    and under each root; None when absent."""
     if not file:
         return None
+    if texts and file in texts:
+        return texts[file].splitlines()
     candidates = [Path(file)] + [root / file for root in roots]
     candidates += [root / Path(file).name for root in roots]
     for path in candidates:
@@ -311,10 +297,12 @@ def source_lines(net: Net, lines: list[str] | None) -> list[SourceLine] | None:
 
 
 def build_site(nets: Sequence[Net], *, start: Sequence[str] = (),
-               source_roots: Sequence[Path] = (),
-               checker: dict[str, CheckerResult] | None = None) -> Site:
+               source_roots: Sequence[Path] = (), sources: dict[str, str] | None = None,
+               results: dict[str, CheckerResult] | None = None) -> Site:
     """Everything the pages show. Lays out every diagram (runs the Graphviz engine)."""
-    results = check_nets(nets) if checker is None else checker
+    general: list[Diagnostic] = []
+    if results is None:
+        results, general = check_nets(nets)
     known = [n.name for n in nets]
     edges = hierarchy_edges(nets)
 
@@ -323,7 +311,7 @@ def build_site(nets: Sequence[Net], *, start: Sequence[str] = (),
 
     pages = []
     for net in nets:
-        lines = read_source(net.source_file, source_roots)
+        lines = read_source(net.source_file, source_roots, sources)
 
         def line_link(src: SourceRef, net: Net = net, has: bool = lines is not None) -> str:
             return f"#L{src.line}" if has and src.file == net.source_file else "#source"
@@ -339,7 +327,7 @@ def build_site(nets: Sequence[Net], *, start: Sequence[str] = (),
             called_by=[a for a, b in edges if b == net.name], **tables))
     hierarchy = inline_svg(render_dot(hierarchy_dot(nets, link=page_link, start=start)))
     notes = {r.note for r in results.values() if not r.available and r.note}
-    return Site(pages, hierarchy, list(start), "; ".join(sorted(notes)))
+    return Site(pages, hierarchy, list(start), "; ".join(sorted(notes)), general)
 
 
 def _env() -> jinja2.Environment:

@@ -39,7 +39,7 @@ def site_dir(nets: list[Net], tmp_path_factory: pytest.TempPathFactory) -> Path:
             "seconds": 0.001}),
         "start": review.CheckerResult(True, stats={"reachable_markings": 3}),
     }
-    site = review.build_site(nets, start=["start"], source_roots=[root], checker=checker)
+    site = review.build_site(nets, start=["start"], source_roots=[root], results=checker)
     review.write_site(site, root / "site")
     return root / "site"
 
@@ -144,7 +144,7 @@ def test_the_site_needs_no_server_and_no_internet(site_dir: Path) -> None:
 def test_without_the_checker_the_page_says_it_was_not_checked(nets: list[Net],
                                                               tmp_path: Path) -> None:
     checker = {n.name: review.CheckerResult(False, "the checker is not available") for n in nets}
-    site = review.build_site(nets, checker=checker)
+    site = review.build_site(nets, results=checker)
     pages = review.render_site(site)
     assert "Not checked: the checker is not available." in pages["crosswalk.html"]
     # no rule source found: said, not crashed
@@ -169,3 +169,19 @@ def test_the_shipped_rules_review(tmp_path: Path) -> None:
         pytest.skip("the compiler and rules have not landed yet")
     assert cli.main(["review", str(REPO / "rules"), "-o", str(tmp_path / "site")]) == 0
     assert (tmp_path / "site" / "crosswalk.html").is_file()
+
+
+def test_the_real_checker_findings_reach_the_page(nets: list[Net]) -> None:
+    import dataclasses
+
+    crosswalk = next(n for n in nets if n.name == "crosswalk")
+    # Without `crossing_clear`, a stopped car never leaves `stop`: a deadlock.
+    stuck = dataclasses.replace(crosswalk, transitions=tuple(
+        t for t in crosswalk.transitions if t.name != "crossing_clear"))
+    site = review.build_site([stuck])
+    page = html.fromstring(review.render_site(site)["crosswalk.html"])
+    rows = _table(page, "findings")
+    deadlock = next(r for r in rows if r[1] == "deadlock")
+    assert deadlock[0] == "error" and "stop" in deadlock[2]
+    assert deadlock[4] == "ini_done → pedestrian"
+    assert _table(page, "stats")[1][2] == "5"  # reachable markings
