@@ -1,0 +1,455 @@
+"""The checker: each analysis on hand-written nets (code, witness, location), properties,
+bindings, guards, the command line and its output formats."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from rulelang.checker import CheckResult, check_nets
+from rulelang.cli import main
+from rulelang.diagnostics import Diagnostic
+from rulelang.guards import Context, may_both_hold
+from rulelang.netmodel import (
+    Binary,
+    CommandBinding,
+    Const,
+    EndedTrigger,
+    EventBinding,
+    ImmediateTrigger,
+    LeadsTo,
+    Marked,
+    MessageTrigger,
+    Net,
+    Never,
+    NeverSendAfter,
+    Place,
+    Publish,
+    Ref,
+    SourceRef,
+    StartTimer,
+    StateAnd,
+    TimeoutTrigger,
+    Transition,
+)
+from rulelang.pnml import read_pnml
+
+NETS = Path(__file__).parent / "nets"
+ROOT = Path(__file__).parent.parent
+
+
+def check_fixture(name: str) -> CheckResult:
+    return check_nets(read_pnml((NETS / f"{name}.pnml").read_bytes()))
+
+
+def only(result: CheckResult, code: str) -> list[Diagnostic]:
+    return [d for d in result.diagnostics if d.code == code]
+
+
+def codes(result: CheckResult) -> list[str]:
+    return sorted(d.code for d in result.diagnostics)
+
+
+# --------------------------------------------------------------------------- the analyses
+
+
+def test_a_deadlock_is_reported_at_the_stuck_place_with_its_firing_sequence() -> None:
+    result = check_fixture("deadlock")
+    assert codes(result) == ["deadlock"]
+    (d,) = result.diagnostics
+    assert d.severity == "error"
+    assert (d.net, d.element, d.span) == ("deadlock", "stuck", None)
+    assert d.witness == ("begin", "wrong_turn")
+    assert "{stuck}" in d.message
+
+
+def test_a_second_token_in_a_place_is_reported_with_the_shortest_sequence() -> None:
+    result = check_fixture("two_tokens")
+    assert codes(result) == ["not-1-safe"]
+    (d,) = result.diagnostics
+    assert (d.net, d.element) == ("two_tokens", "right_done")
+    assert d.witness == ("fork", "left_done", "right_done")
+    assert "'joined'" in d.message
+
+
+def test_an_unreachable_place_and_a_dead_transition_are_named_by_id() -> None:
+    result = check_fixture("unreachable")
+    assert codes(result) == ["dead-transition", "unreachable-place"]
+    assert only(result, "dead-transition")[0].element == "never"
+    assert only(result, "unreachable-place")[0].element == "orphan"
+    assert all(d.witness is None for d in result.diagnostics)
+
+
+def test_a_loop_that_cannot_reach_end_is_no_termination_not_a_deadlock() -> None:
+    result = check_fixture("loop")
+    assert codes(result) == ["no-termination"]
+    (d,) = result.diagnostics
+    assert (d.element, d.witness) == ("a", ("enter_loop",))
+    assert d.notes == ("2 reachable markings cannot get there",)
+
+
+def test_a_clean_net_has_no_findings() -> None:
+    result = check_fixture("clean")
+    assert result.diagnostics == []
+    (stats,) = result.stats
+    assert (stats.places, stats.transitions, stats.reachable_markings) == (7, 6, 7)
+
+
+def test_a_plain_net_without_end_is_checked_for_everything_but_termination() -> None:
+    result = check_fixture("no_end")
+    assert codes(result) == ["no-end-place"]
+    assert result.diagnostics[0].severity == "note" and not result.has_errors
+
+
+def test_only_an_unresolved_choice_on_one_event_is_a_conflict() -> None:
+    result = check_fixture("conflict")
+    (d,) = only(result, "conflict")
+    assert d.severity == "warning" and not result.has_errors
+    assert "'brake' and 'swerve'" in d.message
+    assert d.span is not None and (d.span.file, d.span.line, d.span.col) == \
+        ("rules/conflict.rl", 4, 5)
+    assert d.witness == ()
+    assert d.notes == ("'brake' is at rules/conflict.rl:3:5",)
+
+
+# --------------------------------------------------------------------------- nets in Python
+
+
+def src(line: int) -> SourceRef:
+    return SourceRef("rules/demo.rl", line, 3)
+
+
+BOOL = "std_msgs/msg/Bool"
+PED = EventBinding("pedestrian", "/event_monitor/pedestrian", BOOL,
+                   Binary("==", Ref("event", "pedestrian", ("data",)), Const(True)))
+NOPED = EventBinding("no_pedestrian", "/event_monitor/pedestrian", BOOL,
+                     Binary("==", Ref("event", "no_pedestrian", ("data",)), Const(False)))
+GO = CommandBinding("go", "/local_nav/max_speed", "std_msgs/msg/Float64")
+STOP = CommandBinding("halt", "/local_nav/emergency_stop", "std_msgs/msg/Empty")
+
+
+def crossing(*, broken: bool = False, properties: tuple = ()) -> Net:  # type: ignore[type-arg]
+    """watch --no_pedestrian--> going (sends go) --pedestrian--> stopped (sends halt)
+    --no_pedestrian--> going; going --timeout--> END. Broken: pedestrian leads to going."""
+    go = Publish("go", GO.topic, GO.type, ((("data",), Const(3.0)),))
+    halt = Publish("halt", STOP.topic, STOP.type)
+    places = (Place("watch", "watch", initial=True, source=src(1)),
+              Place("going", "going", entry=(go, StartTimer("t", Const(1.0))), source=src(2)),
+              Place("stopped", "stopped", entry=(halt,), source=src(3)),
+              Place("END", "END", end=True))
+    after_ped = "going" if broken else "stopped"
+    ts = (Transition("clear", "clear", ("watch",), ("going",), MessageTrigger("no_pedestrian"),
+                     source=src(4)),
+          Transition("ped", "ped", ("going",), (after_ped,), MessageTrigger("pedestrian"),
+                     source=src(5)),
+          Transition("resume", "resume", ("stopped",), ("going",),
+                     MessageTrigger("no_pedestrian"), source=src(6)),
+          Transition("done", "done", ("going",), ("END",), TimeoutTrigger("t"), source=src(7)))
+    return Net("crossing", "behaviour", places, ts, events=(PED, NOPED), commands=(GO, STOP),
+               properties=properties, source=src(1))
+
+
+def test_a_correct_net_passes_its_declared_properties() -> None:
+    props = (Never("not_both", StateAnd(Marked("going"), Marked("stopped")), src(10)),
+             NeverSendAfter("no_go_after_ped", "go", ("pedestrian",), ("no_pedestrian",),
+                            src(11)),
+             LeadsTo("ped_stops", "pedestrian", "event", "stopped", "END", src(12)))
+    result = check_nets([crossing(properties=props)])
+    assert [d for d in result.diagnostics if d.severity != "note"] == []
+
+
+def test_a_never_send_after_violation_has_a_counterexample() -> None:
+    prop = NeverSendAfter("no_go_after_ped", "go", ("pedestrian",), ("no_pedestrian",), src(11))
+    result = check_nets([crossing(broken=True, properties=(prop,))])
+    (d,) = only(result, "property-violated")
+    assert d.span is not None and d.span.line == 11
+    assert d.witness == ("clear", "ped")
+    assert "'no_go_after_ped'" in d.message and "'ped' publishes 'go'" in d.message
+
+
+def test_a_leads_to_violation_shows_the_firing_that_skips_the_goal() -> None:
+    prop = LeadsTo("ped_stops", "pedestrian", "event", "stopped", "END", src(12))
+    (d,) = only(check_nets([crossing(broken=True, properties=(prop,))]), "property-violated")
+    assert d.witness == ("clear", "ped", "done")
+    assert "marks 'END'" in d.message
+
+
+def test_a_never_violation_names_the_marking() -> None:
+    prop = Never("never_going", Marked("going"), src(10))
+    (d,) = only(check_nets([crossing(properties=(prop,))]), "property-violated")
+    assert d.witness == ("clear",) and "{going}" in d.message
+
+
+def test_a_property_over_an_unknown_place_is_an_error() -> None:
+    prop = Never("typo", Marked("stoped"), src(10))
+    (d,) = only(check_nets([crossing(properties=(prop,))]), "property-unknown")
+    assert "'stoped'" in d.message
+
+
+def test_a_forever_net_that_cannot_return_home_is_reported() -> None:
+    places = (Place("ini", "ini", initial=True), Place("wait", "wait"), Place("busy", "busy"),
+              Place("lost", "lost"))
+    imm = ImmediateTrigger()
+    ts = (Transition("start", "start", ("ini",), ("wait",), imm),
+          Transition("work", "work", ("wait",), ("busy",), imm),
+          Transition("back", "back", ("busy",), ("wait",), imm),
+          Transition("escape", "escape", ("busy",), ("lost",), imm),
+          Transition("spin", "spin", ("lost",), ("lost",), imm))
+    net = Net("latent", "task", places, ts, forever=True)
+    result = check_nets([net])
+    assert codes(result) == ["conflict", "no-home-marking"]  # back/escape: an open choice
+    (d,) = only(result, "no-home-marking")
+    assert d.element == "lost"
+    assert d.witness == ("start", "work", "escape") and "{wait}" in d.message
+
+
+def test_timers_and_sub_net_calls_are_checked_structurally() -> None:
+    places = (Place("a", "a", initial=True, entry=(StartTimer("unused", Const(1.0)),)),
+              Place("END", "END", end=True))
+    ts = (Transition("t", "t", ("a",), ("END",), EndedTrigger("child")),)
+    result = check_nets([Net("n", "behaviour", places, ts)])
+    assert {"timer-without-timeout", "ended-never-run"} <= set(codes(result))
+
+
+# --------------------------------------------------------------------------- bindings
+
+
+def binding_net(events: tuple[EventBinding, ...], guard: object = None,
+                publish: Publish | None = None,
+                commands: tuple[CommandBinding, ...] = ()) -> Net:
+    places = (Place("a", "a", initial=True, source=src(1)), Place("END", "END", end=True))
+    trig = MessageTrigger(events[0].name if events else "ghost", guard)  # type: ignore[arg-type]
+    ts = (Transition("t", "t", ("a",), ("END",), trig,
+                     actions=(publish,) if publish else (), source=src(2)),)
+    return Net("b", "behaviour", places, ts, events=events, commands=commands)
+
+
+def test_bad_topic_and_type_names_are_binding_errors() -> None:
+    ev = EventBinding("e", "/bad topic/2x", "std_msgs/Bool", source=src(5))
+    messages = [d.message for d in only(check_nets([binding_net((ev,))]), "binding")]
+    assert any("not a valid ROS 2 topic name" in m for m in messages)
+    assert any("package/msg/Type" in m for m in messages)
+
+
+@pytest.mark.parametrize("topic", ["/a/b", "~/private", "/x_1/{ns}/y", "rel/name"])
+def test_valid_topic_names_pass(topic: str) -> None:
+    from rulelang.bindings import topic_problem
+
+    assert topic_problem(topic) is None
+
+
+@pytest.mark.parametrize("topic", ["", "/a/", "/a//b", "/1a", "/a b", "/a/~b", "~x"])
+def test_invalid_topic_names_fail(topic: str) -> None:
+    from rulelang.bindings import topic_problem
+
+    assert topic_problem(topic) is not None
+
+
+def test_a_missing_field_of_a_real_message_type_is_a_binding_error() -> None:
+    ev = EventBinding("e", "/e", BOOL)
+    guard = Binary("==", Ref("event", "e", ("value",)), Const(True))
+    (d,) = only(check_nets([binding_net((ev,), guard)]), "binding")
+    assert "std_msgs/msg/Bool has no field 'value'" in d.message
+    assert d.span is not None and d.span.line == 2
+
+
+def test_an_incompatible_field_value_is_a_binding_error() -> None:
+    ev = EventBinding("e", "/e", BOOL)
+    cmd = CommandBinding("speed", "/speed", "std_msgs/msg/Float64")
+    pub = Publish("speed", "/speed", "std_msgs/msg/Float64", ((("data",), Const("fast")),))
+    (d,) = only(check_nets([binding_net((ev,), publish=pub, commands=(cmd,))]), "binding")
+    assert "field data is a double" in d.message
+
+
+def test_nested_fields_of_real_types_resolve() -> None:
+    ev = EventBinding("pose", "/pose", "geometry_msgs/msg/PoseStamped")
+    guard = Binary("<", Ref("event", "pose", ("pose", "position", "x")), Const(3.0))
+    assert only(check_nets([binding_net((ev,), guard)]), "binding") == []
+
+
+def test_comparing_a_bool_field_with_a_number_is_a_binding_error() -> None:
+    ev = EventBinding("e", "/e", BOOL)
+    guard = Binary("<", Ref("event", "e", ("data",)), Const(3))
+    assert only(check_nets([binding_net((ev,), guard)]), "binding")
+
+
+def test_an_uninstalled_message_package_is_a_note_not_an_error() -> None:
+    ev = EventBinding("e", "/e", "no_such_pkg_xyz/msg/Thing")
+    guard = Binary("==", Ref("event", "e", ("anything",)), Const(1))
+    result = check_nets([binding_net((ev,), guard)])
+    assert only(result, "binding") == []
+    (note,) = only(result, "binding-unchecked")
+    assert note.severity == "note" and "'no_such_pkg_xyz'" in note.message
+
+
+def test_triggers_without_bindings_and_unused_declarations_are_reported() -> None:
+    unused_ev = EventBinding("spare", "/spare", BOOL)
+    unused_cmd = CommandBinding("idle", "/idle", "std_msgs/msg/Empty")
+    net = binding_net((), commands=(unused_cmd,))
+    net = Net(net.name, net.kind, net.places, net.transitions, events=(unused_ev,),
+              commands=net.commands)
+    result = check_nets([net])
+    assert {"unbound-event", "unused-event", "unused-command"} <= set(codes(result))
+    assert only(result, "unbound-event")[0].severity == "error"
+    assert only(result, "unused-event")[0].severity == "warning"
+
+
+# --------------------------------------------------------------------------- guards
+
+
+def ctx(**params: float) -> Context:
+    return Context(dict(params), {"pedestrian": "m", "no_pedestrian": "m"})
+
+
+X = Ref("event", "e", ("data",))
+
+
+@pytest.mark.parametrize(("a", "b", "overlap"), [
+    (Binary("<", X, Const(10.0)), Binary(">=", X, Const(10.0)), False),
+    (Binary("<", X, Const(10.0)), Binary(">", X, Const(5.0)), True),
+    (Binary("<", X, Ref("param", "limit")), Binary(">", X, Const(20.0)), False),
+    (Binary("==", X, Const("red")), Binary("==", X, Const("green")), False),
+    (Binary("==", X, Const("red")), Binary("!=", X, Const("green")), True),
+    (Binary(">=", X, Binary("*", X, X)), Binary("<", X, Binary("*", X, X)), False),
+    (Binary("and", Binary(">", X, Const(1.0)), Binary("<", X, Const(2.0))),
+     Binary("or", Binary("<=", X, Const(1.0)), Binary(">=", X, Const(2.0))), False),
+    (Binary("+", X, Const(1.0)), Binary("<", X, Const(0.0)), True),  # unreadable: may hold
+])
+def test_guard_overlap_is_decided_conservatively(a: Binary, b: Binary, overlap: bool) -> None:
+    assert may_both_hold([a, b], ctx(limit=10.0)) is overlap
+
+
+def test_events_on_one_topic_read_one_message() -> None:
+    where_true = Binary("==", Ref("event", "pedestrian", ("data",)), Const(True))
+    where_false = Binary("==", Ref("event", "no_pedestrian", ("data",)), Const(False))
+    assert not may_both_hold([where_true, where_false], ctx())
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def run_cli(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
+    code = main(["check", *args])
+    return code, capsys.readouterr().out
+
+
+def test_exit_codes_follow_errors_warnings_and_usage(capsys: pytest.CaptureFixture[str],
+                                                      tmp_path: Path) -> None:
+    assert run_cli(capsys, str(NETS / "clean.pnml"))[0] == 0
+    assert run_cli(capsys, str(NETS / "conflict.pnml"))[0] == 0  # warnings only
+    assert run_cli(capsys, str(NETS / "deadlock.pnml"))[0] == 1
+    assert run_cli(capsys, str(tmp_path / "missing.pnml"))[0] == 2
+    assert run_cli(capsys, str(tmp_path))[0] == 2  # an empty folder
+    with pytest.raises(SystemExit) as exc:
+        main(["check", "--max-markings", "zero", str(NETS / "clean.pnml")])
+    assert exc.value.code == 2
+
+
+def test_text_output_is_ruff_like_with_witness(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out = run_cli(capsys, str(NETS / "deadlock.pnml"))
+    assert code == 1
+    assert "deadlock:stuck: error[deadlock]" in out
+    assert "= witness: begin -> wrong_turn" in out
+    assert out.rstrip().endswith("1 error, 0 warnings")
+
+
+def test_json_output_lists_findings_and_optional_stats(capsys: pytest.CaptureFixture[str]) -> None:
+    _, out = run_cli(capsys, "--format", "json", str(NETS / "two_tokens.pnml"))
+    (finding,) = json.loads(out)
+    assert {"code", "severity", "net", "message", "location", "witness"} <= set(finding)
+    assert finding["location"] == {"file": str(NETS / "two_tokens.pnml"), "net": "two_tokens",
+                                   "element": "right_done"}
+    assert finding["witness"] == ["fork", "left_done", "right_done"]
+    _, out = run_cli(capsys, "--format", "json", "--stats", str(NETS / "clean.pnml"),
+                     str(NETS / "loop.pnml"))
+    body = json.loads(out)
+    assert [s["net"] for s in body["stats"]] == ["clean", "loop"]
+    assert body["stats"][1]["reachable_markings"] == 4
+    assert set(body["stats"][0]) == {"net", "places", "transitions", "reachable_markings",
+                                     "edges", "seconds"}
+
+
+def test_sarif_output_is_a_2_1_0_log(capsys: pytest.CaptureFixture[str]) -> None:
+    _, out = run_cli(capsys, "--format", "sarif", str(NETS / "conflict.pnml"),
+                     str(NETS / "loop.pnml"))
+    log = json.loads(out)
+    assert log["version"] == "2.1.0"
+    (run,) = log["runs"]
+    rules = [r["id"] for r in run["tool"]["driver"]["rules"]]
+    for result in run["results"]:
+        assert rules[result["ruleIndex"]] == result["ruleId"]
+        assert result["level"] in ("error", "warning", "note")
+    by_rule = {r["ruleId"]: r for r in run["results"]}
+    region = by_rule["conflict"]["locations"][0]["physicalLocation"]["region"]
+    assert (region["startLine"], region["startColumn"]) == (4, 5)
+    loop = by_rule["no-termination"]
+    assert loop["locations"][0]["logicalLocations"][0]["fullyQualifiedName"] == "loop/a"
+    assert loop["properties"]["witness"] == ["enter_loop"]
+
+
+@pytest.mark.parametrize(("content", "what"), [
+    (b"<pnml xmlns='http://www.pnml.org/version-2009/grammar/pnml'><net", "not well-formed"),
+    (b"just some text", "not well-formed"),
+    (b"<html><body/></html>", "not PNML"),
+    (b"<?xml version='1.0'?><!DOCTYPE x [<!ENTITY a 'b'>]><x>&a;</x>", "DTD"),
+])
+def test_unreadable_files_are_findings_not_tracebacks(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, content: bytes, what: str) -> None:
+    path = tmp_path / "bad.pnml"
+    path.write_bytes(content)
+    code, out = run_cli(capsys, str(path))
+    assert code == 1 and "error[unreadable-net]" in out and what in out
+    assert "Traceback" not in out
+
+
+def test_an_unsupported_net_type_is_a_finding(capsys: pytest.CaptureFixture[str],
+                                              tmp_path: Path) -> None:
+    text = (NETS / "clean.pnml").read_text().replace(
+        "grammar/ptnet", "grammar/symmetricnet")
+    (tmp_path / "coloured.pnml").write_text(text)
+    code, out = run_cli(capsys, str(tmp_path / "coloured.pnml"))
+    assert code == 1 and "error[unreadable-net]" in out
+
+
+def test_the_marking_limit_is_an_error(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out = run_cli(capsys, "--max-markings", "2", str(NETS / "clean.pnml"))
+    assert code == 1 and "error[state-space-limit]" in out
+
+
+# --------------------------------------------------------------------------- shipped rules
+
+needs_rules = pytest.mark.skipif(not (ROOT / "rules" / "crosswalk.rl").is_file(),
+                                 reason="the shipped rules are not there yet")
+
+
+@needs_rules
+def test_the_shipped_rules_and_nets_pass(capsys: pytest.CaptureFixture[str],
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(ROOT)
+    assert run_cli(capsys, "rules")[0] == 0
+    assert run_cli(capsys, "generated_nets")[0] == 0
+
+
+@needs_rules
+def test_a_broken_crosswalk_fails_its_declared_properties_with_counterexamples(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    for name in ("car.rl", "crosswalk.rl"):
+        shutil.copy(ROOT / "rules" / name, tmp_path / name)
+    rule = tmp_path / "crosswalk.rl"
+    text = rule.read_text()
+    # While following the path, a pedestrian now only slows the car down.
+    broken = text.replace("state follow_path {\n    on pedestrian -> stop",
+                          "state follow_path {\n    on pedestrian -> reduce_speed")
+    assert broken != text, "the crosswalk rule changed shape; update this test"
+    rule.write_text(broken)
+    code, out = run_cli(capsys, "--format", "json", str(tmp_path))
+    assert code == 1
+    failed = {f["message"].split("'")[1]: f for f in json.loads(out)
+              if f["code"] == "property-violated"}
+    assert {"stops_for_pedestrians", "pedestrian_means_stop"} <= set(failed)
+    witness = failed["stops_for_pedestrians"]["witness"]
+    assert witness[-1] == "follow_path_pedestrian"
+    assert failed["stops_for_pedestrians"]["location"]["file"].endswith("crosswalk.rl")
