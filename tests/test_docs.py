@@ -1,0 +1,59 @@
+"""The documentation's examples are real: the tutorial's rule compiles and errs as shown."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from rulelang import netmodel as nm
+from rulelang.compiler import compile_paths
+from rulelang.diagnostics import SourceCache, render
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+
+
+def blocks(doc: Path, lang: str) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", doc.read_text(), flags=re.S)
+
+
+@pytest.fixture
+def rules(tmp_path: Path) -> Path:
+    shutil.copytree(ROOT / "rules", tmp_path / "rules")
+    (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
+    return tmp_path / "rules"
+
+
+def test_the_tutorial_rule_compiles_into_the_selector(rules: Path) -> None:
+    (rules / "school_zone.rl").write_text("".join(blocks(DOCS / "tutorial.md", "rulelang")))
+    result = compile_paths([rules])
+    assert result.ok, [str(d) for d in result.diagnostics]
+    selector = next(n for n in result.nets if n.name == "selector")
+    for name in ("activate_school_zone", "school_zone_ended", "school_zone_timeout"):
+        selector.transition(nm.transition_id("selector", name))
+
+
+def test_the_tutorial_shows_the_error_the_compiler_really_prints(
+        rules: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    text = "".join(blocks(DOCS / "tutorial.md", "rulelang")).replace(
+        "on pedestrian -> stopped", "on pedestrain -> stopped")
+    (rules / "school_zone.rl").write_text(text)
+    monkeypatch.chdir(rules.parent)
+    (diag,) = compile_paths([Path("rules")]).diagnostics
+    shown = blocks(DOCS / "tutorial.md", "text")[-1].strip("\n")
+    assert render(diag, SourceCache({"rules/school_zone.rl": text})) == shown
+
+
+@pytest.mark.parametrize("block", blocks(DOCS / "language.md", "rulelang"))
+def test_every_reference_example_parses_as_a_fragment(block: str) -> None:
+    from rulelang.parser import parse
+
+    text = block.replace("...", "")
+    if not text.lstrip().startswith(("interface", "import", "behaviour", "task")):
+        text = "behaviour b {\n" + text + "\n}\n"
+    if text.count("{") > text.count("}"):
+        text += "}\n" * (text.count("{") - text.count("}"))
+    assert parse(text, "example.rl").diagnostics == []
