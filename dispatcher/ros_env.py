@@ -54,6 +54,8 @@ def activate(prefix: str) -> None:
     if sp not in sys.path:
         sys.path.append(sp)
     _prepend("PYTHONPATH", sp)
+    # The venv itself is an ament prefix too (the wheels install their index there).
+    _prepend("AMENT_PREFIX_PATH", sys.prefix)
     _prepend("AMENT_PREFIX_PATH", prefix)
     lib_changed = _prepend("LD_LIBRARY_PATH", str(Path(prefix) / "lib"))
     # The wheels' bootstrapper re-executes with our LD_LIBRARY_PATH unless it already ran; in
@@ -84,6 +86,7 @@ def environment(prefix: str | Path | None = None,
             env[var] = os.pathsep.join([value, *parts])
 
     add("PYTHONPATH", str(site_packages(pre)))
+    add("AMENT_PREFIX_PATH", sys.prefix)
     add("AMENT_PREFIX_PATH", pre)
     add("LD_LIBRARY_PATH", str(Path(pre) / "lib"))
     return env
