@@ -10,7 +10,7 @@ play the same file over ROS: it publishes the `steps` that carry a `topic` and a
     params: {stop: {hold_time: 1.0}}   # optional deployment overrides {net: {param: value}}
     until: 60                     # optional end (default: 5 s after the last step)
     reactions:                    # optional simple car: a command causes a message later
-      - on: {topic: /local_nav/stop_at}          # optional data: {...} (a subset to match)
+      - when: {topic: /local_nav/stop_at}        # optional data: {...} (a subset to match)
         after: 12.0
         publish: {topic: /local_nav/velocity, data: {data: 0.0}}
     steps:
@@ -231,10 +231,11 @@ def _step(sc: Scenario, raw: Any, where: str) -> None:
 
 def _reaction(raw: Any, where: str) -> Reaction:
     item = _mapping(raw, where)
-    on = _mapping(item.get("on"), f"{where}.on")
+    # `when`; a YAML 1.1 reader turns an `on:` key into True, so that spelling works too.
+    on = _mapping(item.get("when", item.get(True)), f"{where}.when")
     pubs = item.get("publish")
     pubs = pubs if isinstance(pubs, list) else [pubs]
-    return Reaction(_topic(on, f"{where}.on"), _data(on, f"{where}.on"),
+    return Reaction(_topic(on, f"{where}.when"), _data(on, f"{where}.when"),
                     _num(item, "after", where, 0.0),
                     tuple(_message(_mapping(p, f"{where}.publish"), f"{where}.publish", 0.0)
                           for p in pubs))

@@ -58,7 +58,8 @@ def format_record(rec: dict[str, Any]) -> str | None:
     kind = rec["kind"]
     if kind == "message":
         heard = "" if rec["heard"] else "  (not listened to)"
-        return f"{t}  msg   {rec['topic']} {_brief(rec['data'])}{heard}"
+        origin = "  (reaction)" if rec.get("origin") == "reaction" else ""
+        return f"{t}  msg   {rec['topic']} {_brief(rec['data'])}{origin}{heard}"
     if kind == "fire":
         trig = rec.get("trigger") or {}
         why = trig.get("event") or trig.get("timer") or trig.get("net") or trig.get("kind")
