@@ -18,8 +18,7 @@ interface car {
     event no_pedestrian : std_msgs/msg/Bool on /event_monitor/pedestrian where data == false
     event safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == true
     event not_safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == false
-    # One traffic-light reading, and the same readings split by colour.
-    event traffic_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light
+    # Traffic-light readings, split by colour (one topic).
     event red_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "red"
     event amber_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "amber"
     event green_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "green"

@@ -14,6 +14,7 @@ behaviour traffic_light {
   param reading_timeout = 2.0        # s without a reading means stop
   param comfortable_decel = 3.0      # m/s^2 the car may brake with on amber
   param decide_timeout = 0.5         # s to learn the speed on amber; none: stop
+  param proceed_speed = 9.0          # m/s through the intersection
   param end_timeout = 180.0          # s (a long red)
 
   initial state check_traffic_light {
@@ -42,6 +43,7 @@ behaviour traffic_light {
   }
 
   state follow_path {
+    entry { send follow_path(data = proceed_speed) }
     on red_light -> stop as turned_red
     on amber_light -> amber as turned_amber
     on element_passed when element_passed.id == element.id -> END as crossed

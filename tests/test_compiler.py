@@ -154,6 +154,8 @@ def test_the_traffic_light_net_stops_unless_green_or_committed_on_amber(
         "turned_amber": (["follow_path"], ["amber"], "on amber_light"),
         "crossed": (["follow_path"], ["END"], "on element_passed when"),
     }
+    assert entry_commands(net) == {"check_traffic_light": ["watch"], "stop": ["stop_at_line"],
+                                   "follow_path": ["follow_path"]}
     safe = net.transition(nm.transition_id("traffic_light", "safe_stop")).trigger.guard
     speed = nm.Ref("event", "velocity", ("data",))
     assert safe == nm.Binary(">=", nm.Ref("event", "amber_light", ("distance",)), nm.Binary(
