@@ -14,6 +14,7 @@ from rulelang import ast
 from rulelang import netmodel as nm
 from rulelang.diagnostics import Sink, Span
 from rulelang.messages import hint_for, make
+from rulelang.parser import MAX_EXPR_DEPTH
 from rulelang.schemas import POINT_TYPES, FieldType, Schemas
 
 ANY = FieldType("any")
@@ -82,6 +83,8 @@ class Lowerer:
         self.scope = scope
         self.sink = sink
         self.schemas = scope.iface.schemas
+        self.depth = 0
+        self.too_deep = False
 
     # ------------------------------------------------------------------ expressions
 
@@ -92,6 +95,20 @@ class Lowerer:
         return lowered
 
     def expr(self, e: ast.Expr) -> tuple[nm.Expr, FieldType]:
+        if self.depth == 0:
+            self.too_deep = False
+        if self.depth >= MAX_EXPR_DEPTH:
+            if not self.too_deep:  # once per expression, not once per branch
+                self.too_deep = True
+                self.sink.add(make("expression-too-deep", e.span, limit=MAX_EXPR_DEPTH))
+            return nm.Const(False), ANY
+        self.depth += 1
+        try:
+            return self._expr(e)
+        finally:
+            self.depth -= 1
+
+    def _expr(self, e: ast.Expr) -> tuple[nm.Expr, FieldType]:
         if isinstance(e, ast.Number):
             return nm.Const(e.value), literal_type(e.value)
         if isinstance(e, ast.String):

@@ -59,6 +59,8 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "bad-param-value": ("error", "parameter {name!r}: {problem}", None),
     "field-on-scalar": ("error", "{name!r} is a {type}, it has no fields", None),
     "assign-type": ("error", "{target} is {expected}, cannot take {got}", None),
+    "expression-too-deep": ("error", "expression nested more than {limit} levels deep",
+                            "split it: compute parts into parameters or variables"),
     # ---- compile driver / I/O
     "io-error": ("error", "{message}", None),
     "no-rules": ("error", "no rule files (*.rl) in {path!r}", None),

@@ -22,6 +22,7 @@ from rulelang.diagnostics import Diagnostic, Span
 from rulelang.messages import make
 
 MAX_SYNTAX_ERRORS = 8
+MAX_EXPR_DEPTH = 32  # also enforced by the compiler; net readers refuse deeper expressions
 
 # How a terminal is named in "expected ..." hints; keywords and punctuation show as written.
 _FRIENDLY = {
@@ -160,7 +161,12 @@ def parse(text: str, file: str) -> ParseResult:
             continue
         if errors:
             return ParseResult(None, errors)
-        return ParseResult(_Build(file).transform(tree), [])
+        try:
+            return ParseResult(_Build(file).transform(tree), [])
+        except RecursionError:
+            # Only absurdly nested expressions get here (the lowering caps depth far lower).
+            return ParseResult(None, [make("expression-too-deep", Span.point(file, 1, 1),
+                                           limit=MAX_EXPR_DEPTH)])
 
 
 def _error_at(file: str, text: str,
