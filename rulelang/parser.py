@@ -351,9 +351,11 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
         return ast.OnClause(trigger, guard, targets, priority, name, actions or (),
                             self._span(meta))
 
-    def join(self, meta: Meta, *parts: Any) -> ast.Join:
-        *sources, clause = parts
-        return ast.Join(tuple(self._ident(s) for s in sources), clause, self._span(meta))
+    def join(self, meta: Meta, sources: tuple[ast.Ident, ...], clause: ast.OnClause) -> ast.Join:
+        return ast.Join(sources, clause, self._span(meta))
+
+    def join_sources(self, meta: Meta, *names: Token) -> tuple[ast.Ident, ...]:
+        return tuple(self._ident(n) for n in names)
 
     def guard(self, meta: Meta, expr: ast.Expr) -> ast.Expr:
         return expr
@@ -386,9 +388,12 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
     def action_block(self, meta: Meta, *actions: ast.Action) -> tuple[ast.Action, ...]:
         return actions
 
-    def send(self, meta: Meta, command: Token, *fields: ast.FieldValue | None) -> ast.Send:
-        return ast.Send(self._ident(command), tuple(f for f in fields if f is not None),
-                        self._span(meta))
+    def send(self, meta: Meta, command: Token,
+             fields: tuple[ast.FieldValue, ...] | None) -> ast.Send:
+        return ast.Send(self._ident(command), fields or (), self._span(meta))
+
+    def field_values(self, meta: Meta, *fields: ast.FieldValue) -> tuple[ast.FieldValue, ...]:
+        return fields
 
     def field_value(self, meta: Meta, path: tuple[ast.Ident, ...],
                     value: ast.Expr) -> ast.FieldValue:
@@ -403,11 +408,14 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
     def cancel_timer(self, meta: Meta, timer: Token) -> ast.CancelTimer:
         return ast.CancelTimer(self._ident(timer), self._span(meta))
 
-    def run(self, meta: Meta, net: Token, *rest: Any) -> ast.Run:
-        *args, mode = rest
-        return ast.Run(self._ident(net), tuple(a for a in args if a is not None),
+    def run(self, meta: Meta, net: Token, args: tuple[ast.Arg, ...] | None,
+            mode: Token | None) -> ast.Run:
+        return ast.Run(self._ident(net), args or (),
                        "serial" if mode is not None and str(mode) == "serial" else "parallel",
                        self._span(meta))
+
+    def run_args(self, meta: Meta, *args: ast.Arg) -> tuple[ast.Arg, ...]:
+        return args
 
     def kill(self, meta: Meta, net: Token) -> ast.Kill:
         return ast.Kill(self._ident(net), self._span(meta))
@@ -464,9 +472,11 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
     def name_ref(self, meta: Meta, parts: tuple[ast.Ident, ...]) -> ast.Name:
         return ast.Name(parts, self._span(meta))
 
-    def call(self, meta: Meta, fn: Token, *args: ast.Expr | None) -> ast.CallExpr:
-        return ast.CallExpr(self._ident(fn), tuple(a for a in args if a is not None),
-                            self._span(meta))
+    def call(self, meta: Meta, fn: Token, args: tuple[ast.Expr, ...] | None) -> ast.CallExpr:
+        return ast.CallExpr(self._ident(fn), args or (), self._span(meta))
+
+    def call_args(self, meta: Meta, *args: ast.Expr) -> tuple[ast.Expr, ...]:
+        return args
 
     def number(self, meta: Meta, tok: Token) -> ast.Number:
         text = str(tok)
