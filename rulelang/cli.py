@@ -19,7 +19,10 @@ COMMANDS: dict[str, str] = {
     "check": "rulelang.cmd_check",
     "diagram": "rulelang.cmd_diagram",
     "review": "rulelang.cmd_review",
+    "timeline": "rulelang.cmd_timeline",
     "simulate": "rulelang.cmd_simulate",
+    "deploy": "rulelang.cmd_deploy",
+    "replay": "rulelang.cmd_replay",
 }
 
 

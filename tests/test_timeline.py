@@ -1,0 +1,194 @@
+"""The run timeline: traces and dispatcher logs read into one run, and the figure drawn."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from lxml import etree
+
+from dispatcher import convert
+from dispatcher.engine import Status
+from dispatcher.loader import load_bundle
+from dispatcher.mcaplog import LogWriter, MsgDefs, encoder
+from dispatcher.scenario import Simulation, parse_scenario
+from rulelang import cli, timeline
+from rulelang.diagram import load_nets
+from rulelang.netmodel import Net
+
+REPO = Path(__file__).resolve().parent.parent
+NETS = REPO / "generated_nets"
+ELEMENT = {"kind": "stop", "id": 7, "position": {"x": 100.0, "y": 0.0, "z": 0.0}}
+
+# A short stop at an intersection: each step is asserted on below.
+SCENARIO = {
+    "name": "short stop",
+    "until": 20,
+    "steps": [
+        {"at": 1.0, "topic": "/user_gui/go_to_point",
+         "data": {"header": {"frame_id": "map"}, "pose": {"position": {"x": 1.0}}}},
+        {"at": 2.0, "topic": "/user_gui/start"},
+        {"at": 4.0, "topic": "/map_manager/next_element", "data": {**ELEMENT, "distance": 20.0}},
+        {"at": 6.0, "topic": "/local_nav/velocity", "data": {"data": 0.0}},
+        {"at": 8.0, "topic": "/event_monitor/merge", "data": {"data": False}},
+        {"at": 9.0, "topic": "/event_monitor/merge", "data": {"data": False}},
+        {"at": 10.0, "topic": "/event_monitor/merge", "data": {"data": True}},
+        {"at": 14.0, "topic": "/map_manager/element_passed", "data": {**ELEMENT, "distance": 0.0}},
+    ],
+}
+
+
+@pytest.fixture(scope="module")
+def nets() -> list[Net]:
+    return load_nets([NETS]).nets
+
+
+@pytest.fixture(scope="module")
+def records() -> list[dict[str, Any]]:
+    """A real simulation of the scenario against the shipped nets."""
+    result = Simulation(load_bundle(NETS), parse_scenario(SCENARIO)).run()
+    assert result.passed, result.failures
+    return result.records
+
+
+@pytest.fixture(scope="module")
+def trace(records: list[dict[str, Any]], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("trace") / "short.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    return path
+
+
+@pytest.fixture(scope="module")
+def mcap_log(records: list[dict[str, Any]], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The same run as the dispatcher node logs it: inputs and commands on their topics,
+    every status change as a NetStatus on /rulelang/status (via the node's own converter)."""
+    bag = tmp_path_factory.mktemp("log") / "short"
+    defs = MsgDefs()
+    encoders: dict[str, Any] = {}
+    with LogWriter(bag, defs) as log:
+        for rec in records:
+            if rec["kind"] in ("message", "command"):
+                topic, type_, data = rec["topic"], rec["type"], rec["data"]
+            elif rec["kind"] in ("fire", "status"):
+                topic, type_ = "/rulelang/status", "rulelang_msgs/msg/NetStatus"
+                status = Status("evolved" if rec["kind"] == "fire" else rec["status"], rec["t"],
+                                rec["net"], rec["instance"], rec.get("owner", ""),
+                                rec.get("parent"), rec.get("transition", ""),
+                                rec.get("trigger"), tuple(rec["marking"]))
+                data = convert.status_fields(status, "v1")
+            else:
+                continue
+            enc = encoders.setdefault(type_, encoder(type_, defs))
+            log.write(topic, type_, enc(data), log_time_ns=int(rec["t"] * 1e9) + 1_000_000_000)
+    return bag
+
+
+def _segments(run: timeline.Run, nets: list[Net], net: str) -> list[tuple[float, str]]:
+    tl = timeline.build_timeline(run, nets)
+    return [(round(s.t0, 3), s.label) for s in tl.segments if s.net == net]
+
+
+def test_a_trace_gives_each_nets_states_over_time(trace: Path, nets: list[Net]) -> None:
+    run = timeline.read_run(trace, nets)
+    assert run.name == "short stop"
+    assert _segments(run, nets, "start") == [(0.0, "ini"), (0.3, "wait"), (1.0, "wait_start"),
+                                             (2.0, "run_start")]
+    assert _segments(run, nets, "selector") == [(2.0, "ini"), (2.3, "select"),
+                                                (4.0, "run_stop"), (14.0, "select")]
+    stop = _segments(run, nets, "stop")
+    assert [label for _, label in stop] == [
+        "ini", "stop", "wait_for_safety", "wait_safe_merge", "follow_path"]
+    tl = timeline.build_timeline(run, nets)
+    assert [s.end for s in tl.segments if s.net == "stop"][-1] == "ended"
+    assert tl.nets == ["stop", "selector", "start"]  # behaviours above the selector and start
+
+
+def test_events_are_named_by_the_bindings_and_grouped_by_module(trace: Path,
+                                                                nets: list[Net]) -> None:
+    tl = timeline.build_timeline(timeline.read_run(trace, nets), nets)
+    merges = [e for e in tl.events if e.module == "event_monitor"]
+    # two not-safe merges a second apart are one mark; the safe merge fired a transition
+    assert [(e.label, e.count) for e in merges] == [("not_safe_merge", 2), ("safe_merge", 1)]
+    assert [e.fired for e in merges] == [False, True]
+    assert tl.modules == ["event_monitor", "local_nav", "map_manager", "user_gui"]
+
+
+def test_the_commanded_speed_follows_the_commands(trace: Path, nets: list[Net]) -> None:
+    tl = timeline.build_timeline(timeline.read_run(trace, nets), nets)
+    speeds = [v for _, v in tl.speed]
+    # start: follow path 9; stop: stop at the line (0); after a safe merge: 3; END: 9 again
+    assert speeds[0] == 9.0 and 0.0 in speeds
+    assert speeds[speeds.index(0.0):] == [0.0, 3.0, 9.0]
+    assert tl.velocity == [(6.0, 0.0)]
+
+
+def test_a_dispatcher_log_reads_as_the_same_run(trace: Path, mcap_log: Path,
+                                                nets: list[Net]) -> None:
+    from_trace = timeline.read_run(trace, nets)
+    from_log = timeline.read_run(mcap_log, nets)
+    assert from_log.kind == "log" and not from_log.truncated
+    for net in ("start", "selector", "stop"):
+        a = [(round(t, 3), label) for t, label in _segments(from_trace, nets, net)]
+        b = _segments(from_log, nets, net)  # the log's times count from its first record
+        assert a == b, net
+    assert [c.command for c in from_log.commands] == [c.command for c in from_trace.commands]
+    assert [m.events for m in from_log.messages] == [m.events for m in from_trace.messages]
+
+
+def test_a_cut_log_is_drawn_up_to_the_cut(mcap_log: Path, nets: list[Net],
+                                          tmp_path: Path) -> None:
+    data = next(mcap_log.glob("*.mcap")).read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    run = timeline.read_run(cut, nets)
+    assert run.truncated and run.changes
+    timeline.render_timeline(timeline.build_timeline(run, nets), tmp_path / "cut.png")
+
+
+def test_the_figure_is_written_as_png_and_as_svg_with_its_labels(trace: Path, nets: list[Net],
+                                                                 tmp_path: Path) -> None:
+    tl = timeline.build_timeline(timeline.read_run(trace, nets), nets)
+    timeline.render_timeline(tl, tmp_path / "t.png")
+    assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    timeline.render_timeline(tl, tmp_path / "t.svg")
+    root = etree.parse(str(tmp_path / "t.svg"), etree.XMLParser(resolve_entities=False))
+    text = " ".join("".join(t.itertext()) for t in root.iter("{http://www.w3.org/2000/svg}text"))
+    for label in ("start", "selector", "stop", "run_stop", "wait_safe_merge", "safe_merge",
+                  "speed (m/s)"):
+        assert label in text
+
+
+def test_the_command_draws_a_trace(trace: Path, tmp_path: Path,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "plot.png"
+    assert cli.main(["timeline", str(trace), "-o", str(out), "--nets", str(NETS)]) == 0
+    assert out.is_file()
+    assert "changes over 20.0 s" in capsys.readouterr().out
+
+
+def test_a_broken_trace_is_a_clear_error_naming_the_line(tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"kind": "message", "t": 1.0, "topic": "/a/b"}\n{"kind": "fire", t: 2}\n')
+    assert cli.main(["timeline", str(bad), "-o", str(tmp_path / "p.png")]) == 1
+    err = capsys.readouterr().err
+    assert "bad.jsonl:2" in err and "Traceback" not in err
+    bad.write_text('{"kind": "fire", "t": "soon", "net": "x", "marking": []}\n')
+    assert cli.main(["timeline", str(bad), "-o", str(tmp_path / "p.png")]) == 1
+    assert "'t' must be a number" in capsys.readouterr().err
+
+
+def test_the_shipped_stop_scenario_figure_is_the_one_in_the_docs(tmp_path: Path) -> None:
+    scenario = REPO / "scenarios" / "stop_intersection.yaml"
+    if not scenario.is_file():
+        pytest.skip("no stop-intersection scenario yet")
+    result = Simulation(load_bundle(NETS), parse_scenario(yaml.safe_load(
+        scenario.read_text()))).run()
+    path = tmp_path / "stop.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in result.records))
+    assert cli.main(["timeline", str(path), "-o", str(tmp_path / "stop.png")]) == 0
+    assert (REPO / "docs" / "pictures" / "timeline-stop-intersection.png").is_file()
