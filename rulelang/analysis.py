@@ -175,17 +175,20 @@ def _bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
     # The hot loop: locals instead of attribute look-ups, and one pass over the transitions
     # per state (nets here have tens of transitions; an index by place would not pay).
     markings, index = ss.markings, ss.index
-    parent, via, first, edge_dst, edge_t = ss.parent, ss.via, ss.first, ss.edge_dst, ss.edge_t
+    add_marking, add_parent, add_via = markings.append, ss.parent.append, ss.via.append
+    add_first, add_dst, add_t = ss.first.append, ss.edge_dst.append, ss.edge_t.append
     firable = [(t, pre, post) for t, (pre, post, ok)
                in enumerate(zip(ss.pre, ss.post, ss.can_fire)) if ok]
     end_mask = ss.end_mask
-    markings.append(initial)
+    add_marking(initial)
     index[initial] = 0
-    parent.append(-1)
-    via.append(-1)
+    add_parent(-1)
+    add_via(-1)
     enabled_somewhere = 0
     ever = 0
+    unsafe_mask = 0  # places already reported doubled
     state = 0
+    edges = 0
     while state < len(markings):
         m = markings[state]
         ever |= m
@@ -195,8 +198,8 @@ def _bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
                     continue
                 enabled_somewhere |= 1 << t
                 rest = m & ~pre
-                if rest & post & ~ss.unsafe_mask:
-                    _record_unsafe(ss, state, t, rest & post & ~ss.unsafe_mask)
+                if rest & post & ~unsafe_mask:
+                    unsafe_mask |= _record_unsafe(ss, state, t, rest & post & ~unsafe_mask)
                 nxt = rest | post
                 dst = index.get(nxt)
                 if dst is None:
@@ -205,21 +208,23 @@ def _bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
                         continue
                     dst = len(markings)
                     index[nxt] = dst
-                    markings.append(nxt)
-                    parent.append(state)
-                    via.append(t)
-                edge_dst.append(dst)
-                edge_t.append(t)
-        first.append(len(edge_dst))
+                    add_marking(nxt)
+                    add_parent(state)
+                    add_via(t)
+                add_dst(dst)
+                add_t(t)
+                edges += 1
+        add_first(edges)
         state += 1
     ss.enabled_somewhere = enabled_somewhere
     ss.ever_marked = ever
+    ss.unsafe_mask = unsafe_mask
 
 
-def _record_unsafe(ss: StateSpace, state: int, t: int, doubled: int) -> None:
+def _record_unsafe(ss: StateSpace, state: int, t: int, doubled: int) -> int:
     # Keep the first (so shortest, BFS order) unsafe firing per place. The successor is
     # still explored with the place "saturated" at one token, so the other analyses go on.
-    ss.unsafe_mask |= doubled
     for i in range(doubled.bit_length()):
         if doubled >> i & 1:
             ss.unsafe.append(Unsafe(state, t, i))
+    return doubled
