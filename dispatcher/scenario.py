@@ -232,7 +232,9 @@ def _step(sc: Scenario, raw: Any, where: str) -> None:
 def _reaction(raw: Any, where: str) -> Reaction:
     item = _mapping(raw, where)
     # `when`; a YAML 1.1 reader turns an `on:` key into True, so that spelling works too.
-    on = _mapping(item.get("when", item.get(True)), f"{where}.when")
+    loose: dict[Any, Any] = item
+    raw_when = loose["when"] if "when" in loose else loose.get(True)
+    on = _mapping(raw_when, f"{where}.when")
     pubs = item.get("publish")
     pubs = pubs if isinstance(pubs, list) else [pubs]
     return Reaction(_topic(on, f"{where}.when"), _data(on, f"{where}.when"),
@@ -313,6 +315,7 @@ class Simulation:
         self.effects: list[Effect] = []
         self._on_record = on_record
         self._queue: list[tuple[float, int, int, Any]] = []
+        self._late: list[ExpectCommand] = []
         self._seq = 0
         self._types = bundle.topic_types()
         merged = {k: dict(v) for k, v in (params or {}).items()}
@@ -323,8 +326,14 @@ class Simulation:
                              on_receptivity=self._receptivity, params=merged)
         for m in scenario.messages:
             self._push(m.at, 0, m)
+        # Expectations are checked as soon as they can be decided, so the trace stays in time
+        # order: a marking at its time, a command at the end of its window.
         for e in scenario.expect_marking:
             self._push(e.at, 1, e)
+        for c in scenario.expect:
+            self._push(c.at + c.within, 1, c)
+        for n in scenario.expect_none:
+            self._push(n.end, 1, n)
 
     # ---- ports
 
@@ -389,10 +398,15 @@ class Simulation:
             if isinstance(item, Message):
                 self._deliver(item, origin)
             else:
-                failures += self._check_marking(item)
+                failures += self._check(item)
         self.t = end
         self.engine.advance(end)
-        failures += self._check_commands()
+        while self._queue:  # expectations beyond the end of the run
+            item = heapq.heappop(self._queue)[3][1]
+            if not isinstance(item, Message):
+                failures += self._check(item)
+        failures += [f"{e.line} at {e.at:g} s: {_nearest(e, self.effects)}" for e in self._late]
+        failures.sort(key=_step_number)  # in the order of the file
         result = Result(self.records, failures, dict(self.engine.stats))
         self._record({"kind": "result", "t": end, "passed": result.passed,
                       "failures": failures, "stats": result.stats})
@@ -412,29 +426,40 @@ class Simulation:
                       "net": e.net, "step": e.line, "detail": problem or ""})
         return [] if problem is None else [f"{e.line} at {e.at:g} s: {problem}"]
 
-    def _check_commands(self) -> list[str]:
-        out: list[str] = []
-        for e in self.sc.expect:
-            hits = [f for f in self.effects if f.topic == e.topic
-                    and e.at - EPS <= f.time <= e.at + e.within + EPS
-                    and (e.data is None or subset(e.data, f.fields))]
-            problem = None if hits else _nearest(e, self.effects)
-            self._record({"kind": "expect", "t": e.at, "ok": problem is None, "what": "command",
-                          "topic": e.topic, "step": e.line, "detail": problem or ""})
-            if problem:
-                out.append(f"{e.line} at {e.at:g} s: {problem}")
-        for n in self.sc.expect_none:
-            bad = [f for f in self.effects if f.topic == n.topic
-                   and n.start - EPS <= f.time <= n.end + EPS
-                   and (n.data is None or subset(n.data, f.fields))]
-            problem = (f"{n.topic} was published at {bad[0].time:g} s with {bad[0].fields} "
-                       f"by {bad[0].net}, expected nothing from {n.start:g} to {n.end:g} s"
-                       if bad else None)
-            self._record({"kind": "expect", "t": n.start, "ok": not bad, "what": "no command",
-                          "topic": n.topic, "step": n.line, "detail": problem or ""})
-            if problem:
-                out.append(f"{n.line}: {problem}")
-        return out
+    def _check(self, e: ExpectMarking | ExpectCommand | ExpectNone) -> list[str]:
+        if isinstance(e, ExpectMarking):
+            return self._check_marking(e)
+        if isinstance(e, ExpectCommand):
+            return self._check_command(e)
+        return self._check_none(e)
+
+    def _check_command(self, e: ExpectCommand) -> list[str]:
+        hits = [f for f in self.effects if f.topic == e.topic
+                and e.at - EPS <= f.time <= e.at + e.within + EPS
+                and (e.data is None or subset(e.data, f.fields))]
+        problem = None if hits else _nearest(e, self.effects)
+        self._record({"kind": "expect", "t": self.t, "ok": problem is None, "what": "command",
+                      "topic": e.topic, "step": e.line, "detail": problem or ""})
+        if problem:
+            self._late.append(e)  # reported at the end, when later commands are known too
+        return []
+
+    def _check_none(self, n: ExpectNone) -> list[str]:
+        bad = [f for f in self.effects if f.topic == n.topic
+               and n.start - EPS <= f.time <= n.end + EPS
+               and (n.data is None or subset(n.data, f.fields))]
+        problem = (f"{n.topic} was published at {bad[0].time:g} s with {bad[0].fields} "
+                   f"by {bad[0].net}, expected nothing from {n.start:g} to {n.end:g} s"
+                   if bad else None)
+        self._record({"kind": "expect", "t": self.t, "ok": not bad, "what": "no command",
+                      "topic": n.topic, "step": n.line, "detail": problem or ""})
+        return [f"{n.line}: {problem}"] if problem else []
+
+
+def _step_number(failure: str) -> int:
+    if failure.startswith("steps["):
+        return int(failure[6:failure.index("]")])
+    return -1
 
 
 def _marking_problem(e: ExpectMarking, markings: list[tuple[str, ...]]) -> str | None:

@@ -28,6 +28,8 @@ steps:
   - expect_marking: {at: 19.0, net: traffic_light, marking: [stop]}
   - {at: 20.0, topic: /event_monitor/traffic_light, data: {element_id: 12, color: green, distance: 4.0}}
   - expect_marking: {at: 20.0, net: traffic_light, marking: [follow_path]}
+  - expect: {at: 20.0, topic: /local_nav/follow_path, data: {data: 9.0}}
+  - expect_none: {from: 13.0, to: 19.9, topic: /local_nav/follow_path}
   - {at: 23.0, topic: /map_manager/element_passed, data: {kind: traffic_light, id: 12, distance: 0.0}}
   - expect_marking: {at: 23.0, net: traffic_light, running: false}
   # 13: amber with room to stop
@@ -36,7 +38,9 @@ steps:
   - {at: 27.0, topic: /event_monitor/traffic_light, data: {element_id: 13, color: amber, distance: 25.0}}
   - expect: {at: 27.0, topic: /local_nav/stop_at, data: {element_id: 13}}
   - expect_marking: {at: 27.0, net: traffic_light, marking: [stop]}
+  - expect_none: {from: 27.0, to: 29.9, topic: /local_nav/follow_path}
   - {at: 30.0, topic: /event_monitor/traffic_light, data: {element_id: 13, color: green, distance: 2.0}}
+  - expect: {at: 30.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   - {at: 32.0, topic: /map_manager/element_passed, data: {kind: traffic_light, id: 13, distance: 0.0}}
   - expect_marking: {at: 32.0, net: traffic_light, running: false}
   # 14: amber without room to stop: the car is committed
@@ -44,6 +48,7 @@ steps:
   - {at: 35.5, topic: /local_nav/velocity, data: {data: 10.0}}
   - {at: 36.0, topic: /event_monitor/traffic_light, data: {element_id: 14, color: amber, distance: 10.0}}
   - expect_marking: {at: 36.0, net: traffic_light, marking: [follow_path]}
+  - expect: {at: 36.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   - expect_none: {from: 35.0, to: 38.0, topic: /local_nav/stop_at}
   - {at: 37.0, topic: /map_manager/element_passed, data: {kind: traffic_light, id: 14, distance: 0.0}}
   - expect_marking: {at: 37.0, net: traffic_light, running: false}
@@ -53,6 +58,7 @@ steps:
   - expect: {at: 42.3, topic: /local_nav/stop_at, data: {element_id: 15, distance: 38.0}}
   - expect_marking: {at: 42.3, net: traffic_light, marking: [stop]}
   - {at: 45.0, topic: /event_monitor/traffic_light, data: {element_id: 15, color: green, distance: 1.0}}
+  - expect: {at: 45.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   - {at: 47.0, topic: /map_manager/element_passed, data: {kind: traffic_light, id: 15, distance: 0.0}}
   - expect_marking: {at: 47.0, net: traffic_light, running: false}
   # 16: amber, and the speed of the earlier lights is not reused: no speed -> stop after 0.5 s

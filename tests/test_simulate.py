@@ -1,0 +1,216 @@
+"""Scenarios on virtual time against the compiled rules (generated_nets/), and the CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from dispatcher.loader import Bundle, load_bundle
+from dispatcher.scenario import Result, ScenarioError, Simulation, load_scenario, parse_scenario
+from rulelang.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+NETS = ROOT / "generated_nets"
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
+
+
+@pytest.fixture(scope="module")
+def bundle() -> Bundle:
+    b = load_bundle(NETS)
+    assert not b.diagnostics, b.diagnostics
+    return b
+
+
+def play(bundle: Bundle, doc: dict[str, Any] | str, **kw: Any) -> Result:
+    sc = parse_scenario(doc) if isinstance(doc, dict) else load_scenario(doc)
+    return Simulation(bundle, sc, **kw).run()
+
+
+def expectations(result: Result) -> list[dict[str, Any]]:
+    return [r for r in result.records if r["kind"] == "expect"]
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_every_scenario_holds_against_the_compiled_rules(bundle: Bundle, path: Path) -> None:
+    result = play(bundle, str(path))
+    assert result.passed, "\n".join(result.failures)
+    checked = expectations(result)
+    assert len(checked) >= 6 and all(r["ok"] for r in checked)
+    assert {r["what"] for r in checked} >= {"marking", "command"}
+
+
+def test_the_papers_scenarios_and_the_extra_ones_are_all_there() -> None:
+    assert {p.stem for p in SCENARIOS} >= {"stop_intersection", "roundabout",
+                                           "crosswalk_pedestrians", "traffic_light",
+                                           "overtaking", "selector_timeout"}
+
+
+def test_a_wrong_expected_time_fails_with_a_report_naming_the_step(bundle: Bundle) -> None:
+    path = ROOT / "scenarios" / "stop_intersection.yaml"
+    doc = yaml.safe_load(path.read_text())
+    index = next(i for i, s in enumerate(doc["steps"])
+                 if s.get("expect", {}).get("data") == {"data": 3.0})
+    doc["steps"][index]["expect"]["at"] = 31.0
+    result = play(bundle, doc)
+    assert not result.passed
+    (failure,) = result.failures
+    assert failure.startswith(f"steps[{index}] at 31 s: expected /local_nav/follow_path")
+    assert "nearest on that topic: {'data': 3.0} at 32 s by stop" in failure
+
+
+def test_a_wrong_marking_is_reported_with_the_actual_marking(bundle: Bundle) -> None:
+    doc = yaml.safe_load((ROOT / "scenarios" / "crosswalk_pedestrians.yaml").read_text())
+    doc["steps"].append({"expect_marking": {"at": 14.5, "net": "crosswalk",
+                                            "marked": ["reduce_speed"]}})
+    result = play(bundle, doc)
+    step = len(doc["steps"]) - 1
+    assert result.failures == [(f"steps[{step}] at 14.5 s: crosswalk should have marked "
+                                "['reduce_speed']; it has [stop]")]
+
+
+def test_the_selector_deadline_kills_the_behaviour_and_tells_the_user(bundle: Bundle) -> None:
+    result = play(bundle, str(ROOT / "scenarios" / "selector_timeout.yaml"))
+    killed = [r for r in result.records if r["kind"] == "status" and r["status"] == "killed"]
+    assert [(r["net"], r["t"]) for r in killed] == [("crosswalk", 9.0)]
+    errors = [r for r in result.records if r["kind"] == "command" and r["command"] == "user_error"]
+    assert len(errors) == 1 and "crosswalk" in errors[0]["data"]["data"]
+    assert errors[0]["net"] == "selector" and errors[0]["t"] == 9.0
+
+
+def test_without_the_override_the_deadline_is_the_rules_default(bundle: Bundle) -> None:
+    doc = yaml.safe_load((ROOT / "scenarios" / "selector_timeout.yaml").read_text())
+    doc.pop("params")
+    doc["until"] = 100
+    result = play(bundle, doc)
+    errors = [r["t"] for r in result.records if r.get("command") == "user_error"]
+    assert errors == [4.0 + 90.0]
+
+
+def test_reactions_play_the_car_and_are_marked_in_the_trace(bundle: Bundle) -> None:
+    result = play(bundle, str(ROOT / "scenarios" / "stop_intersection.yaml"))
+    reacted = [r for r in result.records if r["kind"] == "message" and r["origin"] == "reaction"]
+    assert [(r["t"], r["topic"], r["data"]) for r in reacted] == [
+        (pytest.approx(22.3), "/local_nav/velocity", {"data": 0.0})]
+
+
+def test_the_simulation_is_deterministic(bundle: Bundle) -> None:
+    path = str(ROOT / "scenarios" / "roundabout.yaml")
+    assert play(bundle, path).records == play(bundle, path).records
+
+
+def test_after_red_then_green_the_car_is_told_to_go_again(bundle: Bundle) -> None:
+    doc = {"until": 12, "steps": [
+        {"at": 0.5, "topic": "/user_gui/go_to_point", "data": {"pose": {}}},
+        {"at": 1.0, "topic": "/user_gui/start"},
+        {"at": 3.0, "topic": "/map_manager/next_element",
+         "data": {"kind": "traffic_light", "id": 1, "distance": 30.0,
+                  "position": {"x": 1.0, "y": 0.0, "z": 0.0}}},
+        {"at": 4.0, "topic": "/event_monitor/traffic_light",
+         "data": {"element_id": 1, "color": "red", "distance": 20.0}},
+        {"at": 8.0, "topic": "/event_monitor/traffic_light",
+         "data": {"element_id": 1, "color": "green", "distance": 1.0}},
+    ]}
+    result = play(bundle, doc)
+    moves = [(r["t"], r["command"], r["net"]) for r in result.records
+             if r["kind"] == "command" and r["command"] in ("follow_path", "reduce_speed")
+             and r["t"] > 3.0]
+    assert moves == [(8.0, "follow_path", "traffic_light")]
+
+
+# --------------------------------------------------------------------------- scenario format
+
+
+@pytest.mark.parametrize("doc, fragment", [
+    ({"steps": [{"at": -1, "topic": "/a"}]}, "steps[0]: 'at' must not be negative"),
+    ({"steps": [{"at": "soon", "topic": "/a"}]}, "steps[0]: 'at' must be a number"),
+    ({"steps": [{"at": 1, "topic": "a"}]}, "absolute topic name"),
+    ({"steps": [{"at": 1}]}, "a step is a message"),
+    ({"steps": [{"at": 1, "topic": "/a", "data": 3}]}, "'data' must be a mapping"),
+    ({"steps": [{"at": 0, "every": 0, "until": 1, "topic": "/a"}]}, "'every' must be > 0"),
+    ({"steps": [{"at": 0, "every": 1e-6, "until": 1e3, "topic": "/a"}]}, "the limit is"),
+    ({"steps": [{"expect_marking": {"at": 1}}]}, "needs 'net'"),
+    ({"stpes": []}, "unknown top-level key(s): stpes"),
+    ({"reactions": [{"after": 1}]}, "reactions[0].when must be a mapping"),
+    ([1, 2], "the scenario must be a mapping"),
+])
+def test_a_bad_scenario_is_a_clear_error(doc: Any, fragment: str) -> None:
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(doc)
+    assert fragment in str(err.value)
+
+
+def test_a_scenario_that_is_not_yaml_is_a_clear_error(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("steps: [unclosed\n")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        load_scenario(bad)
+
+
+def test_repeated_steps_expand_to_evenly_spaced_messages() -> None:
+    sc = parse_scenario({"steps": [{"at": 1.0, "every": 0.5, "until": 2.0, "topic": "/a"}]})
+    assert [m.at for m in sc.messages] == [1.0, 1.5, 2.0]
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_simulate_prints_a_timeline_and_exits_0(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["simulate", str(NETS), str(ROOT / "scenarios" / "crosswalk_pedestrians.yaml")])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "   14.000  fire  crosswalk#3 follow_path_pedestrian (pedestrian) -> stop" in out
+    assert "   14.000  cmd   stop_at_line /local_nav/stop_at" in out
+    assert out.rstrip().endswith("passed")
+
+
+def test_simulate_jsonl_is_one_json_record_per_line(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    trace = tmp_path / "trace.jsonl"
+    code = main(["simulate", str(NETS), str(ROOT / "scenarios" / "overtaking.yaml"),
+                 "--format", "jsonl", "-o", str(trace)])
+    assert code == 0
+    records = [json.loads(line) for line in trace.read_text().splitlines()]
+    kinds = {r["kind"] for r in records}
+    assert kinds == {"scenario", "message", "fire", "command", "status", "receptivity",
+                     "expect", "result"}
+    assert records[0]["kind"] == "scenario" and records[-1]["kind"] == "result"
+    times = [r["t"] for r in records[:-1]]
+    assert times == sorted(times)
+    assert all(set(r) >= {"kind", "t"} for r in records)
+
+
+def test_simulate_reports_failures_and_exits_1(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    sc = tmp_path / "fails.yaml"
+    sc.write_text(yaml.safe_dump({"name": "fails", "steps": [
+        {"expect": {"at": 1.0, "topic": "/local_nav/follow_path"}}]}))
+    assert main(["simulate", str(NETS), str(sc), "--quiet"]) == 1
+    out = capsys.readouterr().out
+    assert "fails: FAILED (1)" in out and "it was never published" in out
+
+
+def test_simulate_rejects_a_bad_scenario_or_params_with_exit_2(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    sc = tmp_path / "bad.yaml"
+    sc.write_text("steps: 3\n")
+    assert main(["simulate", str(NETS), str(sc)]) == 2
+    assert "error[scenario-invalid]" in capsys.readouterr().err
+    params = tmp_path / "params.yaml"
+    params.write_text("crosswalk: {activation_distanse: 25}\n")
+    ok = ROOT / "scenarios" / "crosswalk_pedestrians.yaml"
+    assert main(["simulate", str(NETS), str(ok), "--params", str(params)]) == 2
+    err = capsys.readouterr().err
+    assert "net 'crosswalk' has no parameter 'activation_distanse'" in err
+    assert "Traceback" not in err
+
+
+def test_a_deployment_params_file_changes_the_behaviour(tmp_path: Path, bundle: Bundle) -> None:
+    # with the crosswalk activating only within 10 m, the report at 28 m starts nothing
+    params = {"crosswalk": {"activation_distance": 10.0}}
+    result = play(bundle, str(ROOT / "scenarios" / "crosswalk_pedestrians.yaml"), params=params)
+    assert not result.passed
+    assert not any(r["kind"] == "status" and r["net"] == "crosswalk" for r in result.records)
