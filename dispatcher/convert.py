@@ -72,6 +72,8 @@ def message_class(type_name: str) -> type:
     try:
         module = importlib.import_module(f"{package}.msg")
         cls = getattr(module, name)
+        if not isinstance(cls, type):
+            raise AttributeError(name)
     except (ImportError, AttributeError) as exc:
         raise ConvertError(f"cannot import {type_name}: {exc}") from None
     _classes[type_name] = cls
@@ -276,7 +278,8 @@ def run_order(fields: dict[str, Any]) -> RunOrder:
     if not isinstance(args, dict) or not all(isinstance(k, str) for k in args):
         raise ConvertError(f"run request for {net!r}: args_json must be a JSON object")
     return RunOrder(net, str(fields.get("owner", "") or "host"),
-                    int(fields.get("priority", 0)), mode, args)
+                    int(fields.get("priority", 0)), "serial" if mode == "serial" else "parallel",
+                    args)
 
 
 def kill_order(fields: dict[str, Any]) -> KillOrder:

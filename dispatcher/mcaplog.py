@@ -201,7 +201,7 @@ class LogWriter:
             return
         self._closed = True
         try:
-            self._writer.finish()
+            self._writer.finish()  # type: ignore[no-untyped-call]
             self._file.close()
         finally:
             self._write_metadata()

@@ -51,6 +51,7 @@ from dispatcher import ros_env
 ros_env.activate(str(ros_env.default_prefix()))
 
 import rclpy  # after activate(): the message package must be importable first
+import rclpy.parameter
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -452,6 +453,90 @@ class Dispatcher:
     def close(self) -> None:
         if self.log is not None:
             self.log.close()
+
+
+# --------------------------------------------------------------------------- a small ROS port
+
+
+class RosSession:
+    """A plain-dict view of one rclpy node, for the other processes of the project (the
+    simulated car, tools): publish and subscribe by topic and type name, timers, the clock.
+    Keeps rclpy inside this module; the callers never see a message object."""
+
+    def __init__(self, name: str, *, use_sim_time: bool = False,
+                 args: list[str] | None = None) -> None:
+        ros_env.require_messages()
+        if not rclpy.ok():
+            rclpy.init(args=args)
+        self.node = Node(name)
+        if use_sim_time:
+            self.node.set_parameters([rclpy.parameter.Parameter(
+                "use_sim_time", rclpy.parameter.Parameter.Type.BOOL, True)])
+        self._pubs: dict[str, Any] = {}
+        self._clock_pub: Any = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def publisher(self, topic: str, type_: str) -> Callable[[dict[str, Any]], None]:
+        """A function publishing a dict on `topic` (raises ConvertError for a bad dict)."""
+        pub = self._pubs.get(topic)
+        if pub is None:
+            pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE)
+            self._pubs[topic] = pub
+
+        def publish(fields: dict[str, Any]) -> None:
+            pub.publish(convert.dict_to_msg(type_, fields))
+
+        return publish
+
+    def publish_raw(self, topic: str, type_: str, data: bytes) -> None:
+        """Publish already-serialized bytes (tests use it to send a malformed message)."""
+        pub = self._pubs.get(topic)
+        if pub is None:
+            pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE)
+            self._pubs[topic] = pub
+        pub.publish(data)
+
+    def subscribe(self, topic: str, type_: str,
+                  callback: Callable[[dict[str, Any]], None]) -> None:
+        self.node.create_subscription(convert.message_class(type_), topic,
+                                      lambda m: callback(convert.msg_to_dict(m)), RELIABLE)
+
+    def subscriber_count(self, topic: str) -> int:
+        pub = self._pubs.get(topic)
+        return int(pub.get_subscription_count()) if pub is not None else \
+            int(self.node.count_subscribers(topic))
+
+    def publish_clock(self, seconds: float) -> None:
+        """Drive /clock (for nodes with use_sim_time)."""
+        if self._clock_pub is None:
+            self._clock_pub = self.node.create_publisher(
+                convert.message_class("rosgraph_msgs/msg/Clock"), "/clock",
+                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._clock_pub.publish(convert.dict_to_msg("rosgraph_msgs/msg/Clock",
+                                                    {"clock": convert.time_fields(seconds)}))
+
+    def now(self) -> float:
+        """The node clock (ROS time, or /clock time with use_sim_time), in seconds."""
+        return float(self.node.get_clock().now().nanoseconds) / 1e9
+
+    def every(self, seconds: float, callback: Callable[[], None]) -> None:
+        """A periodic callback on the steady clock."""
+        self.node.create_timer(seconds, callback, clock=self._steady)
+
+    def spin_once(self, timeout: float = 0.05) -> None:
+        rclpy.spin_once(self.node, timeout_sec=timeout)
+
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > end:
+                return False
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+        return True
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown()
 
 
 # --------------------------------------------------------------------------- entry points

@@ -21,6 +21,8 @@ COMMANDS: dict[str, str] = {
     "review": "rulelang.cmd_review",
     "timeline": "rulelang.cmd_timeline",
     "simulate": "rulelang.cmd_simulate",
+    "deploy": "rulelang.cmd_deploy",
+    "replay": "rulelang.cmd_replay",
 }
 
 
