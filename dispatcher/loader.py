@@ -200,10 +200,11 @@ def _cross_check(bundle: Bundle) -> None:
     """Sub-nets a loaded net runs or waits for but that did not load (warnings)."""
     for prog in bundle.programs.values():
         for child in sorted(prog.children - bundle.programs.keys()):
-            bundle.diagnostics.append(make("net-not-loaded", net=prog.name, what="runs",
+            bundle.diagnostics.append(make("net-not-loaded", net=prog.name, name=prog.name, what="runs",
                                            other=child))
         for child in sorted(set(prog.ended) - prog.children - bundle.programs.keys()):
-            bundle.diagnostics.append(make("net-not-loaded", net=prog.name, what="waits for",
+            bundle.diagnostics.append(make("net-not-loaded", net=prog.name, name=prog.name,
+                                           what="waits for",
                                            other=child))
 
 

@@ -116,7 +116,7 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "net-hash-mismatch": ("error", "net file {file!r} is not the file the manifest lists "
                           "(sha256 {actual}, expected {expected})",
                           "the file was changed after compiling; recompile the rules"),
-    "net-not-loaded": ("warning", "{net!r} {what} {other!r}, which is not loaded",
+    "net-not-loaded": ("warning", "{name!r} {what} {other!r}, which is not loaded",
                        "that run will fail while the rest keeps running"),
     "start-not-loaded": ("error", "start net {name!r} is not loaded", None),
     "scenario-invalid": ("error", "scenario {file!r}: {reason}", None),
