@@ -13,6 +13,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import networkx as nx
+
 from rulelang import messages
 from rulelang.analysis import DEFAULT_MAX_MARKINGS, StateSpace, explore
 from rulelang.bindings import MessageTypes, binding_problems
@@ -193,6 +195,7 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int) -> list[Diagnostic]:
                       limit=max_markings))
         return out  # the rest needs every reachable marking
     out += _termination(ss, at, deadlocks)
+    out += immediate_livelock(ss, at)
     for i, t in enumerate(net.transitions):
         if not ss.enabled_somewhere >> i & 1:
             out.append(at.transition("dead-transition", i, name=t.name))
@@ -233,6 +236,30 @@ def _termination(ss: StateSpace, at: _At, deadlocks: list[int]) -> list[Diagnost
     more = (f"{len(bad)} reachable markings cannot get there",) if len(bad) > 1 else ()
     return [_at_marking(ss, at, code, s, witness=ss.witness(s), notes=more,
                         marking=_marking_text(ss, s), **extra)]
+
+
+def immediate_livelock(ss: StateSpace, at: _At) -> list[Diagnostic]:
+    """A cycle of unguarded immediate transitions: the engine would fire round it for ever
+    without waiting for anything (it stops such a loop and reports it; this finds it first)."""
+    net = ss.net
+    auto = [isinstance(t.trigger, ImmediateTrigger) and t.trigger.guard is None
+            for t in net.transitions]
+    if net.kind == "plain" or not any(auto):
+        return []
+    g = nx.DiGraph()
+    for s in range(ss.num_states):
+        for t, d in ss.successors(s):
+            if auto[t]:
+                g.add_edge(s, d, t=t)
+    for comp in sorted(nx.strongly_connected_components(g), key=min):
+        s = min(comp)
+        if len(comp) == 1 and not g.has_edge(s, s):
+            continue
+        cycle = nx.find_cycle(g.subgraph(comp), source=s)
+        loop = ss.names(g[u][v]["t"] for u, v in cycle)
+        return [_at_marking(ss, at, "immediate-livelock", s, witness=ss.witness(s) + loop,
+                            loop=" -> ".join(loop))]
+    return []
 
 
 # --------------------------------------------------------------------------- conflicts

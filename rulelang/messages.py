@@ -76,6 +76,8 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                        "add a way out of this loop towards END, or declare the net `forever`"),
     "no-home-marking": ("error", "from marking {marking} this forever net can never return to "
                         "its waiting state {home}", None),
+    "immediate-livelock": ("error", "immediate transitions without a guard loop for ever: "
+                           "{loop}", "give one of them a trigger or a guard"),
     "dead-transition": ("error", "transition {name!r} can never fire: it is enabled in no "
                         "reachable marking", None),
     "unreachable-place": ("error", "place {name!r} is marked in no reachable marking", None),

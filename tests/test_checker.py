@@ -192,13 +192,13 @@ def test_a_property_over_an_unknown_place_is_an_error() -> None:
 def test_a_forever_net_that_cannot_return_home_is_reported() -> None:
     places = (Place("ini", "ini", initial=True), Place("wait", "wait"), Place("busy", "busy"),
               Place("lost", "lost"))
-    imm = ImmediateTrigger()
+    imm = MessageTrigger("pedestrian")
     ts = (Transition("start", "start", ("ini",), ("wait",), imm),
           Transition("work", "work", ("wait",), ("busy",), imm),
           Transition("back", "back", ("busy",), ("wait",), imm),
           Transition("escape", "escape", ("busy",), ("lost",), imm),
           Transition("spin", "spin", ("lost",), ("lost",), imm))
-    net = Net("latent", "task", places, ts, forever=True)
+    net = Net("latent", "task", places, ts, forever=True, events=(PED,))
     result = check_nets([net])
     assert codes(result) == ["conflict", "no-home-marking"]  # back/escape: an open choice
     (d,) = only(result, "no-home-marking")
@@ -453,3 +453,18 @@ def test_a_broken_crosswalk_fails_its_declared_properties_with_counterexamples(
     witness = failed["stops_for_pedestrians"]["witness"]
     assert witness[-1] == "follow_path_pedestrian"
     assert failed["stops_for_pedestrians"]["location"]["file"].endswith("crosswalk.rl")
+
+
+def test_a_cycle_of_unguarded_immediate_transitions_is_a_livelock() -> None:
+    imm = ImmediateTrigger()
+    places = (Place("a", "a", initial=True), Place("b", "b"), Place("c", "c"),
+              Place("END", "END", end=True))
+    ts = (Transition("enter", "enter", ("a",), ("b",), MessageTrigger("pedestrian")),
+          Transition("spin", "spin", ("b",), ("c",), imm),
+          Transition("spin_back", "spin_back", ("c",), ("b",), imm),
+          Transition("leave", "leave", ("c",), ("END",), MessageTrigger("pedestrian")))
+    net = Net("n", "behaviour", places, ts, events=(PED,))
+    (d,) = only(check_nets([net]), "immediate-livelock")
+    assert d.element == "b"
+    assert d.witness == ("enter", "spin", "spin_back")
+    assert "spin -> spin_back" in d.message
