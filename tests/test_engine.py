@@ -539,8 +539,9 @@ def test_swap_gives_new_runs_the_new_version_while_running_ones_keep_theirs() ->
 def test_the_engine_and_simulator_import_no_ros() -> None:
     code = ("import sys, dispatcher.engine, dispatcher.loader, dispatcher.scenario, "
             "dispatcher.expr, rulelang.cmd_simulate; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0].startswith("
-            "('rclpy', 'rcl_', 'rmw', 'rosidl', 'std_msgs', 'geometry_msgs', 'rulelang_msgs'))))")
+            "tops = {m.split('.')[0] for m in sys.modules}; "
+            "print(sorted(t for t in tops if t.startswith(('rclpy', 'rcl_', 'rmw', 'rosidl')) "
+            "or t in ('std_msgs', 'geometry_msgs', 'rulelang_msgs')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False,
                          cwd=Path(__file__).resolve().parents[1], timeout=120)
     assert out.returncode == 0, out.stderr
