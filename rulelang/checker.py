@@ -196,6 +196,7 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int) -> list[Diagnostic]:
         return out  # the rest needs every reachable marking
     out += _termination(ss, at, deadlocks)
     out += immediate_livelock(ss, at)
+    out += shadowed(ss, at)
     for i, t in enumerate(net.transitions):
         if not ss.enabled_somewhere >> i & 1:
             out.append(at.transition("dead-transition", i, name=t.name))
@@ -260,6 +261,31 @@ def immediate_livelock(ss: StateSpace, at: _At) -> list[Diagnostic]:
         return [_at_marking(ss, at, "immediate-livelock", s, witness=ss.witness(s) + loop,
                             loop=" -> ".join(loop))]
     return []
+
+
+def shadowed(ss: StateSpace, at: _At) -> list[Diagnostic]:
+    """Transitions that are only ever enabled together with an unguarded immediate
+    transition that takes one of their input tokens: the immediate one fires first (it
+    needs no message), so they never get their turn."""
+    net = ss.net
+    auto = [isinstance(t.trigger, ImmediateTrigger) and t.trigger.guard is None
+            for t in net.transitions]
+    if net.kind == "plain" or not any(auto):
+        return []
+    free = 0  # transitions enabled in some marking without such a rival
+    for s in range(ss.num_states):
+        if ss.is_end(s):
+            continue
+        enabled = ss.enabled(s)
+        rivals = [u for u in enabled if auto[u]]
+        for t in enabled:
+            if not any(u != t and ss.pre[u] & ss.pre[t] for u in rivals):
+                free |= 1 << t
+    out = []
+    for i, tr in enumerate(net.transitions):
+        if ss.enabled_somewhere >> i & 1 and not free >> i & 1:
+            out.append(at.transition("shadowed-transition", i, name=tr.name))
+    return out
 
 
 # --------------------------------------------------------------------------- conflicts

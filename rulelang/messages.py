@@ -78,6 +78,9 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                         "its waiting state {home}", None),
     "immediate-livelock": ("error", "immediate transitions without a guard loop for ever: "
                            "{loop}", "give one of them a trigger or a guard"),
+    "shadowed-transition": ("warning", "transition {name!r} never gets its turn: wherever it is "
+                            "enabled, an immediate transition without a guard takes its token "
+                            "first", "guard the immediate transition, or remove this one"),
     "dead-transition": ("error", "transition {name!r} can never fire: it is enabled in no "
                         "reachable marking", None),
     "unreachable-place": ("error", "place {name!r} is marked in no reachable marking", None),

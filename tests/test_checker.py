@@ -468,3 +468,13 @@ def test_a_cycle_of_unguarded_immediate_transitions_is_a_livelock() -> None:
     assert d.element == "b"
     assert d.witness == ("enter", "spin", "spin_back")
     assert "spin -> spin_back" in d.message
+
+
+def test_a_transition_preempted_by_an_unguarded_immediate_one_is_shadowed() -> None:
+    places = (Place("a", "a", initial=True), Place("b", "b"), Place("END", "END", end=True))
+    ts = (Transition("now", "now", ("a",), ("b",), ImmediateTrigger()),
+          Transition("later", "later", ("a",), ("END",), MessageTrigger("pedestrian")),
+          Transition("done", "done", ("b",), ("END",), MessageTrigger("pedestrian")))
+    result = check_nets([Net("n", "behaviour", places, ts, events=(PED,))])
+    (d,) = only(result, "shadowed-transition")
+    assert d.element == "later" and d.severity == "warning"
