@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "diagram": "rulelang.cmd_diagram",
     "review": "rulelang.cmd_review",
     "timeline": "rulelang.cmd_timeline",
+    "monitor": "rulelang.cmd_monitor",
     "simulate": "rulelang.cmd_simulate",
     "deploy": "rulelang.cmd_deploy",
     "replay": "rulelang.cmd_replay",

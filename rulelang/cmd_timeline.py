@@ -28,7 +28,9 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _nets(explicit: Path | None, from_trace: str) -> tuple[list[Net], list[str]]:
+def find_nets(explicit: Path | None, from_trace: str) -> tuple[list[Net], list[str]]:
+    """The nets to name a run's events with: the folder given, else the trace's own, else
+    ./generated_nets; with the problems found loading them."""
     candidates = [explicit] if explicit is not None else [
         Path(from_trace) if from_trace else None, Path("generated_nets")]
     for folder in candidates:
@@ -46,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         first = read_run(args.run)  # once without nets: learn where its nets are
-        nets, problems = _nets(args.nets, first.nets_dir)
+        nets, problems = find_nets(args.nets, first.nets_dir)
         for problem in problems:
             print(f"warning: {problem}", file=sys.stderr)
         runlog = read_run(args.run, nets) if nets else first

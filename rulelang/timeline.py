@@ -279,7 +279,7 @@ def read_log(path: Path, nets: Sequence[Net] = ()) -> Run:
         except mcaplog.LogError as exc:
             raise RunError(f"{path}: record {rec.sequence} on {rec.topic}: {exc}") from None
         if rec.type == STATUS_TYPE:
-            run.items.append(_status_change(t, data))
+            run.items.append(status_change(t, data))
         elif rec.topic.startswith(INTERNAL_PREFIX):
             continue  # the dispatcher's own requests, config and drop reports
         elif rec.topic in namer.commands:
@@ -290,7 +290,8 @@ def read_log(path: Path, nets: Sequence[Net] = ()) -> Run:
     return _finish(run)
 
 
-def _status_change(t: float, data: dict[str, Any]) -> Change:
+def status_change(t: float, data: dict[str, Any]) -> Change:
+    """A `rulelang_msgs/msg/NetStatus` (as a dict) at time `t` as a change."""
     instance = _opt_int(data.get("instance"))
     parent = _opt_int(data.get("parent"))
     marking = data.get("marking") or []
