@@ -31,10 +31,10 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dispatcher.engine import Effect, Engine, Status  # noqa: E402
-from dispatcher.loader import load_bundle, load_net_bytes  # noqa: E402
-from dispatcher.program import Program, prepare  # noqa: E402
-from rulelang.netmodel import (  # noqa: E402
+from dispatcher.engine import Effect, Engine, Status
+from dispatcher.loader import load_bundle, load_net_bytes
+from dispatcher.program import Program, prepare
+from rulelang.netmodel import (
     Binary,
     CommandBinding,
     Const,
@@ -193,7 +193,7 @@ def main() -> int:
             # where every net fires, fewer events give the same precision in bounded time
             count = args.events if workload == "one_busy_rest_idle" else max(500, args.events // n)
             fn = (lambda n=n, c=count: crosswalks(n, c)) if workload == "crosswalk_flicker" \
-                else (lambda n=n, c=count: synthetic(workload, n, c))
+                else (lambda n=n, c=count, w=workload: synthetic(w, n, c))
             fn()  # warm-up
             rows[n] = max(fn() for _ in range(5))  # best of five: least disturbed by others
         base = rows[1]
