@@ -25,14 +25,16 @@ call back into the engine (they run in the middle of a step); a host queues inst
 Semantics: docs/contracts.md, "Execution semantics". Choices the contract leaves open:
   - Latest values are engine-wide, per event binding (name, topic, type, filter): a net started
     after a pose arrived can read that pose. Messages on topics no running net binds are
-    ignored (counted), exactly as a host that subscribes only to `subscriptions()` sees them.
+    ignored (counted), exactly as a host that subscribes only to `subscriptions()` sees them;
+    when the last net binding an event ends, its latest value is forgotten (never stale).
   - Instances fire in (instance priority desc, start order), transitions in (priority desc,
     declaration order).
   - An END notification that the parent cannot take yet (no enabled `Ended(net)` transition)
     is kept until one becomes enabled, or until the parent runs that net again.
   - `serial` waits until the same owner's previous run of the same net has ended or been killed.
   - A kill request succeeds when the requester is the instance's owner or has a strictly higher
-    priority (paper, section 4.2); children of a killed or ended instance are killed.
+    priority (paper, section 4.2); children of a killed or ended instance are killed. A sub-net
+    run is owned by its parent (owner `net#id`) and inherits the parent's priority.
 Cost per message: one dict lookup by topic, the filters of the bindings on that topic, and the
 enabled transitions listening to them; idle instances are never visited.
 """
@@ -523,6 +525,7 @@ class Engine:
                                   False))
         elif isinstance(a, XKill):
             self._serial.pop((inst.label, a.net), None)
+            inst.ended_pending = [n for n in inst.ended_pending if n != a.net]
             self._pending = deque(r for r in self._pending
                                   if not (r[0].parent is inst and r[0].net == a.net))
             for child in [c for c in inst.children if c.prog.name == a.net]:
