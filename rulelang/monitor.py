@@ -176,24 +176,26 @@ class Playback:
     def time_of(self, step: int) -> float:
         return 0.0 if step == 0 else self.changes[step - 1].t
 
-    def _items_upto(self, step: int) -> list[dict[str, Any]]:
-        """The messages and commands that had arrived by this step, newest first; those
-        since the previous step (what made this change) are marked new."""
-        t = self.time_of(step)
+    def _items_upto(self, step: int, t: float) -> list[dict[str, Any]]:
+        """The messages and commands that had arrived by time `t` (at or after the step),
+        newest first; those since the previous step (what made this change) are marked new."""
         end = bisect.bisect_right(self._item_times, t)
         prev_t = self.time_of(step - 1) if step > 0 else -1.0
         shown = self.items[max(0, end - LAST_ITEMS):end]
         return [_item_json(i, new=step > 0 and i.t > prev_t) for i in reversed(shown)]
 
-    def state(self, step: int) -> dict[str, Any]:
+    def state(self, step: int, at: float | None = None) -> dict[str, Any]:
+        """The state after `step` changes; `at` (a jump to a time) shows the time and the
+        messages up to then, which may lie after the step's own change."""
         step = max(0, min(step, self.steps))
+        t = self.time_of(step) if at is None else max(at, self.time_of(step))
         history = [c for c in self.changes[:step] if c.status in BEHAVIOUR_EVENTS]
         change = self.changes[step - 1] if step > 0 else None
         return {"mode": "playback", "step": step, "steps": self.steps,
-                "t": self.time_of(step), "end": self.run.end, "name": self.run.name,
+                "t": t, "end": self.run.end, "name": self.run.name,
                 "instances": state_json(self._states[step], self.views),
                 "change": None if change is None else _change_json(change),
-                "items": self._items_upto(step),
+                "items": self._items_upto(step, t),
                 "history": [_change_json(c) for c in reversed(history[-LAST_ITEMS:])],
                 "truncated": self.run.truncated}
 
@@ -306,7 +308,8 @@ class Source:
             return self.live.state()
         assert self.playback is not None
         if "t" in query:
-            return self.playback.state(self.playback.step_at(_float(query["t"][0])))
+            at = _float(query["t"][0])
+            return self.playback.state(self.playback.step_at(at), at)
         return self.playback.state(int(_float(query.get("step", ["0"])[0])))
 
 

@@ -9,36 +9,15 @@ from typing import Any
 import pytest
 import yaml
 from lxml import etree
+from review_runs import NETS, SHORT_STOP, simulate, write_mcap, write_trace
 
-from dispatcher import convert
-from dispatcher.engine import Status
 from dispatcher.loader import load_bundle
-from dispatcher.mcaplog import LogWriter, MsgDefs, encoder
 from dispatcher.scenario import Simulation, parse_scenario
 from rulelang import cli, timeline
 from rulelang.diagram import load_nets
 from rulelang.netmodel import Net
 
 REPO = Path(__file__).resolve().parent.parent
-NETS = REPO / "generated_nets"
-ELEMENT = {"kind": "stop", "id": 7, "position": {"x": 100.0, "y": 0.0, "z": 0.0}}
-
-# A short stop at an intersection: each step is asserted on below.
-SCENARIO = {
-    "name": "short stop",
-    "until": 20,
-    "steps": [
-        {"at": 1.0, "topic": "/user_gui/go_to_point",
-         "data": {"header": {"frame_id": "map"}, "pose": {"position": {"x": 1.0}}}},
-        {"at": 2.0, "topic": "/user_gui/start"},
-        {"at": 4.0, "topic": "/map_manager/next_element", "data": {**ELEMENT, "distance": 20.0}},
-        {"at": 6.0, "topic": "/local_nav/velocity", "data": {"data": 0.0}},
-        {"at": 8.0, "topic": "/event_monitor/merge", "data": {"data": False}},
-        {"at": 9.0, "topic": "/event_monitor/merge", "data": {"data": False}},
-        {"at": 10.0, "topic": "/event_monitor/merge", "data": {"data": True}},
-        {"at": 14.0, "topic": "/map_manager/element_passed", "data": {**ELEMENT, "distance": 0.0}},
-    ],
-}
 
 
 @pytest.fixture(scope="module")
@@ -49,41 +28,17 @@ def nets() -> list[Net]:
 @pytest.fixture(scope="module")
 def records() -> list[dict[str, Any]]:
     """A real simulation of the scenario against the shipped nets."""
-    result = Simulation(load_bundle(NETS), parse_scenario(SCENARIO)).run()
-    assert result.passed, result.failures
-    return result.records
+    return simulate(SHORT_STOP)
 
 
 @pytest.fixture(scope="module")
 def trace(records: list[dict[str, Any]], tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("trace") / "short.jsonl"
-    path.write_text("".join(json.dumps(r) + "\n" for r in records))
-    return path
+    return write_trace(records, tmp_path_factory.mktemp("trace") / "short.jsonl")
 
 
 @pytest.fixture(scope="module")
 def mcap_log(records: list[dict[str, Any]], tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The same run as the dispatcher node logs it: inputs and commands on their topics,
-    every status change as a NetStatus on /rulelang/status (via the node's own converter)."""
-    bag = tmp_path_factory.mktemp("log") / "short"
-    defs = MsgDefs()
-    encoders: dict[str, Any] = {}
-    with LogWriter(bag, defs) as log:
-        for rec in records:
-            if rec["kind"] in ("message", "command"):
-                topic, type_, data = rec["topic"], rec["type"], rec["data"]
-            elif rec["kind"] in ("fire", "status"):
-                topic, type_ = "/rulelang/status", "rulelang_msgs/msg/NetStatus"
-                status = Status("evolved" if rec["kind"] == "fire" else rec["status"], rec["t"],
-                                rec["net"], rec["instance"], rec.get("owner", ""),
-                                rec.get("parent"), rec.get("transition", ""),
-                                rec.get("trigger"), tuple(rec["marking"]))
-                data = convert.status_fields(status, "v1")
-            else:
-                continue
-            enc = encoders.setdefault(type_, encoder(type_, defs))
-            log.write(topic, type_, enc(data), log_time_ns=int(rec["t"] * 1e9) + 1_000_000_000)
-    return bag
+    return write_mcap(records, tmp_path_factory.mktemp("log") / "short")
 
 
 def _segments(run: timeline.Run, nets: list[Net], net: str) -> list[tuple[float, str]]:
