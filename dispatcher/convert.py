@@ -72,10 +72,10 @@ def message_class(type_name: str) -> type:
     try:
         module = importlib.import_module(f"{package}.msg")
         cls = getattr(module, name)
-        if not isinstance(cls, type):
-            raise AttributeError(name)
     except (ImportError, AttributeError) as exc:
         raise ConvertError(f"cannot import {type_name}: {exc}") from None
+    if not isinstance(cls, type):
+        raise ConvertError(f"{type_name} is not a message class")
     _classes[type_name] = cls
     return cls
 

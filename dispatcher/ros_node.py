@@ -490,11 +490,12 @@ class RosSession:
 
     def publish_raw(self, topic: str, type_: str, data: bytes) -> None:
         """Publish already-serialized bytes (tests use it to send a malformed message)."""
-        pub = self._pubs.get(topic)
-        if pub is None:
-            pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE)
-            self._pubs[topic] = pub
-        pub.publish(data)
+        self.publisher(topic, type_)
+        self._pubs[topic].publish(data)
+
+    def wait_matched(self, topic: str, timeout: float = 30.0) -> bool:
+        """Wait until a subscriber of `topic` has matched our publisher (DDS discovery)."""
+        return self.spin_until(lambda: self.subscriber_count(topic) > 0, timeout)
 
     def subscribe(self, topic: str, type_: str,
                   callback: Callable[[dict[str, Any]], None]) -> None:
@@ -505,6 +506,14 @@ class RosSession:
         pub = self._pubs.get(topic)
         return int(pub.get_subscription_count()) if pub is not None else \
             int(self.node.count_subscribers(topic))
+
+    def node_subscriptions(self, node_name: str, namespace: str = "/") -> dict[str, str]:
+        """The topics another node subscribes to now (from the ROS graph), with their types."""
+        try:
+            pairs = self.node.get_subscriber_names_and_types_by_node(node_name, namespace)
+        except Exception:  # noqa: BLE001 - the node is not (yet) in the graph
+            return {}
+        return {topic: types[0] for topic, types in pairs}
 
     def publish_clock(self, seconds: float) -> None:
         """Drive /clock (for nodes with use_sim_time)."""

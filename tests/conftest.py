@@ -1,0 +1,186 @@
+"""Shared fixtures. ROS 2: DDS kept on loopback, a ROS domain of our own per test session,
+helpers to run the dispatcher and the simulated car as separate processes."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+
+# Nothing this test suite runs may send DDS traffic beyond 127.0.0.1, whatever the shell says.
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_LOCALHOST_ONLY", None)
+
+
+def _claim_domain() -> tuple[int, IO[str]]:
+    """A ROS_DOMAIN_ID no other test session on this machine uses now: each candidate is a
+    lock file held for the whole session (other developers run their suites concurrently)."""
+    start = os.getpid() % 101
+    for k in range(101):
+        domain = 1 + (start + k) % 101
+        fh = open(f"/tmp/rulelang-ros-domain-{domain}.lock", "w")  # noqa: SIM115 - held open
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        return domain, fh
+    raise RuntimeError("no free ROS domain id (1..101) on this machine")
+
+
+_DOMAIN, _DOMAIN_LOCK = _claim_domain()
+os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
+
+
+def pytest_report_header() -> str:
+    return f"ROS_DOMAIN_ID={_DOMAIN} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
+
+
+def ros_child_env() -> dict[str, str]:
+    """The environment for a ROS child process: loopback, our domain, the message package."""
+    from dispatcher.ros_env import environment
+
+    env = environment()
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(_DOMAIN)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+# --------------------------------------------------------------------------- processes
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, interval: float = 0.05) -> bool:
+    """Poll, never sleep a fixed time: a loaded 2-core machine may be slow."""
+    end = time.monotonic() + timeout
+    while True:
+        if predicate():
+            return True
+        if time.monotonic() > end:
+            return False
+        time.sleep(interval)
+
+
+class Proc:
+    """A child process with its output in files (read them any time, no pipe deadlocks)."""
+
+    def __init__(self, name: str, argv: list[str], workdir: Path) -> None:
+        self.name = name
+        self.out_path = workdir / f"{name}.out"
+        self.err_path = workdir / f"{name}.err"
+        self._out = open(self.out_path, "w")  # noqa: SIM115 - closed in stop()
+        self._err = open(self.err_path, "w")  # noqa: SIM115
+        self.popen = subprocess.Popen(argv, stdout=self._out, stderr=self._err,
+                                      env=ros_child_env(), cwd=workdir,
+                                      start_new_session=True)
+
+    @property
+    def out(self) -> str:
+        return self.out_path.read_text(errors="replace")
+
+    @property
+    def err(self) -> str:
+        return self.err_path.read_text(errors="replace")
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def wait(self, timeout: float) -> int | None:
+        try:
+            return self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def kill9(self) -> None:
+        if self.alive():
+            os.kill(self.popen.pid, signal.SIGKILL)
+        self.popen.wait()
+
+    def stop(self, timeout: float = 15.0) -> int:
+        """SIGINT (a clean shutdown closes the log), SIGKILL if it hangs."""
+        if self.alive():
+            self.popen.send_signal(signal.SIGINT)
+            if self.wait(timeout) is None:
+                self.kill9()
+        self._out.close()
+        self._err.close()
+        return int(self.popen.returncode)
+
+
+def dispatcher_argv(nets: Path | str, log: Path | None, **params: Any) -> list[str]:
+    argv = [str(BIN / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
+            "-p", f"log:={log if log is not None else 'none'}"]
+    for key, value in params.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        argv += ["-p", f"{key}:={text}"]
+    return argv
+
+
+def start_dispatcher(workdir: Path, nets: Path | str, log: Path | None, name: str = "dispatcher",
+                     **params: Any) -> Proc:
+    proc = Proc(name, dispatcher_argv(nets, log, **params), workdir)
+    if not wait_for(lambda: "running bundle" in proc.out or not proc.alive(), 60):
+        proc.stop()
+        raise AssertionError(f"the dispatcher did not start:\n{proc.err}")
+    if not proc.alive():
+        raise AssertionError(f"the dispatcher exited:\n{proc.err}")
+    return proc
+
+
+def simcar_argv(scenario: Path, *extra: str) -> list[str]:
+    return [str(BIN / "rulelang-simcar"), str(scenario), "--nets", str(ROOT / "generated_nets"),
+            *extra]
+
+
+@pytest.fixture(scope="session")
+def probe() -> Iterator[Any]:
+    """This test process's own ROS node (through the project's ROS port), for publishing
+    requests and watching the dispatcher's topics and the ROS graph."""
+    from dispatcher.ros_node import RosSession
+
+    session = RosSession(f"rulelang_test_probe_{os.getpid()}")
+    yield session
+    session.close()
+
+
+class Inbox:
+    """Messages a probe subscription collected, polled by spinning the probe."""
+
+    def __init__(self, probe: Any, topic: str, type_: str) -> None:
+        self.items: list[dict[str, Any]] = []
+        self.probe = probe
+        probe.subscribe(topic, type_, self.items.append)
+
+    def wait(self, predicate: Callable[[dict[str, Any]], bool], timeout: float = 30.0
+             ) -> dict[str, Any] | None:
+        found: list[dict[str, Any]] = []
+
+        def done() -> bool:
+            found[:] = [m for m in self.items if predicate(m)]
+            return bool(found)
+
+        self.probe.spin_until(done, timeout)
+        return found[0] if found else None
+
+
+@pytest.fixture(scope="session")
+def inbox(probe: Any) -> Callable[[str, str], Inbox]:
+    made: dict[str, Inbox] = {}
+
+    def get(topic: str, type_: str) -> Inbox:
+        if topic not in made:
+            made[topic] = Inbox(probe, topic, type_)
+        return made[topic]
+
+    return get
