@@ -9,10 +9,11 @@ nowhere) raises `ProgramError` here, so the loader rejects it before anything ru
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
-from dispatcher.expr import ExprError, Fn, compile_expr, event_refs
+from dispatcher.expr import ExprError, Fn, Value, compile_expr, event_refs
 from rulelang.netmodel import (
     Action,
     CancelTimer,
@@ -282,3 +283,57 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
         kind=kind, event=event, key=key, timer=timer, child=child, guard=guard,
         actions=tuple(c.action(a, where) for a in t.actions),
         order=(-t.priority, i), reads=tuple(dict.fromkeys(reads)), source=t.source)
+
+
+# =========================================================================== params
+
+
+class ParamError(ValueError):
+    """Deployment parameters that do not fit the nets (unknown name, wrong type)."""
+
+
+def resolve_params(progs: Mapping[str, Program],
+                   overrides: Mapping[str, Mapping[str, Any]] | None) -> dict[str, dict[str, Value]]:
+    """Each net's parameter values: defaults, then `{net: {param: value}}`. A selector's
+    `<behaviour>.<param>` also takes `{behaviour: {param: value}}`. Raises `ParamError`."""
+    overrides = overrides or {}
+    errors: list[str] = []
+    known = {(n, p) for n, prog in progs.items() for p in prog.defaults}
+    for prog in progs.values():
+        if prog.net.kind == "selector":
+            known |= {(b, q) for b, _, q in (p.partition(".") for p in prog.defaults) if q}
+    if not isinstance(overrides, Mapping):
+        raise ParamError("parameters must be a mapping {net: {param: value}}")
+    for net, values in overrides.items():
+        if not isinstance(values, Mapping):
+            errors.append(f"parameters of {net!r} must be a mapping {{param: value}}")
+            continue
+        for name in values:
+            if (net, name) not in known:
+                errors.append(f"net {net!r} has no parameter {name!r}")
+    out: dict[str, dict[str, Value]] = {}
+    for net, prog in progs.items():
+        vals: dict[str, Value] = dict(prog.defaults)
+        for name, type_ in prog.param_types.items():
+            behaviour, dot, short = name.partition(".")
+            sources = [(behaviour, short)] if dot and prog.net.kind == "selector" else []
+            sources.append((net, name))  # applied last: an explicit selector value wins
+            for src, key in sources:
+                given = overrides.get(src)
+                if isinstance(given, Mapping) and key in given:
+                    vals[name] = _typed(given[key], type_, f"{src}.{key}", errors)
+        out[net] = vals
+    if errors:
+        raise ParamError("; ".join(dict.fromkeys(errors)))
+    return out
+
+
+def _typed(value: Any, type_: str, where: str, errors: list[str]) -> Value:
+    ok = {"bool": isinstance(value, bool),
+          "int": isinstance(value, int) and not isinstance(value, bool),
+          "float": isinstance(value, (int, float)) and not isinstance(value, bool),
+          "string": isinstance(value, str)}.get(type_, True)
+    if not ok:
+        errors.append(f"parameter {where} is a {type_}, got {value!r}")
+        return value
+    return float(value) if type_ == "float" else value
