@@ -546,3 +546,49 @@ def test_the_engine_and_simulator_import_no_ros() -> None:
                          cwd=Path(__file__).resolve().parents[1], timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+# --------------------------------------------------------------------------- against a reference
+
+
+def reference_run(places: int, ts: list[tuple[frozenset[int], frozenset[int], str, int]],
+                  messages: list[str]) -> tuple[set[int], list[int]]:
+    """The contract's rule 4 written the naive way: scan every transition on every message."""
+    marking, fired = {0}, []
+    for event in messages:
+        before = [i for i, (ins, _, ev, _) in enumerate(ts) if ev == event and ins <= marking]
+        for i in sorted(before, key=lambda i: (-ts[i][3], i)):
+            ins, outs, _, _ = ts[i]
+            if ins <= marking:
+                marking = (marking - ins) | outs
+                fired.append(i)
+    return marking, fired
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(2, 6).flatmap(lambda n: st.tuples(
+    st.just(n),
+    st.lists(st.tuples(st.frozensets(st.integers(0, n - 1), min_size=1, max_size=2),
+                       st.frozensets(st.integers(0, n - 1), max_size=2),
+                       st.sampled_from(["pedestrian", "no_pedestrian", "velocity"]),
+                       st.integers(0, 2)), min_size=1, max_size=8),
+    st.lists(st.sampled_from(["pedestrian", "no_pedestrian", "velocity"]), max_size=12))))
+def test_the_indexed_engine_fires_exactly_what_a_naive_scan_fires(case: Any) -> None:
+    n, ts, messages = case
+    names = [f"p{i}" for i in range(n)]
+    net = make_net("rand", [place(names[0], initial=True)] + [place(p) for p in names[1:]],
+                   [trans(f"t{i}", [names[p] for p in sorted(ins)], [names[p] for p in sorted(outs)],
+                          MessageTrigger(ev), priority=prio)
+                    for i, (ins, outs, ev, prio) in enumerate(ts)], forever=True)
+    h = Harness([net])
+    h.engine.request_run("rand")
+    payload = {"pedestrian": (PED, True), "no_pedestrian": (PED, False),
+               "velocity": ("/local_nav/velocity", 1.0)}
+    for k, ev in enumerate(messages):
+        topic, value = payload[ev]
+        h.send(1.0 + k, topic, data=value)
+    want_marking, want_fired = reference_run(n, ts, messages)
+    got = h.engine.marking("rand")
+    assert got == [tuple(names[i] for i in sorted(want_marking))] or (not want_marking and
+                                                                       got == [()])
+    assert h.fired() == [f"rand.t{i}" for i in want_fired]
