@@ -41,6 +41,7 @@ enabled transitions listening to them; idle instances are never visited.
 
 from __future__ import annotations
 
+import copy
 import heapq
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
@@ -491,6 +492,8 @@ class Engine:
                 self._status("error", inst, detail=f"command {a.command!r}: field "
                              f"{'.'.join(path)!r} could not be computed and is left out")
                 continue
+            if isinstance(value, (dict, list)):
+                value = copy.deepcopy(value)  # a host may convert it in place: keep ours intact
             box = fields
             for part in path[:-1]:
                 nxt = box.setdefault(part, {})
