@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rulelang.diagram import DiagramError, Format, load_nets, write_diagrams
+from rulelang.diagram import DiagramError, Format, load_nets, print_problems, write_diagrams
 
 
 def register(subparsers: Any) -> None:
@@ -26,8 +26,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     loaded = load_nets(args.inputs)
-    for problem in loaded.problems:
-        print(f"error: {problem}", file=sys.stderr)
+    print_problems(loaded)
     if not loaded.nets:
         if not loaded.problems:
             print("error: no nets found", file=sys.stderr)

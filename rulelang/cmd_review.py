@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rulelang.diagram import DiagramError, load_nets
+from rulelang.diagram import DiagramError, load_nets, print_problems
 from rulelang.review import build_site, write_site
 
 
@@ -25,8 +25,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     loaded = load_nets(args.inputs)
-    for problem in loaded.problems:
-        print(f"error: {problem}", file=sys.stderr)
+    print_problems(loaded)
     if not loaded.nets:
         if not loaded.problems:
             print("error: no nets found", file=sys.stderr)

@@ -31,7 +31,7 @@ from typing import Literal
 
 from lxml import etree
 
-from rulelang.diagnostics import Diagnostic
+from rulelang.diagnostics import Diagnostic, SourceCache, render_all
 from rulelang.exprtext import action_text, seconds_text, trigger_text
 from rulelang.netmodel import (
     Action,
@@ -437,13 +437,22 @@ def _compile_rules(paths: list[Path], out: LoadedNets) -> None:
     out.sources.update(result.sources)
     errors = [d for d in result.diagnostics if d.severity == "error"]
     if errors:
-        out.problems.append(f"the rules have {len(errors)} error(s); "
-                            "run `rulelang compile` to see them")
+        out.problems.append(f"the rules have {len(errors)} error(s), shown above; "
+                            "nothing is drawn from them")
         return
     for net in result.nets:
         out.nets.extend(read_pnml(render_pnml(net)))
     # As the manifest does (rulelang/output.py): the tasks start on their own.
     out.start.extend(sorted(n.name for n in out.nets if n.kind == "task"))
+
+
+def print_problems(loaded: LoadedNets) -> None:
+    """What went wrong loading, on stderr: the compiler's diagnostics as `rulelang compile`
+    shows them, then one line per problem."""
+    if loaded.diagnostics:
+        print(render_all(loaded.diagnostics, SourceCache(loaded.sources)), file=sys.stderr)
+    for problem in loaded.problems:
+        print(f"error: {problem}", file=sys.stderr)
 
 
 def load_nets(paths: Sequence[Path]) -> LoadedNets:

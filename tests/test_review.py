@@ -185,3 +185,17 @@ def test_the_real_checker_findings_reach_the_page(nets: list[Net]) -> None:
     assert deadlock[0] == "error" and "stop" in deadlock[2]
     assert deadlock[4] == "ini_done → pedestrian"
     assert _table(page, "stats")[1][2] == "5"  # reachable markings
+
+
+def test_rules_with_errors_are_reported_and_nothing_is_written(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rules = tmp_path / "rules"
+    rules.mkdir()
+    (rules / "car.rl").write_text((REPO / "rules" / "car.rl").read_text())
+    stop = (REPO / "rules" / "stop.rl").read_text().replace("on safe_merge ->", "on safe_mrge ->")
+    (rules / "stop.rl").write_text(stop)
+    assert cli.main(["review", str(rules), "-o", str(tmp_path / "site")]) == 1
+    err = capsys.readouterr().err
+    assert "error[unknown-event] unknown event 'safe_mrge'" in err
+    assert "did you mean 'safe_merge'?" in err and "Traceback" not in err
+    assert not (tmp_path / "site").exists()
