@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Literal as TLiteral
-from typing import Union
 
 from rulelang.diagnostics import Span
 
@@ -41,7 +40,7 @@ class Bool:
     span: Span
 
 
-Literal = Union[Number, String, Bool]
+Literal = Number | String | Bool
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,7 +77,7 @@ class BinaryOp:
     span: Span
 
 
-Expr = Union[Number, String, Bool, Name, CallExpr, UnaryOp, BinaryOp]
+Expr = Number | String | Bool | Name | CallExpr | UnaryOp | BinaryOp
 
 # --------------------------------------------------------------------------- actions
 
@@ -138,7 +137,7 @@ class Kill:
     span: Span
 
 
-Action = Union[Send, SetVar, StartTimer, CancelTimer, Run, Kill]
+Action = Send | SetVar | StartTimer | CancelTimer | Run | Kill
 
 # --------------------------------------------------------------------------- transitions
 
@@ -166,7 +165,7 @@ class ImmediateTrig:
     span: Span
 
 
-Trigger = Union[MessageTrig, TimeoutTrig, EndedTrig, ImmediateTrig]
+Trigger = MessageTrig | TimeoutTrig | EndedTrig | ImmediateTrig
 
 
 @dataclass(frozen=True, slots=True)
@@ -258,7 +257,7 @@ class SfOr:
     span: Span
 
 
-StateFormula = Union[SfMarked, SfNot, SfAnd, SfOr]
+StateFormula = SfMarked | SfNot | SfAnd | SfOr
 
 
 @dataclass(frozen=True, slots=True)
@@ -286,7 +285,7 @@ class LeadsToProp:
     span: Span
 
 
-PropertyDecl = Union[NeverProp, NeverSendProp, LeadsToProp]
+PropertyDecl = NeverProp | NeverSendProp | LeadsToProp
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,7 +9,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from typing import Protocol, Sequence
+from collections.abc import Sequence
+from typing import Protocol
 
 # Each module defines `register(subparsers)`, which adds its subparser and sets `func`
 # (a callable taking the parsed args and returning the exit code). Imported lazily so that

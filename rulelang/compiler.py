@@ -8,9 +8,9 @@ behaviours' activations. It collects every diagnostic; nets with errors are not 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
 
 from rulelang import ast
 from rulelang import netmodel as nm
@@ -144,7 +144,10 @@ def _build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Int
             continue
         seen_units.add(id(unit))
         for src in unit.messages_from:
+            seen = len(iface.schemas.problems)
             iface.schemas.add_package_dir(path.parent / src.value)
+            for problem in iface.schemas.problems[seen:]:
+                sink.add(make("bad-msg-file", src.span, problem=problem))
         for ev in unit.events:
             if _duplicate(("event", ev.name.name), ev.name.span, first, sink):
                 continue

@@ -32,6 +32,7 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "unknown-field": ("error", "{type} has no field {field!r}", "{hint}"),
     "unknown-message-type": ("warning", "message type {type!r} is not known here; its fields "
                              "are not checked", "declare its package with `messages from`"),
+    "bad-msg-file": ("error", "cannot read message definition: {problem}", None),
     "bad-message-type": ("error", "{type!r} is not a ROS 2 message type name",
                          "write it as package/msg/Type"),
     "bad-topic": ("error", "{topic!r} is not a valid ROS 2 topic name", "{hint}"),

@@ -13,7 +13,7 @@ import the compiler) and the checker can both build on it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, Union
+from typing import Literal
 
 # --------------------------------------------------------------------------- source map
 
@@ -32,7 +32,7 @@ class SourceRef:
 
 # --------------------------------------------------------------------------- expressions
 
-Scalar = Union[bool, int, float, str]
+Scalar = bool | int | float | str
 ValueType = Literal["bool", "int", "float", "string", "message", "any"]
 
 
@@ -82,7 +82,7 @@ class Call:
     args: tuple[Expr, ...]
 
 
-Expr = Union[Const, Ref, Unary, Binary, Call]
+Expr = Const | Ref | Unary | Binary | Call
 
 # Named functions a guard may call: name -> (argument types, result type). The engine
 # implements exactly these; the compiler type-checks calls against this table.
@@ -146,7 +146,7 @@ class KillNet:
     net: str
 
 
-Action = Union[Publish, SetGlobal, StartTimer, CancelTimer, RunNet, KillNet]
+Action = Publish | SetGlobal | StartTimer | CancelTimer | RunNet | KillNet
 
 # --------------------------------------------------------------------------- triggers
 
@@ -182,7 +182,7 @@ class ImmediateTrigger:
     guard: Expr | None = None
 
 
-Trigger = Union[MessageTrigger, TimeoutTrigger, EndedTrigger, ImmediateTrigger]
+Trigger = MessageTrigger | TimeoutTrigger | EndedTrigger | ImmediateTrigger
 
 # --------------------------------------------------------------------------- declarations
 
@@ -268,7 +268,7 @@ class StateOr:
     right: StateFormula
 
 
-StateFormula = Union[Marked, StateNot, StateAnd, StateOr]
+StateFormula = Marked | StateNot | StateAnd | StateOr
 
 
 @dataclass(frozen=True, slots=True)
@@ -305,7 +305,7 @@ class LeadsTo:
     source: SourceRef | None = None
 
 
-Property = Union[Never, NeverSendAfter, LeadsTo]
+Property = Never | NeverSendAfter | LeadsTo
 
 # --------------------------------------------------------------------------- structure
 

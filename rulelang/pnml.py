@@ -9,9 +9,9 @@ these files; it also reads plain P/T nets from other tools (kind ``plain``), for
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
-from typing import Iterable
 
 from lxml import etree
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 
 from rulelang.netmodel import ValueType
 
@@ -65,7 +65,7 @@ class Schemas:
             name = f"{msg.parent.parent.name}/msg/{msg.stem}"
             try:
                 types.update(get_types_from_msg(msg.read_text(encoding="utf-8"), name))
-            except Exception as exc:  # rosbags raises its own parse errors; report, go on
+            except (TypesysError, OSError, UnicodeDecodeError) as exc:
                 self.problems.append(f"{msg}: {exc}")
         if types:
             self.store.register(types)

@@ -114,7 +114,7 @@ def test_the_stop_net_holds_a_full_stop_before_checking_the_merge(
                                    "follow_path": ["follow_path"], "stop_again": ["stop_at_line"]}
     hold = net.place(nm.place_id("stop", "wait_for_safety"))
     assert hold.entry == (nm.StartTimer("safety", nm.Ref("param", "hold_time")),)
-    assert dict((p.name, p.default) for p in net.params)["hold_time"] == 1.0
+    assert {p.name: p.default for p in net.params}["hold_time"] == 1.0
 
 
 def test_the_yield_net_stops_only_while_merging_is_unsafe(shipped: CompileResult) -> None:

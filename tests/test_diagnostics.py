@@ -152,7 +152,7 @@ BROKEN = [
 def test_the_command_line_never_prints_a_traceback(rules: Path, text: str) -> None:
     (rules / "b.rl").write_text(text)
     proc = subprocess.run([sys.executable, "-m", "rulelang.cli", "compile", str(rules / "b.rl"),
-                           "-o", str(rules.parent / "out")], capture_output=True, text=True,
+                           "-o", str(rules.parent / "out")], check=False, capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout
@@ -162,6 +162,15 @@ def test_the_command_line_never_prints_a_traceback(rules: Path, text: str) -> No
 def test_a_missing_rules_folder_is_a_usage_error_with_exit_code_2(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "rulelang.cli", "compile",
                            str(tmp_path / "nope"), "-o", str(tmp_path / "out")],
-                          capture_output=True, text=True, timeout=60)
+                          check=False, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "no such file or folder" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_broken_msg_file_is_reported_at_the_messages_from_line(tmp_path: Path) -> None:
+    (tmp_path / "pkgs" / "my_msgs" / "msg").mkdir(parents=True)
+    (tmp_path / "pkgs" / "my_msgs" / "msg" / "Bad.msg").write_text("@@@ not a field\n")
+    (tmp_path / "iface.rl").write_text('interface iface {\n  messages from "pkgs"\n}\n')
+    (d,) = compile_paths([tmp_path / "iface.rl"]).diagnostics
+    assert where(d) == ("bad-msg-file", 2, 17)
+    assert "Bad.msg" in d.message

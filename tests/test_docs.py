@@ -17,7 +17,7 @@ DOCS = ROOT / "docs"
 
 
 def blocks(doc: Path, lang: str) -> list[str]:
-    return re.findall(rf"```{lang}\n(.*?)```", doc.read_text(), flags=re.S)
+    return re.findall(rf"```{lang}\n(.*?)```", doc.read_text(), flags=re.DOTALL)
 
 
 @pytest.fixture
