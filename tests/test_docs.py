@@ -57,3 +57,13 @@ def test_every_reference_example_parses_as_a_fragment(block: str) -> None:
     if text.count("{") > text.count("}"):
         text += "}\n" * (text.count("{") - text.count("}"))
     assert parse(text, "example.rl").diagnostics == []
+
+
+def test_the_diagrams_in_the_docs_are_those_of_the_committed_nets(tmp_path: Path) -> None:
+    from rulelang import cli
+
+    assert cli.main(["diagram", str(ROOT / "generated_nets"), "-o", str(tmp_path)]) == 0
+    shipped = sorted((DOCS / "pictures" / "diagrams").glob("*.svg"))
+    assert shipped, "no diagrams under docs/pictures/diagrams"
+    stale = [p.name for p in shipped if p.read_bytes() != (tmp_path / p.name).read_bytes()]
+    assert stale == [], f"rerun scripts/docs_pictures.py: {stale} differ from the nets"
