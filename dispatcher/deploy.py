@@ -12,11 +12,11 @@ Layout of a target folder::
 A bundle is written into `bundles/.tmp-*`, fsync'ed, renamed to `bundles/<version>`, and only
 then does `current` move (a new symlink renamed over the old one: `rename` is atomic), so a
 dispatcher never sees a half-written bundle. The version is a content hash of the manifest and
-the parameters, so deploying the same thing twice gives the same version.
+the net files and the parameters, so deploying the same thing twice gives the same version.
 
 A dispatcher accepts either such a target (it follows `current`), a bundle folder, or a plain
-compiled nets folder / its manifest.json (`generated_nets/`), whose version is then the hash
-of its manifest.
+compiled nets folder / its manifest.json (`generated_nets/`), whose version is then the same
+content hash.
 
 No ROS here: the node (`ros_node`) and the CLI (`rulelang deploy`) both use this module.
 """
@@ -104,15 +104,10 @@ def read_params(path: Path) -> dict[str, Any]:
     return value
 
 
-def manifest_version(directory: Path) -> str:
-    try:
-        return hashlib.sha256((directory / MANIFEST).read_bytes()).hexdigest()[:12]
-    except OSError:
-        return "unknown"
-
-
-def load_for_dispatch(path: str | Path, params_file: str | Path | None = None) -> LoadedBundle:
-    """Read and validate a whole bundle (never raises on bad content: see `.errors`)."""
+def load_for_dispatch(path: str | Path, params_file: str | Path | None = None,
+                      params_given: dict[str, Any] | None = None) -> LoadedBundle:
+    """Read and validate a whole bundle (never raises on bad content: see `.errors`).
+    Parameters: `params_given`, else the file `params_file`, else the bundle's params.yaml."""
     directory = bundle_dir(path)
     info: dict[str, Any] = {}
     problems: list[str] = []
@@ -124,15 +119,18 @@ def load_for_dispatch(path: str | Path, params_file: str | Path | None = None) -
         pass
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         problems.append(f"{BUNDLE_INFO} is unreadable: {exc}")
-    version = str(info.get("version") or manifest_version(directory))
     bundle = load_bundle(directory)
     params: dict[str, Any] = {}
     chosen = Path(params_file) if params_file else directory / PARAMS
-    if params_file or chosen.is_file():
+    if params_given is not None:
+        params = params_given
+    elif params_file or chosen.is_file():
         try:
             params = read_params(chosen)
         except DeployError as exc:
             problems.append(str(exc))
+    # A deployed bundle names its version; a plain nets folder gets the same content hash.
+    version = str(info.get("version") or bundle_version(directory, params))
     if bundle.programs and not bundle.errors:
         try:
             resolve_params(bundle.programs, params)
@@ -146,8 +144,23 @@ def load_for_dispatch(path: str | Path, params_file: str | Path | None = None) -
 # --------------------------------------------------------------------------- writing
 
 
-def bundle_version(manifest: bytes, params: dict[str, Any]) -> str:
-    digest = hashlib.sha256(manifest)
+def bundle_version(directory: Path, params: dict[str, Any]) -> str:
+    """A content hash: the manifest, every net file it lists (as they are, so a file changed
+    after compiling is another version) and the parameters."""
+    digest = hashlib.sha256()
+    try:
+        manifest = (directory / MANIFEST).read_bytes()
+        digest.update(manifest)
+        entries = json.loads(manifest).get("nets", [])
+    except (OSError, ValueError, AttributeError):
+        return "unknown"
+    for entry in entries if isinstance(entries, list) else []:
+        name = entry.get("file") if isinstance(entry, dict) else None
+        if isinstance(name, str) and "/" not in name and not name.startswith("."):
+            try:
+                digest.update(name.encode() + b"\0" + (directory / name).read_bytes())
+            except OSError:
+                digest.update(name.encode() + b"\0<missing>")
     digest.update(json.dumps(params, sort_keys=True, default=str).encode())
     return digest.hexdigest()[:12]
 
@@ -175,9 +188,8 @@ def deploy(nets_dir: str | Path, target: str | Path,
         loaded = load_for_dispatch(src, params_file)
         if loaded.errors:
             raise DeployError("the bundle is refused:\n  " + "\n  ".join(loaded.errors))
-    manifest_bytes = (src / MANIFEST).read_bytes()
-    manifest = json.loads(manifest_bytes)
-    version = bundle_version(manifest_bytes, params)
+    manifest = json.loads((src / MANIFEST).read_bytes())
+    version = bundle_version(src, params)
     root = Path(target)
     bundles = root / BUNDLES
     bundles.mkdir(parents=True, exist_ok=True)

@@ -82,7 +82,7 @@ def _load(config: dict[str, Any], nets: str | Path | None) -> LoadedBundle:
     where = nets or config.get("bundle")
     if not where:
         raise ReplayError("the log does not say which bundle ran; pass --nets")
-    loaded = load_for_dispatch(where)
+    loaded = load_for_dispatch(where, params_given=config.get("params") or {})
     if loaded.errors:
         raise ReplayError(f"the bundle {str(where)!r} does not load: " + "; ".join(loaded.errors))
     if nets is None and config.get("version") and loaded.version != config["version"]:

@@ -497,10 +497,12 @@ class RosSession:
         """Wait until a subscriber of `topic` has matched our publisher (DDS discovery)."""
         return self.spin_until(lambda: self.subscriber_count(topic) > 0, timeout)
 
-    def subscribe(self, topic: str, type_: str,
-                  callback: Callable[[dict[str, Any]], None]) -> None:
+    def subscribe(self, topic: str, type_: str, callback: Callable[[dict[str, Any]], None],
+                  latched: bool = False) -> None:
+        """`latched`: also receive what a transient-local publisher (the snapshot) last sent."""
         self.node.create_subscription(convert.message_class(type_), topic,
-                                      lambda m: callback(convert.msg_to_dict(m)), RELIABLE)
+                                      lambda m: callback(convert.msg_to_dict(m)),
+                                      LATCHED if latched else RELIABLE)
 
     def subscriber_count(self, topic: str) -> int:
         pub = self._pubs.get(topic)

@@ -157,17 +157,21 @@ def probe() -> Iterator[Any]:
 class Inbox:
     """Messages a probe subscription collected, polled by spinning the probe."""
 
-    def __init__(self, probe: Any, topic: str, type_: str) -> None:
+    def __init__(self, probe: Any, topic: str, type_: str, latched: bool = False) -> None:
         self.items: list[dict[str, Any]] = []
         self.probe = probe
-        probe.subscribe(topic, type_, self.items.append)
+        probe.subscribe(topic, type_, self.items.append, latched=latched)
 
-    def wait(self, predicate: Callable[[dict[str, Any]], bool], timeout: float = 30.0
-             ) -> dict[str, Any] | None:
+    def mark(self) -> int:
+        """Where the next test's messages begin (the inbox is shared by the session)."""
+        return len(self.items)
+
+    def wait(self, predicate: Callable[[dict[str, Any]], bool], timeout: float = 30.0,
+             since: int = 0) -> dict[str, Any] | None:
         found: list[dict[str, Any]] = []
 
         def done() -> bool:
-            found[:] = [m for m in self.items if predicate(m)]
+            found[:] = [m for m in self.items[since:] if predicate(m)]
             return bool(found)
 
         self.probe.spin_until(done, timeout)
@@ -180,7 +184,7 @@ def inbox(probe: Any) -> Callable[[str, str], Inbox]:
 
     def get(topic: str, type_: str) -> Inbox:
         if topic not in made:
-            made[topic] = Inbox(probe, topic, type_)
+            made[topic] = Inbox(probe, topic, type_, latched=topic == "/rulelang/snapshot")
         return made[topic]
 
     return get

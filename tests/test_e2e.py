@@ -96,6 +96,7 @@ def in_order(expected: list[tuple[str, dict[str, Any] | None]],
 def stop_run(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) -> Run:
     """The stop intersection, with a malformed message and bad requests sent mid-run."""
     dropped = inbox("/rulelang/dropped", M + "Dropped")
+    since = dropped.mark()
     seen_subs: list[dict[str, str]] = []
 
     def during(disp: Proc, car: Proc) -> None:
@@ -115,7 +116,7 @@ def stop_run(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) -
             probe.spin_once(0.1)
 
     run = run_scenario(tmp_path_factory.mktemp("stop"), "stop_intersection", during)
-    run.report["dropped"] = list(dropped.items)
+    run.report["dropped"] = list(dropped.items[since:])
     run.report["subscriptions"] = seen_subs
     return run
 
@@ -239,6 +240,7 @@ def test_a_module_killed_mid_scenario_leaves_the_dispatcher_running_and_the_dead
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(sc.params))
     log = tmp_path / "log"
     status = inbox("/rulelang/status", M + "NetStatus")
+    since = status.mark()
     disp = start_dispatcher(tmp_path, NETS, log, use_sim_time=True,
                             params=tmp_path / "params.yaml")
     main_car = Proc("car", simcar_argv(scenario, "--rate", str(RATE), "--report",
@@ -248,11 +250,13 @@ def test_a_module_killed_mid_scenario_leaves_the_dispatcher_running_and_the_dead
                                             "event_monitor", "--name", "simcar_monitors"),
                     tmp_path)
     try:
-        started = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk", 90)
+        started = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk", 90,
+                              since)
         assert started is not None, disp.err
         assert monitors.alive()
         monitors.kill9()
-        killed = status.wait(lambda m: m["event"] == "killed" and m["net"] == "crosswalk", 90)
+        killed = status.wait(lambda m: m["event"] == "killed" and m["net"] == "crosswalk", 90,
+                             since)
         assert killed is not None and "killed by selector" in killed["detail"]
         assert main_car.wait(sc.end / RATE + 60) == 0, main_car.err
         report = json.loads((tmp_path / "car.json").read_text())
@@ -266,7 +270,7 @@ def test_a_module_killed_mid_scenario_leaves_the_dispatcher_running_and_the_dead
         assert probe.wait_matched("/map_manager/next_element", 60)
         ahead({"kind": "crosswalk", "id": 10, "distance": 10.0})
         again = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk"
-                            and m["instance"] != started["instance"], 30)
+                            and m["instance"] != started["instance"], 30, since)
         assert again is not None
     finally:
         main_car.stop()
