@@ -1,0 +1,283 @@
+"""The dispatcher node: conversions with the real message classes, parameters, sim time,
+receptivity-driven subscriptions, run/kill/reload requests, snapshots, start-up errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from typing import Any
+
+import pytest
+from conftest import BIN, ROOT, dispatcher_argv, ros_child_env, start_dispatcher
+
+from dispatcher import convert
+from dispatcher.mcaplog import Decoder, MsgDefs
+
+NETS = ROOT / "generated_nets"
+M = "rulelang_msgs/msg/"
+ELEMENT = {"kind": "crosswalk", "id": 4, "distance": 20.0,
+           "position": {"x": 50.0, "y": 1.0, "z": 0.0}}
+
+
+# --------------------------------------------------------------------------- conversions
+
+SAMPLES: dict[str, dict[str, Any]] = {
+    M + "RegulatoryElement": {"header": {"stamp": {"sec": 3, "nanosec": 7}, "frame_id": "map"},
+                              **ELEMENT},
+    M + "TrafficLight": {"element_id": 2, "color": "amber", "distance": 12.5},
+    M + "LaneInfo": {"clear": True, "free_distance": 80.0},
+    M + "MonitorRequest": {"monitor": "merge", "enable": True, "element_id": 7,
+                           "position": {"x": 1.0, "y": 2.0, "z": 3.0}},
+    M + "StopAt": {"element_id": 7, "distance": 29.5, "position": {"x": 100.0, "y": 0.0,
+                                                                   "z": 0.0}},
+    M + "LaneChange": {"direction": "left", "max_distance": 300.0},
+    M + "NetStatus": {"event": "evolved", "instance": 3, "net": "stop", "owner": "selector#2",
+                      "parent": 2, "marking": ["stop", "x"], "transition": "stopped",
+                      "cause": "message:velocity", "detail": "", "bundle_version": "abc"},
+    M + "Snapshot": {"bundle_version": "v", "instances": [{"net": "a", "marking": ["p"]}]},
+    "geometry_msgs/msg/PoseStamped": {"pose": {"position": {"x": 1.5},
+                                               "orientation": {"w": 1.0}}},
+    "std_msgs/msg/Float64": {"data": 9.0},
+    "std_msgs/msg/Bool": {"data": True},
+    "std_msgs/msg/String": {"data": "autonomous driving"},
+    "std_msgs/msg/Empty": {},
+}
+
+
+def contains(small: Any, big: Any) -> bool:
+    if isinstance(small, dict):
+        return all(k in big and contains(v, big[k]) for k, v in small.items())
+    if isinstance(small, list):
+        return len(small) == len(big) and all(contains(a, b) for a, b in zip(small, big,
+                                                                             strict=True))
+    return bool(small == big)
+
+
+@pytest.mark.parametrize("type_name", sorted(SAMPLES))
+def test_a_dict_becomes_a_message_and_back_and_the_log_decoder_reads_it_alike(type_name):
+    from rclpy.serialization import serialize_message
+
+    msg = convert.dict_to_msg(type_name, SAMPLES[type_name])
+    assert type(msg).__name__ == type_name.rsplit("/", 1)[1]
+    back = convert.msg_to_dict(msg)
+    assert contains(SAMPLES[type_name], back)
+    # What replay sees (pure-Python CDR decoding with the logged schema) equals what the
+    # node handed the engine: the determinism of `rulelang replay` rests on this.
+    schema = MsgDefs().definition(type_name)
+    assert Decoder({type_name: schema}).decode(type_name, serialize_message(msg)) == back
+
+
+@pytest.mark.parametrize(("type_name", "data", "error"), [
+    ("std_msgs/msg/Float64", {"dat": 1.0}, "has no field 'dat'"),
+    ("std_msgs/msg/Float64", {"data": "fast"}, "expected a number"),
+    ("std_msgs/msg/Bool", {"data": 1}, "expected true/false"),
+    ("std_msgs/msg/Int8", {"data": 300}, "out of range"),
+    (M + "StopAt", {"position": 3}, "expected a message"),
+    (M + "NetStatus", {"marking": "stop"}, "expected a list"),
+    ("antigravity/msg/Fly", {}, "not installed"),
+    ("std_msgs/msg/NoSuchType", {}, "has no message"),
+    ("std_msgs.msg.Float64", {}, "not a ROS 2 message type name"),
+])
+def test_a_value_that_does_not_fit_is_a_clear_error(type_name, data, error):
+    with pytest.raises(convert.ConvertError, match=error):
+        convert.dict_to_msg(type_name, data)
+
+
+def test_any_installed_message_type_is_imported_by_name():
+    cls = convert.message_class("rosgraph_msgs/msg/Clock")
+    assert cls.__name__ == "Clock"
+    assert convert.message_class("builtin_interfaces/msg/Duration").__name__ == "Duration"
+
+
+def test_run_requests_are_checked_before_they_reach_the_engine():
+    order = convert.run_order({"net": "stop", "owner": "gui", "priority": 5, "mode": "serial",
+                               "args_json": json.dumps({"element": ELEMENT})})
+    assert (order.net, order.owner, order.priority, order.mode) == ("stop", "gui", 5, "serial")
+    assert order.args == {"element": ELEMENT}
+    for bad, why in (({"net": ""}, "without a net"), ({"net": "a", "mode": "x"}, "mode"),
+                     ({"net": "a", "args_json": "[1]"}, "JSON object"),
+                     ({"net": "a", "args_json": "{"}, "not JSON")):
+        with pytest.raises(convert.ConvertError, match=why):
+            convert.run_order(bad)
+    with pytest.raises(convert.ConvertError, match="neither"):
+        convert.kill_order({"net": "", "instance": 0})
+
+
+# --------------------------------------------------------------------------- start-up
+
+
+@pytest.mark.ros
+def test_a_dispatcher_with_no_nets_exits_with_a_clear_error(tmp_path):
+    out = subprocess.run(dispatcher_argv(tmp_path / "nothing", None), check=False,
+                         capture_output=True, text=True, timeout=120,
+                         env=ros_child_env())
+    assert out.returncode == 2
+    assert "cannot load the nets" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.ros
+def test_a_log_folder_that_holds_a_log_is_refused_at_start(tmp_path):
+    (tmp_path / "used").mkdir()
+    (tmp_path / "used" / "x_0.mcap").write_bytes(b"old")
+    out = subprocess.run(dispatcher_argv(NETS, tmp_path / "used"), check=False,
+                         capture_output=True, text=True, timeout=120,
+                         env=ros_child_env())
+    assert out.returncode == 2 and "already holds files" in out.stderr
+    assert (tmp_path / "used" / "x_0.mcap").read_bytes() == b"old"
+
+
+@pytest.mark.ros
+def test_parameter_overrides_that_do_not_fit_stop_the_start(tmp_path):
+    (tmp_path / "p.yaml").write_text("crosswalk: {slow_speed: fast}\n")
+    out = subprocess.run(dispatcher_argv(NETS, None, params=tmp_path / "p.yaml"), check=False,
+                         capture_output=True, text=True, timeout=120,
+                         env=ros_child_env())
+    assert out.returncode == 2 and "slow_speed" in out.stderr and "Traceback" not in out.stderr
+
+
+# --------------------------------------------------------------------------- sim time
+
+
+@pytest.mark.ros
+def test_the_nets_timers_run_on_the_node_clock_so_use_sim_time_works(tmp_path, probe, inbox):
+    status = inbox("/rulelang/status", M + "NetStatus")
+    snapshots = inbox("/rulelang/snapshot", M + "Snapshot")
+    s0, n0 = status.mark(), snapshots.mark()
+    disp = start_dispatcher(tmp_path, NETS, None, use_sim_time=True)
+    try:
+        probe.publish_clock(0.0)
+        first = snapshots.wait(lambda m: any(i["net"] == "start" for i in m["instances"]), 60,
+                               n0)
+        assert first is not None
+        assert probe.wait_matched("/clock", 60)
+
+        def start_marking() -> list[str]:
+            snaps = [m for m in snapshots.items[n0:] if m["instances"]]
+            return snaps[-1]["instances"][0]["marking"] if snaps else []
+
+        # Wall time passes, /clock stays below the 0.3 s of the ini timer: nothing fires.
+        for t in (0.1, 0.2, 0.29):
+            probe.publish_clock(t)
+            probe.spin_until(lambda: False, 0.5)
+        assert start_marking() == ["ini"]
+        assert not any(m["transition"] == "ini_timeout" for m in status.items[s0:])
+        # /clock passes 0.3 s: the timer expires at once.
+        probe.publish_clock(0.31)
+        fired = status.wait(lambda m: m["transition"] == "ini_timeout", 30, s0)
+        assert fired is not None and fired["stamp"]["sec"] == 0
+        assert 0.3 <= fired["stamp"]["nanosec"] / 1e9 <= 0.31
+    finally:
+        disp.stop()
+
+
+# --------------------------------------------------------------------------- requests
+
+
+@pytest.fixture(scope="module")
+def idle_dispatcher(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """A dispatcher that starts no net: the tests drive it with run/kill requests."""
+    work = tmp_path_factory.mktemp("idle")
+    disp = start_dispatcher(work, NETS, work / "log", start="none", snapshot_period=0.5)
+    yield disp
+    disp.stop()
+
+
+def subscriptions(probe: Any) -> dict[str, str]:
+    return {t: ty for t, ty in probe.node_subscriptions("rulelang_dispatcher").items()
+            if not t.startswith(("/rulelang/", "/parameter_events", "/clock"))}
+
+
+@pytest.mark.ros
+def test_run_and_kill_requests_subscribe_and_unsubscribe_exactly_the_nets_topics(
+        idle_dispatcher, probe, inbox):
+    status = inbox("/rulelang/status", M + "NetStatus")
+    s0 = status.mark()
+    assert probe.spin_until(lambda: "/rulelang/run" in probe.node_subscriptions(
+        "rulelang_dispatcher"), 60)
+    assert subscriptions(probe) == {}  # no net runs: nothing of the car is heard
+    run = probe.publisher("/rulelang/run", M + "RunRequest")
+    assert probe.wait_matched("/rulelang/run")
+    run({"net": "crosswalk", "owner": "test", "priority": 3,
+         "args_json": json.dumps({"element": ELEMENT})})
+    started = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk", 30, s0)
+    assert started is not None and started["owner"] == "test"
+    want = {"/event_monitor/pedestrian": "std_msgs/msg/Bool",
+            "/localization/pose": "geometry_msgs/msg/PoseStamped",
+            "/map_manager/element_passed": M + "RegulatoryElement"}
+    assert probe.spin_until(lambda: subscriptions(probe) == want, 30), subscriptions(probe)
+    # Another owner of lower priority may not kill it; its owner may.
+    kill = probe.publisher("/rulelang/kill", M + "KillRequest")
+    assert probe.wait_matched("/rulelang/kill")
+    kill({"net": "crosswalk", "owner": "intruder", "priority": 1})
+    refused = status.wait(lambda m: m["event"] == "refused", 30, s0)
+    assert refused is not None and "may not kill" in refused["detail"]
+    kill({"instance": started["instance"], "owner": "test", "priority": 3})
+    assert status.wait(lambda m: m["event"] == "killed" and
+                       m["instance"] == started["instance"], 30, s0)
+    assert probe.spin_until(lambda: subscriptions(probe) == {}, 30), subscriptions(probe)
+
+
+@pytest.mark.ros
+def test_a_late_joiner_gets_the_snapshot_of_the_running_nets(idle_dispatcher, probe, inbox):
+    status = inbox("/rulelang/status", M + "NetStatus")
+    s0 = status.mark()
+    run = probe.publisher("/rulelang/run", M + "RunRequest")
+    assert probe.wait_matched("/rulelang/run")
+    run({"net": "crosswalk", "owner": "late", "args_json": json.dumps({"element": ELEMENT})})
+    started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "late", 30, s0)
+    assert started is not None
+    assert status.wait(lambda m: m["instance"] == started["instance"]
+                       and m["transition"] == "ini_timeout", 30, s0)
+    # A monitor that joins now (a new latched subscription) still learns what runs.
+    late: list[dict[str, Any]] = []
+    probe.subscribe("/rulelang/snapshot", M + "Snapshot", late.append, latched=True)
+    assert probe.spin_until(lambda: any(
+        i["instance"] == started["instance"] and i["marking"] == ["watch_for_pedestrians"]
+        for m in late for i in m["instances"]), 30), late[-1:] if late else "no snapshot"
+    assert late[-1]["bundle_version"] == started["bundle_version"]
+    probe.publisher("/rulelang/kill", M + "KillRequest")({"net": "crosswalk", "owner": "late"})
+    assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "late", 30, s0)
+
+
+@pytest.mark.ros
+def test_a_reload_of_a_missing_bundle_is_refused_and_the_bundle_stays(idle_dispatcher, probe,
+                                                                      inbox, tmp_path):
+    results = inbox("/rulelang/reload_result", M + "ReloadResult")
+    r0 = results.mark()
+    reload = probe.publisher("/rulelang/reload", M + "ReloadRequest")
+    assert probe.wait_matched("/rulelang/reload")
+    reload({"path": str(tmp_path / "gone"), "request_id": "t1"})
+    answer = results.wait(lambda m: m["request_id"] == "t1", 30, r0)
+    assert answer is not None and not answer["accepted"]
+    assert answer["bundle_version"] == answer["previous_version"]
+    assert any("cannot load the nets" in e for e in answer["errors"])
+    assert "reload" in idle_dispatcher.err and "refused" in idle_dispatcher.err
+    # The same bundle again is accepted (the version stays: same content).
+    reload({"path": "", "request_id": "t2"})
+    again = results.wait(lambda m: m["request_id"] == "t2", 30, r0)
+    assert again is not None and again["accepted"]
+    assert again["bundle_version"] == answer["bundle_version"]
+
+
+@pytest.mark.ros
+def test_sigint_closes_the_log_cleanly(tmp_path):
+    disp = start_dispatcher(tmp_path, NETS, tmp_path / "log")
+    assert disp.stop() == 0
+    from dispatcher.mcaplog import read_log
+
+    log = read_log(tmp_path / "log")
+    assert not log.truncated
+    assert {"/rulelang/config", "/rulelang/run", "/rulelang/status"} <= {r.topic for r in
+                                                                        log.records}
+
+
+def test_the_console_scripts_find_the_message_package_without_any_ros_environment(tmp_path):
+    """Outside make, nothing sourced: the venv's .pth hook (dispatcher/ros_env.py) suffices."""
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    code = ("import rclpy; from rulelang_msgs.msg import NetStatus; rclpy.init(); "
+            "n = rclpy.create_node('envcheck'); n.create_publisher(NetStatus, '/x', 1); "
+            "print('ok')")
+    out = subprocess.run([str(BIN / "python"), "-c", code], check=False, capture_output=True,
+                         text=True, timeout=120, env=env, cwd=tmp_path)
+    assert out.stdout.strip() == "ok", out.stderr
