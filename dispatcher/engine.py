@@ -271,6 +271,11 @@ class Engine:
         """Deliver one message (a plain nested dict) received on `topic`."""
         self._advance_to(self.clock())
         self.stats["messages"] += 1
+        self._deliver(topic, data)
+        self._settle()
+        self._flush()  # also after timers that expired just before the message
+
+    def _deliver(self, topic: str, data: Any) -> None:
         keys = self._topic_keys.get(topic)
         if not keys:
             self.stats["ignored_messages"] += 1
@@ -296,8 +301,6 @@ class Engine:
             if self._guard(inst, t):
                 self._fire(inst, t, {"kind": "message", "event": t.event, "topic": topic,
                                      "data": data})
-        self._settle()
-        self._flush()
 
     def advance(self, now: float | None = None) -> None:
         """Let time pass up to `now` (default: the clock), expiring due timers in order."""

@@ -592,3 +592,11 @@ def test_the_indexed_engine_fires_exactly_what_a_naive_scan_fires(case: Any) -> 
     assert got == [tuple(names[i] for i in sorted(want_marking))] or (not want_marking and
                                                                        got == [()])
     assert h.fired() == [f"rand.t{i}" for i in want_fired]
+
+
+def test_receptivity_is_announced_after_a_timer_that_expired_before_an_ignored_message(
+        cw: Harness) -> None:
+    cw.engine.request_run("crosswalk")
+    cw.t = 0.5
+    cw.engine.on_message("/nobody/listens", {})  # expires the ini timer first
+    assert cw.recept[-1].listen_on == (PED,)
