@@ -255,7 +255,7 @@ def brief(data: Any, limit: int = 72) -> str:
                 if k in ("header", "stamp"):
                     continue
                 walk(f"{prefix}.{k}" if prefix else k, sub)
-        elif v not in (0, 0.0, "", [], False) or isinstance(v, bool) and prefix == "data":
+        elif v not in (0, 0.0, "", [], False) or prefix == "data":
             text = f"{v:g}" if isinstance(v, float) else json.dumps(v)
             parts.append(f"{prefix}={text}")
 

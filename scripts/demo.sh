@@ -1,0 +1,82 @@
+#!/usr/bin/env bash
+# `make demo`: the paper's stop-intersection scenario end to end over ROS 2.
+#  1. compile rules/ and check the nets;  2. deploy them as a bundle (what goes to the car);
+#  3. start the dispatcher and the simulated car as two processes, DDS on loopback, the car
+#     driving /clock at DEMO_RATE x real time (the dispatcher runs on that sim time);
+#  4. print the timeline (events, behaviour changes, commanded speed) from the dispatcher's
+#     log, replayed through the engine as a determinism check, and where the log is.
+# Run through make (it sets up .venv and the message package first); `bash scripts/demo.sh`
+# works too once set up. Environment: DEMO_RATE (default 2), DEMO_OUT (default out/demo).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+BIN=.venv/bin
+RATE=${DEMO_RATE:-2}
+OUT=${DEMO_OUT:-out/demo}
+SCENARIO=scenarios/stop_intersection.yaml
+# Never beyond 127.0.0.1; a domain of our own unless make chose one.
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 101) + 1 ))}
+
+[ -x "$BIN/rulelang-dispatcher" ] || { echo "demo: run 'make demo' (the set-up is missing)" >&2; exit 2; }
+
+STAMP=$(date +%Y%m%d-%H%M%S)
+RUN="$OUT/$STAMP"
+mkdir -p "$RUN"
+LOG="$RUN/log"
+
+step() { printf '\n== %s\n' "$*"; }
+
+step "compile rules/ -> $RUN/nets"
+"$BIN/rulelang" compile rules -o "$RUN/nets"
+
+step "check the rules and the compiled nets"
+"$BIN/rulelang" check rules
+"$BIN/rulelang" check "$RUN/nets"
+
+step "deploy the nets as a bundle -> $OUT/car"
+"$BIN/rulelang" deploy "$RUN/nets" "$OUT/car"
+
+DISPATCHER_PID=""
+cleanup() {
+    if [ -n "$DISPATCHER_PID" ] && kill -0 "$DISPATCHER_PID" 2>/dev/null; then
+        kill -INT "$DISPATCHER_PID" 2>/dev/null || true
+        for _ in $(seq 100); do kill -0 "$DISPATCHER_PID" 2>/dev/null || break; sleep 0.1; done
+        kill -KILL "$DISPATCHER_PID" 2>/dev/null || true
+    fi
+}
+trap cleanup EXIT
+
+step "start the dispatcher (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, sim time) and the simulated car (${RATE}x)"
+"$BIN/rulelang-dispatcher" --ros-args -p nets:="$OUT/car" -p log:="$LOG" -p use_sim_time:=true \
+    >"$RUN/dispatcher.out" 2>"$RUN/dispatcher.err" &
+DISPATCHER_PID=$!
+for _ in $(seq 600); do
+    grep -q "running bundle" "$RUN/dispatcher.out" 2>/dev/null && break
+    kill -0 "$DISPATCHER_PID" 2>/dev/null || { cat "$RUN/dispatcher.err" >&2; exit 1; }
+    sleep 0.1
+done
+grep -q "running bundle" "$RUN/dispatcher.out" || { echo "demo: the dispatcher did not start" >&2; exit 1; }
+cat "$RUN/dispatcher.out"
+
+"$BIN/rulelang-simcar" "$SCENARIO" --nets "$RUN/nets" --rate "$RATE" --report "$RUN/simcar.json"
+
+cleanup
+DISPATCHER_PID=""
+
+step "timeline of the run (from the dispatcher's log, replayed through the engine)"
+"$BIN/rulelang" replay "$LOG"
+
+step "commanded speed"
+"$BIN/python" - "$LOG" <<'PY'
+import sys
+from dispatcher.replay import replay
+rows = [r for r in replay(sys.argv[1]).timeline if r.kind in ("speed", "start", "end", "kill")]
+for r in rows:
+    print(f"{r.t:8.2f} s  {r.kind:<6} {r.text}")
+PY
+
+step "done"
+echo "log (MCAP, rosbag2 layout; opens in Foxglove, PlotJuggler, ros2 bag): $LOG"
+echo "replay it:   $BIN/rulelang replay $LOG"
+echo "other files: $RUN (dispatcher output, simulated car report)"
