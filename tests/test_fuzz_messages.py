@@ -1,0 +1,206 @@
+"""Malformed and unexpected messages through the engine, against a clean run of each scenario.
+
+Every shipped scenario is played twice on virtual time: clean, and with junk mixed in (data
+that is no message at all, messages on topics no net hears, messages whose filter fields are
+missing or of the wrong type, floods). The junk must not crash the engine, must be counted in
+its stats, and must not change one decision: the commands sent and the transitions fired are
+those of the clean run, at the same times.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from dispatcher.loader import Bundle, load_bundle
+from dispatcher.scenario import Message, Result, Scenario, Simulation, load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = {p.stem: p for p in sorted((ROOT / "scenarios").glob("*.yaml"))}
+EXAMPLES = int(os.environ.get("RULELANG_FUZZ_EXAMPLES", "100"))
+FUZZ = settings(max_examples=max(10, EXAMPLES // 2), deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                       HealthCheck.too_slow, HealthCheck.data_too_large])
+
+# Data that is not a message (a host bug, a broken bridge): never a dict.
+NOT_A_MESSAGE: list[Any] = [None, [], [{"data": True}], "data: true", 7, 2.5, True, b"\x00",
+                            ("data", True)]
+# Topics where every binding has a `where` filter on a field (docs/contracts.md): a message
+# whose filter field is missing or has the wrong type matches no event.
+FILTERED = {"/event_monitor/pedestrian": "data", "/event_monitor/merge": "data",
+            "/user_gui/manual_drive": "data", "/event_monitor/traffic_light": "color"}
+WRONG_VALUES: list[Any] = [None, "true", "false", 1, 0, 1.0, [True], {"data": True}, ""]
+UNHEARD = ["/nobody/listens", "/rulelang/status", "/local_nav/follow_path", "/", "",
+           "/event_monitor/pedestrian/extra", "/" + "x" * 10_000]
+COUNTERS = ("ignored_messages", "malformed_messages", "missing_field", "type_error")
+
+
+@pytest.fixture(scope="module")
+def bundle() -> Bundle:
+    b = load_bundle(ROOT / "generated_nets")
+    assert not b.errors, b.errors
+    return b
+
+
+@pytest.fixture(scope="module")
+def clean(bundle: Bundle) -> dict[str, Result]:
+    # Whether each scenario passes is tests/test_simulate.py's business; here the clean run
+    # is the baseline the junk runs must equal, expectations included.
+    return {name: Simulation(bundle, load_scenario(path)).run()
+            for name, path in SCENARIOS.items()}
+
+
+def decisions(result: Result) -> list[tuple[Any, ...]]:
+    """What the executive decided: every command and every firing, with its time."""
+    out: list[tuple[Any, ...]] = []
+    for r in result.records:
+        if r["kind"] == "command":
+            out.append(("command", round(r["t"], 6), r["net"], r["topic"], repr(r["data"])))
+        elif r["kind"] == "fire":
+            out.append(("fire", round(r["t"], 6), r["net"], r["transition"]))
+    return out
+
+
+def bad_filter_fields(field: str) -> list[dict[str, Any]]:
+    """Missing, misspelt or of the wrong type: a Bool's `data` as anything but a bool, a
+    traffic light's `color` as anything but a string."""
+    right = str if field == "color" else bool
+    wrong = [v for v in WRONG_VALUES if not isinstance(v, right)]
+    return [{}, {"other": True}] + [{field: v} for v in wrong] + [
+        {field: {"nested": "red"}}, {field.upper(): "red" if field == "color" else True}]
+
+
+def with_junk(sc: Scenario, junk: list[Message]) -> Scenario:
+    out = copy.deepcopy(sc)
+    out.messages = out.messages + junk  # after the genuine ones at the same instant
+    return out
+
+
+def instants(sc: Scenario) -> list[float]:
+    """Every instant a genuine message arrives, and a little after it (junk then sits
+    between two genuine messages, where a net waits)."""
+    times = sorted({m.at for m in sc.messages})
+    return times + [t + 0.05 for t in times]
+
+
+def play_and_compare(bundle: Bundle, clean: Result, sc: Scenario, junk: list[Message]) -> Result:
+    result = Simulation(bundle, with_junk(sc, junk)).run()
+    assert result.failures == clean.failures
+    assert decisions(result) == decisions(clean)
+    stats, base = result.stats, clean.stats
+    assert stats["messages"] == base["messages"] + len(junk)
+    assert stats["matched_messages"] == base["matched_messages"], "junk matched an event"
+    counted = sum(stats[k] - base[k] for k in COUNTERS)
+    assert counted >= len(junk), f"only {counted} of {len(junk)} junk messages counted"
+    return result
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_data_that_is_not_a_message_on_any_topic_changes_no_decision_and_is_counted(
+        bundle: Bundle, clean: dict[str, Result], name: str) -> None:
+    sc = load_scenario(SCENARIOS[name])
+    topics = sorted({m.topic for m in sc.messages} | set(bundle.topic_types()))
+    junk = [Message(t, topic, data) for t in instants(sc) for topic in topics  # type: ignore[arg-type]
+            for data in NOT_A_MESSAGE]
+    result = play_and_compare(bundle, clean[name], sc, junk)
+    base = clean[name].stats
+    # Each is either on a topic nobody hears at that moment or malformed: exactly one count.
+    assert (result.stats["ignored_messages"] + result.stats["malformed_messages"]
+            == base["ignored_messages"] + base["malformed_messages"] + len(junk))
+    assert result.stats["malformed_messages"] > base["malformed_messages"]
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_messages_on_topics_no_net_hears_change_no_decision_and_are_counted(
+        bundle: Bundle, clean: dict[str, Result], name: str) -> None:
+    sc = load_scenario(SCENARIOS[name])
+    junk = [Message(t, topic, {"data": True, "kind": "stop", "distance": 1.0})
+            for t in instants(sc) for topic in UNHEARD]
+    result = play_and_compare(bundle, clean[name], sc, junk)
+    assert result.stats["ignored_messages"] == clean[name].stats["ignored_messages"] + len(junk)
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_a_missing_or_wrongly_typed_filter_field_on_a_known_topic_changes_no_decision(
+        bundle: Bundle, clean: dict[str, Result], name: str) -> None:
+    sc = load_scenario(SCENARIOS[name])
+    junk = [Message(t, topic, data) for t in instants(sc)
+            for topic, field in FILTERED.items() for data in bad_filter_fields(field)]
+    result = play_and_compare(bundle, clean[name], sc, junk)
+    base = clean[name].stats
+    assert result.stats["type_error"] > base["type_error"]
+    assert result.stats["missing_field"] > base["missing_field"]
+
+
+def test_a_flood_on_one_topic_changes_no_decision_and_every_message_is_counted(
+        bundle: Bundle, clean: dict[str, Result]) -> None:
+    """100,000 junk messages on the pedestrian topic while the crosswalk watches it (and
+    20,000 non-messages on the pose topic) in one stretch of two seconds."""
+    name = "crosswalk_pedestrians"
+    sc = load_scenario(SCENARIOS[name])
+    start = min(m.at for m in sc.messages if m.topic == "/event_monitor/pedestrian")
+    junk = bad_filter_fields("data")
+    flood = [Message(start + 0.01 + i * 2e-5, "/event_monitor/pedestrian",
+                     junk[i % len(junk)]) for i in range(100_000)]
+    flood += [Message(start + 0.01 + i * 1e-4, "/localization/pose", None)  # type: ignore[arg-type]
+              for i in range(20_000)]
+    result = play_and_compare(bundle, clean[name], sc, flood)
+    # All of it was heard (the crosswalk listened), none dropped as unheard.
+    assert result.stats["ignored_messages"] == clean[name].stats["ignored_messages"]
+    assert result.stats["malformed_messages"] == clean[name].stats["malformed_messages"] + 20_000
+
+
+JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+                    lambda inner: st.lists(inner, max_size=3)
+                    | st.dictionaries(st.text(max_size=6), inner, max_size=3), max_leaves=8)
+
+
+@st.composite
+def junk_message(draw: st.DrawFn, topics: list[str]) -> tuple[str, Any]:
+    kind = draw(st.sampled_from(["not-a-message", "bad-filter", "unheard"]))
+    if kind == "not-a-message":
+        return draw(st.sampled_from(topics)), draw(JSON.filter(lambda v: not isinstance(v, dict)))
+    if kind == "bad-filter":
+        topic = draw(st.sampled_from(sorted(FILTERED)))
+        field = FILTERED[topic]
+        wrong = JSON.filter(lambda v: not isinstance(v, str if field == "color" else bool))
+        data = draw(st.dictionaries(st.text(max_size=6).filter(lambda k: k != field), JSON,
+                                    max_size=3))
+        if draw(st.booleans()):
+            data[field] = draw(wrong)
+        return topic, data
+    topic = draw(st.sampled_from(UNHEARD) | st.text(max_size=20).map(lambda s: "/zz/" + s))
+    return topic, draw(JSON)
+
+
+@FUZZ
+@given(st.data())
+def test_random_junk_at_random_times_changes_no_decision(
+        bundle: Bundle, clean: dict[str, Result], data: st.DataObject) -> None:
+    name = data.draw(st.sampled_from(sorted(SCENARIOS)))
+    sc = load_scenario(SCENARIOS[name])
+    topics = sorted(bundle.topic_types())
+    junk = [Message(data.draw(st.floats(0.0, sc.end)), *data.draw(junk_message(topics)))
+            for _ in range(data.draw(st.integers(1, 40)))]
+    play_and_compare(bundle, clean[name], sc, junk)
+
+
+@pytest.mark.xfail(strict=True, reason="dispatcher/engine.py stores any dict on a topic "
+                   "without a filter as the event's latest value: a velocity message without "
+                   "`data` replaces the real speed (later guards read the junk and fail), and "
+                   "a go_to_point without `pose` fires `plan_route` with its fields left out. "
+                   "Over ROS a typed subscription cannot deliver such a dict, but the engine "
+                   "and the simulator have no message schema to refuse it")
+@pytest.mark.parametrize(("name", "topic"), [("traffic_light", "/local_nav/velocity"),
+                                             ("stop_intersection", "/user_gui/go_to_point")])
+def test_a_message_missing_the_fields_its_nets_read_changes_no_decision(
+        bundle: Bundle, clean: dict[str, Result], name: str, topic: str) -> None:
+    sc = load_scenario(SCENARIOS[name])
+    junk = [Message(t, topic, {}) for t in instants(sc)]
+    play_and_compare(bundle, clean[name], sc, junk)
