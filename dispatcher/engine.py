@@ -360,6 +360,11 @@ class Engine:
             self.stats["run_errors"] += 1
             self._status_net("error", run.net, run.owner, detail=f"cannot run: {error}",
                              parent=run.parent)
+            if run.parent is not None and run.parent.alive:
+                # A run that cannot start counts as over at once: the selector goes back to
+                # `select` (the default behaviour) instead of waiting out the deadline.
+                run.parent.ended_pending.append(run.net)
+                self._mark_dirty(run.parent.id)
             return RunTicket(None, error=error)
         iid = self._next_id
         self._next_id += 1

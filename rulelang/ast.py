@@ -304,6 +304,8 @@ class Behaviour:
     joins: tuple[Join, ...]
     properties: tuple[PropertyDecl, ...]
     span: Span
+    # `finally { ... }`: the END place's entry actions (run however END is reached).
+    finally_actions: tuple[Action, ...] = ()
     # Members that may appear once but were written twice, for a diagnostic.
     repeated: tuple[tuple[str, Span], ...] = ()
 

@@ -307,8 +307,12 @@ class _NetBuilder:
             self.sink.add(make("forever-with-end", b.name.span, name=self.name))
         if not b.forever and not uses_end and b.states:
             self.sink.add(make("missing-end", b.name.span, name=self.name))
+        if b.forever and b.finally_actions:
+            self.sink.add(make("finally-on-forever", b.name.span, name=self.name))
         if uses_end or not b.forever:
-            places.append(nm.Place(place_of[END], END, end=True, source=_ref(b.name.span)))
+            places.append(nm.Place(place_of[END], END, end=True,
+                                   entry=self.actions(b.finally_actions),
+                                   source=_ref(b.name.span)))
         for timer in self.awaited_timers:
             if timer.name not in self.started_timers:
                 self.sink.add(make("unknown-timer", timer.span, name=timer.name,

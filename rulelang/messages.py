@@ -45,6 +45,8 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                     "add a transition `-> END`, or declare the net `forever`"),
     "forever-with-end": ("error", "{name!r} is declared forever but has transitions to END",
                          None),
+    "finally-on-forever": ("error", "{name!r} is declared forever, so its `finally` never runs",
+                           None),
     "end-is-reserved": ("error", "END is the end place and cannot be declared as a state", None),
     "activation-on-task": ("error", "a task cannot have an activation; only behaviours are "
                            "started by the selector", "write `behaviour` instead of `task`"),

@@ -208,7 +208,6 @@ def _unquote(raw: str) -> str:
     return "".join(out)
 
 
-_SINGLE_MEMBERS = ("doc", "activate", "priority", "deadline", "forever")
 
 
 @v_args(inline=True, meta=True)
@@ -297,11 +296,15 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
                              if isinstance(m, (ast.NeverProp, ast.NeverSendProp,
                                                ast.LeadsToProp))),
             span=self._span(meta),
+            finally_actions=single.get("finally", ()),
             repeated=tuple(repeated),
         )
 
     def doc(self, meta: Meta, text: Token) -> _Single:
         return _Single("doc", _unquote(str(text)), self._span(meta))
+
+    def finally_block(self, meta: Meta, actions: tuple[ast.Action, ...]) -> _Single:
+        return _Single("finally", actions, self._span(meta))
 
     def activate(self, meta: Meta, event: Token, guard: ast.Expr | None,
                  passing: tuple[ast.Arg, ...] | None) -> _Single:

@@ -16,6 +16,9 @@ behaviour crosswalk {
   param confirm_timeout = 2.0        # s to wait for the monitors' first report
   param end_timeout = 90.0           # s the selector waits for END before killing it
 
+  # However the behaviour ends, the pedestrian monitor is not needed any more.
+  finally { send watch(monitor = "pedestrians", enable = false, element_id = element.id, position = element.position) }
+
   initial state watch_for_pedestrians {
     entry {
       send watch(monitor = "pedestrians", enable = true, element_id = element.id, position = element.position)

@@ -17,6 +17,11 @@ behaviour overtaking {
   param wait_timeout = 20.0          # s to wait for the conditions
   param end_timeout = 90.0           # s
 
+  finally {
+    send watch(monitor = "left_lane", enable = false)
+    send watch(monitor = "right_gap", enable = false)
+  }
+
   # The paper's start/evaluateCond: every report re-evaluates the conditions.
   initial state evaluate {
     entry {
@@ -45,10 +50,7 @@ behaviour overtaking {
   }
 
   state return_right {
-    entry {
-      send switch_lane(direction = "right", max_distance = 0.0)
-      send watch(monitor = "left_lane", enable = false)
-    }
+    entry { send switch_lane(direction = "right", max_distance = 0.0) }
     on lane_switched when lane_switched.data == "right" -> END as back
   }
 

@@ -17,6 +17,8 @@ behaviour roundabout {
   param confirm_timeout = 2.0        # s for a report at the line
   param end_timeout = 120.0          # s
 
+  finally { send watch(monitor = "roundabout", enable = false, element_id = element.id, position = element.position) }
+
   initial state approach {
     entry {
       send reduce_speed(data = approach_speed)
@@ -38,10 +40,7 @@ behaviour roundabout {
   }
 
   state enter {
-    entry {
-      send follow_path(data = entry_speed)
-      send watch(monitor = "roundabout", enable = false, element_id = element.id, position = element.position)
-    }
+    entry { send follow_path(data = entry_speed) }
     on element_passed when element_passed.id == element.id -> END as inside
   }
 

@@ -16,6 +16,8 @@ behaviour stop {
   param crossing_speed = 3.0         # m/s through the intersection
   param end_timeout = 120.0          # s the selector waits for END
 
+  finally { send watch(monitor = "merge", enable = false, element_id = element.id, position = element.position) }
+
   initial state stop {
     entry {
       send watch(monitor = "merge", enable = true, element_id = element.id, position = element.position)

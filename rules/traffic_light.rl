@@ -17,6 +17,8 @@ behaviour traffic_light {
   param proceed_speed = 9.0          # m/s through the intersection
   param end_timeout = 180.0          # s (a long red)
 
+  finally { send watch(monitor = "traffic_light", enable = false, element_id = element.id, position = element.position) }
+
   initial state check_traffic_light {
     entry {
       send watch(monitor = "traffic_light", enable = true, element_id = element.id, position = element.position)

@@ -16,6 +16,8 @@ behaviour yield {
   param confirm_timeout = 3.0        # s for the monitors' first report
   param end_timeout = 120.0          # s
 
+  finally { send watch(monitor = "merge", enable = false, element_id = element.id, position = element.position) }
+
   initial state check_merge {
     entry {
       send watch(monitor = "merge", enable = true, element_id = element.id, position = element.position)

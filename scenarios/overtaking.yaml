@@ -22,10 +22,12 @@ steps:
   # the left lane closes during the switch: abort and return right
   - {at: 8.0, topic: /event_monitor/left_lane, data: {clear: false, free_distance: 30.0}}
   - expect: {at: 8.0, topic: /local_nav/switch_lane, data: {direction: right, max_distance: 0.0}}
-  - expect: {at: 8.0, topic: /event_monitor/request, data: {monitor: left_lane, enable: false}}
   - expect_marking: {at: 8.0, net: overtaking, marking: [return_right]}
   - expect_none: {from: 5.0, to: 10.9, topic: /local_nav/follow_path}
   - {at: 11.0, topic: /local_nav/lane_switched, data: {data: right}}
+  # back in the right lane: END, and the behaviour's `finally` switches its monitors off
+  - expect: {at: 11.0, topic: /event_monitor/request, data: {monitor: left_lane, enable: false}}
+  - expect: {at: 11.0, topic: /event_monitor/request, data: {monitor: right_gap, enable: false}}
   - expect_marking: {at: 11.0, net: overtaking, running: false}
   - expect: {at: 11.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   # second attempt: the earlier lane and zone reports are not reused, fresh ones are needed

@@ -19,9 +19,9 @@ steps:
   - expect_none: {from: 5.0, to: 13.9, topic: /local_nav/follow_path}
   - {at: 14.0, topic: /event_monitor/merge, data: {data: true}}
   - expect: {at: 14.0, topic: /local_nav/follow_path, data: {data: 3.0}}
-  - expect: {at: 14.0, topic: /event_monitor/request, data: {monitor: roundabout, enable: false}}
   - expect_marking: {at: 14.0, net: roundabout, marking: [enter]}
   - {at: 18.0, topic: /map_manager/element_passed, data: {kind: roundabout, id: 20, distance: 0.0}}
+  - expect: {at: 18.0, topic: /event_monitor/request, data: {monitor: roundabout, enable: false, element_id: 20}}
   - expect_marking: {at: 18.0, net: roundabout, running: false}
   - expect: {at: 18.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   # a second roundabout with no report at the line: wait for the gap

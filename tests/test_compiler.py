@@ -86,7 +86,10 @@ def test_the_crosswalk_net_is_the_papers_figure_6(shipped: CompileResult) -> Non
         "stop_no_pedestrian": (["stop"], ["reduce_speed"], "on no_pedestrian"),
     }
     assert entry_commands(net) == {"watch_for_pedestrians": ["watch"],
-                                   "reduce_speed": ["reduce_speed"], "stop": ["stop_at_line"]}
+                                   "reduce_speed": ["reduce_speed"], "stop": ["stop_at_line"],
+                                   "END": ["watch"]}
+    (off,) = net.end_places[0].entry
+    assert isinstance(off, nm.Publish) and (("enable",), nm.Const(False)) in off.fields
     watch = net.place(nm.place_id("crosswalk", "watch_for_pedestrians"))
     assert nm.StartTimer("confirm", nm.Ref("param", "confirm_timeout")) in watch.entry
     close = net.transition(nm.transition_id("crosswalk", "follow_path_pose"))
@@ -111,7 +114,8 @@ def test_the_stop_net_holds_a_full_stop_before_checking_the_merge(
         "stop_again_safe_merge": (["stop_again"], ["follow_path"], "on safe_merge"),
     }
     assert entry_commands(net) == {"stop": ["watch", "stop_at_line"],
-                                   "follow_path": ["follow_path"], "stop_again": ["stop_at_line"]}
+                                   "follow_path": ["follow_path"], "stop_again": ["stop_at_line"],
+                                   "END": ["watch"]}
     hold = net.place(nm.place_id("stop", "wait_for_safety"))
     assert hold.entry == (nm.StartTimer("safety", nm.Ref("param", "hold_time")),)
     assert {p.name: p.default for p in net.params}["hold_time"] == 1.0
@@ -132,7 +136,7 @@ def test_the_yield_net_stops_only_while_merging_is_unsafe(shipped: CompileResult
         "stop_safe_merge": (["stop"], ["slow"], "on safe_merge"),
     }
     assert entry_commands(net) == {"check_merge": ["watch"], "slow": ["reduce_speed"],
-                                   "stop": ["stop_at_line"]}
+                                   "stop": ["stop_at_line"], "END": ["watch"]}
 
 
 def test_the_traffic_light_net_stops_unless_green_or_committed_on_amber(
@@ -155,7 +159,7 @@ def test_the_traffic_light_net_stops_unless_green_or_committed_on_amber(
         "crossed": (["follow_path"], ["END"], "on element_passed when"),
     }
     assert entry_commands(net) == {"check_traffic_light": ["watch"], "stop": ["stop_at_line"],
-                                   "follow_path": ["follow_path"]}
+                                   "follow_path": ["follow_path"], "END": ["watch"]}
     safe = net.transition(nm.transition_id("traffic_light", "safe_stop")).trigger.guard
     speed = nm.Ref("event", "velocity", ("data",))
     assert safe == nm.Binary(">=", nm.Ref("event", "amber_light", ("distance",)), nm.Binary(
@@ -177,8 +181,8 @@ def test_the_roundabout_net_yields_to_circulating_traffic(shipped: CompileResult
         "inside": (["enter"], ["END"], "on element_passed when"),
     }
     assert entry_commands(net) == {"approach": ["reduce_speed", "watch"],
-                                   "wait_gap": ["stop_at_line"],
-                                   "enter": ["follow_path", "watch"]}
+                                   "wait_gap": ["stop_at_line"], "enter": ["follow_path"],
+                                   "END": ["watch"]}
 
 
 def test_the_overtaking_net_is_the_papers_figure_9(shipped: CompileResult) -> None:
@@ -200,6 +204,7 @@ def test_the_overtaking_net_is_the_papers_figure_9(shipped: CompileResult) -> No
         "left_lane", "front_car", "overtaking_zone"}
     assert net.activation is not None
     assert net.activation.trigger.event == "front_car"
+    assert entry_commands(net)["END"] == ["watch", "watch"]
 
 
 def test_the_start_net_runs_the_selector_and_the_default_behaviour(

@@ -174,3 +174,9 @@ def test_a_broken_msg_file_is_reported_at_the_messages_from_line(tmp_path: Path)
     (d,) = compile_paths([tmp_path / "iface.rl"]).diagnostics
     assert where(d) == ("bad-msg-file", 2, 17)
     assert "Bad.msg" in d.message
+
+
+def test_finally_on_a_net_that_never_ends_is_an_error(rules: Path) -> None:
+    ds = diagnose(rules, "t", "import car\ntask t {\n  forever\n  finally { send user_info(data = \"x\") }\n"
+                              "  state s { on pose -> s }\n}\n")
+    assert [where(d) for d in ds] == [("finally-on-forever", 2, 6)]

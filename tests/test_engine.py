@@ -349,6 +349,16 @@ def test_inputs_reach_the_child_and_a_missing_net_is_an_error_not_a_crash() -> N
     assert any(s.kind == "error" and "ghost" in s.net for s in h.statuses)
 
 
+def test_a_sub_net_that_cannot_start_counts_as_ended_for_its_parent() -> None:
+    parent = make_net("parent", ini("run"), place("run", RunNet("ghost")), place("done"),
+                      trans("over", "run", "done", EndedTrigger("ghost")), forever=True)
+    h = Harness([parent])
+    h.engine.request_run("parent")
+    h.at(0.3)
+    assert h.engine.marking("parent") == [("done",)]
+    assert any(s.kind == "error" and s.net == "ghost" for s in h.statuses)
+
+
 # --------------------------------------------------------------------------- owners and modes
 
 
