@@ -1,0 +1,407 @@
+"""Cost curves: compile + check time against the number of behaviours, dispatch cost against
+the number of running nets, and net start time cold and warm. JSON on stdout.
+
+Three parts, each with its baseline measured in the same run:
+
+  compile   rule sets of 7, 70 and 700 behaviours and tasks: the shipped rules, plus
+            variants of the shipped behaviours written into a temporary folder (renamed, with
+            activations that cannot overlap: their own `next_element.kind`, or for an
+            activation without a kind a band of its event's value). Time of
+            `compile_paths` and of `check_nets` (what `rulelang check` runs), and the growth
+            exponent b of t = a * n^b from a least-squares fit in log-log space. Baseline:
+            the shipped set (n = 7).
+  dispatch  the engine with 1, 10, 100 and 1,000 running nets: one active net answering a
+            ping with a pong, the others instances of the shipped behaviours waiting for
+            their events. Events per second and reaction latency (on_message until the
+            command is handed to the host), for an event on a topic the idle nets do not
+            bind and for one they bind but do not wait for now. Baseline: 1 net.
+  start     per shipped net: cold start (read the file, parse, validate against the PNML
+            grammar, prepare, start an instance) and warm start (the prepared net is cached,
+            as the dispatcher holds every net of its bundle: start an instance only).
+            Compared with the paper (section 7.2) where its text gives a figure.
+
+    .venv/bin/python benchmarks/bench_scale.py                     # everything
+    .venv/bin/python benchmarks/bench_scale.py --only dispatch --events 20000
+    .venv/bin/python benchmarks/bench_scale.py --sizes 7,70        # a quick run
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import os
+import platform
+import re
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from dispatcher.engine import Effect, Engine
+from dispatcher.loader import load_bundle
+from dispatcher.program import Program, prepare
+from rulelang.checker import check_nets
+from rulelang.compiler import compile_paths
+from rulelang.netmodel import (
+    CommandBinding,
+    Const,
+    EventBinding,
+    MessageTrigger,
+    Net,
+    Place,
+    Publish,
+    Transition,
+)
+from rulelang.pnml import read_pnml
+
+RULES = ROOT / "rules"
+NETS = ROOT / "generated_nets"
+# The paper (section 7.2, Fig. 21) states one number in its text: reaction times of the
+# executive layer average 47 ms on an i7-6700 (event in -> command out, including ROS).
+# Its start-time curve (request -> initial marking set) is only drawn, not stated.
+PAPER_REACTION_MS = 47.0
+
+
+def percentiles(samples: list[float]) -> dict[str, float]:
+    if not samples:
+        return {}
+    s = sorted(samples)
+
+    def at(q: float) -> float:
+        return s[min(len(s) - 1, int(q * len(s)))]
+    return {"p50": at(0.50), "p90": at(0.90), "p99": at(0.99), "max": s[-1],
+            "mean": statistics.fmean(s)}
+
+
+def rounded(d: dict[str, float], digits: int = 4) -> dict[str, float]:
+    return {k: round(v, digits) for k, v in d.items()}
+
+
+def loglog_exponent(xs: list[float], ys: list[float]) -> float | None:
+    """b of y = a * x^b, fitted by least squares on (log x, log y)."""
+    if len(xs) < 2 or min(ys) <= 0:
+        return None
+    fit = statistics.linear_regression([math.log(x) for x in xs], [math.log(y) for y in ys])
+    return round(fit.slope, 3)
+
+
+# =========================================================================== compile + check
+
+_UNIT = re.compile(r"^(\s*)(behaviour|task)\s+(\w+)", re.MULTILINE)
+_KIND = re.compile(r'(\.kind\s*==\s*")(\w+)(")')
+_ACTIVATE = re.compile(r"^(\s*activate\s+on\s+(\w+)\s+when\s+)(.+)$", re.MULTILINE)
+
+
+def behaviour_files() -> dict[str, str]:
+    """The shipped rule files that hold a behaviour (name -> text)."""
+    out = {}
+    for path in sorted(RULES.glob("*.rl")):
+        text = path.read_text()
+        m = _UNIT.search(text)
+        if m and m.group(2) == "behaviour":
+            out[m.group(3)] = text
+    return out
+
+
+def variant(name: str, text: str, copy: int) -> tuple[str, str]:
+    """Copy `copy` of behaviour `name`: renamed, with an activation no other copy shares."""
+    new = f"{name}_v{copy}"
+    text = _UNIT.sub(lambda m: f"{m.group(1)}{m.group(2)} {new}" if m.group(3) == name
+                     else m.group(0), text, count=1)
+    if _KIND.search(text):
+        text = _KIND.sub(lambda m: f"{m.group(1)}{m.group(2)}_v{copy}{m.group(3)}", text)
+    else:
+        # No kind to rename (overtaking starts on a front car's speed): a band of the value
+        # per copy, so that the selector's activations stay mutually exclusive.
+        text = _ACTIVATE.sub(lambda m: f"{m.group(1)}{m.group(2)}.data >= {copy * 1000}.0 "
+                             f"and {m.group(2)}.data < {copy * 1000 + 1000}.0 and "
+                             f"({m.group(3).strip()})", text, count=1)
+    return new, text
+
+
+def write_rule_set(directory: Path, size: int) -> int:
+    """The shipped rules plus variants until `size` behaviours and tasks; returns how many
+    rule files hold a behaviour or task."""
+    directory.mkdir(parents=True)
+    # car.rl reads the project's own message definitions relative to the rules folder.
+    (directory.parent / "interfaces").symlink_to(ROOT / "interfaces")
+    for path in RULES.glob("*.rl"):
+        shutil.copy(path, directory / path.name)
+    units = sum(1 for p in directory.glob("*.rl") if _UNIT.search(p.read_text()))
+    shipped = sorted(behaviour_files().items())
+    copy = 0
+    while units < size:
+        name, text = shipped[copy % len(shipped)]
+        new, body = variant(name, text, copy // len(shipped) + 1)
+        (directory / f"{new}.rl").write_text(body)
+        units += 1
+        copy += 1
+    return units
+
+
+def measure_compile(sizes: list[int], repeat: int) -> dict[str, Any]:
+    rows = []
+    check_nets(compile_paths([RULES]).nets)  # warm-up: grammar, interface, message types
+    with tempfile.TemporaryDirectory() as tmp:
+        for size in sizes:
+            rules = Path(tmp) / f"set{size}" / "rules"
+            units = write_rule_set(rules, size)
+            compile_s, check_s = [], []
+            for _ in range(repeat):
+                gc.collect()
+                t = time.perf_counter()
+                result = compile_paths([rules])
+                compile_s.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                checked = check_nets(result.nets)
+                check_s.append(time.perf_counter() - t)
+            errors = [d for d in result.diagnostics + checked.diagnostics
+                      if d.severity == "error"]
+            selector = next((s for s in checked.stats if s.net == "selector"), None)
+            rows.append({
+                "behaviours_and_tasks": units, "nets": len(result.nets),
+                "compile_errors": sum(d.severity == "error" for d in result.diagnostics),
+                "check_errors": len(errors),
+                "check_warnings": sum(d.severity == "warning" for d in checked.diagnostics),
+                "places": sum(s.places for s in checked.stats),
+                "transitions": sum(s.transitions for s in checked.stats),
+                "reachable_markings": sum(s.reachable_markings for s in checked.stats),
+                "selector_transitions": selector.transitions if selector else None,
+                "compile_s": round(min(compile_s), 4), "check_s": round(min(check_s), 4),
+                "total_s": round(min(compile_s) + min(check_s), 4)})
+            print(json.dumps(rows[-1]), file=sys.stderr)
+    base = rows[0]
+    for r in rows:
+        r["total_vs_baseline"] = round(r["total_s"] / base["total_s"], 2)
+        r["per_behaviour_ms"] = round(1000 * r["total_s"] / r["behaviours_and_tasks"], 3)
+    n = [float(r["behaviours_and_tasks"]) for r in rows]
+    keys = ("compile_s", "check_s", "total_s")
+    # The fit over all sizes includes the fixed cost of a run (grammar, interface, message
+    # types), which flattens it; the exponent between neighbouring sizes shows the trend.
+    return {"baseline": f"the shipped rules ({base['behaviours_and_tasks']} behaviours and "
+                        "tasks)", "repeat": repeat, "rows": rows,
+            "growth_exponent": {k: loglog_exponent(n, [r[k] for r in rows]) for k in keys},
+            "growth_exponent_between_sizes": [
+                {"from": int(n[i]), "to": int(n[i + 1]),
+                 **{k: loglog_exponent(n[i:i + 2], [r[k] for r in rows[i:i + 2]])
+                    for k in keys}} for i in range(len(rows) - 1)]}
+
+
+# =========================================================================== dispatch
+
+PING, PONG = "/bench/ping", "/bench/pong"
+ROUNDS = 5
+PASSED = "/map_manager/element_passed"
+ELEMENT = {"kind": "stop", "id": 1, "distance": 20.0, "position": {"x": 50.0, "y": 0.0, "z": 0.0}}
+
+
+def pingpong(topic: str, event: EventBinding) -> Net:
+    """The active net: every event on `topic` answers with a pong (two states, forever)."""
+    pong = CommandBinding("pong", PONG, "std_msgs/msg/Float64")
+    send = Publish("pong", PONG, "std_msgs/msg/Float64", ((("data",), Const(1.0)),))
+    places = (Place("a", "a", initial=True), Place("b", "b"))
+    ts = (Transition("ab", "ab", ("a",), ("b",), MessageTrigger(event.name), (send,)),
+          Transition("ba", "ba", ("b",), ("a",), MessageTrigger(event.name), (send,)))
+    return Net(f"pingpong_{topic.strip('/').replace('/', '_')}", "task", places, ts,
+               forever=True, events=(event,), commands=(pong,))
+
+
+class Host:
+    """An engine host that times each reaction. The engine's clock is virtual and stands
+    still while events are measured, so no timer fires and every idle net stays where it
+    waits; the latency is wall time (perf_counter)."""
+
+    def __init__(self, programs: list[Program]) -> None:
+        self.t = 0.0
+        self.sent_at = 0
+        self.latencies: list[float] = []
+        self.engine = Engine(programs, clock=lambda: self.t, on_effect=self.on_effect)
+
+    def on_effect(self, e: Effect) -> None:
+        if e.topic == PONG:
+            self.latencies.append((time.perf_counter_ns() - self.sent_at) / 1e3)  # µs
+
+
+def idle_programs() -> list[Program]:
+    bundle = load_bundle(NETS)
+    return [p for n, p in sorted(bundle.programs.items()) if p.net.kind == "behaviour"]
+
+
+def start_idle(host: Host, running: int, idle: list[Program]) -> None:
+    for i in range(running - 1):
+        prog = idle[i % len(idle)]
+        host.engine.request_run(prog.name, owner=f"idle{i}", args={"element": dict(ELEMENT)})
+    host.t = 0.35  # past every start sequence (the 0.3 s `ini` timers)
+    host.engine.advance()
+
+
+def bound_not_waited(idle: list[Program]) -> EventBinding:
+    """An event binding of the idle nets whose topic none of them waits on once started."""
+    host = Host(idle)
+    start_idle(host, 1 + len(idle), idle)
+    quiet = set(host.engine.subscriptions()) - host.engine.receptive_topics()
+    for prefer in (PASSED, *sorted(quiet)):
+        if prefer in quiet:
+            return next(e for p in idle for e in p.net.events if e.topic == prefer)
+    raise SystemExit("every topic of the idle nets is waited on; no case (b)")
+
+
+def dispatch_case(running: int, events: int, event: EventBinding,
+                  idle: list[Program]) -> dict[str, Any]:
+    active = pingpong(event.topic, event)
+    host = Host([prepare(active), *idle])
+    engine = host.engine
+    start_idle(host, running, idle)
+    idle_bound = event.topic in engine.subscriptions()
+    idle_waiting = event.topic in engine.receptive_topics()
+    engine.request_run(active.name, owner="bench")
+    alive = len(engine.instances())
+    data = {"data": 1.0} if event.topic == PING else {**ELEMENT, "id": 999_999}
+    for _ in range(min(1000, events // 10)):  # warm-up
+        engine.on_message(event.topic, data)
+    host.latencies.clear()
+    fired = engine.stats["fired"]
+    # The machine is shared: throughput is the best of a few rounds (the rounds a neighbour
+    # did not disturb); the latency percentiles are over every event of every round.
+    rounds = []
+    gc.collect()
+    gc.disable()  # a collection in the middle would be charged to one event
+    try:
+        for _ in range(ROUNDS):
+            t = time.perf_counter()
+            for _ in range(events // ROUNDS):
+                host.sent_at = time.perf_counter_ns()
+                engine.on_message(event.topic, data)
+            rounds.append((time.perf_counter() - t) / (events // ROUNDS))
+    finally:
+        gc.enable()
+    events = ROUNDS * (events // ROUNDS)
+    assert len(host.latencies) == events, (len(host.latencies), events)
+    assert engine.stats["fired"] - fired == events, "an idle net reacted"
+    elapsed = min(rounds) * events
+    assert len(engine.instances()) == alive
+    return {"running_nets": alive, "topic": event.topic, "events": events,
+            "idle_nets_bind_it": idle_bound, "idle_nets_wait_on_it": idle_waiting,
+            "events_per_second": round(events / elapsed),
+            "us_per_event": round(1e6 * elapsed / events, 3),
+            "reaction_latency_us": rounded(percentiles(host.latencies), 2)}
+
+
+def measure_dispatch(counts: list[int], events: int) -> dict[str, Any]:
+    idle = idle_programs()
+    out: dict[str, Any] = {"baseline": f"{counts[0]} running net", "rows": [],
+                           "growth_exponent_us_per_event": {}}
+    for event in (EventBinding("ping", PING, "std_msgs/msg/Float64"), bound_not_waited(idle)):
+        rows = []
+        for n in counts:
+            row = dispatch_case(n, events, event, idle)
+            rows.append(row)
+            print(json.dumps(row), file=sys.stderr)
+        base = rows[0]["us_per_event"]
+        for r in rows:
+            r["cost_vs_baseline"] = round(r["us_per_event"] / base, 3)
+        out["rows"] += rows
+        out["growth_exponent_us_per_event"][event.topic] = loglog_exponent(
+            [float(r["running_nets"]) for r in rows], [r["us_per_event"] for r in rows])
+    return out
+
+
+# =========================================================================== start
+
+def measure_start(repeat: int) -> dict[str, Any]:
+    rows = []
+    names = [p.stem for p in sorted(NETS.glob("*.pnml"))]
+    read_pnml((NETS / f"{names[0]}.pnml").read_bytes())  # the grammar is loaded once
+    for name in names:
+        path = NETS / f"{name}.pnml"
+        args = {"element": dict(ELEMENT)}
+        cold, warm = [], []
+        cached = prepare(read_pnml(path.read_bytes())[0])
+        for _ in range(repeat):
+            t = time.perf_counter()
+            prog = prepare(read_pnml(path.read_bytes())[0])
+            engine = Engine([prog], clock=time.monotonic)
+            engine.request_run(name, args=args)
+            cold.append((time.perf_counter() - t) * 1000)
+            engine = Engine([cached], clock=time.monotonic)
+            t = time.perf_counter()
+            engine.request_run(name, args=args)
+            warm.append((time.perf_counter() - t) * 1000)
+            assert engine.instances(), name
+        rows.append({"net": name, "bytes": path.stat().st_size,
+                     "cold_ms": rounded(percentiles(cold), 3),
+                     "warm_ms": rounded(percentiles(warm), 3)})
+        rows[-1]["cold_over_warm"] = round(rows[-1]["cold_ms"]["p50"]
+                                           / rows[-1]["warm_ms"]["p50"], 1)
+    worst_cold = max(r["cold_ms"]["p50"] for r in rows)
+    return {"baseline": "warm start of the same net in the same run", "repeat": repeat,
+            "rows": rows, "paper": {
+                "reaction_ms_mean": PAPER_REACTION_MS,
+                "start_ms": None,
+                "note": "the paper's text gives no number for its start-time curve (Fig. 21, "
+                        "dotted line: request -> initial marking, XML and Java classes "
+                        "loaded per run); its one stated figure is the 47 ms mean reaction",
+                "worst_cold_start_ms_p50": worst_cold,
+                "worst_cold_start_vs_paper_reaction": round(worst_cold / PAPER_REACTION_MS, 4)}}
+
+
+# =========================================================================== main
+
+def machine() -> dict[str, Any]:
+    model = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+        mem_kb = next(int(line.split()[1]) for line in
+                      Path("/proc/meminfo").read_text().splitlines()
+                      if line.startswith("MemTotal"))
+    except (OSError, StopIteration):
+        mem_kb = 0
+    return {"cpus": os.cpu_count(), "cpu_model": model, "memory_gb": round(mem_kb / 2**20, 1),
+            "python": platform.python_version(), "platform": platform.platform()}
+
+
+def _ints(text: str) -> list[int]:
+    return [int(x) for x in text.split(",") if x.strip()]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", choices=("compile", "dispatch", "start"), action="append",
+                    help="run only these parts (repeatable); default: all")
+    ap.add_argument("--sizes", type=_ints, default=[7, 70, 700],
+                    help="behaviours and tasks per rule set (the first is the baseline)")
+    ap.add_argument("--repeat", type=int, default=3, help="compile/check runs per size (best)")
+    ap.add_argument("--nets", type=_ints, default=[1, 10, 100, 1000],
+                    help="running nets in the dispatch part (the first is the baseline)")
+    ap.add_argument("--events", type=int, default=20_000, help="events per dispatch case")
+    ap.add_argument("--start-repeat", type=int, default=200)
+    args = ap.parse_args()
+    parts = args.only or ["compile", "dispatch", "start"]
+    runners: dict[str, Callable[[], dict[str, Any]]] = {
+        "compile": lambda: measure_compile(args.sizes, args.repeat),
+        "dispatch": lambda: measure_dispatch(args.nets, args.events),
+        "start": lambda: measure_start(args.start_repeat)}
+    report: dict[str, Any] = {"benchmark": "rulelang scale", "machine": machine(),
+                              "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])}
+    for part in parts:
+        started = time.perf_counter()
+        report[part] = runners[part]()
+        report[part]["seconds"] = round(time.perf_counter() - started, 1)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
