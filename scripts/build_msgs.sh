@@ -36,10 +36,11 @@ export PATH="$VENV/bin:$PATH"
 if [ -f "$BUILD/CMakeCache.txt" ] && ! grep -q "CMAKE_INSTALL_PREFIX:PATH=$PREFIX\$" "$BUILD/CMakeCache.txt"; then
     rm -rf "$BUILD"
 fi
+mkdir -p "$(dirname "$BUILD")"
 cmake -S "$SRC" -B "$BUILD" -DCMAKE_INSTALL_PREFIX="$PREFIX" -DPython3_EXECUTABLE="$PY" \
     -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
     "-DCMAKE_INSTALL_RPATH=\$ORIGIN;\$ORIGIN/../../..;$VENV/lib" >"$BUILD.cmake.log" 2>&1 || {
-    mkdir -p "$(dirname "$BUILD")"; cat "$BUILD.cmake.log" >&2; exit 1; }
+    cat "$BUILD.cmake.log" >&2; exit 1; }
 make -C "$BUILD" -j"$(nproc 2>/dev/null || echo 2)" install >"$BUILD.make.log" 2>&1 || {
     tail -n 60 "$BUILD.make.log" >&2; exit 1; }
 
