@@ -53,6 +53,7 @@ ros_env.activate(str(ros_env.default_prefix()))
 import rclpy  # after activate(): the message package must be importable first
 import rclpy.parameter
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -78,6 +79,11 @@ RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST)
 STATUS_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
+SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
+# No QoS-event handlers (rclpy's default adds one waitable per endpoint to every executor
+# wait, which costs more than the rest of a reaction); incompatible QoS shows in `ros2 doctor`.
+PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -112,7 +118,8 @@ class Dispatcher:
         self._monitor_requests = bool(p["monitor_requests"])
         self.log = self._open_log(p["log"])
         self._own = {t: node.create_publisher(convert.message_class(ty), t,
-                                              LATCHED if t == T_SNAPSHOT else STATUS_QOS)
+                                              LATCHED if t == T_SNAPSHOT else STATUS_QOS,
+                                              event_callbacks=PUB_EVENTS)
                      for t, ty in TOPIC_TYPES.items()
                      if t in (T_STATUS, T_SNAPSHOT, T_RELOAD_RESULT, T_DROPPED)}
         self._make_command_publishers(self.bundle)
@@ -126,9 +133,13 @@ class Dispatcher:
                                (T_RELOAD, self._on_reload)):
             node.create_subscription(convert.message_class(TOPIC_TYPES[topic]), topic,
                                      partial(self._on_raw, topic, TOPIC_TYPES[topic], handler),
-                                     RELIABLE, raw=True)
+                                     RELIABLE, raw=True, event_callbacks=SUB_EVENTS)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         node.create_timer(max(0.1, float(p["snapshot_period"])), self._periodic_snapshot,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+                          clock=steady)
+        # Snapshots on change, coalesced to at most SNAPSHOT_RATE a second (a burst of
+        # firings is one snapshot, and the reaction path never waits for one).
+        node.create_timer(1.0 / SNAPSHOT_RATE, self._changed_snapshot, clock=steady)
         self._log_config()
         start = self._start_list(p["start"])
         self._step(lambda: self._start(start))
@@ -197,7 +208,8 @@ class Dispatcher:
             if known[0] != type_:
                 raise convert.ConvertError(f"{topic} is published as {known[0]}, not {type_}")
             return known[1]
-        pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE)
+        pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE,
+                                         event_callbacks=PUB_EVENTS)
         self._pubs[topic] = (type_, pub)
         return pub
 
@@ -219,9 +231,6 @@ class Dispatcher:
             for q in queued:
                 q()
             self._reschedule()
-            if self._snapshot_due:
-                self._snapshot_due = False
-                self._publish_snapshot()
 
     def _reschedule(self) -> None:
         deadline = self.engine.next_deadline()
@@ -360,8 +369,8 @@ class Dispatcher:
         except convert.ConvertError as exc:
             self._drop(effect.topic, f"command {effect.command!r} of {effect.net} not sent: {exc}")
             return
-        pub.publish(msg)
-        self._log(effect.topic, effect.type, serialize_message(msg))
+        pub.publish(msg)  # at once: the reaction time ends here; the log write can wait
+        self._queue.append(lambda: self._log(effect.topic, effect.type, serialize_message(msg)))
 
     def _on_status(self, status: Status) -> None:
         if status.instance is not None:
@@ -372,7 +381,9 @@ class Dispatcher:
                 self._versions.pop(status.instance, None)
         else:
             version = self.version
-        self._publish_own(T_STATUS, convert.status_fields(status, version))
+        fields = convert.status_fields(status, version)
+        # Published right after the step (commands of the same step go out first).
+        self._queue.append(lambda: self._publish_own(T_STATUS, fields))
         if status.kind == "error":
             self.log_.warning(f"{status.net}: {status.detail}")
         self._snapshot_due = True
@@ -397,7 +408,7 @@ class Dispatcher:
                 continue
             handle = self.node.create_subscription(
                 cls, topic, partial(self._on_raw, topic, type_, self._on_input), RELIABLE,
-                raw=True)
+                raw=True, event_callbacks=SUB_EVENTS)
             self._subs[topic] = _Sub(type_, handle)
             if self.log is not None:
                 try:
@@ -445,6 +456,11 @@ class Dispatcher:
         fields = convert.snapshot_fields(self.engine.instances(), self._versions, self.version,
                                          self._t_ns / 1e9)
         self._publish_own(T_SNAPSHOT, fields)
+
+    def _changed_snapshot(self) -> None:
+        if self._snapshot_due:
+            self._snapshot_due = False
+            self._periodic_snapshot()
 
     def _periodic_snapshot(self) -> None:
         self._t_ns = max(self._t_ns, self._clock_ns())

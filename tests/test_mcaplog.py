@@ -33,8 +33,9 @@ def write_sample(bag: Path, msgdefs: MsgDefs, n: int = 20) -> list[tuple[str, st
                   "kind": "stop", "id": i, "distance": 100.0 - i,
                   "position": {"x": 1.0 * i, "y": 2.0, "z": 0.0}}
             st = {"stamp": {"sec": i, "nanosec": 0}, "event": "evolve", "instance": 3,
-                  "net": "stop", "parent": 1, "marking": ["stop.p.a", "stop.p.b"],
-                  "transition": "stop.t.go", "cause": "next_element", "bundle_version": "v1"}
+                  "net": "stop", "owner": "selector#1", "parent": 1,
+                  "marking": ["stop.p.a", "stop.p.b"], "transition": "stop.t.go",
+                  "cause": "message:next_element", "detail": "", "bundle_version": "v1"}
             for topic, type_, enc, msg in (
                     ("/map_manager/next_element", "rulelang_msgs/msg/RegulatoryElement", enc_el, el),
                     ("/local_nav/max_speed", "std_msgs/msg/Float64", enc_f, {"data": 0.5 * i}),

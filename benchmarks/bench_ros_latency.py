@@ -1,0 +1,232 @@
+"""Reaction latency over ROS 2: a module publishes an event, the dispatcher fires and publishes
+a command, the module receives it. Prints one JSON document.
+
+    .venv/bin/python benchmarks/bench_ros_latency.py [--events 2000] [--block 100]
+
+Measured in the same run, each in its own process, DDS on loopback:
+  - `dispatcher`: `rulelang-dispatcher` running a one-transition net (event `ping` on
+    /bench/dispatcher/in -> command `pong` with the event's value), logging to MCAP as it does
+    on the car (every input, status record and command flushed to the file);
+  - `dispatcher_nolog`: the same with `log:=none` (what the crash-safe log costs);
+  - `relay`: a minimal rclpy node that only republishes what it receives: the floor of this
+    transport (two DDS hops and two Python callbacks).
+Events go one at a time (the next after the answer), in blocks of `--block` that alternate
+between the paths, so machine load drifts affect all alike. `ratio` divides the dispatcher's
+figures by the relay's; the goal is a p50 within 1.5x of the relay. The paper measured 47 ms
+on average for RoboGraph's reaction on an i7 (with a 40 ms process loop).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from hashlib import sha256
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never beyond 127.0.0.1
+os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 2))
+
+import rclpy  # a benchmark, not part of the package: plain rclpy on purpose
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+
+from rulelang.netmodel import (
+    CommandBinding,
+    EventBinding,
+    MessageTrigger,
+    Net,
+    Place,
+    Publish,
+    Ref,
+    Transition,
+)
+from rulelang.pnml import render_pnml
+
+F64 = "std_msgs/msg/Float64"
+QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+
+RELAY = """
+import sys, rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+rclpy.init()
+node = Node("bench_relay")
+qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+pub = node.create_publisher(Float64, "/bench/relay/out", qos)
+node.create_subscription(Float64, "/bench/relay/in", pub.publish, qos)
+print("relay up", flush=True)
+try:
+    rclpy.spin(node)
+except Exception:
+    pass
+"""
+
+
+def echo_net() -> Net:
+    """The smallest behaviour: every ping fires one transition that sends a pong."""
+    listen = Place("echo.p.listen", "listen", initial=True)
+    fire = Transition("echo.t.ping", "ping", (listen.id,), (listen.id,), MessageTrigger("ping"),
+                      (Publish("pong", "/bench/dispatcher/out", F64,
+                               ((("data",), Ref("event", "ping", ("data",))),)),))
+    return Net("echo", "task", (listen,), (fire,), forever=True,
+               events=(EventBinding("ping", "/bench/dispatcher/in", F64),),
+               commands=(CommandBinding("pong", "/bench/dispatcher/out", F64),))
+
+
+def write_nets(folder: Path) -> Path:
+    data = render_pnml(echo_net())
+    (folder / "echo.pnml").write_bytes(data)
+    manifest = {"format": 1, "compiler": "bench", "start": ["echo"],
+                "nets": [{"name": "echo", "file": "echo.pnml", "kind": "task",
+                          "sha256": sha256(data).hexdigest()}],
+                "events": [{"name": "ping", "topic": "/bench/dispatcher/in", "type": F64}],
+                "commands": [{"name": "pong", "topic": "/bench/dispatcher/out", "type": F64}]}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    return folder
+
+
+class Path_:
+    """One measured path: a publisher to its input, a subscription to its output."""
+
+    def __init__(self, node: Node, name: str, prefix: str) -> None:
+        self.name = name
+        self.pub = node.create_publisher(Float64, f"{prefix}/in", QOS)
+        self.got: dict[int, int] = {}
+        node.create_subscription(Float64, f"{prefix}/out",
+                                 lambda m: self.got.setdefault(int(m.data), time.perf_counter_ns()),
+                                 QOS)
+        self.samples: list[float] = []
+        self.lost = 0
+
+
+def spin_until(node: Node, done: Any, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while not done():
+        if time.monotonic() > end:
+            return False
+        rclpy.spin_once(node, timeout_sec=0.01)
+    return True
+
+
+def measure(node: Node, path: Path_, seq: int) -> None:
+    sent = time.perf_counter_ns()
+    path.pub.publish(Float64(data=float(seq)))
+    if spin_until(node, lambda: seq in path.got, 2.0):
+        path.samples.append((path.got.pop(seq) - sent) / 1e6)
+    else:
+        path.lost += 1
+
+
+def summary(samples: list[float]) -> dict[str, float]:
+    s = sorted(samples)
+    q = statistics.quantiles(s, n=100, method="inclusive")
+    return {"n": len(s), "mean_ms": round(statistics.fmean(s), 4), "p50_ms": round(q[49], 4),
+            "p99_ms": round(q[98], 4), "min_ms": round(s[0], 4), "max_ms": round(s[-1], 4)}
+
+
+def start(argv: list[str], ready: str, tmp: Path, name: str) -> subprocess.Popen[str]:
+    out = open(tmp / f"{name}.out", "w")  # noqa: SIM115 - the child's output, read below
+    proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, text=True, cwd=tmp,
+                            start_new_session=True)
+    end = time.monotonic() + 60
+    while ready not in (tmp / f"{name}.out").read_text():
+        if proc.poll() is not None or time.monotonic() > end:
+            raise SystemExit(f"{name} did not start:\n{(tmp / f'{name}.out').read_text()}")
+        time.sleep(0.05)
+    return proc
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--events", type=int, default=2000, help="events per path (>= 2000)")
+    ap.add_argument("--block", type=int, default=100)
+    ap.add_argument("--warmup", type=int, default=50)
+    args = ap.parse_args()
+    bin_dir = Path(sys.executable).parent
+    with tempfile.TemporaryDirectory(prefix="bench-ros-") as t:
+        tmp = Path(t)
+        nets = write_nets(tmp)
+        procs = [
+            start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
+                   "-p", f"log:={tmp / 'log'}", "-r", "__node:=rulelang_dispatcher"],
+                  "running bundle", tmp, "dispatcher"),
+            start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
+                   "-p", "log:=none", "-r", "/bench/dispatcher/in:=/bench/nolog/in",
+                   "-r", "/bench/dispatcher/out:=/bench/nolog/out",
+                   "-r", "__node:=rulelang_dispatcher_nolog"], "running bundle", tmp, "nolog"),
+            start([sys.executable, "-c", RELAY], "relay up", tmp, "relay"),
+        ]
+        rclpy.init()
+        node = Node("bench_module")
+        paths = [Path_(node, "dispatcher", "/bench/dispatcher"),
+                 Path_(node, "dispatcher_nolog", "/bench/nolog"),
+                 Path_(node, "relay", "/bench/relay")]
+        try:
+            for p in paths:  # discovery, then warm-up (first messages pay for lazy set-up)
+                if not spin_until(node, lambda p=p: p.pub.get_subscription_count() > 0, 60):
+                    raise SystemExit(f"{p.name}: nothing listens")
+            time.sleep(1.0)  # the echo net needs no ini delay, but discovery settles
+            seq = 0
+            for p in paths:
+                for _ in range(args.warmup):
+                    seq += 1
+                    measure(node, p, seq)
+                p.samples.clear()
+                p.lost = 0
+            done = 0
+            while done < args.events:
+                n = min(args.block, args.events - done)
+                for p in paths:
+                    for _ in range(n):
+                        seq += 1
+                        measure(node, p, seq)
+                done += n
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+            for proc in procs:
+                if proc.poll() is None:
+                    os.killpg(proc.pid, signal.SIGINT)
+            for proc in procs:
+                try:
+                    proc.wait(15)
+                except subprocess.TimeoutExpired:
+                    os.killpg(proc.pid, signal.SIGKILL)
+    figures = {p.name: {**summary(p.samples), "lost": p.lost} for p in paths}
+    relay = figures["relay"]
+
+    def ratio(name: str) -> dict[str, float]:
+        return {k: round(figures[name][f"{k}_ms"] / relay[f"{k}_ms"], 3)
+                for k in ("p50", "p99", "mean")}
+
+    print(json.dumps({
+        "benchmark": "ros_reaction_latency",
+        "events_per_path": args.events,
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                    "platform": platform.platform()},
+        "paths": figures,
+        "ratio_to_relay": {"dispatcher": ratio("dispatcher"),
+                           "dispatcher_nolog": ratio("dispatcher_nolog")},
+        "goal": "dispatcher p50 within 1.5x of the relay",
+        "goal_met": ratio("dispatcher")["p50"] <= 1.5,
+        "paper_mean_ms": 47.0,
+    }, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
