@@ -11,8 +11,6 @@ Parameters (``--ros-args -p name:=value``):
   params           parameter-overrides YAML {net: {param: value}}; empty: the bundle's
                    params.yaml if it has one
   snapshot_period  seconds between periodic snapshots (steady clock)               [5.0]
-  monitor_requests publish MonitorRequest on/off as nets start/stop listening to event-monitor
-                   topics (the nets' own `watch` commands do this already)            [false]
   use_sim_time     the standard ROS parameter: the engine's timers then run on /clock
 
 Topics:
@@ -23,9 +21,13 @@ Topics:
   published    every command topic of the bundle, with its declared type (publishers made when
                the bundle loads, so discovery has matched before the first command);
                /rulelang/status (NetStatus, every change), /rulelang/snapshot (Snapshot, on
-               change and periodically; transient-local for late joiners),
+               change at most 10 Hz, and every snapshot_period; transient-local for late joiners),
                /rulelang/reload_result (ReloadResult), /rulelang/dropped (Dropped: malformed
                messages, unknown nets, bad requests)
+
+Log (MCAP, rosbag2 layout, see mcaplog): every input as received, every command, status,
+request, reload result and drop, and /rulelang/config (std_msgs/String, JSON: the bundle and its
+parameters) at start and on each accepted reload.
 
 Non-blocking: only publish/subscribe, one single-threaded executor; nothing waits for another
 module. Every callback reads the node clock once and hands that time to the engine and the log,
@@ -115,7 +117,6 @@ class Dispatcher:
         self._pubs: dict[str, tuple[str, Any]] = {}
         self._deadline_timer: Any = None
         self._deadline: float | None = None
-        self._monitor_requests = bool(p["monitor_requests"])
         self.log = self._open_log(p["log"])
         self._own = {t: node.create_publisher(convert.message_class(ty), t,
                                               LATCHED if t == T_SNAPSHOT else STATUS_QOS,
@@ -152,8 +153,7 @@ class Dispatcher:
     def _params(self) -> dict[str, Any]:
         n = self.node
         defaults: dict[str, Any] = {"nets": "generated_nets", "start": "", "log": "",
-                                    "params": "", "snapshot_period": 5.0,
-                                    "monitor_requests": False}
+                                    "params": "", "snapshot_period": 5.0}
         return {k: n.declare_parameter(k, v).value for k, v in defaults.items()}
 
     def _load_initial(self, nets: str, params: str) -> LoadedBundle:
@@ -197,8 +197,6 @@ class Dispatcher:
         topics = dict(loaded.bundle.commands.values())
         for prog in loaded.bundle.programs.values():
             topics.update({c.topic: c.type for c in prog.net.commands})
-        if self._monitor_requests:
-            topics.setdefault("/event_monitor/request", M + "MonitorRequest")
         for topic, type_ in sorted(topics.items()):
             self._publisher(topic, type_)
 
@@ -415,13 +413,6 @@ class Dispatcher:
                     self.log.add_topic(topic, type_)
                 except LogError as exc:
                     self.log_.warning(str(exc))
-        if self._monitor_requests:
-            for monitor, enable in [(m, True) for m in r.monitors_on] + [
-                    (m, False) for m in r.monitors_off]:
-                msg = convert.dict_to_msg(M + "MonitorRequest",
-                                          {"monitor": monitor, "enable": enable})
-                self._publisher("/event_monitor/request", M + "MonitorRequest").publish(msg)
-                self._log("/event_monitor/request", M + "MonitorRequest", serialize_message(msg))
 
     # ------------------------------------------------------------------ output helpers
 
