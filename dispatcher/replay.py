@@ -53,6 +53,7 @@ class ReplayResult:
     timeline: list[Row] = field(default_factory=list)
     inputs: int = 0
     truncated: bool = False
+    cut_decisions: int = 0  # decisions of the step a crash cut short, not in the log
     mismatches: list[str] = field(default_factory=list)
 
     @property
@@ -126,9 +127,19 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
         raise ReplayError(f"the logged bundle does not run: {exc}") from None
     commands = _command_topics(loaded)
     first = True
+    # Replayed counts before the latest engine call that decided anything: a log cut by a
+    # crash may end inside that step (its inputs are written first, its outputs after).
+    last_step = [(0, 0)]
+
+    def decide(call: Any, *args: Any) -> None:
+        before = (len(result.replayed_commands), len(result.replayed_status))
+        call(*args)
+        if (len(result.replayed_commands), len(result.replayed_status)) != before:
+            last_step[0] = before
+
     for rec in records:
         clock[0] = rec.log_time_ns / 1e9
-        engine.advance(clock[0])
+        decide(engine.advance, clock[0])
         try:
             data = dec.decode(rec.type, rec.data)
         except LogError:
@@ -146,9 +157,9 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
                                            f"bundle {loaded.version} active for new runs"))
             first = False
         elif rec.topic == T_RUN:
-            _replay_run(engine, data, result, rel(clock[0]))
+            decide(_replay_run, engine, data, result, rel(clock[0]))
         elif rec.topic == T_KILL:
-            _replay_kill(engine, data)
+            decide(_replay_kill, engine, data)
         elif rec.topic == T_STATUS:
             result.recorded_status.append(_status_key(data["event"], data["net"],
                                                       data["instance"], data["transition"],
@@ -165,9 +176,23 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
         else:
             result.inputs += 1
             result.timeline.append(Row(rel(clock[0]), "event", f"{rec.topic}  {brief(data)}"))
-            engine.on_message(rec.topic, data)
+            decide(engine.on_message, rec.topic, data)
+    if log.truncated:
+        _trim_cut_step(result, last_step[0])
     _compare(result)
     return result
+
+
+def _trim_cut_step(result: ReplayResult, step_start: tuple[int, int]) -> None:
+    """A crash may have cut the log inside the last step: decisions of that step that have
+    no logged record yet are not compared (all earlier steps must match in full)."""
+    rc, rs = len(result.recorded_commands), len(result.recorded_status)
+    if step_start[0] <= rc < len(result.replayed_commands):
+        result.cut_decisions += len(result.replayed_commands) - rc
+        del result.replayed_commands[rc:]
+    if step_start[1] <= rs < len(result.replayed_status):
+        result.cut_decisions += len(result.replayed_status) - rs
+        del result.replayed_status[rs:]
 
 
 def _command_topics(loaded: LoadedBundle) -> set[str]:

@@ -421,9 +421,9 @@ class Dispatcher:
 
     def _publish_own(self, topic: str, fields: dict[str, Any]) -> None:
         msg = convert.dict_to_msg(TOPIC_TYPES[topic], fields)
-        self._own[topic].publish(msg)
-        if topic != T_SNAPSHOT:
+        if topic != T_SNAPSHOT:  # logged first: what a monitor saw is in the log after a crash
             self._log(topic, TOPIC_TYPES[topic], serialize_message(msg))
+        self._own[topic].publish(msg)
 
     def _log_message(self, topic: str, fields: dict[str, Any]) -> None:
         msg = convert.dict_to_msg(TOPIC_TYPES[topic], fields)

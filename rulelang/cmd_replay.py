@@ -42,7 +42,9 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(render_timeline(result.timeline))
             print()
-        cut = " (the log ends mid-record: read up to the cut)" if result.truncated else ""
+        cut = " (the log ends mid-record: read up to the cut" + (
+            f"; {result.cut_decisions} decisions of the step it cut are not in it)"
+            if result.cut_decisions else ")") if result.truncated else ""
         if result.same:
             print(f"replay of {result.log}: {result.inputs} inputs, "
                   f"{len(result.recorded_commands)} commands, {len(result.recorded_status)} "

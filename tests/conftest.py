@@ -77,6 +77,7 @@ class Proc:
 
     def __init__(self, name: str, argv: list[str], workdir: Path) -> None:
         self.name = name
+        self.node_name = ""
         self.out_path = workdir / f"{name}.out"
         self.err_path = workdir / f"{name}.err"
         self._out = open(self.out_path, "w")  # noqa: SIM115 - closed in stop()
@@ -127,9 +128,18 @@ def dispatcher_argv(nets: Path | str, log: Path | None, **params: Any) -> list[s
     return argv
 
 
+_node_names = iter(range(1, 10_000))
+
+
 def start_dispatcher(workdir: Path, nets: Path | str, log: Path | None, name: str = "dispatcher",
                      **params: Any) -> Proc:
-    proc = Proc(name, dispatcher_argv(nets, log, **params), workdir)
+    """A dispatcher process, started and ready. Each gets its own node name, so the ROS graph
+    never mixes it up with one that was just killed (DDS forgets a dead node only after its
+    lease expires)."""
+    node_name = f"rulelang_dispatcher_{os.getpid()}_{next(_node_names)}"
+    proc = Proc(name, [*dispatcher_argv(nets, log, **params), "-r", f"__node:={node_name}"],
+                workdir)
+    proc.node_name = node_name
     if not wait_for(lambda: "running bundle" in proc.out or not proc.alive(), 60):
         proc.stop()
         raise AssertionError(f"the dispatcher did not start:\n{proc.err}")

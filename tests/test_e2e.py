@@ -112,7 +112,7 @@ def stop_run(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) -
         run({"net": "crosswalk", "owner": "test", "args_json": "{not json"})
         # Sample what the dispatcher subscribes to while the scenario plays.
         while car.alive():
-            seen_subs.append(probe.node_subscriptions("rulelang_dispatcher"))
+            seen_subs.append(probe.node_subscriptions(disp.node_name))
             probe.spin_once(0.1)
 
     run = run_scenario(tmp_path_factory.mktemp("stop"), "stop_intersection", during)
@@ -225,6 +225,47 @@ def test_rulelang_replay_of_the_log_reproduces_the_same_command_sequence(paper_r
         assert result["same"] and result["commands"] == len(run.commands), name
         commands = [r for r in result["timeline"] if r["kind"] == "command"]
         assert [c["text"].split()[0] for c in commands] == [t for t, _ in run.commands]
+
+
+def test_replay_of_the_log_cut_anywhere_still_finds_the_same_decisions(stop_run, tmp_path):
+    """A crash can cut the log at any byte, even inside the outputs of one step."""
+    from dispatcher.replay import replay
+
+    data = next(stop_run.log.glob("*.mcap")).read_bytes()
+    full = replay(stop_run.log)
+    assert full.same and not full.truncated
+    for k, cut in enumerate(range(len(data) // 3, len(data), max(1, len(data) // 40))):
+        part = tmp_path / f"cut{k}" / "cut.mcap"
+        part.parent.mkdir()
+        part.write_bytes(data[:cut])
+        result = replay(part)
+        assert result.truncated and result.same, (cut, result.mismatches)
+        assert result.recorded_commands == full.recorded_commands[: len(result.recorded_commands)]
+
+
+def test_replay_notices_a_log_whose_decisions_differ_from_the_engines(stop_run, tmp_path):
+    """Honesty check of the determinism check: change one logged command and it fails."""
+    from dispatcher.mcaplog import LogWriter, encoder
+    from dispatcher.replay import replay
+
+    log = read_log(stop_run.log)
+    dec = Decoder(log.schemas)
+    to_float = encoder("std_msgs/msg/Float64")
+    changed = False
+    with LogWriter(tmp_path / "forged") as out:
+        for r in log.records:
+            payload = r.data
+            if r.topic == "/local_nav/follow_path" and not changed \
+                    and dec.decode(r.type, r.data)["data"] == 3.0:
+                payload, changed = to_float({"data": 9.0}), True  # "proceeded at full speed"
+            out.write(r.topic, r.type, payload, r.log_time_ns)
+    assert changed
+    result = replay(tmp_path / "forged")
+    assert not result.same
+    assert any("/local_nav/follow_path" in m for m in result.mismatches)
+    cli = subprocess.run([str(BIN / "rulelang"), "replay", str(tmp_path / "forged"), "-q"],
+                         check=False, capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 1 and "differ" in cli.stdout
 
 
 # --------------------------------------------------------------------------- crashes

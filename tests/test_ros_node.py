@@ -182,8 +182,8 @@ def idle_dispatcher(tmp_path_factory: pytest.TempPathFactory) -> Any:
     disp.stop()
 
 
-def subscriptions(probe: Any) -> dict[str, str]:
-    return {t: ty for t, ty in probe.node_subscriptions("rulelang_dispatcher").items()
+def subscriptions(probe: Any, disp: Any) -> dict[str, str]:
+    return {t: ty for t, ty in probe.node_subscriptions(disp.node_name).items()
             if not t.startswith(("/rulelang/", "/parameter_events", "/clock"))}
 
 
@@ -193,8 +193,8 @@ def test_run_and_kill_requests_subscribe_and_unsubscribe_exactly_the_nets_topics
     status = inbox("/rulelang/status", M + "NetStatus")
     s0 = status.mark()
     assert probe.spin_until(lambda: "/rulelang/run" in probe.node_subscriptions(
-        "rulelang_dispatcher"), 60)
-    assert subscriptions(probe) == {}  # no net runs: nothing of the car is heard
+        idle_dispatcher.node_name), 60)
+    assert subscriptions(probe, idle_dispatcher) == {}  # no net runs: nothing of the car is heard
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run")
     run({"net": "crosswalk", "owner": "test", "priority": 3,
@@ -204,7 +204,7 @@ def test_run_and_kill_requests_subscribe_and_unsubscribe_exactly_the_nets_topics
     want = {"/event_monitor/pedestrian": "std_msgs/msg/Bool",
             "/localization/pose": "geometry_msgs/msg/PoseStamped",
             "/map_manager/element_passed": M + "RegulatoryElement"}
-    assert probe.spin_until(lambda: subscriptions(probe) == want, 30), subscriptions(probe)
+    assert probe.spin_until(lambda: subscriptions(probe, idle_dispatcher) == want, 30), subscriptions(probe, idle_dispatcher)
     # Another owner of lower priority may not kill it; its owner may.
     kill = probe.publisher("/rulelang/kill", M + "KillRequest")
     assert probe.wait_matched("/rulelang/kill")
@@ -214,7 +214,7 @@ def test_run_and_kill_requests_subscribe_and_unsubscribe_exactly_the_nets_topics
     kill({"instance": started["instance"], "owner": "test", "priority": 3})
     assert status.wait(lambda m: m["event"] == "killed" and
                        m["instance"] == started["instance"], 30, s0)
-    assert probe.spin_until(lambda: subscriptions(probe) == {}, 30), subscriptions(probe)
+    assert probe.spin_until(lambda: subscriptions(probe, idle_dispatcher) == {}, 30), subscriptions(probe, idle_dispatcher)
 
 
 @pytest.mark.ros
