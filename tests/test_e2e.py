@@ -20,6 +20,7 @@ from conftest import BIN, ROOT, Proc, simcar_argv, start_dispatcher, wait_for
 from dispatcher.loader import load_bundle
 from dispatcher.mcaplog import Decoder, read_log
 from dispatcher.scenario import Scenario, Simulation, load_scenario, subset
+from dispatcher.simcar import command_topics
 
 pytestmark = pytest.mark.ros
 
@@ -42,7 +43,27 @@ class Run:
 
     @property
     def commands(self) -> list[tuple[str, dict[str, Any]]]:
+        """What the car received, in arrival order (DDS orders per topic, not across)."""
         return [(r["topic"], r["data"]) for r in self.report["received"]]
+
+    @property
+    def issued(self) -> list[tuple[str, dict[str, Any]]]:
+        """What the dispatcher published, in the order it did (its log)."""
+        return logged_commands(self.log)
+
+
+def logged_commands(log_dir: Path) -> list[tuple[str, dict[str, Any]]]:
+    log = read_log(log_dir)
+    dec = Decoder(log.schemas)
+    topics = command_topics(load_bundle(NETS))
+    return [(r.topic, dec.decode(r.type, r.data)) for r in log.records if r.topic in topics]
+
+
+def per_topic(commands: list[tuple[str, dict[str, Any]]]) -> dict[str, list[dict[str, Any]]]:
+    out: dict[str, list[dict[str, Any]]] = {}
+    for topic, data in commands:
+        out.setdefault(topic, []).append(data)
+    return out
 
 
 def run_scenario(workdir: Path, name: str, during: Any = None) -> Run:
@@ -138,7 +159,9 @@ def test_a_paper_scenario_over_ros_produces_the_expected_commands_in_order(paper
     assert run.simcar_rc == 0 and run.report["finished"], run.report["errors"]
     expected = [(e.topic, e.data) for e in sorted(run.scenario.expect, key=lambda e: e.at)]
     assert expected, "the scenario states expected commands"
-    assert in_order(expected, run.commands) == []
+    assert in_order(expected, run.issued) == []
+    # ...and the car received exactly what was issued, each topic in issue order.
+    assert per_topic(run.commands) == per_topic(run.issued)
 
 
 @pytest.mark.parametrize("name", PAPER)
@@ -146,7 +169,7 @@ def test_over_ros_the_commands_are_exactly_those_of_the_virtual_time_simulation(
                                                                                  name):
     run = paper_runs[name]
     sim = simulated_commands(run.scenario)
-    got = run.commands
+    got = run.issued
     assert [t for t, _ in got] == [t for t, _ in sim]
     assert all(subset(want, data) for (_, want), (_, data) in zip(sim, got, strict=True))
 
@@ -224,7 +247,7 @@ def test_rulelang_replay_of_the_log_reproduces_the_same_command_sequence(paper_r
         result = json.loads(out.stdout)
         assert result["same"] and result["commands"] == len(run.commands), name
         commands = [r for r in result["timeline"] if r["kind"] == "command"]
-        assert [c["text"].split()[0] for c in commands] == [t for t, _ in run.commands]
+        assert [c["text"].split()[0] for c in commands] == [t for t, _ in run.issued]
 
 
 def test_replay_of_the_log_cut_anywhere_still_finds_the_same_decisions(stop_run, tmp_path):
@@ -301,10 +324,11 @@ def test_a_module_killed_mid_scenario_leaves_the_dispatcher_running_and_the_dead
         assert killed is not None and "killed by selector" in killed["detail"]
         assert main_car.wait(sc.end / RATE + 60) == 0, main_car.err
         report = json.loads((tmp_path / "car.json").read_text())
-        got = [(r["topic"], r["data"]) for r in report["received"]]
+        received = {r["topic"] for r in report["received"]}
+        assert {"/local_nav/stop_at", "/user_gui/error"} <= received
         assert in_order([("/local_nav/stop_at", {"element_id": 9}),  # no confirmation: stop
                          ("/user_gui/error", None), ("/local_nav/follow_path", {"data": 9.0})],
-                        got) == []
+                        logged_commands(log)) == []
         assert disp.alive()
         # Still serving: a new crosswalk ahead starts the behaviour again.
         ahead = probe.publisher("/map_manager/next_element", M + "RegulatoryElement")
