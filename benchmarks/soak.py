@@ -89,6 +89,7 @@ class Sent:
     topic: str
     data: dict[str, Any]
     heard: bool  # the dispatcher's subscription had matched when it was published
+    at: float = 0.0  # virtual time
 
 
 @dataclass
@@ -243,7 +244,7 @@ class Soak:
     def publish(self, m: Message) -> None:
         heard = self.ros.subscriber_count(m.topic) > 0
         self.pubs[m.topic](m.data)
-        self.sent.setdefault(m.topic, []).append(Sent(m.topic, m.data, heard))
+        self.sent.setdefault(m.topic, []).append(Sent(m.topic, m.data, heard, self.now()))
 
     # ---- the run
 
@@ -339,7 +340,11 @@ def report(soak: Soak, log: Path, memory: list[tuple[float, float]], window: flo
               "missing": in_order([(e.topic, e.data) for e in sorted(lp.scenario.expect,
                                                                      key=lambda e: e.at)],
                                   lp.received),
-              "received": len(lp.received)} for lp in soak.loops]
+              "received": len(lp.received),
+              # Published before the dispatcher's subscription had matched (not delivered).
+              "unheard": [[round(x.at - lp.start, 2), x.topic] for xs in soak.sent.values()
+                          for x in xs if not x.heard and lp.start - RESET_SPAN <= x.at
+                          <= lp.end]} for lp in soak.loops]
     total = {"events_published": sum(e["published"] for e in events.values()),
              "events_heard": sum(e["heard"] for e in events.values()),
              "events_logged": sum(e["logged"] for e in events.values()),
