@@ -157,6 +157,7 @@ def main() -> int:
     ap.add_argument("--warmup", type=int, default=50)
     args = ap.parse_args()
     bin_dir = Path(sys.executable).parent
+    load_start = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench-ros-") as t:
         tmp = Path(t)
         nets = write_nets(tmp)
@@ -217,7 +218,9 @@ def main() -> int:
         "benchmark": "ros_reaction_latency",
         "events_per_path": args.events,
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                    "platform": platform.platform()},
+                    "platform": platform.platform(),
+                    # Other work on the machine moves these figures; the ratio less so.
+                    "load_average_1min": {"start": load_start, "end": os.getloadavg()[0]}},
         "paths": figures,
         "ratio_to_relay": {"dispatcher": ratio("dispatcher"),
                            "dispatcher_nolog": ratio("dispatcher_nolog")},

@@ -111,6 +111,7 @@ class Dispatcher:
         self.version = self.bundle.version
         self._t_ns = self._clock_ns()
         self._queue: list[Callable[[], None]] = []
+        self._unlogged: tuple[str, str, bytes] | None = None
         self._snapshot_due = False
         self._versions: dict[int, str] = {}  # instance -> bundle version it started on
         self._subs: dict[str, _Sub] = {}
@@ -118,6 +119,8 @@ class Dispatcher:
         self._deadline_timer: Any = None
         self._deadline: float | None = None
         self.log = self._open_log(p["log"])
+        self._status_cls = convert.message_class(TOPIC_TYPES[T_STATUS])
+        self._time_cls = convert.message_class("builtin_interfaces/msg/Time")
         self._own = {t: node.create_publisher(convert.message_class(ty), t,
                                               LATCHED if t == T_SNAPSHOT else STATUS_QOS,
                                               event_callbacks=PUB_EVENTS)
@@ -141,6 +144,7 @@ class Dispatcher:
         # Snapshots on change, coalesced to at most SNAPSHOT_RATE a second (a burst of
         # firings is one snapshot, and the reaction path never waits for one).
         node.create_timer(1.0 / SNAPSHOT_RATE, self._changed_snapshot, clock=steady)
+        self._tick()
         self._log_config()
         start = self._start_list(p["start"])
         self._step(lambda: self._start(start))
@@ -219,16 +223,29 @@ class Dispatcher:
     def _engine_clock(self) -> float:
         return self._t_ns / 1e9
 
-    def _step(self, action: Callable[[], None]) -> None:
-        """Run one engine interaction at one clock reading, then do what it asked for."""
+    def _tick(self) -> None:
+        """Read the clock: once per callback, so the engine and the log see the same time
+        (a replay feeds the logged time to the engine and must take the same decisions)."""
         self._t_ns = max(self._t_ns, self._clock_ns())
+
+    def _step(self, action: Callable[[], None]) -> None:
+        """Run one engine interaction at this callback's time, then do what it asked for:
+        the input's log record, then status records, command log writes and subscription
+        changes, in the order the engine produced them (commands are already out)."""
         try:
             action()
         finally:
+            self._flush_input()
             queued, self._queue = self._queue, []
             for q in queued:
                 q()
             self._reschedule()
+
+    def _flush_input(self) -> None:
+        if self._unlogged is not None:
+            topic, type_, data = self._unlogged
+            self._unlogged = None
+            self._log(topic, type_, data)
 
     def _reschedule(self) -> None:
         deadline = self.engine.next_deadline()
@@ -249,15 +266,18 @@ class Dispatcher:
             self.node.destroy_timer(self._deadline_timer)
             self._deadline_timer = None
         self._deadline = None
+        self._tick()
         self._step(self.engine.advance)
 
     # ------------------------------------------------------------------ inputs
 
     def _on_raw(self, topic: str, type_: str, handler: Callable[[str, dict[str, Any]], None],
                 data: bytes) -> None:
-        """Every subscription: log the bytes as received, decode, hand on; never raise."""
-        self._t_ns = max(self._t_ns, self._clock_ns())
-        self._log(topic, type_, data)
+        """Every subscription: decode, hand on, log the bytes as received; never raise.
+        The input's record is written right after the step's commands went out (not before:
+        that is on the reaction path), and before anything else the step wrote."""
+        self._tick()
+        self._unlogged = (topic, type_, data)
         try:
             msg = deserialize_message(data, convert.message_class(type_))
             fields = convert.msg_to_dict(msg)
@@ -269,6 +289,8 @@ class Dispatcher:
             handler(topic, fields)
         except Exception as exc:  # noqa: BLE001 - a bug must not stop the dispatcher
             self.log_.error(f"while handling a message on {topic}: {exc!r}")
+        finally:
+            self._flush_input()
 
     def _on_input(self, topic: str, fields: dict[str, Any]) -> None:
         self._step(lambda: self.engine.on_message(topic, fields))
@@ -367,8 +389,9 @@ class Dispatcher:
         except convert.ConvertError as exc:
             self._drop(effect.topic, f"command {effect.command!r} of {effect.net} not sent: {exc}")
             return
-        pub.publish(msg)  # at once: the reaction time ends here; the log write can wait
-        self._queue.append(lambda: self._log(effect.topic, effect.type, serialize_message(msg)))
+        data = serialize_message(msg)  # once, for the wire and for the log
+        pub.publish(data)  # at once: the reaction time ends here; the log write can wait
+        self._queue.append(lambda: self._log(effect.topic, effect.type, data))
 
     def _on_status(self, status: Status) -> None:
         if status.instance is not None:
@@ -420,10 +443,24 @@ class Dispatcher:
         return {t: s.type for t, s in self._subs.items()}
 
     def _publish_own(self, topic: str, fields: dict[str, Any]) -> None:
-        msg = convert.dict_to_msg(TOPIC_TYPES[topic], fields)
+        if topic == T_STATUS:
+            msg = self._status_msg(fields)
+        else:
+            msg = convert.dict_to_msg(TOPIC_TYPES[topic], fields)
+        data = serialize_message(msg)
         if topic != T_SNAPSHOT:  # logged first: what a monitor saw is in the log after a crash
-            self._log(topic, TOPIC_TYPES[topic], serialize_message(msg))
-        self._own[topic].publish(msg)
+            self._log(topic, TOPIC_TYPES[topic], data)
+        pub = self._own[topic]
+        # Nobody listening: DDS would only file it in the writer's history (the snapshot is
+        # latched, so it is always sent).
+        if topic == T_SNAPSHOT or pub.get_subscription_count():
+            pub.publish(data)
+
+    def _status_msg(self, fields: dict[str, Any]) -> Any:
+        """NetStatus built directly: the generic converter is the slow part of a status
+        record, and our own message has a fixed shape (a stamp and flat fields)."""
+        flat = {k: v for k, v in fields.items() if k != "stamp"}
+        return self._status_cls(stamp=self._time_cls(**fields["stamp"]), **flat)
 
     def _log_message(self, topic: str, fields: dict[str, Any]) -> None:
         msg = convert.dict_to_msg(TOPIC_TYPES[topic], fields)
@@ -439,6 +476,7 @@ class Dispatcher:
             self.log = None
 
     def _drop(self, topic: str, reason: str) -> None:
+        self._flush_input()  # the dropped message itself comes first in the log
         self.log_.warning(f"dropped ({topic}): {reason}")
         self._publish_own(T_DROPPED, {"stamp": convert.time_fields(self._t_ns / 1e9),
                                       "topic": topic, "reason": reason})
@@ -454,7 +492,7 @@ class Dispatcher:
             self._periodic_snapshot()
 
     def _periodic_snapshot(self) -> None:
-        self._t_ns = max(self._t_ns, self._clock_ns())
+        self._tick()
         self._publish_snapshot()
 
     def close(self) -> None:
@@ -569,7 +607,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     args = sys.argv if argv is None else argv
     rclpy.init(args=args)
-    node = Node(NODE_NAME)
+    # No parameter services: parameters are read once at start (a reload is a request on
+    # /rulelang/reload), and six services in every executor wait cost reaction time.
+    node = Node(NODE_NAME, start_parameter_services=False)
     dispatcher: Dispatcher | None = None
     code = 0
     try:
