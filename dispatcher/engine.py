@@ -202,6 +202,7 @@ class Engine:
         self._imm: dict[int, set[int]] = {}  # instance -> enabled immediate transitions
         self._topic_keys: dict[str, dict[BindingKey, int]] = {}  # topic -> binding -> refs
         self._wheres: dict[BindingKey, Any] = {}
+        self._reads: dict[BindingKey, dict[tuple[str, ...], int]] = {}  # paths nets read
         self._names: dict[BindingKey, str] = {}
         self._topic_type: dict[str, str] = {}
         self._receptive: dict[str, int] = {}
@@ -283,7 +284,11 @@ class Engine:
         if not isinstance(data, dict):
             self.stats["malformed_messages"] += 1
             return
-        matched = [k for k in keys if self._matches(k, data)]
+        # A message missing a field the nets decide on is refused for that event: it never
+        # becomes its latest value (counted like any missing field).
+        complete = [k for k in keys if self._complete(k, data)]
+        self.stats["missing_field"] += len(keys) - len(complete)
+        matched = [k for k in complete if self._matches(k, data)]
         if not matched:
             return
         self.stats["matched_messages"] += 1
@@ -530,6 +535,15 @@ class Engine:
             return False
         return value
 
+    def _complete(self, key: BindingKey, data: dict[str, Any]) -> bool:
+        for path in self._reads.get(key, {}):
+            node: Any = data
+            for part in path:
+                if not isinstance(node, dict) or part not in node:
+                    return False
+                node = node[part]
+        return True
+
     def _matches(self, key: BindingKey, data: dict[str, Any]) -> bool:
         where = self._wheres.get(key)
         if where is None:
@@ -608,6 +622,13 @@ class Engine:
             n = keys.get(b.key, 0) + delta
             if not keys:
                 self._recept_changed = True  # a new topic
+            reads = self._reads.setdefault(b.key, {})
+            for path in b.reads:
+                reads[path] = reads.get(path, 0) + delta
+                if reads[path] <= 0:
+                    del reads[path]
+            if not reads:
+                del self._reads[b.key]
             if n > 0:
                 keys[b.key] = n
                 self._wheres[b.key] = b.where

@@ -66,8 +66,17 @@ class Bundle:
 
 
 def _read_limited(path: Path, limit: int) -> bytes:
+    """The file's bytes; refuses what is not a regular file (a FIFO would block the read
+    forever) and what is over `limit`, before hashing or parsing anything."""
+    if path.exists() and not path.is_file():
+        raise _Invalid(f"{path.name!r} is not a regular file")
+    size = path.stat().st_size
+    if size > limit:
+        raise _Invalid(f"{path.name!r} is {size} bytes, the limit is {limit}")
     with path.open("rb") as fh:
         data = fh.read(limit + 1)
+    if len(data) > limit:  # it grew between the stat and the read
+        raise _Invalid(f"{path.name!r} is over the limit of {limit} bytes")
     return data
 
 

@@ -32,6 +32,7 @@ from rulelang.netmodel import (
     StartTimer,
     TimeoutTrigger,
     Transition,
+    refs_in,
 )
 
 # An event binding as the engine shares it between nets: two nets that bind the same name to
@@ -50,6 +51,9 @@ class Binding:
     topic: str
     type: str
     where: Fn | None
+    # Field paths of the message that this net reads somewhere: a message lacking one is
+    # malformed for this event (it must not become its latest value).
+    reads: frozenset[tuple[str, ...]] = frozenset()
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,6 +213,21 @@ class _Compiler:
         raise ProgramError(f"{where}: unknown action {type(a).__name__}")
 
 
+def _event_reads(net: Net) -> dict[str, set[tuple[str, ...]]]:
+    """Event name -> the field paths the decisions of `net` (filters and guards) read from it.
+
+    Commands' field values are left out on purpose: a value that cannot be computed leaves
+    its field out and is reported, while a message missing what a *decision* reads must not
+    become the event's latest value (it would make later guards read junk)."""
+    exprs: list[Expr | None] = [e.where for e in net.events]
+    exprs += [t.trigger.guard for t in net.transitions]
+    out: dict[str, set[tuple[str, ...]]] = {}
+    for ref in (r for e in exprs for r in refs_in(e)):
+        if ref.kind == "event" and ref.path:
+            out.setdefault(ref.name, set()).add(ref.path)
+    return out
+
+
 def prepare(net: Net) -> Program:
     """The executable form of `net`; raises `ProgramError` when it cannot run."""
     c = _Compiler(net)
@@ -220,7 +239,9 @@ def prepare(net: Net) -> Program:
                    for i, p in enumerate(net.places))
     if not any(p.initial for p in net.places):
         raise ProgramError("no place is initially marked")
-    bindings = {e.name: Binding(binding_key(e), e.name, e.topic, e.type, c.where(e))
+    reads = _event_reads(net)
+    bindings = {e.name: Binding(binding_key(e), e.name, e.topic, e.type, c.where(e),
+                                frozenset(reads.get(e.name, ())))
                 for e in net.events}
     transitions = tuple(_transition(c, i, t, index) for i, t in enumerate(net.transitions))
     consumers: list[list[int]] = [[] for _ in places]

@@ -12,6 +12,7 @@ import functools
 from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
+from typing import Any
 
 from lxml import etree
 
@@ -62,6 +63,7 @@ PTNET_TYPE = "http://www.pnml.org/version-2009/grammar/ptnet"
 NS = "urn:rulelang:pnml:1"
 TOOL = "rulelang"
 MAX_BYTES = 8 * 1024 * 1024  # far above any real net; a bound against hostile files
+MAX_ELEMENTS = 20_000  # the largest shipped net has a few hundred
 
 _P = f"{{{PNML_NS}}}"
 _R = f"{{{NS}}}"
@@ -292,18 +294,43 @@ def validate(doc: etree._ElementTree) -> list[str]:
     return [f"line {e.line}: {e.message}" for e in schema.error_log]
 
 
+def _declares_dtd(data: bytes) -> bool:
+    """Whether the text declares a DTD or entities, in UTF-8 or UTF-16/32 (libxml2 would
+    otherwise meet an entity bomb while parsing and fail with an unclear error)."""
+    text = data
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff") or b"\x00" in data[:4]:
+        for encoding in ("utf-32", "utf-16", "utf-16-le", "utf-16-be"):
+            try:
+                text = data.decode(encoding).encode("utf-8")
+                break
+            except UnicodeDecodeError:
+                continue
+    lowered = text.lower()
+    return b"<!doctype" in lowered or b"<!entity" in lowered
+
+
 def parse_document(data: bytes, max_bytes: int = MAX_BYTES) -> etree._ElementTree:
     """Parse PNML bytes safely; raise `PnmlError` for anything hostile or malformed."""
     if len(data) > max_bytes:
         raise PnmlError("pnml-too-large", f"file is {len(data)} bytes, the limit is {max_bytes}")
-    head = data[:4096].lower()
-    if b"<!doctype" in head or b"<!entity" in data.lower():
+    if _declares_dtd(data):
         raise PnmlError("pnml-dtd", "DTDs and entity declarations are not allowed in a net file")
     try:
         root = etree.fromstring(data, _safe_parser())
     except etree.XMLSyntaxError as exc:
         raise PnmlError("pnml-xml", f"not well-formed XML: {exc.msg}", line=exc.lineno) from None
-    return etree.ElementTree(root)
+    # The byte check above is a fast path; this one sees a DOCTYPE in any encoding or place
+    # (entities were neither loaded nor expanded while parsing).
+    doc = root.getroottree()
+    info: Any = doc.docinfo  # the stubs lack `doctype`
+    if info.doctype or info.internalDTD is not None:
+        raise PnmlError("pnml-dtd", "DTDs and entity declarations are not allowed in a net file")
+    elements = sum(1 for _ in root.iter())
+    if elements > MAX_ELEMENTS:
+        # RELAX NG validation of a page's interleave is quadratic in libxml2: bound it first.
+        raise PnmlError("pnml-too-large", f"file has {elements} XML elements, the limit is "
+                        f"{MAX_ELEMENTS}")
+    return doc
 
 
 def _line(el: etree._Element) -> int | None:
@@ -635,7 +662,12 @@ def _read_activation(el: etree._Element | None) -> Activation | None:
     trigger = _read_trigger(_one(el, "trigger"))
     if not isinstance(trigger, MessageTrigger):
         raise PnmlError("pnml-ext", "an activation needs a message trigger", line=_line(el))
-    return Activation(trigger, int(_req(el, "priority")),
+    try:
+        priority = int(_req(el, "priority"))
+    except ValueError:
+        raise PnmlError("pnml-ext", "activation priority is not an integer",
+                        line=_line(el)) from None
+    return Activation(trigger, priority,
                       _need(_read_single_expr(_one(el, "timeout")), el),
                       tuple((_req(a, "name"), _need(_read_single_expr(a), a))
                             for a in _children(el, "arg")),

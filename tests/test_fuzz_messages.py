@@ -191,14 +191,15 @@ def test_random_junk_at_random_times_changes_no_decision(
     play_and_compare(bundle, clean[name], sc, junk)
 
 
-@pytest.mark.xfail(strict=True, reason="dispatcher/engine.py stores any dict on a topic "
-                   "without a filter as the event's latest value: a velocity message without "
-                   "`data` replaces the real speed (later guards read the junk and fail), and "
-                   "a go_to_point without `pose` fires `plan_route` with its fields left out. "
-                   "Over ROS a typed subscription cannot deliver such a dict, but the engine "
-                   "and the simulator have no message schema to refuse it")
-@pytest.mark.parametrize(("name", "topic"), [("traffic_light", "/local_nav/velocity"),
-                                             ("stop_intersection", "/user_gui/go_to_point")])
+@pytest.mark.parametrize(("name", "topic"), [
+    ("traffic_light", "/local_nav/velocity"),
+    pytest.param("stop_intersection", "/user_gui/go_to_point", marks=pytest.mark.xfail(
+        strict=True, reason="by design the engine refuses only messages that lack a field a "
+        "filter or guard reads; go_to_point has no guard, so a junk one still fires "
+        "`plan_route` (with the missing fields left out and counted). Over ROS a typed "
+        "subscription cannot deliver such a message; the simulator's scenarios rely on "
+        "partial data being accepted")),
+])
 def test_a_message_missing_the_fields_its_nets_read_changes_no_decision(
         bundle: Bundle, clean: dict[str, Result], name: str, topic: str) -> None:
     sc = load_scenario(SCENARIOS[name])

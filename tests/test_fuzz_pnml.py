@@ -471,9 +471,6 @@ def test_a_100_mb_file_is_rejected_by_both_readers_within_bounded_memory(tmp_pat
     assert report["peak_mb"] < MEMORY_BOUND_MB, report
 
 
-@pytest.mark.xfail(strict=True, reason="dispatcher/loader.py reads MAX_BYTES+1 bytes and "
-                   "hashes them: a file over the limit is reported as 'changed after "
-                   "compiling' (net-hash-mismatch), not as too large")
 def test_a_file_over_the_size_limit_is_reported_as_too_large_by_the_loader(
         tmp_path: Path) -> None:
     bundle = load_bundle(hostile_bundle(tmp_path, SHIPPED[VICTIM] + b" " * MAX_BYTES))
@@ -481,10 +478,6 @@ def test_a_file_over_the_size_limit_is_reported_as_too_large_by_the_loader(
     assert "limit" in message or "large" in message, message
 
 
-@pytest.mark.xfail(strict=True, reason="rulelang/pnml.py looks for '<!DOCTYPE' in the first "
-                   "4 KB and for '<!ENTITY' as UTF-8 bytes: a UTF-16 file or a DOCTYPE after "
-                   "4 KB of comment passes that check (libxml2's own limits still stop the "
-                   "expansion, but the error is an unclear grammar/XML one, or none)")
 @pytest.mark.parametrize("case", ["billion-laughs-utf16", "external-entity-utf16",
                                   "doctype-after-4kb"])
 def test_every_dtd_is_refused_as_a_dtd_whatever_the_encoding_or_position(
@@ -565,10 +558,6 @@ except PnmlError as exc:
 """
 
 
-@pytest.mark.xfail(strict=True, reason="rulelang/pnml.py validates against the PNML grammar "
-                   "before any element-count bound; libxml2's RELAX NG interleave is "
-                   "quadratic in the elements of a page, so a 2 MB file of 100k empty places "
-                   "takes ~30 s (an 8 MB one ~10 min) and blocks a reload")
 def test_a_file_of_100k_elements_under_the_size_limit_is_read_or_rejected_in_bounded_time(
 ) -> None:
     try:
@@ -578,9 +567,6 @@ def test_a_file_of_100k_elements_under_the_size_limit_is_read_or_rejected_in_bou
         pytest.fail(f"reading a 2 MB file did not finish in {SECONDS_BOUND / 2} s")
 
 
-@pytest.mark.xfail(strict=True, reason="dispatcher/loader.py opens the listed file without "
-                   "checking it is a regular file: a FIFO named in the manifest blocks "
-                   "load_bundle (and a reload) forever")
 def test_a_fifo_in_place_of_a_net_file_does_not_hang_the_loader(tmp_path: Path) -> None:
     directory = hostile_bundle(tmp_path, SHIPPED[VICTIM])
     victim = directory / f"{VICTIM}.pnml"
@@ -594,10 +580,6 @@ def test_a_fifo_in_place_of_a_net_file_does_not_hang_the_loader(tmp_path: Path) 
         pytest.fail("load_bundle blocked on a FIFO")
 
 
-@pytest.mark.xfail(strict=True, reason="rulelang/pnml.py _read_activation calls "
-                   "int(priority) unguarded: a ValueError escapes read_pnml, and "
-                   "`rulelang check` dies with a traceback (the loader survives: it catches "
-                   "ValueError); found by the tree-mutation fuzzing")
 def test_a_non_integer_activation_priority_is_a_pnml_error(tmp_path: Path) -> None:
     data = SHIPPED[VICTIM].replace(b'<rl:activation priority="', b'<rl:activation priority="x', 1)
     assert data != SHIPPED[VICTIM]
