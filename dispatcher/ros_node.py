@@ -118,7 +118,7 @@ class Dispatcher:
         self._pubs: dict[str, tuple[str, Any]] = {}
         self._deadline_timer: Any = None
         self._deadline: float | None = None
-        self.log = self._open_log(p["log"])
+        self.log: LogWriter | None = None
         self._status_cls = convert.message_class(TOPIC_TYPES[T_STATUS])
         self._time_cls = convert.message_class("builtin_interfaces/msg/Time")
         self._own = {t: node.create_publisher(convert.message_class(ty), t,
@@ -133,6 +133,7 @@ class Dispatcher:
                                  on_receptivity=self._on_receptivity, params=self.bundle.params)
         except (ParamError, ProgramError) as exc:
             raise StartupError(f"cannot run the bundle: {exc}") from None
+        self.log = self._open_log(p["log"])  # last of what can fail: no half-made log then
         for topic, handler in ((T_RUN, self._on_run), (T_KILL, self._on_kill),
                                (T_RELOAD, self._on_reload)):
             node.create_subscription(convert.message_class(TOPIC_TYPES[topic]), topic,
