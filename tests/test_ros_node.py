@@ -4,6 +4,8 @@ receptivity-driven subscriptions, run/kill/reload requests, snapshots, start-up 
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 from typing import Any
 
@@ -271,13 +273,25 @@ def test_sigint_closes_the_log_cleanly(tmp_path):
                                                                         log.records}
 
 
+@pytest.mark.ros
 def test_the_console_scripts_find_the_message_package_without_any_ros_environment(tmp_path):
     """Outside make, nothing sourced: the venv's .pth hook (dispatcher/ros_env.py) suffices."""
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path),
-           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"]}
     code = ("import rclpy; from rulelang_msgs.msg import NetStatus; rclpy.init(); "
             "n = rclpy.create_node('envcheck'); n.create_publisher(NetStatus, '/x', 1); "
             "print('ok')")
     out = subprocess.run([str(BIN / "python"), "-c", code], check=False, capture_output=True,
                          text=True, timeout=120, env=env, cwd=tmp_path)
     assert out.stdout.strip() == "ok", out.stderr
+    # The dispatcher itself: it creates its rulelang_msgs publishers, so it gets going only if
+    # the typesupport libraries were found.
+    proc = subprocess.Popen(dispatcher_argv(NETS, None), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert "running bundle" in line, proc.stderr.read() if proc.stderr else ""
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 0
