@@ -41,6 +41,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -53,6 +54,8 @@ from dispatcher import ros_env
 ros_env.activate(str(ros_env.default_prefix()))
 
 import rclpy  # after activate(): the message package must be importable first
+import rclpy.context
+import rclpy.executors
 import rclpy.parameter
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -594,6 +597,34 @@ class RosSession:
     def close(self) -> None:
         self.node.destroy_node()
         rclpy.try_shutdown()
+
+
+# --------------------------------------------------------------------------- live monitor
+
+
+def watch_status(feed: Any, stop: threading.Event) -> None:
+    """The live source of `rulelang monitor --live` (docs/monitor.md): follow the dispatcher's
+    /rulelang/status and its latched /rulelang/snapshot (a late joiner gets the last one at
+    once) and push every message, as a plain dict, into `feed` until `stop` is set. Runs in
+    the monitor's thread on a node and executor of its own."""
+    ros_env.require_messages()
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = Node(f"rulelang_monitor_{os.getpid()}", context=context,
+                start_parameter_services=False)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        node.create_subscription(convert.message_class(TOPIC_TYPES[T_STATUS]), T_STATUS,
+                                 lambda m: feed.status(convert.msg_to_dict(m)), STATUS_QOS)
+        node.create_subscription(convert.message_class(TOPIC_TYPES[T_SNAPSHOT]), T_SNAPSHOT,
+                                 lambda m: feed.snapshot(convert.msg_to_dict(m)), LATCHED)
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 # --------------------------------------------------------------------------- entry points
