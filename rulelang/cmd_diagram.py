@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rulelang.diagram import DiagramError, Format, load_nets, print_problems, write_diagrams
+from rulelang.diagram import DiagramError, Format, load_or_report, write_diagrams
 
 
 def register(subparsers: Any) -> None:
@@ -25,11 +25,8 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    loaded = load_nets(args.inputs)
-    print_problems(loaded)
-    if not loaded.nets:
-        if not loaded.problems:
-            print("error: no nets found", file=sys.stderr)
+    loaded = load_or_report(args.inputs)
+    if loaded is None:
         return 1
     formats: list[Format] = ["png"] if args.only_png else (["svg", "png"] if args.png
                                                            else ["svg"])

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rulelang.diagram import DiagramError, load_nets, print_problems
+from rulelang.diagram import DiagramError, load_or_report
 from rulelang.review import build_site, write_site
 
 
@@ -24,11 +24,8 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    loaded = load_nets(args.inputs)
-    print_problems(loaded)
-    if not loaded.nets:
-        if not loaded.problems:
-            print("error: no nets found", file=sys.stderr)
+    loaded = load_or_report(args.inputs)
+    if loaded is None:
         return 1
     roots = list(args.sources) + [Path.cwd()]
     roots += [p.resolve().parent for p in args.inputs] + [p.resolve().parent.parent

@@ -455,6 +455,17 @@ def print_problems(loaded: LoadedNets) -> None:
         print(f"error: {problem}", file=sys.stderr)
 
 
+def load_or_report(paths: Sequence[Path]) -> LoadedNets | None:
+    """`load_nets`, with its problems printed; None when there is nothing to work on."""
+    loaded = load_nets(paths)
+    print_problems(loaded)
+    if not loaded.nets:
+        if not loaded.problems:
+            print("error: no nets found", file=sys.stderr)
+        return None
+    return loaded
+
+
 def load_nets(paths: Sequence[Path]) -> LoadedNets:
     """Nets from .pnml files, folders of them (with manifest.json), or rule files/folders."""
     out = LoadedNets()

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from dispatcher.convert import cause_of
 from dispatcher.expr import EvalError, ExprError, Scope, compile_expr
 from rulelang.netmodel import EventBinding, Net
 
@@ -178,19 +179,6 @@ def _opt_int(value: Any) -> int | None:
     return value if isinstance(value, int) and not isinstance(value, bool) else None
 
 
-def _cause(trigger: Any) -> str:
-    if not isinstance(trigger, dict):
-        return ""
-    kind = trigger.get("kind", "")
-    if kind == "message":
-        return f"message:{trigger.get('event', '')}"
-    if kind == "timeout":
-        return f"timeout:{trigger.get('timer', '')}"
-    if kind == "ended":
-        return f"ended:{trigger.get('net', '')}"
-    return str(kind)
-
-
 def _trace_item(rec: dict[str, Any], where: str, namer: EventNamer) -> Item | None:
     kind = rec.get("kind")
     if kind not in ("message", "command", "fire", "status"):
@@ -209,7 +197,7 @@ def _trace_item(rec: dict[str, Any], where: str, namer: EventNamer) -> Item | No
     return Change(t, _str(rec, "net"), _opt_int(rec.get("instance")),
                   "evolved" if kind == "fire" else _str(rec, "status"),
                   tuple(str(m) for m in marking), _str(rec, "transition"),
-                  _cause(rec.get("trigger")), _str(rec, "detail"),
+                  cause_of(trig if isinstance(trig := rec.get("trigger"), dict) else None), _str(rec, "detail"),
                   _opt_int(rec.get("parent")), _str(rec, "owner"))
 
 
