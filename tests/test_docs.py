@@ -67,3 +67,15 @@ def test_the_diagrams_in_the_docs_are_those_of_the_committed_nets(tmp_path: Path
     assert shipped, "no diagrams under docs/pictures/diagrams"
     stale = [p.name for p in shipped if p.read_bytes() != (tmp_path / p.name).read_bytes()]
     assert stale == [], f"rerun scripts/docs_pictures.py: {stale} differ from the nets"
+
+
+def test_the_readme_shows_the_error_the_compiler_really_prints(
+        rules: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    text = (rules / "crosswalk.rl").read_text().replace("on pedestrian -> stop",
+                                                         "on pedestrain -> stop", 1)
+    (rules / "crosswalk.rl").write_text(text)
+    monkeypatch.chdir(rules.parent)
+    (diag,) = compile_paths([Path("rules")]).diagnostics
+    readme = (ROOT / "README.md").read_text()
+    shown = re.findall(r"```text\n(.*?)```", readme, flags=re.S)[-1].strip("\n")
+    assert render(diag, SourceCache({"rules/crosswalk.rl": text})) == shown
