@@ -580,6 +580,21 @@ def test_a_fifo_in_place_of_a_net_file_does_not_hang_the_loader(tmp_path: Path) 
         pytest.fail("load_bundle blocked on a FIFO")
 
 
+@pytest.mark.xfail(strict=True, reason="rulelang/cmd_check.py reads every *.pnml of a folder "
+                   "with Path.read_bytes() without checking it is a regular file: a FIFO "
+                   "there blocks `rulelang check DIR` forever (and a FIFO given by name is "
+                   "reported as 'no such file or folder')")
+def test_a_fifo_in_a_folder_does_not_hang_the_checker(tmp_path: Path) -> None:
+    (tmp_path / "start.pnml").write_bytes(SHIPPED["start"])
+    os.mkfifo(tmp_path / "x.pnml")
+    try:
+        proc = subprocess.run([sys.executable, "-m", "rulelang.cli", "check", str(tmp_path)],
+                              cwd=ROOT, timeout=5, capture_output=True, text=True, check=False)
+    except subprocess.TimeoutExpired:
+        pytest.fail("rulelang check blocked on a FIFO")
+    assert proc.returncode in (1, 2) and "x.pnml" in proc.stdout + proc.stderr
+
+
 def test_a_non_integer_activation_priority_is_a_pnml_error(tmp_path: Path) -> None:
     data = SHIPPED[VICTIM].replace(b'<rl:activation priority="', b'<rl:activation priority="x', 1)
     assert data != SHIPPED[VICTIM]
