@@ -20,7 +20,7 @@ from dispatcher.program import Program, ProgramError, prepare
 from rulelang.diagnostics import Diagnostic
 from rulelang.messages import make
 from rulelang.netmodel import Net
-from rulelang.pnml import MAX_BYTES, PnmlError, read_pnml
+from rulelang.pnml import MAX_BYTES, PnmlError, read_limited, read_pnml
 
 MANIFEST = "manifest.json"
 MAX_MANIFEST_BYTES = 1024 * 1024
@@ -65,21 +65,6 @@ class Bundle:
         return out
 
 
-def _read_limited(path: Path, limit: int) -> bytes:
-    """The file's bytes; refuses what is not a regular file (a FIFO would block the read
-    forever) and what is over `limit`, before hashing or parsing anything."""
-    if path.exists() and not path.is_file():
-        raise _Invalid(f"{path.name!r} is not a regular file")
-    size = path.stat().st_size
-    if size > limit:
-        raise _Invalid(f"{path.name!r} is {size} bytes, the limit is {limit}")
-    with path.open("rb") as fh:
-        data = fh.read(limit + 1)
-    if len(data) > limit:  # it grew between the stat and the read
-        raise _Invalid(f"{path.name!r} is over the limit of {limit} bytes")
-    return data
-
-
 def _interface(raw: Any, what: str) -> dict[str, tuple[str, str]]:
     if raw is None:
         return {}
@@ -97,9 +82,11 @@ def _interface(raw: Any, what: str) -> dict[str, tuple[str, str]]:
 def _manifest(directory: Path) -> dict[str, Any]:
     path = directory / MANIFEST
     try:
-        data = _read_limited(path, MAX_MANIFEST_BYTES)
+        data = read_limited(path, MAX_MANIFEST_BYTES)
     except OSError as exc:
         raise _Invalid(f"{MANIFEST}: {exc.strerror or exc}") from None
+    except PnmlError as exc:
+        raise _Invalid(f"{MANIFEST}: {exc.message}") from None
     if len(data) > MAX_MANIFEST_BYTES:
         raise _Invalid(f"{MANIFEST} is larger than {MAX_MANIFEST_BYTES} bytes")
     try:
@@ -150,7 +137,7 @@ def _load_entry(bundle: Bundle, entry: Any) -> Program:
     if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
         raise _Invalid("a manifest entry needs a name")
     path = _safe_file(bundle.directory, entry.get("file"))
-    data = _read_limited(path, MAX_BYTES)
+    data = read_limited(path, MAX_BYTES)
     expected = entry.get("sha256")
     actual = hashlib.sha256(data).hexdigest()
     if expected != actual:

@@ -19,7 +19,7 @@ from rulelang.checker import CheckResult, NetStats, check_nets, span_of
 from rulelang.diagnostics import Diagnostic, SourceCache, Span, render_all
 from rulelang.messages import make
 from rulelang.netmodel import Net
-from rulelang.pnml import PnmlError, read_pnml
+from rulelang.pnml import PnmlError, read_limited, read_pnml
 from rulelang.sarif import build_sarif
 
 _IO_CODES = ("io-error", "no-rules", "no-input")
@@ -72,8 +72,8 @@ def _split(paths: list[Path], loaded: Loaded) -> tuple[list[Path], list[Path]]:
             nets += found_nets
             if not found_rules and not found_nets:
                 loaded.diagnostics.append(make("no-input", None, path=str(p)))
-        elif p.is_file():
-            (rules if p.suffix == ".rl" else nets).append(p)
+        elif p.exists():  # a file; a FIFO or device is refused when read, not waited on
+            (rules if p.suffix == ".rl" and p.is_file() else nets).append(p)
         else:
             loaded.diagnostics.append(make("io-error", None,
                                            message=f"{p}: no such file or folder"))
@@ -118,12 +118,10 @@ def _unused_declarations(nets: list[Net], interface: Any) -> list[Diagnostic]:
 
 def _read_net_file(path: Path, loaded: Loaded) -> None:
     try:
-        data = path.read_bytes()
+        nets = read_pnml(read_limited(path))
     except OSError as exc:
         loaded.diagnostics.append(make("io-error", None, message=f"{path}: {exc.strerror}"))
         return
-    try:
-        nets = read_pnml(data)
     except PnmlError as exc:
         span = Span.point(str(path), exc.line, 1) if exc.line else None
         loaded.diagnostics.append(make("unreadable-net", span, file=str(path),

@@ -12,6 +12,7 @@ import functools
 from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 from lxml import etree
@@ -292,6 +293,22 @@ def validate(doc: etree._ElementTree) -> list[str]:
     if schema.validate(doc):
         return []
     return [f"line {e.line}: {e.message}" for e in schema.error_log]
+
+
+def read_limited(path: Path, limit: int = MAX_BYTES) -> bytes:
+    """A net file's bytes, for every reader of net files: refuses what is not a regular
+    file (reading a FIFO would block forever) and what is over `limit`, without reading
+    more than `limit` + 1 bytes. Raises `PnmlError` (or `OSError` for I/O)."""
+    if path.exists() and not path.is_file():
+        raise PnmlError("pnml-file", f"{path.name!r} is not a regular file")
+    size = path.stat().st_size
+    if size > limit:
+        raise PnmlError("pnml-too-large", f"file is {size} bytes, the limit is {limit}")
+    with path.open("rb") as fh:
+        data = fh.read(limit + 1)
+    if len(data) > limit:  # it grew between the stat and the read
+        raise PnmlError("pnml-too-large", f"file is over the limit of {limit} bytes")
+    return data
 
 
 def _declares_dtd(data: bytes) -> bool:

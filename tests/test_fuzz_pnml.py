@@ -580,10 +580,6 @@ def test_a_fifo_in_place_of_a_net_file_does_not_hang_the_loader(tmp_path: Path) 
         pytest.fail("load_bundle blocked on a FIFO")
 
 
-@pytest.mark.xfail(strict=True, reason="rulelang/cmd_check.py reads every *.pnml of a folder "
-                   "with Path.read_bytes() without checking it is a regular file: a FIFO "
-                   "there blocks `rulelang check DIR` forever (and a FIFO given by name is "
-                   "reported as 'no such file or folder')")
 def test_a_fifo_in_a_folder_does_not_hang_the_checker(tmp_path: Path) -> None:
     (tmp_path / "start.pnml").write_bytes(SHIPPED["start"])
     os.mkfifo(tmp_path / "x.pnml")
