@@ -229,11 +229,13 @@ def status_fields(status: Status, bundle_version: str) -> dict[str, Any]:
 
 
 def snapshot_fields(instances: list[dict[str, Any]], versions: dict[int, str],
-                    bundle_version: str, now: float) -> dict[str, Any]:
+                    bundle_version: str, now: float,
+                    stats: dict[str, int] | None = None) -> dict[str, Any]:
     """rulelang_msgs/msg/Snapshot fields of `Engine.instances()`; `versions` maps an
-    instance to the bundle version it started on."""
+    instance to the bundle version it started on; `stats` are the engine's counters."""
     stamp = time_fields(now)
-    return {"stamp": stamp, "bundle_version": bundle_version, "instances": [
+    return {"stamp": stamp, "bundle_version": bundle_version,
+            "stats_json": json.dumps(stats or {}, sort_keys=True), "instances": [
         {"stamp": stamp, "event": "running", "instance": i["instance"], "net": i["net"],
          "owner": i.get("owner", ""), "parent": i.get("parent") or 0,
          "marking": list(i["marking"]), "transition": "", "cause": "", "detail": "",

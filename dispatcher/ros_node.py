@@ -487,7 +487,7 @@ class Dispatcher:
 
     def _publish_snapshot(self) -> None:
         fields = convert.snapshot_fields(self.engine.instances(), self._versions, self.version,
-                                         self._t_ns / 1e9)
+                                         self._t_ns / 1e9, self.engine.stats)
         self._publish_own(T_SNAPSHOT, fields)
 
     def _changed_snapshot(self) -> None:

@@ -295,3 +295,35 @@ def test_the_console_scripts_find_the_message_package_without_any_ros_environmen
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(30) == 0
+
+
+@pytest.mark.ros
+def test_the_snapshot_carries_the_engines_counters_of_what_it_heard(
+        idle_dispatcher, probe, inbox):
+    """Messages are counted where a monitor can see them: a flood on a topic the running
+    net hears is in the engine's counters that every snapshot carries."""
+    status = inbox("/rulelang/status", M + "NetStatus")
+    snapshots = inbox("/rulelang/snapshot", M + "Snapshot")
+    s0 = status.mark()
+    run = probe.publisher("/rulelang/run", M + "RunRequest")
+    assert probe.wait_matched("/rulelang/run")
+    run({"net": "crosswalk", "owner": "count", "args_json": json.dumps({"element": ELEMENT})})
+    started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "count", 30, s0)
+    assert started is not None
+    assert status.wait(lambda m: m["instance"] == started["instance"]
+                       and m["transition"] == "ini_timeout", 30, s0)
+
+    def heard() -> int:
+        snaps = [json.loads(m["stats_json"]) for m in snapshots.items if m["stats_json"]]
+        return snaps[-1].get("messages", 0) if snaps else -1
+
+    assert probe.spin_until(lambda: heard() >= 0, 30)
+    before = heard()
+    pose = probe.publisher("/localization/pose", "geometry_msgs/msg/PoseStamped")
+    assert probe.spin_until(lambda: probe.subscriber_count("/localization/pose") > 0, 30)
+    far = {"pose": {"position": {"x": 5000.0, "y": 0.0, "z": 0.0}}}
+    for _ in range(50):
+        pose(far)
+    assert probe.spin_until(lambda: heard() >= before + 50, 30), (before, heard())
+    probe.publisher("/rulelang/kill", M + "KillRequest")({"net": "crosswalk", "owner": "count"})
+    assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "count", 30, s0)

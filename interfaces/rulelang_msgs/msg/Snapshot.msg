@@ -4,3 +4,6 @@ builtin_interfaces/Time stamp
 string bundle_version
 # One entry per running instance; `event` is "running".
 NetStatus[] instances
+# The engine's counters as JSON: messages heard, malformed or incomplete ones (refused and
+# counted, never acted on), firings, run errors, ...
+string stats_json
