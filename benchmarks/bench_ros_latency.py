@@ -36,7 +36,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never beyond 127.0.0.1
-os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 2))
+from dispatcher.ros_env import claim_domain
+
+_DOMAIN, _LOCK = claim_domain()  # held for the run: no other run shares the domain
+os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 
 import rclpy  # a benchmark, not part of the package: plain rclpy on purpose
 from rclpy.node import Node

@@ -104,3 +104,22 @@ def require_messages() -> None:
         raise MessagesMissing(
             f"the ROS 2 message package rulelang_msgs is not installed ({exc}); "
             "run `make setup` (it runs scripts/build_msgs.sh)") from None
+
+
+def claim_domain(lock_dir: str = "/tmp") -> tuple[int, object]:
+    """A ROS_DOMAIN_ID (1..101) that no other run on this machine holds: each candidate is a
+    lock file, held as long as the returned handle stays open (test sessions, benchmarks and
+    the demo all claim theirs this way, so concurrent runs never cross-talk)."""
+    import fcntl
+
+    start = os.getpid() % 101
+    for k in range(101):
+        domain = 1 + (start + k) % 101
+        fh = open(f"{lock_dir}/rulelang-ros-domain-{domain}.lock", "w")  # noqa: SIM115
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        return domain, fh
+    raise RuntimeError("no free ROS domain id (1..101) on this machine")

@@ -16,7 +16,12 @@ OUT=${DEMO_OUT:-out/demo}
 SCENARIO=scenarios/stop_intersection.yaml
 # Never beyond 127.0.0.1; a domain of our own unless make chose one.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 101) + 1 ))}
+# A domain no other run on this machine holds (the lock files the tests and benchmarks use).
+for k in $(seq 0 100); do
+  d=$(( ( $$ + k ) % 101 + 1 ))
+  exec 9>"/tmp/rulelang-ros-domain-$d.lock"
+  if flock -n 9; then export ROS_DOMAIN_ID=$d; break; fi
+done
 
 [ -x "$BIN/rulelang-dispatcher" ] || { echo "demo: run 'make demo' (the set-up is missing)" >&2; exit 2; }
 

@@ -3,7 +3,6 @@ helpers to run the dispatcher and the simulated car as separate processes."""
 
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import subprocess
@@ -11,9 +10,11 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import pytest
+
+from dispatcher import ros_env
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
@@ -23,23 +24,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 
 
-def _claim_domain() -> tuple[int, IO[str]]:
-    """A ROS_DOMAIN_ID no other test session on this machine uses now: each candidate is a
-    lock file held for the whole session (other developers run their suites concurrently)."""
-    start = os.getpid() % 101
-    for k in range(101):
-        domain = 1 + (start + k) % 101
-        fh = open(f"/tmp/rulelang-ros-domain-{domain}.lock", "w")  # noqa: SIM115 - held open
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        return domain, fh
-    raise RuntimeError("no free ROS domain id (1..101) on this machine")
-
-
-_DOMAIN, _DOMAIN_LOCK = _claim_domain()
+_DOMAIN, _DOMAIN_LOCK = ros_env.claim_domain()
 os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 
 
