@@ -74,3 +74,6 @@ def test_the_live_monitor_follows_a_running_dispatcher_and_joins_late(
             except subprocess.TimeoutExpired:
                 monitor.kill()
         disp.stop()
+        # The probe is shared by the session: take in what it was sent meanwhile, so that
+        # these status records do not land in the next test's window.
+        probe.spin_until(lambda: False, 1.0)

@@ -162,10 +162,12 @@ def test_the_nets_timers_run_on_the_node_clock_so_use_sim_time_works(tmp_path, p
             probe.publish_clock(t)
             probe.spin_until(lambda: False, 0.5)
         assert start_marking() == ["ini"]
-        assert not any(m["transition"] == "ini_timeout" for m in status.items[s0:])
+        assert not any(m["transition"] == "ini_timeout" and m["net"] == "start"
+                       for m in status.items[s0:])
         # /clock passes 0.3 s: the timer expires at once.
         probe.publish_clock(0.31)
-        fired = status.wait(lambda m: m["transition"] == "ini_timeout", 30, s0)
+        fired = status.wait(lambda m: m["transition"] == "ini_timeout"
+                            and m["net"] == "start", 30, s0)
         assert fired is not None and fired["stamp"]["sec"] == 0
         assert 0.3 <= fired["stamp"]["nanosec"] / 1e9 <= 0.31
     finally:
