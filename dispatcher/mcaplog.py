@@ -122,6 +122,23 @@ def bag_file(bag_dir: Path) -> Path:
     return bag_dir / f"{bag_dir.name}_0.mcap"
 
 
+_MCAP_MAGIC = b"\x89MCAP0\r\n"  # opens a file, and closes one that was finished
+
+
+def was_finished(bag_dir: Path) -> bool:
+    """Whether the log in `bag_dir` was closed by its writer (a crashed or SIGKILLed writer
+    leaves no closing magic). Reads 8 bytes, so any size of log is cheap to ask about."""
+    try:
+        with bag_file(bag_dir).open("rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            if fh.tell() < 2 * len(_MCAP_MAGIC):
+                return False
+            fh.seek(-len(_MCAP_MAGIC), os.SEEK_END)
+            return fh.read() == _MCAP_MAGIC
+    except OSError:
+        return False
+
+
 @dataclass(slots=True)
 class _Topic:
     channel_id: int

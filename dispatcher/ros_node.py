@@ -67,7 +67,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from dispatcher import convert
 from dispatcher.deploy import LoadedBundle, load_for_dispatch
 from dispatcher.engine import Effect, Engine, ParamError, ProgramError, Receptivity, Status
-from dispatcher.mcaplog import LogError, LogWriter
+from dispatcher.mcaplog import LogError, LogWriter, bag_file, was_finished
 
 NODE_NAME = "rulelang_dispatcher"
 T_RUN, T_KILL, T_RELOAD = "/rulelang/run", "/rulelang/kill", "/rulelang/reload"
@@ -137,6 +137,7 @@ class Dispatcher:
         except (ParamError, ProgramError) as exc:
             raise StartupError(f"cannot run the bundle: {exc}") from None
         self.log = self._open_log(p["log"])  # last of what can fail: no half-made log then
+        self._restarted_after = self._crashed_predecessor()
         for topic, handler in ((T_RUN, self._on_run), (T_KILL, self._on_kill),
                                (T_RELOAD, self._on_reload)):
             node.create_subscription(convert.message_class(TOPIC_TYPES[topic]), topic,
@@ -378,10 +379,28 @@ class Dispatcher:
     def _params_param(self) -> str:
         return str(self.node.get_parameter("params").value)
 
+    def _crashed_predecessor(self) -> str:
+        """The newest other log beside ours, if its dispatcher died without closing it: this
+        start is then a restart after a crash, and the log says so."""
+        if self.log is None:
+            return ""
+        here = self.log.dir.resolve()
+        others = [d for d in here.parent.iterdir()
+                  if d.is_dir() and d.resolve() != here and bag_file(d).is_file()]
+        if not others:
+            return ""
+        newest = max(others, key=lambda d: bag_file(d).stat().st_mtime)
+        if was_finished(newest):
+            return ""
+        self.log_.warning(f"restarting after a crash: the previous log {newest} was not closed")
+        return str(newest)
+
     def _log_config(self) -> None:
-        """What a replay needs besides the inputs: the bundle and its parameters."""
+        """What a replay needs besides the inputs: the bundle and its parameters (and, after a
+        crash, which log the dead dispatcher left)."""
         config = {"bundle": str(self.bundle.directory.resolve()), "version": self.version,
-                  "params": self.bundle.params, "node": NODE_NAME}
+                  "params": self.bundle.params, "node": NODE_NAME,
+                  "restarted_after_crash": self._restarted_after}
         self._log_message(T_CONFIG, {"data": json.dumps(config, sort_keys=True, default=str)})
 
     # ------------------------------------------------------------------ engine ports

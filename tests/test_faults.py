@@ -250,6 +250,9 @@ def test_a_dispatcher_sigkilled_mid_behaviour_and_restarted_comes_back_with_the_
     runs = [Decoder(contents2.schemas).decode(r.type, r.data)
             for r in contents2.on("/rulelang/run")]
     assert config and runs[0]["net"] == "start" and runs[0]["owner"] == "dispatcher"
+    (first_config,) = [json.loads(Decoder(contents2.schemas).decode(r.type, r.data)["data"])
+                       for r in config]
+    assert first_config["restarted_after_crash"] == str(log1.resolve())
     assert min(r.log_time_ns for r in contents2.records) > max(
         r.log_time_ns for r in contents.records)
     assert min(r.log_time_ns for r in contents2.records) >= killed - 10**9
