@@ -93,14 +93,14 @@ def run_reference(python: Path, files: list[Path], budget: float) -> dict[str, A
     return result
 
 
-def measure_ours(net: Net, full_check: bool) -> dict[str, Any]:
-    ss = explore(net, max_markings=10_000_000)
+def measure_ours(net: Net, full_check: bool, max_markings: int) -> dict[str, Any]:
+    ss = explore(net, max_markings=max_markings)
     row: dict[str, Any] = {"markings": ss.num_states, "edges": ss.num_edges,
                            "explore_seconds": round(ss.seconds, 4),
                            "markings_per_second": round(ss.num_states / ss.seconds)}
     if full_check:
         started = time.perf_counter()
-        result = check_nets([net], max_markings=10_000_000)
+        result = check_nets([net], max_markings=max_markings)
         row["check_seconds"] = round(time.perf_counter() - started, 4)
         row["check_findings"] = [d.code for d in result.diagnostics]
     return row
@@ -117,6 +117,11 @@ def main() -> int:
     ap.add_argument("--reference-venv", type=Path, default=Path("/tmp/rulelang-bench-venv"))
     ap.add_argument("--reference-budget", type=float, default=600.0,
                     help="seconds pm4py may take per net before it is skipped")
+    ap.add_argument("--max-markings", type=int, default=10_000_000,
+                    help="state-space cap of our explorer (a run stops there)")
+    ap.add_argument("--budget", type=float, default=None, metavar="SECONDS",
+                    help="stop raising k once our exploration of one k takes longer than "
+                         "this; the output names the largest k that fit")
     args = ap.parse_args()
     python = None if args.no_reference else ensure_reference(args.reference_venv)
     rows = []
@@ -124,7 +129,8 @@ def main() -> int:
         for k in range(args.min_k, args.max_k + 1, args.step):
             net = parallel_net(k)
             row: dict[str, Any] = {"k": k, "expected": 2 ** k + 2}
-            row.update(measure_ours(net, k <= args.full_check_max_k))
+            row.update(measure_ours(net, k <= args.full_check_max_k, args.max_markings))
+            row["capped"] = row["markings"] >= args.max_markings
             if python is not None:
                 path = Path(tmp) / f"{net.name}.pnml"
                 path.write_bytes(render_pnml(net))
@@ -138,6 +144,9 @@ def main() -> int:
                     row["agree"] = row["reference"]["markings"] == row["markings"]
             print(json.dumps(row), file=sys.stderr)
             rows.append(row)
+            if row["capped"] or (args.budget is not None
+                                 and row["explore_seconds"] > args.budget):
+                break
     shipped = []
     files = sorted((ROOT / "generated_nets").glob("*.pnml"))
     ref_shipped = run_reference(python, files, args.reference_budget) \
@@ -153,6 +162,9 @@ def main() -> int:
         "benchmark": "checker state-space exploration, k parallel binary branches",
         "python": platform.python_version(), "machine": platform.machine(),
         "reference": ref_shipped.get("pm4py") and f"pm4py {ref_shipped['pm4py']}",
+        "budget_seconds": args.budget,
+        "largest_k_within_budget": max((r["k"] for r in rows if not r["capped"] and (
+            args.budget is None or r["explore_seconds"] <= args.budget)), default=None),
         "results": rows, "shipped_nets": shipped}, indent=2))
     disagree = [r for r in rows if r.get("agree") is False] + \
         [s for s in shipped if s["agree"] is False]
