@@ -117,20 +117,16 @@ def _safe_file(directory: Path, name: Any) -> Path:
 def _check_bindings(net: Net, events: dict[str, tuple[str, str]],
                     commands: dict[str, tuple[str, str]]) -> None:
     """A net's bindings must agree with the interface the manifest declares."""
-    for e in net.events:
-        want = events.get(e.name)
-        if events and want is None:
-            raise _Invalid(f"event {e.name!r} is not in the manifest's interface")
-        if want is not None and want != (e.topic, e.type):
-            raise _Invalid(f"event {e.name!r} is bound to {e.topic} ({e.type}), the "
-                             f"manifest says {want[0]} ({want[1]})")
-    for c in net.commands:
-        want = commands.get(c.name)
-        if commands and want is None:
-            raise _Invalid(f"command {c.name!r} is not in the manifest's interface")
-        if want is not None and want != (c.topic, c.type):
-            raise _Invalid(f"command {c.name!r} is bound to {c.topic} ({c.type}), the "
-                             f"manifest says {want[0]} ({want[1]})")
+    checks: list[tuple[str, dict[str, tuple[str, str]], Any]] = [
+        ("event", events, net.events), ("command", commands, net.commands)]
+    for what, declared, bindings in checks:
+        for b in bindings:
+            want = declared.get(b.name)
+            if declared and want is None:
+                raise _Invalid(f"{what} {b.name!r} is not in the manifest's interface")
+            if want is not None and want != (b.topic, b.type):
+                raise _Invalid(f"{what} {b.name!r} is bound to {b.topic} ({b.type}), the "
+                               f"manifest says {want[0]} ({want[1]})")
 
 
 def _load_entry(bundle: Bundle, entry: Any) -> Program:
