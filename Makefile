@@ -31,7 +31,7 @@ $(VENV)/.apt-stamp:
 	bash scripts/install_apt.sh
 	touch $@
 
-$(VENV)/.msgs-stamp: $(VENV)/.deps-stamp $(MSG_SOURCES) scripts/build_msgs.sh dispatcher/ros_env.py
+$(VENV)/.msgs-stamp: $(VENV)/.deps-stamp $(MSG_SOURCES) scripts/build_msgs.sh dispatcher/ros/env.py
 	bash scripts/build_msgs.sh $(VENV) $(MSGS_PREFIX)
 	touch $@
 
@@ -48,7 +48,7 @@ test: setup check-generated
 
 lint: setup
 	$(BIN)/mypy
-	$(BIN)/ruff check rulelang dispatcher tests
+	$(BIN)/ruff check rulecore rulelang dispatcher tests
 
 clean:
 	rm -rf $(VENV) build

@@ -2,7 +2,7 @@
 
 Nets with k parallel binary branches (ini -fork-> a_1..a_k, a_i -t_i-> b_i, b_1..b_k -join->
 END) have 2^k + 2 reachable markings. For each k this reports markings explored per second by
-`rulelang.analysis.explore` (integer bitsets), the time of the whole check (`check_nets`:
+`rulelang.analysis.statespace.explore` (integer bitsets), the time of the whole check (`check_nets`:
 exploration, networkx graph, every analysis), and the same count computed by pm4py's
 reachability graph from the same PNML file, with its time and the ratio. The shipped nets in
 generated_nets/ are counted by both too.
@@ -31,10 +31,10 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from rulelang.analysis import explore
-from rulelang.checker import check_nets
-from rulelang.netmodel import ImmediateTrigger, Net, Place, Transition
-from rulelang.pnml import read_pnml, render_pnml
+from rulecore.netmodel import ImmediateTrigger, Net, Place, Transition
+from rulecore.pnml import read_pnml, render_pnml
+from rulelang.analysis.checker import check_nets
+from rulelang.analysis.statespace import explore
 
 # Runs inside the throwaway venv: reads an ISO PNML file with pm4py's own importer and builds
 # pm4py's reachability graph; prints one JSON line.

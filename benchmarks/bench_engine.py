@@ -31,10 +31,10 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dispatcher.engine import Effect, Engine, Status
-from dispatcher.loader import load_bundle, load_net_bytes
-from dispatcher.program import Program, prepare
-from rulelang.netmodel import (
+from dispatcher.deploy.loader import load_bundle, load_net_bytes
+from dispatcher.engine.executive import Effect, Engine, Status
+from dispatcher.engine.program import Program, prepare
+from rulecore.netmodel import (
     Binary,
     CommandBinding,
     Const,

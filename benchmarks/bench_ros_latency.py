@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never beyond 127.0.0.1
-from dispatcher.ros_env import claim_domain
+from dispatcher.ros.env import claim_domain
 
 _DOMAIN, _LOCK = claim_domain()  # held for the run: no other run shares the domain
 os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
@@ -46,7 +46,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
-from rulelang.netmodel import (
+from rulecore.netmodel import (
     CommandBinding,
     EventBinding,
     MessageTrigger,
@@ -56,7 +56,7 @@ from rulelang.netmodel import (
     Ref,
     Transition,
 )
-from rulelang.pnml import render_pnml
+from rulecore.pnml import render_pnml
 
 F64 = "std_msgs/msg/Float64"
 QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)

@@ -46,12 +46,10 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from dispatcher.engine import Effect, Engine
-from dispatcher.loader import load_bundle
-from dispatcher.program import Program, prepare
-from rulelang.checker import check_nets
-from rulelang.compiler import compile_paths
-from rulelang.netmodel import (
+from dispatcher.deploy.loader import load_bundle
+from dispatcher.engine.executive import Effect, Engine
+from dispatcher.engine.program import Program, prepare
+from rulecore.netmodel import (
     CommandBinding,
     Const,
     EventBinding,
@@ -61,7 +59,9 @@ from rulelang.netmodel import (
     Publish,
     Transition,
 )
-from rulelang.pnml import read_pnml
+from rulecore.pnml import read_pnml
+from rulelang.analysis.checker import check_nets
+from rulelang.compiler.compile import compile_paths
 
 RULES = ROOT / "rules"
 NETS = ROOT / "generated_nets"

@@ -47,10 +47,10 @@ sys.path.insert(1, str(ROOT / "tests"))
 # and keeps DDS on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) before any node exists.
 from conftest import BIN, Proc, start_dispatcher
 
-from dispatcher.loader import load_bundle
-from dispatcher.mcaplog import Decoder, read_log
-from dispatcher.scenario import Message, Scenario, load_scenario, subset
-from dispatcher.simcar import command_topics
+from dispatcher.deploy.loader import load_bundle
+from dispatcher.log.mcaplog import Decoder, read_log
+from dispatcher.ros.simcar import command_topics
+from dispatcher.sim.scenario import Message, Scenario, load_scenario, subset
 
 PING, PONG = "/soak/ping", "/soak/pong"
 F64 = "std_msgs/msg/Float64"
@@ -412,7 +412,7 @@ def main() -> int:
     stdout_fd = os.dup(1)
     os.dup2(2, 1)
     disp: Proc = start_dispatcher(workdir, nets, log, use_sim_time=True, start="start,soak")
-    from dispatcher.ros_node import RosSession
+    from dispatcher.ros.node import RosSession
 
     ros = RosSession("rulelang_soak")
     memory: list[tuple[float, float]] = []

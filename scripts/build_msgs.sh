@@ -5,7 +5,7 @@
 #
 # How the result is found afterwards: the Makefile exports AMENT_PREFIX_PATH, LD_LIBRARY_PATH and
 # PYTHONPATH for PREFIX; console scripts and tests run outside make find it through
-# dispatcher/ros_env.py, which sets the same variables (and re-executes once if the dynamic
+# dispatcher/ros/env.py, which sets the same variables (and re-executes once if the dynamic
 # loader has to see a new LD_LIBRARY_PATH). See that module's docstring.
 set -euo pipefail
 
@@ -44,12 +44,12 @@ cmake -S "$SRC" -B "$BUILD" -DCMAKE_INSTALL_PREFIX="$PREFIX" -DPython3_EXECUTABL
 make -C "$BUILD" -j"$(nproc 2>/dev/null || echo 2)" install >"$BUILD.make.log" 2>&1 || {
     tail -n 60 "$BUILD.make.log" >&2; exit 1; }
 
-# Make every process of the venv find the package (see dispatcher/ros_env.py for why a .pth).
+# Make every process of the venv find the package (see dispatcher/ros/env.py for why a .pth).
 SITE=$("$PY" -c 'import sysconfig; print(sysconfig.get_path("purelib"))')
 PREFIX_SITE=$("$PY" -c 'import sys; v=sys.version_info; print(f"lib/python{v.major}.{v.minor}/site-packages")')
-cp "$HERE/dispatcher/ros_env.py" "$PREFIX/$PREFIX_SITE/rulelang_msgs_env.py"
+cp "$HERE/dispatcher/ros/env.py" "$PREFIX/$PREFIX_SITE/rulelang_msgs_env.py"
 cat >"$SITE/_rulelang_msgs.pth" <<PTH
-# Written by scripts/build_msgs.sh: finds rulelang_msgs in $PREFIX (see dispatcher/ros_env.py).
+# Written by scripts/build_msgs.sh: finds rulelang_msgs in $PREFIX (see dispatcher/ros/env.py).
 $PREFIX/$PREFIX_SITE
 import importlib.util as _u; _u.find_spec("rulelang_msgs_env") and __import__("rulelang_msgs_env").activate("$PREFIX")
 PTH

@@ -75,7 +75,7 @@ step "timeline of the run (from the dispatcher's log, replayed through the engin
 step "commanded speed"
 "$BIN/python" - "$LOG" <<'PY'
 import sys
-from dispatcher.replay import replay
+from dispatcher.log.replay import replay
 rows = [r for r in replay(sys.argv[1]).timeline if r.kind in ("speed", "start", "end", "kill")]
 for r in rows:
     print(f"{r.t:8.2f} s  {r.kind:<6} {r.text}")

@@ -24,10 +24,11 @@ FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
 
 def main() -> int:
     sys.path.insert(0, str(REPO))
-    from dispatcher.loader import load_bundle
-    from dispatcher.scenario import Simulation, load_scenario
-    from rulelang import cli, monitor, timeline
-    from rulelang.diagram import load_nets
+    from dispatcher.deploy.loader import load_bundle
+    from dispatcher.sim.scenario import Simulation, load_scenario
+    from rulelang import cli
+    from rulelang.tools import monitor, timeline
+    from rulelang.tools.diagram import load_nets
 
     nets_dir = REPO / "generated_nets"
     if cli.main(["diagram", str(nets_dir), "-o", str(OUT / "diagrams"), "--png"]) != 0:

@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from dispatcher import ros_env
+from dispatcher.ros import env as ros_env
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
@@ -34,7 +34,7 @@ def pytest_report_header() -> str:
 
 def ros_child_env() -> dict[str, str]:
     """The environment for a ROS child process: loopback, our domain, the message package."""
-    from dispatcher.ros_env import environment
+    from dispatcher.ros.env import environment
 
     env = environment()
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -142,7 +142,7 @@ def simcar_argv(scenario: Path, *extra: str) -> list[str]:
 def probe() -> Iterator[Any]:
     """This test process's own ROS node (through the project's ROS port), for publishing
     requests and watching the dispatcher's topics and the ROS graph."""
-    from dispatcher.ros_node import RosSession
+    from dispatcher.ros.node import RosSession
 
     session = RosSession(f"rulelang_test_probe_{os.getpid()}")
     yield session

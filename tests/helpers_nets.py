@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from rulelang.netmodel import (
+from rulecore.netmodel import (
     Action,
     Binary,
     CommandBinding,

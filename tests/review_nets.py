@@ -3,7 +3,7 @@ paper's crosswalk behaviour (Fig. 6), independent of the compiler."""
 
 from __future__ import annotations
 
-from rulelang.netmodel import (
+from rulecore.netmodel import (
     Activation,
     Binary,
     CommandBinding,

@@ -7,11 +7,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-from dispatcher import convert
-from dispatcher.engine import Status
-from dispatcher.loader import load_bundle
-from dispatcher.mcaplog import LogWriter, MsgDefs, encoder
-from dispatcher.scenario import Simulation, parse_scenario
+from dispatcher.deploy.loader import load_bundle
+from dispatcher.engine.executive import Status
+from dispatcher.engine.records import status_fields
+from dispatcher.log.mcaplog import LogWriter, MsgDefs, encoder
+from dispatcher.sim.scenario import Simulation, parse_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 NETS = REPO / "generated_nets"
@@ -66,7 +66,7 @@ def write_mcap(records: list[dict[str, Any]], bag: Path) -> Path:
                 topic, type_, data = rec["topic"], rec["type"], rec["data"]
             elif rec["kind"] in ("fire", "status"):
                 topic, type_ = "/rulelang/status", "rulelang_msgs/msg/NetStatus"
-                data = convert.status_fields(status_of(rec), "v1")
+                data = status_fields(status_of(rec), "v1")
             else:
                 continue
             enc = encoders.setdefault(type_, encoder(type_, defs))

@@ -10,8 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rulelang.analysis import explore
-from rulelang.netmodel import (
+from rulecore.netmodel import (
     EndedTrigger,
     ImmediateTrigger,
     Net,
@@ -20,7 +19,8 @@ from rulelang.netmodel import (
     TimeoutTrigger,
     Transition,
 )
-from rulelang.pnml import read_pnml
+from rulecore.pnml import read_pnml
+from rulelang.analysis.statespace import explore
 
 NETS = Path(__file__).parent / "nets"
 ROOT = Path(__file__).parent.parent
@@ -32,7 +32,7 @@ ROOT = Path(__file__).parent.parent
 def reference_explore(net: Net, forever_nets: frozenset[str] = frozenset()
                       ) -> tuple[set[frozenset[str]], bool]:
     """Reachable markings as frozensets of place ids, and whether some firing puts a second
-    token into a place. Written independently of `rulelang.analysis` (no bitsets, no
+    token into a place. Written independently of `rulelang.analysis.statespace` (no bitsets, no
     indices): the same semantics, a different code path."""
     started = {a.timer for p in net.places for a in p.entry if isinstance(a, StartTimer)} | {
         a.timer for t in net.transitions for a in t.actions if isinstance(a, StartTimer)}
@@ -168,7 +168,7 @@ def test_parallel_branches_give_two_to_the_k_markings() -> None:
 
 
 def compiled_nets() -> list[Net]:
-    from rulelang.compiler import compile_paths
+    from rulelang.compiler.compile import compile_paths
 
     result = compile_paths([ROOT / "rules"])
     return result.nets

@@ -9,11 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from rulelang.checker import CheckResult, check_nets
-from rulelang.cli import main
-from rulelang.diagnostics import Diagnostic
-from rulelang.guards import Context, may_both_hold
-from rulelang.netmodel import (
+from rulecore.diagnostics import Diagnostic
+from rulecore.netmodel import (
     Binary,
     CommandBinding,
     Const,
@@ -35,7 +32,10 @@ from rulelang.netmodel import (
     TimeoutTrigger,
     Transition,
 )
-from rulelang.pnml import read_pnml
+from rulecore.pnml import read_pnml
+from rulelang.analysis.checker import CheckResult, check_nets
+from rulelang.analysis.guards import Context, may_both_hold
+from rulelang.cli.main import main
 
 NETS = Path(__file__).parent / "nets"
 ROOT = Path(__file__).parent.parent
@@ -236,14 +236,14 @@ def test_bad_topic_and_type_names_are_binding_errors() -> None:
 
 @pytest.mark.parametrize("topic", ["/a/b", "~/private", "/x_1/{ns}/y", "rel/name"])
 def test_valid_topic_names_pass(topic: str) -> None:
-    from rulelang.bindings import topic_problem
+    from rulecore.bindings import topic_problem
 
     assert topic_problem(topic) is None
 
 
 @pytest.mark.parametrize("topic", ["", "/a/", "/a//b", "/1a", "/a b", "/a/~b", "~x"])
 def test_invalid_topic_names_fail(topic: str) -> None:
-    from rulelang.bindings import topic_problem
+    from rulecore.bindings import topic_problem
 
     assert topic_problem(topic) is not None
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from rulelang import netmodel as nm
-from rulelang.compiler import CompileResult, compile_paths
-from rulelang.output import build_output, compare_output, write_output
-from rulelang.pnml import parse_document, read_pnml, validate
+from rulecore import netmodel as nm
+from rulecore.pnml import parse_document, read_pnml, validate
+from rulelang.compiler.compile import CompileResult, compile_paths
+from rulelang.compiler.output import build_output, compare_output, write_output
 
 ROOT = Path(__file__).resolve().parent.parent
 RULES = ROOT / "rules"

@@ -14,7 +14,7 @@ import pytest
 import yaml
 from conftest import BIN, ROOT, start_dispatcher
 
-from dispatcher.deploy import (
+from dispatcher.deploy.bundle import (
     BUNDLES,
     CURRENT,
     DeployError,

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from rulelang.compiler import compile_paths
-from rulelang.diagnostics import Diagnostic, SourceCache, render_all
+from rulecore.diagnostics import Diagnostic, SourceCache, render_all
+from rulelang.compiler.compile import compile_paths
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -151,7 +151,7 @@ BROKEN = [
 @pytest.mark.parametrize("text", BROKEN)
 def test_the_command_line_never_prints_a_traceback(rules: Path, text: str) -> None:
     (rules / "b.rl").write_text(text)
-    proc = subprocess.run([sys.executable, "-m", "rulelang.cli", "compile", str(rules / "b.rl"),
+    proc = subprocess.run([sys.executable, "-m", "rulelang.cli.main", "compile", str(rules / "b.rl"),
                            "-o", str(rules.parent / "out")], check=False, capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 1, proc.stderr
@@ -160,7 +160,7 @@ def test_the_command_line_never_prints_a_traceback(rules: Path, text: str) -> No
 
 
 def test_a_missing_rules_folder_is_a_usage_error_with_exit_code_2(tmp_path: Path) -> None:
-    proc = subprocess.run([sys.executable, "-m", "rulelang.cli", "compile",
+    proc = subprocess.run([sys.executable, "-m", "rulelang.cli.main", "compile",
                            str(tmp_path / "nope"), "-o", str(tmp_path / "out")],
                           check=False, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2

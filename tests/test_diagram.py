@@ -9,9 +9,8 @@ import pytest
 from lxml import etree
 from review_nets import all_nets, crosswalk_net
 
-from rulelang import cli, diagram
-from rulelang.exprtext import action_text, expr_text, trigger_text
-from rulelang.netmodel import (
+from rulecore.exprtext import action_text, expr_text, trigger_text
+from rulecore.netmodel import (
     Binary,
     Call,
     Const,
@@ -26,7 +25,9 @@ from rulelang.netmodel import (
     Transition,
     Unary,
 )
-from rulelang.pnml import read_pnml, render_pnml
+from rulecore.pnml import read_pnml, render_pnml
+from rulelang import cli
+from rulelang.tools import diagram
 
 REPO = Path(__file__).resolve().parent.parent
 SVG = "{http://www.w3.org/2000/svg}"

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from rulelang import netmodel as nm
-from rulelang.compiler import compile_paths
-from rulelang.diagnostics import SourceCache, render
+from rulecore import netmodel as nm
+from rulecore.diagnostics import SourceCache, render
+from rulelang.compiler.compile import compile_paths
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
@@ -49,7 +49,7 @@ def test_the_tutorial_shows_the_error_the_compiler_really_prints(
 
 @pytest.mark.parametrize("block", blocks(DOCS / "language.md", "rulelang"))
 def test_every_reference_example_parses_as_a_fragment(block: str) -> None:
-    from rulelang.parser import parse
+    from rulelang.language.parser import parse
 
     text = block.replace("...", "")
     if not text.lstrip().startswith(("interface", "import", "behaviour", "task")):
@@ -77,5 +77,5 @@ def test_the_readme_shows_the_error_the_compiler_really_prints(
     monkeypatch.chdir(rules.parent)
     (diag,) = compile_paths([Path("rules")]).diagnostics
     readme = (ROOT / "README.md").read_text()
-    shown = re.findall(r"```text\n(.*?)```", readme, flags=re.S)[-1].strip("\n")
+    shown = re.findall(r"```text\n(.*?)```", readme, flags=re.DOTALL)[-1].strip("\n")
     assert render(diag, SourceCache({"rules/crosswalk.rl": text})) == shown

@@ -14,9 +14,9 @@ from helpers_nets import ini, make_net, place, publish, trans
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dispatcher.engine import Effect, Engine, ParamError, Receptivity, Status
-from dispatcher.program import ProgramError
-from rulelang.netmodel import (
+from dispatcher.engine.executive import Effect, Engine, ParamError, Receptivity, Status
+from dispatcher.engine.program import ProgramError
+from rulecore.netmodel import (
     Binary,
     CancelTimer,
     Const,
@@ -547,8 +547,8 @@ def test_swap_gives_new_runs_the_new_version_while_running_ones_keep_theirs() ->
 
 
 def test_the_engine_and_simulator_import_no_ros() -> None:
-    code = ("import sys, dispatcher.engine, dispatcher.loader, dispatcher.scenario, "
-            "dispatcher.expr, rulelang.cmd_simulate; "
+    code = ("import sys, dispatcher.engine.executive, dispatcher.deploy.loader, dispatcher.sim.scenario, "
+            "dispatcher.engine.expr, rulelang.cli.simulate; "
             "tops = {m.split('.')[0] for m in sys.modules}; "
             "print(sorted(t for t in tops if t.startswith(('rclpy', 'rcl_', 'rmw', 'rosidl')) "
             "or t in ('std_msgs', 'geometry_msgs', 'rulelang_msgs')))")

@@ -22,7 +22,7 @@ import pytest
 import yaml
 from conftest import ROOT, Inbox, Proc, simcar_argv, start_dispatcher, wait_for
 
-from dispatcher.mcaplog import Decoder, read_log
+from dispatcher.log.mcaplog import Decoder, read_log
 
 pytestmark = pytest.mark.ros
 

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rulelang.compiler import compile_paths
-from rulelang.diagnostics import Diagnostic, SourceCache, render_all
-from rulelang.parser import parse
+from rulecore.diagnostics import Diagnostic, SourceCache, render_all
+from rulelang.compiler.compile import compile_paths
+from rulelang.language.parser import parse
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = {p.name: p.read_text() for p in sorted((ROOT / "rules").glob("*.rl"))}

@@ -18,8 +18,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dispatcher.loader import Bundle, load_bundle
-from dispatcher.scenario import Message, Result, Scenario, Simulation, load_scenario
+from dispatcher.deploy.loader import Bundle, load_bundle
+from dispatcher.sim.scenario import Message, Result, Scenario, Simulation, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = {p.stem: p for p in sorted((ROOT / "scenarios").glob("*.yaml"))}

@@ -27,16 +27,16 @@ from hypothesis import HealthCheck, currently_in_test_context, event, given, set
 from hypothesis import strategies as st
 from lxml import etree
 
-from dispatcher.deploy import load_for_dispatch
-from dispatcher.engine import Engine
-from dispatcher.loader import Bundle, load_bundle
-from dispatcher.program import ProgramError, prepare
-from dispatcher.scenario import Simulation, load_scenario
-from rulelang.checker import check_nets
-from rulelang.cli import main as cli_main
-from rulelang.cmd_check import load as checker_load
-from rulelang.netmodel import Net
-from rulelang.pnml import MAX_BYTES, PNML_NS, PnmlError, read_pnml
+from dispatcher.deploy.bundle import load_for_dispatch
+from dispatcher.deploy.loader import Bundle, load_bundle
+from dispatcher.engine.executive import Engine
+from dispatcher.engine.program import ProgramError, prepare
+from dispatcher.sim.scenario import Simulation, load_scenario
+from rulecore.netmodel import Net
+from rulecore.pnml import MAX_BYTES, PNML_NS, PnmlError, read_pnml
+from rulelang.analysis.checker import check_nets
+from rulelang.cli.check import load as checker_load
+from rulelang.cli.main import main as cli_main
 
 ROOT = Path(__file__).resolve().parent.parent
 NETS = ROOT / "generated_nets"
@@ -381,8 +381,8 @@ HOSTILE: dict[str, tuple[Callable[[Path], bytes], set[str]]] = {
 PROBE = r"""
 import json, sys, time
 from pathlib import Path
-from dispatcher.loader import load_bundle
-from rulelang.cmd_check import load
+from dispatcher.deploy.loader import load_bundle
+from rulelang.cli.check import load
 def peak_mb():
     # VmHWM, not ru_maxrss: Linux carries ru_maxrss over fork and exec, so it would include
     # the memory of the pytest process that started this one.
@@ -546,7 +546,7 @@ def test_no_reader_ever_fetches_an_external_dtd_or_entity(http_trap: str,
 
 LONG_PAGE = """
 import sys, time
-from rulelang.pnml import PNML_NS, PTNET_TYPE, PnmlError, read_pnml
+from rulecore.pnml import PNML_NS, PTNET_TYPE, PnmlError, read_pnml
 body = b"".join(b'<place id="p%d"/>' % i for i in range(100_000))
 data = (b'<pnml xmlns="%s"><net id="n" type="%s"><page id="pg">' % (PNML_NS.encode(),
         PTNET_TYPE.encode()) + body + b"</page></net></pnml>")
@@ -572,7 +572,7 @@ def test_a_fifo_in_place_of_a_net_file_does_not_hang_the_loader(tmp_path: Path) 
     victim = directory / f"{VICTIM}.pnml"
     victim.unlink()
     os.mkfifo(victim)
-    code = "from dispatcher.loader import load_bundle; import sys; load_bundle(sys.argv[1])"
+    code = "from dispatcher.deploy.loader import load_bundle; import sys; load_bundle(sys.argv[1])"
     try:
         subprocess.run([sys.executable, "-c", code, str(directory)], cwd=ROOT, timeout=5,
                        capture_output=True, check=True)
@@ -584,7 +584,7 @@ def test_a_fifo_in_a_folder_does_not_hang_the_checker(tmp_path: Path) -> None:
     (tmp_path / "start.pnml").write_bytes(SHIPPED["start"])
     os.mkfifo(tmp_path / "x.pnml")
     try:
-        proc = subprocess.run([sys.executable, "-m", "rulelang.cli", "check", str(tmp_path)],
+        proc = subprocess.run([sys.executable, "-m", "rulelang.cli.main", "check", str(tmp_path)],
                               cwd=ROOT, timeout=5, capture_output=True, text=True, check=False)
     except subprocess.TimeoutExpired:
         pytest.fail("rulelang check blocked on a FIFO")

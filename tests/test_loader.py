@@ -10,10 +10,10 @@ from typing import Any
 
 import pytest
 
-from dispatcher.engine import Effect, Engine, Status
-from dispatcher.loader import Bundle, load_bundle, load_net_bytes
-from dispatcher.program import ProgramError
-from rulelang.pnml import PnmlError
+from dispatcher.deploy.loader import Bundle, load_bundle, load_net_bytes
+from dispatcher.engine.executive import Effect, Engine, Status
+from dispatcher.engine.program import ProgramError
+from rulecore.pnml import PnmlError
 
 ROOT = Path(__file__).resolve().parents[1]
 NETS = ROOT / "generated_nets"

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from dispatcher.mcaplog import Decoder, LogError, LogWriter, MsgDefs, encoder, read_log
+from dispatcher.log.mcaplog import Decoder, LogError, LogWriter, MsgDefs, encoder, read_log
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +136,7 @@ def test_reading_a_missing_log_is_a_clear_error(tmp_path):
 
 WRITER_CHILD = textwrap.dedent("""
     import sys, itertools
-    from dispatcher.mcaplog import LogWriter, encoder
+    from dispatcher.log.mcaplog import LogWriter, encoder
     enc = encoder("std_msgs/msg/Int64")
     log = LogWriter(sys.argv[1])
     for i in itertools.count():

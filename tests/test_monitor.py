@@ -14,12 +14,12 @@ from typing import Any
 import pytest
 from review_runs import NETS, REPO, SHORT_STOP, simulate, status_of, write_mcap
 
-from dispatcher import convert
-from dispatcher.loader import load_bundle
-from dispatcher.scenario import Simulation, parse_scenario
-from rulelang import monitor, timeline
-from rulelang.diagram import load_nets
-from rulelang.netmodel import Net
+from dispatcher.deploy.loader import load_bundle
+from dispatcher.engine.records import status_fields
+from dispatcher.sim.scenario import Simulation, parse_scenario
+from rulecore.netmodel import Net
+from rulelang.tools import monitor, timeline
+from rulelang.tools.diagram import load_nets
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -128,7 +128,7 @@ def test_the_live_feed_follows_a_running_engine(views: dict[str, monitor.NetView
     def on_record(rec: dict[str, Any]) -> None:
         clock["t"] = rec.get("t", clock["t"])
         if rec["kind"] in ("fire", "status"):
-            feed.status(convert.status_fields(status_of(rec), "v1"))
+            feed.status(status_fields(status_of(rec), "v1"))
         elif rec["kind"] == "message":
             feed.message(rec["topic"], rec["type"], rec["data"])
 

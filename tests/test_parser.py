@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from rulelang import ast
-from rulelang.parser import parse
+from rulelang.language import ast
+from rulelang.language.parser import parse
 
 RULES = Path(__file__).resolve().parent.parent / "rules"
 

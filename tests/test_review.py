@@ -8,10 +8,11 @@ import pytest
 from lxml import etree, html
 from review_nets import all_nets
 
-from rulelang import cli, review
-from rulelang.diagnostics import Diagnostic, Span
-from rulelang.netmodel import Net
-from rulelang.pnml import read_pnml, render_pnml
+from rulecore.diagnostics import Diagnostic, Span
+from rulecore.netmodel import Net
+from rulecore.pnml import read_pnml, render_pnml
+from rulelang import cli
+from rulelang.tools import review
 
 REPO = Path(__file__).resolve().parent.parent
 SVG = "{http://www.w3.org/2000/svg}"

@@ -12,8 +12,9 @@ from typing import Any
 import pytest
 from conftest import BIN, ROOT, dispatcher_argv, ros_child_env, start_dispatcher
 
-from dispatcher import convert
-from dispatcher.mcaplog import Decoder, MsgDefs
+from dispatcher.engine import records
+from dispatcher.log.mcaplog import Decoder, MsgDefs
+from dispatcher.ros import convert
 
 NETS = ROOT / "generated_nets"
 M = "rulelang_msgs/msg/"
@@ -92,7 +93,7 @@ def test_any_installed_message_type_is_imported_by_name():
 
 
 def test_run_requests_are_checked_before_they_reach_the_engine():
-    order = convert.run_order({"net": "stop", "owner": "gui", "priority": 5, "mode": "serial",
+    order = records.run_order({"net": "stop", "owner": "gui", "priority": 5, "mode": "serial",
                                "args_json": json.dumps({"element": ELEMENT})})
     assert (order.net, order.owner, order.priority, order.mode) == ("stop", "gui", 5, "serial")
     assert order.args == {"element": ELEMENT}
@@ -100,9 +101,9 @@ def test_run_requests_are_checked_before_they_reach_the_engine():
                      ({"net": "a", "args_json": "[1]"}, "JSON object"),
                      ({"net": "a", "args_json": "{"}, "not JSON")):
         with pytest.raises(convert.ConvertError, match=why):
-            convert.run_order(bad)
+            records.run_order(bad)
     with pytest.raises(convert.ConvertError, match="neither"):
-        convert.kill_order({"net": "", "instance": 0})
+        records.kill_order({"net": "", "instance": 0})
 
 
 # --------------------------------------------------------------------------- start-up
@@ -267,7 +268,7 @@ def test_a_reload_of_a_missing_bundle_is_refused_and_the_bundle_stays(idle_dispa
 def test_sigint_closes_the_log_cleanly(tmp_path):
     disp = start_dispatcher(tmp_path, NETS, tmp_path / "log")
     assert disp.stop() == 0
-    from dispatcher.mcaplog import read_log
+    from dispatcher.log.mcaplog import read_log
 
     log = read_log(tmp_path / "log")
     assert not log.truncated
@@ -277,7 +278,7 @@ def test_sigint_closes_the_log_cleanly(tmp_path):
 
 @pytest.mark.ros
 def test_the_console_scripts_find_the_message_package_without_any_ros_environment(tmp_path):
-    """Outside make, nothing sourced: the venv's .pth hook (dispatcher/ros_env.py) suffices."""
+    """Outside make, nothing sourced: the venv's .pth hook (dispatcher/ros/env.py) suffices."""
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path),
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"]}
     code = ("import rclpy; from rulelang_msgs.msg import NetStatus; rclpy.init(); "

@@ -9,9 +9,9 @@ from typing import Any
 import pytest
 import yaml
 
-from dispatcher.loader import Bundle, load_bundle
-from dispatcher.scenario import Result, ScenarioError, Simulation, load_scenario, parse_scenario
-from rulelang.cli import main
+from dispatcher.deploy.loader import Bundle, load_bundle
+from dispatcher.sim.scenario import Result, ScenarioError, Simulation, load_scenario, parse_scenario
+from rulelang.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 NETS = ROOT / "generated_nets"

@@ -11,11 +11,12 @@ import yaml
 from lxml import etree
 from review_runs import NETS, SHORT_STOP, simulate, write_mcap, write_trace
 
-from dispatcher.loader import load_bundle
-from dispatcher.scenario import Simulation, parse_scenario
-from rulelang import cli, timeline
-from rulelang.diagram import load_nets
-from rulelang.netmodel import Net
+from dispatcher.deploy.loader import load_bundle
+from dispatcher.sim.scenario import Simulation, parse_scenario
+from rulecore.netmodel import Net
+from rulelang import cli
+from rulelang.tools import timeline
+from rulelang.tools.diagram import load_nets
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -1,0 +1,1 @@
+"""Deployment: bundles written for the car, and the loader that verifies and prepares nets."""

@@ -1,0 +1,274 @@
+"""Deployment bundles: what `rulelang deploy` writes into the folder a dispatcher reads.
+
+Layout of a target folder::
+
+    TARGET/
+      current -> bundles/<version>        # a symlink, swapped atomically
+      bundles/<version>/
+        manifest.json  *.pnml             # the compiled nets, as the compiler wrote them
+        params.yaml                       # parameter overrides {net: {param: value}}
+        bundle.json                       # version, compiler, hashes, when and from where
+
+A bundle is written into `bundles/.tmp-*`, fsync'ed, renamed to `bundles/<version>`, and only
+then does `current` move (a new symlink renamed over the old one: `rename` is atomic), so a
+dispatcher never sees a half-written bundle. The version is a content hash of the manifest and
+the net files and the parameters, so deploying the same thing twice gives the same version.
+
+A dispatcher accepts either such a target (it follows `current`), a bundle folder, or a plain
+compiled nets folder / its manifest.json (`generated_nets/`), whose version is then the same
+content hash.
+
+No ROS here: the node (`ros_node`) and the CLI (`rulelang deploy`) both use this module.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from dispatcher.deploy.loader import MANIFEST, Bundle, load_bundle
+from dispatcher.engine.executive import ParamError, resolve_params
+from rulecore.diagnostics import Diagnostic
+
+CURRENT = "current"
+BUNDLES = "bundles"
+BUNDLE_INFO = "bundle.json"
+PARAMS = "params.yaml"
+KEEP = 5  # bundles kept besides the current one (older ones are pruned)
+MAX_PARAMS_BYTES = 256 * 1024
+
+
+class DeployError(Exception):
+    """A bundle that cannot be written or read; the text says why."""
+
+
+@dataclass
+class LoadedBundle:
+    """A bundle read for a dispatcher: the nets that loaded, its version and parameters, and
+    every problem (a dispatcher refuses a reload with any `errors`)."""
+
+    directory: Path
+    version: str
+    bundle: Bundle
+    params: dict[str, Any] = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def errors(self) -> list[str]:
+        return self.problems + [_diag_text(d) for d in self.bundle.errors]
+
+
+def _diag_text(d: Diagnostic) -> str:
+    where = f"{d.net}: " if d.net else ""
+    return f"{where}{d.message} [{d.code}]"
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def bundle_dir(path: str | Path) -> Path:
+    """The folder holding manifest.json for a target, a bundle, a nets folder or a manifest."""
+    p = Path(path)
+    if p.name == MANIFEST and p.is_file():
+        return p.parent
+    if (p / CURRENT).exists():
+        return (p / CURRENT).resolve()
+    return p
+
+
+def read_params(path: Path) -> dict[str, Any]:
+    """A parameter-overrides YAML file `{net: {param: value}}` (empty file: none)."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise DeployError(f"cannot read parameters {str(path)!r}: {exc.strerror}") from None
+    if len(data) > MAX_PARAMS_BYTES:
+        raise DeployError(f"parameters {str(path)!r} are larger than {MAX_PARAMS_BYTES} bytes")
+    try:
+        value = yaml.safe_load(data.decode("utf-8")) if data.strip() else {}
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise DeployError(f"parameters {str(path)!r} are not YAML: {exc}") from None
+    if value is None:
+        return {}
+    if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+        raise DeployError(f"parameters {str(path)!r} must be a mapping {{net: {{param: value}}}}")
+    return value
+
+
+def load_for_dispatch(path: str | Path, params_file: str | Path | None = None,
+                      params_given: dict[str, Any] | None = None) -> LoadedBundle:
+    """Read and validate a whole bundle (never raises on bad content: see `.errors`).
+    Parameters: `params_given`, else the file `params_file`, else the bundle's params.yaml."""
+    directory = bundle_dir(path)
+    info: dict[str, Any] = {}
+    problems: list[str] = []
+    try:
+        info = json.loads((directory / BUNDLE_INFO).read_text(encoding="utf-8"))
+        if not isinstance(info, dict):
+            info, problems = {}, [f"{BUNDLE_INFO} is not a JSON object"]
+    except FileNotFoundError:
+        pass
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        problems.append(f"{BUNDLE_INFO} is unreadable: {exc}")
+    bundle = load_bundle(directory)
+    params: dict[str, Any] = {}
+    chosen = Path(params_file) if params_file else directory / PARAMS
+    if params_given is not None:
+        params = params_given
+    elif params_file or chosen.is_file():
+        try:
+            params = read_params(chosen)
+        except DeployError as exc:
+            problems.append(str(exc))
+    # A deployed bundle names its version; a plain nets folder gets the same content hash.
+    version = str(info.get("version") or bundle_version(directory, params))
+    if bundle.programs and not bundle.errors:
+        try:
+            resolve_params(bundle.programs, params)
+        except ParamError as exc:
+            problems.append(f"parameters do not fit the nets: {exc}")
+    if not bundle.programs and not bundle.errors:
+        problems.append(f"{str(directory)!r} holds no nets")
+    return LoadedBundle(directory, version, bundle, params, problems)
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def bundle_version(directory: Path, params: dict[str, Any]) -> str:
+    """A content hash: the manifest, every net file it lists (as they are, so a file changed
+    after compiling is another version) and the parameters."""
+    digest = hashlib.sha256()
+    try:
+        manifest = (directory / MANIFEST).read_bytes()
+        digest.update(manifest)
+        entries = json.loads(manifest).get("nets", [])
+    except (OSError, ValueError, AttributeError):
+        return "unknown"
+    for entry in entries if isinstance(entries, list) else []:
+        name = entry.get("file") if isinstance(entry, dict) else None
+        if isinstance(name, str) and "/" not in name and not name.startswith("."):
+            try:
+                digest.update(name.encode() + b"\0" + (directory / name).read_bytes())
+            except OSError:
+                digest.update(name.encode() + b"\0<missing>")
+    digest.update(json.dumps(params, sort_keys=True, default=str).encode())
+    return digest.hexdigest()[:12]
+
+
+@dataclass(frozen=True, slots=True)
+class Deployed:
+    version: str
+    directory: Path  # bundles/<version>
+    previous: str | None  # the version `current` pointed to before, if any
+    unchanged: bool  # the same bundle was already current
+
+
+def deploy(nets_dir: str | Path, target: str | Path,
+           params_file: str | Path | None = None, check: bool = True) -> Deployed:
+    """Write the nets (and parameter overrides) as the target's new current bundle.
+
+    With `check`, the whole bundle is validated first (every net loads, the parameters fit)
+    and a broken one raises `DeployError` before anything is written."""
+    src = bundle_dir(nets_dir)
+    if not (src / MANIFEST).is_file():
+        raise DeployError(f"{str(nets_dir)!r} is not a compiled nets folder (no {MANIFEST}); "
+                          "run `rulelang compile RULES -o DIR` first")
+    params = read_params(Path(params_file)) if params_file else {}
+    if check:
+        loaded = load_for_dispatch(src, params_file)
+        if loaded.errors:
+            raise DeployError("the bundle is refused:\n  " + "\n  ".join(loaded.errors))
+    manifest = json.loads((src / MANIFEST).read_bytes())
+    version = bundle_version(src, params)
+    root = Path(target)
+    bundles = root / BUNDLES
+    bundles.mkdir(parents=True, exist_ok=True)
+    previous = _current_version(root)
+    final = bundles / version
+    if not final.is_dir():
+        _write_bundle_dir(src, manifest, params, version, bundles, final)
+    if previous == version:
+        return Deployed(version, final, previous, True)
+    _point_current(root, version)
+    _prune(bundles, keep={version, previous or ""})
+    return Deployed(version, final, previous, False)
+
+
+def _write_bundle_dir(src: Path, manifest: dict[str, Any], params: dict[str, Any],
+                      version: str, bundles: Path, final: Path) -> None:
+    tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=bundles))
+    try:
+        files = [MANIFEST] + [str(e["file"]) for e in manifest.get("nets", [])
+                              if isinstance(e, dict) and isinstance(e.get("file"), str)]
+        hashes: dict[str, str] = {}
+        for name in files:
+            if "/" in name or name.startswith("."):
+                raise DeployError(f"the manifest names {name!r}, which is not a plain file name")
+            data = (src / name).read_bytes()
+            hashes[name] = hashlib.sha256(data).hexdigest()
+            _write_synced(tmp / name, data)
+        _write_synced(tmp / PARAMS, yaml.safe_dump(params, sort_keys=True).encode())
+        info = {"format": 1, "version": version, "compiler": manifest.get("compiler", ""),
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "source": str(src.resolve()),
+                "files": hashes, "start": manifest.get("start", [])}
+        _write_synced(tmp / BUNDLE_INFO, json.dumps(info, indent=2).encode())
+        _fsync_dir(tmp)
+        os.rename(tmp, final)
+        _fsync_dir(final.parent)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise DeployError(f"cannot write the bundle: {exc.strerror or exc}") from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _write_synced(path: Path, data: bytes) -> None:
+    with open(path, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _current_version(root: Path) -> str | None:
+    link = root / CURRENT
+    if not link.is_symlink():
+        return None
+    return Path(os.readlink(link)).name
+
+
+def _point_current(root: Path, version: str) -> None:
+    # A relative link, so the target folder can be moved or mounted elsewhere.
+    tmp = root / f".{CURRENT}.tmp-{os.getpid()}"
+    if tmp.is_symlink() or tmp.exists():
+        tmp.unlink()
+    os.symlink(Path(BUNDLES) / version, tmp)
+    os.replace(tmp, root / CURRENT)
+    _fsync_dir(root)
+
+
+def _prune(bundles: Path, keep: set[str]) -> None:
+    """Old bundles beyond the newest KEEP go (a running dispatcher holds its nets in memory)."""
+    dirs = sorted((d for d in bundles.iterdir() if d.is_dir() and not d.name.startswith(".")),
+                  key=lambda d: d.stat().st_mtime, reverse=True)
+    for d in dirs[KEEP:]:
+        if d.name not in keep:
+            shutil.rmtree(d, ignore_errors=True)

@@ -1,0 +1,1 @@
+"""The engine: expressions, prepared nets and the executive (pure, no ROS, no I/O)."""

@@ -1,0 +1,786 @@
+"""The executive: runs prepared nets deterministically on an injected clock (no ROS, no I/O).
+
+Host API (what the ROS node and the simulator build on)::
+
+    engine = Engine(nets, clock=lambda: t, on_effect=publish, on_status=report,
+                    on_receptivity=resubscribe, params={"crosswalk": {"activation_distance": 25}})
+    engine.start_default(["start"])           # the manifest's start nets, owner "dispatcher"
+    ticket = engine.request_run("stop", owner="gui", priority=5, mode="serial", args={...})
+    engine.request_kill(ticket.instance or "stop", owner="gui", priority=5)
+    engine.on_message("/event_monitor/merge", {"data": True})   # plain nested dict
+    engine.advance()                          # expire due timers (clock() or an explicit time)
+    engine.next_deadline()                    # when to call advance() next, or None
+    engine.subscriptions()                    # {topic: type} the host must subscribe to
+    engine.receptive_topics()                 # topics some enabled transition waits on now
+    engine.monitors()                         # event monitors that must be watching now
+    engine.swap(new_nets)                     # new runs use these; running ones keep theirs
+    engine.instances(); engine.stats
+
+Ports: `on_effect(Effect)` for every command (topic, type, fields dict); `on_status(Status)` for
+every change (started, evolved = a firing, ended, killed, queued, refused, error) with the time,
+the fired transition, the trigger and the new marking; `on_receptivity(Receptivity)` after any
+call that changed the subscriptions, the receptive topics or the monitors. Callbacks must not
+call back into the engine (they run in the middle of a step); a host queues instead.
+
+Semantics: docs/contracts.md, "Execution semantics". Choices the contract leaves open:
+  - Latest values are engine-wide, per event binding (name, topic, type, filter): a net started
+    after a pose arrived can read that pose. Messages on topics no running net binds are
+    ignored (counted), exactly as a host that subscribes only to `subscriptions()` sees them;
+    when the last net binding an event ends, its latest value is forgotten (never stale).
+  - Instances fire in (instance priority desc, start order), transitions in (priority desc,
+    declaration order).
+  - An END notification that the parent cannot take yet (no enabled `Ended(net)` transition)
+    is kept until one becomes enabled, or until the parent runs that net again.
+  - `serial` waits until the same owner's previous run of the same net has ended or been killed.
+  - A kill request succeeds when the requester is the instance's owner or has a strictly higher
+    priority (paper, section 4.2); children of a killed or ended instance are killed. A sub-net
+    run is owned by its parent (owner `net#id`) and inherits the parent's priority.
+Cost per message: one dict lookup by topic, the filters of the bindings on that topic, and the
+enabled transitions listening to them; idle instances are never visited.
+"""
+
+from __future__ import annotations
+
+import copy
+import heapq
+from collections import deque
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from dispatcher.engine.expr import EvalError, Scope, Value
+from dispatcher.engine.program import (
+    BindingKey,
+    ParamError,
+    Program,
+    ProgramError,
+    XAction,
+    XCancelTimer,
+    XKill,
+    XPublish,
+    XRun,
+    XSet,
+    XStartTimer,
+    XTransition,
+    prepare,
+    resolve_params,
+)
+from rulecore.netmodel import Net
+
+MAX_FOLLOWUPS = 1000  # immediate firings of one instance in one step before it is a livelock
+MAX_DEPTH = 16  # nesting of sub-net runs (a hostile net could otherwise recurse forever)
+MONITOR_PREFIX = "/event_monitor/"
+MONITOR_REQUEST_TOPIC = "/event_monitor/request"
+
+StatusKind = Literal["started", "evolved", "ended", "killed", "queued", "refused", "error"]
+Mode = Literal["serial", "parallel"]
+
+
+@dataclass(frozen=True, slots=True)
+class Effect:
+    """A command to publish."""
+
+    topic: str
+    type: str
+    fields: dict[str, Any]
+    command: str
+    net: str
+    instance: int
+    time: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"topic": self.topic, "type": self.type, "data": self.fields,
+                "command": self.command, "net": self.net, "instance": self.instance,
+                "t": self.time}
+
+
+@dataclass(frozen=True, slots=True)
+class Status:
+    """One change of one instance."""
+
+    kind: StatusKind
+    time: float
+    net: str
+    instance: int | None
+    owner: str = ""
+    parent: int | None = None
+    transition: str = ""
+    trigger: dict[str, Any] | None = None
+    marking: tuple[str, ...] = ()
+    detail: str = ""
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"status": self.kind, "t": self.time, "net": self.net,
+                               "instance": self.instance, "owner": self.owner,
+                               "parent": self.parent, "marking": list(self.marking)}
+        if self.transition:
+            out["transition"] = self.transition
+        if self.trigger is not None:
+            out["trigger"] = self.trigger
+        if self.detail:
+            out["detail"] = self.detail
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class Receptivity:
+    """What changed in what the host must listen to."""
+
+    subscribe: dict[str, str]  # topic -> type
+    unsubscribe: tuple[str, ...]
+    listen_on: tuple[str, ...]  # topics that some enabled transition now waits on
+    listen_off: tuple[str, ...]
+    monitors_on: tuple[str, ...]  # event monitors to enable (MonitorRequest.monitor)
+    monitors_off: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class RunTicket:
+    instance: int | None  # None when queued or refused
+    queued: bool = False
+    error: str = ""
+
+
+@dataclass(slots=True)
+class _Instance:
+    id: int
+    prog: Program
+    owner: str
+    parent: _Instance | None
+    priority: int
+    depth: int
+    scope: Scope
+    marking: set[int] = field(default_factory=set)
+    enabled: set[int] = field(default_factory=set)
+    timers: dict[str, tuple[float, int]] = field(default_factory=dict)
+    timer_place: dict[str, int] = field(default_factory=dict)
+    children: list[_Instance] = field(default_factory=list)
+    ended_pending: list[str] = field(default_factory=list)
+    alive: bool = True
+
+    @property
+    def label(self) -> str:
+        return f"{self.prog.name}#{self.id}"
+
+
+@dataclass(slots=True)
+class _Run:
+    net: str
+    owner: str
+    priority: int
+    args: dict[str, Value]
+    parent: _Instance | None
+    mode: Mode
+
+
+class Engine:
+    """The dispatcher's executive. See the module docstring for the host API."""
+
+    def __init__(self, nets: Iterable[Net | Program], clock: Callable[[], float],
+                 on_effect: Callable[[Effect], None] | None = None,
+                 on_status: Callable[[Status], None] | None = None,
+                 on_receptivity: Callable[[Receptivity], None] | None = None,
+                 params: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+        self.clock = clock
+        self.now = float(clock())
+        self._emit_effect = on_effect or (lambda e: None)
+        self._emit_status = on_status or (lambda s: None)
+        self._emit_recept = on_receptivity or (lambda r: None)
+        self.stats: dict[str, int] = dict.fromkeys((
+            "messages", "ignored_messages", "malformed_messages", "matched_messages",
+            "fired", "effects", "timer_expiries", "dropped_expiries", "no_value",
+            "missing_field", "type_error", "field_errors", "unsafe_markings", "livelocks",
+            "run_errors", "topic_type_conflicts", "guards_evaluated"), 0)
+        self._latest: dict[BindingKey, Value] = {}
+        self._where_scope = Scope(self._latest)
+        self._instances: dict[int, _Instance] = {}
+        self._next_id = 1
+        self._timers: list[tuple[float, int, int, str, int]] = []
+        self._seq = 0
+        self._listen: dict[BindingKey, set[tuple[int, int]]] = {}
+        self._imm_watch: dict[BindingKey, dict[int, int]] = {}
+        self._imm: dict[int, set[int]] = {}  # instance -> enabled immediate transitions
+        self._topic_keys: dict[str, dict[BindingKey, int]] = {}  # topic -> binding -> refs
+        self._wheres: dict[BindingKey, Any] = {}
+        self._reads: dict[BindingKey, dict[tuple[str, ...], int]] = {}  # paths nets read
+        self._names: dict[BindingKey, str] = {}
+        self._topic_type: dict[str, str] = {}
+        self._receptive: dict[str, int] = {}
+        self._announced_subs: dict[str, str] = {}
+        self._announced_listen: set[str] = set()
+        self._dirty: list[int] = []
+        self._dirty_set: set[int] = set()
+        self._pending: deque[tuple[_Run, bool]] = deque()  # (run, already past its queue)
+        self._recept_changed = False
+        self._serial: dict[tuple[str, str], deque[_Run]] = {}
+        self._running: dict[tuple[str, str], int] = {}  # (owner, net) -> alive count
+        self._progs: dict[str, Program] = {}
+        self._params: dict[str, dict[str, Value]] = {}
+        self.swap(nets, params)
+
+    # ------------------------------------------------------------------ host API
+
+    def swap(self, nets: Iterable[Net | Program],
+             params: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+        """Use `nets` for every run from now on; running instances finish on their version.
+        Raises `ProgramError` / `ParamError` (nothing changes then)."""
+        progs = {p.name: p for p in (n if isinstance(n, Program) else prepare(n) for n in nets)}
+        values = resolve_params(progs, params)
+        self._progs, self._params = progs, values
+
+    @property
+    def nets(self) -> dict[str, Program]:
+        return dict(self._progs)
+
+    def start_default(self, names: Iterable[str], owner: str = "dispatcher") -> list[RunTicket]:
+        return [self.request_run(n, owner=owner) for n in names]
+
+    def request_run(self, net: str, *, owner: str = "host", priority: int = 0,
+                    mode: Mode = "parallel", args: Mapping[str, Value] | None = None) -> RunTicket:
+        """Start `net` now (parallel) or after the owner's previous run of it (serial)."""
+        self._advance_to(self.clock())
+        ticket = self._request(_Run(net, owner, priority, dict(args or {}), None, mode))
+        self._settle()
+        self._flush()
+        return ticket
+
+    def request_kill(self, target: int | str, *, owner: str = "host",
+                     priority: int = 0) -> list[int]:
+        """Kill an instance (by id) or every instance of a net (by name) that `owner` may
+        kill; returns the killed ids. Refusals are reported as `refused` statuses."""
+        self._advance_to(self.clock())
+        victims = [i for i in list(self._instances.values())
+                   if (i.id == target if isinstance(target, int) else i.prog.name == target)]
+        if not isinstance(target, int):
+            for key in [k for k in self._serial if k[0] == owner and k[1] == target]:
+                del self._serial[key]
+        killed: list[int] = []
+        for inst in victims:
+            if not inst.alive:
+                continue
+            if inst.owner == owner or priority > inst.priority:
+                self._retire(inst, "killed", f"killed by {owner}")
+                killed.append(inst.id)
+            else:
+                self._status("refused", inst, detail=f"{owner} (priority {priority}) may not "
+                             f"kill it (owner {inst.owner}, priority {inst.priority})")
+        self._settle()
+        self._flush()
+        return killed
+
+    def on_message(self, topic: str, data: Any) -> None:
+        """Deliver one message (a plain nested dict) received on `topic`."""
+        self._advance_to(self.clock())
+        self.stats["messages"] += 1
+        self._deliver(topic, data)
+        self._settle()
+        self._flush()  # also after timers that expired just before the message
+
+    def _deliver(self, topic: str, data: Any) -> None:
+        keys = self._topic_keys.get(topic)
+        if not keys:
+            self.stats["ignored_messages"] += 1
+            return
+        if not isinstance(data, dict):
+            self.stats["malformed_messages"] += 1
+            return
+        # A message missing a field the nets decide on is refused for that event: it never
+        # becomes its latest value (counted like any missing field).
+        complete = [k for k in keys if self._complete(k, data)]
+        self.stats["missing_field"] += len(keys) - len(complete)
+        matched = [k for k in complete if self._matches(k, data)]
+        if not matched:
+            return
+        self.stats["matched_messages"] += 1
+        candidates: set[tuple[int, int]] = set()
+        for key in matched:
+            self._latest[key] = data
+            candidates.update(self._listen.get(key, ()))
+            for iid in self._imm_watch.get(key, {}):
+                self._mark_dirty(iid)
+        for iid, ti in self._ordered(candidates):
+            inst = self._instances.get(iid)
+            if inst is None or not inst.alive or ti not in inst.enabled:
+                continue
+            t = inst.prog.transitions[ti]
+            if self._guard(inst, t):
+                self._fire(inst, t, {"kind": "message", "event": t.event, "topic": topic,
+                                     "data": data})
+
+    def advance(self, now: float | None = None) -> None:
+        """Let time pass up to `now` (default: the clock), expiring due timers in order."""
+        self._advance_to(self.clock() if now is None else now)
+        self._flush()
+
+    def next_deadline(self) -> float | None:
+        while self._timers and not self._timer_live(self._timers[0]):
+            heapq.heappop(self._timers)
+        return self._timers[0][0] if self._timers else None
+
+    def subscriptions(self) -> dict[str, str]:
+        return {t: self._topic_type[t] for t in self._topic_keys}
+
+    def receptive_topics(self) -> set[str]:
+        return {t for t, n in self._receptive.items() if n > 0}
+
+    def monitors(self) -> set[str]:
+        return {_monitor(t) for t in self.receptive_topics() if _is_monitor(t)}
+
+    def instances(self) -> list[dict[str, Any]]:
+        """A snapshot of every running instance, in start order."""
+        return [{"instance": i.id, "net": i.prog.name, "owner": i.owner,
+                 "priority": i.priority, "parent": i.parent.id if i.parent else None,
+                 "marking": list(i.prog.marking_names(i.marking)),
+                 "timers": {k: v[0] for k, v in sorted(i.timers.items())},
+                 "globals": dict(i.scope.globals)}
+                for i in self._instances.values()]
+
+    def marking(self, net: str) -> list[tuple[str, ...]]:
+        """The markings of the running instances of `net` (place names)."""
+        return [i.prog.marking_names(i.marking) for i in self._instances.values()
+                if i.prog.name == net]
+
+    # ------------------------------------------------------------------ runs
+
+    def _request(self, run: _Run) -> RunTicket:
+        key = (run.owner, run.net)
+        if run.parent is not None and run.net in run.parent.ended_pending:
+            run.parent.ended_pending.remove(run.net)  # a new run: an old END is stale
+        if run.mode == "serial" and (self._running.get(key) or self._serial.get(key)):
+            self._serial.setdefault(key, deque()).append(run)
+            self._status_net("queued", run.net, run.owner, detail="waits for the previous run")
+            return RunTicket(None, queued=True)
+        return self._start(run)
+
+    def _start(self, run: _Run) -> RunTicket:
+        prog = self._progs.get(run.net)
+        error = ""
+        if prog is None:
+            error = f"no net {run.net!r} is loaded"
+        elif run.parent is not None and (run.parent.depth + 1 > MAX_DEPTH):
+            error = f"sub-nets nested deeper than {MAX_DEPTH}"
+        elif run.parent is not None and not run.parent.alive:
+            error = "its parent is no longer running"
+        if prog is None or error:
+            self.stats["run_errors"] += 1
+            self._status_net("error", run.net, run.owner, detail=f"cannot run: {error}",
+                             parent=run.parent)
+            if run.parent is not None and run.parent.alive:
+                # A run that cannot start counts as over at once: the selector goes back to
+                # `select` (the default behaviour) instead of waiting out the deadline.
+                run.parent.ended_pending.append(run.net)
+                self._mark_dirty(run.parent.id)
+            return RunTicket(None, error=error)
+        iid = self._next_id
+        self._next_id += 1
+        scope = Scope(self._latest, self._params.get(prog.name, dict(prog.defaults)),
+                      dict(prog.globals), run.args)
+        inst = _Instance(iid, prog, run.owner, run.parent, run.priority,
+                         0 if run.parent is None else run.parent.depth + 1, scope)
+        self._instances[iid] = inst
+        self._running[(run.owner, run.net)] = self._running.get((run.owner, run.net), 0) + 1
+        if run.parent is not None:
+            run.parent.children.append(inst)
+        self._subscribe(prog, +1)
+        inst.marking.update(prog.initial)
+        for ti in range(len(prog.transitions)):
+            self._update(inst, ti)
+        self._status("started", inst)
+        for p in prog.initial:
+            self._entry(inst, p)
+        if inst.alive and inst.marking & prog.end_places:
+            self._retire(inst, "ended", "started in an END place")
+        self._mark_dirty(iid)
+        return RunTicket(iid)
+
+    def _retire(self, inst: _Instance, kind: Literal["ended", "killed"], detail: str = "") -> None:
+        if not inst.alive:
+            return
+        inst.alive = False
+        for child in list(inst.children):
+            self._retire(child, "killed", f"its parent {inst.label} {kind}")
+        for ti in list(inst.enabled):
+            self._disable(inst, inst.prog.transitions[ti])
+        inst.timers.clear()
+        inst.timer_place.clear()
+        self._subscribe(inst.prog, -1)
+        del self._instances[inst.id]
+        key = (inst.owner, inst.prog.name)
+        self._running[key] -= 1
+        if not self._running[key]:
+            del self._running[key]
+        for k in [k for k in self._serial if k[0] == inst.label]:
+            del self._serial[k]  # queued runs of a finished owner never start
+        self._status(kind, inst, detail=detail)
+        parent = inst.parent
+        if parent is not None:
+            if inst in parent.children:
+                parent.children.remove(inst)
+            if kind == "ended" and parent.alive:
+                parent.ended_pending.append(inst.prog.name)
+                self._mark_dirty(parent.id)
+        queue = self._serial.get(key)
+        if queue:
+            self._pending.append((queue.popleft(), True))
+            if not queue:
+                del self._serial[key]
+
+    # ------------------------------------------------------------------ firing
+
+    def _fire(self, inst: _Instance, t: XTransition, trigger: dict[str, Any]) -> None:
+        self.stats["fired"] += 1
+        before = set(inst.marking)
+        for p in t.inputs:
+            inst.marking.discard(p)
+            for timer in [k for k, v in inst.timer_place.items() if v == p]:
+                self._cancel(inst, timer)
+        for p in t.outputs:
+            if p in inst.marking:
+                self.stats["unsafe_markings"] += 1
+            inst.marking.add(p)
+        for p in set(t.inputs) | set(t.outputs):
+            for ti in inst.prog.consumers[p]:
+                self._update(inst, ti)
+        self._status("evolved", inst, transition=t.name, trigger=trigger)
+        for a in t.actions:
+            self._act(inst, a, None)
+        for p in t.outputs:
+            if inst.alive and (p not in before or p in t.inputs):
+                self._entry(inst, p)
+        if inst.alive and inst.marking & inst.prog.end_places:
+            self._retire(inst, "ended")
+        elif inst.alive:
+            self._mark_dirty(inst.id)
+
+    def _entry(self, inst: _Instance, p: int) -> None:
+        for a in inst.prog.places[p].entry:
+            if inst.alive:
+                self._act(inst, a, p)
+
+    def _act(self, inst: _Instance, a: XAction, place: int | None) -> None:
+        if isinstance(a, XPublish):
+            self._publish(inst, a)
+        elif isinstance(a, XSet):
+            value = self._eval(inst, a.value)
+            if value is not _FAILED:
+                inst.scope.globals[a.name] = value
+                self._mark_dirty(inst.id)
+        elif isinstance(a, XStartTimer):
+            seconds = self._eval(inst, a.seconds)
+            if isinstance(seconds, bool) or not isinstance(seconds, (int, float)):
+                self._status("error", inst, detail=f"timer {a.timer!r}: duration is not a number")
+                seconds = 0.0
+            self._seq += 1
+            deadline = self.now + max(0.0, float(seconds))
+            inst.timers[a.timer] = (deadline, self._seq)
+            heapq.heappush(self._timers, (deadline, self._seq, inst.id, a.timer, self._seq))
+            if place is None:
+                inst.timer_place.pop(a.timer, None)
+            else:
+                inst.timer_place[a.timer] = place
+        elif isinstance(a, XCancelTimer):
+            self._cancel(inst, a.timer)
+        elif isinstance(a, XRun):
+            args = {}
+            for name, fn in a.args:
+                value = self._eval(inst, fn)
+                if value is not _FAILED:
+                    args[name] = value
+            self._pending.append((_Run(a.net, inst.label, inst.priority, args, inst, a.mode),
+                                  False))
+        elif isinstance(a, XKill):
+            self._serial.pop((inst.label, a.net), None)
+            inst.ended_pending = [n for n in inst.ended_pending if n != a.net]
+            self._pending = deque(r for r in self._pending
+                                  if not (r[0].parent is inst and r[0].net == a.net))
+            for child in [c for c in inst.children if c.prog.name == a.net]:
+                self._retire(child, "killed", f"killed by {inst.label}")
+
+    def _publish(self, inst: _Instance, a: XPublish) -> None:
+        fields: dict[str, Any] = {}
+        for path, fn in a.fields:
+            value = self._eval(inst, fn)
+            if value is _FAILED:
+                self.stats["field_errors"] += 1
+                self._status("error", inst, detail=f"command {a.command!r}: field "
+                             f"{'.'.join(path)!r} could not be computed and is left out")
+                continue
+            if isinstance(value, (dict, list)):
+                value = copy.deepcopy(value)  # a host may convert it in place: keep ours intact
+            box = fields
+            for part in path[:-1]:
+                nxt = box.setdefault(part, {})
+                box = nxt if isinstance(nxt, dict) else {}
+            box[path[-1]] = value
+        self.stats["effects"] += 1
+        self._emit_effect(Effect(a.topic, a.type, fields, a.command, inst.prog.name, inst.id,
+                                 self.now))
+
+    def _eval(self, inst: _Instance, fn: Callable[[Scope], Value]) -> Value:
+        try:
+            return fn(inst.scope)
+        except EvalError as exc:
+            self.stats[exc.reason] += 1
+            return _FAILED
+
+    def _guard(self, inst: _Instance, t: XTransition) -> bool:
+        if t.guard is None:
+            return True
+        self.stats["guards_evaluated"] += 1
+        value = self._eval(inst, t.guard)
+        if value is _FAILED:
+            return False
+        if not isinstance(value, bool):
+            self.stats["type_error"] += 1
+            return False
+        return value
+
+    def _complete(self, key: BindingKey, data: dict[str, Any]) -> bool:
+        for path in self._reads.get(key, {}):
+            node: Any = data
+            for part in path:
+                if not isinstance(node, dict) or part not in node:
+                    return False
+                node = node[part]
+        return True
+
+    def _matches(self, key: BindingKey, data: dict[str, Any]) -> bool:
+        where = self._wheres.get(key)
+        if where is None:
+            return True
+        s = self._where_scope
+        s.override_key, s.override_value = key, data
+        try:
+            value = where(s)
+        except EvalError as exc:
+            self.stats[exc.reason] += 1
+            return False
+        finally:
+            s.override_key, s.override_value = None, None
+        return value is True
+
+    def _ordered(self, cands: Iterable[tuple[int, int]]) -> list[tuple[int, int]]:
+        def key(c: tuple[int, int]) -> tuple[int, int, int, int]:
+            inst = self._instances.get(c[0])
+            if inst is None:
+                return (0, c[0], 0, c[1])
+            order = inst.prog.transitions[c[1]].order
+            return (-inst.priority, c[0], order[0], order[1])
+        return sorted(cands, key=key)
+
+    # ------------------------------------------------------------------ enabled index
+
+    def _update(self, inst: _Instance, ti: int) -> None:
+        t = inst.prog.transitions[ti]
+        now = all(p in inst.marking for p in t.inputs)
+        if now and ti not in inst.enabled:
+            inst.enabled.add(ti)
+            if t.kind == "message" and t.key is not None:
+                self._listen.setdefault(t.key, set()).add((inst.id, ti))
+                self._receptive_count(t.key[1], +1)
+            elif t.kind == "immediate":
+                self._imm.setdefault(inst.id, set()).add(ti)
+                for k in t.reads:
+                    w = self._imm_watch.setdefault(k, {})
+                    w[inst.id] = w.get(inst.id, 0) + 1
+        elif not now and ti in inst.enabled:
+            self._disable(inst, t)
+
+    def _disable(self, inst: _Instance, t: XTransition) -> None:
+        inst.enabled.discard(t.index)
+        if t.kind == "message" and t.key is not None:
+            listeners = self._listen[t.key]
+            listeners.discard((inst.id, t.index))
+            if not listeners:
+                del self._listen[t.key]
+            self._receptive_count(t.key[1], -1)
+        elif t.kind == "immediate":
+            imm = self._imm[inst.id]
+            imm.discard(t.index)
+            if not imm:
+                del self._imm[inst.id]
+            for k in t.reads:
+                w = self._imm_watch[k]
+                w[inst.id] -= 1
+                if not w[inst.id]:
+                    del w[inst.id]
+                if not w:
+                    del self._imm_watch[k]
+
+    def _receptive_count(self, topic: str, delta: int) -> None:
+        n = self._receptive.get(topic, 0) + delta
+        if n in (0, 1):
+            self._recept_changed = True
+        if n:
+            self._receptive[topic] = n
+        else:
+            self._receptive.pop(topic, None)
+
+    def _subscribe(self, prog: Program, delta: int) -> None:
+        for b in prog.bindings.values():
+            keys = self._topic_keys.setdefault(b.topic, {})
+            n = keys.get(b.key, 0) + delta
+            if not keys:
+                self._recept_changed = True  # a new topic
+            reads = self._reads.setdefault(b.key, {})
+            for path in b.reads:
+                reads[path] = reads.get(path, 0) + delta
+                if reads[path] <= 0:
+                    del reads[path]
+            if not reads:
+                del self._reads[b.key]
+            if n > 0:
+                keys[b.key] = n
+                self._wheres[b.key] = b.where
+                known = self._topic_type.setdefault(b.topic, b.type)
+                if known != b.type and delta > 0:
+                    self.stats["topic_type_conflicts"] += 1
+            else:
+                # Nobody listens any more: its latest value would go stale unseen, so a
+                # later run must wait for a fresh message (a left lane "clear" from minutes
+                # ago must not start an overtaking).
+                keys.pop(b.key, None)
+                self._wheres.pop(b.key, None)
+                self._latest.pop(b.key, None)
+            if not keys:
+                self._recept_changed = True
+                del self._topic_keys[b.topic]
+                self._topic_type.pop(b.topic, None)
+
+    # ------------------------------------------------------------------ time and follow-ups
+
+    def _cancel(self, inst: _Instance, timer: str) -> None:
+        inst.timers.pop(timer, None)  # the heap entry goes stale; `_timer_live` skips it
+        inst.timer_place.pop(timer, None)
+
+    def _timer_live(self, entry: tuple[float, int, int, str, int]) -> bool:
+        inst = self._instances.get(entry[2])
+        return inst is not None and inst.timers.get(entry[3]) == (entry[0], entry[4])
+
+    def _advance_to(self, now: float) -> None:
+        while True:
+            deadline = self.next_deadline()
+            if deadline is None or deadline > now:
+                break
+            self.now = max(self.now, deadline)
+            self._expire(heapq.heappop(self._timers))
+            self._settle()
+        self.now = max(self.now, float(now))
+
+    def _expire(self, entry: tuple[float, int, int, str, int]) -> None:
+        inst = self._instances[entry[2]]
+        timer = entry[3]
+        self._cancel(inst, timer)
+        self.stats["timer_expiries"] += 1
+        ready = [ti for ti in inst.prog.timeouts.get(timer, ()) if ti in inst.enabled]
+        if not ready:
+            self.stats["dropped_expiries"] += 1
+        for ti in ready:
+            t = inst.prog.transitions[ti]
+            if inst.alive and ti in inst.enabled and self._guard(inst, t):
+                self._fire(inst, t, {"kind": "timeout", "timer": timer})
+
+    def _mark_dirty(self, iid: int) -> None:
+        if iid not in self._dirty_set:
+            self._dirty_set.add(iid)
+            heapq.heappush(self._dirty, iid)
+
+    def _settle(self) -> None:
+        """Immediate follow-ups: pending runs, END notifications, immediate transitions and
+        timers due now, until nothing more can happen at this instant."""
+        fired: dict[int, int] = {}
+        while True:
+            if self._pending:
+                run, dequeued = self._pending.popleft()
+                if dequeued:
+                    self._start(run)
+                else:
+                    self._request(run)
+                continue
+            if self._dirty:
+                iid = heapq.heappop(self._dirty)
+                self._dirty_set.discard(iid)
+                inst = self._instances.get(iid)
+                if inst is not None and self._follow_up(inst, fired):
+                    self._mark_dirty(iid)
+                continue
+            deadline = self.next_deadline()
+            if deadline is not None and deadline <= self.now:
+                self._expire(heapq.heappop(self._timers))
+                continue
+            return
+
+    def _follow_up(self, inst: _Instance, fired: dict[int, int]) -> bool:
+        """Fire one ready immediate or END transition of `inst`; True when one fired."""
+        if fired.get(inst.id, 0) >= MAX_FOLLOWUPS:
+            return False
+        for child in list(inst.ended_pending):
+            for ti in inst.prog.ended.get(child, ()):
+                t = inst.prog.transitions[ti]
+                if ti in inst.enabled and self._guard(inst, t):
+                    inst.ended_pending.remove(child)
+                    self._fire(inst, t, {"kind": "ended", "net": child})
+                    return True
+        for ti in sorted(self._imm.get(inst.id, ()),
+                         key=lambda i: inst.prog.transitions[i].order):
+            t = inst.prog.transitions[ti]
+            if self._guard(inst, t):
+                fired[inst.id] = fired.get(inst.id, 0) + 1
+                if fired[inst.id] >= MAX_FOLLOWUPS:
+                    self.stats["livelocks"] += 1
+                    self._status("error", inst, detail=f"livelock: {MAX_FOLLOWUPS} immediate "
+                                 "firings without waiting; stopped until the next event")
+                    return False
+                self._fire(inst, t, {"kind": "immediate"})
+                return True
+        return False
+
+    # ------------------------------------------------------------------ reporting
+
+    def _status(self, kind: StatusKind, inst: _Instance, transition: str = "",
+                trigger: dict[str, Any] | None = None, detail: str = "") -> None:
+        self._emit_status(Status(kind, self.now, inst.prog.name, inst.id, inst.owner,
+                                 inst.parent.id if inst.parent else None, transition, trigger,
+                                 inst.prog.marking_names(inst.marking), detail))
+
+    def _status_net(self, kind: StatusKind, net: str, owner: str, detail: str,
+                    parent: _Instance | None = None) -> None:
+        self._emit_status(Status(kind, self.now, net, None, owner,
+                                 parent.id if parent else None, detail=detail))
+
+    def _flush(self) -> None:
+        if not self._recept_changed:
+            return
+        self._recept_changed = False
+        subs = self.subscriptions()
+        listen = self.receptive_topics()
+        if subs == self._announced_subs and listen == self._announced_listen:
+            return
+        old_subs, old_listen = self._announced_subs, self._announced_listen
+        self._announced_subs, self._announced_listen = subs, listen
+        on = sorted(listen - old_listen)
+        off = sorted(old_listen - listen)
+        mon_now = {_monitor(t) for t in listen if _is_monitor(t)}
+        mon_old = {_monitor(t) for t in old_listen if _is_monitor(t)}
+        self._emit_recept(Receptivity(
+            subscribe={t: ty for t, ty in sorted(subs.items()) if old_subs.get(t) != ty},
+            unsubscribe=tuple(sorted(t for t in old_subs if t not in subs)),
+            listen_on=tuple(on), listen_off=tuple(off),
+            monitors_on=tuple(sorted(mon_now - mon_old)),
+            monitors_off=tuple(sorted(mon_old - mon_now))))
+
+
+_FAILED: Any = object()
+
+
+def _is_monitor(topic: str) -> bool:
+    return topic.startswith(MONITOR_PREFIX) and topic != MONITOR_REQUEST_TOPIC
+
+
+def _monitor(topic: str) -> str:
+    """The monitor behind an event-monitor topic (`/event_monitor/merge` -> `merge`)."""
+    return topic[len(MONITOR_PREFIX):]
+
+
+__all__ = ["Effect", "Engine", "ParamError", "ProgramError", "Receptivity", "RunTicket",
+           "Status", "resolve_params"]

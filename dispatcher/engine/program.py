@@ -1,0 +1,360 @@
+"""Executable nets: a netmodel `Net` prepared once for the engine (indexes, compiled closures).
+
+`prepare(net)` turns places and transitions into index-based records, compiles every guard,
+filter and action value with `dispatcher.engine.expr`, and precomputes the lookups the engine needs
+per event (place -> consuming transitions, timer -> timeout transitions, child net -> END
+transitions). A net that can never run (an undeclared name, an unknown function, an arc to
+nowhere) raises `ProgramError` here, so the loader rejects it before anything runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from dispatcher.engine.expr import ExprError, Fn, Value, compile_expr, event_refs
+from rulecore.netmodel import (
+    Action,
+    CancelTimer,
+    EndedTrigger,
+    EventBinding,
+    Expr,
+    ImmediateTrigger,
+    KillNet,
+    MessageTrigger,
+    Net,
+    Publish,
+    RunNet,
+    Scalar,
+    SetGlobal,
+    SourceRef,
+    StartTimer,
+    TimeoutTrigger,
+    Transition,
+    refs_in,
+)
+
+# An event binding as the engine shares it between nets: two nets that bind the same name to
+# the same topic, type and filter share one latest value and one subscription.
+BindingKey = tuple[str, str, str, Expr | None]
+
+
+class ProgramError(Exception):
+    """A net the engine cannot run; the message names the element."""
+
+
+@dataclass(frozen=True, slots=True)
+class Binding:
+    key: BindingKey
+    name: str
+    topic: str
+    type: str
+    where: Fn | None
+    # Field paths of the message that this net reads somewhere: a message lacking one is
+    # malformed for this event (it must not become its latest value).
+    reads: frozenset[tuple[str, ...]] = frozenset()
+
+
+@dataclass(frozen=True, slots=True)
+class XPublish:
+    command: str
+    topic: str
+    type: str
+    fields: tuple[tuple[tuple[str, ...], Fn], ...]
+
+
+@dataclass(frozen=True, slots=True)
+class XSet:
+    name: str
+    value: Fn
+
+
+@dataclass(frozen=True, slots=True)
+class XStartTimer:
+    timer: str
+    seconds: Fn
+
+
+@dataclass(frozen=True, slots=True)
+class XCancelTimer:
+    timer: str
+
+
+@dataclass(frozen=True, slots=True)
+class XRun:
+    net: str
+    args: tuple[tuple[str, Fn], ...]
+    mode: Literal["serial", "parallel"]
+
+
+@dataclass(frozen=True, slots=True)
+class XKill:
+    net: str
+
+
+XAction = XPublish | XSet | XStartTimer | XCancelTimer | XRun | XKill
+TriggerKind = Literal["message", "timeout", "ended", "immediate"]
+
+
+@dataclass(frozen=True, slots=True)
+class XPlace:
+    index: int
+    id: str
+    name: str
+    end: bool
+    entry: tuple[XAction, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class XTransition:
+    index: int
+    id: str
+    name: str
+    inputs: tuple[int, ...]
+    outputs: tuple[int, ...]
+    kind: TriggerKind
+    event: str  # message trigger: the event name
+    key: BindingKey | None  # message trigger: its binding
+    timer: str  # timeout trigger
+    child: str  # ended trigger: the sub-net
+    guard: Fn | None
+    actions: tuple[XAction, ...]
+    order: tuple[int, int]  # sort key: priority descending, then declaration order
+    reads: tuple[BindingKey, ...]  # event bindings the guard reads (immediate index)
+    source: SourceRef | None
+
+
+@dataclass(slots=True)
+class Program:
+    """One executable net. Immutable after `prepare`; instances share it."""
+
+    net: Net
+    name: str
+    places: tuple[XPlace, ...]
+    transitions: tuple[XTransition, ...]
+    initial: tuple[int, ...]
+    end_places: frozenset[int]
+    consumers: tuple[tuple[int, ...], ...]  # place index -> transitions consuming it
+    sources: tuple[int, ...]  # transitions without input places (always enabled)
+    bindings: dict[str, Binding]
+    timeouts: dict[str, tuple[int, ...]]
+    ended: dict[str, tuple[int, ...]]
+    defaults: dict[str, Scalar]
+    param_types: dict[str, str]
+    globals: dict[str, Scalar]
+    children: frozenset[str] = field(default_factory=frozenset)
+
+    def marking_names(self, marking: set[int]) -> tuple[str, ...]:
+        return tuple(p.name for p in self.places if p.index in marking)
+
+    def place_index(self, name: str) -> int | None:
+        return next((p.index for p in self.places if p.name == name or p.id == name), None)
+
+
+def binding_key(e: EventBinding) -> BindingKey:
+    return (e.name, e.topic, e.type, e.where)
+
+
+class _Compiler:
+    """Compiles the expressions of one net against its declarations."""
+
+    def __init__(self, net: Net) -> None:
+        self.net = net
+        self.events = {e.name: e for e in net.events}
+        self.params = {p.name for p in net.params}
+        self.names = {v.name for v in net.variables}
+        self.globals = {v.name for v in net.variables if v.kind == "global"}
+
+    def resolve(self, name: str) -> BindingKey | None:
+        e = self.events.get(name)
+        return None if e is None else binding_key(e)
+
+    def expr(self, e: Expr, where: str) -> Fn:
+        try:
+            return compile_expr(e, self.resolve, self.params, self.names)
+        except ExprError as exc:
+            raise ProgramError(f"{where}: {exc}") from None
+
+    def where(self, e: EventBinding) -> Fn | None:
+        if e.where is None:
+            return None
+        # A filter reads only its own message (and constants).
+        for name in event_refs(e.where):
+            if name != e.name:
+                raise ProgramError(f"event {e.name!r}: its filter reads another event {name!r}")
+        try:
+            return compile_expr(e.where, self.resolve, set(), set())
+        except ExprError as exc:
+            raise ProgramError(f"event {e.name!r} filter: {exc}") from None
+
+    def action(self, a: Action, where: str) -> XAction:
+        if isinstance(a, Publish):
+            cmd = self.net.command(a.command)
+            if cmd is None or (cmd.topic, cmd.type) != (a.topic, a.type):
+                raise ProgramError(f"{where}: command {a.command!r} on {a.topic} ({a.type}) "
+                                   "does not match the net's command bindings")
+            return XPublish(a.command, a.topic, a.type,
+                            tuple((p, self.expr(v, where)) for p, v in a.fields))
+        if isinstance(a, SetGlobal):
+            if a.name not in self.globals:
+                raise ProgramError(f"{where}: sets undeclared global {a.name!r}")
+            return XSet(a.name, self.expr(a.value, where))
+        if isinstance(a, StartTimer):
+            return XStartTimer(a.timer, self.expr(a.seconds, where))
+        if isinstance(a, CancelTimer):
+            return XCancelTimer(a.timer)
+        if isinstance(a, RunNet):
+            if a.net == self.net.name:
+                raise ProgramError(f"{where}: the net runs itself")
+            return XRun(a.net, tuple((n, self.expr(v, where)) for n, v in a.args), a.mode)
+        if isinstance(a, KillNet):
+            return XKill(a.net)
+        raise ProgramError(f"{where}: unknown action {type(a).__name__}")
+
+
+def _event_reads(net: Net) -> dict[str, set[tuple[str, ...]]]:
+    """Event name -> the field paths the decisions of `net` (filters and guards) read from it.
+
+    Commands' field values are left out on purpose: a value that cannot be computed leaves
+    its field out and is reported, while a message missing what a *decision* reads must not
+    become the event's latest value (it would make later guards read junk)."""
+    exprs: list[Expr | None] = [e.where for e in net.events]
+    exprs += [t.trigger.guard for t in net.transitions]
+    out: dict[str, set[tuple[str, ...]]] = {}
+    for ref in (r for e in exprs for r in refs_in(e)):
+        if ref.kind == "event" and ref.path:
+            out.setdefault(ref.name, set()).add(ref.path)
+    return out
+
+
+def prepare(net: Net) -> Program:
+    """The executable form of `net`; raises `ProgramError` when it cannot run."""
+    c = _Compiler(net)
+    index = {p.id: i for i, p in enumerate(net.places)}
+    if len(index) != len(net.places):
+        raise ProgramError("two places share an id")
+    places = tuple(XPlace(i, p.id, p.name, p.end,
+                          tuple(c.action(a, f"place {p.name!r}") for a in p.entry))
+                   for i, p in enumerate(net.places))
+    if not any(p.initial for p in net.places):
+        raise ProgramError("no place is initially marked")
+    reads = _event_reads(net)
+    bindings = {e.name: Binding(binding_key(e), e.name, e.topic, e.type, c.where(e),
+                                frozenset(reads.get(e.name, ())))
+                for e in net.events}
+    transitions = tuple(_transition(c, i, t, index) for i, t in enumerate(net.transitions))
+    consumers: list[list[int]] = [[] for _ in places]
+    for t in transitions:
+        for p in t.inputs:
+            consumers[p].append(t.index)
+    timeouts: dict[str, list[int]] = {}
+    ended: dict[str, list[int]] = {}
+    for t in sorted(transitions, key=lambda t: t.order):
+        if t.kind == "timeout":
+            timeouts.setdefault(t.timer, []).append(t.index)
+        elif t.kind == "ended":
+            ended.setdefault(t.child, []).append(t.index)
+    runs = {a.net for p in places for a in p.entry if isinstance(a, XRun)}
+    runs |= {a.net for t in transitions for a in t.actions if isinstance(a, XRun)}
+    return Program(
+        net=net, name=net.name, places=places, transitions=transitions,
+        initial=tuple(index[p.id] for p in net.places if p.initial),
+        end_places=frozenset(index[p.id] for p in net.places if p.end),
+        consumers=tuple(tuple(c_) for c_ in consumers),
+        sources=tuple(t.index for t in transitions if not t.inputs),
+        bindings=bindings,
+        timeouts={k: tuple(v) for k, v in timeouts.items()},
+        ended={k: tuple(v) for k, v in ended.items()},
+        defaults={p.name: p.default for p in net.params},
+        param_types={p.name: p.type for p in net.params},
+        globals={v.name: v.initial for v in net.variables
+                 if v.kind == "global" and v.initial is not None},
+        children=frozenset(runs),
+    )
+
+
+def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> XTransition:
+    where = f"transition {t.name!r}"
+    for p in t.inputs + t.outputs:
+        if p not in index:
+            raise ProgramError(f"{where}: arc to unknown place {p!r}")
+    trig = t.trigger
+    kind: TriggerKind
+    event, timer, child, key = "", "", "", None
+    if isinstance(trig, MessageTrigger):
+        kind, event = "message", trig.event
+        key = c.resolve(trig.event)
+        if key is None:
+            raise ProgramError(f"{where}: waits for event {trig.event!r}, which the net "
+                               "does not bind")
+    elif isinstance(trig, TimeoutTrigger):
+        kind, timer = "timeout", trig.timer
+    elif isinstance(trig, EndedTrigger):
+        kind, child = "ended", trig.net
+    elif isinstance(trig, ImmediateTrigger):
+        kind = "immediate"
+    else:
+        raise ProgramError(f"{where}: unknown trigger {type(trig).__name__}")
+    guard = None if trig.guard is None else c.expr(trig.guard, where)
+    reads = tuple(k for k in (c.resolve(n) for n in event_refs(trig.guard)) if k is not None)
+    return XTransition(
+        index=i, id=t.id, name=t.name,
+        inputs=tuple(index[p] for p in t.inputs), outputs=tuple(index[p] for p in t.outputs),
+        kind=kind, event=event, key=key, timer=timer, child=child, guard=guard,
+        actions=tuple(c.action(a, where) for a in t.actions),
+        order=(-t.priority, i), reads=tuple(dict.fromkeys(reads)), source=t.source)
+
+
+# =========================================================================== params
+
+
+class ParamError(ValueError):
+    """Deployment parameters that do not fit the nets (unknown name, wrong type)."""
+
+
+def resolve_params(progs: Mapping[str, Program],
+                   overrides: Mapping[str, Mapping[str, Any]] | None) -> dict[str, dict[str, Value]]:
+    """Each net's parameter values: defaults, then `{net: {param: value}}`. A selector's
+    `<behaviour>.<param>` also takes `{behaviour: {param: value}}`. Raises `ParamError`."""
+    overrides = overrides or {}
+    errors: list[str] = []
+    known = {(n, p) for n, prog in progs.items() for p in prog.defaults}
+    for prog in progs.values():
+        if prog.net.kind == "selector":
+            known |= {(b, q) for b, _, q in (p.partition(".") for p in prog.defaults) if q}
+    if not isinstance(overrides, Mapping):
+        raise ParamError("parameters must be a mapping {net: {param: value}}")
+    for net, values in overrides.items():
+        if not isinstance(values, Mapping):
+            errors.append(f"parameters of {net!r} must be a mapping {{param: value}}")
+            continue
+        for name in values:
+            if (net, name) not in known:
+                errors.append(f"net {net!r} has no parameter {name!r}")
+    out: dict[str, dict[str, Value]] = {}
+    for net, prog in progs.items():
+        vals: dict[str, Value] = dict(prog.defaults)
+        for name, type_ in prog.param_types.items():
+            behaviour, dot, short = name.partition(".")
+            sources = [(behaviour, short)] if dot and prog.net.kind == "selector" else []
+            sources.append((net, name))  # applied last: an explicit selector value wins
+            for src, key in sources:
+                given = overrides.get(src)
+                if isinstance(given, Mapping) and key in given:
+                    vals[name] = _typed(given[key], type_, f"{src}.{key}", errors)
+        out[net] = vals
+    if errors:
+        raise ParamError("; ".join(dict.fromkeys(errors)))
+    return out
+
+
+def _typed(value: Any, type_: str, where: str, errors: list[str]) -> Value:
+    ok = {"bool": isinstance(value, bool),
+          "int": isinstance(value, int) and not isinstance(value, bool),
+          "float": isinstance(value, (int, float)) and not isinstance(value, bool),
+          "string": isinstance(value, str)}.get(type_, True)
+    if not ok:
+        errors.append(f"parameter {where} is a {type_}, got {value!r}")
+        return value
+    return float(value) if type_ == "float" else value

@@ -1,0 +1,401 @@
+"""The dispatcher's log: an MCAP file in rosbag2 layout that survives a crash, and its reader.
+
+Layout (what `ros2 bag record -s mcap` writes, so `ros2 bag`, Foxglove and PlotJuggler open
+it): a folder `NAME/` holding `NAME_0.mcap` and `metadata.yaml`. Each record is a CDR payload
+on a channel `topic` with the schema of its ROS 2 type (`ros2msg` text with nested definitions,
+made by the rosbags typestore, which also learns the project's own .msg files).
+
+Crash safety: the writer is *unchunked* and flushes after every record, so a SIGKILL loses at
+most the record being written (a chunked writer loses the open chunk; ROS2_NOTES has the
+measurement). `metadata.yaml` is rewritten when a topic is added and on close; after a crash its
+counts are stale, which `ros2 bag reindex` repairs and our reader ignores (it reads the MCAP).
+Reading tolerates a cut file: the stream reader stops at the cut (`EndOfFile`) and reports
+`truncated` instead of failing.
+
+Pure Python (mcap, mcap-ros2-support, rosbags, yaml): no rclpy, so `rulelang replay` runs anywhere.
+The writer is used from one thread (the node's executor).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+from typing import IO, Any, Self
+
+import yaml
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import Writer
+
+ROS_DISTRO = "jazzy"
+BAG_VERSION = 9  # rosbag2 metadata version of Jazzy
+# rosbag2 stores the publisher QoS per channel; replaying tools fall back to defaults if absent.
+_QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n"
+        "  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n"
+        "  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n"
+        "  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n"
+        "    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n")
+
+
+class LogError(Exception):
+    """A log that cannot be written or read (clear text, no traceback for the user)."""
+
+
+# --------------------------------------------------------------------------- message definitions
+
+
+def _msg_dirs() -> list[Path]:
+    """Where .msg files of installed packages are: every ament prefix's share/, then the
+    project's own interfaces/ (so the source tree works before the package is built)."""
+    dirs = [Path(p) / "share" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+            if p]
+    dirs.append(Path(sys.prefix) / "rulelang_msgs" / "share")
+    dirs.append(Path(__file__).resolve().parents[2] / "interfaces")
+    return dirs
+
+
+class MsgDefs:
+    """ros2msg schema texts for any ROS 2 type: the rosbags Jazzy store knows the standard
+    packages; other types (ours, or any installed package) are registered from their .msg file
+    on first use, with the types they nest."""
+
+    def __init__(self) -> None:
+        from rosbags.typesys import Stores, get_typestore
+
+        self._store = get_typestore(Stores.ROS2_JAZZY)
+        self._cache: dict[str, str] = {}
+
+    def _find_msg_file(self, type_name: str) -> Path | None:
+        pkg, _, name = type_name.partition("/msg/")
+        for base in _msg_dirs():
+            for candidate in (base / pkg / "msg" / f"{name}.msg",):
+                if candidate.is_file():
+                    return candidate
+        return None
+
+    def _register(self, type_name: str, depth: int = 0) -> None:
+        from rosbags.typesys import get_types_from_msg
+
+        if depth > 32:
+            raise LogError(f"message type {type_name}: nesting too deep")
+        path = self._find_msg_file(type_name)
+        if path is None:
+            raise LogError(f"no definition of message type {type_name!r} is installed")
+        types = get_types_from_msg(path.read_text(encoding="utf-8"), type_name)
+        self._store.register(types)
+
+    def definition(self, type_name: str) -> str:
+        if type_name in self._cache:
+            return self._cache[type_name]
+        for attempt in range(34):
+            try:
+                text, _ = self._store.generate_msgdef(type_name, ros_version=2)
+                break
+            except Exception as exc:  # noqa: BLE001 - rosbags raises several kinds for unknown types
+                missing = _missing_type(exc, type_name)
+                if missing is None or attempt == 33:
+                    raise LogError(f"cannot describe message type {type_name!r}: {exc}") from None
+                self._register(missing)
+        self._cache[type_name] = text
+        return text
+
+
+def _missing_type(exc: Exception, fallback: str) -> str | None:
+    """The type rosbags did not know, from its error text (it names it in quotes or plainly)."""
+    text = str(exc).strip("'\" ")
+    for word in text.replace('"', " ").replace("'", " ").split():
+        if "/msg/" in word:
+            return word.strip(".,:;")
+    return fallback if "/msg/" in fallback else None
+
+
+# --------------------------------------------------------------------------- writer
+
+
+def bag_file(bag_dir: Path) -> Path:
+    return bag_dir / f"{bag_dir.name}_0.mcap"
+
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"  # opens a file, and closes one that was finished
+
+
+def was_finished(bag_dir: Path) -> bool:
+    """Whether the log in `bag_dir` was closed by its writer (a crashed or SIGKILLed writer
+    leaves no closing magic). Reads 8 bytes, so any size of log is cheap to ask about."""
+    try:
+        with bag_file(bag_dir).open("rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            if fh.tell() < 2 * len(_MCAP_MAGIC):
+                return False
+            fh.seek(-len(_MCAP_MAGIC), os.SEEK_END)
+            return fh.read() == _MCAP_MAGIC
+    except OSError:
+        return False
+
+
+@dataclass(slots=True)
+class _Topic:
+    channel_id: int
+    type: str
+    count: int = 0
+
+
+class LogWriter:
+    """Appends CDR records to `bag_dir` (created; must not hold a bag already)."""
+
+    def __init__(self, bag_dir: str | Path, msgdefs: MsgDefs | None = None) -> None:
+        self.dir = Path(bag_dir)
+        if self.dir.exists() and any(self.dir.iterdir()):
+            raise LogError(f"log folder {str(self.dir)!r} already holds files; "
+                           "choose a new folder for each run")
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+            # Held open for the writer's life; closed in close().
+            self._file: IO[bytes] = open(bag_file(self.dir), "wb")  # noqa: SIM115
+        except OSError as exc:
+            raise LogError(f"cannot write the log {str(self.dir)!r}: {exc.strerror}") from None
+        self._defs = msgdefs or MsgDefs()
+        # Unchunked + no summary rewrite games: every record is final once flushed.
+        self._writer = Writer(self._file, use_chunking=False)
+        self._writer.start(profile="ros2", library="rulelang-dispatcher")
+        self._file.flush()
+        self._schemas: dict[str, int] = {}
+        self._topics: dict[str, _Topic] = {}
+        self._first_ns: int | None = None
+        self._last_ns = 0
+        self._seq = 0
+        self._closed = False
+        self._write_metadata()
+
+    @property
+    def path(self) -> Path:
+        return bag_file(self.dir)
+
+    def add_topic(self, topic: str, type_name: str) -> None:
+        """Declare a topic (done implicitly by `write`); a topic keeps one type."""
+        known = self._topics.get(topic)
+        if known is not None:
+            if known.type != type_name:
+                raise LogError(f"topic {topic} is logged as {known.type}, not {type_name}")
+            return
+        schema_id = self._schemas.get(type_name)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(
+                name=type_name, encoding="ros2msg",
+                data=self._defs.definition(type_name).encode())
+            self._schemas[type_name] = schema_id
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=schema_id,
+            metadata={"offered_qos_profiles": _QOS})
+        self._topics[topic] = _Topic(channel_id, type_name)
+        self._file.flush()
+        self._write_metadata()
+
+    def write(self, topic: str, type_name: str, data: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
+        if self._closed:
+            return
+        self.add_topic(topic, type_name)
+        t = self._topics[topic]
+        self._writer.add_message(channel_id=t.channel_id, log_time=log_time_ns, data=data,
+                                 publish_time=log_time_ns if publish_time_ns is None
+                                 else publish_time_ns, sequence=self._seq)
+        self._file.flush()
+        self._seq += 1
+        t.count += 1
+        if self._first_ns is None:
+            self._first_ns = log_time_ns
+        self._last_ns = max(self._last_ns, log_time_ns)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.finish()  # type: ignore[no-untyped-call]
+            self._file.close()
+        finally:
+            self._write_metadata()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def metadata(self) -> dict[str, Any]:
+        """rosbag2's metadata.yaml content (version 9, Jazzy)."""
+        start = self._first_ns or 0
+        duration = max(0, self._last_ns - start)
+        count = sum(t.count for t in self._topics.values())
+        name = self.path.name
+        return {"rosbag2_bagfile_information": {
+            "version": BAG_VERSION, "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": [
+                {"topic_metadata": {"name": topic, "type": t.type, "serialization_format": "cdr",
+                                    "offered_qos_profiles": _QOS, "type_description_hash": ""},
+                 "message_count": t.count}
+                for topic, t in sorted(self._topics.items())],
+            "compression_format": "", "compression_mode": "",
+            "relative_file_paths": [name],
+            "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
+                       "duration": {"nanoseconds": duration}, "message_count": count}],
+            "custom_data": {}, "ros_distro": ROS_DISTRO}}
+
+    def _write_metadata(self) -> None:
+        # Written beside the MCAP via a temp file + rename, so it is never half-written.
+        tmp = self.dir / ".metadata.yaml.tmp"
+        try:
+            tmp.write_text(yaml.safe_dump(self.metadata(), sort_keys=False), encoding="utf-8")
+            os.replace(tmp, self.dir / "metadata.yaml")
+        except OSError:
+            pass  # the MCAP is the log; the metadata is a convenience for ros2 bag
+
+
+# --------------------------------------------------------------------------- reader
+
+
+@dataclass(frozen=True, slots=True)
+class LogRecord:
+    topic: str
+    type: str
+    log_time_ns: int
+    publish_time_ns: int
+    sequence: int
+    data: bytes
+
+
+@dataclass(slots=True)
+class LogContents:
+    records: list[LogRecord] = field(default_factory=list)
+    # topic -> type, for every channel in the file (also those with no message yet)
+    topics: dict[str, str] = field(default_factory=dict)
+    schemas: dict[str, str] = field(default_factory=dict)  # type -> ros2msg text
+    truncated: bool = False  # the file ends mid-way (a crashed writer): read up to the cut
+
+    def on(self, topic: str) -> list[LogRecord]:
+        return [r for r in self.records if r.topic == topic]
+
+
+def resolve_log(path: str | Path) -> Path:
+    """The MCAP file of a log given as the bag folder or the file itself."""
+    p = Path(path)
+    if p.is_dir():
+        files = sorted(p.glob("*.mcap"))
+        if not files:
+            raise LogError(f"{str(p)!r} holds no .mcap file")
+        return files[0]
+    if not p.is_file():
+        raise LogError(f"no log at {str(p)!r}")
+    return p
+
+
+def read_log(path: str | Path) -> LogContents:
+    """Every record of a log, in file order; a cut file is read up to the cut."""
+    file = resolve_log(path)
+    out = LogContents()
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    try:
+        with open(file, "rb") as fh:
+            for rec in _records(fh, out):
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                    out.schemas[rec.name] = rec.data.decode("utf-8", "replace")
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                    schema = schemas.get(rec.schema_id)
+                    out.topics[rec.topic] = schema.name if schema else ""
+                elif isinstance(rec, Message):
+                    ch = channels.get(rec.channel_id)
+                    if ch is None:
+                        continue
+                    out.records.append(LogRecord(ch.topic, out.topics[ch.topic], rec.log_time,
+                                                 rec.publish_time, rec.sequence, rec.data))
+    except OSError as exc:
+        raise LogError(f"cannot read {str(file)!r}: {exc.strerror}") from None
+    return out
+
+
+def _records(fh: IO[bytes], out: LogContents) -> Iterator[object]:
+    """The stream reader's records, stopping quietly at a cut (and noting it)."""
+    reader = StreamReader(fh, record_size_limit=256 * 1024 * 1024)
+    it = iter(reader.records)
+    from mcap.records import Footer
+
+    seen_footer = False
+    while True:
+        try:
+            rec = next(it)
+        except StopIteration:
+            break
+        except (McapError, struct.error, EOFError, ValueError, UnicodeDecodeError):
+            # mcap raises EndOfFile (a McapError) at a clean cut; a cut inside a record's
+            # fields surfaces as struct/decode errors. Either way: the data before is good.
+            out.truncated = True
+            break
+        if isinstance(rec, Footer):
+            seen_footer = True
+        yield rec
+    if not seen_footer:
+        out.truncated = True
+
+
+# --------------------------------------------------------------------------- decoding
+
+
+class Decoder:
+    """CDR payload -> plain dict, using the schema stored in the log itself (so a log stays
+    readable by a later version of the project, whatever its message package has become)."""
+
+    def __init__(self, schemas: dict[str, str]) -> None:
+        self._schemas = schemas
+        self._fns: dict[str, Callable[[bytes], Any]] = {}
+
+    def decode(self, type_name: str, data: bytes) -> dict[str, Any]:
+        from mcap_ros2._dynamic import generate_dynamic
+
+        fn = self._fns.get(type_name)
+        if fn is None:
+            text = self._schemas.get(type_name)
+            if text is None:
+                raise LogError(f"the log has no schema for {type_name}")
+            fn = generate_dynamic(type_name, text)[type_name]
+            self._fns[type_name] = fn
+        try:
+            return _to_plain(fn(data))  # type: ignore[no-any-return]
+        except Exception as exc:  # noqa: BLE001 - a corrupt payload: report, never crash
+            raise LogError(f"cannot decode a {type_name} record: {exc}") from None
+
+
+def _to_plain(value: Any) -> Any:
+    if isinstance(value, SimpleNamespace) or hasattr(value, "__slots__") and not isinstance(
+            value, (str, bytes, int, float, bool)):
+        names = getattr(value, "__slots__", None) or list(vars(value))
+        return {n: _to_plain(getattr(value, n)) for n in names}
+    if isinstance(value, (list, tuple)):
+        return [_to_plain(v) for v in value]
+    if hasattr(value, "tolist"):  # array.array / numpy arrays of numbers
+        return value.tolist()
+    if isinstance(value, bytes):
+        return list(value)
+    return value
+
+
+def encoder(type_name: str, msgdefs: MsgDefs | None = None) -> Callable[[dict[str, Any]], bytes]:
+    """dict -> CDR bytes for `type_name`, in pure Python (tests and tools without rclpy)."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    defs = msgdefs or MsgDefs()
+    fn: Callable[[dict[str, Any]], bytes] = serialize_dynamic(
+        type_name, defs.definition(type_name))[type_name]
+    return fn

@@ -1,0 +1,296 @@
+"""Replaying a dispatcher log through the engine: the determinism check, and the run's timeline.
+
+The node logs, at one clock reading per callback, every input message (as received), every
+run/kill request (its own start-up runs included), the bundle it runs (`/rulelang/config`),
+every command it published and every status record. A replay builds an engine on the logged
+bundle and parameters, feeds it the inputs and requests at their logged times (letting time
+pass to each record, so timers expire exactly as they did), and compares what it decides with
+what was logged: the same commands (topic and fields, in order) and the same status records.
+
+Pure Python: the log is decoded with the schemas it stores; no rclpy.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
+from dispatcher.engine import records
+from dispatcher.engine.executive import Effect, Engine, ParamError, ProgramError, Status
+from dispatcher.log.mcaplog import Decoder, LogError, read_log
+
+T_RUN, T_KILL, T_CONFIG = "/rulelang/run", "/rulelang/kill", "/rulelang/config"
+T_STATUS, T_DROPPED = "/rulelang/status", "/rulelang/dropped"
+INTERNAL_PREFIX = "/rulelang/"
+SPEED_TOPICS = {"/local_nav/follow_path": "follow path", "/local_nav/max_speed": "max speed"}
+STOP_TOPICS = {"/local_nav/stop_at": "stop at line", "/local_nav/emergency_stop": "emergency stop"}
+
+
+class ReplayError(Exception):
+    """A log that cannot be replayed (no bundle record, bundle gone, unreadable)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Row:
+    """One line of a timeline."""
+
+    t: float  # seconds since the first record
+    kind: str  # event, start, evolve, end, kill, error, command, speed, request, dropped, note
+    text: str
+
+
+@dataclass
+class ReplayResult:
+    log: Path
+    bundle_version: str
+    recorded_commands: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+    replayed_commands: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+    recorded_status: list[tuple[Any, ...]] = field(default_factory=list)
+    replayed_status: list[tuple[Any, ...]] = field(default_factory=list)
+    timeline: list[Row] = field(default_factory=list)
+    inputs: int = 0
+    truncated: bool = False
+    cut_decisions: int = 0  # decisions of the step a crash cut short, not in the log
+    mismatches: list[str] = field(default_factory=list)
+
+    @property
+    def same(self) -> bool:
+        return not self.mismatches
+
+
+def _status_key(kind: str, net: str, instance: int, transition: str,
+                marking: list[str] | tuple[str, ...]) -> tuple[Any, ...]:
+    return (kind, net, instance, transition, tuple(marking))
+
+
+def _subset(small: Any, big: Any) -> bool:
+    """Every field the engine set has the logged value (the log holds full messages)."""
+    if isinstance(small, dict):
+        return isinstance(big, dict) and all(k in big and _subset(v, big[k])
+                                             for k, v in small.items())
+    if isinstance(small, (list, tuple)):
+        return isinstance(big, (list, tuple)) and len(small) == len(big) and all(
+            _subset(a, b) for a, b in zip(small, big, strict=True))
+    if isinstance(small, float) or isinstance(big, float):
+        return isinstance(big, (int, float)) and float(small) == float(big)
+    return bool(small == big)
+
+
+def _load(config: dict[str, Any], nets: str | Path | None) -> LoadedBundle:
+    where = nets or config.get("bundle")
+    if not where:
+        raise ReplayError("the log does not say which bundle ran; pass --nets")
+    loaded = load_for_dispatch(where, params_given=config.get("params") or {})
+    if loaded.errors:
+        raise ReplayError(f"the bundle {str(where)!r} does not load: " + "; ".join(loaded.errors))
+    if nets is None and config.get("version") and loaded.version != config["version"]:
+        raise ReplayError(f"the bundle at {str(where)!r} is now version {loaded.version}, the "
+                          f"log ran {config['version']}; pass --nets with that bundle")
+    return loaded
+
+
+def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult:
+    """Re-run a log through the engine and compare its decisions with the logged ones."""
+    try:
+        log = read_log(log_path)
+    except LogError as exc:
+        raise ReplayError(str(exc)) from None
+    dec = Decoder(log.schemas)
+    records = log.records
+    configs = [r for r in records if r.topic == T_CONFIG]
+    if not configs:
+        raise ReplayError(f"{str(log_path)!r} has no {T_CONFIG} record: not a dispatcher log?")
+    first_config = json.loads(dec.decode(configs[0].type, configs[0].data)["data"])
+    loaded = _load(first_config, nets)
+    params = first_config.get("params") or {}
+    result = ReplayResult(Path(log_path), loaded.version, truncated=log.truncated)
+    t0 = records[0].log_time_ns
+    clock = [t0 / 1e9]
+
+    def rel(t: float) -> float:
+        return t - t0 / 1e9
+
+    def on_effect(e: Effect) -> None:
+        result.replayed_commands.append((e.topic, e.fields))
+
+    def on_status(s: Status) -> None:
+        result.replayed_status.append(_status_key(s.kind, s.net, s.instance or 0,
+                                                  s.transition, s.marking))
+
+    try:
+        engine = Engine(loaded.bundle.programs.values(), clock=lambda: clock[0],
+                        on_effect=on_effect, on_status=on_status, params=params)
+    except (ParamError, ProgramError) as exc:
+        raise ReplayError(f"the logged bundle does not run: {exc}") from None
+    commands = _command_topics(loaded)
+    first = True
+    # Replayed counts before the latest engine call that decided anything: a log cut by a
+    # crash may end inside that step (its inputs are written first, its outputs after).
+    last_step = [(0, 0)]
+
+    def decide(call: Any, *args: Any) -> None:
+        before = (len(result.replayed_commands), len(result.replayed_status))
+        call(*args)
+        if (len(result.replayed_commands), len(result.replayed_status)) != before:
+            last_step[0] = before
+
+    for rec in records:
+        clock[0] = rec.log_time_ns / 1e9
+        decide(engine.advance, clock[0])
+        try:
+            data = dec.decode(rec.type, rec.data)
+        except LogError:
+            if rec.topic not in commands and not rec.topic.startswith(INTERNAL_PREFIX):
+                result.timeline.append(Row(rel(clock[0]), "dropped",
+                                           f"{rec.topic}: malformed message"))
+            continue
+        if rec.topic == T_CONFIG:
+            if not first:
+                cfg = json.loads(data["data"])
+                loaded = _load(cfg, None)
+                engine.swap(loaded.bundle.programs.values(), cfg.get("params") or {})
+                commands |= _command_topics(loaded)
+                result.timeline.append(Row(rel(clock[0]), "note",
+                                           f"bundle {loaded.version} active for new runs"))
+            first = False
+        elif rec.topic == T_RUN:
+            decide(_replay_run, engine, data, result, rel(clock[0]))
+        elif rec.topic == T_KILL:
+            decide(_replay_kill, engine, data)
+        elif rec.topic == T_STATUS:
+            result.recorded_status.append(_status_key(data["event"], data["net"],
+                                                      data["instance"], data["transition"],
+                                                      data["marking"]))
+            result.timeline.append(_status_row(rel(clock[0]), data))
+        elif rec.topic == T_DROPPED:
+            result.timeline.append(Row(rel(clock[0]), "dropped",
+                                       f"{data['topic']}: {data['reason']}"))
+        elif rec.topic.startswith(INTERNAL_PREFIX):
+            continue
+        elif rec.topic in commands:
+            result.recorded_commands.append((rec.topic, data))
+            result.timeline.extend(_command_rows(rel(clock[0]), rec.topic, data))
+        else:
+            result.inputs += 1
+            result.timeline.append(Row(rel(clock[0]), "event", f"{rec.topic}  {brief(data)}"))
+            decide(engine.on_message, rec.topic, data)
+    if log.truncated:
+        _trim_cut_step(result, last_step[0])
+    _compare(result)
+    return result
+
+
+def _trim_cut_step(result: ReplayResult, step_start: tuple[int, int]) -> None:
+    """A crash may have cut the log inside the last step: decisions of that step that have
+    no logged record yet are not compared (all earlier steps must match in full)."""
+    rc, rs = len(result.recorded_commands), len(result.recorded_status)
+    if step_start[0] <= rc < len(result.replayed_commands):
+        result.cut_decisions += len(result.replayed_commands) - rc
+        del result.replayed_commands[rc:]
+    if step_start[1] <= rs < len(result.replayed_status):
+        result.cut_decisions += len(result.replayed_status) - rs
+        del result.replayed_status[rs:]
+
+
+def _command_topics(loaded: LoadedBundle) -> set[str]:
+    topics = {topic for topic, _ in loaded.bundle.commands.values()}
+    for prog in loaded.bundle.programs.values():
+        topics |= {c.topic for c in prog.net.commands}
+    return topics
+
+
+def _replay_run(engine: Engine, data: dict[str, Any], result: ReplayResult, t: float) -> None:
+    try:
+        order = records.run_order(data)
+    except records.ConvertError:
+        return
+    if order.net in engine.nets:  # the node drops runs of unknown nets before the engine
+        if order.owner != "dispatcher":
+            result.timeline.append(Row(t, "request", f"run {order.net} (owner {order.owner})"))
+        engine.request_run(order.net, owner=order.owner, priority=order.priority,
+                           mode=order.mode, args=order.args)
+
+
+def _replay_kill(engine: Engine, data: dict[str, Any]) -> None:
+    try:
+        order = records.kill_order(data)
+    except records.ConvertError:
+        return
+    running = {i["instance"] for i in engine.instances()}
+    if (isinstance(order.target, str) and order.target in engine.nets) or order.target in running:
+        engine.request_kill(order.target, owner=order.owner, priority=order.priority)
+
+
+def _compare(result: ReplayResult) -> None:
+    rec, rep = result.recorded_commands, result.replayed_commands
+    for i, (a, b) in enumerate(zip(rec, rep, strict=False)):
+        if a[0] != b[0] or not _subset(b[1], a[1]):
+            result.mismatches.append(f"command {i + 1}: logged {a[0]} {brief(a[1])}, "
+                                     f"replayed {b[0]} {brief(b[1])}")
+            break
+    if len(rec) != len(rep):
+        result.mismatches.append(f"{len(rec)} commands logged, {len(rep)} replayed")
+    rs, ps = result.recorded_status, result.replayed_status
+    for i, (a, b) in enumerate(zip(rs, ps, strict=False)):
+        if a != b:
+            result.mismatches.append(f"status {i + 1}: logged {a}, replayed {b}")
+            break
+    if len(rs) != len(ps):
+        result.mismatches.append(f"{len(rs)} status records logged, {len(ps)} replayed")
+
+
+# --------------------------------------------------------------------------- timeline text
+
+_STATUS_KIND = {"started": "start", "evolved": "evolve", "ended": "end", "killed": "kill",
+                "queued": "queued", "refused": "refused", "error": "error"}
+
+
+def _status_row(t: float, s: dict[str, Any]) -> Row:
+    who = f"{s['net']}#{s['instance']}" if s["instance"] else s["net"]
+    marking = ", ".join(s["marking"]) or "-"
+    kind = _STATUS_KIND.get(s["event"], s["event"])
+    if s["event"] == "evolved":
+        text = f"{who:<18} {s['transition']} ({s['cause']}) -> {marking}"
+    elif s["event"] == "started":
+        text = f"{who:<18} started -> {marking}"
+    else:
+        text = f"{who:<18} {s['event']}" + (f": {s['detail']}" if s["detail"] else "")
+    return Row(t, kind, text)
+
+
+def _command_rows(t: float, topic: str, data: dict[str, Any]) -> list[Row]:
+    rows = [Row(t, "command", f"{topic}  {brief(data)}")]
+    if topic in SPEED_TOPICS and isinstance(data.get("data"), (int, float)):
+        rows.append(Row(t, "speed", f"{float(data['data']):.1f} m/s ({SPEED_TOPICS[topic]})"))
+    elif topic in STOP_TOPICS:
+        rows.append(Row(t, "speed", f"0.0 m/s ({STOP_TOPICS[topic]})"))
+    return rows
+
+
+def brief(data: Any, limit: int = 72) -> str:
+    """A short text of a message: its non-default leaf fields, headers left out."""
+    parts: list[str] = []
+
+    def walk(prefix: str, v: Any) -> None:
+        if isinstance(v, dict):
+            for k, sub in v.items():
+                if k in ("header", "stamp"):
+                    continue
+                walk(f"{prefix}.{k}" if prefix else k, sub)
+        elif v not in (0, 0.0, "", [], False) or prefix == "data":
+            text = f"{v:g}" if isinstance(v, float) else json.dumps(v)
+            parts.append(f"{prefix}={text}")
+
+    walk("", data)
+    text = " ".join(parts) or "{}"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def render_timeline(rows: list[Row]) -> str:
+    lines = ["    t (s)  what      detail"]
+    for r in rows:
+        lines.append(f"{r.t:9.3f}  {r.kind:<8}  {r.text}")
+    return "\n".join(lines)

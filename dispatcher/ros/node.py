@@ -1,0 +1,724 @@
+"""The ROS 2 dispatcher node `rulelang-dispatcher`: the engine on real topics (the only rclpy user).
+
+Started as ``rulelang-dispatcher --ros-args -p nets:=generated_nets -p log:=run1``.
+
+Parameters (``--ros-args -p name:=value``):
+  nets             bundle to run: a `rulelang deploy` target (follows `current`), a bundle
+                   folder, a compiled nets folder or its manifest.json   [generated_nets]
+  start            comma-separated nets to start; empty: the manifest's `start`; `none`: none
+  log              folder of the MCAP log (rosbag2 layout); empty: rulelang_logs/<time>-<pid>;
+                   `none`: no log
+  params           parameter-overrides YAML {net: {param: value}}; empty: the bundle's
+                   params.yaml if it has one
+  snapshot_period  seconds between periodic snapshots (steady clock)               [5.0]
+  use_sim_time     the standard ROS parameter: the engine's timers then run on /clock
+
+Topics:
+  subscribed   every topic the running nets bind, with the declared type (any installed
+               message type), created when a net that binds it starts and destroyed when the
+               last one ends; /rulelang/run (RunRequest), /rulelang/kill (KillRequest),
+               /rulelang/reload (ReloadRequest)
+  published    every command topic of the bundle, with its declared type (publishers made when
+               the bundle loads, so discovery has matched before the first command);
+               /rulelang/status (NetStatus, every change), /rulelang/snapshot (Snapshot, on
+               change at most 10 Hz, and every snapshot_period; transient-local for late joiners),
+               /rulelang/reload_result (ReloadResult), /rulelang/dropped (Dropped: malformed
+               messages, unknown nets, bad requests)
+
+Log (MCAP, rosbag2 layout, see mcaplog): every input as received, every command, status,
+request, reload result and drop, and /rulelang/config (std_msgs/String, JSON: the bundle and its
+parameters) at start and on each accepted reload.
+
+Non-blocking: only publish/subscribe, one single-threaded executor; nothing waits for another
+module. Every callback reads the node clock once and hands that time to the engine and the log,
+so `rulelang replay` can re-run the log on the same times. Reload: the whole new bundle is
+validated first; a broken one is refused (ReloadResult.accepted false, errors listed) and the
+old one stays active; running instances finish on the version they started with.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+from dispatcher.ros import env as ros_env
+
+ros_env.activate(str(ros_env.default_prefix()))
+
+import rclpy  # after activate(): the message package must be importable first
+import rclpy.context
+import rclpy.executors
+import rclpy.parameter
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+
+from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
+from dispatcher.engine import records
+from dispatcher.engine.executive import (
+    Effect,
+    Engine,
+    ParamError,
+    ProgramError,
+    Receptivity,
+    Status,
+)
+from dispatcher.log.mcaplog import LogError, LogWriter, bag_file, was_finished
+from dispatcher.ros import convert
+
+NODE_NAME = "rulelang_dispatcher"
+T_RUN, T_KILL, T_RELOAD = "/rulelang/run", "/rulelang/kill", "/rulelang/reload"
+T_STATUS, T_SNAPSHOT = "/rulelang/status", "/rulelang/snapshot"
+T_RELOAD_RESULT, T_DROPPED, T_CONFIG = ("/rulelang/reload_result", "/rulelang/dropped",
+                                        "/rulelang/config")
+M = "rulelang_msgs/msg/"
+TOPIC_TYPES = {T_RUN: M + "RunRequest", T_KILL: M + "KillRequest", T_RELOAD: M + "ReloadRequest",
+               T_STATUS: M + "NetStatus", T_SNAPSHOT: M + "Snapshot",
+               T_RELOAD_RESULT: M + "ReloadResult", T_DROPPED: M + "Dropped",
+               T_CONFIG: "std_msgs/msg/String"}
+
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
+STATUS_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST)
+SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
+# No QoS-event handlers (rclpy's default adds one waitable per endpoint to every executor
+# wait, which costs more than the rest of a reaction); incompatible QoS shows in `ros2 doctor`.
+PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class StartupError(Exception):
+    """The node cannot start (bad parameters, no nets); the text is for the user."""
+
+
+@dataclass(slots=True)
+class _Sub:
+    type: str
+    handle: Any
+
+
+class Dispatcher:
+    """The engine, its ports wired to topics and the log. Owns one rclpy node."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.log_ = node.get_logger()
+        p = self._params()
+        self.bundle = self._load_initial(p["nets"], p["params"])
+        self.version = self.bundle.version
+        self._t_ns = self._clock_ns()
+        self._queue: list[Callable[[], None]] = []
+        self._unlogged: tuple[str, str, bytes] | None = None
+        self._snapshot_due = False
+        self._versions: dict[int, str] = {}  # instance -> bundle version it started on
+        self._subs: dict[str, _Sub] = {}
+        self._pubs: dict[str, tuple[str, Any]] = {}
+        self._deadline_timer: Any = None
+        self._deadline: float | None = None
+        self.log: LogWriter | None = None
+        self._status_cls = convert.message_class(TOPIC_TYPES[T_STATUS])
+        self._time_cls = convert.message_class("builtin_interfaces/msg/Time")
+        self._own = {t: node.create_publisher(convert.message_class(ty), t,
+                                              LATCHED if t == T_SNAPSHOT else STATUS_QOS,
+                                              event_callbacks=PUB_EVENTS)
+                     for t, ty in TOPIC_TYPES.items()
+                     if t in (T_STATUS, T_SNAPSHOT, T_RELOAD_RESULT, T_DROPPED)}
+        self._make_command_publishers(self.bundle)
+        try:
+            self.engine = Engine(self.bundle.bundle.programs.values(), clock=self._engine_clock,
+                                 on_effect=self._on_effect, on_status=self._on_status,
+                                 on_receptivity=self._on_receptivity, params=self.bundle.params)
+        except (ParamError, ProgramError) as exc:
+            raise StartupError(f"cannot run the bundle: {exc}") from None
+        self.log = self._open_log(p["log"])  # last of what can fail: no half-made log then
+        self._restarted_after = self._crashed_predecessor()
+        for topic, handler in ((T_RUN, self._on_run), (T_KILL, self._on_kill),
+                               (T_RELOAD, self._on_reload)):
+            node.create_subscription(convert.message_class(TOPIC_TYPES[topic]), topic,
+                                     partial(self._on_raw, topic, TOPIC_TYPES[topic], handler),
+                                     RELIABLE, raw=True, event_callbacks=SUB_EVENTS)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        node.create_timer(max(0.1, float(p["snapshot_period"])), self._periodic_snapshot,
+                          clock=steady)
+        # Snapshots on change, coalesced to at most SNAPSHOT_RATE a second (a burst of
+        # firings is one snapshot, and the reaction path never waits for one).
+        node.create_timer(1.0 / SNAPSHOT_RATE, self._changed_snapshot, clock=steady)
+        self._tick()
+        self._log_config()
+        start = self._start_list(p["start"])
+        self._step(lambda: self._start(start))
+        self.log_.info(f"bundle {self.version} from {self.bundle.directory}: "
+                       f"{len(self.bundle.bundle.programs)} nets; started {', '.join(start) or 'none'}"
+                       f"; log: {self.log.dir if self.log else 'none'}")
+
+    # ------------------------------------------------------------------ set-up
+
+    def _params(self) -> dict[str, Any]:
+        n = self.node
+        defaults: dict[str, Any] = {"nets": "generated_nets", "start": "", "log": "",
+                                    "params": "", "snapshot_period": 5.0}
+        return {k: n.declare_parameter(k, v).value for k, v in defaults.items()}
+
+    def _load_initial(self, nets: str, params: str) -> LoadedBundle:
+        loaded = load_for_dispatch(nets, params or None)
+        for text in loaded.errors:
+            self.log_.error(text)
+        for d in loaded.bundle.diagnostics:
+            if d.severity != "error":
+                self.log_.warning(f"{d.net or ''}: {d.message}")
+        # A bad net file is reported and the others run (the loader's promise); a bundle
+        # without nets, or parameters that do not fit, cannot run at all.
+        if loaded.problems or not loaded.bundle.programs:
+            raise StartupError("; ".join(loaded.problems)
+                               or f"no net could be loaded from {nets!r}")
+        return loaded
+
+    def _open_log(self, value: str) -> LogWriter | None:
+        if value == "none":
+            return None
+        path = Path(value) if value else Path("rulelang_logs") / (
+            time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid()}")
+        try:
+            log = LogWriter(path)
+            for topic, type_ in TOPIC_TYPES.items():
+                log.add_topic(topic, type_)
+        except LogError as exc:
+            raise StartupError(str(exc)) from None
+        return log
+
+    def _start_list(self, value: str) -> list[str]:
+        if value.strip() == "none":
+            return []
+        names = [s.strip() for s in value.split(",") if s.strip()] if value.strip() \
+            else list(self.bundle.bundle.start)
+        unknown = [n for n in names if n not in self.bundle.bundle.programs]
+        if unknown:
+            raise StartupError(f"cannot start {', '.join(unknown)}: not in the bundle")
+        return names
+
+    def _make_command_publishers(self, loaded: LoadedBundle) -> None:
+        topics = dict(loaded.bundle.commands.values())
+        for prog in loaded.bundle.programs.values():
+            topics.update({c.topic: c.type for c in prog.net.commands})
+        for topic, type_ in sorted(topics.items()):
+            self._publisher(topic, type_)
+
+    def _publisher(self, topic: str, type_: str) -> Any:
+        known = self._pubs.get(topic)
+        if known is not None:
+            if known[0] != type_:
+                raise convert.ConvertError(f"{topic} is published as {known[0]}, not {type_}")
+            return known[1]
+        pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE,
+                                         event_callbacks=PUB_EVENTS)
+        self._pubs[topic] = (type_, pub)
+        return pub
+
+    # ------------------------------------------------------------------ time
+
+    def _clock_ns(self) -> int:
+        return int(self.node.get_clock().now().nanoseconds)
+
+    def _engine_clock(self) -> float:
+        return self._t_ns / 1e9
+
+    def _tick(self) -> None:
+        """Read the clock: once per callback, so the engine and the log see the same time
+        (a replay feeds the logged time to the engine and must take the same decisions)."""
+        self._t_ns = max(self._t_ns, self._clock_ns())
+
+    def _step(self, action: Callable[[], None]) -> None:
+        """Run one engine interaction at this callback's time, then do what it asked for:
+        the input's log record, then status records, command log writes and subscription
+        changes, in the order the engine produced them (commands are already out)."""
+        try:
+            action()
+        finally:
+            self._flush_input()
+            queued, self._queue = self._queue, []
+            for q in queued:
+                q()
+            self._reschedule()
+
+    def _flush_input(self) -> None:
+        if self._unlogged is not None:
+            topic, type_, data = self._unlogged
+            self._unlogged = None
+            self._log(topic, type_, data)
+
+    def _reschedule(self) -> None:
+        deadline = self.engine.next_deadline()
+        if deadline == self._deadline:
+            return
+        if self._deadline_timer is not None:
+            self.node.destroy_timer(self._deadline_timer)
+            self._deadline_timer = None
+        self._deadline = deadline
+        if deadline is None:
+            return
+        delay = max(0.0005, deadline - self._clock_ns() / 1e9)
+        self._deadline_timer = self.node.create_timer(delay, self._on_deadline,
+                                                      clock=self.node.get_clock())
+
+    def _on_deadline(self) -> None:
+        if self._deadline_timer is not None:
+            self.node.destroy_timer(self._deadline_timer)
+            self._deadline_timer = None
+        self._deadline = None
+        self._tick()
+        self._step(self.engine.advance)
+
+    # ------------------------------------------------------------------ inputs
+
+    def _on_raw(self, topic: str, type_: str, handler: Callable[[str, dict[str, Any]], None],
+                data: bytes) -> None:
+        """Every subscription: decode, hand on, log the bytes as received; never raise.
+        The input's record is written right after the step's commands went out (not before:
+        that is on the reaction path), and before anything else the step wrote."""
+        self._tick()
+        self._unlogged = (topic, type_, data)
+        try:
+            msg = deserialize_message(data, convert.message_class(type_))
+            fields = convert.msg_to_dict(msg)
+        except Exception as exc:  # noqa: BLE001 - any decoding failure means: drop it
+            self._drop(topic, f"malformed {type_} message ({len(data)} bytes): "
+                       f"{str(exc).split(',')[0]}")
+            return
+        try:
+            handler(topic, fields)
+        except Exception as exc:  # noqa: BLE001 - a bug must not stop the dispatcher
+            self.log_.error(f"while handling a message on {topic}: {exc!r}")
+        finally:
+            self._flush_input()
+
+    def _on_input(self, topic: str, fields: dict[str, Any]) -> None:
+        self._step(lambda: self.engine.on_message(topic, fields))
+
+    def _on_run(self, topic: str, fields: dict[str, Any]) -> None:
+        try:
+            order = records.run_order(fields)
+        except convert.ConvertError as exc:
+            self._drop(topic, str(exc))
+            return
+        if order.net not in self.engine.nets:
+            self._drop(topic, f"run request for unknown net {order.net!r} (known: "
+                       f"{', '.join(sorted(self.engine.nets))})")
+            return
+        self._step(lambda: self._run(order))
+
+    def _run(self, order: records.RunOrder) -> None:
+        self.engine.request_run(order.net, owner=order.owner, priority=order.priority,
+                                mode=order.mode, args=order.args)
+
+    def _on_kill(self, topic: str, fields: dict[str, Any]) -> None:
+        try:
+            order = records.kill_order(fields)
+        except convert.ConvertError as exc:
+            self._drop(topic, str(exc))
+            return
+        if isinstance(order.target, str) and order.target not in self.engine.nets:
+            self._drop(topic, f"kill request for unknown net {order.target!r}")
+            return
+        if isinstance(order.target, int) and order.target not in {
+                i["instance"] for i in self.engine.instances()}:
+            self._drop(topic, f"kill request for instance {order.target}, which is not running")
+            return
+        self._step(lambda: self._kill(order))
+
+    def _kill(self, order: records.KillOrder) -> None:
+        self.engine.request_kill(order.target, owner=order.owner, priority=order.priority)
+
+    def _start(self, names: list[str]) -> None:
+        for name in names:
+            # Logged as a run request so that a replay starts the same nets at the same time.
+            self._log_message(T_RUN, {"net": name, "owner": "dispatcher", "priority": 0,
+                                      "mode": "parallel", "args_json": ""})
+            self.engine.request_run(name, owner="dispatcher")
+
+    # ------------------------------------------------------------------ reload
+
+    def _on_reload(self, topic: str, fields: dict[str, Any]) -> None:
+        path = str(fields.get("path", "")) or str(self._nets_param())
+        request_id = str(fields.get("request_id", ""))
+        previous = self.version
+        loaded = load_for_dispatch(path, self._params_param() or None)
+        errors = loaded.errors
+        if not errors:
+            try:
+                self._step(lambda: self.engine.swap(loaded.bundle.programs.values(),
+                                                    loaded.params))
+            except (ProgramError, ParamError) as exc:
+                errors = [str(exc)]
+        if errors:
+            self.log_.error(f"reload of {path!r} refused; bundle {previous} stays active: "
+                            + "; ".join(errors))
+        else:
+            self.bundle, self.version = loaded, loaded.version
+            self._make_command_publishers(loaded)
+            self._log_config()
+            self.log_.info(f"reloaded: bundle {self.version} from {loaded.directory} is active "
+                           "for new runs")
+            self._snapshot_due = True
+        result = {"stamp": records.time_fields(self._t_ns / 1e9), "request_id": request_id,
+                  "accepted": not errors, "bundle_version": self.version,
+                  "previous_version": previous, "errors": errors}
+        self._publish_own(T_RELOAD_RESULT, result)
+        if self._snapshot_due:
+            self._snapshot_due = False
+            self._publish_snapshot()
+
+    def _nets_param(self) -> str:
+        return str(self.node.get_parameter("nets").value)
+
+    def _params_param(self) -> str:
+        return str(self.node.get_parameter("params").value)
+
+    def _crashed_predecessor(self) -> str:
+        """The newest other log beside ours, if its dispatcher died without closing it: this
+        start is then a restart after a crash, and the log says so."""
+        if self.log is None:
+            return ""
+        here = self.log.dir.resolve()
+        others = [d for d in here.parent.iterdir()
+                  if d.is_dir() and d.resolve() != here and bag_file(d).is_file()]
+        if not others:
+            return ""
+        newest = max(others, key=lambda d: bag_file(d).stat().st_mtime)
+        if was_finished(newest):
+            return ""
+        self.log_.warning(f"restarting after a crash: the previous log {newest} was not closed")
+        return str(newest)
+
+    def _log_config(self) -> None:
+        """What a replay needs besides the inputs: the bundle and its parameters (and, after a
+        crash, which log the dead dispatcher left)."""
+        config = {"bundle": str(self.bundle.directory.resolve()), "version": self.version,
+                  "params": self.bundle.params, "node": NODE_NAME,
+                  "restarted_after_crash": self._restarted_after}
+        self._log_message(T_CONFIG, {"data": json.dumps(config, sort_keys=True, default=str)})
+
+    # ------------------------------------------------------------------ engine ports
+
+    def _on_effect(self, effect: Effect) -> None:
+        try:
+            msg = convert.dict_to_msg(effect.type, effect.fields)
+            pub = self._publisher(effect.topic, effect.type)
+        except convert.ConvertError as exc:
+            self._drop(effect.topic, f"command {effect.command!r} of {effect.net} not sent: {exc}")
+            return
+        data = serialize_message(msg)  # once, for the wire and for the log
+        pub.publish(data)  # at once: the reaction time ends here; the log write can wait
+        self._queue.append(lambda: self._log(effect.topic, effect.type, data))
+
+    def _on_status(self, status: Status) -> None:
+        if status.instance is not None:
+            if status.kind == "started":
+                self._versions[status.instance] = self.version
+            version = self._versions.get(status.instance, self.version)
+            if status.kind in ("ended", "killed"):
+                self._versions.pop(status.instance, None)
+        else:
+            version = self.version
+        fields = records.status_fields(status, version)
+        # Published right after the step (commands of the same step go out first).
+        self._queue.append(lambda: self._publish_own(T_STATUS, fields))
+        if status.kind == "error":
+            self.log_.warning(f"{status.net}: {status.detail}")
+        self._snapshot_due = True
+
+    def _on_receptivity(self, r: Receptivity) -> None:
+        # Subscriptions change only after the engine step (callbacks must not re-enter it).
+        self._queue.append(lambda: self._apply_receptivity(r))
+
+    def _apply_receptivity(self, r: Receptivity) -> None:
+        for topic in r.unsubscribe:
+            sub = self._subs.pop(topic, None)
+            if sub is not None:
+                self.node.destroy_subscription(sub.handle)
+        for topic, type_ in r.subscribe.items():
+            old = self._subs.pop(topic, None)
+            if old is not None:
+                self.node.destroy_subscription(old.handle)
+            try:
+                cls = convert.message_class(type_)
+            except convert.ConvertError as exc:
+                self._drop(topic, f"cannot subscribe: {exc}")
+                continue
+            handle = self.node.create_subscription(
+                cls, topic, partial(self._on_raw, topic, type_, self._on_input), RELIABLE,
+                raw=True, event_callbacks=SUB_EVENTS)
+            self._subs[topic] = _Sub(type_, handle)
+            if self.log is not None:
+                try:
+                    self.log.add_topic(topic, type_)
+                except LogError as exc:
+                    self.log_.warning(str(exc))
+
+    # ------------------------------------------------------------------ output helpers
+
+    def subscribed_topics(self) -> dict[str, str]:
+        return {t: s.type for t, s in self._subs.items()}
+
+    def _publish_own(self, topic: str, fields: dict[str, Any]) -> None:
+        if topic == T_STATUS:
+            msg = self._status_msg(fields)
+        else:
+            msg = convert.dict_to_msg(TOPIC_TYPES[topic], fields)
+        data = serialize_message(msg)
+        if topic != T_SNAPSHOT:  # logged first: what a monitor saw is in the log after a crash
+            self._log(topic, TOPIC_TYPES[topic], data)
+        pub = self._own[topic]
+        # Nobody listening: DDS would only file it in the writer's history (the snapshot is
+        # latched, so it is always sent).
+        if topic == T_SNAPSHOT or pub.get_subscription_count():
+            pub.publish(data)
+
+    def _status_msg(self, fields: dict[str, Any]) -> Any:
+        """NetStatus built directly: the generic converter is the slow part of a status
+        record, and our own message has a fixed shape (a stamp and flat fields)."""
+        flat = {k: v for k, v in fields.items() if k != "stamp"}
+        return self._status_cls(stamp=self._time_cls(**fields["stamp"]), **flat)
+
+    def _log_message(self, topic: str, fields: dict[str, Any]) -> None:
+        msg = convert.dict_to_msg(TOPIC_TYPES[topic], fields)
+        self._log(topic, TOPIC_TYPES[topic], serialize_message(msg))
+
+    def _log(self, topic: str, type_: str, data: bytes) -> None:
+        if self.log is None:
+            return
+        try:
+            self.log.write(topic, type_, data, self._t_ns)
+        except (LogError, OSError) as exc:
+            self.log_.error(f"log write failed, logging stops: {exc}")
+            self.log = None
+
+    def _drop(self, topic: str, reason: str) -> None:
+        self._flush_input()  # the dropped message itself comes first in the log
+        self.log_.warning(f"dropped ({topic}): {reason}")
+        self._publish_own(T_DROPPED, {"stamp": records.time_fields(self._t_ns / 1e9),
+                                      "topic": topic, "reason": reason})
+
+    def _publish_snapshot(self) -> None:
+        fields = records.snapshot_fields(self.engine.instances(), self._versions, self.version,
+                                         self._t_ns / 1e9, self.engine.stats)
+        self._publish_own(T_SNAPSHOT, fields)
+
+    def _changed_snapshot(self) -> None:
+        if self._snapshot_due:
+            self._snapshot_due = False
+            self._periodic_snapshot()
+
+    def _periodic_snapshot(self) -> None:
+        self._tick()
+        self._publish_snapshot()
+
+    def close(self) -> None:
+        if self.log is not None:
+            self.log.close()
+
+
+# --------------------------------------------------------------------------- a small ROS port
+
+
+class RosSession:
+    """A plain-dict view of one rclpy node, for the other processes of the project (the
+    simulated car, tools): publish and subscribe by topic and type name, timers, the clock.
+    Keeps rclpy inside this module; the callers never see a message object."""
+
+    def __init__(self, name: str, *, use_sim_time: bool = False,
+                 args: list[str] | None = None) -> None:
+        ros_env.require_messages()
+        if not rclpy.ok():
+            rclpy.init(args=args)
+        self.node = Node(name)
+        if use_sim_time:
+            self.node.set_parameters([rclpy.parameter.Parameter(
+                "use_sim_time", rclpy.parameter.Parameter.Type.BOOL, True)])
+        self._pubs: dict[str, Any] = {}
+        self._clock_pub: Any = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def publisher(self, topic: str, type_: str) -> Callable[[dict[str, Any]], None]:
+        """A function publishing a dict on `topic` (raises ConvertError for a bad dict)."""
+        pub = self._pubs.get(topic)
+        if pub is None:
+            pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE)
+            self._pubs[topic] = pub
+
+        def publish(fields: dict[str, Any]) -> None:
+            pub.publish(convert.dict_to_msg(type_, fields))
+
+        return publish
+
+    def publish_raw(self, topic: str, type_: str, data: bytes) -> None:
+        """Publish already-serialized bytes (tests use it to send a malformed message)."""
+        self.publisher(topic, type_)
+        self._pubs[topic].publish(data)
+
+    def wait_matched(self, topic: str, timeout: float = 30.0) -> bool:
+        """Wait until a subscriber of `topic` has matched our publisher (DDS discovery)."""
+        return self.spin_until(lambda: self.subscriber_count(topic) > 0, timeout)
+
+    def subscribe(self, topic: str, type_: str, callback: Callable[[dict[str, Any]], None],
+                  latched: bool = False) -> None:
+        """`latched`: also receive what a transient-local publisher (the snapshot) last sent."""
+        self.node.create_subscription(convert.message_class(type_), topic,
+                                      lambda m: callback(convert.msg_to_dict(m)),
+                                      LATCHED if latched else RELIABLE)
+
+    def subscriber_count(self, topic: str) -> int:
+        pub = self._pubs.get(topic)
+        return int(pub.get_subscription_count()) if pub is not None else \
+            int(self.node.count_subscribers(topic))
+
+    def node_subscriptions(self, node_name: str, namespace: str = "/") -> dict[str, str]:
+        """The topics another node subscribes to now (from the ROS graph), with their types."""
+        try:
+            pairs = self.node.get_subscriber_names_and_types_by_node(node_name, namespace)
+        except Exception:  # noqa: BLE001 - the node is not (yet) in the graph
+            return {}
+        return {topic: types[0] for topic, types in pairs}
+
+    def publish_clock(self, seconds: float) -> None:
+        """Drive /clock (for nodes with use_sim_time)."""
+        if self._clock_pub is None:
+            self._clock_pub = self.node.create_publisher(
+                convert.message_class("rosgraph_msgs/msg/Clock"), "/clock",
+                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._clock_pub.publish(convert.dict_to_msg("rosgraph_msgs/msg/Clock",
+                                                    {"clock": records.time_fields(seconds)}))
+
+    def now(self) -> float:
+        """The node clock (ROS time, or /clock time with use_sim_time), in seconds."""
+        return float(self.node.get_clock().now().nanoseconds) / 1e9
+
+    def every(self, seconds: float, callback: Callable[[], None]) -> None:
+        """A periodic callback on the steady clock."""
+        self.node.create_timer(seconds, callback, clock=self._steady)
+
+    def spin_once(self, timeout: float = 0.05) -> None:
+        rclpy.spin_once(self.node, timeout_sec=timeout)
+
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > end:
+                return False
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+        return True
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+# --------------------------------------------------------------------------- live monitor
+
+
+def watch_status(feed: Any, stop: threading.Event) -> None:
+    """The live source of `rulelang monitor --live` (docs/monitor.md): follow the dispatcher's
+    /rulelang/status and its latched /rulelang/snapshot (a late joiner gets the last one at
+    once) and push every message, as a plain dict, into `feed` until `stop` is set. Runs in
+    the monitor's thread on a node and executor of its own."""
+    ros_env.require_messages()
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = Node(f"rulelang_monitor_{os.getpid()}", context=context,
+                start_parameter_services=False)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        node.create_subscription(convert.message_class(TOPIC_TYPES[T_STATUS]), T_STATUS,
+                                 lambda m: feed.status(convert.msg_to_dict(m)), STATUS_QOS)
+        node.create_subscription(convert.message_class(TOPIC_TYPES[T_SNAPSHOT]), T_SNAPSHOT,
+                                 lambda m: feed.snapshot(convert.msg_to_dict(m)), LATCHED)
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+# --------------------------------------------------------------------------- entry points
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`rulelang-dispatcher [--ros-args -p name:=value ...]`."""
+    try:
+        ros_env.require_messages()
+    except ros_env.MessagesMissing as exc:
+        print(f"rulelang-dispatcher: {exc}", file=sys.stderr)
+        return 2
+    args = sys.argv if argv is None else argv
+    rclpy.init(args=args)
+    # No parameter services: parameters are read once at start (a reload is a request on
+    # /rulelang/reload), and six services in every executor wait cost reaction time.
+    node = Node(NODE_NAME, start_parameter_services=False)
+    dispatcher: Dispatcher | None = None
+    code = 0
+    try:
+        dispatcher = Dispatcher(node)
+        print(f"rulelang-dispatcher: running bundle {dispatcher.version}; log: "
+              f"{dispatcher.log.dir if dispatcher.log else 'none'}", flush=True)
+        rclpy.spin(node)
+    except StartupError as exc:
+        print(f"rulelang-dispatcher: {exc}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if dispatcher is not None:
+            dispatcher.close()
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return code
+
+
+def request_reload(path: str, timeout: float = 20.0) -> dict[str, Any] | None:
+    """Ask a running dispatcher to reload `path` and wait for its answer (`rulelang deploy
+    --reload`); None if no answer came within `timeout` seconds."""
+    ros_env.require_messages()
+    rclpy.init()
+    node = Node(f"rulelang_deploy_{os.getpid()}")
+    answer: list[dict[str, Any]] = []
+    request_id = f"deploy-{os.getpid()}-{time.time_ns()}"
+    try:
+        node.create_subscription(
+            convert.message_class(TOPIC_TYPES[T_RELOAD_RESULT]), T_RELOAD_RESULT,
+            lambda m: answer.append(convert.msg_to_dict(m))
+            if m.request_id == request_id else None, STATUS_QOS)
+        pub = node.create_publisher(convert.message_class(TOPIC_TYPES[T_RELOAD]), T_RELOAD,
+                                    RELIABLE)
+        msg = convert.dict_to_msg(TOPIC_TYPES[T_RELOAD], {"path": path,
+                                                          "request_id": request_id})
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not pub.get_subscription_count():
+            rclpy.spin_once(node, timeout_sec=0.05)
+        if pub.get_subscription_count():
+            pub.publish(msg)
+        while time.monotonic() < end and not answer:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return answer[0] if answer else None
+
+
+if __name__ == "__main__":
+    sys.exit(main())

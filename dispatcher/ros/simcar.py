@@ -1,0 +1,227 @@
+"""`rulelang-simcar`: the car's modules played from a scenario file over real ROS 2 topics.
+
+It publishes a scenario's timed messages (the map manager, event monitors, local navigator,
+localization, user GUI), listens to every command the nets can send, and applies the
+scenario's `reactions` as the real module would (a stop command -> zero velocity a while
+later). The same scenario file `rulelang simulate` plays on virtual time (dispatcher/sim/scenario.py
+owns the format; its expectations are not checked here, a report lists what was received).
+
+Time: with `--clock master` (default) this process drives /clock at `--rate` times real time
+and the dispatcher runs with `use_sim_time:=true`, so a 50 s scenario takes 50/rate seconds and
+the dispatcher's timers scale with it; it holds the clock at 0 until the dispatcher listens to
+the scenario's first topic. `--clock follow` follows another simcar's /clock (to split the
+modules over processes with `--modules`, e.g. to kill one); `--clock wall` uses real time.
+
+Talks ROS only through `dispatcher.ros.node.RosSession` (the one rclpy module).
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dispatcher.deploy.loader import Bundle, load_bundle
+from dispatcher.sim.scenario import Message, Scenario, ScenarioError, load_scenario
+
+MODULES = ("map_manager", "event_monitor", "local_nav", "localization", "user_gui")
+TICK = 0.005  # s of real time between clock steps / publication checks
+
+
+def module_of(topic: str) -> str:
+    return topic.strip("/").split("/", 1)[0]
+
+
+@dataclass
+class Report:
+    scenario: str
+    rate: float
+    published: list[dict[str, Any]] = field(default_factory=list)
+    received: list[dict[str, Any]] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+    finished: bool = False
+
+    def to_json(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "rate": self.rate, "finished": self.finished,
+                "published": self.published, "received": self.received, "errors": self.errors}
+
+
+class SimCar:
+    """The scenario's messages and reactions, on one time line (the logic, no ROS calls
+    except through the session)."""
+
+    def __init__(self, scenario: Scenario, types: dict[str, str], commands: dict[str, str],
+                 ros: Any, modules: set[str] | None = None, rate: float = 1.0,
+                 clock: str = "master") -> None:
+        self.sc, self.types, self.ros = scenario, types, ros
+        self.modules = modules
+        self.rate, self.clock = rate, clock
+        self.report = Report(scenario.name, rate)
+        self._queue: list[tuple[float, int, Message]] = []
+        self._seq = 0
+        self._pubs: dict[str, Any] = {}
+        self._t0: float | None = None
+        for m in scenario.messages:
+            self._push(m)
+        for topic in sorted({m.topic for _, _, m in self._queue} | self._reaction_topics()):
+            self._pubs[topic] = ros.publisher(topic, self._type(topic))
+        for topic, type_ in sorted(commands.items()):
+            ros.subscribe(topic, type_, lambda d, t=topic: self._on_command(t, d))
+
+    def _plays(self, topic: str) -> bool:
+        return self.modules is None or module_of(topic) in self.modules
+
+    def _reaction_topics(self) -> set[str]:
+        return {p.topic for r in self.sc.reactions for p in r.publish if self._plays(p.topic)}
+
+    def _type(self, topic: str) -> str:
+        for m in self.sc.messages:
+            if m.topic == topic and m.type:
+                return m.type
+        type_ = self.types.get(topic)
+        if not type_:
+            raise ScenarioError(f"no net declares topic {topic}; give its `type:` in the step")
+        return type_
+
+    def _push(self, m: Message) -> None:
+        if self._plays(m.topic):
+            self._seq += 1
+            heapq.heappush(self._queue, (m.at, self._seq, m))
+
+    # ---- time
+
+    def now(self) -> float:
+        if self.clock == "follow":
+            return float(self.ros.now())
+        if self._t0 is None:
+            return 0.0
+        return (time.monotonic() - self._t0) * (self.rate if self.clock == "master" else 1.0)
+
+    def wait_ready(self, timeout: float) -> bool:
+        """Hold time at 0 until the dispatcher listens to the first topic we publish."""
+        first = next((m.topic for _, _, m in sorted(self._queue)), None)
+        if self.clock == "follow":
+            return bool(self.ros.spin_until(lambda: self.ros.now() > 0, timeout))
+
+        def ready() -> bool:
+            if self.clock == "master":
+                self.ros.publish_clock(0.0)
+            return first is None or self.ros.subscriber_count(first) > 0
+
+        ok = bool(self.ros.spin_until(ready, timeout))
+        settle = time.monotonic() + 0.3  # both sides of the match see each other
+
+        def settled() -> bool:
+            ready()  # keeps /clock at 0 meanwhile
+            return time.monotonic() > settle
+
+        self.ros.spin_until(settled, 1.0)
+        self._t0 = time.monotonic()
+        return ok
+
+    # ---- running
+
+    def _on_command(self, topic: str, data: dict[str, Any]) -> None:
+        t = self.now()
+        self.report.received.append({"t": round(t, 4), "topic": topic, "data": data})
+        for r in self.sc.reactions:
+            if r.matches(topic, data):
+                for p in r.publish:
+                    self._push(Message(t + r.after, p.topic, p.data, p.type))
+
+    def tick(self) -> bool:
+        """Publish what is due; False once the scenario is over."""
+        t = self.now()
+        if self.clock == "master":
+            self.ros.publish_clock(t)
+        while self._queue and self._queue[0][0] <= t:
+            at, _, m = heapq.heappop(self._queue)
+            try:
+                self._pubs[m.topic](m.data)
+            except Exception as exc:  # noqa: BLE001 - a bad step is reported, the rest plays
+                self.report.errors.append(f"{m.topic} at {at:g} s: {exc}")
+                continue
+            self.report.published.append({"t": round(t, 4), "at": at, "topic": m.topic})
+        return t < self.sc.end
+
+    def run(self) -> Report:
+        while self.tick():
+            self.ros.spin_once(TICK)
+        self.report.finished = True
+        return self.report
+
+
+def command_topics(bundle: Bundle) -> dict[str, str]:
+    """Every topic the nets publish on, with its type."""
+    out = dict(bundle.commands.values())
+    for prog in bundle.programs.values():
+        out.update({c.topic: c.type for c in prog.net.commands})
+    return out
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rulelang-simcar", description=__doc__.splitlines()[0])
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--nets", type=Path, default=Path("generated_nets"),
+                   help="compiled nets (for the message types of the topics)")
+    p.add_argument("--rate", type=float, default=1.0, help="virtual seconds per real second")
+    p.add_argument("--clock", choices=("master", "follow", "wall"), default="master")
+    p.add_argument("--modules", default="", help=f"comma-separated subset of {', '.join(MODULES)}"
+                   " to play (default: all)")
+    p.add_argument("--report", type=Path, default=None, help="write what was sent and received "
+                   "as JSON")
+    p.add_argument("--wait", type=float, default=60.0,
+                   help="seconds to wait for the dispatcher before giving up")
+    p.add_argument("--name", default="rulelang_simcar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args, ros_args = _parser().parse_known_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"rulelang-simcar: {args.scenario}: {exc}", file=sys.stderr)
+        return 2
+    bundle = load_bundle(args.nets)
+    if not bundle.programs:
+        print(f"rulelang-simcar: no nets in {args.nets}", file=sys.stderr)
+        return 2
+    modules = {m.strip() for m in args.modules.split(",") if m.strip()} or None
+    if modules and not modules <= set(MODULES):
+        print(f"rulelang-simcar: unknown module(s) {', '.join(sorted(modules - set(MODULES)))}",
+              file=sys.stderr)
+        return 2
+    from dispatcher.ros.node import RosSession
+
+    ros = RosSession(args.name, use_sim_time=args.clock == "follow",
+                     args=["rulelang-simcar", *ros_args])
+    report: Report | None = None
+    try:
+        car = SimCar(scenario, bundle.topic_types(), command_topics(bundle), ros, modules,
+                     max(args.rate, 0.01), args.clock)
+        if not car.wait_ready(args.wait):
+            print("rulelang-simcar: no dispatcher listened within "
+                  f"{args.wait:g} s; is it running on this ROS_DOMAIN_ID?", file=sys.stderr)
+            return 3
+        print(f"rulelang-simcar: playing {scenario.name!r} at {args.rate:g}x", flush=True)
+        report = car.run()
+        return 0 if not report.errors else 1
+    except ScenarioError as exc:
+        print(f"rulelang-simcar: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        if args.report is not None and report is not None:
+            args.report.write_text(json.dumps(report.to_json(), indent=1))
+        ros.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Scenarios: timed car messages played against the engine on virtual time."""

@@ -1,0 +1,386 @@
+"""Binding checks of one net: ROS 2 topic and type names, and field paths against the real
+generated message classes where their package is importable.
+
+The topic-name rules are hand-written from the ROS 2 name specification (rcl's
+`rcl_validate_topic_name`) because `rclpy.validate_topic_name` would make the checker
+depend on ROS, and only the ROS adapter may import rclpy. Message classes are introspected
+with `get_fields_and_field_types()` (importing `pkg.msg` needs no rclpy).
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Literal
+
+from rulecore.netmodel import (
+    Binary,
+    Call,
+    Const,
+    Expr,
+    MessageTrigger,
+    Net,
+    Publish,
+    Ref,
+    SourceRef,
+    Unary,
+    action_exprs,
+)
+
+_TOKEN = re.compile(r"^(?:[A-Za-z_][A-Za-z0-9_]*|\{[A-Za-z_][A-Za-z0-9_]*\})+$")
+_TYPE = re.compile(r"^(?P<pkg>[a-z][a-z0-9_]*)/msg/(?P<name>[A-Z][A-Za-z0-9]*)$")
+_NESTED = re.compile(r"^(?P<pkg>[a-z][a-z0-9_]*)/(?:msg/)?(?P<name>[A-Z][A-Za-z0-9]*)$")
+
+Category = Literal["bool", "int", "float", "string", "message", "other"]
+_INTS = {"byte", "octet", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32",
+         "int64", "uint64"}
+_FLOATS = {"float", "double", "float32", "float64"}
+
+
+def topic_problem(topic: str) -> str | None:
+    """Why `topic` is not a valid ROS 2 topic name, or None."""
+    if not topic:
+        return "it is empty"
+    bad = sorted(set(re.sub(r"[A-Za-z0-9_/~{}]", "", topic)))
+    if bad:
+        return f"it contains {''.join(bad)!r}; only letters, digits, _, / and ~ are allowed"
+    if topic.endswith("/") and topic != "/":
+        return "it ends with '/'"
+    if topic == "/":
+        return "it names no topic"
+    if "//" in topic:
+        return "it contains '//'"
+    if "~" in topic[1:] or (topic.startswith("~") and topic not in ("~",)
+                            and not topic.startswith("~/")):
+        return "'~' may only open the name, followed by '/'"
+    body = topic.lstrip("~").lstrip("/")
+    for token in body.split("/"):
+        if token[:1].isdigit():
+            return f"the part {token!r} starts with a digit"
+        if not _TOKEN.match(token):
+            return f"the part {token!r} is not a name (or a {{substitution}})"
+    return None
+
+
+def type_problem(type_name: str) -> str | None:
+    if _TYPE.match(type_name):
+        return None
+    return f"{type_name!r} is not a ROS 2 message type name (package/msg/Type)"
+
+
+def category(ros_type: str) -> Category:
+    """The value kind of a type from `get_fields_and_field_types()`."""
+    base = ros_type.split("<=")[0]
+    if base == "boolean":
+        return "bool"
+    if base in _INTS:
+        return "int"
+    if base in _FLOATS:
+        return "float"
+    if base in ("string", "wstring"):
+        return "string"
+    if _NESTED.match(base):
+        return "message"
+    return "other"  # sequences and arrays: paths stop there
+
+
+@dataclass
+class MessageTypes:
+    """Field tables of message types, from the real classes; None where not importable."""
+
+    _cache: dict[str, dict[str, str] | None] = field(default_factory=dict)
+    unavailable: set[str] = field(default_factory=set)  # packages that did not import
+
+    def fields(self, type_name: str) -> dict[str, str] | None:
+        if type_name not in self._cache:
+            self._cache[type_name] = self._load(type_name)
+        return self._cache[type_name]
+
+    def _load(self, type_name: str) -> dict[str, str] | None:
+        m = _NESTED.match(type_name)
+        if m is None:
+            return None
+        try:
+            module = importlib.import_module(f"{m['pkg']}.msg")
+        except Exception:  # noqa: BLE001 - a broken or missing package is "not importable"
+            self.unavailable.add(m["pkg"])
+            return None
+        cls = getattr(module, m["name"], None)
+        getter = getattr(cls, "get_fields_and_field_types", None)
+        if getter is None:
+            return {}  # the package imports but has no such message: no fields at all
+        result = getter()
+        return {str(k): str(v) for k, v in result.items()} if isinstance(result, dict) else None
+
+    def resolve(self, type_name: str, path: tuple[str, ...]) -> tuple[str | None, str | None]:
+        """(leaf type, problem): leaf None when the type is not importable."""
+        current = type_name
+        for i, name in enumerate(path):
+            if category(current) != "message":
+                return None, f"{'.'.join(path[:i])} is a {current}, it has no field {name!r}"
+            table = self.fields(current)
+            if table is None:
+                return None, None
+            if name not in table:
+                known = ", ".join(sorted(table)) or "none"
+                return None, f"{_short(current)} has no field {name!r} (fields: {known})"
+            current = table[name]
+        return current, None
+
+
+def _short(type_name: str) -> str:
+    m = _NESTED.match(type_name)
+    return f"{m['pkg']}/msg/{m['name']}" if m else type_name
+
+
+# --------------------------------------------------------------------------- usage
+
+
+@dataclass(frozen=True)
+class Use:
+    """One expression of the net, with the element it belongs to."""
+
+    expr: Expr
+    element: str
+    source: SourceRef | None
+    kind: Literal["where", "guard", "action", "activation"]
+    trigger_event: str | None = None  # the event that triggers the owning transition
+
+
+def uses(net: Net) -> Iterator[Use]:
+    """Every expression in `net`: guards, where filters, actions, entries, the activation."""
+    for e in net.events:
+        if e.where is not None:
+            yield Use(e.where, e.name, e.source, "where", e.name)
+    for p in net.places:
+        for a in p.entry:
+            for x in action_exprs(a):
+                yield Use(x, p.id, p.source, "action")
+    for t in net.transitions:
+        ev = t.trigger.event if isinstance(t.trigger, MessageTrigger) else None
+        if t.trigger.guard is not None:
+            yield Use(t.trigger.guard, t.id, t.source, "guard", ev)
+        for a in t.actions:
+            for x in action_exprs(a):
+                yield Use(x, t.id, t.source, "action", ev)
+    act = net.activation
+    if act is not None:
+        ev = act.trigger.event
+        if act.trigger.guard is not None:
+            yield Use(act.trigger.guard, net.name, act.source, "activation", ev)
+        for _, x in act.args:
+            yield Use(x, net.name, act.source, "activation", ev)
+        yield Use(act.timeout, net.name, act.source, "activation", ev)
+
+
+def subexprs(expr: Expr) -> Iterator[Expr]:
+    yield expr
+    if isinstance(expr, Unary):
+        yield from subexprs(expr.operand)
+    elif isinstance(expr, Binary):
+        yield from subexprs(expr.left)
+        yield from subexprs(expr.right)
+    elif isinstance(expr, Call):
+        for a in expr.args:
+            yield from subexprs(a)
+
+
+def events_used(net: Net) -> set[str]:
+    used = {t.trigger.event for t in net.transitions if isinstance(t.trigger, MessageTrigger)}
+    if net.activation is not None:
+        used.add(net.activation.trigger.event)
+    for u in uses(net):
+        if u.kind == "where":
+            continue  # an event's own filter does not make it used
+        used |= {x.name for x in subexprs(u.expr) if isinstance(x, Ref) and x.kind == "event"}
+    return used
+
+
+def publishes(net: Net) -> Iterator[tuple[Publish, str, SourceRef | None]]:
+    for p in net.places:
+        for a in p.entry:
+            if isinstance(a, Publish):
+                yield a, p.id, p.source
+    for t in net.transitions:
+        for a in t.actions:
+            if isinstance(a, Publish):
+                yield a, t.id, t.source
+
+
+def expr_category(expr: Expr, net: Net, types: MessageTypes) -> Category | None:
+    """The value kind of `expr` where it is plain to see, else None."""
+    if isinstance(expr, Const):
+        v = expr.value
+        return "bool" if isinstance(v, bool) else "int" if isinstance(v, int) else \
+            "float" if isinstance(v, float) else "string"
+    if isinstance(expr, Ref):
+        if expr.kind == "param" and not expr.path:
+            p = next((p for p in net.params if p.name == expr.name), None)
+            return _value_category(p.type) if p else None
+        if expr.kind == "event":
+            ev = net.event(expr.name)
+            if ev is None:
+                return None
+            leaf, _ = types.resolve(ev.type, expr.path)
+            return category(leaf) if leaf else None
+    if isinstance(expr, Binary) and expr.op in ("and", "or", "==", "!=", "<", "<=", ">", ">="):
+        return "bool"
+    if isinstance(expr, Unary) and expr.op == "not":
+        return "bool"
+    return None
+
+
+def _value_category(value_type: str) -> Category | None:
+    return {"bool": "bool", "int": "int", "float": "float", "string": "string",
+            "message": "message"}.get(value_type)  # type: ignore[return-value]
+
+
+def compatible(target: Category, value: Category) -> bool:
+    """Can a value of kind `value` go where `target` is wanted (field assignment)?"""
+    return target == value or (target == "float" and value == "int") or "other" in (target,
+                                                                                   value)
+
+
+def comparable(a: Category, b: Category) -> bool:
+    numeric = {"int", "float"}
+    return a == b or (a in numeric and b in numeric) or "other" in (a, b)
+
+
+
+# --------------------------------------------------------------------------- problems
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A finding before it becomes a diagnostic: the checker adds location and text."""
+
+    code: str
+    element: str
+    source: SourceRef | None
+    values: tuple[tuple[str, str], ...]
+
+
+def describe(expr: Expr) -> str:
+    """A short human name of an expression, for messages."""
+    if isinstance(expr, Const):
+        return repr(expr.value) if not isinstance(expr.value, bool) else str(expr.value).lower()
+    if isinstance(expr, Ref):
+        name = ".".join((expr.name, *expr.path))
+        return name if expr.kind in ("event", "input") else f"{expr.kind} {name}"
+    return "an expression"
+
+
+def _problem(code: str, element: str, source: SourceRef | None, **values: str) -> Problem:
+    return Problem(code, element, source, tuple(sorted(values.items())))
+
+
+def binding_problems(net: Net, types: MessageTypes) -> list[Problem]:
+    """Every binding problem of `net`, each once, in a stable order."""
+    out: list[Problem] = []
+    out += _declaration_problems(net)
+    out += _usage_problems(net)
+    out += _field_problems(net, types)
+    return list(dict.fromkeys(out))
+
+
+def _declaration_problems(net: Net) -> Iterator[Problem]:
+    decls = [("event", d.name, d.topic, d.type, d.source) for d in net.events]
+    decls += [("command", d.name, d.topic, d.type, d.source) for d in net.commands]
+    for what, name, topic, type_name, source in decls:
+        why = topic_problem(topic)
+        if why:
+            yield _problem("binding", name, source, what=f"{what} {name!r}: topic {topic!r} "
+                           f"is not a valid ROS 2 topic name ({why})")
+        why = type_problem(type_name)
+        if why:
+            yield _problem("binding", name, source, what=f"{what} {name!r}: {why}")
+
+
+def _usage_problems(net: Net) -> Iterator[Problem]:
+    declared = {e.name for e in net.events}
+    for t in net.transitions:
+        if isinstance(t.trigger, MessageTrigger) and t.trigger.event not in declared:
+            yield _problem("unbound-event", t.id, t.source, what=f"transition {t.name!r}",
+                           event=t.trigger.event)
+    for u in uses(net):
+        if u.kind == "activation":
+            continue  # the selector listens for the activation, with its own bindings
+        for x in subexprs(u.expr):
+            if isinstance(x, Ref) and x.kind == "event" and x.name not in declared:
+                yield _problem("unbound-event", u.element, u.source,
+                               what=f"{u.kind} of {u.element!r}", event=x.name)
+    used = events_used(net)
+    for e in net.events:
+        if e.name not in used:
+            yield _problem("unused-event", e.name, e.source, name=e.name)
+    commands = {c.name: c for c in net.commands}
+    published = set()
+    for pub, element, source in publishes(net):
+        published.add(pub.command)
+        c = commands.get(pub.command)
+        if c is None:
+            yield _problem("unbound-command", element, source, what=repr(element),
+                           command=pub.command)
+        elif (c.topic, c.type) != (pub.topic, pub.type):
+            yield _problem("binding", element, source,
+                           what=f"{element!r} publishes {pub.command!r} as {pub.type} on "
+                           f"{pub.topic}, but it is declared as {c.type} on {c.topic}")
+    for c in net.commands:
+        if c.name not in published:
+            yield _problem("unused-command", c.name, c.source, name=c.name)
+
+
+def _field_problems(net: Net, types: MessageTypes) -> Iterator[Problem]:
+    inputs = {v.name: v.message_type for v in net.variables
+              if v.kind == "input" and v.message_type}
+    for u in uses(net):
+        for x in subexprs(u.expr):
+            if not isinstance(x, Ref) or not x.path:
+                continue
+            type_name = _ref_type(x, net, inputs)
+            if type_name and not type_problem(type_name):
+                _, why = types.resolve(type_name, x.path)
+                if why:
+                    yield _problem("binding", u.element, u.source,
+                                   what=f"{describe(x)} in the {u.kind} of {u.element!r}: {why}")
+        if u.kind != "action":
+            yield from _comparison_problems(u, net, types)
+    for pub, element, source in publishes(net):
+        if type_problem(pub.type):
+            continue
+        for path, value in pub.fields:
+            leaf, why = types.resolve(pub.type, path)
+            target = ".".join(path)
+            if why:
+                yield _problem("binding", element, source,
+                               what=f"command {pub.command!r} field {target}: {why}")
+            elif leaf is not None:
+                have = expr_category(value, net, types)
+                want = category(leaf)
+                if have is not None and not compatible(want, have):
+                    yield _problem("binding", element, source,
+                                   what=f"command {pub.command!r} field {target} is a {leaf}, "
+                                   f"but gets {describe(value)} (a {have})")
+
+
+def _ref_type(ref: Ref, net: Net, inputs: dict[str, str]) -> str | None:
+    """The message type a ref with a field path reads, where the net declares it."""
+    if ref.kind == "event":
+        ev = net.event(ref.name)
+        return ev.type if ev else None
+    return inputs.get(ref.name) if ref.kind == "input" else None
+
+
+def _comparison_problems(u: Use, net: Net, types: MessageTypes) -> Iterator[Problem]:
+    for x in subexprs(u.expr):
+        if isinstance(x, Binary) and x.op in ("==", "!=", "<", "<=", ">", ">="):
+            a, b = expr_category(x.left, net, types), expr_category(x.right, net, types)
+            ordered = x.op not in ("==", "!=")
+            if a is None or b is None:
+                continue
+            if not comparable(a, b) or (ordered and ({a, b} & {"bool", "string", "message"})):
+                yield _problem("binding", u.element, u.source,
+                               what=f"the {u.kind} of {u.element!r} compares "
+                               f"{describe(x.left)} (a {a}) {x.op} {describe(x.right)} (a {b})")

@@ -1,0 +1,158 @@
+"""Every diagnostic text of the project, keyed by its stable code.
+
+A stage never writes a message inline: it calls `make(code, span, **values)`. Codes are part
+of the interface (tests, CI annotations, suppressions), so they never change meaning.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rulecore.diagnostics import Diagnostic, Severity, Span
+
+# code -> (severity, message template, help template or None)
+MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
+    # ---- the language: syntax
+    "syntax-error": ("error", "unexpected {found}", "expected {expected}"),
+    "unterminated-string": ("error", "string is not closed before the end of the line",
+                            "close it with a double quote"),
+    "bad-character": ("error", "unexpected character {found!r}", None),
+    # ---- the language: names and structure
+    "import-not-found": ("error", "cannot import {name!r}: no file {file!r}",
+                         "imports name a file beside the rule, without its .rl suffix"),
+    "import-cycle": ("error", "import cycle through {name!r}", None),
+    "duplicate-name": ("error", "{what} {name!r} is declared twice", "the first is at {first}"),
+    "unknown-event": ("error", "unknown event {name!r}", "{hint}"),
+    "unknown-command": ("error", "unknown command {name!r}", "{hint}"),
+    "unknown-state": ("error", "unknown state {name!r}", "{hint}"),
+    "unknown-name": ("error", "unknown name {name!r}", "{hint}"),
+    "unknown-timer": ("error", "timer {name!r} is never started in this behaviour", "{hint}"),
+    "unknown-net": ("error", "no behaviour or task named {name!r}", "{hint}"),
+    "unknown-function": ("error", "unknown function {name!r}", "{hint}"),
+    "unknown-field": ("error", "{type} has no field {field!r}", "{hint}"),
+    "unknown-message-type": ("warning", "message type {type!r} is not known here; its fields "
+                             "are not checked", "declare its package with `messages from`"),
+    "bad-msg-file": ("error", "cannot read message definition: {problem}", None),
+    "bad-message-type": ("error", "{type!r} is not a ROS 2 message type name",
+                         "write it as package/msg/Type"),
+    "bad-topic": ("error", "{topic!r} is not a valid ROS 2 topic name", "{hint}"),
+    "one-behaviour-per-file": ("error", "a file holds one behaviour or task; {name!r} is the "
+                               "second one here", "move it to a file of its own"),
+    "file-name-mismatch": ("error", "behaviour {name!r} is in file {file!r}",
+                           "name the file {expected!r}, one behaviour per file"),
+    "no-states": ("error", "behaviour {name!r} has no states", None),
+    "missing-end": ("error", "behaviour {name!r} never reaches END",
+                    "add a transition `-> END`, or declare the net `forever`"),
+    "forever-with-end": ("error", "{name!r} is declared forever but has transitions to END",
+                         None),
+    "finally-on-forever": ("error", "{name!r} is declared forever, so its `finally` never runs",
+                           None),
+    "end-is-reserved": ("error", "END is the end place and cannot be declared as a state", None),
+    "activation-on-task": ("error", "a task cannot have an activation; only behaviours are "
+                           "started by the selector", "write `behaviour` instead of `task`"),
+    "no-activation": ("error", "behaviour {name!r} has no activation, so the selector can "
+                      "never start it", "add `activate on EVENT when ...`, or make it a task"),
+    "self-run": ("error", "{name!r} runs itself", None),
+    "timer-never-started": ("warning", "a transition waits for timer {name!r}, which is never "
+                            "started", None),
+    # ---- the language: types
+    "type-mismatch": ("error", "{op} needs {expected}, got {got}", "{hint}"),
+    "guard-not-bool": ("error", "a condition must be true or false, this is {got}", None),
+    "bad-arity": ("error", "{name}() takes {expected} arguments, got {got}", None),
+    "bad-param-value": ("error", "parameter {name!r}: {problem}", None),
+    "field-on-scalar": ("error", "{name!r} is a {type}, it has no fields", None),
+    "assign-type": ("error", "{target} is {expected}, cannot take {got}", None),
+    "expression-too-deep": ("error", "expression nested more than {limit} levels deep",
+                            "split it: compute parts into parameters or variables"),
+    # ---- compile driver / I/O
+    "io-error": ("error", "{message}", None),
+    "no-rules": ("error", "no rule files (*.rl) in {path!r}", None),
+    "generated-stale": ("error", "{file} is not what the rules compile to ({why})",
+                        "run `rulelang compile {rules} -o {out}` and commit the result"),
+    # ---- checker (rulelang check): the state space
+    "not-1-safe": ("error", "firing {transition!r} puts a second token in place {place!r}",
+                   "nets must be binary: at most one token per place"),
+    "deadlock": ("error", "the net can get stuck in marking {marking}: no transition is "
+                 "enabled and END is not marked", "give this state a way out (a timeout, or a "
+                 "transition towards END)"),
+    "no-termination": ("error", "from marking {marking} the net can never reach END",
+                       "add a way out of this loop towards END, or declare the net `forever`"),
+    "no-home-marking": ("error", "from marking {marking} this forever net can never return to "
+                        "its waiting state {home}", None),
+    "immediate-livelock": ("error", "immediate transitions without a guard loop for ever: "
+                           "{loop}", "give one of them a trigger or a guard"),
+    "shadowed-transition": ("warning", "transition {name!r} never gets its turn: wherever it is "
+                            "enabled, an immediate transition without a guard takes its token "
+                            "first", "guard the immediate transition, or remove this one"),
+    "dead-transition": ("error", "transition {name!r} can never fire: it is enabled in no "
+                        "reachable marking", None),
+    "unreachable-place": ("error", "place {name!r} is marked in no reachable marking", None),
+    "state-space-limit": ("error", "the state space of {name!r} has more than {limit} markings; "
+                          "it was not fully checked", "raise the limit with --max-markings"),
+    "no-end-place": ("note", "net {name!r} has no place named END; termination is not checked",
+                     None),
+    "conflict": ("warning", "{first!r} and {second!r} both fire on {trigger}, take the token of "
+                 "{place!r}, have one priority and guards that can both be true",
+                 "which one fires depends on declaration order: give one a priority or make "
+                 "the guards exclusive"),
+    "property-violated": ("error", "property {name!r} fails: {why}", None),
+    "property-unknown": ("error", "property {name!r} names an unknown {what} {item!r}", None),
+    "property-vacuous": ("note", "property {name!r} cannot fail: this net never {what} "
+                         "{item}", "check that the property names what the rule does"),
+    # ---- checker: structure and bindings
+    "timer-without-timeout": ("warning", "timer {name!r} is started but no transition waits "
+                              "for its timeout", "remove the timer or add a timeout transition"),
+    "ended-never-run": ("warning", "transition {transition!r} waits for the END of {subnet!r}, "
+                        "which this net never runs", None),
+    "unbound-event": ("error", "{what} uses event {event!r}, which has no binding",
+                      "declare the event with its topic and type"),
+    "unbound-command": ("error", "{what} publishes command {command!r}, which has no binding",
+                        "declare the command with its topic and type"),
+    "unused-event": ("warning", "event {name!r} is declared but nothing uses it", None),
+    "unused-command": ("warning", "command {name!r} is declared but never published", None),
+    "binding": ("error", "{what}", None),
+    "binding-unchecked": ("note", "message package {package!r} cannot be imported here; the "
+                          "fields of its types are not checked", "run with the project's "
+                          "environment (see the Makefile) to check them"),
+    "unreadable-net": ("error", "{file} cannot be checked: {message}", None),
+    "no-input": ("error", "no rule files (*.rl) or nets (*.pnml) in {path!r}", None),
+    # ---- dispatcher: loading compiled nets, scenarios (dispatcher/deploy/loader.py, scenario.py)
+    "manifest-unreadable": ("error", "cannot load the nets in {dir!r}: {reason}",
+                            "run `rulelang compile rules -o {dir}` to write them"),
+    "net-rejected": ("error", "net file {file!r} is rejected: {reason}",
+                     "the other nets are loaded without it; recompile the rules"),
+    "net-hash-mismatch": ("error", "net file {file!r} is not the file the manifest lists "
+                          "(sha256 {actual}, expected {expected})",
+                          "the file was changed after compiling; recompile the rules"),
+    "net-not-loaded": ("warning", "{name!r} {what} {other!r}, which is not loaded",
+                       "that run will fail while the rest keeps running"),
+    "start-not-loaded": ("error", "start net {name!r} is not loaded", None),
+    "scenario-invalid": ("error", "scenario {file!r}: {reason}", None),
+}
+
+
+def make(code: str, span: Span | None = None, *, net: str | None = None,
+         element: str | None = None, witness: tuple[str, ...] | None = None,
+         notes: tuple[str, ...] = (), **values: Any) -> Diagnostic:
+    """Build the diagnostic `code` with its message filled in from `values`."""
+    severity, text, help_text = MESSAGES[code]
+    # A help that is only a computed hint is left out when there is no hint.
+    hint_only = help_text == "{hint}" and not values.get("hint")
+    help_str = help_text.format(**values) if help_text and not hint_only else None
+    return Diagnostic(code=code, severity=severity, message=text.format(**values), span=span,
+                      help=help_str or None, net=net, element=element, witness=witness,
+                      notes=notes)
+
+
+def hint_for(name: str, candidates: list[str] | set[str] | tuple[str, ...], what: str) -> str:
+    """A did-you-mean hint, or the list of what there is."""
+    from rulecore.diagnostics import did_you_mean
+
+    close = did_you_mean(name, candidates)
+    if close:
+        return f"did you mean {close!r}?"
+    names = sorted(set(candidates))
+    if not names:
+        return f"no {what} is declared"
+    shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+    return f"known {what}: {shown}"

@@ -1,0 +1,711 @@
+"""ISO/IEC 15909-2 PNML for the net model: write it, and read it back safely.
+
+The P/T structure is plain PNML (any PNML tool opens it); the interpretation lives in
+``<toolspecific tool="rulelang">`` in the namespace `NS`. Reading is hardened against hostile
+files (no DTD, no entities, no network, a size limit) because the dispatcher on the car reads
+these files; it also reads plain P/T nets from other tools (kind ``plain``), for the checker.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Iterable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from lxml import etree
+
+from rulecore import __version__
+from rulecore.netmodel import (
+    Action,
+    Activation,
+    Binary,
+    Call,
+    CancelTimer,
+    CommandBinding,
+    Const,
+    EndedTrigger,
+    EventBinding,
+    Expr,
+    ImmediateTrigger,
+    KillNet,
+    LeadsTo,
+    Marked,
+    MessageTrigger,
+    Net,
+    Never,
+    NeverSendAfter,
+    Param,
+    Place,
+    Property,
+    Publish,
+    Ref,
+    RunNet,
+    Scalar,
+    SetGlobal,
+    SourceRef,
+    StartTimer,
+    StateAnd,
+    StateFormula,
+    StateNot,
+    StateOr,
+    TimeoutTrigger,
+    Transition,
+    Trigger,
+    Unary,
+    Variable,
+    arc_id,
+)
+
+PNML_NS = "http://www.pnml.org/version-2009/grammar/pnml"
+PTNET_TYPE = "http://www.pnml.org/version-2009/grammar/ptnet"
+NS = "urn:rulelang:pnml:1"
+TOOL = "rulelang"
+MAX_BYTES = 8 * 1024 * 1024  # far above any real net; a bound against hostile files
+MAX_ELEMENTS = 20_000  # the largest shipped net has a few hundred
+
+_P = f"{{{PNML_NS}}}"
+_R = f"{{{NS}}}"
+
+
+@dataclass
+class PnmlError(Exception):
+    """A PNML file that cannot be read: `code` is stable, `where` names the element."""
+
+    code: str
+    message: str
+    where: str = ""
+    line: int | None = None
+
+    def __str__(self) -> str:
+        loc = f" (at {self.where}{'' if self.line is None else f', line {self.line}'})"
+        return f"{self.code}: {self.message}{loc if self.where or self.line else ''}"
+
+
+# =========================================================================== writing
+
+
+def _scalar_type(value: Scalar) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "int"
+    if isinstance(value, float):
+        return "float"
+    return "string"
+
+
+def _scalar_text(value: Scalar) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _el(parent: etree._Element, tag: str, **attrs: str) -> etree._Element:
+    return etree.SubElement(parent, _R + tag, {k.replace("_", "-"): v for k, v in attrs.items()})
+
+
+def _write_expr(parent: etree._Element, expr: Expr) -> None:
+    if isinstance(expr, Const):
+        _el(parent, "const", type=_scalar_type(expr.value)).text = _scalar_text(expr.value)
+    elif isinstance(expr, Ref):
+        attrs = {"kind": expr.kind, "name": expr.name}
+        if expr.path:
+            attrs["path"] = ".".join(expr.path)
+        _el(parent, "ref", **attrs)
+    elif isinstance(expr, Unary):
+        _write_expr(_el(parent, "unary", op=expr.op), expr.operand)
+    elif isinstance(expr, Binary):
+        node = _el(parent, "binary", op=expr.op)
+        _write_expr(node, expr.left)
+        _write_expr(node, expr.right)
+    else:
+        node = _el(parent, "call", fn=expr.fn)
+        for arg in expr.args:
+            _write_expr(node, arg)
+
+
+def _write_source(parent: etree._Element, src: SourceRef | None) -> None:
+    if src is not None:
+        _el(parent, "source", file=src.file, line=str(src.line), col=str(src.col))
+
+
+def _write_actions(parent: etree._Element, tag: str, actions: Iterable[Action]) -> None:
+    actions = list(actions)
+    if not actions:
+        return
+    box = _el(parent, tag)
+    for a in actions:
+        if isinstance(a, Publish):
+            node = _el(box, "publish", command=a.command, topic=a.topic, type=a.type)
+            for path, value in a.fields:
+                _write_expr(_el(node, "field", path=".".join(path)), value)
+        elif isinstance(a, SetGlobal):
+            _write_expr(_el(box, "set", name=a.name), a.value)
+        elif isinstance(a, StartTimer):
+            _write_expr(_el(box, "start-timer", timer=a.timer), a.seconds)
+        elif isinstance(a, CancelTimer):
+            _el(box, "cancel-timer", timer=a.timer)
+        elif isinstance(a, RunNet):
+            node = _el(box, "run", net=a.net, mode=a.mode)
+            for name, value in a.args:
+                _write_expr(_el(node, "arg", name=name), value)
+        else:
+            _el(box, "kill", net=a.net)
+
+
+def _write_trigger(parent: etree._Element, trigger: Trigger) -> None:
+    if isinstance(trigger, MessageTrigger):
+        node = _el(parent, "trigger", kind="message", event=trigger.event)
+    elif isinstance(trigger, TimeoutTrigger):
+        node = _el(parent, "trigger", kind="timeout", timer=trigger.timer)
+    elif isinstance(trigger, EndedTrigger):
+        node = _el(parent, "trigger", kind="ended", net=trigger.net)
+    else:
+        node = _el(parent, "trigger", kind="immediate")
+    if trigger.guard is not None:
+        _write_expr(_el(node, "guard"), trigger.guard)
+
+
+def _write_formula(parent: etree._Element, f: StateFormula) -> None:
+    if isinstance(f, Marked):
+        _el(parent, "marked", place=f.place)
+    elif isinstance(f, StateNot):
+        _write_formula(_el(parent, "not"), f.operand)
+    else:
+        node = _el(parent, "and" if isinstance(f, StateAnd) else "or")
+        _write_formula(node, f.left)
+        _write_formula(node, f.right)
+
+
+def _write_property(parent: etree._Element, p: Property) -> None:
+    if isinstance(p, Never):
+        node = _el(parent, "never", name=p.name)
+        _write_formula(node, p.formula)
+    elif isinstance(p, NeverSendAfter):
+        node = _el(parent, "never-send", name=p.name, command=p.command,
+                   after=" ".join(p.after), until=" ".join(p.until))
+    else:
+        node = _el(parent, "leads-to", name=p.name, after=p.after, after_kind=p.after_kind,
+                   reach=p.reach, before=p.before)
+    _write_source(node, p.source)
+
+
+def _toolspecific(parent: etree._Element) -> etree._Element:
+    return etree.SubElement(parent, _P + "toolspecific", tool=TOOL, version=__version__)
+
+
+def _name(parent: etree._Element, text: str) -> None:
+    etree.SubElement(etree.SubElement(parent, _P + "name"), _P + "text").text = text
+
+
+def _write_net_info(parent: etree._Element, net: Net) -> None:
+    info = _el(_toolspecific(parent), "net", kind=net.kind, forever=_scalar_text(net.forever),
+               source_file=net.source_file)
+    if net.doc:
+        _el(info, "doc").text = net.doc
+    _write_source(info, net.source)
+    for e in net.events:
+        node = _el(info, "event", name=e.name, topic=e.topic, type=e.type, module=e.module)
+        if e.where is not None:
+            _write_expr(_el(node, "where"), e.where)
+        _write_source(node, e.source)
+    for c in net.commands:
+        _write_source(_el(info, "command", name=c.name, topic=c.topic, type=c.type,
+                          module=c.module), c.source)
+    for p in net.params:
+        _write_source(_el(info, "param", name=p.name, type=p.type,
+                          default=_scalar_text(p.default)), p.source)
+    for v in net.variables:
+        attrs = {"name": v.name, "type": v.type, "kind": v.kind}
+        if v.initial is not None:
+            attrs["initial"] = _scalar_text(v.initial)
+        if v.message_type:
+            attrs["message_type"] = v.message_type
+        _write_source(_el(info, "variable", **attrs), v.source)
+    if net.activation is not None:
+        act = net.activation
+        node = _el(info, "activation", priority=str(act.priority))
+        _write_trigger(node, act.trigger)
+        _write_expr(_el(node, "timeout"), act.timeout)
+        for name, value in act.args:
+            _write_expr(_el(node, "arg", name=name), value)
+        _write_source(node, act.source)
+    for prop in net.properties:
+        _write_property(info, prop)
+
+
+def build_pnml(net: Net) -> etree._ElementTree:
+    """The PNML document of one net (a builder: no I/O)."""
+    root = etree.Element(_P + "pnml", nsmap={None: PNML_NS, "rl": NS})  # type: ignore[dict-item]
+    net_el = etree.SubElement(root, _P + "net", id=net.name, type=PTNET_TYPE)
+    _name(net_el, net.name)
+    _write_net_info(net_el, net)
+    page = etree.SubElement(net_el, _P + "page", id=f"{net.name}.page")
+    for p in net.places:
+        el = etree.SubElement(page, _P + "place", id=p.id)
+        _name(el, p.name)
+        if p.initial:
+            etree.SubElement(etree.SubElement(el, _P + "initialMarking"), _P + "text").text = "1"
+        info = _el(_toolspecific(el), "place", end=_scalar_text(p.end))
+        _write_source(info, p.source)
+        _write_actions(info, "entry", p.entry)
+    for t in net.transitions:
+        el = etree.SubElement(page, _P + "transition", id=t.id)
+        _name(el, t.name)
+        info = _el(_toolspecific(el), "transition", priority=str(t.priority))
+        _write_source(info, t.source)
+        _write_trigger(info, t.trigger)
+        _write_actions(info, "actions", t.actions)
+    for t in net.transitions:
+        for src in t.inputs:
+            etree.SubElement(page, _P + "arc", id=arc_id(src, t.id), source=src, target=t.id)
+        for dst in t.outputs:
+            etree.SubElement(page, _P + "arc", id=arc_id(t.id, dst), source=t.id, target=dst)
+    return etree.ElementTree(root)
+
+
+def render_pnml(net: Net) -> bytes:
+    return etree.tostring(build_pnml(net), xml_declaration=True, encoding="UTF-8",
+                          pretty_print=True)
+
+
+# =========================================================================== reading
+
+
+@functools.cache
+def _schema() -> etree.RelaxNG:
+    grammar = resources.files("rulecore") / "pnml_grammar" / "ptnet.pntd"
+    with resources.as_file(grammar) as path:
+        return etree.RelaxNG(etree.parse(str(path), _safe_parser()))
+
+
+def _safe_parser() -> etree.XMLParser:
+    return etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False,
+                           dtd_validation=False, huge_tree=False, remove_comments=True)
+
+
+def validate(doc: etree._ElementTree) -> list[str]:
+    """Errors of `doc` against the official PNML P/T grammar (empty when valid)."""
+    schema = _schema()
+    if schema.validate(doc):
+        return []
+    return [f"line {e.line}: {e.message}" for e in schema.error_log]
+
+
+def read_limited(path: Path, limit: int = MAX_BYTES) -> bytes:
+    """A net file's bytes, for every reader of net files: refuses what is not a regular
+    file (reading a FIFO would block forever) and what is over `limit`, without reading
+    more than `limit` + 1 bytes. Raises `PnmlError` (or `OSError` for I/O)."""
+    if path.exists() and not path.is_file():
+        raise PnmlError("pnml-file", f"{path.name!r} is not a regular file")
+    size = path.stat().st_size
+    if size > limit:
+        raise PnmlError("pnml-too-large", f"file is {size} bytes, the limit is {limit}")
+    with path.open("rb") as fh:
+        data = fh.read(limit + 1)
+    if len(data) > limit:  # it grew between the stat and the read
+        raise PnmlError("pnml-too-large", f"file is over the limit of {limit} bytes")
+    return data
+
+
+def _declares_dtd(data: bytes) -> bool:
+    """Whether the text declares a DTD or entities, in UTF-8 or UTF-16/32 (libxml2 would
+    otherwise meet an entity bomb while parsing and fail with an unclear error)."""
+    text = data
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff") or b"\x00" in data[:4]:
+        for encoding in ("utf-32", "utf-16", "utf-16-le", "utf-16-be"):
+            try:
+                text = data.decode(encoding).encode("utf-8")
+                break
+            except UnicodeDecodeError:
+                continue
+    lowered = text.lower()
+    return b"<!doctype" in lowered or b"<!entity" in lowered
+
+
+def parse_document(data: bytes, max_bytes: int = MAX_BYTES) -> etree._ElementTree:
+    """Parse PNML bytes safely; raise `PnmlError` for anything hostile or malformed."""
+    if len(data) > max_bytes:
+        raise PnmlError("pnml-too-large", f"file is {len(data)} bytes, the limit is {max_bytes}")
+    if _declares_dtd(data):
+        raise PnmlError("pnml-dtd", "DTDs and entity declarations are not allowed in a net file")
+    try:
+        root = etree.fromstring(data, _safe_parser())
+    except etree.XMLSyntaxError as exc:
+        raise PnmlError("pnml-xml", f"not well-formed XML: {exc.msg}", line=exc.lineno) from None
+    # The byte check above is a fast path; this one sees a DOCTYPE in any encoding or place
+    # (entities were neither loaded nor expanded while parsing).
+    doc = root.getroottree()
+    info: Any = doc.docinfo  # the stubs lack `doctype`
+    if info.doctype or info.internalDTD is not None:
+        raise PnmlError("pnml-dtd", "DTDs and entity declarations are not allowed in a net file")
+    elements = sum(1 for _ in root.iter())
+    if elements > MAX_ELEMENTS:
+        # RELAX NG validation of a page's interleave is quadratic in libxml2: bound it first.
+        raise PnmlError("pnml-too-large", f"file has {elements} XML elements, the limit is "
+                        f"{MAX_ELEMENTS}")
+    return doc
+
+
+def _line(el: etree._Element) -> int | None:
+    line = getattr(el, "sourceline", None)  # the stubs type it oddly; it is an int or None
+    return line if isinstance(line, int) else None
+
+
+def _req(el: etree._Element, attr: str) -> str:
+    value = el.get(attr)
+    if value is None:
+        raise PnmlError("pnml-ext", f"<{etree.QName(el).localname}> lacks attribute {attr!r}",
+                        where=el.get("id", ""), line=_line(el))
+    return value
+
+
+def _parse_scalar(text: str, type_: str, el: etree._Element) -> Scalar:
+    try:
+        if type_ == "bool":
+            if text not in ("true", "false"):
+                raise ValueError(text)
+            return text == "true"
+        if type_ == "int":
+            return int(text)
+        if type_ == "float":
+            return float(text)
+        if type_ == "string":
+            return text
+    except ValueError:
+        pass
+    raise PnmlError("pnml-ext", f"bad {type_} value {text!r}", line=_line(el))
+
+
+def _children(el: etree._Element, tag: str | None = None) -> list[etree._Element]:
+    return [c for c in el if isinstance(c.tag, str) and c.tag.startswith(_R)
+            and (tag is None or c.tag == _R + tag)]
+
+
+def _one(el: etree._Element, tag: str) -> etree._Element | None:
+    found = _children(el, tag)
+    return found[0] if found else None
+
+
+_UNARY = {"not", "-"}
+_BINARY = {"and", "or", "==", "!=", "<", "<=", ">", ">=", "+", "-", "*", "/", "%"}
+_MAX_DEPTH = 64  # expression nesting; the compiler never comes near it
+
+
+def _read_expr(el: etree._Element, depth: int = 0) -> Expr:
+    if depth > _MAX_DEPTH:
+        raise PnmlError("pnml-ext", "expression nested too deeply", line=_line(el))
+    tag = etree.QName(el).localname
+    kids = _children(el)
+    if tag == "const":
+        return Const(_parse_scalar(el.text or "", _req(el, "type"), el))
+    if tag == "ref":
+        kind = _req(el, "kind")
+        if kind not in ("event", "param", "global", "input"):
+            raise PnmlError("pnml-ext", f"unknown ref kind {kind!r}", line=_line(el))
+        path = tuple(p for p in el.get("path", "").split(".") if p)
+        return Ref(kind, _req(el, "name"), path)  # type: ignore[arg-type]
+    if tag == "unary" and len(kids) == 1 and el.get("op") in _UNARY:
+        return Unary(el.get("op"), _read_expr(kids[0], depth + 1))  # type: ignore[arg-type]
+    if tag == "binary" and len(kids) == 2 and el.get("op") in _BINARY:
+        return Binary(el.get("op"), _read_expr(kids[0], depth + 1),  # type: ignore[arg-type]
+                      _read_expr(kids[1], depth + 1))
+    if tag == "call":
+        return Call(_req(el, "fn"), tuple(_read_expr(k, depth + 1) for k in kids))
+    raise PnmlError("pnml-ext", f"malformed expression <{tag}>", line=_line(el))
+
+
+def _read_single_expr(el: etree._Element | None) -> Expr | None:
+    if el is None:
+        return None
+    kids = _children(el)
+    if len(kids) != 1:
+        raise PnmlError("pnml-ext", f"<{etree.QName(el).localname}> needs one expression",
+                        line=_line(el))
+    return _read_expr(kids[0])
+
+
+def _read_source(el: etree._Element) -> SourceRef | None:
+    src = _one(el, "source")
+    if src is None:
+        return None
+    try:
+        return SourceRef(_req(src, "file"), int(_req(src, "line")), int(_req(src, "col")))
+    except ValueError:
+        raise PnmlError("pnml-ext", "bad source position", line=_line(src)) from None
+
+
+def _read_actions(box: etree._Element | None) -> tuple[Action, ...]:
+    if box is None:
+        return ()
+    out: list[Action] = []
+    for a in _children(box):
+        tag = etree.QName(a).localname
+        if tag == "publish":
+            fields = tuple((tuple(_req(f, "path").split(".")), _need(_read_single_expr(f), f))
+                           for f in _children(a, "field"))
+            out.append(Publish(_req(a, "command"), _req(a, "topic"), _req(a, "type"), fields))
+        elif tag == "set":
+            out.append(SetGlobal(_req(a, "name"), _need(_read_single_expr(a), a)))
+        elif tag == "start-timer":
+            out.append(StartTimer(_req(a, "timer"), _need(_read_single_expr(a), a)))
+        elif tag == "cancel-timer":
+            out.append(CancelTimer(_req(a, "timer")))
+        elif tag == "run":
+            mode = a.get("mode", "parallel")
+            if mode not in ("serial", "parallel"):
+                raise PnmlError("pnml-ext", f"unknown run mode {mode!r}", line=_line(a))
+            args = tuple((_req(g, "name"), _need(_read_single_expr(g), g))
+                         for g in _children(a, "arg"))
+            out.append(RunNet(_req(a, "net"), args, mode))  # type: ignore[arg-type]
+        elif tag == "kill":
+            out.append(KillNet(_req(a, "net")))
+        else:
+            raise PnmlError("pnml-ext", f"unknown action <{tag}>", line=_line(a))
+    return tuple(out)
+
+
+def _need(expr: Expr | None, el: etree._Element) -> Expr:
+    if expr is None:
+        raise PnmlError("pnml-ext", "missing expression", line=_line(el))
+    return expr
+
+
+def _read_trigger(el: etree._Element | None) -> Trigger:
+    if el is None:
+        return ImmediateTrigger()
+    guard = _read_single_expr(_one(el, "guard"))
+    kind = _req(el, "kind")
+    if kind == "message":
+        return MessageTrigger(_req(el, "event"), guard)
+    if kind == "timeout":
+        return TimeoutTrigger(_req(el, "timer"), guard)
+    if kind == "ended":
+        return EndedTrigger(_req(el, "net"), guard)
+    if kind == "immediate":
+        return ImmediateTrigger(guard)
+    raise PnmlError("pnml-ext", f"unknown trigger kind {kind!r}", line=_line(el))
+
+
+def _read_formula(el: etree._Element) -> StateFormula:
+    tag = etree.QName(el).localname
+    kids = _children(el)
+    if tag == "marked":
+        return Marked(_req(el, "place"))
+    if tag == "not" and len(kids) == 1:
+        return StateNot(_read_formula(kids[0]))
+    if tag in ("and", "or") and len(kids) == 2:
+        cls = StateAnd if tag == "and" else StateOr
+        return cls(_read_formula(kids[0]), _read_formula(kids[1]))
+    raise PnmlError("pnml-ext", f"malformed state formula <{tag}>", line=_line(el))
+
+
+def _read_properties(info: etree._Element) -> tuple[Property, ...]:
+    out: list[Property] = []
+    for el in _children(info):
+        tag = etree.QName(el).localname
+        if tag == "never":
+            kids = [k for k in _children(el) if k.tag != _R + "source"]
+            if len(kids) != 1:
+                raise PnmlError("pnml-ext", "<never> needs one formula", line=_line(el))
+            out.append(Never(_req(el, "name"), _read_formula(kids[0]), _read_source(el)))
+        elif tag == "never-send":
+            out.append(NeverSendAfter(_req(el, "name"), _req(el, "command"),
+                                      tuple(el.get("after", "").split()),
+                                      tuple(el.get("until", "").split()), _read_source(el)))
+        elif tag == "leads-to":
+            kind = _req(el, "after-kind")
+            if kind not in ("event", "place"):
+                raise PnmlError("pnml-ext", f"bad after-kind {kind!r}", line=_line(el))
+            out.append(LeadsTo(_req(el, "name"), _req(el, "after"), kind,  # type: ignore[arg-type]
+                               _req(el, "reach"), _req(el, "before"), _read_source(el)))
+    return tuple(out)
+
+
+def _tool_info(el: etree._Element, tag: str) -> etree._Element | None:
+    for ts in el.findall(_P + "toolspecific"):
+        if ts.get("tool") == TOOL:
+            return _one(ts, tag)
+    return None
+
+
+def _text_name(el: etree._Element) -> str:
+    text = el.find(f"{_P}name/{_P}text")
+    return (text.text or "").strip() if text is not None and text.text else el.get("id", "")
+
+
+def _flatten_pages(el: etree._Element) -> Iterable[etree._Element]:
+    for page in el.findall(_P + "page"):
+        yield from page
+        yield from _flatten_pages(page)
+
+
+def _read_net(net_el: etree._Element) -> Net:
+    net_name = _req(net_el, "id")
+    if net_el.get("type") != PTNET_TYPE:
+        raise PnmlError("pnml-net-type", f"unsupported net type {net_el.get('type')!r}; "
+                        "only P/T nets are supported", where=net_name, line=_line(net_el))
+    info = _tool_info(net_el, "net")
+    elements = list(_flatten_pages(net_el))
+    places: list[Place] = []
+    trans_els: list[etree._Element] = []
+    arcs: list[etree._Element] = []
+    for el in elements:
+        tag = etree.QName(el).localname if isinstance(el.tag, str) else ""
+        if tag == "place":
+            places.append(_read_place(el, info is None))
+        elif tag == "transition":
+            trans_els.append(el)
+        elif tag == "arc":
+            arcs.append(el)
+        elif tag in ("referencePlace", "referenceTransition"):
+            raise PnmlError("pnml-unsupported", "reference nodes are not supported",
+                            where=el.get("id", ""), line=_line(el))
+    transitions = _read_transitions(trans_els, arcs, {p.id for p in places}, net_name)
+    if info is None:
+        return Net(name=net_name, kind="plain", places=tuple(places),
+                   transitions=tuple(transitions))
+    kind = info.get("kind", "behaviour")
+    if kind not in ("behaviour", "task", "selector", "plain"):
+        raise PnmlError("pnml-ext", f"unknown net kind {kind!r}", where=net_name)
+    return Net(
+        name=net_name,
+        kind=kind,  # type: ignore[arg-type]
+        places=tuple(places),
+        transitions=tuple(transitions),
+        forever=info.get("forever") == "true",
+        doc=(_one(info, "doc").text or "") if _one(info, "doc") is not None else "",  # type: ignore[union-attr]
+        events=tuple(_read_event(e) for e in _children(info, "event")),
+        commands=tuple(CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
+                                      c.get("module", ""), _read_source(c))
+                       for c in _children(info, "command")),
+        params=tuple(_read_param(p) for p in _children(info, "param")),
+        variables=tuple(_read_variable(v) for v in _children(info, "variable")),
+        activation=_read_activation(_one(info, "activation")),
+        properties=_read_properties(info),
+        source_file=info.get("source-file", ""),
+        source=_read_source(info),
+    )
+
+
+def _read_place(el: etree._Element, plain: bool) -> Place:
+    pid = _req(el, "id")
+    marking = el.find(f"{_P}initialMarking/{_P}text")
+    tokens = 0
+    if marking is not None:
+        try:
+            tokens = int((marking.text or "0").strip())
+        except ValueError:
+            raise PnmlError("pnml-marking", "initial marking is not a number",
+                            where=pid, line=_line(el)) from None
+    if tokens not in (0, 1):
+        raise PnmlError("not-1-safe", f"initial marking puts {tokens} tokens in place {pid!r}; "
+                        "nets must be binary (at most one token per place)",
+                        where=pid, line=_line(el))
+    name = _text_name(el)
+    info = _tool_info(el, "place")
+    if info is None:
+        return Place(pid, name, initial=tokens == 1, end=plain and name == "END")
+    return Place(pid, name, initial=tokens == 1, end=info.get("end") == "true",
+                 entry=_read_actions(_one(info, "entry")), source=_read_source(info))
+
+
+def _read_transitions(els: list[etree._Element], arcs: list[etree._Element],
+                      place_ids: set[str], net_name: str) -> list[Transition]:
+    ins: dict[str, list[str]] = {}
+    outs: dict[str, list[str]] = {}
+    trans_ids = {_req(t, "id") for t in els}
+    for arc in arcs:
+        src, dst, aid = _req(arc, "source"), _req(arc, "target"), arc.get("id", "")
+        weight = arc.find(f"{_P}inscription/{_P}text")
+        if weight is not None and (weight.text or "").strip() not in ("1", ""):
+            raise PnmlError("pnml-unsupported", f"arc weight {weight.text!r}: only weight 1 "
+                            "arcs are supported in binary nets", where=aid, line=_line(arc))
+        if src in place_ids and dst in trans_ids:
+            ins.setdefault(dst, []).append(src)
+        elif src in trans_ids and dst in place_ids:
+            outs.setdefault(src, []).append(dst)
+        else:
+            raise PnmlError("pnml-arc", f"arc {aid!r} must join a place and a transition "
+                            f"of net {net_name!r} ({src!r} -> {dst!r})",
+                            where=aid, line=_line(arc))
+    result = []
+    for el in els:
+        tid = _req(el, "id")
+        info = _tool_info(el, "transition")
+        if info is None:
+            result.append(Transition(tid, _text_name(el), tuple(ins.get(tid, ())),
+                                     tuple(outs.get(tid, ())), ImmediateTrigger()))
+            continue
+        try:
+            priority = int(info.get("priority", "0"))
+        except ValueError:
+            raise PnmlError("pnml-ext", "priority is not an integer", where=tid) from None
+        result.append(Transition(
+            tid, _text_name(el), tuple(ins.get(tid, ())), tuple(outs.get(tid, ())),
+            _read_trigger(_one(info, "trigger")), _read_actions(_one(info, "actions")),
+            priority, _read_source(info)))
+    return result
+
+
+def _read_event(e: etree._Element) -> EventBinding:
+    return EventBinding(_req(e, "name"), _req(e, "topic"), _req(e, "type"),
+                        _read_single_expr(_one(e, "where")), e.get("module", ""),
+                        _read_source(e))
+
+
+def _read_param(p: etree._Element) -> Param:
+    type_ = _req(p, "type")
+    return Param(_req(p, "name"), type_,  # type: ignore[arg-type]
+                 _parse_scalar(_req(p, "default"), type_, p), _read_source(p))
+
+
+def _read_variable(v: etree._Element) -> Variable:
+    type_ = _req(v, "type")
+    initial = v.get("initial")
+    kind = v.get("kind", "global")
+    return Variable(_req(v, "name"), type_,  # type: ignore[arg-type]
+                    None if initial is None or type_ in ("message", "any")
+                    else _parse_scalar(initial, type_, v),
+                    v.get("message-type", ""), kind, _read_source(v))  # type: ignore[arg-type]
+
+
+def _read_activation(el: etree._Element | None) -> Activation | None:
+    if el is None:
+        return None
+    trigger = _read_trigger(_one(el, "trigger"))
+    if not isinstance(trigger, MessageTrigger):
+        raise PnmlError("pnml-ext", "an activation needs a message trigger", line=_line(el))
+    try:
+        priority = int(_req(el, "priority"))
+    except ValueError:
+        raise PnmlError("pnml-ext", "activation priority is not an integer",
+                        line=_line(el)) from None
+    return Activation(trigger, priority,
+                      _need(_read_single_expr(_one(el, "timeout")), el),
+                      tuple((_req(a, "name"), _need(_read_single_expr(a), a))
+                            for a in _children(el, "arg")),
+                      _read_source(el))
+
+
+def read_pnml(data: bytes, *, check_grammar: bool = True,
+              max_bytes: int = MAX_BYTES) -> list[Net]:
+    """Every net of a PNML document. Raises `PnmlError` on anything it cannot accept."""
+    doc = parse_document(data, max_bytes)
+    root = doc.getroot()
+    if root.tag != _P + "pnml":
+        raise PnmlError("pnml-root", f"root element is <{etree.QName(root).localname}> in "
+                        f"namespace {etree.QName(root).namespace!r}, not PNML 2009 <pnml>",
+                        line=_line(root))
+    if check_grammar:
+        errors = validate(doc)
+        if errors:
+            raise PnmlError("pnml-grammar", "does not validate against the PNML P/T grammar: "
+                            + "; ".join(errors[:3]))
+    nets = [_read_net(n) for n in root.findall(_P + "net")]
+    if not nets:
+        raise PnmlError("pnml-empty", "the document holds no <net>")
+    return nets

@@ -1,0 +1,1 @@
+"""Analysis of nets: state space, the checker, declared properties, guard logic and SARIF."""

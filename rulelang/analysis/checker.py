@@ -1,0 +1,357 @@
+"""The checker: the analyses of each net turned into diagnostics with witnesses and locations.
+
+Each net is analysed on its own (a sub-net call is "runs, then ends or is killed", which the
+`Ended` transitions and the caller's kill actions model); `rulelang.analysis.statespace` explores the
+state space, `rulelang.analysis.properties` decides declared properties, `rulecore.bindings` checks
+topics, types and field paths, `rulelang.analysis.guards` decides whether two guards can overlap.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+
+from rulecore import messages
+from rulecore.bindings import MessageTypes, binding_problems
+from rulecore.diagnostics import Diagnostic, Span
+from rulecore.netmodel import (
+    EndedTrigger,
+    Expr,
+    ImmediateTrigger,
+    MessageTrigger,
+    Net,
+    RunNet,
+    SourceRef,
+    StartTimer,
+    TimeoutTrigger,
+    Transition,
+)
+from rulelang.analysis.guards import Context, may_both_hold
+from rulelang.analysis.properties import check_properties
+from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS, StateSpace, explore
+
+MAX_CONFLICT_STATES = 200_000  # conflict search visits every state; bounded on huge nets
+
+
+@dataclass(frozen=True)
+class NetStats:
+    net: str
+    places: int
+    transitions: int
+    reachable_markings: int
+    edges: int
+    seconds: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"net": self.net, "places": self.places, "transitions": self.transitions,
+                "reachable_markings": self.reachable_markings, "edges": self.edges,
+                "seconds": round(self.seconds, 6)}
+
+
+@dataclass
+class CheckResult:
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+    stats: list[NetStats] = field(default_factory=list)
+
+    @property
+    def has_errors(self) -> bool:
+        return any(d.severity == "error" for d in self.diagnostics)
+
+
+def span_of(src: SourceRef | None) -> Span | None:
+    return None if src is None else Span.point(src.file, src.line, src.col)
+
+
+class _At:
+    """Builds the diagnostics of one net: rule source when known, else net and element id."""
+
+    def __init__(self, net: Net) -> None:
+        self.net = net
+
+    def __call__(self, code: str, element: str | None, source: SourceRef | None, *,
+                 witness: tuple[str, ...] | None = None, notes: tuple[str, ...] = (),
+                 **values: Any) -> Diagnostic:
+        return messages.make(code, span_of(source), net=self.net.name, element=element,
+                             witness=witness, notes=notes, **values)
+
+    def with_values(self, code: str, element: str | None, source: SourceRef | None,
+                    values: dict[str, str], witness: tuple[str, ...] | None = None
+                    ) -> Diagnostic:
+        return messages.make(code, span_of(source), net=self.net.name, element=element,
+                             witness=witness, **values)  # type: ignore[arg-type]
+
+    def place(self, code: str, index: int, **kw: Any) -> Diagnostic:
+        p = self.net.places[index]
+        return self(code, p.id, p.source, **kw)
+
+    def transition(self, code: str, index: int, **kw: Any) -> Diagnostic:
+        t = self.net.transitions[index]
+        return self(code, t.id, t.source, **kw)
+
+
+def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
+               types: MessageTypes | None = None) -> CheckResult:
+    """Check every net; nets see each other only to know which sub-nets run forever."""
+    types = types or MessageTypes()
+    forever = frozenset(n.name for n in nets if n.forever)
+    result = CheckResult()
+    for net in nets:
+        started = time.perf_counter()
+        at = _At(net)
+        result.diagnostics += structural(net, at)
+        result.diagnostics += [at.with_values(p.code, p.element, p.source, dict(p.values))
+                               for p in binding_problems(net, types)]
+        ss = explore(net, max_markings=max_markings, forever_nets=forever)
+        result.diagnostics += behavioural(ss, at, max_markings)
+        result.stats.append(NetStats(net.name, len(net.places), len(net.transitions),
+                                     ss.num_states, ss.num_edges,
+                                     time.perf_counter() - started))
+    for pkg in sorted(types.unavailable):
+        result.diagnostics.append(messages.make("binding-unchecked", package=pkg))
+    return result
+
+
+# --------------------------------------------------------------------------- structure
+
+
+def _actions(net: Net) -> Iterator[tuple[Any, str, SourceRef | None]]:
+    for p in net.places:
+        for a in p.entry:
+            yield a, p.id, p.source
+    for t in net.transitions:
+        for a in t.actions:
+            yield a, t.id, t.source
+
+
+def structural(net: Net, at: _At) -> list[Diagnostic]:
+    """Findings that need no state space: END, timers, sub-net calls."""
+    out: list[Diagnostic] = []
+    if not net.end_places and not net.forever:
+        if net.kind == "plain":
+            out.append(at("no-end-place", None, net.source, name=net.name))
+        else:
+            out.append(at("missing-end", None, net.source, name=net.name))
+    started: dict[str, tuple[str, SourceRef | None]] = {}
+    runs = set()
+    for a, element, source in _actions(net):
+        if isinstance(a, StartTimer):
+            started.setdefault(a.timer, (element, source))
+        elif isinstance(a, RunNet):
+            runs.add(a.net)
+    waited = {t.trigger.timer for t in net.transitions if isinstance(t.trigger, TimeoutTrigger)}
+    for timer, (element, source) in started.items():
+        if timer not in waited:
+            out.append(at("timer-without-timeout", element, source, name=timer))
+    for i, t in enumerate(net.transitions):
+        if isinstance(t.trigger, TimeoutTrigger) and t.trigger.timer not in started:
+            out.append(at.transition("timer-never-started", i, name=t.trigger.timer))
+        if isinstance(t.trigger, EndedTrigger) and t.trigger.net not in runs:
+            out.append(at.transition("ended-never-run", i, transition=t.name,
+                                     subnet=t.trigger.net))
+    return out
+
+
+# --------------------------------------------------------------------------- state space
+
+
+def _marking_text(ss: StateSpace, state: int) -> str:
+    return "{" + ", ".join(ss.net.place(p).name for p in ss.places_of(ss.markings[state])) + "}"
+
+
+def _first_marked(ss: StateSpace, state: int) -> int:
+    m = ss.markings[state]
+    return (m & -m).bit_length() - 1 if m else -1
+
+
+def _at_marking(ss: StateSpace, at: _At, code: str, state: int, **kw: Any) -> Diagnostic:
+    """A finding about a marking: located at its first marked place (the net if none)."""
+    i = _first_marked(ss, state)
+    if i < 0:
+        return at(code, None, ss.net.source, **kw)
+    return at.place(code, i, **kw)
+
+
+def behavioural(ss: StateSpace, at: _At, max_markings: int) -> list[Diagnostic]:
+    net = ss.net
+    out: list[Diagnostic] = []
+    for u in ss.unsafe:
+        t = net.transitions[u.transition]
+        out.append(at.transition("not-1-safe", u.transition, witness=ss.witness(u.state)
+                                 + (t.name,), transition=t.name,
+                                 place=net.places[u.place].name))
+    deadlocks = [s for s in range(ss.num_states)
+                 if ss.first[s] == ss.first[s + 1] and not ss.is_end(s)]
+    if deadlocks:
+        s = deadlocks[0]
+        more = (f"{len(deadlocks)} reachable markings are stuck",) if len(deadlocks) > 1 else ()
+        out.append(_at_marking(ss, at, "deadlock", s, witness=ss.witness(s), notes=more,
+                               marking=_marking_text(ss, s)))
+    if not ss.complete:
+        out.append(at("state-space-limit", None, net.source, name=net.name,
+                      limit=max_markings))
+        return out  # the rest needs every reachable marking
+    out += _termination(ss, at, deadlocks)
+    out += immediate_livelock(ss, at)
+    out += shadowed(ss, at)
+    for i, t in enumerate(net.transitions):
+        if not ss.enabled_somewhere >> i & 1:
+            out.append(at.transition("dead-transition", i, name=t.name))
+    for i, p in enumerate(net.places):
+        if not ss.ever_marked >> i & 1:
+            out.append(at.place("unreachable-place", i, name=p.name))
+    if net.kind != "plain" and ss.num_states <= MAX_CONFLICT_STATES:
+        out += conflicts(ss, at)
+    for v in check_properties(ss):
+        out.append(at.with_values(v.code, None, v.prop.source, dict(v.values), v.witness))
+    return out
+
+
+def home_state(ss: StateSpace) -> int:
+    """The waiting state of a forever net: the marking after its starting sequence (the only
+    successor of the initial marking), or the initial marking itself."""
+    succ = {d for _, d in ss.successors(0)}
+    if len(succ) == 1 and not succ & ss.can_reach([0]):
+        return next(iter(succ))  # the initial marking is left for good: a starting sequence
+    return 0
+
+
+def _termination(ss: StateSpace, at: _At, deadlocks: list[int]) -> list[Diagnostic]:
+    # Markings that can only get stuck are the deadlock's; this reports loops (livelocks).
+    if ss.net.forever:
+        home = home_state(ss)
+        ok = ss.can_reach([home, *deadlocks])
+        code, extra = "no-home-marking", {"home": _marking_text(ss, home)}
+    elif ss.end_mask:
+        ok = ss.can_reach([s for s in range(ss.num_states) if ss.is_end(s)] + deadlocks)
+        code, extra = "no-termination", {}
+    else:
+        return []
+    bad = [s for s in range(ss.num_states) if s not in ok]
+    if not bad:
+        return []
+    s = bad[0]
+    more = (f"{len(bad)} reachable markings cannot get there",) if len(bad) > 1 else ()
+    return [_at_marking(ss, at, code, s, witness=ss.witness(s), notes=more,
+                        marking=_marking_text(ss, s), **extra)]
+
+
+def immediate_livelock(ss: StateSpace, at: _At) -> list[Diagnostic]:
+    """A cycle of unguarded immediate transitions: the engine would fire round it for ever
+    without waiting for anything (it stops such a loop and reports it; this finds it first)."""
+    net = ss.net
+    auto = [isinstance(t.trigger, ImmediateTrigger) and t.trigger.guard is None
+            for t in net.transitions]
+    if net.kind == "plain" or not any(auto):
+        return []
+    g = nx.DiGraph()
+    for s in range(ss.num_states):
+        for t, d in ss.successors(s):
+            if auto[t]:
+                g.add_edge(s, d, t=t)
+    for comp in sorted(nx.strongly_connected_components(g), key=min):
+        s = min(comp)
+        if len(comp) == 1 and not g.has_edge(s, s):
+            continue
+        cycle = nx.find_cycle(g.subgraph(comp), source=s)
+        loop = ss.names(g[u][v]["t"] for u, v in cycle)
+        return [_at_marking(ss, at, "immediate-livelock", s, witness=ss.witness(s) + loop,
+                            loop=" -> ".join(loop))]
+    return []
+
+
+def shadowed(ss: StateSpace, at: _At) -> list[Diagnostic]:
+    """Transitions that are only ever enabled together with an unguarded immediate
+    transition that takes one of their input tokens: the immediate one fires first (it
+    needs no message), so they never get their turn."""
+    net = ss.net
+    auto = [isinstance(t.trigger, ImmediateTrigger) and t.trigger.guard is None
+            for t in net.transitions]
+    if net.kind == "plain" or not any(auto):
+        return []
+    free = 0  # transitions enabled in some marking without such a rival
+    for s in range(ss.num_states):
+        if ss.is_end(s):
+            continue
+        enabled = ss.enabled(s)
+        rivals = [u for u in enabled if auto[u]]
+        for t in enabled:
+            if not any(u != t and ss.pre[u] & ss.pre[t] for u in rivals):
+                free |= 1 << t
+    out = []
+    for i, tr in enumerate(net.transitions):
+        if ss.enabled_somewhere >> i & 1 and not free >> i & 1:
+            out.append(at.transition("shadowed-transition", i, name=tr.name))
+    return out
+
+
+# --------------------------------------------------------------------------- conflicts
+
+
+def _trigger_key(net: Net, t: Transition) -> tuple[str, str]:
+    trig = t.trigger
+    if isinstance(trig, MessageTrigger):
+        ev = net.event(trig.event)
+        return ("topic", ev.topic) if ev else ("event", trig.event)
+    if isinstance(trig, TimeoutTrigger):
+        return ("timeout", trig.timer)
+    if isinstance(trig, EndedTrigger):
+        return ("ended", trig.net)
+    assert isinstance(trig, ImmediateTrigger)
+    return ("immediate", "")
+
+
+def _trigger_text(key: tuple[str, str]) -> str:
+    kind, name = key
+    return {"topic": f"a message on {name}", "event": f"event {name!r}",
+            "timeout": f"the timeout of {name!r}", "ended": f"the END of {name!r}",
+            "immediate": "nothing (immediate)"}[kind]
+
+
+def _guards(net: Net, t: Transition) -> list[Expr | None]:
+    out: list[Expr | None] = [t.trigger.guard]
+    if isinstance(t.trigger, MessageTrigger):
+        ev = net.event(t.trigger.event)
+        if ev is not None:
+            out.append(ev.where)
+    return out
+
+
+def conflicts(ss: StateSpace, at: _At) -> list[Diagnostic]:
+    """Pairs of transitions that one occurrence may fire, that take a token from one place,
+    have one priority and guards that may both hold: which one fires is up to order."""
+    net = ss.net
+    keys = [_trigger_key(net, t) for t in net.transitions]
+    same = {e.name: f"{e.topic}#message" for e in net.events}
+    ctx = Context({p.name: p.default for p in net.params}, same)
+    decided: dict[tuple[int, int], bool] = {}
+    out: list[Diagnostic] = []
+    for s in range(ss.num_states):
+        if ss.is_end(s):
+            continue
+        enabled = ss.enabled(s)
+        for a_pos, a in enumerate(enabled):
+            for b in enabled[a_pos + 1:]:
+                if (a, b) in decided or keys[a] != keys[b]:
+                    continue
+                ta, tb = net.transitions[a], net.transitions[b]
+                clash = (ss.pre[a] & ss.pre[b]) != 0 and ta.priority == tb.priority and \
+                    may_both_hold(_guards(net, ta) + _guards(net, tb), ctx)
+                decided[(a, b)] = clash
+                if clash:
+                    out.append(_conflict(ss, at, s, a, b, _trigger_text(keys[a])))
+    return out
+
+
+def _conflict(ss: StateSpace, at: _At, state: int, a: int, b: int, trigger: str) -> Diagnostic:
+    net = ss.net
+    ta, tb = net.transitions[a], net.transitions[b]
+    shared = ss.pre[a] & ss.pre[b]
+    place = net.places[(shared & -shared).bit_length() - 1].name
+    first = f"{ta.name!r} is at {span_of(ta.source) or f'{net.name}:{ta.id}'}"
+    return at.transition("conflict", b, witness=ss.witness(state), notes=(first,),
+                         first=ta.name, second=tb.name, trigger=trigger, place=place)
+

@@ -1,0 +1,230 @@
+"""State-space exploration of one net: reachable markings as integer bitsets, and graph queries.
+
+A marking of a binary (1-safe) net is an `int` whose bit *i* is place *i*. Exploration is a
+breadth-first search, so the parent pointers it keeps give *shortest* firing sequences for
+every witness. Edges are kept compactly (CSR: the edges leaving state *s* are
+``edges[first[s]:first[s + 1]]``) because BFS expands one state at a time; the networkx graph
+that the graph queries (reachability, home markings) run on is built from them on demand.
+
+The abstraction (see `docs/checker.md`): every transition whose input places are marked may
+fire — message, timeout, ended and immediate triggers alike, guards assumed satisfiable — with
+two refinements that only remove firings that cannot happen: a timeout of a timer that no
+action of the net ever starts, and the END of a sub-net that is declared `forever`. A marking
+with an END place marked is a proper end: the instance stops there, so it has no successors.
+"""
+
+from __future__ import annotations
+
+import time
+from array import array
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+
+import networkx as nx
+
+from rulecore.netmodel import EndedTrigger, Net, StartTimer, TimeoutTrigger
+
+DEFAULT_MAX_MARKINGS = 1_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class Unsafe:
+    """A firing that puts a second token into `place` (index) from state `state`."""
+
+    state: int
+    transition: int
+    place: int
+
+
+@dataclass
+class StateSpace:
+    """The reachable markings of one net and the firings between them."""
+
+    net: Net
+    place_ids: tuple[str, ...]
+    pre: tuple[int, ...]  # per transition: bitset of its input places
+    post: tuple[int, ...]  # per transition: bitset of its output places
+    can_fire: tuple[bool, ...]  # False: the refinements rule the transition out
+    end_mask: int
+    markings: list[int] = field(default_factory=list)
+    index: dict[int, int] = field(default_factory=dict)
+    parent: array[int] = field(default_factory=lambda: array("q"))
+    via: array[int] = field(default_factory=lambda: array("q"))
+    first: array[int] = field(default_factory=lambda: array("q", [0]))
+    edge_dst: array[int] = field(default_factory=lambda: array("q"))
+    edge_t: array[int] = field(default_factory=lambda: array("q"))
+    enabled_somewhere: int = 0  # bitset over transitions
+    ever_marked: int = 0  # bitset over places
+    unsafe: list[Unsafe] = field(default_factory=list)
+    unsafe_mask: int = 0  # places that some firing doubles
+    complete: bool = True  # False when the exploration stopped at the marking limit
+    seconds: float = 0.0
+    _graph: nx.DiGraph | None = None
+
+    # ---- sizes
+
+    @property
+    def num_states(self) -> int:
+        return len(self.markings)
+
+    @property
+    def num_edges(self) -> int:
+        return len(self.edge_dst)
+
+    # ---- reading states
+
+    def places_of(self, marking: int) -> list[str]:
+        """The ids of the places marked in `marking`, in net order."""
+        return [pid for i, pid in enumerate(self.place_ids) if marking >> i & 1]
+
+    def is_end(self, state: int) -> bool:
+        return bool(self.markings[state] & self.end_mask)
+
+    def successors(self, state: int) -> Iterator[tuple[int, int]]:
+        """(transition index, successor state) of every firing from `state`."""
+        for e in range(self.first[state], self.first[state + 1]):
+            yield self.edge_t[e], self.edge_dst[e]
+
+    def enabled(self, state: int) -> list[int]:
+        """Transitions enabled in `state` (that the abstraction lets fire)."""
+        m = self.markings[state]
+        return [t for t, pre in enumerate(self.pre) if self.can_fire[t] and m & pre == pre]
+
+    def path_to(self, state: int) -> list[int]:
+        """The shortest firing sequence (transition indices) from the initial marking."""
+        seq: list[int] = []
+        while state > 0:
+            seq.append(self.via[state])
+            state = self.parent[state]
+        seq.reverse()
+        return seq
+
+    def names(self, transitions: Iterable[int]) -> tuple[str, ...]:
+        return tuple(self.net.transitions[t].name for t in transitions)
+
+    def witness(self, state: int) -> tuple[str, ...]:
+        return self.names(self.path_to(state))
+
+    # ---- graph queries (networkx)
+
+    def graph(self) -> nx.DiGraph:
+        """The reachability graph: nodes are state numbers, one edge per pair of markings
+        joined by a firing (which transitions: `successors`)."""
+        if self._graph is None:
+            g = nx.DiGraph()
+            g.add_nodes_from(range(self.num_states))
+            first, dst = self.first, self.edge_dst
+            g.add_edges_from((s, dst[e]) for s in range(self.num_states)
+                             for e in range(first[s], first[s + 1]))
+            self._graph = g
+        return self._graph
+
+    def can_reach(self, targets: Iterable[int]) -> set[int]:
+        """Every state from which some state of `targets` is reachable (targets included)."""
+        sources = list(targets)
+        if not sources:
+            return set()
+        reverse = self.graph().reverse(copy=False)
+        return {n for layer in nx.bfs_layers(reverse, sources) for n in layer}
+
+
+def _timers_started(net: Net) -> set[str]:
+    actions = [a for p in net.places for a in p.entry]
+    actions += [a for t in net.transitions for a in t.actions]
+    return {a.timer for a in actions if isinstance(a, StartTimer)}
+
+
+def firing_allowed(net: Net, forever_nets: frozenset[str] = frozenset()) -> tuple[bool, ...]:
+    """Per transition: can its trigger happen at all? (The two refinements of the module doc.)"""
+    started = _timers_started(net)
+    out: list[bool] = []
+    for t in net.transitions:
+        trig = t.trigger
+        if isinstance(trig, TimeoutTrigger):
+            out.append(trig.timer in started)
+        elif isinstance(trig, EndedTrigger):
+            out.append(trig.net not in forever_nets)
+        else:
+            out.append(True)
+    return tuple(out)
+
+
+def explore(net: Net, *, max_markings: int = DEFAULT_MAX_MARKINGS,
+            forever_nets: frozenset[str] = frozenset()) -> StateSpace:
+    """Breadth-first exploration of the reachable markings of `net`."""
+    started = time.perf_counter()
+    bit = {p.id: 1 << i for i, p in enumerate(net.places)}
+    pre = tuple(_mask(bit, t.inputs) for t in net.transitions)
+    post = tuple(_mask(bit, t.outputs) for t in net.transitions)
+    ss = StateSpace(net=net, place_ids=tuple(p.id for p in net.places), pre=pre, post=post,
+                    can_fire=firing_allowed(net, forever_nets),
+                    end_mask=_mask(bit, [p.id for p in net.end_places]))
+    _bfs(ss, _mask(bit, [p.id for p in net.initial_places]), max_markings)
+    ss.seconds = time.perf_counter() - started
+    return ss
+
+
+def _mask(bit: dict[str, int], ids: Iterable[str]) -> int:
+    m = 0
+    for pid in ids:
+        m |= bit[pid]
+    return m
+
+
+def _bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
+    # The hot loop: locals instead of attribute look-ups, and one pass over the transitions
+    # per state (nets here have tens of transitions; an index by place would not pay).
+    markings, index = ss.markings, ss.index
+    add_marking, add_parent, add_via = markings.append, ss.parent.append, ss.via.append
+    add_first, add_dst, add_t = ss.first.append, ss.edge_dst.append, ss.edge_t.append
+    firable = [(t, pre, post) for t, (pre, post, ok)
+               in enumerate(zip(ss.pre, ss.post, ss.can_fire)) if ok]
+    end_mask = ss.end_mask
+    add_marking(initial)
+    index[initial] = 0
+    add_parent(-1)
+    add_via(-1)
+    enabled_somewhere = 0
+    ever = 0
+    unsafe_mask = 0  # places already reported doubled
+    state = 0
+    edges = 0
+    while state < len(markings):
+        m = markings[state]
+        ever |= m
+        if not m & end_mask:  # END reached: the instance ends here
+            for t, pre, post in firable:
+                if m & pre != pre:
+                    continue
+                enabled_somewhere |= 1 << t
+                rest = m & ~pre
+                if rest & post & ~unsafe_mask:
+                    unsafe_mask |= _record_unsafe(ss, state, t, rest & post & ~unsafe_mask)
+                nxt = rest | post
+                dst = index.get(nxt)
+                if dst is None:
+                    if len(markings) >= max_markings:
+                        ss.complete = False
+                        continue
+                    dst = len(markings)
+                    index[nxt] = dst
+                    add_marking(nxt)
+                    add_parent(state)
+                    add_via(t)
+                add_dst(dst)
+                add_t(t)
+                edges += 1
+        add_first(edges)
+        state += 1
+    ss.enabled_somewhere = enabled_somewhere
+    ss.ever_marked = ever
+    ss.unsafe_mask = unsafe_mask
+
+
+def _record_unsafe(ss: StateSpace, state: int, t: int, doubled: int) -> int:
+    # Keep the first (so shortest, BFS order) unsafe firing per place. The successor is
+    # still explored with the place "saturated" at one token, so the other analyses go on.
+    for i in range(doubled.bit_length()):
+        if doubled >> i & 1:
+            ss.unsafe.append(Unsafe(state, t, i))
+    return doubled

@@ -1,0 +1,5 @@
+"""The `rulelang` command line: `main` dispatches to one module per subcommand."""
+
+from rulelang.cli.main import main
+
+__all__ = ["main"]

@@ -1,0 +1,178 @@
+"""`rulelang check`: prove rule files or PNML nets binary, deadlock-free and terminating.
+
+Output formats (see docs/checker.md): ruff-like text; ``--format json``, a list of findings,
+or with ``--stats`` an object ``{"findings": [...], "stats": [...]}``; ``--format sarif``.
+Exit 0 without errors (warnings allowed), 1 on any error, 2 on usage or I/O errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rulecore.bindings import events_used, publishes
+from rulecore.diagnostics import Diagnostic, SourceCache, Span, render_all
+from rulecore.messages import make
+from rulecore.netmodel import Net
+from rulecore.pnml import PnmlError, read_limited, read_pnml
+from rulelang.analysis.checker import CheckResult, NetStats, check_nets, span_of
+from rulelang.analysis.sarif import build_sarif
+from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS
+
+_IO_CODES = ("io-error", "no-rules", "no-input")
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("check", help="check nets: binary, deadlock-free, terminating, bindings",
+                       description="Check rule files, folders of rules, or PNML files (plain "
+                                   "ISO P/T nets too) and report findings with witnesses.")
+    p.add_argument("paths", nargs="+", type=Path, metavar="PATH",
+                   help="rule files (*.rl), PNML files, or folders of either")
+    p.add_argument("--format", choices=("text", "json", "sarif"), default="text")
+    p.add_argument("--stats", action="store_true",
+                   help="also report per-net state-space statistics")
+    p.add_argument("--max-markings", type=_positive, default=DEFAULT_MAX_MARKINGS,
+                   metavar="N", help="stop exploring a net after N markings "
+                                     f"(default {DEFAULT_MAX_MARKINGS})")
+    p.set_defaults(func=run)
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError("must be at least 1")
+    return value
+
+
+# --------------------------------------------------------------------------- loading
+
+
+@dataclass
+class Loaded:
+    nets: list[Net] = field(default_factory=list)
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+    sources: dict[str, str] = field(default_factory=dict)
+    net_files: dict[str, str] = field(default_factory=dict)  # net name -> PNML file
+
+
+def _split(paths: list[Path], loaded: Loaded) -> tuple[list[Path], list[Path]]:
+    rules: list[Path] = []
+    nets: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            found_rules, found_nets = sorted(p.glob("*.rl")), sorted(p.glob("*.pnml"))
+            if found_rules:
+                rules.append(p)
+            nets += found_nets
+            if not found_rules and not found_nets:
+                loaded.diagnostics.append(make("no-input", None, path=str(p)))
+        elif p.exists():  # a file; a FIFO or device is refused when read, not waited on
+            (rules if p.suffix == ".rl" and p.is_file() else nets).append(p)
+        else:
+            loaded.diagnostics.append(make("io-error", None,
+                                           message=f"{p}: no such file or folder"))
+    return rules, nets
+
+
+def load(paths: list[Path]) -> Loaded:
+    loaded = Loaded()
+    rule_paths, net_paths = _split(paths, loaded)
+    if rule_paths:
+        _compile(rule_paths, loaded)
+    for path in net_paths:
+        _read_net_file(path, loaded)
+    return loaded
+
+
+def _compile(paths: list[Path], loaded: Loaded) -> None:
+    from rulelang.compiler.compile import compile_paths  # only when there are rules to compile
+
+    result = compile_paths(paths)
+    loaded.diagnostics += result.diagnostics
+    loaded.sources.update(result.sources)
+    loaded.nets += result.nets
+    loaded.diagnostics += _unused_declarations(result.nets, result.interface)
+
+
+def _unused_declarations(nets: list[Net], interface: Any) -> list[Diagnostic]:
+    """Interface declarations that no compiled net uses (the nets keep only used ones)."""
+    if not nets:
+        return []
+    used_events = set().union(*(events_used(n) for n in nets))
+    used_commands = {pub.command for n in nets for pub, _, _ in publishes(n)}
+    out = []
+    for name, ev in sorted(getattr(interface, "events", {}).items()):
+        if name not in used_events:
+            out.append(make("unused-event", span_of(ev.source), name=name))
+    for name, cmd in sorted(getattr(interface, "commands", {}).items()):
+        if name not in used_commands:
+            out.append(make("unused-command", span_of(cmd.source), name=name))
+    return out
+
+
+def _read_net_file(path: Path, loaded: Loaded) -> None:
+    try:
+        nets = read_pnml(read_limited(path))
+    except OSError as exc:
+        loaded.diagnostics.append(make("io-error", None, message=f"{path}: {exc.strerror}"))
+        return
+    except PnmlError as exc:
+        span = Span.point(str(path), exc.line, 1) if exc.line else None
+        loaded.diagnostics.append(make("unreadable-net", span, file=str(path),
+                                       message=exc.message, element=exc.where or None,
+                                       notes=(f"code: {exc.code}",)))
+        return
+    for net in nets:
+        loaded.nets.append(net)
+        loaded.net_files[net.name] = str(path)
+
+
+# --------------------------------------------------------------------------- output
+
+
+def finding_json(d: Diagnostic, net_files: dict[str, str]) -> dict[str, Any]:
+    """`{code, severity, net, message, location, witness}` (+ element, help, notes)."""
+    out = d.to_json()
+    if d.span is None:
+        out["location"] = {"file": net_files.get(d.net or ""), "net": d.net,
+                           "element": d.element}
+    out["notes"] = list(d.notes)
+    return out
+
+
+def _render(loaded: Loaded, result: CheckResult, args: argparse.Namespace) -> str:
+    diags = loaded.diagnostics + result.diagnostics
+    if args.format == "json":
+        findings = [finding_json(d, loaded.net_files) for d in diags]
+        body: Any = findings if not args.stats else {
+            "findings": findings, "stats": [s.to_json() for s in result.stats]}
+        return json.dumps(body, indent=2)
+    if args.format == "sarif":
+        return json.dumps(build_sarif(diags, loaded.net_files), indent=2)
+    text = render_all(diags, SourceCache(loaded.sources))
+    if args.stats:
+        text += "\n\n" + stats_table(result.stats)
+    return text
+
+
+def stats_table(stats: list[NetStats]) -> str:
+    rows = [f"{'net':<20} {'places':>6} {'trans':>6} {'markings':>9} {'edges':>9} {'ms':>8}"]
+    rows += [f"{s.net:<20} {s.places:>6} {s.transitions:>6} {s.reachable_markings:>9} "
+             f"{s.edges:>9} {s.seconds * 1000:>8.1f}" for s in stats]
+    return "\n".join(rows)
+
+
+def run(args: argparse.Namespace) -> int:
+    loaded = load(args.paths)
+    result = check_nets(loaded.nets, max_markings=args.max_markings)
+    print(_render(loaded, result, args))
+    diags = loaded.diagnostics + result.diagnostics
+    if any(d.code in _IO_CODES for d in diags):
+        return 2
+    return 1 if any(d.severity == "error" for d in diags) else 0

@@ -1,0 +1,42 @@
+"""`rulelang diagram NETS_OR_RULES -o DIR`: one SVG (and PNG on request) per net, plus the
+hierarchy overview."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from rulelang.tools.diagram import DiagramError, Format, load_or_report, write_diagrams
+
+
+def register(subparsers: Any) -> None:
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "diagram", help="draw the nets (SVG, PNG) and which net starts which",
+        description=__doc__)
+    p.add_argument("inputs", nargs="+", type=Path, metavar="NETS_OR_RULES",
+                   help="compiled nets (.pnml files or a folder such as generated_nets/), or "
+                        "rule files/folders, compiled in memory")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
+    p.add_argument("--png", action="store_true", help="also write PNG files")
+    p.add_argument("--only-png", action="store_true", help="write PNG files only")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    loaded = load_or_report(args.inputs)
+    if loaded is None:
+        return 1
+    formats: list[Format] = ["png"] if args.only_png else (["svg", "png"] if args.png
+                                                           else ["svg"])
+    try:
+        written = write_diagrams(loaded.nets, args.output, formats, start=loaded.start)
+    except DiagramError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"error: cannot write to {args.output}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {len(written)} files for {len(loaded.nets)} nets to {args.output}")
+    return 1 if loaded.problems else 0

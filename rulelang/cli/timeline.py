@@ -1,0 +1,73 @@
+"""`rulelang timeline LOG_OR_TRACE -o plot.png`: the run timeline figure (PNG or SVG) of a
+simulation trace or a dispatcher log: events by module, marked states, commanded speed."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from rulecore.netmodel import Net
+from rulelang.tools.diagram import load_nets
+from rulelang.tools.timeline import RunError, build_timeline, read_run, render_timeline
+
+
+def register(subparsers: Any) -> None:
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "timeline", help="draw the timeline of a run (trace or dispatcher log)",
+        description=__doc__)
+    p.add_argument("run", type=Path, metavar="LOG_OR_TRACE",
+                   help="a trace (`rulelang simulate --format jsonl`) or a dispatcher log "
+                        "(MCAP bag folder or .mcap file)")
+    p.add_argument("-o", "--output", type=Path, required=True,
+                   help="the figure: .png or .svg")
+    p.add_argument("--nets", type=Path, metavar="DIR",
+                   help="the compiled nets, to name the events (default: the trace's own "
+                        "nets folder, else ./generated_nets)")
+    p.set_defaults(func=run)
+
+
+def find_nets(explicit: Path | None, from_trace: str) -> tuple[list[Net], list[str]]:
+    """The nets to name a run's events with: the folder given, else the trace's own, else
+    ./generated_nets; with the problems found loading them."""
+    candidates = [explicit] if explicit is not None else [
+        Path(from_trace) if from_trace else None, Path("generated_nets")]
+    for folder in candidates:
+        if folder is not None and folder.is_dir():
+            loaded = load_nets([folder])
+            return loaded.nets, loaded.problems
+    if explicit is not None:
+        return [], [f"{explicit}: no such folder"]
+    return [], []
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.output.suffix not in (".png", ".svg"):
+        print("error: the output must end in .png or .svg", file=sys.stderr)
+        return 2
+    try:
+        first = read_run(args.run)  # once without nets: learn where its nets are
+        nets, problems = find_nets(args.nets, first.nets_dir)
+        for problem in problems:
+            print(f"warning: {problem}", file=sys.stderr)
+        runlog = read_run(args.run, nets) if nets else first
+    except RunError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if not runlog.items:
+        print(f"error: {args.run}: no messages, commands or status records in it",
+              file=sys.stderr)
+        return 1
+    timeline = build_timeline(runlog, nets)
+    try:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        render_timeline(timeline, args.output)
+    except OSError as exc:
+        print(f"error: cannot write {args.output}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    note = " (the log is cut: a crashed dispatcher; drawn up to the cut)" \
+        if runlog.truncated else ""
+    print(f"wrote {args.output}: {len(runlog.messages)} messages, {len(runlog.commands)} "
+          f"commands, {len(runlog.changes)} changes over {runlog.end:.1f} s{note}")
+    return 0

@@ -1,0 +1,624 @@
+"""Rule files to nets: load and resolve imports, then lower each behaviour to a `Net`.
+
+The driver (`compile_paths`) reads every rule file, parses it, builds the interface the
+rules import, lowers each behaviour and task, and generates the selector from the
+behaviours' activations. It collects every diagnostic; nets with errors are not returned.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rulecore import netmodel as nm
+from rulecore.diagnostics import Diagnostic, Sink, Span
+from rulecore.messages import hint_for, make
+from rulecore.schemas import FieldType, is_message_type_name
+from rulelang.compiler.lower import (
+    ANY,
+    BOOL,
+    FLOAT,
+    INT,
+    STRING,
+    Interface,
+    Lowerer,
+    Scope,
+    literal_type,
+)
+from rulelang.language import ast
+from rulelang.language.parser import parse
+
+RULE_SUFFIX = ".rl"
+START_DELAY = 0.3  # s: the paper's starting sequence, waiting out ROS discovery
+DEFAULT_DEADLINE = 120.0  # s the selector waits for a behaviour's END when it gives none
+END = "END"
+INI = "ini"
+SELECTOR = "selector"
+
+_SCALARS: dict[str, FieldType] = {"bool": BOOL, "int": INT, "float": FLOAT, "string": STRING}
+
+
+@dataclass
+class CompileResult:
+    nets: list[nm.Net] = field(default_factory=list)
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+    sources: dict[str, str] = field(default_factory=dict)  # display path -> text
+    rule_files: list[str] = field(default_factory=list)  # files that hold a behaviour/task
+    interface: Interface = field(default_factory=Interface)
+
+    @property
+    def ok(self) -> bool:
+        return not any(d.severity == "error" for d in self.diagnostics)
+
+
+def display_path(path: Path) -> str:
+    """Paths in diagnostics and source maps: relative to the working folder when inside
+    it, so that output does not depend on where the repository was cloned."""
+    try:
+        return Path(os.path.relpath(path.resolve(), Path.cwd())).as_posix() \
+            if path.resolve().is_relative_to(Path.cwd()) else path.as_posix()
+    except ValueError:
+        return path.as_posix()
+
+
+def collect_rule_files(paths: list[Path], sink: Sink) -> list[Path]:
+    files: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            found = sorted(p.glob(f"*{RULE_SUFFIX}"))
+            if not found:
+                sink.add(make("no-rules", None, path=str(p)))
+            files += found
+        elif p.is_file():
+            files.append(p)
+        else:
+            sink.add(make("io-error", None, message=f"{p}: no such file or folder"))
+    return list({f.resolve(): f for f in files}.values())
+
+
+# =========================================================================== loading
+
+
+@dataclass
+class _Loaded:
+    path: Path
+    display: str
+    tree: ast.RuleFile | None
+
+
+class _Loader:
+    """Reads and parses files once each, following imports."""
+
+    def __init__(self, sink: Sink, result: CompileResult) -> None:
+        self.sink = sink
+        self.result = result
+        self.files: dict[Path, _Loaded] = {}
+
+    def load(self, path: Path) -> _Loaded:
+        key = path.resolve()
+        if key in self.files:
+            return self.files[key]
+        display = display_path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            self.sink.add(make("io-error", None, message=f"{display}: {exc}"))
+            self.files[key] = _Loaded(path, display, None)
+            return self.files[key]
+        self.result.sources[display] = text
+        parsed = parse(text, display)
+        self.sink.extend(parsed.diagnostics)
+        self.files[key] = _Loaded(path, display, parsed.file)
+        return self.files[key]
+
+    def interfaces_of(self, loaded: _Loaded, stack: tuple[Path, ...] = ()) -> list[
+            tuple[ast.Interface, Path]]:
+        """The interfaces a file imports, transitively, in import order."""
+        out: list[tuple[ast.Interface, Path]] = []
+        if loaded.tree is None:
+            return out
+        for imp in loaded.tree.imports:
+            target = loaded.path.parent / f"{imp.name.name}{RULE_SUFFIX}"
+            if target.resolve() in stack:
+                self.sink.add(make("import-cycle", imp.name.span, name=imp.name.name))
+                continue
+            if not target.is_file():
+                self.sink.add(make("import-not-found", imp.name.span, name=imp.name.name,
+                                   file=display_path(target)))
+                continue
+            dep = self.load(target)
+            out += self.interfaces_of(dep, stack + (loaded.path.resolve(),))
+            if dep.tree is not None:
+                out += [(u, dep.path) for u in dep.tree.units if isinstance(u, ast.Interface)]
+        return out
+
+
+def _build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Interface:
+    iface = Interface()
+    seen_units: set[int] = set()
+    first: dict[tuple[str, str], Span] = {}
+    for unit, path in decls:
+        if id(unit) in seen_units:
+            continue
+        seen_units.add(id(unit))
+        for src in unit.messages_from:
+            seen = len(iface.schemas.problems)
+            iface.schemas.add_package_dir(path.parent / src.value)
+            for problem in iface.schemas.problems[seen:]:
+                sink.add(make("bad-msg-file", src.span, problem=problem))
+        for ev in unit.events:
+            if _duplicate(("event", ev.name.name), ev.name.span, first, sink):
+                continue
+            _check_binding(ev.type, ev.topic, iface, sink)
+            iface.events[ev.name.name] = nm.EventBinding(
+                ev.name.name, ev.topic.name, ev.type.name, None, ev.module, _ref(ev.span))
+        for cmd in unit.commands:
+            if _duplicate(("command", cmd.name.name), cmd.name.span, first, sink):
+                continue
+            _check_binding(cmd.type, cmd.topic, iface, sink)
+            iface.commands[cmd.name.name] = nm.CommandBinding(
+                cmd.name.name, cmd.topic.name, cmd.type.name, cmd.module, _ref(cmd.span))
+    # `where` filters are lowered once every event is known (they may read other events).
+    for unit, _ in decls:
+        for ev in unit.events:
+            binding = iface.events.get(ev.name.name)
+            if ev.where is None or binding is None or binding.source != _ref(ev.span):
+                continue
+            lowerer = Lowerer(Scope(iface, own_event=ev.name.name), sink)
+            iface.events[ev.name.name] = nm.EventBinding(
+                binding.name, binding.topic, binding.type, lowerer.guard(ev.where),
+                binding.module, binding.source)
+    return iface
+
+
+def _duplicate(key: tuple[str, str], span: Span, first: dict[tuple[str, str], Span],
+               sink: Sink) -> bool:
+    if key in first:
+        sink.add(make("duplicate-name", span, what=key[0], name=key[1], first=str(first[key])))
+        return True
+    first[key] = span
+    return False
+
+
+def _check_binding(type_: ast.Ident, topic: ast.Ident, iface: Interface, sink: Sink) -> None:
+    if not is_message_type_name(type_.name):
+        sink.add(make("bad-message-type", type_.span, type=type_.name))
+    elif not iface.schemas.knows(type_.name):
+        sink.add(make("unknown-message-type", type_.span, type=type_.name))
+    problem = topic_problem(topic.name)
+    if problem:
+        sink.add(make("bad-topic", topic.span, topic=topic.name, hint=problem))
+
+
+def topic_problem(topic: str) -> str | None:
+    """Why `topic` is not a valid fully qualified ROS 2 topic name, or None (the rules of
+    the ROS 2 name design: tokens of [A-Za-z0-9_], not starting with a digit, no `__`)."""
+    if not topic.startswith("/"):
+        return "topics in the interface are absolute: start with /"
+    if topic.endswith("/") and topic != "/":
+        return "a topic does not end with /"
+    if "//" in topic:
+        return "empty name token (//)"
+    if "__" in topic:
+        return "double underscores are not allowed"
+    for token in topic.strip("/").split("/"):
+        if not token or token[0].isdigit():
+            return "a name token may not start with a digit"
+        if not all(c.isalnum() or c == "_" for c in token):
+            return "only letters, digits and _ are allowed"
+    return None
+
+
+def _ref(span: Span | None) -> nm.SourceRef | None:
+    return None if span is None else nm.SourceRef(span.file, span.line, span.col)
+
+
+# =========================================================================== behaviours
+
+
+@dataclass
+class NetSignature:
+    """What other nets need to know of a behaviour before it is lowered."""
+
+    name: str
+    kind: str
+    inputs: dict[str, FieldType]
+    forever: bool
+
+
+class _NetBuilder:
+    """Lowers one behaviour or task to a net."""
+
+    def __init__(self, b: ast.Behaviour, iface: Interface, nets: dict[str, NetSignature],
+                 sink: Sink, source_file: str, start_delay: float) -> None:
+        self.b = b
+        self.iface = iface
+        self.nets = nets
+        self.sink = sink
+        self.source_file = source_file
+        self.start_delay = start_delay
+        self.name = b.name.name
+        self.scope = Scope(iface)
+        self.lowerer = Lowerer(self.scope, sink)
+        self.used_commands: set[str] = set()
+        self.started_timers: set[str] = {INI}
+        self.awaited_timers: list[ast.Ident] = []
+        self.transitions: list[nm.Transition] = []
+        self.transition_names: set[str] = set()
+
+    # ------------------------------------------------------------------ declarations
+
+    def declare(self) -> None:
+        first: dict[tuple[str, str], Span] = {}
+        for p in self.b.params:
+            if not _duplicate(("parameter", p.name.name), p.name.span, first, self.sink):
+                self.scope.params[p.name.name] = literal_type(p.value.value)
+        for v in self.b.variables:
+            if not _duplicate(("variable", v.name.name), v.name.span, first, self.sink):
+                self.scope.globals[v.name.name] = literal_type(v.value.value)
+        for i in self.b.inputs:
+            if not _duplicate(("input", i.name.name), i.name.span, first, self.sink):
+                self.scope.inputs[i.name.name] = input_type(i, self.iface, self.sink)
+        for what, names in (("parameter", self.scope.params), ("variable", self.scope.globals),
+                            ("input", self.scope.inputs)):
+            for n in names:
+                if n in self.iface.events:
+                    decls: list[ast.ParamDecl | ast.VarDecl | ast.InputDecl] = [
+                        *self.b.params, *self.b.variables, *self.b.inputs]
+                    span = next(d.name.span for d in decls if d.name.name == n)
+                    self.sink.add(make("duplicate-name", span, what=what, name=n,
+                                       first=str(self.iface.events[n].source or "the interface")))
+        for key, span in self.b.repeated:
+            self.sink.add(make("duplicate-name", span, what="declaration", name=key,
+                               first=str(self.b.span)))
+
+    # ------------------------------------------------------------------ lowering
+
+    def build(self) -> nm.Net:
+        self.declare()
+        b = self.b
+        states = {s.name.name: s for s in b.states}
+        self._check_states(states)
+        place_of = {n: nm.place_id(self.name, n) for n in states}
+        place_of[END] = nm.place_id(self.name, END)
+        place_of[INI] = nm.place_id(self.name, INI)
+        places = [nm.Place(place_of[INI], INI, initial=True,
+                           entry=(nm.StartTimer(INI, nm.Const(self.start_delay)),),
+                           source=_ref(b.name.span))]
+        for s in b.states:
+            places.append(nm.Place(place_of[s.name.name], s.name.name,
+                                   entry=self.actions(s.entry), source=_ref(s.name.span)))
+        initial = [s for s in b.states if s.initial] or b.states[:1]
+        self._add_transition(f"{INI}_timeout", (place_of[INI],),
+                             tuple(place_of[s.name.name] for s in initial),
+                             nm.TimeoutTrigger(INI), (), 0, _ref(b.name.span))
+        for s in b.states:
+            for clause in s.clauses:
+                self.clause((s.name,), clause, place_of)
+        for j in b.joins:
+            for src in j.sources:
+                if src.name not in states:
+                    self._unknown_state(src, states)
+            self.clause(j.sources, j.clause, place_of)
+        uses_end = any(place_of[END] in t.outputs for t in self.transitions)
+        if b.forever and uses_end:
+            self.sink.add(make("forever-with-end", b.name.span, name=self.name))
+        if not b.forever and not uses_end and b.states:
+            self.sink.add(make("missing-end", b.name.span, name=self.name))
+        if b.forever and b.finally_actions:
+            self.sink.add(make("finally-on-forever", b.name.span, name=self.name))
+        if uses_end or not b.forever:
+            places.append(nm.Place(place_of[END], END, end=True,
+                                   entry=self.actions(b.finally_actions),
+                                   source=_ref(b.name.span)))
+        for timer in self.awaited_timers:
+            if timer.name not in self.started_timers:
+                self.sink.add(make("unknown-timer", timer.span, name=timer.name,
+                                   hint=hint_for(timer.name, self.started_timers - {INI},
+                                                 "timers")))
+        activation = self.activation()
+        properties = tuple(p for p in (self.prop(p, states, place_of) for p in b.properties)
+                           if p is not None)
+        events = tuple(self.iface.events[e] for e in sorted(self.scope.used_events))
+        commands = tuple(self.iface.commands[c] for c in sorted(self.used_commands))
+        return nm.Net(
+            name=self.name,
+            kind="task" if b.kind == "task" else "behaviour",
+            places=tuple(places),
+            transitions=tuple(self.transitions),
+            forever=b.forever,
+            doc=b.doc,
+            events=events,
+            commands=commands,
+            params=tuple(nm.Param(p.name.name, literal_type(p.value.value).kind,
+                                  p.value.value, _ref(p.span)) for p in b.params),
+            variables=tuple(
+                [nm.Variable(v.name.name, literal_type(v.value.value).kind, v.value.value,
+                             source=_ref(v.span)) for v in b.variables]
+                + [nm.Variable(i.name.name, self.scope.inputs[i.name.name].kind, None,
+                               self.scope.inputs[i.name.name].message, "input", _ref(i.span))
+                   for i in b.inputs if i.name.name in self.scope.inputs]),
+            activation=activation,
+            properties=properties,
+            source_file=self.source_file,
+            source=_ref(b.span),
+        )
+
+    def _check_states(self, states: dict[str, ast.State]) -> None:
+        b = self.b
+        first: dict[tuple[str, str], Span] = {}
+        for s in b.states:
+            if s.name.name == END:
+                self.sink.add(make("end-is-reserved", s.name.span))
+            elif s.name.name == INI:
+                self.sink.add(make("duplicate-name", s.name.span, what="state", name=INI,
+                                   first="the compiler's starting place"))
+            else:
+                _duplicate(("state", s.name.name), s.name.span, first, self.sink)
+        if not b.states:
+            self.sink.add(make("no-states", b.name.span, name=self.name))
+
+    def _unknown_state(self, ident: ast.Ident, states: Iterable[str]) -> None:
+        self.sink.add(make("unknown-state", ident.span, name=ident.name,
+                           hint=hint_for(ident.name, [*states, END], "states")))
+
+    def clause(self, sources: tuple[ast.Ident, ...], c: ast.OnClause,
+               place_of: dict[str, str]) -> None:
+        trigger, word = self.trigger(c)
+        targets = []
+        for t in c.targets:
+            if t.name not in place_of or t.name == INI:
+                self._unknown_state(t, [k for k in place_of if k not in (INI, END)])
+            else:
+                targets.append(place_of[t.name])
+        src_places = tuple(place_of[s.name] for s in sources if s.name in place_of)
+        base = c.name.name if c.name else f"{'_'.join(s.name for s in sources)}_{word}"
+        name = base
+        if c.name is None and name in self.transition_names:
+            name = f"{base}_to_{'_'.join(t.name for t in c.targets)}"
+        n = 2
+        while name in self.transition_names:
+            if c.name is not None:
+                self.sink.add(make("duplicate-name", c.name.span, what="transition",
+                                   name=c.name.name, first="an earlier clause"))
+            name, n = f"{base}_{n}", n + 1
+        self._add_transition(name, src_places, tuple(targets), trigger, self.actions(c.actions),
+                             c.priority or 0, _ref(c.span))
+
+    def _add_transition(self, name: str, inputs: tuple[str, ...], outputs: tuple[str, ...],
+                        trigger: nm.Trigger, actions: tuple[nm.Action, ...], priority: int,
+                        source: nm.SourceRef | None) -> None:
+        self.transition_names.add(name)
+        self.transitions.append(nm.Transition(nm.transition_id(self.name, name), name, inputs,
+                                              outputs, trigger, actions, priority, source))
+
+    def trigger(self, c: ast.OnClause) -> tuple[nm.Trigger, str]:
+        guard = self.lowerer.guard(c.guard) if c.guard is not None else None
+        t = c.trigger
+        if isinstance(t, ast.MessageTrig):
+            if t.event.name not in self.iface.events:
+                self.sink.add(make("unknown-event", t.event.span, name=t.event.name,
+                                   hint=hint_for(t.event.name, list(self.iface.events),
+                                                 "events")))
+            else:
+                self.scope.used_events.add(t.event.name)
+            return nm.MessageTrigger(t.event.name, guard), t.event.name
+        if isinstance(t, ast.TimeoutTrig):
+            self.awaited_timers.append(t.timer)
+            return nm.TimeoutTrigger(t.timer.name, guard), f"timeout_{t.timer.name}"
+        if isinstance(t, ast.EndedTrig):
+            self._check_net(t.net)
+            return nm.EndedTrigger(t.net.name, guard), f"end_of_{t.net.name}"
+        return nm.ImmediateTrigger(guard), "immediately"
+
+    def _check_net(self, ident: ast.Ident) -> bool:
+        if ident.name == self.name:
+            self.sink.add(make("self-run", ident.span, name=self.name))
+            return False
+        if ident.name not in self.nets:
+            self.sink.add(make("unknown-net", ident.span, name=ident.name,
+                               hint=hint_for(ident.name, list(self.nets), "nets")))
+            return False
+        return True
+
+    def actions(self, actions: tuple[ast.Action, ...]) -> tuple[nm.Action, ...]:
+        out: list[nm.Action] = []
+        for a in actions:
+            lowered = self.action(a)
+            if lowered is not None:
+                out.append(lowered)
+        return tuple(out)
+
+    def action(self, a: ast.Action) -> nm.Action | None:
+        if isinstance(a, ast.Send):
+            publish = self.lowerer.send(a)
+            if publish is not None:
+                self.used_commands.add(publish.command)
+            return publish
+        if isinstance(a, ast.SetVar):
+            return self.lowerer.set_var(a)
+        if isinstance(a, ast.StartTimer):
+            self.started_timers.add(a.timer.name)
+            return nm.StartTimer(a.timer.name, self.lowerer.seconds(a.seconds, "a timer"))
+        if isinstance(a, ast.CancelTimer):
+            self.awaited_timers.append(a.timer)
+            return nm.CancelTimer(a.timer.name)
+        if isinstance(a, ast.Run):
+            args = self.lowerer.args(a.args)
+            if self._check_net(a.net):
+                wanted = self.nets[a.net.name].inputs
+                for arg in a.args:
+                    if arg.name.name not in wanted:
+                        self.sink.add(make("unknown-name", arg.name.span, name=arg.name.name,
+                                           hint=hint_for(arg.name.name, list(wanted),
+                                                         f"inputs of {a.net.name}")))
+            return nm.RunNet(a.net.name, args, a.mode)
+        self._check_net(a.net)
+        return nm.KillNet(a.net.name)
+
+    # ------------------------------------------------------------------ metadata
+
+    def activation(self) -> nm.Activation | None:
+        b = self.b
+        if b.kind == "task":
+            if b.activate is not None:
+                self.sink.add(make("activation-on-task", b.activate.span))
+            return None
+        if b.activate is None:
+            self.sink.add(make("no-activation", b.name.span, name=self.name))
+            return None
+        act = b.activate
+        # The activation is evaluated by the selector: it sees events and parameters only.
+        scope = Scope(self.iface, params=dict(self.scope.params))
+        lowerer = Lowerer(scope, self.sink)
+        if act.event.name not in self.iface.events:
+            self.sink.add(make("unknown-event", act.event.span, name=act.event.name,
+                               hint=hint_for(act.event.name, list(self.iface.events), "events")))
+            return None
+        guard = lowerer.guard(act.guard) if act.guard is not None else None
+        deadline = lowerer.seconds(b.deadline, "a deadline") if b.deadline is not None \
+            else nm.Const(DEFAULT_DEADLINE)
+        args = list(lowerer.args(act.args))
+        given = {a.name.name for a in act.args}
+        event_type = self.iface.events[act.event.name].type
+        for name, t in self.scope.inputs.items():
+            if name not in given and t.kind == "message" and t.message == event_type:
+                args.append((name, nm.Ref("event", act.event.name)))
+        for a in act.args:
+            if a.name.name not in self.scope.inputs:
+                self.sink.add(make("unknown-name", a.name.span, name=a.name.name,
+                                   hint=hint_for(a.name.name, list(self.scope.inputs), "inputs")))
+        return nm.Activation(nm.MessageTrigger(act.event.name, guard), b.priority or 0,
+                             deadline, tuple(args), _ref(act.span))
+
+    def prop(self, p: ast.PropertyDecl, states: dict[str, ast.State],
+             place_of: dict[str, str]) -> nm.Property | None:
+        before = len(self.sink.errors)
+        name = p.name.name
+        if isinstance(p, ast.NeverProp):
+            formula = self.formula(p.formula, states, place_of)
+            return nm.Never(name, formula, _ref(p.span)) if len(self.sink.errors) == before \
+                else None
+        if isinstance(p, ast.NeverSendProp):
+            if p.command.name not in self.iface.commands:
+                self.sink.add(make("unknown-command", p.command.span, name=p.command.name,
+                                   hint=hint_for(p.command.name, list(self.iface.commands),
+                                                 "commands")))
+            for ev in (*p.after, *p.until):
+                if ev.name not in self.iface.events:
+                    self.sink.add(make("unknown-event", ev.span, name=ev.name,
+                                       hint=hint_for(ev.name, list(self.iface.events),
+                                                     "events")))
+            if len(self.sink.errors) != before:
+                return None
+            return nm.NeverSendAfter(name, p.command.name, tuple(e.name for e in p.after),
+                                     tuple(e.name for e in p.until), _ref(p.span))
+        after_kind = "place" if p.after.name in place_of else "event"
+        if after_kind == "event" and p.after.name not in self.iface.events:
+            self.sink.add(make("unknown-name", p.after.span, name=p.after.name,
+                               hint=hint_for(p.after.name, [*states, *self.iface.events],
+                                             "states and events")))
+        for ident in (p.reach, p.before):
+            if ident.name not in place_of or ident.name == INI:
+                self._unknown_state(ident, states)
+        if len(self.sink.errors) != before:
+            return None
+        return nm.LeadsTo(name, place_of.get(p.after.name, p.after.name),
+                          after_kind, place_of[p.reach.name],  # type: ignore[arg-type]
+                          place_of[p.before.name], _ref(p.span))
+
+    def formula(self, f: ast.StateFormula, states: dict[str, ast.State],
+                place_of: dict[str, str]) -> nm.StateFormula:
+        if isinstance(f, ast.SfMarked):
+            if f.state.name not in place_of or f.state.name == INI:
+                self._unknown_state(f.state, states)
+            return nm.Marked(place_of.get(f.state.name, f.state.name))
+        if isinstance(f, ast.SfNot):
+            return nm.StateNot(self.formula(f.operand, states, place_of))
+        left = self.formula(f.left, states, place_of)
+        right = self.formula(f.right, states, place_of)
+        return nm.StateAnd(left, right) if isinstance(f, ast.SfAnd) else nm.StateOr(left, right)
+
+
+def input_type(decl: ast.InputDecl, iface: Interface, sink: Sink) -> FieldType:
+    name = decl.type.name
+    if name in _SCALARS:
+        return _SCALARS[name]
+    if not is_message_type_name(name):
+        sink.add(make("bad-message-type", decl.type.span, type=name))
+        return ANY
+    if not iface.schemas.knows(name):
+        sink.add(make("unknown-message-type", decl.type.span, type=name))
+    return FieldType("message", name)
+
+
+# =========================================================================== driver
+
+
+def compile_paths(paths: list[Path], *, start_delay: float = START_DELAY) -> CompileResult:
+    """Compile every rule file under `paths` (files or folders) into nets + the selector."""
+    from rulelang.compiler.selector import build_selector  # the selector stage builds on this one
+
+    result = CompileResult()
+    sink = Sink()
+    loader = _Loader(sink, result)
+    units: list[tuple[ast.Behaviour, _Loaded]] = []
+    interfaces: list[tuple[ast.Interface, Path]] = []
+    for path in collect_rule_files(paths, sink):
+        loaded = loader.load(path)
+        if loaded.tree is None:
+            continue
+        interfaces += loader.interfaces_of(loaded)
+        behaviours = [u for u in loaded.tree.units if isinstance(u, ast.Behaviour)]
+        interfaces += [(u, path) for u in loaded.tree.units if isinstance(u, ast.Interface)]
+        for extra in behaviours[1:]:
+            sink.add(make("one-behaviour-per-file", extra.name.span, name=extra.name.name))
+        if behaviours:
+            b = behaviours[0]
+            result.rule_files.append(loaded.display)
+            if path.stem != b.name.name:
+                sink.add(make("file-name-mismatch", b.name.span, name=b.name.name,
+                              file=path.name, expected=f"{b.name.name}{RULE_SUFFIX}"))
+            units.append((b, loaded))
+    iface = _build_interface(interfaces, sink)
+    result.interface = iface
+    signatures = _signatures(units, iface, sink)
+    nets: list[nm.Net] = []
+    for b, loaded in units:
+        before = len(sink.errors)
+        net = _NetBuilder(b, iface, signatures, sink, loaded.display, start_delay).build()
+        if len(sink.errors) == before:
+            nets.append(net)
+    if not sink.has_errors and nets:
+        selector = build_selector([n for n in nets if n.activation is not None], iface, sink,
+                                  start_delay)
+        if selector is not None:
+            nets.append(selector)
+    result.nets = sorted(nets, key=lambda n: n.name) if not sink.has_errors else []
+    # Reading order within each file, files in the order given; file-less ones last.
+    order = {f: i for i, f in enumerate(dict.fromkeys(
+        d.span.file for d in sink.items if d.span is not None))}
+    result.diagnostics = sorted(sink.items, key=lambda d: (
+        (len(order), 0, 0) if d.span is None else (order[d.span.file], d.span.line, d.span.col)))
+    return result
+
+
+def _signatures(units: list[tuple[ast.Behaviour, _Loaded]], iface: Interface,
+                sink: Sink) -> dict[str, NetSignature]:
+    sigs: dict[str, NetSignature] = {
+        SELECTOR: NetSignature(SELECTOR, "selector", {}, True)}
+    first: dict[tuple[str, str], Span] = {}
+    for b, _ in units:
+        if b.name.name == SELECTOR:
+            sink.add(make("duplicate-name", b.name.span, what="net", name=SELECTOR,
+                          first="the generated selector"))
+            continue
+        if _duplicate(("behaviour", b.name.name), b.name.span, first, sink):
+            continue
+        quiet = Sink()  # input types are reported when the behaviour itself is lowered
+        sigs[b.name.name] = NetSignature(b.name.name, b.kind,
+                                         {i.name.name: input_type(i, iface, quiet)
+                                          for i in b.inputs}, b.forever)
+    return sigs

@@ -1,0 +1,88 @@
+"""The compiler's output folder: PNML files plus manifest.json, built, written and compared.
+
+`build_output` returns the exact bytes of every file (a builder); `write_output` puts them
+on disk and removes stale nets; `compare_output` says which files of a folder differ from a
+fresh compile (what `rulelang compile --check` and CI use).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from rulecore import __version__
+from rulecore.pnml import render_pnml
+from rulelang.compiler.compile import CompileResult
+
+MANIFEST = "manifest.json"
+MANIFEST_FORMAT = 1
+
+
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def build_output(result: CompileResult) -> dict[str, bytes]:
+    """File name -> bytes for every file of the output folder."""
+    files: dict[str, bytes] = {f"{net.name}.pnml": render_pnml(net) for net in result.nets}
+    nets = []
+    for net in result.nets:
+        entry = {"name": net.name, "file": f"{net.name}.pnml",
+                 "sha256": _sha(files[f"{net.name}.pnml"]), "kind": net.kind,
+                 "source": net.source_file or None,
+                 "source_sha256": _sha(result.sources[net.source_file].encode("utf-8"))
+                 if net.source_file in result.sources else None}
+        nets.append(entry)
+    events = {(e.name, e.topic, e.type) for n in result.nets for e in n.events}
+    commands = {(c.name, c.topic, c.type) for n in result.nets for c in n.commands}
+    manifest = {
+        "format": MANIFEST_FORMAT,
+        "compiler": f"rulelang {__version__}",
+        "nets": nets,
+        "start": sorted(n.name for n in result.nets if n.kind == "task"),
+        "events": [{"name": n, "topic": t, "type": ty} for n, t, ty in sorted(events)],
+        "commands": [{"name": n, "topic": t, "type": ty} for n, t, ty in sorted(commands)],
+    }
+    files[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=False) + "\n").encode("utf-8")
+    return files
+
+
+def _owned(out_dir: Path) -> set[str]:
+    """Files in `out_dir` that a compile produces (others are left alone)."""
+    if not out_dir.is_dir():
+        return set()
+    return {p.name for p in out_dir.iterdir() if p.suffix == ".pnml" or p.name == MANIFEST}
+
+
+def write_output(files: dict[str, bytes], out_dir: Path) -> list[str]:
+    """Write `files` into `out_dir`; remove nets no rule produces any more. Returns what
+    changed."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    changed = []
+    for name in sorted(_owned(out_dir) - set(files)):
+        (out_dir / name).unlink()
+        changed.append(f"removed {name}")
+    for name, data in sorted(files.items()):
+        path = out_dir / name
+        if not path.exists() or path.read_bytes() != data:
+            tmp = path.with_suffix(path.suffix + ".tmp")
+            tmp.write_bytes(data)
+            tmp.replace(path)
+            changed.append(f"wrote {name}")
+    return changed
+
+
+def compare_output(files: dict[str, bytes], out_dir: Path) -> list[tuple[str, str]]:
+    """(file, why) for every difference between `out_dir` and a fresh compile."""
+    diffs = []
+    present = _owned(out_dir)
+    for name in sorted(set(files) | present):
+        path = out_dir / name
+        if name not in present:
+            diffs.append((str(path), "missing"))
+        elif name not in files:
+            diffs.append((str(path), "no rule produces it any more"))
+        elif path.read_bytes() != files[name]:
+            diffs.append((str(path), "content differs"))
+    return diffs

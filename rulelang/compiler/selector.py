@@ -1,0 +1,123 @@
+"""The generated selector net (paper, Figs. 4-5), built from the behaviours' activations.
+
+    ini --(start delay)--> select
+    select --(activation of B, priority of B)--> run_B      [run B, start B's deadline]
+    run_B  --(end of B)------------------------> select     [back to the default behaviour]
+    run_B  --(timeout of B's deadline)---------> select     [kill B, tell the user]
+
+`select` restores the default behaviour (follow the path at the default speed) each time it
+is marked. Adding a rule file with an `activate` adds it here with no other change.
+"""
+
+from __future__ import annotations
+
+from rulecore import netmodel as nm
+from rulecore.diagnostics import Sink
+from rulecore.messages import make
+from rulelang.compiler.lower import Interface
+
+NAME = "selector"
+DEFAULT_COMMAND = "follow_path"
+ERROR_COMMAND = "user_error"
+DEFAULT_SPEED = 9.0  # m/s, overridable: {selector: {default_speed: ...}}
+CURRENT = "current"  # the paper's mainBhvr
+DEFAULT_BEHAVIOUR = "follow_path"
+
+
+def _prefixed(expr: nm.Expr, net: str) -> nm.Expr:
+    """A behaviour's activation expression, with its parameters renamed `net.param`."""
+    if isinstance(expr, nm.Ref):
+        if expr.kind == "param":
+            return nm.Ref("param", f"{net}.{expr.name}", expr.path)
+        return expr
+    if isinstance(expr, nm.Unary):
+        return nm.Unary(expr.op, _prefixed(expr.operand, net))
+    if isinstance(expr, nm.Binary):
+        return nm.Binary(expr.op, _prefixed(expr.left, net), _prefixed(expr.right, net))
+    if isinstance(expr, nm.Call):
+        return nm.Call(expr.fn, tuple(_prefixed(a, net) for a in expr.args))
+    return expr
+
+
+def _params_read(exprs: list[nm.Expr | None]) -> set[str]:
+    return {r.name for e in exprs for r in nm.refs_in(e) if r.kind == "param"}
+
+
+def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink,
+                   start_delay: float) -> nm.Net | None:
+    """The selector for `behaviours` (nets with an activation), or None if none has one."""
+    if not behaviours:
+        return None
+    missing = [c for c in (DEFAULT_COMMAND, ERROR_COMMAND) if c not in iface.commands]
+    for c in missing:
+        sink.add(make("unknown-command", None, name=c,
+                      hint="the generated selector needs it in the interface"))
+    if missing:
+        return None
+    follow = iface.commands[DEFAULT_COMMAND]
+    error = iface.commands[ERROR_COMMAND]
+    pid = {n: nm.place_id(NAME, n) for n in ("ini", "select")}
+    places = [
+        nm.Place(pid["ini"], "ini", initial=True,
+                 entry=(nm.StartTimer("ini", nm.Const(start_delay)),)),
+        nm.Place(pid["select"], "select", entry=(
+            nm.SetGlobal(CURRENT, nm.Const(DEFAULT_BEHAVIOUR)),
+            nm.Publish(follow.name, follow.topic, follow.type,
+                       ((("data",), nm.Ref("param", "default_speed")),)),
+        )),
+    ]
+    transitions = [nm.Transition(nm.transition_id(NAME, "ini_timeout"), "ini_timeout",
+                                 (pid["ini"],), (pid["select"],), nm.TimeoutTrigger("ini"))]
+    params = [nm.Param("default_speed", "float", DEFAULT_SPEED)]
+    events: dict[str, nm.EventBinding] = {}
+    # Highest priority first, so the selector reads in the order it decides.
+    ordered = sorted(behaviours, key=lambda n: (-n.activation.priority, n.name))  # type: ignore[union-attr]
+    for b in ordered:
+        act = b.activation
+        assert act is not None
+        run_place = nm.place_id(NAME, f"run_{b.name}")
+        deadline_timer = f"{b.name}_deadline"
+        guard = None if act.trigger.guard is None else _prefixed(act.trigger.guard, b.name)
+        places.append(nm.Place(run_place, f"run_{b.name}", entry=(
+            nm.SetGlobal(CURRENT, nm.Const(b.name)),
+            nm.RunNet(b.name, tuple((n, _prefixed(v, b.name)) for n, v in act.args)),
+            nm.StartTimer(deadline_timer, _prefixed(act.timeout, b.name)),
+        ), source=act.source))
+        transitions += [
+            nm.Transition(nm.transition_id(NAME, f"activate_{b.name}"), f"activate_{b.name}",
+                          (pid["select"],), (run_place,),
+                          nm.MessageTrigger(act.trigger.event, guard), (), act.priority,
+                          act.source),
+            nm.Transition(nm.transition_id(NAME, f"{b.name}_ended"), f"{b.name}_ended",
+                          (run_place,), (pid["select"],), nm.EndedTrigger(b.name),
+                          source=act.source),
+            nm.Transition(nm.transition_id(NAME, f"{b.name}_timeout"), f"{b.name}_timeout",
+                          (run_place,), (pid["select"],), nm.TimeoutTrigger(deadline_timer),
+                          (nm.KillNet(b.name),
+                           nm.Publish(error.name, error.topic, error.type, (
+                               (("data",), nm.Const(
+                                   f"behaviour {b.name} did not reach END before its "
+                                   "deadline; it was killed and the car follows the path")),
+                           ))), source=act.source),
+        ]
+        read = _params_read([act.trigger.guard, act.timeout, *(v for _, v in act.args)])
+        params += [nm.Param(f"{b.name}.{p.name}", p.type, p.default, p.source)
+                   for p in b.params if p.name in read]
+        for r in nm.refs_in(act.trigger.guard) + [r for _, v in act.args for r in nm.refs_in(v)]:
+            if r.kind == "event":
+                events[r.name] = iface.events[r.name]
+        events[act.trigger.event] = iface.events[act.trigger.event]
+    return nm.Net(
+        name=NAME,
+        kind="selector",
+        places=tuple(places),
+        transitions=tuple(transitions),
+        forever=True,
+        doc="Generated: starts the behaviour the traffic situation calls for, waits for its "
+            "END, kills it on its deadline and falls back to following the path.",
+        events=tuple(events[e] for e in sorted(events)),
+        commands=tuple(sorted((follow, error), key=lambda c: c.name)),
+        params=tuple(params),
+        variables=(nm.Variable(CURRENT, "string", DEFAULT_BEHAVIOUR),),
+        source_file="",
+    )
