@@ -412,7 +412,7 @@ def main() -> int:
     stdout_fd = os.dup(1)
     os.dup2(2, 1)
     disp: Proc = start_dispatcher(workdir, nets, log, use_sim_time=True, start="start,soak")
-    from dispatcher.ros.node import RosSession
+    from dispatcher.ros.client import RosSession
 
     ros = RosSession("rulelang_soak")
     memory: list[tuple[float, float]] = []

@@ -142,7 +142,7 @@ def simcar_argv(scenario: Path, *extra: str) -> list[str]:
 def probe() -> Iterator[Any]:
     """This test process's own ROS node (through the project's ROS port), for publishing
     requests and watching the dispatcher's topics and the ROS graph."""
-    from dispatcher.ros.node import RosSession
+    from dispatcher.ros.client import RosSession
 
     session = RosSession(f"rulelang_test_probe_{os.getpid()}")
     yield session

@@ -21,10 +21,8 @@ from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
 from dispatcher.engine import records
 from dispatcher.engine.executive import Effect, Engine, ParamError, ProgramError, Status
 from dispatcher.log.mcaplog import Decoder, LogError, read_log
+from dispatcher.log.protocol import INTERNAL_PREFIX, T_CONFIG, T_DROPPED, T_KILL, T_RUN, T_STATUS
 
-T_RUN, T_KILL, T_CONFIG = "/rulelang/run", "/rulelang/kill", "/rulelang/config"
-T_STATUS, T_DROPPED = "/rulelang/status", "/rulelang/dropped"
-INTERNAL_PREFIX = "/rulelang/"
 SPEED_TOPICS = {"/local_nav/follow_path": "follow path", "/local_nav/max_speed": "max speed"}
 STOP_TOPICS = {"/local_nav/stop_at": "stop at line", "/local_nav/emergency_stop": "emergency stop"}
 

@@ -41,7 +41,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -61,7 +60,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
 from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
@@ -75,30 +73,26 @@ from dispatcher.engine.executive import (
     Status,
 )
 from dispatcher.log.mcaplog import LogError, LogWriter, bag_file, was_finished
+from dispatcher.log.protocol import (
+    T_CONFIG,
+    T_DROPPED,
+    T_KILL,
+    T_RELOAD,
+    T_RELOAD_RESULT,
+    T_RUN,
+    T_SNAPSHOT,
+    T_STATUS,
+    TOPIC_TYPES,
+)
 from dispatcher.ros import convert
+from dispatcher.ros.qos import LATCHED, RELIABLE, STATUS_QOS
 
 NODE_NAME = "rulelang_dispatcher"
-T_RUN, T_KILL, T_RELOAD = "/rulelang/run", "/rulelang/kill", "/rulelang/reload"
-T_STATUS, T_SNAPSHOT = "/rulelang/status", "/rulelang/snapshot"
-T_RELOAD_RESULT, T_DROPPED, T_CONFIG = ("/rulelang/reload_result", "/rulelang/dropped",
-                                        "/rulelang/config")
-M = "rulelang_msgs/msg/"
-TOPIC_TYPES = {T_RUN: M + "RunRequest", T_KILL: M + "KillRequest", T_RELOAD: M + "ReloadRequest",
-               T_STATUS: M + "NetStatus", T_SNAPSHOT: M + "Snapshot",
-               T_RELOAD_RESULT: M + "ReloadResult", T_DROPPED: M + "Dropped",
-               T_CONFIG: "std_msgs/msg/String"}
-
-RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST)
-STATUS_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
-                        history=HistoryPolicy.KEEP_LAST)
 SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
 # No QoS-event handlers (rclpy's default adds one waitable per endpoint to every executor
 # wait, which costs more than the rest of a reaction); incompatible QoS shows in `ros2 doctor`.
 PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class StartupError(Exception):
@@ -531,129 +525,6 @@ class Dispatcher:
             self.log.close()
 
 
-# --------------------------------------------------------------------------- a small ROS port
-
-
-class RosSession:
-    """A plain-dict view of one rclpy node, for the other processes of the project (the
-    simulated car, tools): publish and subscribe by topic and type name, timers, the clock.
-    Keeps rclpy inside this module; the callers never see a message object."""
-
-    def __init__(self, name: str, *, use_sim_time: bool = False,
-                 args: list[str] | None = None) -> None:
-        ros_env.require_messages()
-        if not rclpy.ok():
-            rclpy.init(args=args)
-        self.node = Node(name)
-        if use_sim_time:
-            self.node.set_parameters([rclpy.parameter.Parameter(
-                "use_sim_time", rclpy.parameter.Parameter.Type.BOOL, True)])
-        self._pubs: dict[str, Any] = {}
-        self._clock_pub: Any = None
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-
-    def publisher(self, topic: str, type_: str) -> Callable[[dict[str, Any]], None]:
-        """A function publishing a dict on `topic` (raises ConvertError for a bad dict)."""
-        pub = self._pubs.get(topic)
-        if pub is None:
-            pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE)
-            self._pubs[topic] = pub
-
-        def publish(fields: dict[str, Any]) -> None:
-            pub.publish(convert.dict_to_msg(type_, fields))
-
-        return publish
-
-    def publish_raw(self, topic: str, type_: str, data: bytes) -> None:
-        """Publish already-serialized bytes (tests use it to send a malformed message)."""
-        self.publisher(topic, type_)
-        self._pubs[topic].publish(data)
-
-    def wait_matched(self, topic: str, timeout: float = 30.0) -> bool:
-        """Wait until a subscriber of `topic` has matched our publisher (DDS discovery)."""
-        return self.spin_until(lambda: self.subscriber_count(topic) > 0, timeout)
-
-    def subscribe(self, topic: str, type_: str, callback: Callable[[dict[str, Any]], None],
-                  latched: bool = False) -> None:
-        """`latched`: also receive what a transient-local publisher (the snapshot) last sent."""
-        self.node.create_subscription(convert.message_class(type_), topic,
-                                      lambda m: callback(convert.msg_to_dict(m)),
-                                      LATCHED if latched else RELIABLE)
-
-    def subscriber_count(self, topic: str) -> int:
-        pub = self._pubs.get(topic)
-        return int(pub.get_subscription_count()) if pub is not None else \
-            int(self.node.count_subscribers(topic))
-
-    def node_subscriptions(self, node_name: str, namespace: str = "/") -> dict[str, str]:
-        """The topics another node subscribes to now (from the ROS graph), with their types."""
-        try:
-            pairs = self.node.get_subscriber_names_and_types_by_node(node_name, namespace)
-        except Exception:  # noqa: BLE001 - the node is not (yet) in the graph
-            return {}
-        return {topic: types[0] for topic, types in pairs}
-
-    def publish_clock(self, seconds: float) -> None:
-        """Drive /clock (for nodes with use_sim_time)."""
-        if self._clock_pub is None:
-            self._clock_pub = self.node.create_publisher(
-                convert.message_class("rosgraph_msgs/msg/Clock"), "/clock",
-                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-        self._clock_pub.publish(convert.dict_to_msg("rosgraph_msgs/msg/Clock",
-                                                    {"clock": records.time_fields(seconds)}))
-
-    def now(self) -> float:
-        """The node clock (ROS time, or /clock time with use_sim_time), in seconds."""
-        return float(self.node.get_clock().now().nanoseconds) / 1e9
-
-    def every(self, seconds: float, callback: Callable[[], None]) -> None:
-        """A periodic callback on the steady clock."""
-        self.node.create_timer(seconds, callback, clock=self._steady)
-
-    def spin_once(self, timeout: float = 0.05) -> None:
-        rclpy.spin_once(self.node, timeout_sec=timeout)
-
-    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while not done():
-            if time.monotonic() > end:
-                return False
-            rclpy.spin_once(self.node, timeout_sec=0.02)
-        return True
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        rclpy.try_shutdown()
-
-
-# --------------------------------------------------------------------------- live monitor
-
-
-def watch_status(feed: Any, stop: threading.Event) -> None:
-    """The live source of `rulelang monitor --live` (docs/monitor.md): follow the dispatcher's
-    /rulelang/status and its latched /rulelang/snapshot (a late joiner gets the last one at
-    once) and push every message, as a plain dict, into `feed` until `stop` is set. Runs in
-    the monitor's thread on a node and executor of its own."""
-    ros_env.require_messages()
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    node = Node(f"rulelang_monitor_{os.getpid()}", context=context,
-                start_parameter_services=False)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        node.create_subscription(convert.message_class(TOPIC_TYPES[T_STATUS]), T_STATUS,
-                                 lambda m: feed.status(convert.msg_to_dict(m)), STATUS_QOS)
-        node.create_subscription(convert.message_class(TOPIC_TYPES[T_SNAPSHOT]), T_SNAPSHOT,
-                                 lambda m: feed.snapshot(convert.msg_to_dict(m)), LATCHED)
-        while not stop.is_set() and context.ok():
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-
-
 # --------------------------------------------------------------------------- entry points
 
 
@@ -688,36 +559,6 @@ def main(argv: list[str] | None = None) -> int:
         if rclpy.ok():
             rclpy.try_shutdown()
     return code
-
-
-def request_reload(path: str, timeout: float = 20.0) -> dict[str, Any] | None:
-    """Ask a running dispatcher to reload `path` and wait for its answer (`rulelang deploy
-    --reload`); None if no answer came within `timeout` seconds."""
-    ros_env.require_messages()
-    rclpy.init()
-    node = Node(f"rulelang_deploy_{os.getpid()}")
-    answer: list[dict[str, Any]] = []
-    request_id = f"deploy-{os.getpid()}-{time.time_ns()}"
-    try:
-        node.create_subscription(
-            convert.message_class(TOPIC_TYPES[T_RELOAD_RESULT]), T_RELOAD_RESULT,
-            lambda m: answer.append(convert.msg_to_dict(m))
-            if m.request_id == request_id else None, STATUS_QOS)
-        pub = node.create_publisher(convert.message_class(TOPIC_TYPES[T_RELOAD]), T_RELOAD,
-                                    RELIABLE)
-        msg = convert.dict_to_msg(TOPIC_TYPES[T_RELOAD], {"path": path,
-                                                          "request_id": request_id})
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not pub.get_subscription_count():
-            rclpy.spin_once(node, timeout_sec=0.05)
-        if pub.get_subscription_count():
-            pub.publish(msg)
-        while time.monotonic() < end and not answer:
-            rclpy.spin_once(node, timeout_sec=0.05)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return answer[0] if answer else None
 
 
 if __name__ == "__main__":

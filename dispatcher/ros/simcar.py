@@ -12,7 +12,7 @@ the dispatcher's timers scale with it; it holds the clock at 0 until the dispatc
 the scenario's first topic. `--clock follow` follows another simcar's /clock (to split the
 modules over processes with `--modules`, e.g. to kill one); `--clock wall` uses real time.
 
-Talks ROS only through `dispatcher.ros.node.RosSession` (the one rclpy module).
+Talks ROS only through `dispatcher.ros.client.RosSession` (the one rclpy module).
 """
 
 from __future__ import annotations
@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rulelang-simcar: unknown module(s) {', '.join(sorted(modules - set(MODULES)))}",
               file=sys.stderr)
         return 2
-    from dispatcher.ros.node import RosSession
+    from dispatcher.ros.client import RosSession
 
     ros = RosSession(args.name, use_sim_time=args.clock == "follow",
                      args=["rulelang-simcar", *ros_args])

@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     # The only module that talks ROS 2; imported by name because rclpy is untyped and stays
     # out of the strictly type-checked code.
-    ros_node = importlib.import_module("dispatcher.ros.node")
+    ros_node = importlib.import_module("dispatcher.ros.client")
     answer = ros_node.request_reload(str(args.target), timeout=args.timeout)
     if answer is None:
         print(f"rulelang deploy: no dispatcher answered within {args.timeout:g} s",

@@ -38,13 +38,13 @@ def _live_thread(feed: LiveFeed, stop: threading.Event) -> None:
     """The live source: the ROS 2 adapter of the dispatcher's node module (the only module
     allowed to import rclpy) pushes into `feed` until `stop` is set."""
     try:
-        ros_node = importlib.import_module("dispatcher.ros.node")
+        ros_node = importlib.import_module("dispatcher.ros.client")
     except Exception as exc:  # noqa: BLE001 - ROS missing or broken: say so on the page
-        feed.error = f"live mode needs ROS 2 (dispatcher.ros.node): {exc}"
+        feed.error = f"live mode needs ROS 2 (dispatcher.ros.client): {exc}"
         return
     watch = getattr(ros_node, "watch_status", None)
     if watch is None:
-        feed.error = ("this dispatcher has no dispatcher.ros.node.watch_status(feed, stop) "
+        feed.error = ("this dispatcher has no dispatcher.ros.client.watch_status(feed, stop) "
                       "yet; see docs/monitor.md")
         return
     feed.connected = True

@@ -24,12 +24,12 @@ from typing import Any, Literal
 
 from dispatcher.engine.expr import EvalError, ExprError, Scope, compile_expr
 from dispatcher.engine.records import cause_of
+from dispatcher.log.protocol import INTERNAL_PREFIX
 from rulecore.netmodel import EventBinding, Net
 
 MAX_TRACE_BYTES = 256 * 1024 * 1024
 STATUS_TYPE = "rulelang_msgs/msg/NetStatus"
 SNAPSHOT_TYPE = "rulelang_msgs/msg/Snapshot"
-INTERNAL_PREFIX = "/rulelang/"
 # Commands that set the speed the car may go (their `data` field, m/s), and those that stop it.
 SPEED_COMMANDS = ("follow_path", "reduce_speed")
 STOP_COMMANDS = ("stop_at_line", "emergency_stop")
