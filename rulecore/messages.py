@@ -36,6 +36,7 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "bad-message-type": ("error", "{type!r} is not a ROS 2 message type name",
                          "write it as package/msg/Type"),
     "bad-topic": ("error", "{topic!r} is not a valid ROS 2 topic name", "{hint}"),
+    "bad-qos": ("error", "{what}", "{hint}"),
     "one-behaviour-per-file": ("error", "a file holds one behaviour or task; {name!r} is the "
                                "second one here", "move it to a file of its own"),
     "file-name-mismatch": ("error", "behaviour {name!r} is in file {file!r}",

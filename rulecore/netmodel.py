@@ -187,6 +187,42 @@ Trigger = MessageTrigger | TimeoutTrigger | EndedTrigger | ImmediateTrigger
 # --------------------------------------------------------------------------- declarations
 
 
+Reliability = Literal["reliable", "best_effort"]
+Durability = Literal["volatile", "transient_local"]
+
+
+@dataclass(frozen=True, slots=True)
+class Qos:
+    """The QoS of one binding: a named profile and what the interface overrides of it.
+    `resolved()` gives the three policies the endpoint is made with."""
+
+    profile: str = "default"
+    reliability: Reliability | None = None
+    durability: Durability | None = None
+    depth: int | None = None
+
+    def resolved(self) -> tuple[Reliability, Durability, int]:
+        base = QOS_PROFILES[self.profile]
+        return (self.reliability or base[0], self.durability or base[1],
+                base[2] if self.depth is None else self.depth)
+
+
+# The named profiles of the interface language: rclpy's qos_profile_sensor_data and
+# qos_profile_system_default (keep-last 10), and the latched profile ROS 2 users know from
+# `ros2 topic pub --qos-durability transient_local` (keep-last 1). History is always keep-last.
+QOS_PROFILES: dict[str, tuple[Reliability, Durability, int]] = {
+    "default": ("reliable", "volatile", 10),
+    "sensor_data": ("best_effort", "volatile", 5),
+    "latched": ("reliable", "transient_local", 1),
+}
+QOS_SETTINGS: dict[str, tuple[str, ...]] = {
+    "reliability": ("reliable", "best_effort"),
+    "durability": ("volatile", "transient_local"),
+    "depth": (),  # a positive integer, at most MAX_QOS_DEPTH
+}
+MAX_QOS_DEPTH = 10_000  # messages kept; deeper is a mistake (or a hostile net file)
+
+
 @dataclass(frozen=True, slots=True)
 class EventBinding:
     """A named event: messages of `type` on `topic`, optionally only those where `where` holds
@@ -198,6 +234,7 @@ class EventBinding:
     where: Expr | None = None
     module: str = ""
     source: SourceRef | None = None
+    qos: Qos | None = None  # None: the interface says nothing, the dispatcher's default
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,6 +244,7 @@ class CommandBinding:
     type: str
     module: str = ""
     source: SourceRef | None = None
+    qos: Qos | None = None
 
 
 @dataclass(frozen=True, slots=True)

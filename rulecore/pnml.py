@@ -19,6 +19,9 @@ from lxml import etree
 
 from rulecore import __version__
 from rulecore.netmodel import (
+    MAX_QOS_DEPTH,
+    QOS_PROFILES,
+    QOS_SETTINGS,
     Action,
     Activation,
     Binary,
@@ -41,6 +44,7 @@ from rulecore.netmodel import (
     Place,
     Property,
     Publish,
+    Qos,
     Ref,
     RunNet,
     Scalar,
@@ -201,6 +205,20 @@ def _name(parent: etree._Element, text: str) -> None:
     etree.SubElement(etree.SubElement(parent, _P + "name"), _P + "text").text = text
 
 
+def _write_qos(parent: etree._Element, qos: Qos | None) -> None:
+    """The profile and only what the rule overrides of it (so a net reads back equal)."""
+    if qos is None:
+        return
+    attrs = {"profile": qos.profile}
+    if qos.reliability is not None:
+        attrs["reliability"] = qos.reliability
+    if qos.durability is not None:
+        attrs["durability"] = qos.durability
+    if qos.depth is not None:
+        attrs["depth"] = str(qos.depth)
+    _el(parent, "qos", **attrs)
+
+
 def _write_net_info(parent: etree._Element, net: Net) -> None:
     info = _el(_toolspecific(parent), "net", kind=net.kind, forever=_scalar_text(net.forever),
                source_file=net.source_file)
@@ -211,10 +229,12 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
         node = _el(info, "event", name=e.name, topic=e.topic, type=e.type, module=e.module)
         if e.where is not None:
             _write_expr(_el(node, "where"), e.where)
+        _write_qos(node, e.qos)
         _write_source(node, e.source)
     for c in net.commands:
-        _write_source(_el(info, "command", name=c.name, topic=c.topic, type=c.type,
-                          module=c.module), c.source)
+        node = _el(info, "command", name=c.name, topic=c.topic, type=c.type, module=c.module)
+        _write_qos(node, c.qos)
+        _write_source(node, c.source)
     for p in net.params:
         _write_source(_el(info, "param", name=p.name, type=p.type,
                           default=_scalar_text(p.default)), p.source)
@@ -580,7 +600,7 @@ def _read_net(net_el: etree._Element) -> Net:
         doc=(_one(info, "doc").text or "") if _one(info, "doc") is not None else "",  # type: ignore[union-attr]
         events=tuple(_read_event(e) for e in _children(info, "event")),
         commands=tuple(CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
-                                      c.get("module", ""), _read_source(c))
+                                      c.get("module", ""), _read_source(c), _read_qos(c))
                        for c in _children(info, "command")),
         params=tuple(_read_param(p) for p in _children(info, "param")),
         variables=tuple(_read_variable(v) for v in _children(info, "variable")),
@@ -654,7 +674,33 @@ def _read_transitions(els: list[etree._Element], arcs: list[etree._Element],
 def _read_event(e: etree._Element) -> EventBinding:
     return EventBinding(_req(e, "name"), _req(e, "topic"), _req(e, "type"),
                         _read_single_expr(_one(e, "where")), e.get("module", ""),
-                        _read_source(e))
+                        _read_source(e), _read_qos(e))
+
+
+def _read_qos(binding: etree._Element) -> Qos | None:
+    el = _one(binding, "qos")
+    if el is None:
+        return None
+    profile = el.get("profile", "default")
+    if profile not in QOS_PROFILES:
+        raise PnmlError("pnml-ext", f"unknown QoS profile {profile!r}", line=_line(el))
+    values: dict[str, Any] = {}
+    for key, allowed in QOS_SETTINGS.items():
+        value = el.get(key)
+        if value is None:
+            continue
+        if key == "depth":
+            if not value.isdigit() or not 1 <= int(value) <= MAX_QOS_DEPTH:
+                raise PnmlError("pnml-ext", f"QoS depth {value!r} is not an integer in "
+                                f"1..{MAX_QOS_DEPTH}", line=_line(el))
+            values[key] = int(value)
+        elif value not in allowed:
+            raise PnmlError("pnml-ext", f"QoS {key} {value!r} is not one of "
+                            f"{', '.join(allowed)}", line=_line(el))
+        else:
+            values[key] = value
+    return Qos(profile, values.get("reliability"), values.get("durability"),
+               values.get("depth"))
 
 
 def _read_param(p: etree._Element) -> Param:

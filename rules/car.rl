@@ -25,13 +25,13 @@ interface car {
     event unknown_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color != "red" and color != "amber" and color != "green"
     event left_lane : rulelang_msgs/msg/LaneInfo on /event_monitor/left_lane
     # Speed of the car in front, m/s.
-    event front_car : std_msgs/msg/Float64 on /event_monitor/front_car_speed
+    event front_car : std_msgs/msg/Float64 on /event_monitor/front_car_speed qos sensor_data
     command watch : rulelang_msgs/msg/MonitorRequest on /event_monitor/request
   }
 
   module local_nav {
     # The car's current speed, m/s.
-    event velocity : std_msgs/msg/Float64 on /local_nav/velocity
+    event velocity : std_msgs/msg/Float64 on /local_nav/velocity qos sensor_data
     # "left" or "right" once a lane change is complete.
     event lane_switched : std_msgs/msg/String on /local_nav/lane_switched
     # Follow the planned path at up to `data` m/s.
@@ -44,7 +44,7 @@ interface car {
   }
 
   module localization {
-    event pose : geometry_msgs/msg/PoseStamped on /localization/pose
+    event pose : geometry_msgs/msg/PoseStamped on /localization/pose qos sensor_data
   }
 
   module user_gui {

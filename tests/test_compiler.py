@@ -345,3 +345,41 @@ def test_the_manifest_lists_nets_hashes_and_every_topic(shipped: CompileResult) 
     assert "/event_monitor/pedestrian" in topics and "/localization/pose" in topics
     assert {"name": "stop_at_line", "topic": "/local_nav/stop_at",
             "type": "rulelang_msgs/msg/StopAt"} in manifest["commands"]
+
+
+def test_a_bindings_qos_is_carried_into_the_net_and_reads_back(tmp_path: Path) -> None:
+    (tmp_path / "car.rl").write_text(
+        'interface car {\n  module m {\n'
+        '    event seen : std_msgs/msg/Bool on /seen qos sensor_data(depth = 20)\n'
+        '    event go : std_msgs/msg/Empty on /go\n'
+        '    command say : std_msgs/msg/String on /say qos latched\n  }\n}\n')
+    (tmp_path / "t.rl").write_text('import car\ntask t {\n  initial state a {\n'
+                                   '    entry do send say(data = "hi")\n'
+                                   '    on seen -> b\n  }\n  state b { on go -> END }\n}\n')
+    result = compile_paths([tmp_path / "t.rl"])
+    assert result.ok, [str(d) for d in result.diagnostics]
+    net = _net(result, "t")
+    seen, go = net.event("seen"), net.event("go")
+    say = net.command("say")
+    assert seen is not None and go is not None and say is not None
+    assert seen.qos == nm.Qos("sensor_data", depth=20)
+    assert seen.qos.resolved() == ("best_effort", "volatile", 20)
+    assert go.qos is None
+    assert say.qos is not None and say.qos.resolved() == ("reliable", "transient_local", 1)
+    data = build_output(result)["t.pnml"]
+    assert validate(parse_document(data)) == []
+    assert read_pnml(data)[0] == net
+
+
+@pytest.mark.parametrize("attrs", ['profile="fast"', 'reliability="sometimes"',
+                                   'depth="0"', 'depth="99999999"', 'depth="x"'])
+def test_a_net_file_with_a_bad_qos_is_refused_with_a_code(attrs: str) -> None:
+    from rulecore.pnml import PnmlError, render_pnml
+
+    net = nm.Net("n", "task", (nm.Place("n.p.a", "a", initial=True),), (),
+                 events=(nm.EventBinding("e", "/e", "std_msgs/msg/Bool",
+                                         qos=nm.Qos("sensor_data")),))
+    data = render_pnml(net).replace(b'profile="sensor_data"', attrs.encode())
+    with pytest.raises(PnmlError) as err:
+        read_pnml(data)
+    assert err.value.code == "pnml-ext"

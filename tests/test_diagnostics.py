@@ -180,3 +180,19 @@ def test_finally_on_a_net_that_never_ends_is_an_error(rules: Path) -> None:
     ds = diagnose(rules, "t", "import car\ntask t {\n  forever\n  finally { send user_info(data = \"x\") }\n"
                               "  state s { on pose -> s }\n}\n")
     assert [where(d) for d in ds] == [("finally-on-forever", 2, 6)]
+
+
+def test_qos_mistakes_are_reported_where_they_are_written(rules: Path) -> None:
+    (rules / "extra.rl").write_text(
+        "interface extra {\n  module m {\n"
+        "    event e1 : std_msgs/msg/Bool on /a qos fast\n"
+        "    event e2 : std_msgs/msg/Bool on /b qos(reliability = sometimes, depth = 0)\n"
+        "    command c1 : std_msgs/msg/Bool on /c qos latched(colour = red, depth = 2,"
+        " depth = 3)\n"
+        "    event e3 : std_msgs/msg/Bool on /d qos sensor_data where data\n"
+        "    event e4 : std_msgs/msg/Bool on /d where not data\n  }\n}\n")
+    ds = compile_paths([rules / "extra.rl"]).diagnostics
+    assert [where(d) for d in ds] == [("bad-qos", 3, 44), ("bad-qos", 4, 58),
+                                      ("bad-qos", 4, 77), ("bad-qos", 5, 54),
+                                      ("bad-qos", 5, 79), ("bad-qos", 7, 5)]
+    assert "sensor_data" in (ds[0].help or "")

@@ -7,6 +7,7 @@ behaviours' activations. It collects every diagnostic; nets with errors are not 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -153,13 +154,16 @@ def _build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Int
                 continue
             _check_binding(ev.type, ev.topic, iface, sink)
             iface.events[ev.name.name] = nm.EventBinding(
-                ev.name.name, ev.topic.name, ev.type.name, None, ev.module, _ref(ev.span))
+                ev.name.name, ev.topic.name, ev.type.name, None, ev.module, _ref(ev.span),
+                _qos(ev.qos, sink))
         for cmd in unit.commands:
             if _duplicate(("command", cmd.name.name), cmd.name.span, first, sink):
                 continue
             _check_binding(cmd.type, cmd.topic, iface, sink)
             iface.commands[cmd.name.name] = nm.CommandBinding(
-                cmd.name.name, cmd.topic.name, cmd.type.name, cmd.module, _ref(cmd.span))
+                cmd.name.name, cmd.topic.name, cmd.type.name, cmd.module, _ref(cmd.span),
+                _qos(cmd.qos, sink))
+    _check_topic_qos(iface, sink)
     # `where` filters are lowered once every event is known (they may read other events).
     for unit, _ in decls:
         for ev in unit.events:
@@ -167,10 +171,67 @@ def _build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Int
             if ev.where is None or binding is None or binding.source != _ref(ev.span):
                 continue
             lowerer = Lowerer(Scope(iface, own_event=ev.name.name), sink)
-            iface.events[ev.name.name] = nm.EventBinding(
-                binding.name, binding.topic, binding.type, lowerer.guard(ev.where),
-                binding.module, binding.source)
+            iface.events[ev.name.name] = dataclasses.replace(
+                binding, where=lowerer.guard(ev.where))
     return iface
+
+
+def _check_topic_qos(iface: Interface, sink: Sink) -> None:
+    """The dispatcher has one endpoint per topic: bindings that share a topic (events split
+    by `where`) must agree on its QoS."""
+    for bindings in (list(iface.events.values()), list(iface.commands.values())):
+        first: dict[str, nm.EventBinding | nm.CommandBinding] = {}
+        for b in bindings:
+            other = first.setdefault(b.topic, b)
+            if other is not b and (other.qos or nm.Qos()).resolved() != \
+                    (b.qos or nm.Qos()).resolved() and b.source is not None:
+                sink.add(make("bad-qos", Span.point(b.source.file, b.source.line,
+                                                    b.source.col),
+                              what=f"{b.name!r} and {other.name!r} share topic {b.topic} "
+                              "with different QoS",
+                              hint="the dispatcher has one endpoint per topic: give both the "
+                              "same qos"))
+
+
+def _qos(decl: ast.QosDecl | None, sink: Sink) -> nm.Qos | None:
+    """A binding's `qos ...` clause as the net model's Qos; bad parts are reported and left
+    at the profile's value."""
+    if decl is None:
+        return None
+    profile = "default"
+    if decl.profile is not None:
+        if decl.profile.name in nm.QOS_PROFILES:
+            profile = decl.profile.name
+        else:
+            sink.add(make("bad-qos", decl.profile.span,
+                          what=f"unknown QoS profile {decl.profile.name!r}",
+                          hint="profiles: " + ", ".join(nm.QOS_PROFILES)))
+    values: dict[str, str | int] = {}
+    for s in decl.settings:
+        key, value = s.name.name, s.value.name
+        if key not in nm.QOS_SETTINGS:
+            sink.add(make("bad-qos", s.name.span, what=f"unknown QoS setting {key!r}",
+                          hint="settings: " + ", ".join(nm.QOS_SETTINGS)))
+        elif key in values:
+            sink.add(make("bad-qos", s.name.span, what=f"QoS setting {key!r} is given twice",
+                          hint="give each setting once"))
+        elif key == "depth":
+            if not value.isdigit() or not 1 <= int(value) <= nm.MAX_QOS_DEPTH:
+                sink.add(make("bad-qos", s.value.span,
+                              what=f"QoS depth {value!r} is not an integer in "
+                              f"1..{nm.MAX_QOS_DEPTH}",
+                              hint="the history depth: how many messages are kept, e.g. 10"))
+            else:
+                values[key] = int(value)
+        elif value not in nm.QOS_SETTINGS[key]:
+            sink.add(make("bad-qos", s.value.span, what=f"{key} {value!r} is not a QoS {key}",
+                          hint=f"{key}: " + " or ".join(nm.QOS_SETTINGS[key])))
+        else:
+            values[key] = value
+    depth = values.get("depth")
+    return nm.Qos(profile, values.get("reliability"),  # type: ignore[arg-type]
+                  values.get("durability"),  # type: ignore[arg-type]
+                  depth if isinstance(depth, int) else None)
 
 
 def _duplicate(key: tuple[str, str], span: Span, first: dict[tuple[str, str], Span],

@@ -10,8 +10,10 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import Any
 
 from rulecore import __version__
+from rulecore import netmodel as nm
 from rulecore.pnml import render_pnml
 from rulelang.compiler.compile import CompileResult
 
@@ -34,18 +36,29 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
                  "source_sha256": _sha(result.sources[net.source_file].encode("utf-8"))
                  if net.source_file in result.sources else None}
         nets.append(entry)
-    events = {(e.name, e.topic, e.type) for n in result.nets for e in n.events}
-    commands = {(c.name, c.topic, c.type) for n in result.nets for c in n.commands}
+    events = {(e.name, e.topic, e.type, e.qos) for n in result.nets for e in n.events}
+    commands = {(c.name, c.topic, c.type, c.qos) for n in result.nets for c in n.commands}
     manifest = {
         "format": MANIFEST_FORMAT,
         "compiler": f"rulelang {__version__}",
         "nets": nets,
         "start": sorted(n.name for n in result.nets if n.kind == "task"),
-        "events": [{"name": n, "topic": t, "type": ty} for n, t, ty in sorted(events)],
-        "commands": [{"name": n, "topic": t, "type": ty} for n, t, ty in sorted(commands)],
+        "events": [_binding_entry(*b) for b in sorted(events, key=lambda b: b[:3])],
+        "commands": [_binding_entry(*b) for b in sorted(commands, key=lambda b: b[:3])],
     }
     files[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=False) + "\n").encode("utf-8")
     return files
+
+
+def _binding_entry(name: str, topic: str, type_: str, qos: nm.Qos | None) -> dict[str, Any]:
+    """A binding in the manifest; a declared QoS is given resolved, for tools that do not
+    know the profiles."""
+    entry: dict[str, Any] = {"name": name, "topic": topic, "type": type_}
+    if qos is not None:
+        reliability, durability, depth = qos.resolved()
+        entry["qos"] = {"profile": qos.profile, "reliability": reliability,
+                        "durability": durability, "history": "keep_last", "depth": depth}
+    return entry
 
 
 def _owned(out_dir: Path) -> set[str]:

@@ -311,6 +311,24 @@ class Behaviour:
 
 
 @dataclass(frozen=True, slots=True)
+class QosSetting:
+    """`reliability = best_effort` in a binding's `qos(...)`: the value as written."""
+
+    name: Ident
+    value: Ident
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class QosDecl:
+    """`qos sensor_data(depth = 10)`: a profile (None: `default`) and overrides."""
+
+    profile: Ident | None
+    settings: tuple[QosSetting, ...]
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
 class EventDecl:
     name: Ident
     type: Ident
@@ -318,6 +336,7 @@ class EventDecl:
     where: Expr | None
     module: str
     span: Span
+    qos: QosDecl | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -327,6 +346,7 @@ class CommandDecl:
     topic: Ident
     module: str
     span: Span
+    qos: QosDecl | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -254,14 +254,26 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
         return tuple(dataclasses.replace(b, module=str(name)) for b in bindings)
 
     def event_decl(self, meta: Meta, name: Token, type_: Token, topic: Token,
-                   where: ast.Expr | None) -> ast.EventDecl:
+                   qos: ast.QosDecl | None, where: ast.Expr | None) -> ast.EventDecl:
         return ast.EventDecl(self._ident(name), self._ident(type_), self._ident(topic), where, "",
-                             self._span(meta))
+                             self._span(meta), qos)
 
-    def command_decl(self, meta: Meta, name: Token, type_: Token,
-                     topic: Token) -> ast.CommandDecl:
+    def command_decl(self, meta: Meta, name: Token, type_: Token, topic: Token,
+                     qos: ast.QosDecl | None) -> ast.CommandDecl:
         return ast.CommandDecl(self._ident(name), self._ident(type_), self._ident(topic), "",
-                               self._span(meta))
+                               self._span(meta), qos)
+
+    def qos(self, meta: Meta, *items: Any) -> ast.QosDecl:
+        # `qos NAME [settings]` or `qos settings`: the profile token, if any, comes first.
+        profile = self._ident(items[0]) if items and isinstance(items[0], Token) else None
+        settings = next((i for i in items if isinstance(i, tuple)), ())
+        return ast.QosDecl(profile, settings, self._span(meta))
+
+    def qos_settings(self, meta: Meta, *settings: ast.QosSetting) -> tuple[ast.QosSetting, ...]:
+        return settings
+
+    def qos_setting(self, meta: Meta, name: Token, value: Token) -> ast.QosSetting:
+        return ast.QosSetting(self._ident(name), self._ident(value), self._span(meta))
 
     def where(self, meta: Meta, expr: ast.Expr) -> ast.Expr:
         return expr
