@@ -90,6 +90,11 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "unreachable-place": ("error", "place {name!r} is marked in no reachable marking", None),
     "state-space-limit": ("error", "the state space of {name!r} has more than {limit} markings; "
                           "it was not fully checked", "raise the limit with --max-markings"),
+    "tokens-at-end": ("error", "END is reached in marking {marking} with {places} still marked: "
+                      "the instance ends there and drops those tokens",
+                      "join the branches of the fork before END (`from a, b on ...`)"),
+    "conflicts-unchecked": ("note", "conflicts of {name!r} were not checked: {states} reachable "
+                            "markings, more than the {limit} the conflict scan visits", None),
     "no-end-place": ("note", "net {name!r} has no place named END; termination is not checked",
                      None),
     "conflict": ("warning", "{first!r} and {second!r} both fire on {trigger}, take the token of "

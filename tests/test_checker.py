@@ -68,8 +68,9 @@ def test_a_deadlock_is_reported_at_the_stuck_place_with_its_firing_sequence() ->
 
 def test_a_second_token_in_a_place_is_reported_with_the_shortest_sequence() -> None:
     result = check_fixture("two_tokens")
-    assert codes(result) == ["not-1-safe"]
-    (d,) = result.diagnostics
+    # `finish` can also fire while `right` is still marked: a token left behind at END.
+    assert codes(result) == ["not-1-safe", "tokens-at-end"]
+    (d,) = only(result, "not-1-safe")
     assert (d.net, d.element) == ("two_tokens", "right_done")
     assert d.witness == ("fork", "left_done", "right_done")
     assert "'joined'" in d.message
@@ -358,7 +359,7 @@ def test_text_output_is_ruff_like_with_witness(capsys: pytest.CaptureFixture[str
 
 def test_json_output_lists_findings_and_optional_stats(capsys: pytest.CaptureFixture[str]) -> None:
     _, out = run_cli(capsys, "--format", "json", str(NETS / "two_tokens.pnml"))
-    (finding,) = json.loads(out)
+    finding, _at_end = json.loads(out)
     assert {"code", "severity", "net", "message", "location", "witness"} <= set(finding)
     assert finding["location"] == {"file": str(NETS / "two_tokens.pnml"), "net": "two_tokens",
                                    "element": "right_done"}
@@ -478,3 +479,147 @@ def test_a_transition_preempted_by_an_unguarded_immediate_one_is_shadowed() -> N
     result = check_nets([Net("n", "behaviour", places, ts, events=(PED,))])
     (d,) = only(result, "shadowed-transition")
     assert d.element == "later" and d.severity == "warning"
+
+
+# --------------------------------------------------------------------------- issue 15: no wrong or silent answers
+
+
+def three_state_branches(k: int) -> Net:
+    """ini -fork-> a_i -> b_i -> c_i (k branches), c_1..c_k -join-> END: 3^k + 2 markings."""
+    places = [Place("ini", "ini", initial=True), Place("END", "END", end=True)]
+    places += [Place(f"{x}{i}", f"{x}{i}") for i in range(k) for x in "abc"]
+    imm = ImmediateTrigger()
+    ts = [Transition("fork", "fork", ("ini",), tuple(f"a{i}" for i in range(k)), imm),
+          Transition("join", "join", tuple(f"c{i}" for i in range(k)), ("END",), imm)]
+    ts += [Transition(f"{x}{i}", f"{x}{i}", (f"{s}{i}",), (f"{d}{i}",), imm)
+           for i in range(k) for x, s, d in (("s", "a", "b"), ("u", "b", "c"))]
+    return Net(f"branches{k}", "plain", tuple(places), tuple(ts))
+
+
+def test_a_capped_exploration_reports_no_deadlock_where_a_transition_is_enabled() -> None:
+    result = check_nets([three_state_branches(6)], max_markings=100)
+    assert "deadlock" not in codes(result)
+    (limit,) = only(result, "state-space-limit")
+    assert "termination" in limit.notes[0]
+    # Universal findings are not decided on the explored part either.
+    assert not {"dead-transition", "unreachable-place", "no-termination"} & set(codes(result))
+
+
+def test_a_capped_exploration_still_reports_a_deadlock_it_reached() -> None:
+    net = three_state_branches(6)
+    stuck = Transition("jam", "jam", ("ini",), ("a0",), ImmediateTrigger())  # a0 only: stuck
+    net = Net(net.name, net.kind, net.places, (stuck, *net.transitions))
+    (d,) = only(check_nets([net], max_markings=50), "deadlock")
+    assert d.witness is not None and d.witness[-1] != "fork"
+
+
+def test_the_cli_marking_limit_on_parallel_branches_is_no_false_deadlock(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    from rulecore.pnml import render_pnml
+
+    path = tmp_path / "branches.pnml"
+    path.write_bytes(render_pnml(three_state_branches(5)))
+    code, out = run_cli(capsys, "--max-markings", "100", "--format", "json", str(path))
+    assert code == 1
+    assert [f["code"] for f in json.loads(out)] == ["state-space-limit"]
+
+
+def test_skipped_conflict_analysis_is_said_in_the_output() -> None:
+    net = crossing()
+    other = Transition("ped2", "ped2", ("going",), ("stopped",), MessageTrigger("pedestrian"),
+                       source=src(8))
+    net = Net(net.name, net.kind, net.places, (*net.transitions, other), events=net.events,
+              commands=net.commands, source=net.source)
+    assert only(check_nets([net]), "conflict")
+    result = check_nets([net], max_conflict_states=2)
+    assert not only(result, "conflict")
+    (note,) = only(result, "conflicts-unchecked")
+    assert note.severity == "note" and "not checked" in note.message
+
+
+def test_one_topic_bound_with_two_message_types_is_a_binding_error() -> None:
+    a = EventBinding("e", "/shared", BOOL, source=src(5))
+    b = EventBinding("f", "/shared", "std_msgs/msg/Float64", source=src(6))
+    result = check_nets([binding_net((a,)), binding_net((b,))])
+    (d,) = [d for d in only(result, "binding") if "/shared" in d.message]
+    assert d.span is not None and d.span.line == 6
+    assert "std_msgs/msg/Bool" in d.message and "std_msgs/msg/Float64" in d.message
+    same = check_nets([binding_net((a,)), binding_net((EventBinding("g", "/shared", BOOL),))])
+    assert not [d for d in only(same, "binding") if "/shared" in d.message]
+
+
+def test_tokens_left_behind_at_end_are_reported() -> None:
+    imm = MessageTrigger("pedestrian")
+    places = (Place("a", "a", initial=True, source=src(1)), Place("left", "left", source=src(2)),
+              Place("right", "right", source=src(3)), Place("END", "END", end=True))
+    ts = (Transition("fork", "fork", ("a",), ("left", "right"), imm),
+          Transition("finish", "finish", ("left",), ("END",), imm),
+          Transition("other", "other", ("right",), ("END",), imm))
+    result = check_nets([Net("forked", "behaviour", places, ts, events=(PED,))])
+    (d,) = only(result, "tokens-at-end")
+    assert d.severity == "error" and d.element == "right"
+    assert d.witness == ("fork", "finish") and "right" in d.message
+
+
+def test_property_messages_use_state_names_not_place_ids() -> None:
+    base = crossing(broken=True)
+    places = tuple(Place(f"crossing.p.{p.name}", p.name, p.initial, p.end, p.entry, p.source)
+                   for p in base.places)
+    ts = tuple(Transition(t.id, t.name, tuple(f"crossing.p.{i}" for i in t.inputs),
+                          tuple(f"crossing.p.{o}" for o in t.outputs), t.trigger, t.actions,
+                          t.priority, t.source) for t in base.transitions)
+    prop = LeadsTo("ped_stops", "pedestrian", "event", "crossing.p.stopped", "crossing.p.END",
+                   src(12))
+    net = Net(base.name, base.kind, places, ts, events=base.events, commands=base.commands,
+              properties=(prop,))
+    (d,) = only(check_nets([net]), "property-violated")
+    assert "'stopped'" in d.message and "'END'" in d.message and "crossing.p." not in d.message
+
+
+@needs_rules
+def test_rules_and_their_nets_checked_together_report_each_finding_once(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    for name in ("car.rl", "crosswalk.rl"):
+        shutil.copy(ROOT / "rules" / name, tmp_path / name)
+    rule = tmp_path / "crosswalk.rl"
+    rule.write_text(rule.read_text().replace(
+        "state follow_path {\n    on pedestrian -> stop",
+        "state follow_path {\n    on pedestrian -> reduce_speed"))
+    out_dir = tmp_path / "nets"
+    assert main(["compile", str(tmp_path), "-o", str(out_dir)]) in (0, 1)
+    capsys.readouterr()
+    _, alone = run_cli(capsys, "--format", "json", str(tmp_path))
+    _, together = run_cli(capsys, "--format", "json", str(tmp_path), str(out_dir))
+    assert sorted(f["message"] for f in json.loads(together)) == \
+        sorted(f["message"] for f in json.loads(alone))
+
+
+def test_a_stale_net_beside_its_rule_is_reported(capsys: pytest.CaptureFixture[str],
+                                                 tmp_path: Path) -> None:
+    for name in ("car.rl", "crosswalk.rl"):
+        shutil.copy(ROOT / "rules" / name, tmp_path / name)
+    out_dir = tmp_path / "nets"
+    main(["compile", str(tmp_path), "-o", str(out_dir)])
+    rule = tmp_path / "crosswalk.rl"
+    rule.write_text(rule.read_text().replace("priority 50", "priority 51"))
+    capsys.readouterr()
+    code, out = run_cli(capsys, "--format", "json", str(tmp_path), str(out_dir))
+    assert "generated-stale" in [f["code"] for f in json.loads(out)] and code == 1
+
+
+def test_sarif_steps_point_at_the_fired_transitions_and_rules_are_described(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    prop = NeverSendAfter("no_go_after_ped", "go", ("pedestrian",), ("no_pedestrian",), src(11))
+    from rulelang.analysis.sarif import build_sarif
+
+    net = crossing(broken=True, properties=(prop,))
+    log = build_sarif(check_nets([net]).diagnostics, {}, [net])
+    (run,) = log["runs"]
+    (result,) = [r for r in run["results"] if r["ruleId"] == "property-violated"]
+    steps = result["codeFlows"][0]["threadFlows"][0]["locations"]
+    lines = [s["location"]["physicalLocation"]["region"]["startLine"] for s in steps]
+    assert lines == [4, 5]  # 'clear' at line 4, 'ped' at line 5; the finding is at line 11
+    for rule in run["tool"]["driver"]["rules"]:
+        assert rule["fullDescription"]["text"]
+        assert rule["helpUri"].startswith("file://") and rule["helpUri"].endswith(
+            "checker.md#what-is-checked")

@@ -34,7 +34,9 @@ from rulelang.analysis.guards import Context, may_both_hold
 from rulelang.analysis.properties import check_properties
 from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS, StateSpace, explore
 
-MAX_CONFLICT_STATES = 200_000  # conflict search visits every state; bounded on huge nets
+# The conflict scan visits every marking for each candidate pair; above this many markings it
+# is skipped, and a `conflicts-unchecked` note says so (never silently).
+MAX_CONFLICT_STATES = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,8 @@ class _At:
 
 
 def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
-               types: MessageTypes | None = None) -> CheckResult:
+               types: MessageTypes | None = None,
+               max_conflict_states: int = MAX_CONFLICT_STATES) -> CheckResult:
     """Check every net; nets see each other only to know which sub-nets run forever."""
     types = types or MessageTypes()
     forever = frozenset(n.name for n in nets if n.forever)
@@ -106,16 +109,36 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
         result.diagnostics += [at.with_values(p.code, p.element, p.source, dict(p.values))
                                for p in binding_problems(net, types)]
         ss = explore(net, max_markings=max_markings, forever_nets=forever)
-        result.diagnostics += behavioural(ss, at, max_markings)
+        result.diagnostics += behavioural(ss, at, max_markings, max_conflict_states)
         result.stats.append(NetStats(net.name, len(net.places), len(net.transitions),
                                      ss.num_states, ss.num_edges,
                                      time.perf_counter() - started))
+    result.diagnostics += topic_types(nets)
     for pkg in sorted(types.unavailable):
         result.diagnostics.append(messages.make("binding-unchecked", package=pkg))
     return result
 
 
 # --------------------------------------------------------------------------- structure
+
+
+def topic_types(nets: list[Net]) -> list[Diagnostic]:
+    """A topic bound with two message types, in one net or across nets: a ROS 2 topic has one
+    type, so one of the bindings would never match (or the node could not subscribe)."""
+    first: dict[str, tuple[str, str, str]] = {}  # topic -> (type, net, binding)
+    out: list[Diagnostic] = []
+    for net in nets:
+        bindings = [("event", b.name, b.topic, b.type, b.source) for b in net.events]
+        bindings += [("command", b.name, b.topic, b.type, b.source) for b in net.commands]
+        for kind, name, topic, type_, source in bindings:
+            seen = first.setdefault(topic, (type_, net.name, name))
+            if seen[0] != type_:
+                out.append(messages.make(
+                    "binding", span_of(source), net=net.name, element=None,
+                    what=f"{kind} {name!r} binds topic {topic!r} with type {type_}, but "
+                         f"{seen[2]!r} (net {seen[1]!r}) binds it with {seen[0]}: a topic "
+                         "has one message type"))
+    return list({(d.span, d.message): d for d in out}.values())
 
 
 def _actions(net: Net) -> Iterator[tuple[Any, str, SourceRef | None]]:
@@ -175,7 +198,13 @@ def _at_marking(ss: StateSpace, at: _At, code: str, state: int, **kw: Any) -> Di
     return at.place(code, i, **kw)
 
 
-def behavioural(ss: StateSpace, at: _At, max_markings: int) -> list[Diagnostic]:
+def behavioural(ss: StateSpace, at: _At, max_markings: int,
+                max_conflict_states: int = MAX_CONFLICT_STATES) -> list[Diagnostic]:
+    """The findings of one state space. On an incomplete exploration (the marking limit was
+    hit) only what the explored part proves is reported: a witness path that exists (a second
+    token, a stuck marking, tokens left at END, an immediate loop, a conflict, a property
+    violated on the way); whatever speaks of *every* reachable marking is left undecided and
+    the `state-space-limit` error says so."""
     net = ss.net
     out: list[Diagnostic] = []
     for u in ss.unsafe:
@@ -183,19 +212,27 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int) -> list[Diagnostic]:
         out.append(at.transition("not-1-safe", u.transition, witness=ss.witness(u.state)
                                  + (t.name,), transition=t.name,
                                  place=net.places[u.place].name))
-    deadlocks = [s for s in range(ss.num_states)
-                 if ss.first[s] == ss.first[s + 1] and not ss.is_end(s)]
+    deadlocks = [s for s in range(ss.num_states) if ss.is_stuck(s)]
     if deadlocks:
         s = deadlocks[0]
         more = (f"{len(deadlocks)} reachable markings are stuck",) if len(deadlocks) > 1 else ()
         out.append(_at_marking(ss, at, "deadlock", s, witness=ss.witness(s), notes=more,
                                marking=_marking_text(ss, s)))
+    out += tokens_at_end(ss, at)
+    out += immediate_livelock(ss, at)
+    if net.kind != "plain":
+        if ss.num_states <= max_conflict_states:
+            out += conflicts(ss, at)
+        elif candidate_pairs(net):
+            out.append(at("conflicts-unchecked", None, net.source, name=net.name,
+                          states=ss.num_states, limit=max_conflict_states))
+    for v in check_properties(ss):
+        out.append(at.with_values(v.code, None, v.prop.source, dict(v.values), v.witness))
     if not ss.complete:
         out.append(at("state-space-limit", None, net.source, name=net.name,
-                      limit=max_markings))
+                      limit=max_markings, notes=(UNDECIDED_WHEN_INCOMPLETE,)))
         return out  # the rest needs every reachable marking
     out += _termination(ss, at, deadlocks)
-    out += immediate_livelock(ss, at)
     out += shadowed(ss, at)
     for i, t in enumerate(net.transitions):
         if not ss.enabled_somewhere >> i & 1:
@@ -203,11 +240,29 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int) -> list[Diagnostic]:
     for i, p in enumerate(net.places):
         if not ss.ever_marked >> i & 1:
             out.append(at.place("unreachable-place", i, name=p.name))
-    if net.kind != "plain" and ss.num_states <= MAX_CONFLICT_STATES:
-        out += conflicts(ss, at)
-    for v in check_properties(ss):
-        out.append(at.with_values(v.code, None, v.prop.source, dict(v.values), v.witness))
     return out
+
+
+UNDECIDED_WHEN_INCOMPLETE = (
+    "not decided on a partial state space: termination, home marking, dead transitions, "
+    "unreachable places, shadowed transitions, and properties that need every marking; what "
+    "is reported was found on the explored part and holds")
+
+
+def tokens_at_end(ss: StateSpace, at: _At) -> list[Diagnostic]:
+    """A marking with END marked and other places still marked: the instance ends there and
+    the other tokens (a branch of a fork that was never joined) are dropped with it."""
+    end = ss.end_mask
+    if not end:
+        return []
+    for s, m in enumerate(ss.markings):  # BFS order: the first is the closest
+        if m & end and m & ~end:
+            left = m & ~end
+            i = (left & -left).bit_length() - 1
+            names = ", ".join(ss.net.place(p).name for p in ss.places_of(left))
+            return [at.place("tokens-at-end", i, witness=ss.witness(s),
+                             marking=_marking_text(ss, s), places=names)]
+    return []
 
 
 def home_state(ss: StateSpace) -> int:
@@ -320,30 +375,46 @@ def _guards(net: Net, t: Transition) -> list[Expr | None]:
     return out
 
 
-def conflicts(ss: StateSpace, at: _At) -> list[Diagnostic]:
-    """Pairs of transitions that one occurrence may fire, that take a token from one place,
-    have one priority and guards that may both hold: which one fires is up to order."""
-    net = ss.net
+def candidate_pairs(net: Net) -> list[tuple[int, int]]:
+    """Pairs of transitions that could be a conflict if enabled together: one occurrence
+    fires both, they share an input place, have one priority and guards that may both hold.
+    Decided without the state space, so the scan over markings looks only at these."""
     keys = [_trigger_key(net, t) for t in net.transitions]
     same = {e.name: f"{e.topic}#message" for e in net.events}
     ctx = Context({p.name: p.default for p in net.params}, same)
-    decided: dict[tuple[int, int], bool] = {}
-    out: list[Diagnostic] = []
-    for s in range(ss.num_states):
-        if ss.is_end(s):
-            continue
-        enabled = ss.enabled(s)
-        for a_pos, a in enumerate(enabled):
-            for b in enabled[a_pos + 1:]:
-                if (a, b) in decided or keys[a] != keys[b]:
-                    continue
-                ta, tb = net.transitions[a], net.transitions[b]
-                clash = (ss.pre[a] & ss.pre[b]) != 0 and ta.priority == tb.priority and \
-                    may_both_hold(_guards(net, ta) + _guards(net, tb), ctx)
-                decided[(a, b)] = clash
-                if clash:
-                    out.append(_conflict(ss, at, s, a, b, _trigger_text(keys[a])))
+    inputs = [set(t.inputs) for t in net.transitions]
+    out = []
+    for a, ta in enumerate(net.transitions):
+        for b in range(a + 1, len(net.transitions)):
+            tb = net.transitions[b]
+            if keys[a] != keys[b] or not inputs[a] & inputs[b] or ta.priority != tb.priority:
+                continue
+            if may_both_hold(_guards(net, ta) + _guards(net, tb), ctx):
+                out.append((a, b))
     return out
+
+
+def conflicts(ss: StateSpace, at: _At) -> list[Diagnostic]:
+    """Pairs of transitions that one occurrence may fire, that take a token from one place,
+    have one priority and guards that may both hold: which one fires is up to order. Each
+    pair is reported at the first (closest) explored marking enabling both."""
+    net = ss.net
+    pairs = candidate_pairs(net)
+    if not pairs:
+        return []
+    keys = [_trigger_key(net, t) for t in net.transitions]
+    both = {(a, b): ss.pre[a] | ss.pre[b] for a, b in pairs}
+    found: dict[tuple[int, int], int] = {}
+    for s, m in enumerate(ss.markings):
+        if m & ss.end_mask:
+            continue
+        for pair, mask in both.items():
+            if pair not in found and m & mask == mask:
+                found[pair] = s
+        if len(found) == len(both):
+            break
+    return [_conflict(ss, at, found[p], p[0], p[1], _trigger_text(keys[p[0]]))
+            for p in sorted(found, key=lambda p: (found[p], p))]
 
 
 def _conflict(ss: StateSpace, at: _At, state: int, a: int, b: int, trigger: str) -> Diagnostic:

@@ -224,6 +224,9 @@ def _leads_to(ss: StateSpace, prop: LeadsTo) -> list[Verdict]:
     if prop.after_kind == "event" and prop.after not in events:
         return [_vacuous(prop, "fires on", prop.after)]
     reach_bit, before_id = 1 << reach, net.places[before].id
+    # The rule's state names in the messages, never the net's internal place ids.
+    reach_name, before_name = net.places[reach].name, net.places[before].name
+    after_name = net.places[after_place].name if after_place is not None else prop.after
     after_id = net.places[after_place].id if after_place is not None else None
     marks = [set(t.outputs) for t in net.transitions]
 
@@ -233,8 +236,8 @@ def _leads_to(ss: StateSpace, prop: LeadsTo) -> list[Verdict]:
         if pending and ss.markings[dst] & reach_bit:
             return 0, None
         if pending and before_id in marks[t]:
-            return pending, (f"{net.transitions[t].name!r} marks {prop.before!r} after "
-                             f"{prop.after!r}, before {prop.reach!r} was reached")
+            return pending, (f"{net.transitions[t].name!r} marks {before_name!r} after "
+                             f"{after_name!r}, before {reach_name!r} was reached")
         return pending, None
 
     initially = after_place is not None and bool(ss.markings[0] >> after_place & 1) \
@@ -244,11 +247,13 @@ def _leads_to(ss: StateSpace, prop: LeadsTo) -> list[Verdict]:
         node, t, why = bad
         seq = _product_path(parent, via, index[node]) + [t]
         return [_violated(prop, why, ss.names(seq))]
+    if not ss.complete:
+        return []  # "can still reach it" speaks of every marking: undecided on a partial space
     settled = [n for n in order if n % 2 == 0]
     can = {n for layer in nx.bfs_layers(graph.reverse(copy=False), settled) for n in layer} \
         if settled else set()
     for i, node in enumerate(order):
         if node % 2 == 1 and node not in can:
-            why = (f"after {prop.after!r}, {prop.reach!r} can no longer be reached")
+            why = f"after {after_name!r}, {reach_name!r} can no longer be reached"
             return [_violated(prop, why, ss.names(_product_path(parent, via, i)))]
     return []

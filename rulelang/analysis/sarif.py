@@ -3,18 +3,21 @@
 Written as plain JSON data (the object model packages add nothing for a one-way export).
 A finding on a rule source has a physical location; one on a plain PNML net a logical
 location (net, element) plus the net file when known. Witnesses go to the result's property
-bag and, one step per firing, to a `codeFlow` so that viewers can step through them.
+bag and, one step per firing, to a `codeFlow` so that viewers can step through them: each step
+is located at the fired transition (its rule line, or net/transition in the net file).
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 from rulecore import __version__
-from rulecore.diagnostics import Diagnostic
+from rulecore.diagnostics import Diagnostic, Span
 from rulecore.messages import MESSAGES
+from rulecore.netmodel import Net
 
 SCHEMA = "https://json.schemastore.org/sarif-2.1.0.json"
 _LEVEL = {"error": "error", "warning": "warning", "note": "note"}
@@ -25,40 +28,80 @@ def _template(text: str) -> str:
     return re.sub(r"\{(\w+)(?:![rsa])?\}", r"<\1>", text)
 
 
-def _rule(code: str) -> dict[str, Any]:
+# The reference for every code is the table in docs/checker.md. SARIF wants an absolute URI
+# and the project has no hosted documentation, so it is the file's URI where the docs are
+# installed beside the package (a source checkout), and left out elsewhere.
+_DOCS = Path(__file__).resolve().parents[2] / "docs" / "checker.md"
+
+
+def help_uri() -> str | None:
+    return _DOCS.as_uri() + "#what-is-checked" if _DOCS.is_file() else None
+
+
+def _rule(code: str, uri: str | None) -> dict[str, Any]:
     severity, text, help_text = MESSAGES.get(code, ("error", code, None))
+    full = _template(text) + (f". {_template(help_text)}." if help_text else ".")
     rule: dict[str, Any] = {
         "id": code,
         "name": "".join(w.capitalize() for w in code.split("-")),
         "shortDescription": {"text": _template(text)},
+        "fullDescription": {"text": full},
         "defaultConfiguration": {"level": _LEVEL[severity]},
     }
     if help_text:
         rule["help"] = {"text": _template(help_text)}
+    if uri:
+        rule["helpUri"] = uri
     return rule
 
 
-def _locations(d: Diagnostic, files: dict[str, str]) -> dict[str, Any]:
+def _location(span: Span | None, net: str | None, element: str | None,
+              files: dict[str, str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    if d.span is not None:
+    if span is not None:
         out["physicalLocation"] = {
-            "artifactLocation": {"uri": d.span.file},
-            "region": {"startLine": d.span.line, "startColumn": d.span.col,
-                       "endLine": d.span.end_line, "endColumn": d.span.end_col + 1},
+            "artifactLocation": {"uri": span.file},
+            "region": {"startLine": span.line, "startColumn": span.col,
+                       "endLine": span.end_line, "endColumn": span.end_col + 1},
         }
-    elif d.net is not None and d.net in files:
-        out["physicalLocation"] = {"artifactLocation": {"uri": files[d.net]}}
-    if d.net is not None:
-        name = d.element or d.net
+    elif net is not None and net in files:
+        out["physicalLocation"] = {"artifactLocation": {"uri": files[net]}}
+    if net is not None:
+        name = element or net
         out["logicalLocations"] = [{
             "name": name,
-            "fullyQualifiedName": d.net if d.element is None else f"{d.net}/{d.element}",
-            "kind": "module" if d.element is None else "element",
+            "fullyQualifiedName": net if element is None else f"{net}/{element}",
+            "kind": "module" if element is None else "element",
         }]
     return out
 
 
-def _result(d: Diagnostic, index: dict[str, int], files: dict[str, str]) -> dict[str, Any]:
+def _locations(d: Diagnostic, files: dict[str, str]) -> dict[str, Any]:
+    return _location(d.span, d.net, d.element, files)
+
+
+Steps = dict[str, dict[str, tuple[str, Span | None]]]  # net -> transition name -> (id, span)
+
+
+def transition_steps(nets: Iterable[Net]) -> Steps:
+    """Where each transition of each net is: its id and its rule line (if compiled)."""
+    return {n.name: {t.name: (t.id, None if t.source is None else
+                              Span.point(t.source.file, t.source.line, t.source.col))
+                     for t in n.transitions} for n in nets}
+
+
+def _step(d: Diagnostic, name: str, loc: dict[str, Any], files: dict[str, str],
+          steps: Steps) -> dict[str, Any]:
+    """One code-flow step: at the fired transition when it is known, else at the finding.
+    A witness that spans nets names its firings `net/transition`."""
+    net, _, tname = name.rpartition("/") if "/" in name else (d.net or "", "", name)
+    where = steps.get(net, {}).get(tname)
+    at = _location(where[1], net, where[0], files) if where else loc
+    return {"location": {**at, "message": {"text": f"fire {name}"}}}
+
+
+def _result(d: Diagnostic, index: dict[str, int], files: dict[str, str],
+            steps: Steps) -> dict[str, Any]:
     text = d.message + (f" ({d.help})" if d.help else "")
     result: dict[str, Any] = {
         "ruleId": d.code,
@@ -72,10 +115,9 @@ def _result(d: Diagnostic, index: dict[str, int], files: dict[str, str]) -> dict
     props: dict[str, Any] = {}
     if d.witness is not None:
         props["witness"] = list(d.witness)
-        steps = [{"location": {**loc, "message": {"text": f"fire {name}"}}}
-                 for name in d.witness] if loc else []
-        if steps:
-            result["codeFlows"] = [{"threadFlows": [{"locations": steps}]}]
+        flow = [_step(d, name, loc, files, steps) for name in d.witness] if loc else []
+        if flow:
+            result["codeFlows"] = [{"threadFlows": [{"locations": flow}]}]
     if d.notes:
         props["notes"] = list(d.notes)
     if props:
@@ -83,10 +125,14 @@ def _result(d: Diagnostic, index: dict[str, int], files: dict[str, str]) -> dict
     return result
 
 
-def build_sarif(diags: Iterable[Diagnostic], files: dict[str, str] | None = None) -> dict[str, Any]:
-    """The SARIF log (data); `files` maps a net name to the PNML file it was read from."""
+def build_sarif(diags: Iterable[Diagnostic], files: dict[str, str] | None = None,
+                nets: Iterable[Net] = ()) -> dict[str, Any]:
+    """The SARIF log (data); `files` maps a net name to the PNML file it was read from,
+    `nets` are the checked nets (where their transitions are, for the code-flow steps)."""
     diags = list(diags)
     files = files or {}
+    steps = transition_steps(nets)
+    uri = help_uri()
     codes = list(dict.fromkeys(d.code for d in diags))
     index = {c: i for i, c in enumerate(codes)}
     return {
@@ -95,8 +141,8 @@ def build_sarif(diags: Iterable[Diagnostic], files: dict[str, str] | None = None
         "runs": [{
             "tool": {"driver": {"name": "rulelang check", "version": __version__,
                                 "semanticVersion": __version__,
-                                "rules": [_rule(c) for c in codes]}},
+                                "rules": [_rule(c, uri) for c in codes]}},
             "columnKind": "unicodeCodePoints",
-            "results": [_result(d, index, files) for d in diags],
+            "results": [_result(d, index, files, steps) for d in diags],
         }],
     }

@@ -58,6 +58,9 @@ class StateSpace:
     unsafe: list[Unsafe] = field(default_factory=list)
     unsafe_mask: int = 0  # places that some firing doubles
     complete: bool = True  # False when the exploration stopped at the marking limit
+    # States with at least one firing to a marking over the limit (its edge is not kept):
+    # they are not stuck, whatever their edge list says.
+    cut: set[int] = field(default_factory=set)
     seconds: float = 0.0
     _graph: nx.DiGraph | None = None
 
@@ -79,6 +82,12 @@ class StateSpace:
 
     def is_end(self, state: int) -> bool:
         return bool(self.markings[state] & self.end_mask)
+
+    def is_stuck(self, state: int) -> bool:
+        """No transition enabled (so no firing at all) and END not marked: a deadlock. Decided
+        from the state itself, so it holds on an incomplete exploration too."""
+        return (self.first[state] == self.first[state + 1] and state not in self.cut
+                and not self.is_end(state))
 
     def successors(self, state: int) -> Iterator[tuple[int, int]]:
         """(transition index, successor state) of every firing from `state`."""
@@ -205,6 +214,7 @@ def _bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
                 if dst is None:
                     if len(markings) >= max_markings:
                         ss.complete = False
+                        ss.cut.add(state)
                         continue
                     dst = len(markings)
                     index[nxt] = dst

@@ -85,8 +85,9 @@ def load(paths: list[Path]) -> Loaded:
     rule_paths, net_paths = _split(paths, loaded)
     if rule_paths:
         _compile(rule_paths, loaded)
+    compiled = {n.name: n for n in loaded.nets}
     for path in net_paths:
-        _read_net_file(path, loaded)
+        _read_net_file(path, loaded, compiled, rule_paths)
     return loaded
 
 
@@ -116,7 +117,8 @@ def _unused_declarations(nets: list[Net], interface: Any) -> list[Diagnostic]:
     return out
 
 
-def _read_net_file(path: Path, loaded: Loaded) -> None:
+def _read_net_file(path: Path, loaded: Loaded, compiled: dict[str, Net],
+                   rule_paths: list[Path]) -> None:
     try:
         nets = read_pnml(read_limited(path))
     except OSError as exc:
@@ -129,6 +131,17 @@ def _read_net_file(path: Path, loaded: Loaded) -> None:
                                        notes=(f"code: {exc.code}",)))
         return
     for net in nets:
+        same = compiled.get(net.name)
+        if same is not None:
+            # Rules and the nets compiled from them, checked together: check each net once
+            # (the compiled one, whose findings point at the rule). A net file that is not
+            # what its rule compiles to is stale, which is an error of its own.
+            if net != same:
+                loaded.diagnostics.append(make(
+                    "generated-stale", None, net=net.name, file=str(path),
+                    why=f"net {net.name!r} differs from the one compiled from the rules",
+                    rules=" ".join(str(p) for p in rule_paths), out=str(path.parent)))
+            continue
         loaded.nets.append(net)
         loaded.net_files[net.name] = str(path)
 
@@ -154,7 +167,7 @@ def _render(loaded: Loaded, result: CheckResult, args: argparse.Namespace) -> st
             "findings": findings, "stats": [s.to_json() for s in result.stats]}
         return json.dumps(body, indent=2)
     if args.format == "sarif":
-        return json.dumps(build_sarif(diags, loaded.net_files), indent=2)
+        return json.dumps(build_sarif(diags, loaded.net_files, loaded.nets), indent=2)
     text = render_all(diags, SourceCache(loaded.sources))
     if args.stats:
         text += "\n\n" + stats_table(result.stats)
