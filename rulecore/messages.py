@@ -56,6 +56,8 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "self-run": ("error", "{name!r} runs itself", None),
     "timer-never-started": ("warning", "a transition waits for timer {name!r}, which is never "
                             "started", None),
+    "bad-valid-range": ("error", "invalid range `{range}`: {problem}",
+                        "write a field's valid values as `valid FIELD >= NUMBER`"),
     # ---- the language: types
     "type-mismatch": ("error", "{op} needs {expected}, got {got}", "{hint}"),
     "guard-not-bool": ("error", "a condition must be true or false, this is {got}", None),

@@ -221,12 +221,40 @@ QOS_SETTINGS: dict[str, tuple[str, ...]] = {
     "depth": (),  # a positive integer, at most MAX_QOS_DEPTH
 }
 MAX_QOS_DEPTH = 10_000  # messages kept; deeper is a mistake (or a hostile net file)
+RangeOp = Literal[">=", ">", "<=", "<"]
+RANGE_OPS: tuple[RangeOp, ...] = (">=", ">", "<=", "<")
+
+
+@dataclass(frozen=True, slots=True)
+class FieldRange:
+    """One bound of a field's physically valid values, as the interface declares it
+    (`valid distance >= 0`): `path op bound` must hold for every message of the event. The
+    dispatcher drops (and reports) a message that breaks it before any guard sees it; the
+    checker may assume it of every value it reads."""
+
+    path: tuple[str, ...]
+    op: RangeOp
+    bound: float
+
+    def holds(self, value: float) -> bool:
+        """False also for NaN (every comparison with NaN is false)."""
+        if self.op == ">=":
+            return value >= self.bound
+        if self.op == ">":
+            return value > self.bound
+        if self.op == "<=":
+            return value <= self.bound
+        return value < self.bound
+
+    def __str__(self) -> str:
+        return f"{'.'.join(self.path)} {self.op} {self.bound:g}"
 
 
 @dataclass(frozen=True, slots=True)
 class EventBinding:
     """A named event: messages of `type` on `topic`, optionally only those where `where` holds
-    (evaluated with the message as the event's own latest value)."""
+    (evaluated with the message as the event's own latest value). `ranges`: the valid values
+    of its fields (every one must hold; a message breaking one is invalid for the event)."""
 
     name: str
     topic: str
@@ -235,6 +263,7 @@ class EventBinding:
     module: str = ""
     source: SourceRef | None = None
     qos: Qos | None = None  # None: the interface says nothing, the dispatcher's default
+    ranges: tuple[FieldRange, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

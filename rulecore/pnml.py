@@ -9,6 +9,7 @@ these files; it also reads plain P/T nets from other tools (kind ``plain``), for
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
@@ -22,6 +23,7 @@ from rulecore.netmodel import (
     MAX_QOS_DEPTH,
     QOS_PROFILES,
     QOS_SETTINGS,
+    RANGE_OPS,
     Action,
     Activation,
     Binary,
@@ -32,6 +34,7 @@ from rulecore.netmodel import (
     EndedTrigger,
     EventBinding,
     Expr,
+    FieldRange,
     ImmediateTrigger,
     KillNet,
     LeadsTo,
@@ -230,6 +233,8 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
         if e.where is not None:
             _write_expr(_el(node, "where"), e.where)
         _write_qos(node, e.qos)
+        for r in e.ranges:
+            _el(node, "valid", path=".".join(r.path), op=r.op, bound=repr(float(r.bound)))
         _write_source(node, e.source)
     for c in net.commands:
         node = _el(info, "command", name=c.name, topic=c.topic, type=c.type, module=c.module)
@@ -392,7 +397,10 @@ def _parse_scalar(text: str, type_: str, el: etree._Element) -> Scalar:
         if type_ == "int":
             return int(text)
         if type_ == "float":
-            return float(text)
+            value = float(text)
+            if not math.isfinite(value):  # no rule can write one: a hostile or broken file
+                raise ValueError(text)
+            return value
         if type_ == "string":
             return text
     except ValueError:
@@ -674,7 +682,8 @@ def _read_transitions(els: list[etree._Element], arcs: list[etree._Element],
 def _read_event(e: etree._Element) -> EventBinding:
     return EventBinding(_req(e, "name"), _req(e, "topic"), _req(e, "type"),
                         _read_single_expr(_one(e, "where")), e.get("module", ""),
-                        _read_source(e), _read_qos(e))
+                        _read_source(e), _read_qos(e),
+                        tuple(_read_range(r) for r in _children(e, "valid")))
 
 
 def _read_qos(binding: etree._Element) -> Qos | None:
@@ -701,6 +710,15 @@ def _read_qos(binding: etree._Element) -> Qos | None:
             values[key] = value
     return Qos(profile, values.get("reliability"), values.get("durability"),
                values.get("depth"))
+
+
+def _read_range(el: etree._Element) -> FieldRange:
+    path = tuple(_req(el, "path").split("."))
+    op = _req(el, "op")
+    if op not in RANGE_OPS or not all(path):
+        raise PnmlError("pnml-ext", f"bad valid range {'.'.join(path)} {op}", line=_line(el))
+    bound = _parse_scalar(_req(el, "bound"), "float", el)
+    return FieldRange(path, op, float(bound))  # type: ignore[arg-type]
 
 
 def _read_param(p: etree._Element) -> Param:

@@ -8,6 +8,7 @@ behaviours' activations. It collects every diagnostic; nets with errors are not 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -155,7 +156,7 @@ def _build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Int
             _check_binding(ev.type, ev.topic, iface, sink)
             iface.events[ev.name.name] = nm.EventBinding(
                 ev.name.name, ev.topic.name, ev.type.name, None, ev.module, _ref(ev.span),
-                _qos(ev.qos, sink))
+                _qos(ev.qos, sink), _ranges(ev, iface, sink))
         for cmd in unit.commands:
             if _duplicate(("command", cmd.name.name), cmd.name.span, first, sink):
                 continue
@@ -232,6 +233,36 @@ def _qos(decl: ast.QosDecl | None, sink: Sink) -> nm.Qos | None:
     return nm.Qos(profile, values.get("reliability"),  # type: ignore[arg-type]
                   values.get("durability"),  # type: ignore[arg-type]
                   depth if isinstance(depth, int) else None)
+
+
+def _ranges(ev: ast.EventDecl, iface: Interface, sink: Sink) -> tuple[nm.FieldRange, ...]:
+    """The event's `valid` conditions: a numeric field, a bound comparison, a finite number."""
+    out: list[nm.FieldRange] = []
+    for v in ev.valid:
+        path = tuple(p.name for p in v.path)
+        shown = repr(v.bound.value) if isinstance(v.bound, ast.String) else str(v.bound.value)
+        text = f"{'.'.join(path)} {v.op} {shown}"
+        if v.op not in nm.RANGE_OPS:
+            sink.add(make("bad-valid-range", v.span, range=text,
+                          problem="a range is a bound: use >=, >, <= or <"))
+            continue
+        bound = v.bound.value if isinstance(v.bound, ast.Number) else None
+        if bound is None or not math.isfinite(bound):
+            sink.add(make("bad-valid-range", v.bound.span, range=text,
+                          problem="the bound must be a finite number"))
+            continue
+        if iface.schemas.knows(ev.type.name):
+            t = iface.schemas.resolve(ev.type.name, path)
+            if isinstance(t, str):
+                bad = next((p for p in v.path if p.name == t), v.path[-1])
+                sink.add(make("unknown-field", bad.span, type=ev.type.name, field=t, hint=None))
+                continue
+            if t.kind not in ("int", "float", "any") or t.array:
+                sink.add(make("bad-valid-range", v.span, range=text,
+                              problem=f"{'.'.join(path)} is {t.describe()}, not a number"))
+                continue
+        out.append(nm.FieldRange(path, v.op, float(bound)))  # type: ignore[arg-type]
+    return tuple(out)
 
 
 def _duplicate(key: tuple[str, str], span: Span, first: dict[tuple[str, str], Span],

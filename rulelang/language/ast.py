@@ -325,6 +325,12 @@ class QosDecl:
 
     profile: Ident | None
     settings: tuple[QosSetting, ...]
+class ValidDecl:
+    """`distance >= 0` in an event's `valid`: a field path, a comparison, a literal."""
+
+    path: tuple[Ident, ...]
+    op: str
+    bound: Number | String | Bool
     span: Span
 
 
@@ -337,6 +343,7 @@ class EventDecl:
     module: str
     span: Span
     qos: QosDecl | None = None
+    valid: tuple[ValidDecl, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

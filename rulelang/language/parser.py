@@ -254,9 +254,17 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
         return tuple(dataclasses.replace(b, module=str(name)) for b in bindings)
 
     def event_decl(self, meta: Meta, name: Token, type_: Token, topic: Token,
-                   qos: ast.QosDecl | None, where: ast.Expr | None) -> ast.EventDecl:
+                   qos: ast.QosDecl | None, where: ast.Expr | None,
+                   valid: tuple[ast.ValidDecl, ...] | None) -> ast.EventDecl:
         return ast.EventDecl(self._ident(name), self._ident(type_), self._ident(topic), where, "",
-                             self._span(meta), qos)
+                             self._span(meta), qos, valid or ())
+
+    def valid(self, meta: Meta, *conds: ast.ValidDecl) -> tuple[ast.ValidDecl, ...]:
+        return conds
+
+    def valid_cond(self, meta: Meta, path: tuple[ast.Ident, ...], op: Token,
+                   bound: ast.Number | ast.String | ast.Bool) -> ast.ValidDecl:
+        return ast.ValidDecl(path, str(op), bound, self._span(meta))
 
     def command_decl(self, meta: Meta, name: Token, type_: Token, topic: Token,
                      qos: ast.QosDecl | None) -> ast.CommandDecl:
