@@ -6,10 +6,15 @@ interface car {
   messages from "../interfaces"
 
   module map_manager {
+    # An element ahead is 0 m away or more; a negative, NaN or infinite distance is a fault of
+    # the map manager, dropped and reported by the dispatcher (never a reason to stop or go).
     event next_element : rulelang_msgs/msg/RegulatoryElement on /map_manager/next_element
+      valid distance >= 0
+    # Once passed, the element may be behind the car: its distance is not restricted.
     event element_passed : rulelang_msgs/msg/RegulatoryElement on /map_manager/element_passed
     # Remaining distance, in metres, in which overtaking is allowed (0 outside a legal zone).
     event overtaking_zone : std_msgs/msg/Float64 on /map_manager/overtaking_allowed_distance
+      valid data >= 0
     command plan_route : geometry_msgs/msg/PoseStamped on /map_manager/plan_route
   }
 
@@ -20,18 +25,24 @@ interface car {
     event not_safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == false
     # Traffic-light readings, split by colour (one topic).
     event red_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "red"
+      valid distance >= 0
     event amber_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "amber"
+      valid distance >= 0
     event green_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "green"
+      valid distance >= 0
     event unknown_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color != "red" and color != "amber" and color != "green"
-    event left_lane : rulelang_msgs/msg/LaneInfo on /event_monitor/left_lane
+      valid distance >= 0
+    event left_lane : rulelang_msgs/msg/LaneInfo on /event_monitor/left_lane valid free_distance >= 0
     # Speed of the car in front, m/s.
     event front_car : std_msgs/msg/Float64 on /event_monitor/front_car_speed qos sensor_data
+      valid data >= 0
     command watch : rulelang_msgs/msg/MonitorRequest on /event_monitor/request
   }
 
   module local_nav {
     # The car's current speed, m/s.
-    event velocity : std_msgs/msg/Float64 on /local_nav/velocity qos sensor_data
+    # Forward only: the executive never drives the car backwards, so a negative speed is a fault.
+    event velocity : std_msgs/msg/Float64 on /local_nav/velocity qos sensor_data valid data >= 0
     # "left" or "right" once a lane change is complete.
     event lane_switched : std_msgs/msg/String on /local_nav/lane_switched
     # Follow the planned path at up to `data` m/s.

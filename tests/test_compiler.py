@@ -383,3 +383,36 @@ def test_a_net_file_with_a_bad_qos_is_refused_with_a_code(attrs: str) -> None:
     with pytest.raises(PnmlError) as err:
         read_pnml(data)
     assert err.value.code == "pnml-ext"
+
+
+def test_the_interfaces_valid_ranges_are_carried_into_the_nets_and_read_back(
+        shipped: CompileResult) -> None:
+    stop, selector = _net(shipped, "stop"), _net(shipped, "selector")
+    element = selector.event("next_element")  # the selector's activations read it
+    velocity = stop.event("velocity")
+    assert element is not None and velocity is not None
+    assert element.ranges == (nm.FieldRange(("distance",), ">=", 0.0),)
+    assert velocity.ranges == (nm.FieldRange(("data",), ">=", 0.0),)
+    passed = stop.event("element_passed")
+    assert passed is not None and passed.ranges == ()  # behind the car once passed
+    outputs = build_output(shipped)
+    assert b'<rl:valid path="distance" op="&gt;=" bound="0.0"/>' in outputs["selector.pnml"]
+    assert read_pnml(outputs["selector.pnml"])[0] == selector
+    assert read_pnml(outputs["stop.pnml"])[0] == stop
+
+
+@pytest.mark.parametrize("attrs", ['op="=="', 'bound="inf"', 'bound="nan"', 'path=""',
+                                   'bound="x"'])
+def test_a_net_file_with_a_bad_valid_range_is_refused_with_a_code(attrs: str) -> None:
+    from rulecore.pnml import PnmlError, render_pnml
+
+    net = nm.Net("n", "task", (nm.Place("n.p.a", "a", initial=True),), (),
+                 events=(nm.EventBinding("e", "/e", "std_msgs/msg/Float64",
+                                         ranges=(nm.FieldRange(("data",), "<", 5.0),)),))
+    data = render_pnml(net)
+    key = attrs.split("=")[0]
+    old = {"op": b'op="&lt;"', "bound": b'bound="5.0"', "path": b'path="data"'}[key]
+    assert old in data
+    with pytest.raises(PnmlError) as err:
+        read_pnml(data.replace(old, attrs.replace('"==', '"==').encode()))
+    assert err.value.code == "pnml-ext"

@@ -196,3 +196,18 @@ def test_qos_mistakes_are_reported_where_they_are_written(rules: Path) -> None:
                                       ("bad-qos", 4, 77), ("bad-qos", 5, 54),
                                       ("bad-qos", 5, 79), ("bad-qos", 7, 5)]
     assert "sensor_data" in (ds[0].help or "")
+
+
+def test_valid_range_mistakes_are_reported_where_they_are_written(rules: Path) -> None:
+    (rules / "extra.rl").write_text(
+        "interface extra {\n  messages from \"../interfaces\"\n  module m {\n"
+        "    event e1 : rulelang_msgs/msg/RegulatoryElement on /a valid kind >= 0\n"
+        "    event e2 : rulelang_msgs/msg/RegulatoryElement on /b valid distnce >= 0\n"
+        "    event e3 : std_msgs/msg/Float64 on /c valid data == 2, data >= 1e999\n"
+        "    event e4 : std_msgs/msg/Float64 on /d where data > 1 valid data >= \"x\"\n"
+        "  }\n}\n")
+    ds = compile_paths([rules / "extra.rl"]).diagnostics
+    assert [where(d) for d in ds] == [
+        ("bad-valid-range", 4, 64), ("unknown-field", 5, 64), ("bad-valid-range", 6, 49),
+        ("bad-valid-range", 6, 68), ("bad-valid-range", 7, 72)]
+    assert "not a number" in ds[0].message and "finite" in ds[3].message

@@ -261,7 +261,7 @@ def _ranges(ev: ast.EventDecl, iface: Interface, sink: Sink) -> tuple[nm.FieldRa
                 sink.add(make("bad-valid-range", v.span, range=text,
                               problem=f"{'.'.join(path)} is {t.describe()}, not a number"))
                 continue
-        out.append(nm.FieldRange(path, v.op, float(bound)))  # type: ignore[arg-type]
+        out.append(nm.FieldRange(path, v.op, float(bound)))
     return tuple(out)
 
 

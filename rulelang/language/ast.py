@@ -325,6 +325,10 @@ class QosDecl:
 
     profile: Ident | None
     settings: tuple[QosSetting, ...]
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
 class ValidDecl:
     """`distance >= 0` in an event's `valid`: a field path, a comparison, a literal."""
 
