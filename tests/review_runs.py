@@ -11,6 +11,7 @@ from dispatcher.deploy.loader import load_bundle
 from dispatcher.engine.executive import Status
 from dispatcher.engine.records import status_fields
 from dispatcher.log.mcaplog import LogWriter, MsgDefs, encoder
+from dispatcher.log.protocol import T_CONFIG, T_DROPPED, TOPIC_TYPES
 from dispatcher.sim.scenario import Simulation, parse_scenario
 
 REPO = Path(__file__).resolve().parent.parent
@@ -55,13 +56,30 @@ def status_of(rec: dict[str, Any]) -> Status:
                   rec.get("detail", ""))
 
 
-def write_mcap(records: list[dict[str, Any]], bag: Path) -> Path:
+def write_mcap(records: list[dict[str, Any]], bag: Path, *, bundle: Path | None = None,
+               malformed_at: float | None = None) -> Path:
     """The run as the node logs it: inputs and commands on their topics, every status change
-    as a NetStatus on /rulelang/status (made by the node's own converter)."""
+    as a NetStatus on /rulelang/status (made by the node's own converter). With `bundle`, the
+    log opens with the node's /rulelang/config record naming it; with `malformed_at`, a
+    message that does not decode arrives then on an input topic, logged as received, with
+    the node's drop report after it."""
     defs = MsgDefs()
     encoders: dict[str, Any] = {}
     with LogWriter(bag, defs) as log:
+        if bundle is not None:
+            config = {"bundle": str(bundle.resolve()), "version": "v1", "params": {}}
+            log.write(T_CONFIG, TOPIC_TYPES[T_CONFIG],
+                      encoder(TOPIC_TYPES[T_CONFIG], defs)({"data": json.dumps(config)}),
+                      log_time_ns=LOG_START_NS)
         for rec in records:
+            if malformed_at is not None and rec["t"] >= malformed_at:
+                t_ns = int(malformed_at * 1e9) + LOG_START_NS
+                log.write("/map_manager/next_element", "rulelang_msgs/msg/RegulatoryElement",
+                          b"\x00\x01\x00\x00\xff", log_time_ns=t_ns)
+                log.write(T_DROPPED, TOPIC_TYPES[T_DROPPED], encoder(TOPIC_TYPES[T_DROPPED], defs)(
+                    {"topic": "/map_manager/next_element", "reason": "malformed"}),
+                    log_time_ns=t_ns)
+                malformed_at = None
             if rec["kind"] in ("message", "command"):
                 topic, type_, data = rec["topic"], rec["type"], rec["data"]
             elif rec["kind"] in ("fire", "status"):

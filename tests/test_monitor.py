@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
+import subprocess
+import sys
 import threading
 import urllib.error
 import urllib.request
@@ -210,6 +213,54 @@ def test_the_page_holds_every_nets_diagram_and_the_api_answers(server: str,
     assert _get(server + "/static/monitor.js")[0] == 200
 
 
+def _serve(argv: list[str], cwd: Path) -> tuple[subprocess.Popen[str], int]:
+    """`rulelang monitor` started in `cwd`; its port, read from its first line."""
+    proc = subprocess.Popen([str(Path(sys.executable).parent / "rulelang"), "monitor", *argv,
+                             "--port", "0"], cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    found = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
+    if not found:
+        proc.kill()
+        pytest.fail(f"no address in {line!r}; stderr: {proc.communicate(timeout=10)[1]}")
+    return proc, int(found.group(1))
+
+
+def _stop(proc: subprocess.Popen[str]) -> str:
+    proc.terminate()
+    try:
+        return proc.communicate(timeout=10)[1]
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate()[1]
+
+
+def test_the_monitor_run_from_another_folder_draws_the_nets_its_log_names(
+        records: list[dict[str, Any]], nets: list[Net], tmp_path: Path) -> None:
+    # The node's log names the bundle it ran; a malformed input it dropped is in the log too.
+    log = write_mcap(records, tmp_path / "run", bundle=NETS, malformed_at=5.0)
+    proc, port = _serve([str(log)], tmp_path)
+    try:
+        status, body = _get(f"http://127.0.0.1:{port}/")
+        assert status == 200
+        for net in nets:
+            assert f'id="panel-{net.name}"' in body.decode()
+        status, body = _get(f"http://127.0.0.1:{port}/api/state?step=3")
+        assert status == 200 and json.loads(body)["instances"]
+    finally:
+        err = _stop(proc)
+    assert "warning" not in err, err
+
+
+def test_the_monitor_says_so_when_it_finds_no_nets_to_draw(
+        records: list[dict[str, Any]], tmp_path: Path) -> None:
+    log = write_mcap(records, tmp_path / "run")  # names no bundle; no ./generated_nets here
+    proc, _ = _serve([str(log)], tmp_path)
+    err = _stop(proc)
+    assert "warning: no nets found" in err and "--nets" in err
+
+
 # --------------------------------------------------------------------------- in Chromium
 
 
@@ -255,7 +306,9 @@ def test_stepping_through_a_recorded_log_in_chromium_moves_the_marking(
     page.wait_for_selector(f"body[data-step='{len(changes) - 1}']")
     page.fill("#jumpt", "9.5")
     page.click("#jump button")
-    page.wait_for_function("document.getElementById('time').textContent !== '0.000'")
+    # the time label is not enough: it was already past 0 before the jump was answered
+    page.wait_for_selector("body[data-shown='?t=9.5']")
+    assert page.locator("#time").inner_text() == "9.500"
     assert _marked(page, "stop") == ["stop.p.wait_safe_merge"]
     assert "not_safe_merge" in page.locator("#items li.message").first.inner_text()
     page.close()

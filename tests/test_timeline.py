@@ -148,3 +148,43 @@ def test_the_shipped_stop_scenario_figure_is_the_one_in_the_docs(tmp_path: Path)
     path.write_text("".join(json.dumps(r) + "\n" for r in result.records))
     assert cli.main(["timeline", str(path), "-o", str(tmp_path / "stop.png")]) == 0
     assert (REPO / "docs" / "pictures" / "timeline-stop-intersection.png").is_file()
+
+
+@pytest.fixture(scope="module")
+def log_with_a_dropped_input(records: list[dict[str, Any]],
+                             tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The run as the node logs it when a malformed message arrives at 5 s: the bytes as
+    received on the input topic, then the drop report; the log names its bundle."""
+    return write_mcap(records, tmp_path_factory.mktemp("dropped") / "run", bundle=NETS,
+                      malformed_at=5.0)
+
+
+def test_a_log_holding_a_dropped_malformed_input_reads_as_the_same_run(
+        log_with_a_dropped_input: Path, mcap_log: Path, nets: list[Net]) -> None:
+    run = timeline.read_run(log_with_a_dropped_input, nets)
+    clean = timeline.read_run(mcap_log, nets)
+    assert run.undecodable == 1 and clean.undecodable == 0
+    assert [(c.t, c.net, c.marking) for c in run.changes] == [
+        (c.t, c.net, c.marking) for c in clean.changes]
+    assert [m.topic for m in run.messages] == [m.topic for m in clean.messages]
+
+
+def test_the_timeline_command_draws_a_log_holding_a_dropped_input_with_the_logs_nets(
+        log_with_a_dropped_input: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)  # no ./generated_nets here: the nets come from the log
+    out = tmp_path / "plot.svg"
+    assert cli.main(["timeline", str(log_with_a_dropped_input), "-o", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "warning" not in captured.err, captured.err
+    text = out.read_text()
+    assert "safe_merge" in text  # an event name only the nets' bindings give
+
+
+def test_without_nets_the_timeline_command_warns_that_it_names_no_events(
+        mcap_log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["timeline", str(mcap_log), "-o", str(tmp_path / "plot.png")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: no nets found" in err and "--nets" in err

@@ -1,7 +1,17 @@
-"""The dispatcher's control and report topics: names and message types, shared by the node,
-its clients, the log and every reader of the log."""
+"""The dispatcher's log protocol: its control and report topics (names, message types), shared
+by the node, its clients and every reader of the log, and the one tolerant reader of a
+dispatcher log (decoded records and the bundle it ran) that replay, timeline and monitor use."""
 
 from __future__ import annotations
+
+import json
+from collections.abc import Collection, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from dispatcher.log.mcaplog import LogContents, LogRecord
 
 T_RUN, T_KILL, T_RELOAD = "/rulelang/run", "/rulelang/kill", "/rulelang/reload"
 T_STATUS, T_SNAPSHOT = "/rulelang/status", "/rulelang/snapshot"
@@ -14,3 +24,98 @@ TOPIC_TYPES = {T_RUN: M + "RunRequest", T_KILL: M + "KillRequest", T_RELOAD: M +
                T_CONFIG: "std_msgs/msg/String"}
 # Every topic of the dispatcher's own (control plane and reports) starts with this.
 INTERNAL_PREFIX = "/rulelang/"
+
+
+@dataclass(frozen=True, slots=True)
+class Entry:
+    """One record of a dispatcher log, decoded with the schema the log stores.
+
+    `data` is None when the payload does not decode: the node logs every input as received,
+    so a malformed message it dropped (and reported on /rulelang/dropped) is in the log too.
+    Every reader skips such a record instead of failing on it."""
+
+    topic: str
+    type: str
+    log_time_ns: int
+    sequence: int
+    data: dict[str, Any] | None
+    error: str = ""  # why `data` is None
+
+
+@dataclass(frozen=True, slots=True)
+class Config:
+    """A /rulelang/config record: the bundle the node ran from then on, and its parameters."""
+
+    log_time_ns: int
+    bundle: str  # the bundle folder, absolute, as the node resolved it
+    version: str
+    params: dict[str, Any]
+    raw: dict[str, Any]
+
+
+class DispatcherLog:
+    """A dispatcher log read once: its records in file order, decoded on demand."""
+
+    def __init__(self, path: Path, contents: LogContents) -> None:
+        from dispatcher.log.mcaplog import Decoder
+
+        self.path = path
+        self.records: list[LogRecord] = contents.records
+        self.truncated = contents.truncated
+        self.schemas = contents.schemas
+        self._decoder = Decoder(contents.schemas)
+        self.configs = [c for c in map(config_of, self.entries(only=(T_CONFIG,)))
+                        if c is not None]
+
+    @property
+    def t0_ns(self) -> int:
+        """The log time of its first record (0 for an empty log)."""
+        return self.records[0].log_time_ns if self.records else 0
+
+    @property
+    def bundle(self) -> str:
+        """The bundle the run started with, as the log names it ("" if it does not)."""
+        return self.configs[0].bundle if self.configs else ""
+
+    def decode(self, rec: LogRecord) -> Entry:
+        from dispatcher.log.mcaplog import LogError
+
+        try:
+            data: dict[str, Any] | None = self._decoder.decode(rec.type, rec.data)
+            error = ""
+        except LogError as exc:
+            data, error = None, str(exc)
+        return Entry(rec.topic, rec.type, rec.log_time_ns, rec.sequence, data, error)
+
+    def entries(self, *, skip_types: Collection[str] = (),
+                only: Collection[str] | None = None) -> Iterator[Entry]:
+        """Every record decoded (or marked undecodable), in file order; records of
+        `skip_types` are left out undecoded, and with `only` just those topics are read."""
+        for rec in self.records:
+            if rec.type in skip_types or (only is not None and rec.topic not in only):
+                continue
+            yield self.decode(rec)
+
+
+
+def config_of(entry: Entry) -> Config | None:
+    """The configuration a /rulelang/config entry records (None if it is not readable JSON)."""
+    text = entry.data.get("data") if entry.data is not None else None
+    try:
+        value = json.loads(text) if isinstance(text, str) else None
+    except ValueError:
+        value = None
+    if not isinstance(value, dict):
+        return None
+    params = value.get("params")
+    return Config(entry.log_time_ns, str(value.get("bundle") or ""),
+                  str(value.get("version") or ""),
+                  params if isinstance(params, dict) else {}, value)
+
+
+def read_dispatcher_log(path: str | Path) -> DispatcherLog:
+    """A dispatcher log (bag folder or .mcap file); a cut file is read up to the cut.
+    Raises `mcaplog.LogError` only when there is no readable log at `path`."""
+    from dispatcher.log.mcaplog import read_log
+
+    return DispatcherLog(Path(path), read_log(path))

@@ -20,8 +20,18 @@ from typing import Any
 from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
 from dispatcher.engine import records
 from dispatcher.engine.executive import Effect, Engine, ParamError, ProgramError, Status
-from dispatcher.log.mcaplog import Decoder, LogError, read_log
-from dispatcher.log.protocol import INTERNAL_PREFIX, T_CONFIG, T_DROPPED, T_KILL, T_RUN, T_STATUS
+from dispatcher.log.mcaplog import LogError
+from dispatcher.log.protocol import (
+    INTERNAL_PREFIX,
+    T_CONFIG,
+    T_DROPPED,
+    T_KILL,
+    T_RUN,
+    T_STATUS,
+    Config,
+    config_of,
+    read_dispatcher_log,
+)
 
 SPEED_TOPICS = {"/local_nav/follow_path": "follow path", "/local_nav/max_speed": "max speed"}
 STOP_TOPICS = {"/local_nav/stop_at": "stop at line", "/local_nav/emergency_stop": "emergency stop"}
@@ -77,35 +87,31 @@ def _subset(small: Any, big: Any) -> bool:
     return bool(small == big)
 
 
-def _load(config: dict[str, Any], nets: str | Path | None) -> LoadedBundle:
-    where = nets or config.get("bundle")
+def _load(config: Config, nets: str | Path | None) -> LoadedBundle:
+    where = nets or config.bundle
     if not where:
         raise ReplayError("the log does not say which bundle ran; pass --nets")
-    loaded = load_for_dispatch(where, params_given=config.get("params") or {})
+    loaded = load_for_dispatch(where, params_given=config.params)
     if loaded.errors:
         raise ReplayError(f"the bundle {str(where)!r} does not load: " + "; ".join(loaded.errors))
-    if nets is None and config.get("version") and loaded.version != config["version"]:
+    if nets is None and config.version and loaded.version != config.version:
         raise ReplayError(f"the bundle at {str(where)!r} is now version {loaded.version}, the "
-                          f"log ran {config['version']}; pass --nets with that bundle")
+                          f"log ran {config.version}; pass --nets with that bundle")
     return loaded
 
 
 def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult:
     """Re-run a log through the engine and compare its decisions with the logged ones."""
     try:
-        log = read_log(log_path)
+        log = read_dispatcher_log(log_path)
     except LogError as exc:
         raise ReplayError(str(exc)) from None
-    dec = Decoder(log.schemas)
-    records = log.records
-    configs = [r for r in records if r.topic == T_CONFIG]
-    if not configs:
+    if not log.configs:
         raise ReplayError(f"{str(log_path)!r} has no {T_CONFIG} record: not a dispatcher log?")
-    first_config = json.loads(dec.decode(configs[0].type, configs[0].data)["data"])
-    loaded = _load(first_config, nets)
-    params = first_config.get("params") or {}
+    loaded = _load(log.configs[0], nets)
+    params = log.configs[0].params
     result = ReplayResult(Path(log_path), loaded.version, truncated=log.truncated)
-    t0 = records[0].log_time_ns
+    t0 = log.t0_ns
     clock = [t0 / 1e9]
 
     def rel(t: float) -> float:
@@ -135,21 +141,20 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
         if (len(result.replayed_commands), len(result.replayed_status)) != before:
             last_step[0] = before
 
-    for rec in records:
+    for rec in log.entries():
         clock[0] = rec.log_time_ns / 1e9
         decide(engine.advance, clock[0])
-        try:
-            data = dec.decode(rec.type, rec.data)
-        except LogError:
+        data = rec.data
+        if data is None:
             if rec.topic not in commands and not rec.topic.startswith(INTERNAL_PREFIX):
                 result.timeline.append(Row(rel(clock[0]), "dropped",
                                            f"{rec.topic}: malformed message"))
             continue
         if rec.topic == T_CONFIG:
-            if not first:
-                cfg = json.loads(data["data"])
+            cfg = config_of(rec)
+            if not first and cfg is not None:
                 loaded = _load(cfg, None)
-                engine.swap(loaded.bundle.programs.values(), cfg.get("params") or {})
+                engine.swap(loaded.bundle.programs.values(), cfg.params)
                 commands |= _command_topics(loaded)
                 result.timeline.append(Row(rel(clock[0]), "note",
                                            f"bundle {loaded.version} active for new runs"))

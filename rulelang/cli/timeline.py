@@ -28,18 +28,31 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def find_nets(explicit: Path | None, from_trace: str) -> tuple[list[Net], list[str]]:
-    """The nets to name a run's events with: the folder given, else the trace's own, else
-    ./generated_nets; with the problems found loading them."""
-    candidates = [explicit] if explicit is not None else [
-        Path(from_trace) if from_trace else None, Path("generated_nets")]
-    for folder in candidates:
-        if folder is not None and folder.is_dir():
-            loaded = load_nets([folder])
-            return loaded.nets, loaded.problems
+def find_nets(explicit: Path | None, from_run: str) -> tuple[list[Net], list[str]]:
+    """The nets to name a run's events with (and the monitor to draw): the folder given, else
+    the run's own (a trace's nets folder, a log's bundle), else ./generated_nets; with the
+    problems found, which always say so when no nets were found."""
     if explicit is not None:
-        return [], [f"{explicit}: no such folder"]
-    return [], []
+        if not explicit.is_dir():
+            return [], [f"{explicit}: no such folder"]
+        loaded = load_nets([explicit])
+        return loaded.nets, loaded.problems
+    problems: list[str] = []
+    if from_run:
+        if Path(from_run).is_dir():
+            loaded = load_nets([Path(from_run)])
+            return loaded.nets, loaded.problems
+        problems.append(f"the run names its nets at {from_run}, which is not a folder here")
+    default = Path("generated_nets")
+    if default.is_dir():
+        if problems:
+            problems.append(f"using ./{default} instead (pass --nets to choose)")
+        loaded = load_nets([default])
+        return loaded.nets, problems + loaded.problems
+    where = "" if from_run else " (the run does not name them)"
+    problems.append(f"no nets found{where} and no ./{default}: events are not named and "
+                    "no diagram is drawn; pass --nets DIR")
+    return [], problems
 
 
 def run(args: argparse.Namespace) -> int:

@@ -24,12 +24,10 @@ from typing import Any, Literal
 
 from dispatcher.engine.expr import EvalError, ExprError, Scope, compile_expr
 from dispatcher.engine.records import cause_of
-from dispatcher.log.protocol import INTERNAL_PREFIX
+from dispatcher.log.protocol import INTERNAL_PREFIX, T_SNAPSHOT, T_STATUS, TOPIC_TYPES
 from rulecore.netmodel import EventBinding, Net
 
 MAX_TRACE_BYTES = 256 * 1024 * 1024
-STATUS_TYPE = "rulelang_msgs/msg/NetStatus"
-SNAPSHOT_TYPE = "rulelang_msgs/msg/Snapshot"
 # Commands that set the speed the car may go (their `data` field, m/s), and those that stop it.
 SPEED_COMMANDS = ("follow_path", "reduce_speed")
 STOP_COMMANDS = ("stop_at_line", "emergency_stop")
@@ -97,7 +95,8 @@ class Run:
     kind: Literal["trace", "log"] = "trace"
     truncated: bool = False
     end: float = 0.0
-    nets_dir: str = ""  # where the trace says its nets came from
+    nets_dir: str = ""  # where the trace (or the log's config record) says its nets are
+    undecodable: int = 0  # log records whose payload did not decode (dropped malformed inputs)
 
     @property
     def messages(self) -> list[Message]:
@@ -239,34 +238,28 @@ def _finish(run: Run) -> Run:
     return run
 
 
-def _stamp(msg: dict[str, Any]) -> float | None:
-    stamp = msg.get("stamp")
-    if isinstance(stamp, dict) and isinstance(stamp.get("sec"), int):
-        return float(stamp["sec"]) + float(stamp.get("nanosec", 0)) * 1e-9
-    return None
-
-
 def read_log(path: Path, nets: Sequence[Net] = ()) -> Run:
-    """A dispatcher log (MCAP bag folder or file). Times are seconds from its first record."""
-    from dispatcher.log import mcaplog  # only here: the trace path needs no MCAP libraries
+    """A dispatcher log (MCAP bag folder or file). Times are seconds from its first record.
+    A record that does not decode (a malformed input the node logged as received and dropped)
+    is counted in `Run.undecodable`, not drawn: the node's drop report says what it was."""
+    # Imported here: the trace path needs no MCAP libraries.
+    from dispatcher.log.mcaplog import LogError
+    from dispatcher.log.protocol import read_dispatcher_log
 
     try:
-        contents = mcaplog.read_log(path)
-    except mcaplog.LogError as exc:
+        log = read_dispatcher_log(path)
+    except LogError as exc:
         raise RunError(str(exc)) from None
     namer = EventNamer(nets)
-    decoder = mcaplog.Decoder(contents.schemas)
-    run = Run(name=path.name, source=str(path), kind="log", truncated=contents.truncated)
-    t0 = contents.records[0].log_time_ns if contents.records else 0
-    for rec in contents.records:
-        t = (rec.log_time_ns - t0) * 1e-9
-        if rec.type == SNAPSHOT_TYPE:
-            continue  # the changes carry the same information; snapshots serve live joins
-        try:
-            data = decoder.decode(rec.type, rec.data)
-        except mcaplog.LogError as exc:
-            raise RunError(f"{path}: record {rec.sequence} on {rec.topic}: {exc}") from None
-        if rec.type == STATUS_TYPE:
+    run = Run(name=path.name, source=str(path), kind="log", truncated=log.truncated,
+              nets_dir=log.bundle)
+    # Snapshots carry what the changes do; they serve live joins.
+    for rec in log.entries(skip_types=(TOPIC_TYPES[T_SNAPSHOT],)):
+        t = (rec.log_time_ns - log.t0_ns) * 1e-9
+        data = rec.data
+        if data is None:
+            run.undecodable += 1
+        elif rec.type == TOPIC_TYPES[T_STATUS]:
             run.items.append(status_change(t, data))
         elif rec.topic.startswith(INTERNAL_PREFIX):
             continue  # the dispatcher's own requests, config and drop reports

@@ -137,8 +137,10 @@
     document.body.dataset.step = String(s.step);
   }
 
+  // After the whole state is drawn, body[data-shown] names the query it answers: a reader
+  // (a test, a screenshot script) waits for it instead of for one label that changes first.
   async function go(query) {
-    try { render(await fetchState(query)); }
+    try { render(await fetchState(query)); document.body.dataset.shown = query; }
     catch (e) { $("change").textContent = String(e); stop(); }
   }
 
