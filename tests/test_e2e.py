@@ -353,3 +353,15 @@ def test_a_module_killed_mid_scenario_leaves_the_dispatcher_running_and_the_dead
     assert out.returncode == 0, out.stdout + out.stderr
     assert "same decisions" in out.stdout
 
+
+
+def test_the_timeline_of_the_real_log_with_its_dropped_input_draws_from_another_folder(
+        stop_run, tmp_path):
+    # The log holds the garbage bytes the node received (and dropped); timeline and monitor
+    # read the same log as replay does, and find the nets through its config record.
+    out = tmp_path / "stop.svg"
+    done = subprocess.run([str(BIN / "rulelang"), "timeline", str(stop_run.log), "-o", str(out)],
+                          check=False, capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "warning" not in done.stderr, done.stderr
+    assert "wait_safe_merge" in out.read_text()  # a state only the stop net's states give
