@@ -92,6 +92,9 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "unreachable-place": ("error", "place {name!r} is marked in no reachable marking", None),
     "state-space-limit": ("error", "the state space of {name!r} has more than {limit} markings; "
                           "it was not fully checked", "raise the limit with --max-markings"),
+    "guard-never-true": ("error", "transition {name!r} can never fire: no values make its "
+                         "guard (with its event's filter) true", "the conditions contradict "
+                         "each other; fix the comparison"),
     "tokens-at-end": ("error", "END is reached in marking {marking} with {places} still marked: "
                       "the instance ends there and drops those tokens",
                       "join the branches of the fork before END (`from a, b on ...`)"),

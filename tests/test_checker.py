@@ -12,6 +12,7 @@ import pytest
 from rulecore.diagnostics import Diagnostic
 from rulecore.netmodel import (
     Binary,
+    Call,
     CommandBinding,
     Const,
     EndedTrigger,
@@ -23,6 +24,7 @@ from rulecore.netmodel import (
     Net,
     Never,
     NeverSendAfter,
+    Param,
     Place,
     Publish,
     Ref,
@@ -34,7 +36,7 @@ from rulecore.netmodel import (
 )
 from rulecore.pnml import read_pnml
 from rulelang.analysis.checker import CheckResult, check_nets
-from rulelang.analysis.guards import Context, may_both_hold
+from rulelang.analysis.guards import Answer, Cond, Context, may_both_hold, solve
 from rulelang.cli.main import main
 
 NETS = Path(__file__).parent / "nets"
@@ -107,13 +109,19 @@ def test_a_plain_net_without_end_is_checked_for_everything_but_termination() -> 
 
 def test_only_an_unresolved_choice_on_one_event_is_a_conflict() -> None:
     result = check_fixture("conflict")
-    (d,) = only(result, "conflict")
+    # `speed >= limit` and `speed < 10.0`: disjoint at the default limit 10, not for a
+    # deployment that sets it lower, so the solver reports them with that witness.
+    d, by_param = only(result, "conflict")
+    assert "'slow_if_far' and 'stop_if_near'" in by_param.message
+    (values,) = [n for n in by_param.notes if n.startswith("both guards hold for")]
+    assert "(default 10.0)" in values
     assert d.severity == "warning" and not result.has_errors
     assert "'brake' and 'swerve'" in d.message
     assert d.span is not None and (d.span.file, d.span.line, d.span.col) == \
         ("rules/conflict.rl", 4, 5)
     assert d.witness == ()
-    assert d.notes == ("'brake' is at rules/conflict.rl:3:5",)
+    assert d.notes == ("'brake' is at rules/conflict.rl:3:5",
+                       "both guards hold for: pedestrian.data = true")
 
 
 # --------------------------------------------------------------------------- nets in Python
@@ -302,31 +310,93 @@ def test_triggers_without_bindings_and_unused_declarations_are_reported() -> Non
 
 
 def ctx(**params: float) -> Context:
-    return Context(dict(params), {"pedestrian": "m", "no_pedestrian": "m"})
+    return Context(topics={"pedestrian": "/p", "no_pedestrian": "/p", "e": "/e"},
+                   types={f"param:{k}": "float" for k in params}, defaults=dict(params))
 
 
 X = Ref("event", "e", ("data",))
+LIMIT = Ref("param", "limit")
 
 
 @pytest.mark.parametrize(("a", "b", "overlap"), [
     (Binary("<", X, Const(10.0)), Binary(">=", X, Const(10.0)), False),
     (Binary("<", X, Const(10.0)), Binary(">", X, Const(5.0)), True),
-    (Binary("<", X, Ref("param", "limit")), Binary(">", X, Const(20.0)), False),
     (Binary("==", X, Const("red")), Binary("==", X, Const("green")), False),
     (Binary("==", X, Const("red")), Binary("!=", X, Const("green")), True),
     (Binary(">=", X, Binary("*", X, X)), Binary("<", X, Binary("*", X, X)), False),
     (Binary("and", Binary(">", X, Const(1.0)), Binary("<", X, Const(2.0))),
      Binary("or", Binary("<=", X, Const(1.0)), Binary(">=", X, Const(2.0))), False),
-    (Binary("+", X, Const(1.0)), Binary("<", X, Const(0.0)), True),  # unreadable: may hold
+    # Arithmetic is decided, not assumed: x + 1 < 0 and x > 0 cannot both hold.
+    (Binary("<", Binary("+", X, Const(1.0)), Const(0.0)), Binary(">", X, Const(0.0)), False),
+    # A parameter ranges over every value: x < limit and x > 20 hold together for limit > 20.
+    (Binary("<", X, LIMIT), Binary(">", X, Const(20.0)), True),
+    (Binary("<", X, LIMIT), Binary(">=", X, LIMIT), False),
+    (Binary("<", Call("distance", (X, X)), Const(0.0)), Const(True), False),
+    (Binary("<", Call("sqrt", (X,)), Const(0.0)), Const(True), False),
 ])
-def test_guard_overlap_is_decided_conservatively(a: Binary, b: Binary, overlap: bool) -> None:
-    assert may_both_hold([a, b], ctx(limit=10.0)) is overlap
+def test_guard_overlap_is_decided_by_the_solver(a: Binary, b: Binary, overlap: bool) -> None:
+    assert may_both_hold([Cond(a, "e"), Cond(b, "e")], ctx(limit=10.0)) is overlap
+
+
+def test_an_overlap_comes_with_a_witness_assignment() -> None:
+    answer = solve([Cond(Binary("<", X, LIMIT), "e"), Cond(Binary(">", X, Const(20.0)), "e")],
+                   ctx(limit=10.0))
+    assert answer.sat and answer.proved
+    values = dict(w.split(" = ", 1) for w in answer.witness)
+    x, limit = float(values["e.data"]), float(values["limit"].split(" (")[0])
+    assert 20.0 < x < limit and "(default 10.0)" in values["limit"]
+
+
+def test_declared_parameter_ranges_narrow_what_the_solver_considers() -> None:
+    ranged = Context(**{**ctx(limit=10.0).__dict__,
+                        "param_ranges": (Binary("<=", LIMIT, Const(15.0)),)})
+    assert not may_both_hold([Cond(Binary("<", X, LIMIT), "e"),
+                              Cond(Binary(">", X, Const(20.0)), "e")], ranged)
+
+
+def test_declared_field_ranges_narrow_what_the_solver_considers() -> None:
+    dist = Ref("event", "e", ("distance",))
+    ranged = Context(**{**ctx().__dict__,
+                        "field_ranges": {"e": (Binary(">=", dist, Const(0.0)),)}})
+    guard = [Cond(Binary("<", dist, Const(-1.0)), "e")]
+    assert may_both_hold(guard, ctx()) and not may_both_hold(guard, ranged)
 
 
 def test_events_on_one_topic_read_one_message() -> None:
     where_true = Binary("==", Ref("event", "pedestrian", ("data",)), Const(True))
     where_false = Binary("==", Ref("event", "no_pedestrian", ("data",)), Const(False))
-    assert not may_both_hold([where_true, where_false], ctx())
+    assert not may_both_hold([Cond(where_true, "pedestrian"), Cond(where_false, "no_pedestrian")],
+                             ctx())
+    # Latest values of two events are two messages: both filters can hold.
+    assert may_both_hold([Cond(where_true), Cond(where_false)], ctx())
+
+
+def test_a_contradictory_guard_on_the_only_way_to_end_is_reported() -> None:
+    speed = Ref("event", "velocity", ("data",))
+    vel = EventBinding("velocity", "/local_nav/velocity", "std_msgs/msg/Float64")
+    guard = Binary("and", Binary(">", speed, Const(5.0)), Binary("<", speed, Const(3.0)))
+    places = (Place("a", "a", initial=True, source=src(1)), Place("END", "END", end=True))
+    ts = (Transition("go", "go", ("a",), ("END",), MessageTrigger("velocity", guard),
+                     source=src(2)),)
+    result = check_nets([Net("n", "behaviour", places, ts, events=(vel,))])
+    (d,) = only(result, "guard-never-true")
+    assert d.severity == "error" and d.element == "go" and d.span is not None
+    assert "deadlock" in codes(result) and "dead-transition" not in codes(result)
+
+
+def test_a_conflict_names_values_for_which_both_guards_hold() -> None:
+    speed = Ref("event", "velocity", ("data",))
+    vel = EventBinding("velocity", "/local_nav/velocity", "std_msgs/msg/Float64")
+    places = (Place("a", "a", initial=True), Place("END", "END", end=True))
+    ts = (Transition("slow", "slow", ("a",), ("END",),
+                     MessageTrigger("velocity", Binary("<", speed, Const(5.0)))),
+          Transition("stop", "stop", ("a",), ("END",),
+                     MessageTrigger("velocity", Binary("<", speed, Ref("param", "lim")))))
+    net = Net("n", "behaviour", places, ts, events=(vel,),
+              params=(Param("lim", "float", 1.0),))
+    (d,) = only(check_nets([net]), "conflict")
+    assert any(n.startswith("both guards hold for: ") and "velocity.data = " in n
+               for n in d.notes)
 
 
 # --------------------------------------------------------------------------- command line
@@ -383,7 +453,7 @@ def test_sarif_output_is_a_2_1_0_log(capsys: pytest.CaptureFixture[str]) -> None
     for result in run["results"]:
         assert rules[result["ruleIndex"]] == result["ruleId"]
         assert result["level"] in ("error", "warning", "note")
-    by_rule = {r["ruleId"]: r for r in run["results"]}
+    by_rule = {r["ruleId"]: r for r in reversed(run["results"])}  # the first of each code
     region = by_rule["conflict"]["locations"][0]["physicalLocation"]["region"]
     assert (region["startLine"], region["startColumn"]) == (4, 5)
     loop = by_rule["no-termination"]
@@ -623,3 +693,19 @@ def test_sarif_steps_point_at_the_fired_transitions_and_rules_are_described(
         assert rule["fullDescription"]["text"]
         assert rule["helpUri"].startswith("file://") and rule["helpUri"].endswith(
             "checker.md#what-is-checked")
+
+
+@pytest.mark.parametrize(("a", "b"), [
+    (Binary("==", X, Const("stop")), Binary("==", X, Const("yield"))),
+    (Binary("and", Binary(">=", X, Const(1000.0)), Binary("<", X, Const(2000.0))),
+     Binary("and", Binary(">=", X, Const(2000.0)), Binary("<", X, Const(3000.0)))),
+    (Binary("==", X, Const(5.0)), Binary(">", X, Const(5.0))),
+])
+def test_the_fast_path_agrees_with_the_solver(a: Binary, b: Binary) -> None:
+    from rulelang.analysis.guards import quick_disjoint
+
+    conds = [Cond(a, "e"), Cond(b, "e")]
+    assert quick_disjoint(conds, ctx())
+    assert solve(conds, ctx(), fast=False) == solve(conds, ctx()) == \
+        Answer(sat=False, proved=True)
+    assert not quick_disjoint([Cond(a, "e"), Cond(Binary("!=", X, Const(0.5)), "e")], ctx())

@@ -20,7 +20,6 @@ from rulecore.bindings import MessageTypes, binding_problems
 from rulecore.diagnostics import Diagnostic, Span
 from rulecore.netmodel import (
     EndedTrigger,
-    Expr,
     ImmediateTrigger,
     MessageTrigger,
     Net,
@@ -30,7 +29,7 @@ from rulecore.netmodel import (
     TimeoutTrigger,
     Transition,
 )
-from rulelang.analysis.guards import Context, may_both_hold
+from rulelang.analysis.guards import Context, conditions, context_for, solve
 from rulelang.analysis.properties import check_properties
 from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS, StateSpace, explore
 
@@ -108,8 +107,12 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
         result.diagnostics += structural(net, at)
         result.diagnostics += [at.with_values(p.code, p.element, p.source, dict(p.values))
                                for p in binding_problems(net, types)]
-        ss = explore(net, max_markings=max_markings, forever_nets=forever)
-        result.diagnostics += behavioural(ss, at, max_markings, max_conflict_states)
+        ctx = context_for(net)
+        never, found = unsatisfiable_guards(net, ctx, at)
+        result.diagnostics += found
+        ss = explore(net, max_markings=max_markings, forever_nets=forever, never_fire=never)
+        result.diagnostics += behavioural(ss, at, max_markings, max_conflict_states, ctx,
+                                          never)
         result.stats.append(NetStats(net.name, len(net.places), len(net.transitions),
                                      ss.num_states, ss.num_edges,
                                      time.perf_counter() - started))
@@ -198,8 +201,25 @@ def _at_marking(ss: StateSpace, at: _At, code: str, state: int, **kw: Any) -> Di
     return at.place(code, i, **kw)
 
 
+def unsatisfiable_guards(net: Net, ctx: Context, at: _At) -> tuple[frozenset[int],
+                                                                   list[Diagnostic]]:
+    """Transitions whose guard (with their event's filter) no values satisfy: they never
+    fire, so the exploration leaves them out (a contradictory guard on the only way to END
+    then shows as the deadlock it is)."""
+    never: set[int] = set()
+    out: list[Diagnostic] = []
+    for i, t in enumerate(net.transitions):
+        answer = solve(conditions(net, t), ctx)
+        if not answer.sat:
+            never.add(i)
+            out.append(at.transition("guard-never-true", i, name=t.name))
+    return frozenset(never), out
+
+
 def behavioural(ss: StateSpace, at: _At, max_markings: int,
-                max_conflict_states: int = MAX_CONFLICT_STATES) -> list[Diagnostic]:
+                max_conflict_states: int = MAX_CONFLICT_STATES,
+                ctx: Context | None = None,
+                never: frozenset[int] = frozenset()) -> list[Diagnostic]:
     """The findings of one state space. On an incomplete exploration (the marking limit was
     hit) only what the explored part proves is reported: a witness path that exists (a second
     token, a stuck marking, tokens left at END, an immediate loop, a conflict, a property
@@ -221,9 +241,10 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
     out += tokens_at_end(ss, at)
     out += immediate_livelock(ss, at)
     if net.kind != "plain":
+        ctx = ctx or context_for(net)
         if ss.num_states <= max_conflict_states:
-            out += conflicts(ss, at)
-        elif candidate_pairs(net):
+            out += conflicts(ss, at, ctx)
+        elif candidate_pairs(net, ctx):
             out.append(at("conflicts-unchecked", None, net.source, name=net.name,
                           states=ss.num_states, limit=max_conflict_states))
     for v in check_properties(ss):
@@ -235,7 +256,7 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
     out += _termination(ss, at, deadlocks)
     out += shadowed(ss, at)
     for i, t in enumerate(net.transitions):
-        if not ss.enabled_somewhere >> i & 1:
+        if not ss.enabled_somewhere >> i & 1 and i not in never:  # never: reported already
             out.append(at.transition("dead-transition", i, name=t.name))
     for i, p in enumerate(net.places):
         if not ss.ever_marked >> i & 1:
@@ -366,40 +387,32 @@ def _trigger_text(key: tuple[str, str]) -> str:
             "immediate": "nothing (immediate)"}[kind]
 
 
-def _guards(net: Net, t: Transition) -> list[Expr | None]:
-    out: list[Expr | None] = [t.trigger.guard]
-    if isinstance(t.trigger, MessageTrigger):
-        ev = net.event(t.trigger.event)
-        if ev is not None:
-            out.append(ev.where)
-    return out
-
-
-def candidate_pairs(net: Net) -> list[tuple[int, int]]:
+def candidate_pairs(net: Net, ctx: Context) -> dict[tuple[int, int], str]:
     """Pairs of transitions that could be a conflict if enabled together: one occurrence
-    fires both, they share an input place, have one priority and guards that may both hold.
-    Decided without the state space, so the scan over markings looks only at these."""
+    fires both, they share an input place, have one priority and guards that can both hold
+    (the value is the solver's witness). Decided without the state space, so the scan over
+    markings looks only at these."""
     keys = [_trigger_key(net, t) for t in net.transitions]
-    same = {e.name: f"{e.topic}#message" for e in net.events}
-    ctx = Context({p.name: p.default for p in net.params}, same)
     inputs = [set(t.inputs) for t in net.transitions]
-    out = []
+    out: dict[tuple[int, int], str] = {}
     for a, ta in enumerate(net.transitions):
         for b in range(a + 1, len(net.transitions)):
             tb = net.transitions[b]
             if keys[a] != keys[b] or not inputs[a] & inputs[b] or ta.priority != tb.priority:
                 continue
-            if may_both_hold(_guards(net, ta) + _guards(net, tb), ctx):
-                out.append((a, b))
+            answer = solve(conditions(net, ta) + conditions(net, tb), ctx)
+            if answer.sat:
+                out[(a, b)] = answer.witness_text()
     return out
 
 
-def conflicts(ss: StateSpace, at: _At) -> list[Diagnostic]:
+def conflicts(ss: StateSpace, at: _At, ctx: Context) -> list[Diagnostic]:
     """Pairs of transitions that one occurrence may fire, that take a token from one place,
     have one priority and guards that may both hold: which one fires is up to order. Each
-    pair is reported at the first (closest) explored marking enabling both."""
+    pair is reported at the first (closest) explored marking enabling both, with values for
+    which both guards hold."""
     net = ss.net
-    pairs = candidate_pairs(net)
+    pairs = candidate_pairs(net, ctx)
     if not pairs:
         return []
     keys = [_trigger_key(net, t) for t in net.transitions]
@@ -413,16 +426,18 @@ def conflicts(ss: StateSpace, at: _At) -> list[Diagnostic]:
                 found[pair] = s
         if len(found) == len(both):
             break
-    return [_conflict(ss, at, found[p], p[0], p[1], _trigger_text(keys[p[0]]))
+    return [_conflict(ss, at, found[p], p[0], p[1], _trigger_text(keys[p[0]]), pairs[p])
             for p in sorted(found, key=lambda p: (found[p], p))]
 
 
-def _conflict(ss: StateSpace, at: _At, state: int, a: int, b: int, trigger: str) -> Diagnostic:
+def _conflict(ss: StateSpace, at: _At, state: int, a: int, b: int, trigger: str,
+              witness: str) -> Diagnostic:
     net = ss.net
     ta, tb = net.transitions[a], net.transitions[b]
     shared = ss.pre[a] & ss.pre[b]
     place = net.places[(shared & -shared).bit_length() - 1].name
     first = f"{ta.name!r} is at {span_of(ta.source) or f'{net.name}:{ta.id}'}"
-    return at.transition("conflict", b, witness=ss.witness(state), notes=(first,),
+    notes = (first,) + ((f"both guards hold for: {witness}",) if witness else ())
+    return at.transition("conflict", b, witness=ss.witness(state), notes=notes,
                          first=ta.name, second=tb.name, trigger=trigger, place=place)
 

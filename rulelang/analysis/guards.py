@@ -1,196 +1,402 @@
-"""Guard satisfiability for the checker: can two guards be true at the same instant?
+"""Guards decided by the SMT solver z3: can a guard be true, can two guards be true together, and
+for which values (a witness assignment).
 
-Hand-written (a constraint solver such as z3 would be a heavy dependency for what is needed
-here): a guard becomes a disjunction of conjunctions of atoms ``variable op constant``, and a
-conjunction is satisfiable unless, for one variable, its interval (numbers) or its equalities
-(booleans, strings) are contradictory. Everything it cannot read — arithmetic, function calls,
-comparisons of two variables, ordering on strings — counts as "may be true", so the answer
-"disjoint" is always a proof and "may overlap" is the conservative default.
+The net model's expression trees (`rulecore.netmodel`) are translated into z3 terms — never
+text, nothing is evaluated. What the translation cannot express exactly (a call of
+`distance`, `%`, ordering on strings, a comparison of two values of different kinds) becomes a
+fresh unconstrained term — the same one for the same expression — so "unsatisfiable" and
+"disjoint" are always proofs and "may hold" is the conservative answer. Numbers are reals (an
+integer field can then take a value between two integers: more overlaps, never fewer). A
+solver answer of "unknown" (non-linear arithmetic, the time limit) counts as "may hold".
 
-All guards are evaluated at one instant on the same globals and latest values, so one
-variable means one value in both guards. Parameters are read at their defaults.
+What the values range over:
+- the message that triggers a transition is one message: every event on its topic reads it
+  (`pedestrian` and `no_pedestrian` read the same `Bool`, so their filters are disjoint);
+- any other event's latest value satisfies that event's own `where` filter;
+- globals, inputs and latest values are the same at one instant for both guards;
+- parameters range over every value of their type (a deployment may override a default),
+  narrowed by the ranges the net declares for them; message fields by the ranges the
+  interface declares (`Context.field_ranges`, `Context.param_ranges`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from fractions import Fraction
 
-from rulecore.netmodel import Binary, Call, Const, Expr, Ref, Scalar, Unary
+import z3
 
-MAX_CLAUSES = 64  # a bound on the disjunctive normal form; beyond it: "may overlap"
+from rulecore.netmodel import (
+    Binary,
+    Call,
+    Const,
+    Expr,
+    MessageTrigger,
+    Net,
+    Ref,
+    Scalar,
+    Transition,
+    Unary,
+    ValueType,
+    refs_in,
+)
 
-# A variable: a ref (kind, name, path), or two expressions compared with each other, read as
-# the sign of their difference (so `a >= e` and `a < e` are disjoint whatever `e` is).
-Var = tuple[object, ...]
+SOLVER_TIMEOUT_MS = 2000  # per query; past it the answer is "may hold"
+
+Sort = str  # "bool" | "real" | "string"
+_SORT_OF_TYPE: dict[ValueType, Sort] = {"bool": "bool", "int": "real", "float": "real",
+                                        "string": "string"}
+_CMP = ("==", "!=", "<", "<=", ">", ">=")
 
 
-@dataclass(frozen=True, slots=True)
-class Atom:
-    var: Var
-    op: str  # == != < <= > >=
-    value: Scalar
+@dataclass(frozen=True)
+class Cond:
+    """A condition and the event whose message triggers it (None: no triggering message, e.g.
+    a timeout's guard, or a declared fact)."""
 
-
-Clause = tuple[Atom, ...]  # a conjunction; the empty clause is "true"
-
-_FLIP = {"<": ">", "<=": ">=", ">": "<", ">=": "<=", "==": "==", "!=": "!="}
-_NEGATE = {"<": ">=", "<=": ">", ">": "<=", ">=": "<", "==": "!=", "!=": "=="}
-
-
-class _TooBig(Exception):
-    pass
+    expr: Expr | None
+    trigger: str | None = None
 
 
 @dataclass(frozen=True)
 class Context:
-    """How to read refs: parameter defaults, and event names that denote one message (two
-    events on one topic, e.g. ``pedestrian`` and ``no_pedestrian``, read the same message)."""
+    """What the refs of a net's guards mean.
 
-    params: dict[str, Scalar]
-    same_message: dict[str, str]
+    `topics`: event -> topic (events on one topic read one triggering message); `wheres`: the
+    events' filters; `types`: declared types of params/globals/inputs (`kind:name`);
+    `defaults`: parameter defaults (shown beside a witness); `field_ranges`: per event, the
+    conditions its messages always satisfy (the interface's declared valid ranges, written
+    over the event's own name); `param_ranges`: declared ranges of parameters."""
 
-    def var(self, ref: Ref) -> Var:
-        name = self.same_message.get(ref.name, ref.name) if ref.kind == "event" else ref.name
-        return (ref.kind, name, ref.path)
-
-    def canon(self, expr: Expr) -> Expr:
-        """`expr` with event names read through `same_message`, for structural equality."""
-        if isinstance(expr, Ref) and expr.kind == "event":
-            return Ref("event", self.same_message.get(expr.name, expr.name), expr.path)
-        if isinstance(expr, Unary):
-            return Unary(expr.op, self.canon(expr.operand))
-        if isinstance(expr, Binary):
-            return Binary(expr.op, self.canon(expr.left), self.canon(expr.right))
-        if isinstance(expr, Call):
-            return Call(expr.fn, tuple(self.canon(a) for a in expr.args))
-        return expr
+    topics: dict[str, str] = field(default_factory=dict)
+    wheres: dict[str, Expr] = field(default_factory=dict)
+    types: dict[str, ValueType] = field(default_factory=dict)
+    defaults: dict[str, Scalar] = field(default_factory=dict)
+    field_ranges: dict[str, tuple[Expr, ...]] = field(default_factory=dict)
+    param_ranges: tuple[Expr, ...] = ()
 
 
-def _value(expr: Expr, ctx: Context) -> Scalar | None:
-    if isinstance(expr, Const):
-        return expr.value
-    if isinstance(expr, Ref) and expr.kind == "param" and not expr.path:
-        return ctx.params.get(expr.name)
-    if isinstance(expr, Unary) and expr.op == "-":
-        inner = _value(expr.operand, ctx)
-        if isinstance(inner, (int, float)) and not isinstance(inner, bool):
-            return -inner
-    return None
+@dataclass(frozen=True)
+class Answer:
+    """`sat`: the conditions can hold together (True also when undecided); `proved`: the
+    solver decided it; `witness`: values that make them hold (`name = value`)."""
+
+    sat: bool
+    proved: bool
+    witness: tuple[str, ...] = ()
+
+    def witness_text(self) -> str:
+        return ", ".join(self.witness)
 
 
-def _atom(expr: Binary, ctx: Context, negate: bool) -> list[Clause]:
-    op = _NEGATE[expr.op] if negate else expr.op
-    left, right = expr.left, expr.right
-    if isinstance(right, Ref) and right.kind != "param":
+class _Unknown(Exception):
+    """A sub-expression the translation does not express; its atom becomes a fresh term."""
+
+
+class _Translation:
+    def __init__(self, ctx: Context) -> None:
+        self.ctx = ctx
+        self.vars: dict[tuple[object, ...], tuple[z3.ExprRef, Sort, str]] = {}
+        self.opaque: dict[tuple[object, ...], z3.ExprRef] = {}
+        self.side: list[z3.BoolRef] = []
+        self.latest: set[str] = set()  # events read at their latest value (their filter holds)
+        self.shown: dict[str, str] = {}  # z3 name -> name in the witness
+
+    # ---- variables
+
+    def _key(self, ref: Ref, trigger: str | None) -> tuple[tuple[object, ...], str]:
+        if ref.kind == "event":
+            if ref.name == trigger:
+                topic = self.ctx.topics.get(ref.name, ref.name)
+                return ("msg", topic, ref.path), f"{ref.name}{_path(ref.path)}"
+            self.latest.add(ref.name)
+            return ("latest", ref.name, ref.path), f"{ref.name}{_path(ref.path)} (latest)"
+        return (ref.kind, ref.name, ref.path), f"{ref.name}{_path(ref.path)}"
+
+    def var(self, ref: Ref, trigger: str | None, sort: Sort | None) -> tuple[z3.ExprRef, Sort]:
+        key, shown = self._key(ref, trigger)
+        if key in self.vars:
+            v, s, _ = self.vars[key]
+            return v, s
+        declared = self.ctx.types.get(f"{ref.kind}:{ref.name}") if not ref.path else None
+        sort = _SORT_OF_TYPE.get(declared, sort) if declared else sort
+        if sort is None:
+            raise _Unknown
+        name = f"v{len(self.vars)}"
+        v = z3.Bool(name) if sort == "bool" else z3.Real(name) if sort == "real" \
+            else z3.String(name)
+        self.vars[key] = (v, sort, shown)
+        self.shown[name] = shown
+        return v, sort
+
+    def fresh(self, expr: Expr, trigger: str | None, sort: Sort) -> z3.ExprRef:
+        key = (repr(expr), trigger, sort)
+        if key not in self.opaque:
+            name = f"o{len(self.opaque)}"
+            self.opaque[key] = z3.Bool(name) if sort == "bool" else z3.Real(name)
+        return self.opaque[key]
+
+    # ---- terms
+
+    def boolean(self, e: Expr, trig: str | None) -> z3.BoolRef:
+        """`e` as a z3 formula; what is not expressible is a fresh proposition."""
+        try:
+            t, s = self.term(e, trig, "bool")
+        except _Unknown:
+            return self.fresh(e, trig, "bool")
+        if s != "bool":
+            return self.fresh(e, trig, "bool")
+        return t
+
+    def term(self, e: Expr, trig: str | None, want: Sort | None) -> tuple[z3.ExprRef, Sort]:
+        if isinstance(e, Const):
+            return _const(e.value)
+        if isinstance(e, Ref):
+            return self.var(e, trig, want)
+        if isinstance(e, Unary):
+            if e.op == "not":
+                return z3.Not(self.boolean(e.operand, trig)), "bool"
+            t, s = self.term(e.operand, trig, "real")
+            if s != "real":
+                raise _Unknown
+            return -t, "real"
+        if isinstance(e, Binary):
+            return self.binary(e, trig)
+        return self.call(e, trig)
+
+    def binary(self, e: Binary, trig: str | None) -> tuple[z3.ExprRef, Sort]:
+        if e.op in ("and", "or"):
+            a, b = self.boolean(e.left, trig), self.boolean(e.right, trig)
+            return (z3.And(a, b) if e.op == "and" else z3.Or(a, b)), "bool"
+        if e.op in _CMP:
+            try:
+                a, b = self.pair(e.left, e.right, trig)
+            except _Unknown:
+                return self.fresh(e, trig, "bool"), "bool"
+            (ta, sa), (tb, _) = a, b
+            if e.op in ("==", "!="):
+                return (ta == tb if e.op == "==" else ta != tb), "bool"
+            if sa != "real":  # ordering on strings or booleans: not expressed
+                return self.fresh(e, trig, "bool"), "bool"
+            return _compare(e.op, ta, tb), "bool"
+        if e.op == "%":
+            raise _Unknown
+        ta, sa = self.term(e.left, trig, "real")
+        tb, sb = self.term(e.right, trig, "real")
+        if sa != "real" or sb != "real":
+            raise _Unknown
+        ops = {"+": lambda x, y: x + y, "-": lambda x, y: x - y, "*": lambda x, y: x * y,
+               "/": lambda x, y: x / y}
+        return ops[e.op](ta, tb), "real"
+
+    def pair(self, left: Expr, right: Expr, trig: str | None
+             ) -> tuple[tuple[z3.ExprRef, Sort], tuple[z3.ExprRef, Sort]]:
+        """Two compared operands, the sort of one telling the other's (`x == "red"`)."""
+        try:
+            a = self.term(left, trig, None)
+        except _Unknown:
+            b = self.term(right, trig, None)
+            a = self.term(left, trig, b[1])
+            return _same_sort(a, b)
+        b = self.term(right, trig, a[1])
+        return _same_sort(a, b)
+
+    def call(self, e: Call, trig: str | None) -> tuple[z3.ExprRef, Sort]:
+        if e.fn in ("abs", "sqrt", "min", "max"):
+            args = [self.term(a, trig, "real") for a in e.args]
+            if any(s != "real" for _, s in args):
+                raise _Unknown
+            x = [t for t, _ in args]
+            if e.fn == "abs":
+                return z3.If(x[0] >= 0, x[0], -x[0]), "real"
+            if e.fn == "min":
+                return z3.If(x[0] <= x[1], x[0], x[1]), "real"
+            if e.fn == "max":
+                return z3.If(x[0] >= x[1], x[0], x[1]), "real"
+            root = self.fresh(e, trig, "real")
+            # The engine's sqrt of a negative number fails the guard; a root is >= 0.
+            self.side.append(z3.And(root >= 0, root * root == x[0]))
+            return root, "real"
+        if e.fn == "distance":
+            d = self.fresh(e, trig, "real")
+            self.side.append(d >= 0)
+            return d, "real"
+        raise _Unknown
+
+
+def _path(path: tuple[str, ...]) -> str:
+    return "".join(f".{p}" for p in path)
+
+
+def _const(v: Scalar) -> tuple[z3.ExprRef, Sort]:
+    if isinstance(v, bool):
+        return z3.BoolVal(v), "bool"
+    if isinstance(v, (int, float)):
+        return z3.RealVal(Fraction(v)), "real"
+    return z3.StringVal(v), "string"
+
+
+def _same_sort(a: tuple[z3.ExprRef, Sort], b: tuple[z3.ExprRef, Sort]
+               ) -> tuple[tuple[z3.ExprRef, Sort], tuple[z3.ExprRef, Sort]]:
+    if a[1] != b[1]:
+        raise _Unknown  # a type error the compiler reports; nothing is decided on it
+    return a, b
+
+
+def _compare(op: str, a: z3.ExprRef, b: z3.ExprRef) -> z3.BoolRef:
+    if op == "<":
+        return a < b
+    if op == "<=":
+        return a <= b
+    if op == ">":
+        return a > b
+    return a >= b
+
+
+def _show(v: z3.ExprRef) -> str:
+    if z3.is_true(v):
+        return "true"
+    if z3.is_false(v):
+        return "false"
+    if isinstance(v, z3.RatNumRef):
+        f = v.as_fraction()
+        return str(int(f)) if f.denominator == 1 else repr(float(f))
+    if isinstance(v, z3.AlgebraicNumRef):
+        return repr(float(v.approx(6).as_fraction()))
+    if z3.is_string_value(v):
+        return repr(v.as_string())
+    return str(v)
+
+
+def _trivial(conds: Iterable[Cond]) -> bool:
+    return all(c.expr is None for c in conds)
+
+
+# --------------------------------------------------------------------------- a fast path
+
+_FLIP = {"<": ">", "<=": ">=", ">": "<", ">=": "<=", "==": "==", "!=": "!="}
+
+
+def _conjuncts(e: Expr, trig: str | None, ctx: Context,
+               out: list[tuple[tuple[object, ...], str, Scalar]]) -> None:
+    """The `ref op constant` atoms among the top-level conjuncts of `e`."""
+    if isinstance(e, Binary) and e.op == "and":
+        _conjuncts(e.left, trig, ctx, out)
+        _conjuncts(e.right, trig, ctx, out)
+        return
+    if not (isinstance(e, Binary) and e.op in _CMP):
+        return
+    left, right, op = e.left, e.right, e.op
+    if isinstance(right, Ref) and isinstance(left, Const):
         left, right, op = right, left, _FLIP[op]
-    value = _value(right, ctx)
-    if isinstance(left, Ref) and left.kind != "param" and value is not None:
-        return [(Atom(ctx.var(left), op, value),)]
-    if value is None and _value(left, ctx) is None:
-        a, b = ctx.canon(left), ctx.canon(right)
-        if repr(a) > repr(b):  # one orientation per pair of expressions
-            a, b, op = b, a, _FLIP[op]
-        return [(Atom(("diff", a, b), op, 0.0),)]
-    return [()]  # unreadable: may be true
+    if not (isinstance(left, Ref) and isinstance(right, Const)):
+        return
+    if left.kind == "event" and left.name == trig:
+        key: tuple[object, ...] = ("msg", ctx.topics.get(left.name, left.name), left.path)
+    else:
+        key = ("latest" if left.kind == "event" else left.kind, left.name, left.path)
+    out.append((key, op, right.value))
 
 
-def _and(a: list[Clause], b: list[Clause]) -> list[Clause]:
-    out = [x + y for x in a for y in b]
-    if len(out) > MAX_CLAUSES:
-        raise _TooBig
-    return out
-
-
-def _or(a: list[Clause], b: list[Clause]) -> list[Clause]:
-    out = a + b
-    if len(out) > MAX_CLAUSES:
-        raise _TooBig
-    return out
-
-
-def dnf(expr: Expr | None, ctx: Context, negate: bool = False) -> list[Clause]:
-    """`expr` (or its negation) as a list of conjunctions; ``[()]`` means "true"."""
-    if expr is None:
-        return [()] if not negate else []
-    if isinstance(expr, Unary) and expr.op == "not":
-        return dnf(expr.operand, ctx, not negate)
-    if isinstance(expr, Binary) and expr.op in ("and", "or"):
-        left, right = dnf(expr.left, ctx, negate), dnf(expr.right, ctx, negate)
-        conj = (expr.op == "and") != negate
-        return _and(left, right) if conj else _or(left, right)
-    if isinstance(expr, Binary) and expr.op in _FLIP:
-        return _atom(expr, ctx, negate)
-    if isinstance(expr, Ref) and expr.kind != "param":  # a boolean field on its own
-        return [(Atom(ctx.var(expr), "==", not negate),)]
-    if isinstance(expr, Const) and isinstance(expr.value, bool):
-        return [()] if expr.value != negate else []
-    return [()]
-
-
-def _number(v: Scalar) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _numeric_sat(atoms: list[Atom]) -> bool:
-    lo, lo_open, hi, hi_open = float("-inf"), True, float("inf"), True
-    eqs: set[float] = set()
-    nes: set[float] = set()
-    for a in atoms:
-        v = float(a.value)
-        if a.op == "==":
-            eqs.add(v)
-        elif a.op == "!=":
-            nes.add(v)
-        elif a.op in (">", ">="):
-            if v > lo or (v == lo and a.op == ">"):
-                lo, lo_open = v, a.op == ">"
-        elif v < hi or (v == hi and a.op == "<"):
-            hi, hi_open = v, a.op == "<"
-    if len(eqs) > 1:
-        return False
-    if eqs:
-        (v,) = eqs
-        return v not in nes and (lo < v or (lo == v and not lo_open)) and \
-            (v < hi or (v == hi and not hi_open))
-    if lo > hi or (lo == hi and (lo_open or hi_open)):
-        return False
-    return not (lo == hi and lo in nes)  # a point interval excluded by a !=
-
-
-def _discrete_sat(atoms: list[Atom]) -> bool:
-    eqs = {a.value for a in atoms if a.op == "=="}
-    nes = {a.value for a in atoms if a.op == "!="}
-    if len(eqs) > 1:
-        return False
-    if eqs and next(iter(eqs)) in nes:
-        return False
-    # A boolean that must differ from both true and false.
-    return not (not eqs and nes >= {True, False} and all(isinstance(v, bool) for v in nes))
-
-
-def clause_sat(clause: Clause) -> bool:
-    by_var: dict[Var, list[Atom]] = {}
-    for a in clause:
-        by_var.setdefault(a.var, []).append(a)
-    for atoms in by_var.values():
-        numeric = [a for a in atoms if _number(a.value)]
-        discrete = [a for a in atoms if not _number(a.value) and a.op in ("==", "!=")]
-        # Mixed kinds on one variable are a type error the compiler reports; be conservative.
-        if numeric and discrete:
-            continue
-        if numeric and not _numeric_sat(numeric):
-            return False
-        if discrete and not _discrete_sat(discrete):
-            return False
-    return True
-
-
-def may_both_hold(guards: list[Expr | None], ctx: Context) -> bool:
-    """False only when the conjunction of `guards` is provably unsatisfiable."""
-    try:
-        clauses: list[Clause] = [()]
-        for g in guards:
-            clauses = _and(clauses, dnf(g, ctx))
-    except _TooBig:
+def _contradiction(atoms: list[tuple[str, Scalar]]) -> bool:
+    """Do these `op constant` atoms on one value exclude each other? (A sound, partial test.)"""
+    eq = {v for op, v in atoms if op == "=="}
+    ne = {v for op, v in atoms if op == "!="}
+    if len(eq) > 1 or eq & ne:
         return True
-    return any(clause_sat(c) for c in clauses)
+    nums = [(op, float(v)) for op, v in atoms
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and op in _FLIP]
+    lo = max((v for op, v in nums if op in (">", ">=")), default=float("-inf"))
+    hi = min((v for op, v in nums if op in ("<", "<=")), default=float("inf"))
+    open_lo = any(op == ">" and v == lo for op, v in nums)
+    open_hi = any(op == "<" and v == hi for op, v in nums)
+    eqn = [v for op, v in nums if op == "=="]
+    if eqn and not (lo < eqn[0] < hi or (eqn[0] == lo and not open_lo)
+                    or (eqn[0] == hi and not open_hi)):
+        return True
+    return lo > hi or (lo == hi and (open_lo or open_hi))
+
+
+def quick_disjoint(conds: list[Cond], ctx: Context) -> bool:
+    """True when the top-level conjuncts of `conds` compare one value with constants that
+    exclude each other (`kind == "stop"` and `kind == "yield"`; `x < 10` and `x >= 20`).
+    Hand-written because a solver query costs milliseconds and a 700-behaviour selector has
+    tens of thousands of candidate pairs that such constants tell apart; anything else goes
+    to z3."""
+    atoms: list[tuple[tuple[object, ...], str, Scalar]] = []
+    for c in conds:
+        if c.expr is not None:
+            _conjuncts(c.expr, c.trigger, ctx, atoms)
+    by_key: dict[tuple[object, ...], list[tuple[str, Scalar]]] = {}
+    for key, op, value in atoms:
+        by_key.setdefault(key, []).append((op, value))
+    return any(_contradiction(a) for a in by_key.values() if len(a) > 1)
+
+
+def solve(conds: list[Cond], ctx: Context, *, fast: bool = True) -> Answer:
+    """Can every condition of `conds` hold at one instant? With a witness when it can.
+    `fast=False` asks the solver even where `quick_disjoint` already knows."""
+    if _trivial(conds):
+        return Answer(True, True)
+    if fast and quick_disjoint(conds, ctx):
+        return Answer(False, True)
+    tr = _Translation(ctx)
+    formulas = [tr.boolean(c.expr, c.trigger) for c in conds if c.expr is not None]
+    for ev in sorted({c.trigger for c in conds if c.trigger is not None}):
+        formulas += [tr.boolean(r, ev) for r in ctx.field_ranges.get(ev, ())]
+    done: set[str] = set()
+    while tr.latest - done:  # each latest value read satisfies its event's filter and ranges
+        ev = min(tr.latest - done)
+        done.add(ev)
+        where = ctx.wheres.get(ev)
+        extra = ((where,) if where is not None else ()) + ctx.field_ranges.get(ev, ())
+        formulas += [tr.boolean(x, None) for x in extra]
+    read = {k[1] for k in tr.vars if k[0] == "param"}
+    formulas += [tr.boolean(r, None) for r in ctx.param_ranges
+                 if {x.name for x in refs_in(r) if x.kind == "param"} <= read]
+    solver = z3.Solver()
+    solver.set("timeout", SOLVER_TIMEOUT_MS)
+    solver.add(*formulas, *tr.side)
+    verdict = solver.check()
+    if verdict == z3.unsat:
+        return Answer(False, True)
+    if verdict == z3.unknown:
+        return Answer(True, False)
+    model = solver.model()
+    shown = []
+    for v, _, name in sorted(tr.vars.values(), key=lambda x: x[2]):
+        value = _show(model.eval(v, model_completion=True))
+        if name in ctx.defaults:
+            default = ctx.defaults[name]
+            value += f" (default {str(default).lower() if isinstance(default, bool) else default!r})"
+        shown.append(f"{name} = {value}")
+    return Answer(True, True, tuple(shown))
+
+
+def may_both_hold(conds: list[Cond], ctx: Context) -> bool:
+    """False only when the conjunction of `conds` is provably unsatisfiable."""
+    return solve(conds, ctx).sat
+
+
+# --------------------------------------------------------------------------- nets
+
+
+def context_for(net: Net) -> Context:
+    """How the guards of `net` read: its events' topics and filters, declared types, defaults."""
+    types: dict[str, ValueType] = {f"param:{p.name}": p.type for p in net.params}
+    types.update({f"{v.kind}:{v.name}": v.type for v in net.variables})
+    return Context(topics={e.name: e.topic for e in net.events},
+                   wheres={e.name: e.where for e in net.events if e.where is not None},
+                   types=types, defaults={p.name: p.default for p in net.params})
+
+
+def conditions(net: Net, t: Transition) -> list[Cond]:
+    """What must hold for `t` to fire: its guard, and for a message trigger its event's filter,
+    both over the triggering message."""
+    trig = t.trigger
+    if isinstance(trig, MessageTrigger):
+        ev = net.event(trig.event)
+        where = ev.where if ev is not None else None
+        return [Cond(trig.guard, trig.event), Cond(where, trig.event)]
+    return [Cond(trig.guard)]

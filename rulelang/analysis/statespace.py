@@ -159,14 +159,17 @@ def firing_allowed(net: Net, forever_nets: frozenset[str] = frozenset()) -> tupl
 
 
 def explore(net: Net, *, max_markings: int = DEFAULT_MAX_MARKINGS,
-            forever_nets: frozenset[str] = frozenset()) -> StateSpace:
-    """Breadth-first exploration of the reachable markings of `net`."""
+            forever_nets: frozenset[str] = frozenset(),
+            never_fire: frozenset[int] = frozenset()) -> StateSpace:
+    """Breadth-first exploration of the reachable markings of `net`; `never_fire` are
+    transitions known never to fire (a guard that cannot be true)."""
     started = time.perf_counter()
     bit = {p.id: 1 << i for i, p in enumerate(net.places)}
     pre = tuple(_mask(bit, t.inputs) for t in net.transitions)
     post = tuple(_mask(bit, t.outputs) for t in net.transitions)
     ss = StateSpace(net=net, place_ids=tuple(p.id for p in net.places), pre=pre, post=post,
-                    can_fire=firing_allowed(net, forever_nets),
+                    can_fire=tuple(ok and t not in never_fire for t, ok
+                                   in enumerate(firing_allowed(net, forever_nets))),
                     end_mask=_mask(bit, [p.id for p in net.end_places]))
     _bfs(ss, _mask(bit, [p.id for p in net.initial_places]), max_markings)
     ss.seconds = time.perf_counter() - started
