@@ -287,7 +287,7 @@ def _conjuncts(e: Expr, trig: str | None, ctx: Context,
         return
     if not (isinstance(e, Binary) and e.op in _CMP):
         return
-    left, right, op = e.left, e.right, e.op
+    left, right, op = e.left, e.right, str(e.op)
     if isinstance(right, Ref) and isinstance(left, Const):
         left, right, op = right, left, _FLIP[op]
     if not (isinstance(left, Ref) and isinstance(right, Const)):
