@@ -709,3 +709,20 @@ def test_the_fast_path_agrees_with_the_solver(a: Binary, b: Binary) -> None:
     assert solve(conds, ctx(), fast=False) == solve(conds, ctx()) == \
         Answer(sat=False, proved=True)
     assert not quick_disjoint([Cond(a, "e"), Cond(Binary("!=", X, Const(0.5)), "e")], ctx())
+
+
+def test_the_interfaces_valid_ranges_reach_the_solver() -> None:
+    from rulecore.netmodel import FieldRange
+
+    speed = Ref("event", "velocity", ("data",))
+    plain = EventBinding("velocity", "/local_nav/velocity", "std_msgs/msg/Float64")
+    ranged = EventBinding("velocity", "/local_nav/velocity", "std_msgs/msg/Float64",
+                          ranges=(FieldRange(("data",), ">=", 0.0),))
+    places = (Place("a", "a", initial=True), Place("END", "END", end=True))
+    ts = (Transition("back", "back", ("a",), ("END",),
+                     MessageTrigger("velocity", Binary("<", speed, Const(-1.0)))),)
+    assert not only(check_nets([Net("n", "behaviour", places, ts, events=(plain,))]),
+                    "guard-never-true")
+    (d,) = only(check_nets([Net("n", "behaviour", places, ts, events=(ranged,))]),
+                "guard-never-true")
+    assert d.element == "back"
