@@ -718,7 +718,7 @@ def _read_range(el: etree._Element) -> FieldRange:
     if op not in RANGE_OPS or not all(path):
         raise PnmlError("pnml-ext", f"bad valid range {'.'.join(path)} {op}", line=_line(el))
     bound = _parse_scalar(_req(el, "bound"), "float", el)
-    return FieldRange(path, op, float(bound))  # type: ignore[arg-type]
+    return FieldRange(path, op, float(bound))
 
 
 def _read_param(p: etree._Element) -> Param:

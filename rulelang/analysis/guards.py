@@ -386,7 +386,7 @@ def context_for(net: Net) -> Context:
     """How the guards of `net` read: its events' topics and filters, declared types, defaults."""
     types: dict[str, ValueType] = {f"param:{p.name}": p.type for p in net.params}
     types.update({f"{v.kind}:{v.name}": v.type for v in net.variables})
-    ranges = {e.name: tuple(Binary(r.op, Ref("event", e.name, r.path), Const(r.bound))
+    ranges: dict[str, tuple[Expr, ...]] = {e.name: tuple(Binary(r.op, Ref("event", e.name, r.path), Const(r.bound))
                             for r in e.ranges) for e in net.events if e.ranges}
     return Context(topics={e.name: e.topic for e in net.events},
                    wheres={e.name: e.where for e in net.events if e.where is not None},
