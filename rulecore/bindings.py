@@ -1,15 +1,13 @@
-"""Binding checks of one net: ROS 2 topic and type names, and field paths against the real
-generated message classes where their package is importable.
+"""Binding checks of one net: ROS 2 topic and type names (the one topic validator), and
+field paths against the message schemas the compiler uses (`rulecore.schemas`).
 
 The topic-name rules are hand-written from the ROS 2 name specification (rcl's
 `rcl_validate_topic_name`) because `rclpy.validate_topic_name` would make the checker
-depend on ROS, and only the ROS adapter may import rclpy. Message classes are introspected
-with `get_fields_and_field_types()` (importing `pkg.msg` needs no rclpy).
+depend on ROS, and only the ROS adapter may import rclpy.
 """
 
 from __future__ import annotations
 
-import importlib
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -28,30 +26,35 @@ from rulecore.netmodel import (
     Unary,
     action_exprs,
 )
+from rulecore.schemas import FieldType, Schemas, is_message_type_name
 
 _TOKEN = re.compile(r"^(?:[A-Za-z_][A-Za-z0-9_]*|\{[A-Za-z_][A-Za-z0-9_]*\})+$")
-_TYPE = re.compile(r"^(?P<pkg>[a-z][a-z0-9_]*)/msg/(?P<name>[A-Z][A-Za-z0-9]*)$")
-_NESTED = re.compile(r"^(?P<pkg>[a-z][a-z0-9_]*)/(?:msg/)?(?P<name>[A-Z][A-Za-z0-9]*)$")
 
 Category = Literal["bool", "int", "float", "string", "message", "other"]
-_INTS = {"byte", "octet", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32",
-         "int64", "uint64"}
-_FLOATS = {"float", "double", "float32", "float64"}
 
 
-def topic_problem(topic: str) -> str | None:
-    """Why `topic` is not a valid ROS 2 topic name, or None."""
+def topic_problem(topic: str, *, absolute: bool = False) -> str | None:
+    """Why `topic` is not a valid ROS 2 topic name, or None: the one topic validator, for the
+    compiler (an interface declares `absolute` names: fully qualified, no `~` or
+    `{substitution}`), the checker and the loader. The rules are the ROS 2 name design's
+    (design.ros2.org, topic_and_service_names), as rcl and rmw validate them."""
     if not topic:
         return "it is empty"
     bad = sorted(set(re.sub(r"[A-Za-z0-9_/~{}]", "", topic)))
     if bad:
         return f"it contains {''.join(bad)!r}; only letters, digits, _, / and ~ are allowed"
+    if absolute and not topic.startswith("/"):
+        return "topics in the interface are absolute: start with /"
+    if absolute and ("~" in topic or "{" in topic or "}" in topic):
+        return "topics in the interface are fully qualified: no ~ and no {substitution}"
     if topic.endswith("/") and topic != "/":
         return "it ends with '/'"
     if topic == "/":
         return "it names no topic"
     if "//" in topic:
         return "it contains '//'"
+    if "__" in topic:
+        return "it contains '__'; repeated underscores are not allowed"
     if "~" in topic[1:] or (topic.startswith("~") and topic not in ("~",)
                             and not topic.startswith("~/")):
         return "'~' may only open the name, followed by '/'"
@@ -65,77 +68,47 @@ def topic_problem(topic: str) -> str | None:
 
 
 def type_problem(type_name: str) -> str | None:
-    if _TYPE.match(type_name):
+    if is_message_type_name(type_name):
         return None
     return f"{type_name!r} is not a ROS 2 message type name (package/msg/Type)"
 
 
-def category(ros_type: str) -> Category:
-    """The value kind of a type from `get_fields_and_field_types()`."""
-    base = ros_type.split("<=")[0]
-    if base == "boolean":
-        return "bool"
-    if base in _INTS:
-        return "int"
-    if base in _FLOATS:
-        return "float"
-    if base in ("string", "wstring"):
-        return "string"
-    if _NESTED.match(base):
-        return "message"
-    return "other"  # sequences and arrays: paths stop there
+def category(leaf: FieldType) -> Category:
+    """The value kind of a field (arrays and sequences: "other", paths stop there)."""
+    if leaf.array or leaf.kind not in ("bool", "int", "float", "string", "message"):
+        return "other"
+    return leaf.kind
 
 
 @dataclass
 class MessageTypes:
-    """Field tables of message types, from the real classes; None where not importable."""
+    """Field tables of message types, from the one schema source (`rulecore.schemas`, which
+    the compiler uses too); packages not in the store are read from the installed prefixes,
+    and those found nowhere are `unavailable` (their fields go unchecked)."""
 
-    _cache: dict[str, dict[str, str] | None] = field(default_factory=dict)
-    unavailable: set[str] = field(default_factory=set)  # packages that did not import
+    schemas: Schemas = field(default_factory=lambda: Schemas(search_installed=True))
+    unavailable: set[str] = field(default_factory=set)  # packages found nowhere
 
-    def fields(self, type_name: str) -> dict[str, str] | None:
-        if type_name not in self._cache:
-            self._cache[type_name] = self._load(type_name)
-        return self._cache[type_name]
-
-    def _load(self, type_name: str) -> dict[str, str] | None:
-        m = _NESTED.match(type_name)
-        if m is None:
-            return None
-        try:
-            module = importlib.import_module(f"{m['pkg']}.msg")
-        except Exception:  # noqa: BLE001 - a broken or missing package is "not importable"
-            self.unavailable.add(m["pkg"])
-            return None
-        cls = getattr(module, m["name"], None)
-        getter = getattr(cls, "get_fields_and_field_types", None)
-        if getter is None:
-            return {}  # the package imports but has no such message: no fields at all
-        result = getter()
-        return {str(k): str(v) for k, v in result.items()} if isinstance(result, dict) else None
-
-    def resolve(self, type_name: str, path: tuple[str, ...]) -> tuple[str | None, str | None]:
-        """(leaf type, problem): leaf None when the type is not importable."""
-        current = type_name
+    def resolve(self, type_name: str, path: tuple[str, ...]
+                ) -> tuple[FieldType | None, str | None]:
+        """(leaf, problem): leaf None when the type is not known (or a problem was found)."""
+        current = FieldType("message", type_name)
         for i, name in enumerate(path):
-            if category(current) != "message":
-                return None, f"{'.'.join(path[:i])} is a {current}, it has no field {name!r}"
-            table = self.fields(current)
-            if table is None:
+            if current.kind != "message" or current.array:
+                return None, (f"{'.'.join(path[:i])} is {current.describe()}, it has no "
+                              f"field {name!r}")
+            if not self.schemas.knows(current.message):
+                package = current.message.partition("/")[0]
+                if self.schemas.knows_package(package):
+                    return None, f"{package} has no message {current.message!r}"
+                self.unavailable.add(package)
                 return None, None
+            table = self.schemas.fields(current.message)
             if name not in table:
                 known = ", ".join(sorted(table)) or "none"
-                return None, f"{_short(current)} has no field {name!r} (fields: {known})"
+                return None, f"{current.message} has no field {name!r} (fields: {known})"
             current = table[name]
         return current, None
-
-
-def _short(type_name: str) -> str:
-    m = _NESTED.match(type_name)
-    return f"{m['pkg']}/msg/{m['name']}" if m else type_name
-
-
-# --------------------------------------------------------------------------- usage
 
 
 @dataclass(frozen=True)
@@ -224,7 +197,7 @@ def expr_category(expr: Expr, net: Net, types: MessageTypes) -> Category | None:
             if ev is None:
                 return None
             leaf, _ = types.resolve(ev.type, expr.path)
-            return category(leaf) if leaf else None
+            return category(leaf) if leaf is not None else None
     if isinstance(expr, Binary) and expr.op in ("and", "or", "==", "!=", "<", "<=", ">", ">="):
         return "bool"
     if isinstance(expr, Unary) and expr.op == "not":
@@ -361,8 +334,8 @@ def _field_problems(net: Net, types: MessageTypes) -> Iterator[Problem]:
                 want = category(leaf)
                 if have is not None and not compatible(want, have):
                     yield _problem("binding", element, source,
-                                   what=f"command {pub.command!r} field {target} is a {leaf}, "
-                                   f"but gets {describe(value)} (a {have})")
+                                   what=f"command {pub.command!r} field {target} is "
+                                   f"{leaf.describe()}, but gets {describe(value)} (a {have})")
 
 
 def _ref_type(ref: Ref, net: Net, inputs: dict[str, str]) -> str | None:

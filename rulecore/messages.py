@@ -122,9 +122,11 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "unused-event": ("warning", "event {name!r} is declared but nothing uses it", None),
     "unused-command": ("warning", "command {name!r} is declared but never published", None),
     "binding": ("error", "{what}", None),
-    "binding-unchecked": ("note", "message package {package!r} cannot be imported here; the "
-                          "fields of its types are not checked", "run with the project's "
-                          "environment (see the Makefile) to check them"),
+    "binding-unchecked": ("note", "message package {package!r} is not known here (not a "
+                          "standard Jazzy package, not in an installed prefix); the fields of "
+                          "its types are not checked", "check the rules with the nets (their "
+                          "interface names its `messages from` folder), or run in the "
+                          "project's environment (see the Makefile)"),
     "unreadable-net": ("error", "{file} cannot be checked: {message}", None),
     "no-input": ("error", "no rule files (*.rl) or nets (*.pnml) in {path!r}", None),
     # ---- dispatcher: loading compiled nets, scenarios (dispatcher/deploy/loader.py, scenario.py)

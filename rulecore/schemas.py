@@ -7,6 +7,7 @@ files (`messages from "DIR"` in an interface). Reading `.msg` text is rosbags' j
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +17,8 @@ from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typest
 
 from rulecore.netmodel import ValueType
 
-_TYPE_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*/msg/[A-Z][A-Za-z0-9]*$")
+# A message type name: a package (lower case, REP 144), /msg/, a CamelCase name.
+_TYPE_RE = re.compile(r"^[a-z][a-z0-9_]*/msg/[A-Z][A-Za-z0-9]*$")
 _INT = {"int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "byte",
         "char", "octet"}
 _FLOAT = {"float32", "float64"}
@@ -28,6 +30,7 @@ POINT_TYPES = {"geometry_msgs/msg/Point", "geometry_msgs/msg/Pose",
 
 
 def is_message_type_name(name: str) -> bool:
+    """Whether `name` is a ROS 2 message type name: the one pattern, for compiler and checker."""
     return bool(_TYPE_RE.match(name))
 
 
@@ -46,13 +49,24 @@ class FieldType:
                 "string": "a string"}.get(self.kind, "a value") + (" array" if self.array else "")
 
 
+def installed_share_dirs() -> list[Path]:
+    """The share/ folders of the installed ament prefixes (AMENT_PREFIX_PATH), where each
+    package keeps its .msg files (share/PKG/msg/Name.msg)."""
+    return [Path(p) / "share" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+            if p]
+
+
 @dataclass
 class Schemas:
-    """Field definitions of every known message type."""
+    """Field definitions of every known message type: the one schema source of the compiler
+    and the checker. With `search_installed`, a package the store does not know is read from
+    the installed prefixes (the checker of compiled nets has no interface to name folders)."""
 
     store: Any = field(default_factory=lambda: get_typestore(Stores.ROS2_JAZZY))
     loaded_dirs: set[Path] = field(default_factory=set)
     problems: list[str] = field(default_factory=list)
+    search_installed: bool = False
+    searched: set[str] = field(default_factory=set)  # packages looked for in the prefixes
 
     def add_package_dir(self, root: Path) -> None:
         """Register every `PKG/msg/*.msg` under `root` (an interfaces folder)."""
@@ -60,8 +74,12 @@ class Schemas:
         if root in self.loaded_dirs:
             return
         self.loaded_dirs.add(root)
+        self._register(sorted(root.glob("*/msg/*.msg")))
+
+    def _register(self, msg_files: list[Path]) -> None:
+        """Register `.../PKG/msg/Name.msg` files in one batch (they may nest each other)."""
         types: dict[str, Any] = {}
-        for msg in sorted(root.glob("*/msg/*.msg")):
+        for msg in msg_files:
             name = f"{msg.parent.parent.name}/msg/{msg.stem}"
             try:
                 types.update(get_types_from_msg(msg.read_text(encoding="utf-8"), name))
@@ -71,7 +89,21 @@ class Schemas:
             self.store.register(types)
 
     def knows(self, type_name: str) -> bool:
+        if type_name in self.store.fielddefs:
+            return True
+        package = type_name.partition("/")[0]
+        if not self.search_installed or package in self.searched:
+            return False
+        self.searched.add(package)
+        for share in installed_share_dirs():
+            if (share / package / "msg").is_dir():
+                self._register(sorted((share / package / "msg").glob("*.msg")))
+                break
         return type_name in self.store.fielddefs
+
+    def knows_package(self, package: str) -> bool:
+        """Whether any message of `package` is known (then a missing type is a mistake)."""
+        return any(t.startswith(package + "/") for t in self.store.fielddefs)
 
     def fields(self, type_name: str) -> dict[str, FieldType]:
         _, defs = self.store.fielddefs[type_name]

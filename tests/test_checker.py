@@ -270,7 +270,7 @@ def test_an_incompatible_field_value_is_a_binding_error() -> None:
     cmd = CommandBinding("speed", "/speed", "std_msgs/msg/Float64")
     pub = Publish("speed", "/speed", "std_msgs/msg/Float64", ((("data",), Const("fast")),))
     (d,) = only(check_nets([binding_net((ev,), publish=pub, commands=(cmd,))]), "binding")
-    assert "field data is a double" in d.message
+    assert "field data is a float" in d.message
 
 
 def test_nested_fields_of_real_types_resolve() -> None:
@@ -292,6 +292,25 @@ def test_an_uninstalled_message_package_is_a_note_not_an_error() -> None:
     assert only(result, "binding") == []
     (note,) = only(result, "binding-unchecked")
     assert note.severity == "note" and "'no_such_pkg_xyz'" in note.message
+
+
+def test_the_projects_own_messages_are_checked_with_the_compilers_schemas(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from rulecore.bindings import MessageTypes
+    from rulecore.schemas import Schemas
+
+    ev = EventBinding("e", "/e", "rulelang_msgs/msg/RegulatoryElement")
+    guard = Binary("==", Ref("event", "e", ("kind_of_thing",)), Const("stop"))
+    # Nets alone: the installed prefix (AMENT_PREFIX_PATH) holds the package's .msg files.
+    (d,) = only(check_nets([binding_net((ev,), guard)]), "binding")
+    assert "RegulatoryElement has no field 'kind_of_thing'" in d.message
+    # No prefix: the folder the interface names (what the compiler registered) is enough.
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    assert only(check_nets([binding_net((ev,), guard)]), "binding-unchecked")
+    schemas = Schemas()
+    schemas.add_package_dir(Path(__file__).resolve().parent.parent / "interfaces")
+    (d,) = only(check_nets([binding_net((ev,), guard)], types=MessageTypes(schemas)), "binding")
+    assert "has no field 'kind_of_thing'" in d.message
 
 
 def test_triggers_without_bindings_and_unused_declarations_are_reported() -> None:

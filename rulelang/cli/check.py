@@ -13,11 +13,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rulecore.bindings import events_used, publishes
+from rulecore.bindings import MessageTypes, events_used, publishes
 from rulecore.diagnostics import Diagnostic, SourceCache, Span, render_all
 from rulecore.messages import make
 from rulecore.netmodel import Net
 from rulecore.pnml import PnmlError, read_limited, read_pnml
+from rulecore.schemas import Schemas
 from rulelang.analysis.checker import CheckResult, NetStats, check_nets, span_of
 from rulelang.analysis.sarif import build_sarif
 from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS
@@ -59,6 +60,9 @@ class Loaded:
     diagnostics: list[Diagnostic] = field(default_factory=list)
     sources: dict[str, str] = field(default_factory=dict)
     net_files: dict[str, str] = field(default_factory=dict)  # net name -> PNML file
+    # The message schemas the compiler used (with the interface's `messages from` folders),
+    # so the checker judges field paths by the same definitions.
+    schemas: Schemas = field(default_factory=lambda: Schemas(search_installed=True))
 
 
 def _split(paths: list[Path], loaded: Loaded) -> tuple[list[Path], list[Path]]:
@@ -99,6 +103,8 @@ def _compile(paths: list[Path], loaded: Loaded) -> None:
     loaded.sources.update(result.sources)
     loaded.nets += result.nets
     loaded.diagnostics += _unused_declarations(result.nets, result.interface)
+    loaded.schemas = result.interface.schemas
+    loaded.schemas.search_installed = True
 
 
 def _unused_declarations(nets: list[Net], interface: Any) -> list[Diagnostic]:
@@ -183,7 +189,8 @@ def stats_table(stats: list[NetStats]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     loaded = load(args.paths)
-    result = check_nets(loaded.nets, max_markings=args.max_markings)
+    result = check_nets(loaded.nets, max_markings=args.max_markings,
+                        types=MessageTypes(loaded.schemas))
     print(_render(loaded, result, args))
     diags = loaded.diagnostics + result.diagnostics
     if any(d.code in _IO_CODES for d in diags):

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rulecore import netmodel as nm
+from rulecore.bindings import topic_problem
 from rulecore.diagnostics import Diagnostic, Sink, Span
 from rulecore.messages import hint_for, make
 from rulecore.schemas import FieldType, is_message_type_name
@@ -279,28 +280,9 @@ def _check_binding(type_: ast.Ident, topic: ast.Ident, iface: Interface, sink: S
         sink.add(make("bad-message-type", type_.span, type=type_.name))
     elif not iface.schemas.knows(type_.name):
         sink.add(make("unknown-message-type", type_.span, type=type_.name))
-    problem = topic_problem(topic.name)
+    problem = topic_problem(topic.name, absolute=True)
     if problem:
         sink.add(make("bad-topic", topic.span, topic=topic.name, hint=problem))
-
-
-def topic_problem(topic: str) -> str | None:
-    """Why `topic` is not a valid fully qualified ROS 2 topic name, or None (the rules of
-    the ROS 2 name design: tokens of [A-Za-z0-9_], not starting with a digit, no `__`)."""
-    if not topic.startswith("/"):
-        return "topics in the interface are absolute: start with /"
-    if topic.endswith("/") and topic != "/":
-        return "a topic does not end with /"
-    if "//" in topic:
-        return "empty name token (//)"
-    if "__" in topic:
-        return "double underscores are not allowed"
-    for token in topic.strip("/").split("/"):
-        if not token or token[0].isdigit():
-            return "a name token may not start with a digit"
-        if not all(c.isalnum() or c == "_" for c in token):
-            return "only letters, digits and _ are allowed"
-    return None
 
 
 def _ref(span: Span | None) -> nm.SourceRef | None:
