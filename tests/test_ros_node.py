@@ -322,11 +322,14 @@ def test_the_snapshot_carries_the_engines_counters_of_what_it_heard(
 
     assert probe.spin_until(lambda: heard() >= 0, 30)
     before = heard()
-    pose = probe.publisher("/localization/pose", "geometry_msgs/msg/PoseStamped")
-    assert probe.spin_until(lambda: probe.subscriber_count("/localization/pose") > 0, 30)
-    far = {"pose": {"position": {"x": 5000.0, "y": 0.0, "z": 0.0}}}
+    # A reliable topic of the net (the pose is sensor data: best effort, keep-last 5, so a
+    # burst of 50 may lose messages by design), with an element the net is not waiting for.
+    passed = probe.publisher("/map_manager/element_passed", M + "RegulatoryElement")
+    assert probe.spin_until(lambda: probe.subscriber_count("/map_manager/element_passed") > 0,
+                            30)
+    other = {**ELEMENT, "id": 999}
     for _ in range(50):
-        pose(far)
+        passed(other)
     assert probe.spin_until(lambda: heard() >= before + 50, 30), (before, heard())
     probe.publisher("/rulelang/kill", M + "KillRequest")({"net": "crosswalk", "owner": "count"})
     assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "count", 30, s0)

@@ -25,7 +25,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from dispatcher.engine import records
 from dispatcher.log.protocol import T_RELOAD, T_RELOAD_RESULT, T_SNAPSHOT, T_STATUS, TOPIC_TYPES
 from dispatcher.ros import convert
-from dispatcher.ros.qos import LATCHED, RELIABLE, STATUS_QOS
+from dispatcher.ros.qos import LATCHED, RELIABLE, STATUS_QOS, profile
+from rulecore.netmodel import Qos
 
 
 class RosSession:
@@ -46,12 +47,15 @@ class RosSession:
         self._clock_pub: Any = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
-    def publisher(self, topic: str, type_: str) -> Callable[[dict[str, Any]], None]:
-        """A function publishing a dict on `topic` (raises ConvertError for a bad dict)."""
-        pub = self._pubs.get(topic)
+    def publisher(self, topic: str, type_: str,
+                  qos: Qos | None = None) -> Callable[[dict[str, Any]], None]:
+        """A function publishing a dict on `topic` (raises ConvertError for a bad dict);
+        `qos` as a binding declares it (default: reliable, keep-last 50)."""
+        key = topic if qos is None else f"{topic} {qos}"
+        pub = self._pubs.get(key)
         if pub is None:
-            pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE)
-            self._pubs[topic] = pub
+            pub = self.node.create_publisher(convert.message_class(type_), topic, profile(qos))
+            self._pubs[key] = pub
 
         def publish(fields: dict[str, Any]) -> None:
             pub.publish(convert.dict_to_msg(type_, fields))

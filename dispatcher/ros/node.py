@@ -85,12 +85,15 @@ from dispatcher.log.protocol import (
     TOPIC_TYPES,
 )
 from dispatcher.ros import convert
+from dispatcher.ros import qos as ros_qos
 from dispatcher.ros.qos import LATCHED, RELIABLE, STATUS_QOS
 
 NODE_NAME = "rulelang_dispatcher"
 SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
-# No QoS-event handlers (rclpy's default adds one waitable per endpoint to every executor
-# wait, which costs more than the rest of a reaction); incompatible QoS shows in `ros2 doctor`.
+# No QoS-event handlers on the dispatcher's own topics (rclpy's default adds one waitable per
+# endpoint to every executor wait, which costs more than the rest of a reaction); the car's
+# topics get the incompatible-QoS handler alone (dispatcher/ros/qos.py), because a mismatch
+# there silently stops a net.
 PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 
@@ -121,6 +124,9 @@ class Dispatcher:
         self._versions: dict[int, str] = {}  # instance -> bundle version it started on
         self._subs: dict[str, _Sub] = {}
         self._pubs: dict[str, tuple[str, Any]] = {}
+        self._event_qos, self._command_qos = ros_qos.binding_qos(
+            p.net for p in self.bundle.bundle.programs.values())
+        self.qos_incompatible: dict[str, int] = {}  # topic -> incompatible-QoS reports
         self._deadline_timer: Any = None
         self._deadline: float | None = None
         self.log: LogWriter | None = None
@@ -217,8 +223,9 @@ class Dispatcher:
             if known[0] != type_:
                 raise convert.ConvertError(f"{topic} is published as {known[0]}, not {type_}")
             return known[1]
-        pub = self.node.create_publisher(convert.message_class(type_), topic, RELIABLE,
-                                         event_callbacks=PUB_EVENTS)
+        pub = self.node.create_publisher(
+            convert.message_class(type_), topic, ros_qos.profile(self._command_qos.get(topic)),
+            event_callbacks=ros_qos.publisher_events(partial(self._on_incompatible, topic)))
         self._pubs[topic] = (type_, pub)
         return pub
 
@@ -362,6 +369,11 @@ class Dispatcher:
                             + "; ".join(errors))
         else:
             self.bundle, self.version = loaded, loaded.version
+            events_qos, commands_qos = ros_qos.binding_qos(
+                p.net for p in loaded.bundle.programs.values())
+            # New subscriptions follow the new bundle; endpoints that exist keep theirs.
+            self._event_qos.update(events_qos)
+            self._command_qos.update(commands_qos)
             self._make_command_publishers(loaded)
             self._log_config()
             self.log_.info(f"reloaded: bundle {self.version} from {loaded.directory} is active "
@@ -453,8 +465,10 @@ class Dispatcher:
                 self._drop(topic, f"cannot subscribe: {exc}")
                 continue
             handle = self.node.create_subscription(
-                cls, topic, partial(self._on_raw, topic, type_, self._on_input), RELIABLE,
-                raw=True, event_callbacks=SUB_EVENTS)
+                cls, topic, partial(self._on_raw, topic, type_, self._on_input),
+                ros_qos.profile(self._event_qos.get(topic)), raw=True,
+                event_callbacks=ros_qos.subscription_events(
+                    partial(self._on_incompatible, topic)))
             self._subs[topic] = _Sub(type_, handle)
             if self.log is not None:
                 try:
@@ -506,9 +520,19 @@ class Dispatcher:
         self._publish_own(T_DROPPED, {"stamp": records.time_fields(self._t_ns / 1e9),
                                       "topic": topic, "reason": reason})
 
+    def _on_incompatible(self, topic: str, text: str) -> None:
+        """A QoS event: the endpoint of `topic` and a peer can never talk. Counted for the
+        snapshot, and reported like a drop (stderr, log, /rulelang/dropped)."""
+        self._tick()
+        self.qos_incompatible[topic] = self.qos_incompatible.get(topic, 0) + 1
+        self._drop(topic, text)
+        self._snapshot_due = True
+
     def _publish_snapshot(self) -> None:
+        stats = dict(self.engine.stats)
+        stats["qos_incompatible"] = sum(self.qos_incompatible.values())
         fields = records.snapshot_fields(self.engine.instances(), self._versions, self.version,
-                                         self._t_ns / 1e9, self.engine.stats)
+                                         self._t_ns / 1e9, stats)
         self._publish_own(T_SNAPSHOT, fields)
 
     def _changed_snapshot(self) -> None:

@@ -1,0 +1,82 @@
+"""QoS per binding on the wire: a sensor-data event hears a best-effort publisher, a reliable
+event reports the one it can never hear (log, /rulelang/dropped, the snapshot's counters)."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import pytest
+from conftest import ROOT, start_dispatcher
+
+from rulecore.netmodel import Qos
+
+NETS = ROOT / "generated_nets"
+M = "rulelang_msgs/msg/"
+ELEMENT = {"kind": "crosswalk", "id": 4, "distance": 20.0,
+           "position": {"x": 50.0, "y": 1.0, "z": 0.0}}
+SENSOR_DATA = Qos("sensor_data")
+
+
+@pytest.fixture(scope="module")
+def crosswalk(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) -> Any:
+    """A dispatcher running the crosswalk net alone, past its monitor check (no pedestrian):
+    it hears the pedestrian monitor (reliable) and the pose (sensor data)."""
+    work = tmp_path_factory.mktemp("qos")
+    (work / "params.yaml").write_text("crosswalk: {confirm_timeout: 600.0}\n")
+    status = inbox("/rulelang/status", M + "NetStatus")
+    s0 = status.mark()
+    disp = start_dispatcher(work, NETS, work / "log", start="none", snapshot_period=0.5,
+                            params=work / "params.yaml")
+    run = probe.publisher("/rulelang/run", M + "RunRequest")
+    assert probe.wait_matched("/rulelang/run", 60)
+    run({"net": "crosswalk", "owner": "qos", "args_json": json.dumps({"element": ELEMENT})})
+    started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "qos", 30, s0)
+    assert started is not None
+    assert status.wait(lambda m: m["instance"] == started["instance"]
+                       and m["transition"] == "ini_timeout", 30, s0)
+    pedestrian = probe.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool")
+    assert probe.wait_matched("/event_monitor/pedestrian", 30)
+    pedestrian({"data": False})
+    assert status.wait(lambda m: m["instance"] == started["instance"]
+                       and m["marking"] == ["follow_path"], 30, s0)
+    disp.instance = started["instance"]
+    yield disp
+    disp.stop()
+
+
+@pytest.mark.ros
+def test_a_sensor_data_event_hears_a_best_effort_publisher(crosswalk, probe, inbox):
+    status = inbox("/rulelang/status", M + "NetStatus")
+    s0 = status.mark()
+    pose = probe.publisher("/localization/pose", "geometry_msgs/msg/PoseStamped", SENSOR_DATA)
+    assert probe.spin_until(lambda: probe.node.count_subscribers("/localization/pose") > 0, 30)
+    near = {"pose": {"position": {"x": 49.0, "y": 1.0, "z": 0.0}}}
+
+    def fired() -> bool:
+        pose(near)  # best effort: repeated until the net reacts, as a sensor stream would
+        return any(m["instance"] == crosswalk.instance and m["marking"] == ["reduce_speed"]
+                   for m in status.items[s0:])
+
+    assert probe.spin_until(fired, 30), status.items[s0:]
+
+
+@pytest.mark.ros
+def test_a_reliable_event_reports_a_best_effort_publisher_as_incompatible_qos(
+        crosswalk, probe, inbox):
+    dropped = inbox("/rulelang/dropped", M + "Dropped")
+    snapshots = inbox("/rulelang/snapshot", M + "Snapshot")
+    d0 = dropped.mark()
+    # /event_monitor/pedestrian is declared without qos: the dispatcher subscribes reliably,
+    # which a best-effort publisher cannot serve. DDS never matches them; the node says so.
+    probe.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool", SENSOR_DATA)
+    report = dropped.wait(lambda m: m["topic"] == "/event_monitor/pedestrian"
+                          and "incompatible QoS" in m["reason"], 30, d0)
+    assert report is not None and "reliability" in report["reason"]
+    assert "incompatible QoS" in crosswalk.err
+
+    def counted() -> int:
+        stats = [json.loads(m["stats_json"]) for m in snapshots.items if m["stats_json"]]
+        return int(stats[-1].get("qos_incompatible", 0)) if stats else 0
+
+    assert probe.spin_until(lambda: counted() >= 1, 30), snapshots.items[-1:]
