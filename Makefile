@@ -22,7 +22,7 @@ setup: $(VENV)/.deps-stamp $(VENV)/.apt-stamp $(VENV)/.msgs-stamp
 $(VENV)/.deps-stamp: pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[ros,rosbuild,dev]'
+	$(PY) -m pip install -q -e '.[ros,rosbuild,sim,dev]'
 	$(PY) -m pip check
 	touch $@
 

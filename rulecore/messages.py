@@ -141,6 +141,14 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                        "that run will fail while the rest keeps running"),
     "start-not-loaded": ("error", "start net {name!r} is not loaded", None),
     "scenario-invalid": ("error", "scenario {file!r}: {reason}", None),
+    # ---- closed-loop driving (dispatcher.sim.sumo)
+    "world-invalid": ("error", "{reason}", "{hint}"),
+    "world-network-rejected": ("error", "SUMO rejects the network {file!r}: {reason}", "{hint}"),
+    "world-traffic-rejected": ("error", "SUMO rejects the traffic {file!r}: {reason}", "{hint}"),
+    "world-unreachable": ("error", "destination edge {to!r} cannot be reached from {frm!r} "
+                          "by car", "{hint}"),
+    "world-no-elements": ("note", "the route passes no regulatory element: the car only "
+                          "follows its path", None),
 }
 
 

@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "simulate": "rulelang.cli.simulate",
     "deploy": "rulelang.cli.deploy",
     "replay": "rulelang.cli.replay",
+    "drive": "rulelang.cli.drive",
 }
 
 

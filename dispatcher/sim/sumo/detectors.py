@@ -1,0 +1,229 @@
+"""Outcomes measured from SUMO's state only (never from the nets' statuses): collisions,
+red/amber-light, stop-sign, yield, crosswalk and overtaking violations, hard braking, the car
+stuck, arrival and travel time. Each definition is in docs/drive.md; the same detectors judge
+the executive and both baselines.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from dispatcher.sim.sumo.mapmanager import Element, MapManager
+from dispatcher.sim.sumo.monitors import MOVING, junction_foes, pedestrian_at, signal
+
+AMBER_DECEL = 3.0  # m/s^2: on amber the car could have stopped if v^2/(2a) fit before the line
+STOP_SPEED = 0.1  # m/s: a full stop
+STOP_NEAR = 3.0  # m before the line the full stop must be made
+YIELD_GAP = 1.0  # s: predicted post-encroachment time with a foe that has priority below
+#                 this is a failure to yield (SUMO's own minimum accepted gap, jmTimegapMinor)
+EGO_ACCEL = 2.6  # m/s^2: the ego's acceleration entering the junction (its vehicle type)
+HARD_BRAKE = 4.5  # m/s^2: braking beyond the car's comfortable maximum (SUMO's `decel`)
+STUCK_TIME = 60.0  # s without moving, with nothing in front, is stuck
+FRONT_FREE = 30.0  # m: nothing in front within this
+VIOLATIONS = ("collision", "red_light", "amber_light", "stop_sign", "failure_to_yield",
+              "crosswalk", "illegal_overtaking", "hard_braking", "stuck", "not_arrived",
+              "user_error")
+
+
+@dataclass(frozen=True)
+class Violation:
+    kind: str
+    t: float
+    where: str  # element key, other vehicle, or edge
+    detail: str
+    odometer: float
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class _Approach:
+    """What the detectors remember of the ego approaching one element."""
+
+    stopped_near: bool = False
+    amber_room: bool | None = None  # at the onset of amber: could it have stopped?
+    last_colour: str = ""
+    # (foe, its distance to the conflict area, to leaving it, its speed; the same for the ego)
+    foes: list[tuple[str, float, float, float, float, float, float, bool]] = field(
+        default_factory=list)
+    pedestrian: bool = False
+
+
+class Detectors:
+    """Call `step` after every simulation step while the ego is in the network."""
+
+    def __init__(self, ego: str, mapman: MapManager) -> None:
+        self.ego, self.map = ego, mapman
+        self.violations: list[Violation] = []
+        self._approach: dict[int, _Approach] = {}
+        self._judged: set[int] = set()
+        self._colliders: set[str] = set()
+        self._line_odometer: dict[int, float] = {}
+        self._still_since: float | None = None
+        self._stuck = False
+        self._braking = False
+        self._route_index = 0
+        self._lane = 0
+        self._edge = ""
+        self.odometer = 0.0
+
+    def _add(self, kind: str, t: float, where: str, detail: str) -> None:
+        self.violations.append(Violation(kind, round(t, 3), where, detail,
+                                         round(self.odometer, 2)))
+
+    def collisions(self, ts: Any, t: float) -> None:
+        for c in ts.simulation.getCollisions():
+            if self.ego not in (c.collider, c.victim):
+                continue
+            other = c.victim if c.collider == self.ego else c.collider
+            if other not in self._colliders:
+                self._colliders.add(other)
+                self._add("collision", t, other, f"{c.type} with {other} on {c.lane}")
+
+    def step(self, ts: Any, t: float) -> None:
+        ego = self.ego
+        self.collisions(ts, t)
+        self.odometer = float(ts.vehicle.getDistance(ego))
+        speed = float(ts.vehicle.getSpeed(ego))
+        road = str(ts.vehicle.getRoadID(ego))
+        idx = int(ts.vehicle.getRouteIndex(ego))
+        self._braking_check(ts, t)
+        self._stuck_check(ts, t, speed)
+        if idx != self._route_index and not road.startswith(":") or (
+                road.startswith(":") and self._edge and not self._edge.startswith(":")):
+            self._left_edge(t)
+        for e in self.map.elements:
+            if e.id in self._judged:
+                continue
+            if self.map.is_passed(e, idx, road):
+                if e.kind == "crosswalk" and e.beyond > 0:
+                    # Judged where the ego's front reaches the crossing, past the line.
+                    line = self._line_odometer.setdefault(e.id, self.odometer)
+                    if self.odometer < line + e.beyond:
+                        self._approach.setdefault(e.id, _Approach()).pedestrian = \
+                            pedestrian_at(ts, e.crossing)
+                        continue
+                self._judged.add(e.id)
+                self._judge(ts, e, t)
+            elif idx == e.route_index or idx + 1 == e.route_index:
+                self._observe(ts, e, speed)
+        self._route_index = idx
+        self._edge = road
+        if not road.startswith(":"):
+            self._lane = int(ts.vehicle.getLaneIndex(ego))
+
+    # ---- per element
+
+    def _observe(self, ts: Any, e: Element, speed: float) -> None:
+        a = self._approach.setdefault(e.id, _Approach())
+        d = self.map.distance_to(ts, self.ego, e)
+        if e.kind == "stop" and 0 <= d <= STOP_NEAR and speed <= STOP_SPEED:
+            a.stopped_near = True
+        elif e.kind == "traffic_light":
+            reading = signal(ts, self.ego, e)
+            if reading is not None:
+                colour, dist = reading
+                if colour == "amber" and a.last_colour != "amber":
+                    a.amber_room = dist >= speed * speed / (2 * AMBER_DECEL)
+                a.last_colour = colour
+        elif e.kind in ("yield", "roundabout") or e.kind == "stop":
+            a.foes = [(str(f[0]), float(f[2]), float(f[4]), float(ts.vehicle.getSpeed(f[0])),
+                       float(f[1]), float(f[3]), speed,
+                       str(ts.vehicle.getRoadID(f[0])).startswith(f":{e.node}_"))
+                      for f in junction_foes(ts, self.ego, e)]
+        if e.kind == "crosswalk":
+            a.pedestrian = pedestrian_at(ts, e.crossing)
+
+    def _judge(self, ts: Any, e: Element, t: float) -> None:
+        a = self._approach.get(e.id, _Approach())
+        if e.kind == "traffic_light":
+            if a.last_colour in ("red", "unknown") and a.last_colour:
+                self._add("red_light", t, e.key, f"entered on {a.last_colour}")
+            elif a.last_colour == "amber" and a.amber_room:
+                self._add("amber_light", t, e.key,
+                          "entered on amber although it could have stopped comfortably")
+        if e.kind == "stop" and not a.stopped_near:
+            self._add("stop_sign", t, e.key, f"no full stop within {STOP_NEAR:g} m of the line")
+        if e.kind in ("stop", "yield", "roundabout"):
+            for fid, foe_dist, foe_exit, v, ego_dist, ego_exit, ego_v, inside in a.foes:
+                if e.link_state == "w" and not inside:
+                    continue  # all-way stop: first come, first served; a foe still
+                    #           approaching its own stop line comes after the ego
+                pet = _encroachment(foe_dist, foe_exit, v, ego_dist, ego_exit, ego_v)
+                if pet is not None and pet < YIELD_GAP:
+                    self._add("failure_to_yield", t, e.key,
+                              f"entered with {fid} {foe_dist:.1f} m from the conflict at "
+                              f"{v:.1f} m/s: {max(pet, 0.0):.1f} s apart in the conflict area")
+                    break
+        if e.kind == "crosswalk" and (a.pedestrian or pedestrian_at(ts, e.crossing)):
+            self._add("crosswalk", t, e.key, "entered while a person was on or stepping onto "
+                      "the crossing")
+
+    # ---- along the way
+
+    def _left_edge(self, t: float) -> None:
+        """The ego left a route edge: it must have been back in the rightmost car lane
+        unless the overtaking zone goes on."""
+        i = self._route_index
+        if not (0 <= i < len(self.map.route)) or self._edge.startswith(":"):
+            return
+        lanes = self.map.net.car_lanes(self.map.route[i])
+        if not lanes or self._lane == lanes[0]:
+            return
+        nxt = i + 1
+        at_line = any(e.route_index == i for e in self.map.elements)
+        if nxt < len(self.map.zone) and self.map.zone[nxt] and not at_line:
+            return
+        self._add("illegal_overtaking", t, self.map.route[i],
+                  f"still in lane {self._lane} where the overtaking zone ends")
+
+    def _braking_check(self, ts: Any, t: float) -> None:
+        hard = float(ts.vehicle.getAcceleration(self.ego)) < -HARD_BRAKE - 1e-6
+        if hard and not self._braking:
+            self._add("hard_braking", t, str(ts.vehicle.getRoadID(self.ego)),
+                      f"braked at {-float(ts.vehicle.getAcceleration(self.ego)):.1f} m/s^2")
+        self._braking = hard
+
+    def _stuck_check(self, ts: Any, t: float, speed: float) -> None:
+        leader = ts.vehicle.getLeader(self.ego, FRONT_FREE)
+        blocked = bool(leader and leader[0])
+        if speed > STOP_SPEED or blocked:
+            self._still_since = None
+            return
+        if self._still_since is None:
+            self._still_since = t
+        elif not self._stuck and t - self._still_since >= STUCK_TIME:
+            self._stuck = True
+            self._add("stuck", t, str(ts.vehicle.getRoadID(self.ego)),
+                      f"no progress for {STUCK_TIME:g} s with nothing in front")
+
+    def teleported(self, t: float) -> None:
+        if not self._stuck:
+            self._stuck = True
+            self._add("stuck", t, "", "SUMO teleported the ego (it was jammed)")
+
+
+def _encroachment(foe_dist: float, foe_exit: float, foe_v: float, ego_dist: float,
+                  ego_exit: float, ego_v: float) -> float | None:
+    """Predicted post-encroachment time (s) between the ego and a foe at their conflict
+    area, both at their current speeds; None when the foe cannot conflict (it has left the
+    area, or it waits at its own line)."""
+    if foe_exit < 0 or (foe_v < MOVING and foe_dist > 0):
+        return None
+    fv = max(foe_v, 0.1)
+    foe_in, foe_out = max(foe_dist, 0.0) / fv, foe_exit / fv
+    ego_in, ego_out = _time_to(ego_dist, ego_v), _time_to(ego_exit, ego_v)
+    if ego_in >= foe_out:  # the foe goes first: the gap behind it
+        return ego_in - foe_out
+    if foe_in >= ego_out:  # the ego goes first: the gap before the foe arrives
+        return foe_in - ego_out
+    return -1.0  # both in the area at once
+
+
+def _time_to(dist: float, v0: float, accel: float = EGO_ACCEL) -> float:
+    """Seconds to cover `dist` from speed v0 at constant acceleration (the ego entering)."""
+    d = max(dist, 0.0)
+    return (-v0 + math.sqrt(v0 * v0 + 2 * accel * d)) / accel

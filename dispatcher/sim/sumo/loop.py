@@ -1,0 +1,305 @@
+"""The closed loop in-process: the engine and libsumo in lock-step on SUMO's clock (virtual
+time), deterministic for a seed; and the two baselines on the same world and seed — SUMO's own
+driver in the ego's place, and the car without the executive (follows its path at cruise).
+
+One run per process at a time (libsumo is a single simulation per process; the batch runner
+gives each run its own worker process).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from dispatcher.deploy.bundle import load_for_dispatch
+from dispatcher.engine.executive import Effect, Engine, Status
+from dispatcher.engine.records import status_fields
+from dispatcher.log.mcaplog import LogWriter, MsgDefs, encoder
+from dispatcher.log.protocol import T_CONFIG, T_RUN, T_STATUS, TOPIC_TYPES
+from dispatcher.sim.sumo.bridge import EGO, REPORT_PERIOD, Bridge, add_ego
+from dispatcher.sim.sumo.detectors import Detectors, Violation
+from dispatcher.sim.sumo.mapmanager import MapManager
+from dispatcher.sim.sumo.navigator import LANE_CHANGE_MODE_SUMO, SPEED_MODE_SUMO
+from dispatcher.sim.sumo.network import read_network
+from dispatcher.sim.sumo.world import World, WorldError, sumo_binary
+from rulecore.messages import make
+
+Mode = Literal["executive", "sumo", "no_executive"]
+MODES: tuple[Mode, ...] = ("executive", "sumo", "no_executive")
+STEP = 0.1  # s of simulated time per SUMO step
+CRUISE = 9.0  # m/s the car without the executive drives (the rules' cruise speed)
+
+
+class RunError(Exception):
+    """The world cannot be run (SUMO rejected it); `diagnostic` says why."""
+
+    def __init__(self, diagnostic: Any) -> None:
+        super().__init__(diagnostic.message)
+        self.diagnostic = diagnostic
+
+
+@dataclass
+class Sample:
+    t: float
+    speed: float
+    odometer: float
+    behaviours: tuple[str, ...]
+    element: str  # the kind of the next element, "" for none
+
+
+@dataclass
+class RunResult:
+    world: str
+    situation: str
+    mode: str
+    seed: int
+    arrived: bool
+    travel_time: float | None  # s from the start button to the destination
+    distance: float  # m driven
+    violations: list[Violation]
+    elements: list[str]  # keys of the elements the route passes
+    samples: list[Sample] = field(default_factory=list)
+    decisions: list[tuple[float, str, str]] = field(default_factory=list)  # t, topic, data
+    log: str = ""
+
+    @property
+    def collisions(self) -> int:
+        return sum(1 for v in self.violations if v.kind == "collision")
+
+    def to_json(self) -> dict[str, Any]:
+        return {"world": self.world, "situation": self.situation, "mode": self.mode,
+                "seed": self.seed, "arrived": self.arrived, "travel_time": self.travel_time,
+                "distance": round(self.distance, 2), "collisions": self.collisions,
+                "violations": [v.to_json() for v in self.violations],
+                "elements": self.elements, "log": self.log}
+
+
+def sumo_args(world: World, seed: int) -> list[str]:
+    args = [sumo_binary("sumo"), "-n", str(world.network), "--seed", str(seed),
+            "--step-length", str(STEP), "--no-step-log", "true", "--no-warnings", "true",
+            "--collision.check-junctions", "true", "--collision.action", "warn",
+            "--time-to-teleport", "300", "--pedestrian.model", "striping",
+            "--default.action-step-length", str(STEP)]
+    if world.traffic is not None:
+        args += ["-r", str(world.traffic)]
+    return args
+
+
+class _Log:
+    """The run's MCAP log, as the dispatcher node writes it (config, run requests, inputs
+    heard, commands, status), on SUMO's clock."""
+
+    def __init__(self, path: Path, bundle_dir: str, version: str,
+                 params: dict[str, Any]) -> None:
+        self.writer = LogWriter(path)
+        self.defs = MsgDefs()
+        self._enc: dict[str, Callable[[dict[str, Any]], bytes]] = {}
+        for topic, type_ in TOPIC_TYPES.items():
+            self.writer.add_topic(topic, type_)
+        self.version = version
+        self.write(T_CONFIG, TOPIC_TYPES[T_CONFIG], {"data": json.dumps(
+            {"bundle": bundle_dir, "version": version, "params": params,
+             "node": "rulelang-drive", "restarted_after_crash": ""},
+            sort_keys=True, default=str)}, 0.0)
+
+    def write(self, topic: str, type_: str, fields: dict[str, Any], t: float) -> None:
+        enc = self._enc.get(type_)
+        if enc is None:
+            enc = self._enc[type_] = encoder(type_, self.defs)
+        self.writer.write(topic, type_, enc(fields), round(t * 1e9))
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
+        log_dir: Path | None = None, samples: bool = True,
+        params: dict[str, dict[str, Any]] | None = None) -> RunResult:
+    """One run of `world` with the ego driven by `mode`; raises RunError if SUMO refuses."""
+    import libsumo as ts
+
+    net = read_network(world.network)
+    try:
+        ts.start(sumo_args(world, seed))
+    except Exception as exc:  # noqa: BLE001 - libsumo raises its own error types
+        what = "world-traffic-rejected" if world.traffic else "world-network-rejected"
+        path = world.traffic if world.traffic else world.network
+        raise RunError(make(what, file=str(path), reason=str(exc).strip() or "SUMO failed",
+                            hint="")) from None
+    try:
+        return _Run(ts, world, net, mode, seed, nets, log_dir, samples, params).go()
+    finally:
+        ts.close()
+
+
+class _Run:
+    def __init__(self, ts: Any, world: World, net: Any, mode: Mode, seed: int,
+                 nets: str | Path | None, log_dir: Path | None, samples: bool,
+                 params: dict[str, dict[str, Any]] | None) -> None:
+        self.ts, self.world, self.net, self.mode, self.seed = ts, world, net, mode, seed
+        self.t = 0.0
+        self.keep_samples = samples
+        self.result = RunResult(world.name, world.situation, mode, seed, False, None, 0.0,
+                                [], [])
+        self.effects: list[Effect] = []
+        self.engine: Engine | None = None
+        self.log: _Log | None = None
+        self.running: dict[int, str] = {}
+        if mode == "executive":
+            if nets is None:
+                raise ValueError("the executive needs compiled nets")
+            loaded = load_for_dispatch(nets, params_given=params)
+            if loaded.errors:
+                raise RunError(make("world-invalid", reason="the nets do not load: "
+                                    + "; ".join(loaded.errors), hint=""))
+            self.loaded = loaded
+            self.engine = Engine(loaded.bundle.programs.values(), clock=lambda: self.t,
+                                 on_effect=self.effects.append, on_status=self._status,
+                                 params=loaded.params)
+            if log_dir is not None:
+                self.log = _Log(log_dir, str(loaded.directory.resolve()),
+                                loaded.version, loaded.params)
+                self.result.log = str(log_dir)
+
+    def _status(self, s: Status) -> None:
+        if s.kind == "started" and s.instance is not None:
+            self.running[s.instance] = s.net
+        elif s.kind in ("ended", "killed", "error") and s.instance is not None:
+            self.running.pop(s.instance, None)
+        if self.log is not None:
+            self.log.write(T_STATUS, TOPIC_TYPES[T_STATUS], status_fields(s, self.log.version),
+                           s.time)
+
+    # ---- the loop
+
+    def go(self) -> RunResult:
+        ts, world = self.ts, self.world
+        add_ego(ts, world)
+        ts.simulationStep()  # the ego is inserted
+        if EGO not in ts.vehicle.getIDList():
+            raise RunError(make("world-invalid", world.spans.get("ego.from"),
+                                reason=f"SUMO could not put the ego on {world.ego_from!r}",
+                                hint="check ego.depart_pos and the edge's lanes"))
+        route = self.net.route(world.ego_from, world.ego_to)
+        bridge = Bridge(ts, world, self.net)
+        self.bridge = bridge
+        if self.mode == "executive":
+            bridge.begin()
+            self._start_nets()
+        else:
+            ts.vehicle.setRoute(EGO, route)
+            if self.mode == "no_executive":
+                bridge.map.set_route(route)
+                bridge.begin()
+            else:
+                ts.vehicle.setSpeed(EGO, 0.0)
+        # The detectors' own view of the route, independent of the bridge's map manager.
+        self.detectors = Detectors(EGO, MapManager(self.net, route))
+        self.result.elements = [e.key for e in self.detectors.map.elements]
+        started = False
+        next_report = ts.simulation.getTime()
+        while True:
+            self.t = float(ts.simulation.getTime())
+            if self.t > world.until:
+                self.detectors.violations.append(Violation(
+                    "not_arrived", round(self.t, 3), world.ego_to,
+                    f"not at the destination after {world.until:g} s",
+                    round(self.detectors.odometer, 2)))
+                break
+            if not started and self.t + 1e-6 >= world.start + 0.5:
+                started = True
+                self._go_baseline()
+            if self.mode == "executive":
+                if self.t + 1e-9 >= next_report:
+                    next_report += REPORT_PERIOD
+                    for topic, fields in bridge.reports(self.t):
+                        self._deliver(topic, fields)
+                assert self.engine is not None
+                self.engine.advance(self.t)
+                self._apply()
+            elif self.mode == "no_executive":
+                bridge.reports(self.t)  # keeps the map's passed elements current
+            for topic, fields in bridge.control(STEP) if self.mode != "sumo" else ():
+                self._deliver(topic, fields)
+            self._sample()
+            ts.simulationStep()
+            arrived = EGO in ts.simulation.getArrivedIDList()
+            if EGO in ts.simulation.getStartingTeleportIDList():
+                self.detectors.teleported(self.t)
+            if arrived:
+                self.result.arrived = True
+                self.result.travel_time = round(float(ts.simulation.getTime())
+                                                - (world.start + 0.5), 3)
+                break
+            self.detectors.step(ts, float(ts.simulation.getTime()))
+        self.result.distance = self.detectors.odometer
+        self.result.violations = list(self.detectors.violations)
+        for t, text in bridge.user_errors:
+            self.result.violations.append(Violation("user_error", round(t, 3), "", text,
+                                                    round(self.detectors.odometer, 2)))
+        if self.log is not None:
+            self.log.close()
+        return self.result
+
+    def _go_baseline(self) -> None:
+        if self.mode == "sumo":
+            self.ts.vehicle.setSpeedMode(EGO, SPEED_MODE_SUMO)
+            self.ts.vehicle.setLaneChangeMode(EGO, LANE_CHANGE_MODE_SUMO)
+            self.ts.vehicle.setSpeed(EGO, -1.0)  # SUMO's driver from now on
+        elif self.mode == "no_executive":
+            self.bridge.command("/local_nav/follow_path", {"data": CRUISE})
+
+    def _start_nets(self) -> None:
+        assert self.engine is not None
+        for name in self.loaded.bundle.start:
+            if self.log is not None:
+                self.log.write(T_RUN, TOPIC_TYPES[T_RUN], {
+                    "net": name, "owner": "dispatcher", "priority": 0, "mode": "parallel",
+                    "args_json": "{}"}, self.t)
+            self.engine.request_run(name, owner="dispatcher")
+        self._apply()
+
+    def _deliver(self, topic: str, fields: dict[str, Any]) -> None:
+        """A car message to the executive, if some running net listens to its topic (what
+        a host subscribed to `subscriptions()` receives)."""
+        if self.engine is None:
+            return
+        subs = self.engine.subscriptions()
+        if topic not in subs:
+            return
+        if self.log is not None:
+            self.log.write(topic, subs[topic], fields, self.t)
+        self.engine.on_message(topic, fields)
+        self._apply()
+
+    def _apply(self) -> None:
+        while self.effects:
+            batch = list(self.effects)
+            self.effects.clear()  # the engine holds this list's append
+            for e in batch:
+                if self.log is not None:
+                    self.log.write(e.topic, e.type, e.fields, e.time)
+                self.result.decisions.append((round(e.time, 3), e.topic,
+                                              json.dumps(e.fields, sort_keys=True)))
+                self.bridge.command(e.topic, e.fields)
+
+    def _sample(self) -> None:
+        if not self.keep_samples:
+            return
+        ts = self.ts
+        ahead = self.bridge.map.upcoming(ts, EGO) if self.mode == "executive" else []
+        self.result.samples.append(Sample(
+            round(self.t, 3), round(float(ts.vehicle.getSpeed(EGO)), 3),
+            round(float(ts.vehicle.getDistance(EGO)), 2),
+            tuple(sorted(set(self.running.values()))),
+            ahead[0][0].kind if ahead else ""))
+
+
+def check_world(world: World) -> None:
+    """Fail early, with the world file's line, on what SUMO would only find at run time."""
+    if not world.network.is_file():
+        raise WorldError(make("world-invalid", reason=f"no network {str(world.network)!r}",
+                              hint=""))

@@ -1,0 +1,156 @@
+"""The event monitors from SUMO state, switched on and off by the nets' watch requests:
+pedestrians at a crossing, merge (foes with priority at a junction or roundabout entry),
+the ego's signal, the left lane, the gap to return right; the front car is always watched.
+
+Each monitor is a perfect sensor of SUMO's state; what it concludes follows the definitions
+in docs/drive.md (the time gaps below), the same whatever runs the ego.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from dispatcher.sim.sumo.mapmanager import Element, MapManager, stamp_of
+
+MERGE_GAP = 4.0  # s: a foe with priority arriving sooner makes the merge not safe
+ALLWAY_WAITING = 15.0  # m: a foe stopped this close to the conflict is waiting at its line
+MOVING = 0.5  # m/s: a foe slower than this waits at its own line
+FRONT_RANGE = 60.0  # m: the front car is reported within this distance
+LANE_LOOKAHEAD = 300.0  # m: free distance reported when the left lane is empty
+LEFT_REAR_GAP = 2.0  # s of the left lane's follower behind the ego for the lane to be clear
+LEFT_MIN_GAP = 10.0  # m to the left lane's leader and follower at least
+RIGHT_GAP = 10.0  # m ahead of the overtaken car before returning right
+APPROACH = 2.5  # m/s: pedestrian walking toward a crossing within this time counts
+SIGNAL = {"r": "red", "u": "red", "y": "amber", "Y": "amber", "g": "green", "G": "green",
+          "o": "unknown", "O": "unknown", "s": "red"}
+
+T_PED, T_MERGE, T_LIGHT = ("/event_monitor/pedestrian", "/event_monitor/merge",
+                           "/event_monitor/traffic_light")
+T_LEFT, T_FRONT = "/event_monitor/left_lane", "/event_monitor/front_car_speed"
+
+
+@dataclass
+class Watch:
+    monitor: str
+    element_id: int
+
+
+def junction_foes(ts: Any, ego: str, e: Element, lookahead: float = 200.0) -> list[Any]:
+    """SUMO's foes of the ego at the element's junction that the ego must yield to:
+    (id, egoDist, foeDist, egoExitDist, foeExitDist, egoLane, foeLane, egoResp, foeResp)."""
+    prefix = f":{e.node}_"
+    return [f for f in ts.vehicle.getJunctionFoes(ego, lookahead)
+            if str(f[5]).startswith(prefix) and f[7]]
+
+
+def merge_safe(ts: Any, ego: str, e: Element, gap: float = MERGE_GAP) -> bool:
+    """No foe with priority is inside the junction on a crossing path or arrives within
+    `gap` seconds; foes waiting at their own line do not count."""
+    for f in junction_foes(ts, ego, e):
+        foe, foe_dist, foe_exit = f[0], float(f[2]), float(f[4])
+        if foe_exit < 0:  # already beyond the conflict
+            continue
+        speed = float(ts.vehicle.getSpeed(foe))
+        inside = str(ts.vehicle.getRoadID(foe)).startswith(f":{e.node}_")
+        if e.link_state == "w" and not inside:
+            # All-way stop: a foe waiting at its line may have come first; let it go.
+            if speed < MOVING and foe_dist < ALLWAY_WAITING:
+                return False
+            continue
+        if inside or (speed >= MOVING and foe_dist / speed < gap):
+            return False
+    return True
+
+
+def pedestrian_at(ts: Any, crossing: str) -> bool:
+    """Someone on the crossing, or on its walking area heading onto it."""
+    if not crossing:
+        return False
+    if ts.edge.getLastStepPersonIDs(crossing):
+        return True
+    node = crossing[1:crossing.rfind("_")]
+    for p in ts.person.getIDList():
+        road = str(ts.person.getRoadID(p))
+        if road.startswith(f":{node}_w") and str(ts.person.getNextEdge(p)) == crossing:
+            return True
+    return False
+
+
+def signal(ts: Any, ego: str, e: Element) -> tuple[str, float] | None:
+    """The colour of the ego's link at the element's signal and the distance to its line."""
+    for tls, _link, dist, state in ts.vehicle.getNextTLS(ego):
+        if tls == e.tls:
+            return SIGNAL.get(str(state), "unknown"), float(dist)
+    return None
+
+
+def left_lane(ts: Any, ego: str, net_lanes: list[int]) -> tuple[bool, float]:
+    """(clear to switch into it now, free distance ahead in it)."""
+    lane = int(ts.vehicle.getLaneIndex(ego))
+    if lane + 1 not in net_lanes:
+        return False, 0.0
+    leaders = ts.vehicle.getLeftLeaders(ego)
+    followers = ts.vehicle.getLeftFollowers(ego)
+    free = min((float(d) for _, d in leaders), default=LANE_LOOKAHEAD)
+    clear = free >= LEFT_MIN_GAP
+    for fid, d in followers:
+        need = max(LEFT_MIN_GAP, LEFT_REAR_GAP * float(ts.vehicle.getSpeed(fid)))
+        if float(d) < need:
+            clear = False
+    return clear, max(0.0, free)
+
+
+def right_gap(ts: Any, ego: str) -> bool:
+    """Room to return to the right lane: clear of its leader and its follower."""
+    if int(ts.vehicle.getLaneIndex(ego)) == 0:
+        return True
+    for fid, d in ts.vehicle.getRightFollowers(ego):
+        if float(d) < max(RIGHT_GAP, LEFT_REAR_GAP * float(ts.vehicle.getSpeed(fid))):
+            return False
+    return all(float(d) >= RIGHT_GAP for _, d in ts.vehicle.getRightLeaders(ego))
+
+
+class Monitors:
+    """The monitors the nets asked for, and their reports each cycle."""
+
+    def __init__(self, mapman: MapManager) -> None:
+        self.map = mapman
+        self.watching: dict[str, Watch] = {}
+
+    def request(self, fields: dict[str, Any]) -> None:
+        """A rulelang_msgs/msg/MonitorRequest."""
+        name = str(fields.get("monitor", ""))
+        if fields.get("enable"):
+            self.watching[name] = Watch(name, int(fields.get("element_id", 0) or 0))
+        else:
+            self.watching.pop(name, None)
+
+    def update(self, ts: Any, ego: str, t: float) -> list[tuple[str, dict[str, Any]]]:
+        out: list[tuple[str, dict[str, Any]]] = []
+        stamp = stamp_of(t)
+        for w in list(self.watching.values()):
+            e = self.map.by_id.get(w.element_id)
+            if w.monitor == "pedestrians" and e is not None:
+                out.append((T_PED, {"data": pedestrian_at(ts, e.crossing)}))
+            elif w.monitor in ("merge", "roundabout") and e is not None:
+                if e.id not in self.map.passed:
+                    out.append((T_MERGE, {"data": merge_safe(ts, ego, e)}))
+            elif w.monitor == "traffic_light" and e is not None:
+                reading = signal(ts, ego, e)
+                if reading is not None:
+                    out.append((T_LIGHT, {"header": {"stamp": stamp, "frame_id": "map"},
+                                          "element_id": e.id, "color": reading[0],
+                                          "distance": reading[1]}))
+            elif w.monitor == "left_lane":
+                road = str(ts.vehicle.getRoadID(ego))
+                lanes = [] if road.startswith(":") else self.map.net.car_lanes(road)
+                clear, free = left_lane(ts, ego, lanes)
+                out.append((T_LEFT, {"header": {"stamp": stamp, "frame_id": "map"},
+                                     "clear": clear, "free_distance": free}))
+            elif w.monitor == "right_gap":
+                out.append((T_MERGE, {"data": right_gap(ts, ego)}))
+        leader = ts.vehicle.getLeader(ego, FRONT_RANGE)
+        if leader and leader[0]:
+            out.append((T_FRONT, {"data": float(ts.vehicle.getSpeed(leader[0]))}))
+        return out

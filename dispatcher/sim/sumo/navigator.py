@@ -1,0 +1,147 @@
+"""The local navigator on the ego in SUMO: executes every command the executive sends (follow
+the path at a speed, limit the speed, stop at a line, switch lane, emergency stop, manual mode)
+and nothing else; SUMO's speed and lane-change modes are set so it obeys no traffic rule of
+its own (it still keeps its distance to the car in front, as any path follower does).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from dispatcher.sim.sumo.mapmanager import MapManager
+
+# SUMO speed-mode bits: 1 safe speed to the leader, 2 max accel, 4 max decel, 32 disregard
+# right of way inside junctions; without 8 (right of way) and 16 (red lights) SUMO does not
+# stop for any rule on the ego's behalf (SUMO_NOTES: verified to run red lights).
+SPEED_MODE_EXECUTIVE = 1 | 2 | 4 | 32
+SPEED_MODE_EMERGENCY = 1 | 32  # brake beyond the comfortable deceleration
+SPEED_MODE_SUMO = 31  # SUMO's own driver: every check on
+LANE_CHANGE_MODE_EXECUTIVE = 0  # only the commanded lane changes
+LANE_CHANGE_MODE_SUMO = 1621  # SUMO's default
+COMFORT_DECEL = 2.5  # m/s^2 for stopping at a line, as a real planner would brake
+EMERGENCY_DECEL = 9.0  # m/s^2
+HEADWAY = 1.5  # s to the car in front
+STANDSTILL_GAP = 2.5  # m to a stopped car in front
+STOP_MARGIN = 0.3  # m before the line the front bumper aims at
+LANE_CHANGE_TIME = 3.0  # s a commanded lane change takes at most in SUMO
+
+
+@dataclass
+class StopTarget:
+    element_id: int
+    offset: float  # odometer reading at the line (used when the element is not known)
+
+
+class Navigator:
+    """Command in, SUMO control out; `step` once per simulation step before stepping."""
+
+    def __init__(self, ts: Any, ego: str, mapman: MapManager, accel: float = 2.6) -> None:
+        self.ts, self.ego, self.map = ts, ego, mapman
+        self.accel = accel
+        self.speed = 0.0  # follow_path target; 0 until the first command
+        self.cap: float | None = None  # reduce_speed
+        self.stop: StopTarget | None = None
+        self.emergency = False
+        self.manual = False
+        self.lane_target: tuple[str, int] | None = None  # (direction, lane index)
+        self.events: list[tuple[str, dict[str, Any]]] = []
+
+    def take_control(self) -> None:
+        self.ts.vehicle.setSpeedMode(self.ego, SPEED_MODE_EXECUTIVE)
+        self.ts.vehicle.setLaneChangeMode(self.ego, LANE_CHANGE_MODE_EXECUTIVE)
+        self.ts.vehicle.setSpeed(self.ego, 0.0)
+
+    # ---- commands
+
+    def command(self, topic: str, fields: dict[str, Any]) -> None:
+        """One command of the local_nav module (unknown topics are not the navigator's)."""
+        if topic == "/local_nav/follow_path":
+            self.speed, self.cap, self.stop, self.emergency = _speed(fields), None, None, False
+        elif topic == "/local_nav/max_speed":
+            self.cap, self.stop, self.emergency = _speed(fields), None, False
+        elif topic == "/local_nav/stop_at":
+            odo = float(self.ts.vehicle.getDistance(self.ego))
+            self.stop = StopTarget(int(fields.get("element_id", 0) or 0),
+                                   odo + _finite(fields.get("distance", 0.0)))
+        elif topic == "/local_nav/emergency_stop":
+            self.emergency = True
+            self.ts.vehicle.setSpeedMode(self.ego, SPEED_MODE_EMERGENCY)
+        elif topic == "/local_nav/switch_lane":
+            self._switch(str(fields.get("direction", "")))
+        elif topic == "/local_nav/manual_mode":
+            self.manual = bool(fields.get("data"))
+            # A person drives: SUMO's own driver stands in for them.
+            self.ts.vehicle.setSpeedMode(self.ego, SPEED_MODE_SUMO if self.manual
+                                         else SPEED_MODE_EXECUTIVE)
+            self.ts.vehicle.setSpeed(self.ego, -1.0 if self.manual else 0.0)
+
+    def _switch(self, direction: str) -> None:
+        lane = int(self.ts.vehicle.getLaneIndex(self.ego))
+        road = str(self.ts.vehicle.getRoadID(self.ego))
+        lanes = [] if road.startswith(":") else self.map.net.car_lanes(road)
+        target = lane + 1 if direction == "left" else lane - 1
+        if direction not in ("left", "right") or target not in lanes:
+            return  # no such lane here: the command cannot be carried out
+        self.lane_target = (direction, target)
+        self.ts.vehicle.changeLane(self.ego, target, LANE_CHANGE_TIME)
+
+    # ---- control
+
+    def stop_distance(self) -> float | None:
+        """Metres from the front bumper to the commanded line, live."""
+        if self.stop is None:
+            return None
+        e = self.map.by_id.get(self.stop.element_id)
+        if e is not None and e.id not in self.map.passed:
+            return self.map.distance_to(self.ts, self.ego, e)
+        return self.stop.offset - float(self.ts.vehicle.getDistance(self.ego))
+
+    def desired_speed(self, dt: float) -> float:
+        v = float(self.ts.vehicle.getSpeed(self.ego))
+        if self.emergency:
+            return max(0.0, v - EMERGENCY_DECEL * dt)
+        target = self.speed if self.cap is None else min(self.speed, self.cap)
+        d = self.stop_distance()
+        if d is not None:
+            room = max(0.0, d - STOP_MARGIN)
+            # The speed from which a comfortable stop ends at the line; no faster than
+            # reaching the line within one step.
+            target = min(target, math.sqrt(2 * COMFORT_DECEL * room), room / dt)
+        leader = self.ts.vehicle.getLeader(self.ego, 100.0)
+        if leader and leader[0]:
+            gap = float(leader[1]) - STANDSTILL_GAP
+            vl = float(self.ts.vehicle.getSpeed(leader[0]))
+            # Krauss' safe speed with a comfortable deceleration and a headway.
+            b = COMFORT_DECEL
+            safe = -b * HEADWAY + math.sqrt(max(0.0, (b * HEADWAY) ** 2 + vl * vl
+                                                + 2 * b * max(0.0, gap)))
+            target = min(target, safe)
+        return max(0.0, min(target, v + self.accel * dt))
+
+    def step(self, dt: float) -> list[tuple[str, dict[str, Any]]]:
+        """Set the ego's speed for the next step; report a finished lane change."""
+        out: list[tuple[str, dict[str, Any]]] = []
+        if self.manual:
+            return out
+        self.ts.vehicle.setSpeed(self.ego, self.desired_speed(dt))
+        if self.lane_target is not None:
+            direction, target = self.lane_target
+            if int(self.ts.vehicle.getLaneIndex(self.ego)) == target:
+                self.lane_target = None
+                out.append(("/local_nav/lane_switched", {"data": direction}))
+        return out
+
+
+def _finite(value: Any) -> float:
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return 0.0
+    return f if math.isfinite(f) else 0.0
+
+
+def _speed(fields: dict[str, Any]) -> float:
+    """A commanded speed: a value that is not a finite non-negative number means stop."""
+    return max(0.0, _finite(fields.get("data", 0.0)))

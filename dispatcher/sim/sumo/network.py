@@ -1,0 +1,79 @@
+"""A SUMO network as the bridge reads it: sumolib's net plus what sumolib 1.28 leaves out
+(which edges a pedestrian crossing crosses), roundabout membership, and car routes."""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rulecore.messages import make
+
+CAR = "passenger"
+
+
+class NetworkError(Exception):
+    """A network file sumolib cannot read (the text names the file)."""
+
+
+@dataclass(frozen=True)
+class Network:
+    path: Path
+    sumo: Any  # sumolib.net.Net (untyped library)
+    crossings: dict[str, tuple[str, ...]]  # crossing edge id -> the road edges it crosses
+    crossing_node: dict[str, str]  # crossing edge id -> its junction
+    roundabout_nodes: frozenset[str]
+    roundabout_edges: frozenset[str]
+
+    def route(self, start: str, dest: str) -> list[str]:
+        """The fastest car route as edge ids (empty: unreachable)."""
+        try:
+            path, _cost = self.sumo.getFastestPath(self.sumo.getEdge(start),
+                                                   self.sumo.getEdge(dest), vClass=CAR)
+        except KeyError:
+            return []
+        return [e.getID() for e in path] if path else []
+
+    def crossings_over(self, edge: str, node: str) -> list[str]:
+        return sorted(c for c, crossed in self.crossings.items()
+                      if edge in crossed and self.crossing_node[c] == node)
+
+    def car_lanes(self, edge: str) -> list[int]:
+        """Indices of the lanes of `edge` a car may use, right to left."""
+        return [lane.getIndex() for lane in self.sumo.getEdge(edge).getLanes()
+                if lane.allows(CAR)]
+
+
+@functools.lru_cache(maxsize=16)
+def read_network(path: Path) -> Network:
+    """Read once per process (sumolib parsing is the slow part of starting a run)."""
+    import sumolib
+    from lxml import etree
+
+    try:
+        with warnings.catch_warnings():
+            # Without the optional rtree module sumolib searches by brute force (warns).
+            warnings.simplefilter("ignore", UserWarning)
+            net = sumolib.net.readNet(str(path), withInternal=True,
+                                      withPedestrianConnections=True)
+    except Exception as exc:  # noqa: BLE001 - sumolib raises anything from SAX/ValueError
+        raise NetworkError(make("world-network-rejected", file=str(path), reason=str(exc),
+                                hint="build it with SUMO's netconvert").message) from None
+    crossings: dict[str, tuple[str, ...]] = {}
+    nodes: dict[str, str] = {}
+    # sumolib reads crossingEdges but does not link them (1.28): read the attribute here.
+    for _, el in etree.iterparse(str(path), events=("end",), tag="edge",
+                                 resolve_entities=False, no_network=True):
+        if el.get("function") == "crossing":
+            edge_id = el.get("id", "")
+            crossings[edge_id] = tuple((el.get("crossingEdges") or "").split())
+            nodes[edge_id] = edge_id[1:edge_id.rfind("_")]
+        el.clear()
+    r_nodes: set[str] = set()
+    r_edges: set[str] = set()
+    for r in net.getRoundabouts():
+        r_nodes |= set(r.getNodes())
+        r_edges |= set(r.getEdges())
+    return Network(path, net, crossings, nodes, frozenset(r_nodes), frozenset(r_edges))

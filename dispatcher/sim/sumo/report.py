@@ -1,0 +1,83 @@
+"""The compliance report: per situation, the executive beside SUMO's driver and the car
+without the executive — violations per km, collisions, travel time — as data (JSON) and as a
+table; and the verdict (any violation or collision of the executive fails)."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any
+
+from dispatcher.sim.sumo.loop import MODES
+
+COLUMNS = {"executive": "executive", "sumo": "SUMO driver", "no_executive": "no executive"}
+GOAL_TIME_RATIO = 1.3  # the executive's travel time within 1.3x SUMO's driver
+
+
+def build_report(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Rows (RunResult.to_json or errors) -> the report document."""
+    groups: dict[str, dict[str, list[dict[str, Any]]]] = defaultdict(lambda: defaultdict(list))
+    errors = [r for r in rows if "error" in r]
+    for r in rows:
+        if "error" not in r:
+            groups[r["situation"]][r["mode"]].append(r)
+    situations: dict[str, Any] = {}
+    for name in sorted(groups):
+        situations[name] = {m: _summary(groups[name].get(m, [])) for m in MODES}
+        ex, peer = situations[name]["executive"], situations[name]["sumo"]
+        ratio = (ex["travel_time"] / peer["travel_time"]
+                 if ex["travel_time"] and peer["travel_time"] else None)
+        situations[name]["time_ratio"] = None if ratio is None else round(ratio, 3)
+    ex_rows = [r for r in rows if r.get("mode") == "executive" and "error" not in r]
+    total = _summary(ex_rows)
+    peer_total = _summary([r for r in rows if r.get("mode") == "sumo" and "error" not in r])
+    ratio = (total["travel_time"] / peer_total["travel_time"]
+             if total["travel_time"] and peer_total["travel_time"] else None)
+    return {"situations": situations, "runs": rows, "errors": errors,
+            "executive": total, "sumo": peer_total,
+            "time_ratio": None if ratio is None else round(ratio, 3),
+            "passed": not errors and total["violations"] == 0 and total["collisions"] == 0,
+            "goal": {"violations": 0, "collisions": 0, "time_ratio": GOAL_TIME_RATIO,
+                     "met": (not errors and total["violations"] == 0
+                             and total["collisions"] == 0 and ratio is not None
+                             and ratio <= GOAL_TIME_RATIO)}}
+
+
+def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    km = sum(r["distance"] for r in runs) / 1000.0
+    violations = [v for r in runs for v in r["violations"] if v["kind"] != "collision"]
+    kinds: dict[str, int] = defaultdict(int)
+    for v in violations:
+        kinds[v["kind"]] += 1
+    times = [r["travel_time"] for r in runs if r["travel_time"] is not None]
+    return {"runs": len(runs), "km": round(km, 3), "violations": len(violations),
+            "violations_per_km": round(len(violations) / km, 3) if km else 0.0,
+            "by_kind": dict(sorted(kinds.items())),
+            "collisions": sum(r["collisions"] for r in runs),
+            "arrived": sum(1 for r in runs if r["arrived"]),
+            "travel_time": round(sum(times) / len(times), 2) if times else None}
+
+
+def render_table(report: dict[str, Any]) -> str:
+    """The report as a fixed-width table: a row per situation, three column groups."""
+    head = f"{'situation':<16}" + "".join(f"| {COLUMNS[m]:<27}" for m in MODES) + "| time"
+    sub = f"{'':<16}" + "".join(f"| {'viol/km':>8} {'coll':>5} {'time s':>8}    " for _ in MODES)
+    lines = [head, sub, "-" * len(head)]
+
+    def cells(s: dict[str, Any]) -> str:
+        t = "-" if s["travel_time"] is None else f"{s['travel_time']:.1f}"
+        return f"| {s['violations_per_km']:>8.2f} {s['collisions']:>5d} {t:>8}    "
+
+    for name, row in report["situations"].items():
+        ratio = "-" if row["time_ratio"] is None else f"{row['time_ratio']:.2f}x"
+        lines.append(f"{name:<16}" + "".join(cells(row[m]) for m in MODES) + f"| {ratio}")
+    ex = report["executive"]
+    kinds = ", ".join(f"{k} {n}" for k, n in ex["by_kind"].items()) or "none"
+    ratio = "-" if report["time_ratio"] is None else f"{report['time_ratio']:.2f}x"
+    lines += ["", f"executive: {ex['runs']} runs, {ex['km']:.1f} km, {ex['violations']} "
+              f"violations ({kinds}), {ex['collisions']} collisions, travel time {ratio} "
+              "SUMO's driver"]
+    for e in report["errors"]:
+        lines.append(f"error: {e['world']} ({e['mode']}, seed {e['seed']}): {e['error']}")
+    lines.append("PASSED" if report["passed"] else "FAILED: the executive violated a rule or "
+                 "collided (see the runs in the JSON report)")
+    return "\n".join(lines)

@@ -1,0 +1,339 @@
+"""Closed-loop driving against Eclipse SUMO: the bridge's modules on small hand-made worlds,
+the detectors on both baselines, the in-process loop, `rulelang drive` and bad input."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("libsumo", reason="the simulation extra (.[sim]) is not installed")
+
+from dispatcher.sim.sumo.bridge import EGO, add_ego
+from dispatcher.sim.sumo.loop import run, sumo_args
+from dispatcher.sim.sumo.mapmanager import MapManager, element_id, route_elements
+from dispatcher.sim.sumo.monitors import SIGNAL, Monitors
+from dispatcher.sim.sumo.navigator import Navigator
+from dispatcher.sim.sumo.network import read_network
+from dispatcher.sim.sumo.world import World, WorldError, load_world
+
+ROOT = Path(__file__).resolve().parent.parent
+WORLDS = ROOT / "worlds"
+NETS = ROOT / "generated_nets"
+
+
+def world(name: str) -> World:
+    return load_world(WORLDS / name / "world.yaml")
+
+
+class Sim:
+    """One libsumo simulation of a world with the ego standing at its start, its route set."""
+
+    def __init__(self, w: World, seed: int = 1) -> None:
+        import libsumo
+
+        self.ts: Any = libsumo
+        self.world, self.net = w, read_network(w.network)
+        libsumo.start(sumo_args(w, seed))
+        add_ego(libsumo, w)
+        libsumo.simulationStep()
+        self.route = self.net.route(w.ego_from, w.ego_to)
+        libsumo.vehicle.setRoute(EGO, self.route)
+        self.map = MapManager(self.net, self.route)
+        self.nav = Navigator(libsumo, EGO, self.map)
+        self.nav.take_control()
+
+    def step(self) -> float:
+        self.nav.step(0.1)
+        self.ts.simulationStep()
+        return float(self.ts.simulation.getTime())
+
+
+@pytest.fixture
+def sim() -> Iterator[Any]:
+    import libsumo
+
+    opened: list[Sim] = []
+
+    def start(name: str, seed: int = 1) -> Sim:
+        s = Sim(world(name), seed)
+        opened.append(s)
+        return s
+
+    yield start
+    if opened:
+        libsumo.close()
+
+
+# --------------------------------------------------------------------------- map manager
+
+
+@pytest.mark.parametrize(("name", "kinds"), [
+    ("traffic_light", ["traffic_light"]), ("stop", ["stop"]), ("allway_stop", ["stop"]),
+    ("yield", ["yield"]), ("crosswalk", ["crosswalk"]), ("plain_road", [])])
+def test_each_element_kind_is_found_on_the_route_with_a_stable_id(name: str,
+                                                                  kinds: list[str]) -> None:
+    w = world(name)
+    net = read_network(w.network)
+    elements = route_elements(net, net.route(w.ego_from, w.ego_to))
+    assert [e.kind for e in elements] == kinds
+    for e in elements:
+        assert e.id == element_id(e.key) and 0 <= e.id < 2**31
+    again = route_elements(net, net.route(w.ego_from, w.ego_to))
+    assert [e.id for e in again] == [e.id for e in elements]
+
+
+@pytest.mark.parametrize("name", ["traffic_light", "stop", "crosswalk"])
+def test_next_element_is_reported_at_the_distance_to_its_stop_line(sim: Any, name: str) -> None:
+    s = sim(name)
+    ts = s.ts
+    lane_end = ts.lane.getLength(ts.vehicle.getLaneID(EGO))
+    reports = dict(s.map.update(ts, EGO, 0.1))
+    nxt = reports["/map_manager/next_element"]
+    assert nxt["kind"] == s.map.elements[0].kind and nxt["id"] == s.map.elements[0].id
+    assert nxt["distance"] == pytest.approx(lane_end - ts.vehicle.getLanePosition(EGO), abs=0.2)
+    x, y = ts.lane.getShape(ts.vehicle.getLaneID(EGO))[-1]
+    assert (nxt["position"]["x"], nxt["position"]["y"]) == pytest.approx((x, y), abs=0.5)
+
+
+def test_an_element_is_passed_when_the_front_crosses_its_line(sim: Any) -> None:
+    s = sim("traffic_light")
+    s.nav.command("/local_nav/follow_path", {"data": 9.0})
+    passed_at = entered_at = None
+    for _ in range(600):
+        t = s.step()
+        topics = [topic for topic, _ in s.map.update(s.ts, EGO, t)]
+        if "/map_manager/element_passed" in topics and passed_at is None:
+            passed_at = t
+        if str(s.ts.vehicle.getRoadID(EGO)).startswith(":") and entered_at is None:
+            entered_at = t
+        if passed_at and entered_at:
+            break
+    assert passed_at is not None and passed_at == entered_at
+
+
+# --------------------------------------------------------------------------- monitors
+
+
+def test_the_traffic_light_monitor_reports_the_colour_of_the_egos_link(sim: Any) -> None:
+    s = sim("traffic_light")
+    mon = Monitors(s.map)
+    e = s.map.elements[0]
+    mon.request({"monitor": "traffic_light", "enable": True, "element_id": e.id})
+    seen = set()
+    for _ in range(900):
+        t = s.step()
+        readings = [f for topic, f in mon.update(s.ts, EGO, t)
+                    if topic == "/event_monitor/traffic_light"]
+        tls, link, _dist, _ = s.ts.vehicle.getNextTLS(EGO)[0]
+        truth = SIGNAL[s.ts.trafficlight.getRedYellowGreenState(tls)[link]]
+        assert readings and readings[0]["color"] == truth and readings[0]["element_id"] == e.id
+        seen.add(truth)
+    assert {"red", "green", "amber"} <= seen
+    mon.request({"monitor": "traffic_light", "enable": False, "element_id": e.id})
+    assert not [f for topic, f in mon.update(s.ts, EGO, 0.0)
+                if topic == "/event_monitor/traffic_light"]
+
+
+def test_the_pedestrian_monitor_answers_as_the_crossing_is(sim: Any) -> None:
+    s = sim("crosswalk")
+    mon = Monitors(s.map)
+    e = s.map.elements[0]
+    mon.request({"monitor": "pedestrians", "enable": True, "element_id": e.id})
+    answers = []
+    for _ in range(600):
+        t = s.step()
+        answer = dict(mon.update(s.ts, EGO, t))["/event_monitor/pedestrian"]["data"]
+        on = bool(s.ts.edge.getLastStepPersonIDs(e.crossing))
+        if on:
+            assert answer is True
+        answers.append(answer)
+    assert True in answers and False in answers
+
+
+def test_the_merge_monitor_is_not_safe_while_a_car_with_priority_comes(sim: Any) -> None:
+    s = sim("yield")
+    mon = Monitors(s.map)
+    e = s.map.elements[0]
+    mon.request({"monitor": "merge", "enable": True, "element_id": e.id})
+    s.nav.command("/local_nav/stop_at", {"element_id": e.id, "distance": 0.0})
+    s.nav.command("/local_nav/follow_path", {"data": 9.0})
+    s.nav.command("/local_nav/stop_at", {"element_id": e.id, "distance": 0.0})
+    unsafe_with_foe = safe_without = 0
+    for _ in range(450):
+        t = s.step()
+        safe = dict(mon.update(s.ts, EGO, t))["/event_monitor/merge"]["data"]
+        foes = [f for f in s.ts.vehicle.getJunctionFoes(EGO, 200.0) if f[7]]
+        near = [f for f in foes if 0 < f[2] / max(s.ts.vehicle.getSpeed(f[0]), 0.1) < 2.0]
+        if near:
+            assert safe is False
+            unsafe_with_foe += 1
+        if not foes:
+            assert safe is True
+            safe_without += 1
+    assert unsafe_with_foe and safe_without
+
+
+# --------------------------------------------------------------------------- navigator
+
+
+@pytest.mark.parametrize("name", ["traffic_light", "stop"])
+def test_stop_at_line_stops_within_half_a_metre_of_the_line(sim: Any, name: str) -> None:
+    s = sim(name)
+    e = s.map.elements[0]
+    s.nav.command("/local_nav/follow_path", {"data": 9.0})
+    for _ in range(150):  # up to cruise speed first
+        s.step()
+    s.nav.command("/local_nav/stop_at", {"element_id": e.id, "distance": 99.0})
+    for _ in range(600):
+        s.step()
+        if s.ts.vehicle.getSpeed(EGO) == 0.0:
+            break
+    d = s.map.distance_to(s.ts, EGO, e)
+    assert s.ts.vehicle.getSpeed(EGO) == 0.0 and 0.0 <= d <= 0.5
+
+
+# --------------------------------------------------------------------------- detectors
+
+
+@pytest.fixture(scope="module")
+def baselines() -> dict[tuple[str, str], Any]:
+    out = {}
+    for name in ("traffic_light", "stop", "yield", "crosswalk"):
+        for mode in ("sumo", "no_executive"):
+            out[(name, mode)] = run(world(name), mode, 1, samples=False)  # type: ignore[arg-type]
+    return out
+
+
+@pytest.mark.parametrize(("name", "kind"), [
+    ("traffic_light", "red_light"), ("stop", "stop_sign"), ("stop", "failure_to_yield"),
+    ("yield", "failure_to_yield"), ("yield", "collision"), ("crosswalk", "crosswalk")])
+def test_each_detector_catches_the_car_without_the_executive(
+        baselines: dict[tuple[str, str], Any], name: str, kind: str) -> None:
+    kinds = [v.kind for v in baselines[(name, "no_executive")].violations]
+    assert kind in kinds
+
+
+@pytest.mark.parametrize("name", ["traffic_light", "stop", "yield", "crosswalk"])
+def test_no_detector_fires_on_sumos_own_driver(baselines: dict[tuple[str, str], Any],
+                                               name: str) -> None:
+    r = baselines[(name, "sumo")]
+    assert r.arrived and r.violations == []
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+@pytest.mark.parametrize("name", ["traffic_light", "stop", "allway_stop", "yield",
+                                  "crosswalk", "plain_road"])
+def test_the_executive_drives_each_small_world_without_violation(name: str) -> None:
+    r = run(world(name), "executive", 1, nets=NETS, samples=False)
+    assert r.arrived and r.violations == [], r.violations
+
+
+def test_a_run_is_deterministic_for_its_seed() -> None:
+    a = run(world("yield"), "executive", 3, nets=NETS, samples=False)
+    b = run(world("yield"), "executive", 3, nets=NETS, samples=False)
+    c = run(world("yield"), "executive", 4, nets=NETS, samples=False)
+    assert a.decisions == b.decisions and a.to_json() == b.to_json()
+    assert a.decisions != c.decisions  # the seed changes SUMO's traffic, and so the run
+
+
+# --------------------------------------------------------------------------- rulelang drive
+
+
+def test_drive_writes_the_report_and_a_log_that_replay_accepts(tmp_path: Path,
+                                                               capsys: Any) -> None:
+    from dispatcher.log.replay import replay
+    from rulelang.cli.main import main
+
+    code = main(["drive", str(NETS), str(WORLDS / "traffic_light" / "world.yaml"),
+                 str(WORLDS / "plain_road" / "world.yaml"), "--seeds", "1", "--jobs", "1",
+                 "-o", str(tmp_path)])
+    out = capsys.readouterr()
+    assert code == 0, out
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert set(report["situations"]) == {"traffic_light", "plain_road"}
+    row = report["situations"]["traffic_light"]
+    assert row["no_executive"]["violations"] >= 1 and row["executive"]["violations"] == 0
+    assert "passes no regulatory element" in out.err
+    logs = sorted((tmp_path / "logs").iterdir())
+    assert len(logs) == 2
+    assert replay(logs[0]).same
+
+
+def test_drive_exits_1_when_the_executive_violates(tmp_path: Path) -> None:
+    from dispatcher.sim.sumo.report import build_report
+
+    rows = [run(world("traffic_light"), m, 1, nets=NETS if m == "executive" else None,
+                samples=False).to_json() for m in ("no_executive", "sumo")]
+    rows[0]["mode"] = "executive"  # the car without the executive in the executive's place
+    assert build_report(rows)["passed"] is False
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def _world_file(tmp_path: Path, text: str) -> Path:
+    src = WORLDS / "traffic_light"
+    for f in src.glob("*.xml"):
+        (tmp_path / f.name).write_text(f.read_text())
+    p = tmp_path / "world.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_a_world_file_mistake_names_the_file_and_line(tmp_path: Path) -> None:
+    p = _world_file(tmp_path, "name: x\nnetwork: {nodes: tl.nod.xml, edges: tl.edg.xml}\n"
+                    "ego: {from: w_in, to: e_out}\nuntill: 10\n")
+    with pytest.raises(WorldError) as err:
+        load_world(p)
+    d = err.value.diagnostic
+    assert d.code == "world-invalid" and d.span is not None and d.span.line == 4
+    assert "until" in (d.help or "")
+
+
+def test_an_unreachable_destination_is_reported_at_its_line(tmp_path: Path) -> None:
+    p = _world_file(tmp_path, "network: {nodes: tl.nod.xml, edges: tl.edg.xml}\n"
+                    "ego:\n  from: e_out\n  to: w_in\n")
+    with pytest.raises(WorldError) as err:
+        load_world(p)
+    d = err.value.diagnostic
+    assert d.code == "world-unreachable" and d.span is not None and d.span.line == 4
+
+
+def test_a_network_source_that_is_not_xml_is_rejected_with_its_line(tmp_path: Path) -> None:
+    p = _world_file(tmp_path, "network: {nodes: tl.nod.xml, edges: tl.edg.xml}\n"
+                    "ego: {from: w_in, to: e_out}\n")
+    (tmp_path / "tl.edg.xml").write_text("<edges>\n  <edge id='a' from='W'\n</edges>\n")
+    with pytest.raises(WorldError) as err:
+        load_world(p)
+    d = err.value.diagnostic
+    assert d.code == "world-network-rejected" and d.span is not None
+    assert d.span.file.endswith("tl.edg.xml") and d.span.line >= 2
+
+
+def test_a_network_netconvert_rejects_is_reported_and_nothing_is_cached(tmp_path: Path) -> None:
+    p = _world_file(tmp_path, "network: {nodes: tl.nod.xml, edges: tl.edg.xml}\n"
+                    "ego: {from: w_in, to: e_out}\n")
+    (tmp_path / "tl.edg.xml").write_text("<edges><edge id='a' from='W' to='NOWHERE'/></edges>")
+    with pytest.raises(WorldError) as err:
+        load_world(p)
+    assert err.value.diagnostic.code == "world-network-rejected"
+    assert not list((tmp_path / ".build").glob("*"))
+
+
+def test_drive_reports_a_bad_world_with_exit_1_and_writes_nothing(tmp_path: Path,
+                                                                  capsys: Any) -> None:
+    from rulelang.cli.main import main
+
+    p = _world_file(tmp_path, "network: {nodes: tl.nod.xml, edges: tl.edg.xml}\n"
+                    "ego: {from: w_in, to: nowhere}\n")
+    out = tmp_path / "out"
+    assert main(["drive", str(NETS), str(p), "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert f"{p}:2:" in err and "error[world-invalid]" in err
+    assert not out.exists()

@@ -1,0 +1,4 @@
+<edges>
+  <edge id="ab" from="A" to="B" numLanes="1" speed="13.89"/>
+  <edge id="bc" from="B" to="C" numLanes="1" speed="13.89"/>
+</edges>

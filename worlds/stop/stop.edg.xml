@@ -1,0 +1,7 @@
+<edges>
+  <!-- priority decides the major road at a priority junction -->
+  <edge id="w_in" from="W" to="J" numLanes="1" speed="13.89" priority="1"/>
+  <edge id="e_out" from="J" to="E" numLanes="1" speed="13.89" priority="1"/>
+  <edge id="n_in" from="N" to="J" numLanes="1" speed="13.89" priority="3"/>
+  <edge id="s_out" from="J" to="S" numLanes="1" speed="13.89" priority="3"/>
+</edges>
