@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import subprocess
 import sys
 from collections.abc import Iterable
@@ -14,7 +16,8 @@ from helpers_nets import ini, make_net, place, publish, trans
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dispatcher.engine.executive import Effect, Engine, ParamError, Receptivity, Status
+from dispatcher.deploy.loader import Bundle, load_bundle
+from dispatcher.engine.executive import Drop, Effect, Engine, ParamError, Receptivity, Status
 from dispatcher.engine.program import ProgramError
 from rulecore.netmodel import (
     Binary,
@@ -45,9 +48,10 @@ class Harness:
         self.effects: list[Effect] = []
         self.statuses: list[Status] = []
         self.recept: list[Receptivity] = []
+        self.drops: list[Drop] = []
         self.engine = Engine(nets, clock=lambda: self.t, on_effect=self.effects.append,
                              on_status=self.statuses.append, on_receptivity=self.recept.append,
-                             params=params)
+                             params=params, on_drop=self.drops.append)
 
     def at(self, t: float) -> Engine:
         self.t = t
@@ -463,7 +467,9 @@ def test_malformed_message_data_never_raises_and_decides_nothing(data: Any) -> N
     h.engine.request_run("crosswalk")
     h.at(0.5)
     h.engine.on_message(PED, data)
-    expected = [("stop",)] if isinstance(data, dict) and data.get("data") is True else [("watch",)]
+    sane = isinstance(data, dict) and not any(isinstance(v, float) and not math.isfinite(v)
+                                              for v in data.values())
+    expected = [("stop",)] if sane and data.get("data") is True else [("watch",)]
     assert h.engine.marking("crosswalk") == expected
 
 
@@ -486,6 +492,98 @@ def test_a_field_that_cannot_be_computed_is_left_out_and_reported() -> None:
     h.at(1.0)
     assert h.commands() == [(0.3, "follow_path", {})]
     assert h.engine.stats["field_errors"] == 1
+
+
+ROOT = Path(__file__).resolve().parent.parent
+ELEMENT = "/map_manager/next_element"
+AT_100 = {"x": 100.0, "y": 0.0, "z": 0.0}
+
+
+@pytest.fixture(scope="module")
+def shipped() -> Bundle:
+    bundle = load_bundle(ROOT / "generated_nets")
+    assert not bundle.errors, [str(d) for d in bundle.errors]
+    return bundle
+
+
+def selector_running(bundle: Bundle) -> Harness:
+    """The shipped selector, waiting in `select` (what the start net leaves running)."""
+    h = Harness(bundle.programs.values())
+    h.engine.request_run("selector", owner="test")
+    h.at(1.0)
+    assert h.engine.marking("selector") == [("select",)]
+    return h
+
+
+@pytest.mark.parametrize(("distance", "position", "why"), [
+    (float("-inf"), AT_100, "distance is -inf, not a finite number"),
+    (float("inf"), AT_100, "distance is inf, not a finite number"),
+    (float("nan"), AT_100, "distance is nan, not a finite number"),
+    (-3.0, AT_100, "distance = -3.0 is outside `valid distance >= 0` of next_element"),
+    (20.0, {"x": float("nan"), "y": 0.0, "z": 0.0}, "position.x is nan, not a finite number"),
+])
+def test_an_impossible_stop_sign_neither_activates_nor_reaches_the_car(
+        shipped: Bundle, distance: float, position: dict[str, float], why: str) -> None:
+    """The issue's case: `distance = -inf` used to start the stop behaviour and was sent to
+    the car as the distance to stop at."""
+    h = selector_running(shipped)
+    h.send(2.0, ELEMENT, kind="stop", id=7, distance=distance, position=position)
+    h.at(3.0)
+    assert h.engine.marking("selector") == [("select",)]
+    assert h.engine.marking("stop") == []
+    assert [c for _, c, _ in h.commands()] == ["follow_path"]  # only the selector's default
+    assert [(d.topic, d.reason, d.events, d.time) for d in h.drops] == [
+        (ELEMENT, why, ("next_element",), 2.0)]
+    assert h.engine.stats["invalid_values"] == 1
+    # The next sound report is taken as usual: the bad one left no trace.
+    h.send(4.0, ELEMENT, kind="stop", id=7, distance=20.0, position=AT_100)
+    h.at(5.0)
+    stops = [f for _, c, f in h.commands() if c == "stop_at_line"]
+    assert stops == [{"element_id": 7, "distance": 20.0, "position": AT_100}]
+
+
+def test_a_negative_speed_never_counts_as_stopped(shipped: Bundle) -> None:
+    h = selector_running(shipped)
+    h.send(2.0, ELEMENT, kind="stop", id=7, distance=20.0, position=AT_100)
+    h.send(3.0, "/local_nav/velocity", data=-0.5)
+    h.send(3.1, "/local_nav/velocity", data=float("nan"))
+    h.at(5.0)
+    assert h.engine.marking("stop") == [("stop",)]
+    assert [d.reason for d in h.drops] == [
+        "data = -0.5 is outside `valid data >= 0` of velocity",
+        "data is nan, not a finite number"]
+    h.send(6.0, "/local_nav/velocity", data=0.0)
+    assert h.engine.marking("stop") == [("wait_for_safety",)]
+
+
+def test_a_range_refuses_the_message_only_for_the_event_that_declares_it() -> None:
+    from rulecore.netmodel import EventBinding, FieldRange
+
+    ranged = EventBinding("close", "/d", "std_msgs/msg/Float64",
+                          ranges=(FieldRange(("data",), "<", 10.0),))
+    free = EventBinding("any", "/d", "std_msgs/msg/Float64")
+    net = dataclasses.replace(make_net(
+        "r", ini("a"), place("a"), place("b"), place("c"),
+        trans("near", "a", "b", MessageTrigger("close")),
+        trans("anything", "a", "c", MessageTrigger("any"), priority=-1),
+        events=()), events=(ranged, free))
+    h = Harness([net])
+    h.engine.request_run("r")
+    h.send(1.0, "/d", data=12.0)
+    assert h.engine.marking("r") == [("c",)]
+    assert [d.events for d in h.drops] == [("close",)]
+
+
+def test_a_command_value_that_overflows_is_left_out_not_sent() -> None:
+    net = make_net("o", ini("a"), place("a", publish("follow_path", data=Binary(
+        "*", Ref("param", "speed"), Const(10.0)))), forever=True,
+        params=(Param("speed", "float", 1e308),))
+    h = Harness([net])
+    h.engine.request_run("o")
+    h.at(1.0)
+    assert h.commands() == [(0.3, "follow_path", {})]
+    assert h.engine.stats["field_errors"] == 1
+    assert any("could not be computed" in s.detail for s in h.statuses if s.kind == "error")
 
 
 def test_a_net_using_an_undeclared_name_is_refused_before_it_runs() -> None:

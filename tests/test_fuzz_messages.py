@@ -2,7 +2,7 @@
 
 Every shipped scenario is played twice on virtual time: clean, and with junk mixed in (data
 that is no message at all, messages on topics no net hears, messages whose filter fields are
-missing or of the wrong type, floods). The junk must not crash the engine, must be counted in
+missing or of the wrong type, impossible values, floods). The junk must not crash the engine, must be counted in
 its stats, and must not change one decision: the commands sent and the transitions fired are
 those of the clean run, at the same times.
 """
@@ -38,7 +38,8 @@ FILTERED = {"/event_monitor/pedestrian": "data", "/event_monitor/merge": "data",
 WRONG_VALUES: list[Any] = [None, "true", "false", 1, 0, 1.0, [True], {"data": True}, ""]
 UNHEARD = ["/nobody/listens", "/rulelang/status", "/local_nav/follow_path", "/", "",
            "/event_monitor/pedestrian/extra", "/" + "x" * 10_000]
-COUNTERS = ("ignored_messages", "malformed_messages", "missing_field", "type_error")
+COUNTERS = ("ignored_messages", "malformed_messages", "missing_field", "type_error",
+            "invalid_values")
 
 
 @pytest.fixture(scope="module")
@@ -136,6 +137,56 @@ def test_a_missing_or_wrongly_typed_filter_field_on_a_known_topic_changes_no_dec
     base = clean[name].stats
     assert result.stats["type_error"] > base["type_error"]
     assert result.stats["missing_field"] > base["missing_field"]
+
+
+IMPOSSIBLE = [float("nan"), float("inf"), float("-inf")]
+
+
+def impossible_copies(m: Message) -> list[dict[str, Any]]:
+    """The message with each of its numbers in turn made NaN or infinite, and each
+    distance or speed the interface declares `valid ... >= 0` made negative."""
+    out: list[dict[str, Any]] = []
+
+    def walk(node: Any, path: tuple[str, ...]) -> None:
+        for key, value in node.items():
+            if isinstance(value, dict):
+                walk(value, (*path, key))
+            elif isinstance(value, float) and not isinstance(value, bool):
+                bad = IMPOSSIBLE + ([-1.0 - abs(value)] if not path and key in (
+                    "distance", "data", "free_distance") and m.topic in RANGED else [])
+                for v in bad:
+                    data = copy.deepcopy(m.data)
+                    box = data
+                    for p in path:
+                        box = box[p]
+                    box[key] = v
+                    out.append(data)
+
+    walk(m.data, ())
+    return out
+
+
+RANGED = {"/map_manager/next_element", "/map_manager/overtaking_allowed_distance",
+          "/event_monitor/traffic_light", "/event_monitor/left_lane",
+          "/event_monitor/front_car_speed", "/local_nav/velocity"}
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_impossible_copies_of_every_genuine_message_change_no_decision_and_are_counted(
+        bundle: Bundle, clean: dict[str, Result], name: str) -> None:
+    """NaN, infinities and negative distances or speeds, a little after each genuine
+    message: refused (never a latest value, never a firing, never in a command)."""
+    sc = load_scenario(SCENARIOS[name])
+    junk = [Message(m.at + 0.01, m.topic, data, m.type) for m in sc.messages
+            for data in impossible_copies(m)]
+    assert junk or name == "start_manual_stop", "the scenario sends no numbers at all"
+    result = play_and_compare(bundle, clean[name], sc, junk)
+    heard = len(junk) - (result.stats["ignored_messages"] - clean[name].stats["ignored_messages"])
+    assert result.stats["invalid_values"] - clean[name].stats["invalid_values"] == heard
+    def dropped(r: Result) -> int:
+        return sum(1 for rec in r.records if rec["kind"] == "dropped")
+
+    assert dropped(result) - dropped(clean[name]) == heard
 
 
 def test_a_flood_on_one_topic_changes_no_decision_and_every_message_is_counted(

@@ -333,3 +333,36 @@ def test_the_snapshot_carries_the_engines_counters_of_what_it_heard(
     assert probe.spin_until(lambda: heard() >= before + 50, 30), (before, heard())
     probe.publisher("/rulelang/kill", M + "KillRequest")({"net": "crosswalk", "owner": "count"})
     assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "count", 30, s0)
+
+
+@pytest.mark.ros
+def test_a_stop_sign_at_minus_infinity_is_dropped_and_reported_not_sent_to_the_car(
+        idle_dispatcher, probe, inbox):
+    """Issue 11: `distance = -inf` started the stop behaviour and went to the car as the stop
+    distance. Over DDS it is refused, reported on /rulelang/dropped and counted."""
+    status = inbox("/rulelang/status", M + "NetStatus")
+    dropped = inbox("/rulelang/dropped", M + "Dropped")
+    stops = inbox("/local_nav/stop_at", M + "StopAt")
+    s0, d0, c0 = status.mark(), dropped.mark(), stops.mark()
+    run = probe.publisher("/rulelang/run", M + "RunRequest")
+    assert probe.wait_matched("/rulelang/run")
+    run({"net": "selector", "owner": "inf"})
+    started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "inf", 30, s0)
+    assert started is not None
+    assert status.wait(lambda m: m["instance"] == started["instance"]
+                       and m["marking"] == ["select"], 30, s0)
+    element = probe.publisher("/map_manager/next_element", M + "RegulatoryElement")
+    assert probe.spin_until(lambda: probe.subscriber_count("/map_manager/next_element") > 0, 30)
+    element({"kind": "stop", "id": 7, "distance": float("-inf"),
+             "position": {"x": 100.0, "y": 0.0, "z": 0.0}})
+    drop = dropped.wait(lambda m: m["topic"] == "/map_manager/next_element", 30, d0)
+    assert drop is not None and drop["reason"] == "distance is -inf, not a finite number"
+    # The sound report after it does start the stop behaviour: the bad one decided nothing.
+    element({"kind": "stop", "id": 7, "distance": 20.0,
+             "position": {"x": 100.0, "y": 0.0, "z": 0.0}})
+    stop = stops.wait(lambda m: True, 30, c0)
+    assert stop is not None and stop["distance"] == 20.0
+    assert [m["distance"] for m in stops.items[c0:]] == [20.0]
+    assert "dropped (/map_manager/next_element)" in idle_dispatcher.err
+    probe.publisher("/rulelang/kill", M + "KillRequest")({"net": "selector", "owner": "inf"})
+    assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "inf", 30, s0)

@@ -3,7 +3,8 @@
 Host API (what the ROS node and the simulator build on)::
 
     engine = Engine(nets, clock=lambda: t, on_effect=publish, on_status=report,
-                    on_receptivity=resubscribe, params={"crosswalk": {"activation_distance": 25}})
+                    on_receptivity=resubscribe, on_drop=report_drop,
+                    params={"crosswalk": {"activation_distance": 25}})
     engine.start_default(["start"])           # the manifest's start nets, owner "dispatcher"
     ticket = engine.request_run("stop", owner="gui", priority=5, mode="serial", args={...})
     engine.request_kill(ticket.instance or "stop", owner="gui", priority=5)
@@ -19,7 +20,8 @@ Host API (what the ROS node and the simulator build on)::
 Ports: `on_effect(Effect)` for every command (topic, type, fields dict); `on_status(Status)` for
 every change (started, evolved = a firing, ended, killed, queued, refused, error) with the time,
 the fired transition, the trigger and the new marking; `on_receptivity(Receptivity)` after any
-call that changed the subscriptions, the receptive topics or the monitors. Callbacks must not
+call that changed the subscriptions, the receptive topics or the monitors; `on_drop(Drop)` for
+every incoming message refused as impossible (below). Callbacks must not
 call back into the engine (they run in the middle of a step); a host queues instead.
 
 Semantics: docs/contracts.md, "Execution semantics". Choices the contract leaves open:
@@ -35,6 +37,11 @@ Semantics: docs/contracts.md, "Execution semantics". Choices the contract leaves
   - A kill request succeeds when the requester is the instance's owner or has a strictly higher
     priority (paper, section 4.2); children of a killed or ended instance are killed. A sub-net
     run is owned by its parent (owner `net#id`) and inherits the parent's priority.
+Impossible values never reach a guard or a command: a message on a bound topic that holds a
+NaN or an infinity anywhere is refused whole; one whose field breaks a `valid` range its event
+declares is refused for that event. A refused message never becomes a latest value and fires
+nothing; it is counted (`invalid_values`) and reported through `on_drop`. A command field that
+computes to a non-finite number is left out and reported like any field that cannot be computed.
 Cost per message: one dict lookup by topic, the filters of the bindings on that topic, and the
 enabled transitions listening to them; idle instances are never visited.
 """
@@ -43,6 +50,7 @@ from __future__ import annotations
 
 import copy
 import heapq
+import math
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -65,7 +73,7 @@ from dispatcher.engine.program import (
     prepare,
     resolve_params,
 )
-from rulecore.netmodel import Net
+from rulecore.netmodel import FieldRange, Net
 
 MAX_FOLLOWUPS = 1000  # immediate firings of one instance in one step before it is a livelock
 MAX_DEPTH = 16  # nesting of sub-net runs (a hostile net could otherwise recurse forever)
@@ -120,6 +128,21 @@ class Status:
         if self.detail:
             out["detail"] = self.detail
         return out
+
+
+@dataclass(frozen=True, slots=True)
+class Drop:
+    """An incoming message refused because it holds an impossible value; `events` are the
+    events it was refused for (all that bind its topic, for a non-finite number)."""
+
+    topic: str
+    reason: str
+    events: tuple[str, ...]
+    time: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"topic": self.topic, "reason": self.reason, "events": list(self.events),
+                "t": self.time}
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,17 +203,19 @@ class Engine:
                  on_effect: Callable[[Effect], None] | None = None,
                  on_status: Callable[[Status], None] | None = None,
                  on_receptivity: Callable[[Receptivity], None] | None = None,
-                 params: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+                 params: Mapping[str, Mapping[str, Any]] | None = None,
+                 on_drop: Callable[[Drop], None] | None = None) -> None:
         self.clock = clock
         self.now = float(clock())
         self._emit_effect = on_effect or (lambda e: None)
         self._emit_status = on_status or (lambda s: None)
         self._emit_recept = on_receptivity or (lambda r: None)
+        self._emit_drop = on_drop or (lambda d: None)
         self.stats: dict[str, int] = dict.fromkeys((
             "messages", "ignored_messages", "malformed_messages", "matched_messages",
             "fired", "effects", "timer_expiries", "dropped_expiries", "no_value",
             "missing_field", "type_error", "field_errors", "unsafe_markings", "livelocks",
-            "run_errors", "topic_type_conflicts", "guards_evaluated"), 0)
+            "run_errors", "topic_type_conflicts", "guards_evaluated", "invalid_values"), 0)
         self._latest: dict[BindingKey, Value] = {}
         self._where_scope = Scope(self._latest)
         self._instances: dict[int, _Instance] = {}
@@ -284,10 +309,21 @@ class Engine:
         if not isinstance(data, dict):
             self.stats["malformed_messages"] += 1
             return
+        bad = _non_finite(data)
+        if bad is not None:
+            self._refuse(topic, f"{_path_text(bad)} is {_data_at(data, bad)!r}, not a finite "
+                         "number", list(keys))
+            return
         # A message missing a field the nets decide on is refused for that event: it never
         # becomes its latest value (counted like any missing field).
         complete = [k for k in keys if self._complete(k, data)]
         self.stats["missing_field"] += len(keys) - len(complete)
+        broken = [(k, r) for k in complete if k[4] for r in k[4] if not _in_range(r, data)]
+        if broken:
+            self._refuse(topic, "; ".join(dict.fromkeys(
+                f"{_path_text(r.path)} = {_data_at(data, r.path)!r} is outside `valid {r}` of "
+                f"{k[0]}" for k, r in broken)), [k for k, _ in broken])
+            complete = [k for k in complete if k not in {k for k, _ in broken}]
         matched = [k for k in complete if self._matches(k, data)]
         if not matched:
             return
@@ -306,6 +342,10 @@ class Engine:
             if self._guard(inst, t):
                 self._fire(inst, t, {"kind": "message", "event": t.event, "topic": topic,
                                      "data": data})
+
+    def _refuse(self, topic: str, reason: str, keys: list[BindingKey]) -> None:
+        self.stats["invalid_values"] += 1
+        self._emit_drop(Drop(topic, reason, tuple(sorted({k[0] for k in keys})), self.now))
 
     def advance(self, now: float | None = None) -> None:
         """Let time pass up to `now` (default: the clock), expiring due timers in order."""
@@ -500,6 +540,8 @@ class Engine:
         fields: dict[str, Any] = {}
         for path, fn in a.fields:
             value = self._eval(inst, fn)
+            if value is not _FAILED and _non_finite(value) is not None:
+                value = _FAILED  # an overflow or a bad parameter: never sent to the car
             if value is _FAILED:
                 self.stats["field_errors"] += 1
                 self._status("error", inst, detail=f"command {a.command!r}: field "
@@ -773,6 +815,53 @@ class Engine:
 _FAILED: Any = object()
 
 
+def _non_finite(value: Any, path: tuple[str, ...] = ()) -> tuple[str, ...] | None:
+    """The path of the first NaN or infinity in a message (plain nested dicts and lists), or
+    None. Every number is looked at, not only those a net reads: a whole sub-message may flow
+    into a command (`position = element.position`)."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else path
+    if isinstance(value, dict):
+        for k, v in value.items():
+            found = _non_finite(v, (*path, str(k)))
+            if found is not None:
+                return found
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            found = _non_finite(v, (*path, str(i)))
+            if found is not None:
+                return found
+    return None
+
+
+def _data_at(data: Any, path: tuple[str, ...]) -> Any:
+    """The value at `path` of a message (list items by index), or None when it is missing."""
+    node = data
+    for part in path:
+        if isinstance(node, dict):
+            node = node.get(part)
+        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        else:
+            return None
+    return node
+
+
+def _in_range(r: FieldRange, data: dict[str, Any]) -> bool:
+    """A missing field is not checked here (a decision that reads it is refused as
+    incomplete); a value that is not a number cannot be in a numeric range."""
+    value = _data_at(data, r.path)
+    if value is None:
+        return True
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    return r.holds(float(value))
+
+
+def _path_text(path: tuple[str, ...]) -> str:
+    return ".".join(path) or "the message"
+
+
 def _is_monitor(topic: str) -> bool:
     return topic.startswith(MONITOR_PREFIX) and topic != MONITOR_REQUEST_TOPIC
 
@@ -782,5 +871,5 @@ def _monitor(topic: str) -> str:
     return topic[len(MONITOR_PREFIX):]
 
 
-__all__ = ["Effect", "Engine", "ParamError", "ProgramError", "Receptivity", "RunTicket",
+__all__ = ["Drop", "Effect", "Engine", "ParamError", "ProgramError", "Receptivity", "RunTicket",
            "Status", "resolve_params"]

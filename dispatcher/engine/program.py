@@ -20,6 +20,7 @@ from rulecore.netmodel import (
     EndedTrigger,
     EventBinding,
     Expr,
+    FieldRange,
     ImmediateTrigger,
     KillNet,
     MessageTrigger,
@@ -36,8 +37,8 @@ from rulecore.netmodel import (
 )
 
 # An event binding as the engine shares it between nets: two nets that bind the same name to
-# the same topic, type and filter share one latest value and one subscription.
-BindingKey = tuple[str, str, str, Expr | None]
+# the same topic, type, filter and valid ranges share one latest value and one subscription.
+BindingKey = tuple[str, str, str, Expr | None, tuple[FieldRange, ...]]
 
 
 class ProgramError(Exception):
@@ -54,6 +55,8 @@ class Binding:
     # Field paths of the message that this net reads somewhere: a message lacking one is
     # malformed for this event (it must not become its latest value).
     reads: frozenset[tuple[str, ...]] = frozenset()
+    # The interface's valid ranges of the event's fields: a message outside one is refused.
+    ranges: tuple[FieldRange, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,7 +156,7 @@ class Program:
 
 
 def binding_key(e: EventBinding) -> BindingKey:
-    return (e.name, e.topic, e.type, e.where)
+    return (e.name, e.topic, e.type, e.where, e.ranges)
 
 
 class _Compiler:
@@ -241,7 +244,7 @@ def prepare(net: Net) -> Program:
         raise ProgramError("no place is initially marked")
     reads = _event_reads(net)
     bindings = {e.name: Binding(binding_key(e), e.name, e.topic, e.type, c.where(e),
-                                frozenset(reads.get(e.name, ())))
+                                frozenset(reads.get(e.name, ())), e.ranges)
                 for e in net.events}
     transitions = tuple(_transition(c, i, t, index) for i, t in enumerate(net.transitions))
     consumers: list[list[int]] = [[] for _ in places]

@@ -23,7 +23,8 @@ Topics:
                /rulelang/status (NetStatus, every change), /rulelang/snapshot (Snapshot, on
                change at most 10 Hz, and every snapshot_period; transient-local for late joiners),
                /rulelang/reload_result (ReloadResult), /rulelang/dropped (Dropped: malformed
-               messages, unknown nets, bad requests)
+               messages, impossible values (NaN, infinities, outside a `valid` range), unknown
+               nets, bad requests)
 
 Log (MCAP, rosbag2 layout, see mcaplog): every input as received, every command, status,
 request, reload result and drop, and /rulelang/config (std_msgs/String, JSON: the bundle and its
@@ -65,6 +66,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
 from dispatcher.engine import records
 from dispatcher.engine.executive import (
+    Drop,
     Effect,
     Engine,
     ParamError,
@@ -141,7 +143,8 @@ class Dispatcher:
         try:
             self.engine = Engine(self.bundle.bundle.programs.values(), clock=self._engine_clock,
                                  on_effect=self._on_effect, on_status=self._on_status,
-                                 on_receptivity=self._on_receptivity, params=self.bundle.params)
+                                 on_receptivity=self._on_receptivity, params=self.bundle.params,
+                                 on_drop=self._on_drop)
         except (ParamError, ProgramError) as exc:
             raise StartupError(f"cannot run the bundle: {exc}") from None
         self.log = self._open_log(p["log"])  # last of what can fail: no half-made log then
@@ -445,6 +448,10 @@ class Dispatcher:
         if status.kind == "error":
             self.log_.warning(f"{status.net}: {status.detail}")
         self._snapshot_due = True
+
+    def _on_drop(self, drop: Drop) -> None:
+        # An impossible value (NaN, infinity, outside its `valid` range): logged, reported.
+        self._queue.append(lambda: self._drop(drop.topic, drop.reason))
 
     def _on_receptivity(self, r: Receptivity) -> None:
         # Subscriptions change only after the engine step (callbacks must not re-enter it).

@@ -37,7 +37,7 @@ from typing import Any
 import yaml
 
 from dispatcher.deploy.loader import Bundle
-from dispatcher.engine.executive import Effect, Engine, Receptivity, Status
+from dispatcher.engine.executive import Drop, Effect, Engine, Receptivity, Status
 
 MAX_SCENARIO_BYTES = 1024 * 1024
 MAX_REPEATS = 100_000  # messages one `every` step may expand to
@@ -323,7 +323,8 @@ class Simulation:
             merged.setdefault(net, {}).update(values)
         self.engine = Engine(bundle.programs.values(), clock=lambda: self.t,
                              on_effect=self._effect, on_status=self._status,
-                             on_receptivity=self._receptivity, params=merged)
+                             on_receptivity=self._receptivity, params=merged,
+                             on_drop=self._drop)
         for m in scenario.messages:
             self._push(m.at, 0, m)
         # Expectations are checked as soon as they can be decided, so the trace stays in time
@@ -360,6 +361,9 @@ class Simulation:
         else:
             rec = {"kind": "status", **rec}
         self._record(rec)
+
+    def _drop(self, d: Drop) -> None:
+        self._record({"kind": "dropped", **d.to_json()})
 
     def _receptivity(self, r: Receptivity) -> None:
         self._record({"kind": "receptivity", "t": self.t, "subscribe": r.subscribe,

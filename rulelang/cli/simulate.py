@@ -67,6 +67,8 @@ def format_record(rec: dict[str, Any]) -> str | None:
                 f" -> {', '.join(rec['marking'])}")
     if kind == "command":
         return f"{t}  cmd   {rec['command']} {rec['topic']} {_brief(rec['data'])}"
+    if kind == "dropped":
+        return f"{t}  drop  {rec['topic']}: {rec['reason']}"
     if kind == "status":
         who = rec["net"] + (f"#{rec['instance']}" if rec.get("instance") else "")
         extra = f": {rec['detail']}" if rec.get("detail") else ""
