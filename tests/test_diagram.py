@@ -171,7 +171,9 @@ def _pnml_dir(tmp_path: Path, nets: list[Net]) -> Path:
     folder.mkdir()
     for n in nets:
         (folder / f"{n.name}.pnml").write_bytes(render_pnml(n))
-    (folder / "manifest.json").write_text(json.dumps({"format": 1, "start": ["start"]}))
+    (folder / "manifest.json").write_text(json.dumps({
+        "format": 1, "start": ["start"],
+        "nets": [{"name": n.name, "file": f"{n.name}.pnml"} for n in nets]}))
     return folder
 
 

@@ -35,9 +35,10 @@ from typing import Any
 
 import yaml
 
-from dispatcher.deploy.loader import MANIFEST, Bundle, load_bundle
+from dispatcher.deploy.loader import Bundle, load_bundle
 from dispatcher.engine.executive import ParamError, resolve_params
 from rulecore.diagnostics import Diagnostic
+from rulecore.manifest import MANIFEST, Manifest, ManifestError, read_manifest
 
 CURRENT = "current"
 BUNDLES = "bundles"
@@ -149,14 +150,12 @@ def bundle_version(directory: Path, params: dict[str, Any]) -> str:
     after compiling is another version) and the parameters."""
     digest = hashlib.sha256()
     try:
-        manifest = (directory / MANIFEST).read_bytes()
-        digest.update(manifest)
-        entries = json.loads(manifest).get("nets", [])
-    except (OSError, ValueError, AttributeError):
+        manifest = read_manifest(directory)
+    except ManifestError:
         return "unknown"
-    for entry in entries if isinstance(entries, list) else []:
-        name = entry.get("file") if isinstance(entry, dict) else None
-        if isinstance(name, str) and "/" not in name and not name.startswith("."):
+    digest.update(manifest.data)
+    for name in manifest.files:
+        if "/" not in name and not name.startswith("."):
             try:
                 digest.update(name.encode() + b"\0" + (directory / name).read_bytes())
             except OSError:
@@ -188,7 +187,10 @@ def deploy(nets_dir: str | Path, target: str | Path,
         loaded = load_for_dispatch(src, params_file)
         if loaded.errors:
             raise DeployError("the bundle is refused:\n  " + "\n  ".join(loaded.errors))
-    manifest = json.loads((src / MANIFEST).read_bytes())
+    try:
+        manifest = read_manifest(src)
+    except ManifestError as exc:
+        raise DeployError(f"{str(nets_dir)!r}: {exc}") from None
     version = bundle_version(src, params)
     root = Path(target)
     bundles = root / BUNDLES
@@ -204,12 +206,11 @@ def deploy(nets_dir: str | Path, target: str | Path,
     return Deployed(version, final, previous, False)
 
 
-def _write_bundle_dir(src: Path, manifest: dict[str, Any], params: dict[str, Any],
+def _write_bundle_dir(src: Path, manifest: Manifest, params: dict[str, Any],
                       version: str, bundles: Path, final: Path) -> None:
     tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=bundles))
     try:
-        files = [MANIFEST] + [str(e["file"]) for e in manifest.get("nets", [])
-                              if isinstance(e, dict) and isinstance(e.get("file"), str)]
+        files = [MANIFEST, *manifest.files]
         hashes: dict[str, str] = {}
         for name in files:
             if "/" in name or name.startswith("."):
@@ -218,9 +219,10 @@ def _write_bundle_dir(src: Path, manifest: dict[str, Any], params: dict[str, Any
             hashes[name] = hashlib.sha256(data).hexdigest()
             _write_synced(tmp / name, data)
         _write_synced(tmp / PARAMS, yaml.safe_dump(params, sort_keys=True).encode())
-        info = {"format": 1, "version": version, "compiler": manifest.get("compiler", ""),
+        info = {"format": 1, "version": version,
+                "compiler": manifest.content.get("compiler", ""),
                 "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "source": str(src.resolve()),
-                "files": hashes, "start": manifest.get("start", [])}
+                "files": hashes, "start": manifest.start}
         _write_synced(tmp / BUNDLE_INFO, json.dumps(info, indent=2).encode())
         _fsync_dir(tmp)
         os.rename(tmp, final)

@@ -11,19 +11,16 @@ skipped; every other net is loaded. The dispatcher never imports the compiler.
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from dispatcher.engine.program import Program, ProgramError, prepare
 from rulecore.diagnostics import Diagnostic
+from rulecore.manifest import ManifestError, read_manifest
 from rulecore.messages import make
 from rulecore.netmodel import Net
 from rulecore.pnml import MAX_BYTES, PnmlError, read_limited, read_pnml
-
-MANIFEST = "manifest.json"
-MAX_MANIFEST_BYTES = 1024 * 1024
 
 
 class _Invalid(ValueError):
@@ -63,44 +60,6 @@ class Bundle:
             out.update({b.topic: b.type for b in prog.bindings.values()})
             out.update({c.topic: c.type for c in prog.net.commands})
         return out
-
-
-def _interface(raw: Any, what: str) -> dict[str, tuple[str, str]]:
-    if raw is None:
-        return {}
-    if not isinstance(raw, list):
-        raise _Invalid(f"{what!r} must be a list")
-    out: dict[str, tuple[str, str]] = {}
-    for item in raw:
-        if not (isinstance(item, dict) and all(isinstance(item.get(k), str)
-                                               for k in ("name", "topic", "type"))):
-            raise _Invalid(f"every entry of {what!r} needs string name, topic and type")
-        out[item["name"]] = (item["topic"], item["type"])
-    return out
-
-
-def _manifest(directory: Path) -> dict[str, Any]:
-    path = directory / MANIFEST
-    try:
-        data = read_limited(path, MAX_MANIFEST_BYTES)
-    except OSError as exc:
-        raise _Invalid(f"{MANIFEST}: {exc.strerror or exc}") from None
-    except PnmlError as exc:
-        raise _Invalid(f"{MANIFEST}: {exc.message}") from None
-    if len(data) > MAX_MANIFEST_BYTES:
-        raise _Invalid(f"{MANIFEST} is larger than {MAX_MANIFEST_BYTES} bytes")
-    try:
-        manifest = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise _Invalid(f"{MANIFEST} is not valid JSON ({exc})") from None
-    if not isinstance(manifest, dict) or manifest.get("format") != 1:
-        raise _Invalid(f"{MANIFEST} is not a format-1 rulelang manifest")
-    if not isinstance(manifest.get("nets"), list):
-        raise _Invalid(f"{MANIFEST} has no list of nets")
-    start = manifest.get("start", [])
-    if not (isinstance(start, list) and all(isinstance(s, str) for s in start)):
-        raise _Invalid(f"{MANIFEST}: 'start' must be a list of net names")
-    return manifest
 
 
 def _safe_file(directory: Path, name: Any) -> Path:
@@ -154,13 +113,12 @@ def load_bundle(directory: Path | str) -> Bundle:
     """Every loadable net of a compiled nets directory (never raises on bad content)."""
     bundle = Bundle(Path(directory))
     try:
-        manifest = _manifest(bundle.directory)
-        bundle.events = _interface(manifest.get("events"), "events")
-        bundle.commands = _interface(manifest.get("commands"), "commands")
-    except ValueError as exc:
+        manifest = read_manifest(bundle.directory)
+        bundle.events, bundle.commands = manifest.events, manifest.commands
+    except ManifestError as exc:
         bundle.diagnostics.append(make("manifest-unreadable", dir=str(directory), reason=str(exc)))
         return bundle
-    for entry in manifest["nets"]:
+    for entry in manifest.nets:
         file = str(entry.get("file", "?")) if isinstance(entry, dict) else "?"
         name = entry.get("name") if isinstance(entry, dict) else None
         try:
@@ -176,7 +134,7 @@ def load_bundle(directory: Path | str) -> Bundle:
                                            else None, file=file, reason=reason))
         else:
             bundle.programs[prog.name] = prog
-    bundle.start = [s for s in manifest.get("start", []) if _start_ok(bundle, s)]
+    bundle.start = [s for s in manifest.start if _start_ok(bundle, s)]
     _cross_check(bundle)
     return bundle
 

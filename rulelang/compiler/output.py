@@ -14,11 +14,9 @@ from typing import Any
 
 from rulecore import __version__
 from rulecore import netmodel as nm
+from rulecore.manifest import MANIFEST, MANIFEST_FORMAT
 from rulecore.pnml import render_pnml
 from rulelang.compiler.compile import CompileResult
-
-MANIFEST = "manifest.json"
-MANIFEST_FORMAT = 1
 
 
 def _sha(data: bytes) -> str:

@@ -17,7 +17,6 @@ the project's set-up; see docs/diagrams.md for why), else a `dot` on PATH.
 from __future__ import annotations
 
 import html
-import json
 import os
 import re
 import shutil
@@ -33,6 +32,7 @@ from lxml import etree
 
 from rulecore.diagnostics import Diagnostic, SourceCache, render_all
 from rulecore.exprtext import action_text, seconds_text, trigger_text
+from rulecore.manifest import MANIFEST, ManifestError, read_manifest
 from rulecore.netmodel import (
     Action,
     Net,
@@ -414,15 +414,12 @@ def _read_pnml_file(path: Path, out: LoadedNets) -> None:
 
 
 def _read_manifest_start(folder: Path, out: LoadedNets) -> None:
-    manifest = folder / "manifest.json"
-    if not manifest.is_file():
+    if not (folder / MANIFEST).is_file():
         return
     try:
-        data = json.loads(manifest.read_text(encoding="utf-8"))
-        start = data.get("start", []) if isinstance(data, dict) else []
-        out.start.extend(str(s) for s in start if isinstance(s, str))
-    except (OSError, ValueError) as exc:
-        out.problems.append(f"{manifest}: not readable JSON ({exc})")
+        out.start.extend(read_manifest(folder).start)
+    except ManifestError as exc:
+        out.problems.append(f"{folder}: {exc}")
 
 
 def _compile_rules(paths: list[Path], out: LoadedNets) -> None:
