@@ -39,8 +39,11 @@ behaviour roundabout {
     on safe_merge -> enter
   }
 
+  # Entering slowly takes seconds: a circulating car that comes closer in the meantime
+  # closes the gap again (the closed loop showed entries in front of it otherwise).
   state enter {
     entry { send follow_path(data = entry_speed) }
+    on not_safe_merge -> wait_gap as gap_closed
     on element_passed when element_passed.id == element.id -> END as inside
   }
 

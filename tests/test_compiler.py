@@ -178,6 +178,7 @@ def test_the_roundabout_net_yields_to_circulating_traffic(shipped: CompileResult
         "yield_entry_not_safe_merge": (["yield_entry"], ["wait_gap"], "on not_safe_merge"),
         "yield_entry_timeout_confirm": (["yield_entry"], ["wait_gap"], "timeout confirm"),
         "wait_gap_safe_merge": (["wait_gap"], ["enter"], "on safe_merge"),
+        "gap_closed": (["enter"], ["wait_gap"], "on not_safe_merge"),
         "inside": (["enter"], ["END"], "on element_passed when"),
     }
     assert entry_commands(net) == {"approach": ["reduce_speed", "watch"],

@@ -73,7 +73,8 @@ def sim() -> Iterator[Any]:
 
 @pytest.mark.parametrize(("name", "kinds"), [
     ("traffic_light", ["traffic_light"]), ("stop", ["stop"]), ("allway_stop", ["stop"]),
-    ("yield", ["yield"]), ("crosswalk", ["crosswalk"]), ("plain_road", [])])
+    ("yield", ["yield"]), ("crosswalk", ["crosswalk"]), ("roundabout", ["roundabout"]),
+    ("plain_road", [])])
 def test_each_element_kind_is_found_on_the_route_with_a_stable_id(name: str,
                                                                   kinds: list[str]) -> None:
     w = world(name)
@@ -202,7 +203,7 @@ def test_stop_at_line_stops_within_half_a_metre_of_the_line(sim: Any, name: str)
 @pytest.fixture(scope="module")
 def baselines() -> dict[tuple[str, str], Any]:
     out = {}
-    for name in ("traffic_light", "stop", "yield", "crosswalk"):
+    for name in ("traffic_light", "stop", "yield", "crosswalk", "roundabout"):
         for mode in ("sumo", "no_executive"):
             out[(name, mode)] = run(world(name), mode, 1, samples=False)  # type: ignore[arg-type]
     return out
@@ -210,14 +211,15 @@ def baselines() -> dict[tuple[str, str], Any]:
 
 @pytest.mark.parametrize(("name", "kind"), [
     ("traffic_light", "red_light"), ("stop", "stop_sign"), ("stop", "failure_to_yield"),
-    ("yield", "failure_to_yield"), ("yield", "collision"), ("crosswalk", "crosswalk")])
+    ("yield", "failure_to_yield"), ("yield", "collision"), ("crosswalk", "crosswalk"),
+    ("roundabout", "failure_to_yield")])
 def test_each_detector_catches_the_car_without_the_executive(
         baselines: dict[tuple[str, str], Any], name: str, kind: str) -> None:
     kinds = [v.kind for v in baselines[(name, "no_executive")].violations]
     assert kind in kinds
 
 
-@pytest.mark.parametrize("name", ["traffic_light", "stop", "yield", "crosswalk"])
+@pytest.mark.parametrize("name", ["traffic_light", "stop", "yield", "crosswalk", "roundabout"])
 def test_no_detector_fires_on_sumos_own_driver(baselines: dict[tuple[str, str], Any],
                                                name: str) -> None:
     r = baselines[(name, "sumo")]
@@ -228,9 +230,16 @@ def test_no_detector_fires_on_sumos_own_driver(baselines: dict[tuple[str, str], 
 
 
 @pytest.mark.parametrize("name", ["traffic_light", "stop", "allway_stop", "yield",
-                                  "crosswalk", "plain_road"])
+                                  "crosswalk", "roundabout", "plain_road"])
 def test_the_executive_drives_each_small_world_without_violation(name: str) -> None:
     r = run(world(name), "executive", 1, nets=NETS, samples=False)
+    assert r.arrived and r.violations == [], r.violations
+
+
+def test_the_executive_waits_when_a_circulating_car_closes_the_gap_while_it_enters() -> None:
+    # Seed 7: the roundabout's "late" car arrives while the ego enters at entry speed; the
+    # rules before the fix in roundabout.rl (enter: on not_safe_merge -> wait_gap) cut it off.
+    r = run(world("roundabout"), "executive", 7, nets=NETS, samples=False)
     assert r.arrived and r.violations == [], r.violations
 
 
