@@ -35,21 +35,24 @@ def _is(value: bool, name: str) -> Expr:
 
 EVENTS: dict[str, EventBinding] = {e.name: e for e in (
     EventBinding("next_element", "/map_manager/next_element",
-                 "rulelang_msgs/msg/RegulatoryElement"),
-    EventBinding("pedestrian", "/event_monitor/pedestrian", BOOL, _is(True, "pedestrian")),
-    EventBinding("no_pedestrian", "/event_monitor/pedestrian", BOOL, _is(False, "no_pedestrian")),
-    EventBinding("safe_merge", "/event_monitor/merge", BOOL, _is(True, "safe_merge")),
-    EventBinding("not_safe_merge", "/event_monitor/merge", BOOL, _is(False, "not_safe_merge")),
-    EventBinding("velocity", "/local_nav/velocity", F64),
-    EventBinding("front_car", "/event_monitor/front_car_speed", F64),
-    EventBinding("pose", "/localization/pose", "geometry_msgs/msg/PoseStamped"),
-    EventBinding("start_button", "/user_gui/start", "std_msgs/msg/Empty"),
+                 "rulelang_msgs/msg/RegulatoryElement", module="map_manager"),
+    EventBinding("pedestrian", "/event_monitor/pedestrian", BOOL, _is(True, "pedestrian"), module="event_monitor"),
+    EventBinding("no_pedestrian", "/event_monitor/pedestrian", BOOL, _is(False, "no_pedestrian"), module="event_monitor"),
+    EventBinding("safe_merge", "/event_monitor/merge", BOOL, _is(True, "safe_merge"), module="event_monitor"),
+    EventBinding("not_safe_merge", "/event_monitor/merge", BOOL, _is(False, "not_safe_merge"), module="event_monitor"),
+    EventBinding("velocity", "/local_nav/velocity", F64, module="local_nav"),
+    EventBinding("front_car", "/event_monitor/front_car_speed", F64, module="event_monitor"),
+    EventBinding("pose", "/localization/pose", "geometry_msgs/msg/PoseStamped", module="localization"),
+    EventBinding("start_button", "/user_gui/start", "std_msgs/msg/Empty", module="user_gui"),
 )}
 COMMANDS: dict[str, CommandBinding] = {c.name: c for c in (
-    CommandBinding("follow_path", "/local_nav/follow_path", F64),
-    CommandBinding("reduce_speed", "/local_nav/max_speed", F64),
-    CommandBinding("user_error", "/user_gui/error", "std_msgs/msg/String"),
-    CommandBinding("user_info", "/user_gui/info", "std_msgs/msg/String"),
+    CommandBinding("follow_path", "/local_nav/follow_path", F64, module="local_nav"),
+    CommandBinding("reduce_speed", "/local_nav/max_speed", F64, module="local_nav"),
+    CommandBinding("user_error", "/user_gui/error", "std_msgs/msg/String", module="user_gui"),
+    CommandBinding("user_info", "/user_gui/info", "std_msgs/msg/String", module="user_gui"),
+    # the monitor requests make /event_monitor/* the event monitors (rulecore.car)
+    CommandBinding("watch", "/event_monitor/request", "rulelang_msgs/msg/MonitorRequest",
+                   module="event_monitor"),
 )}
 
 

@@ -244,3 +244,16 @@ def test_swapping_in_a_bundle_with_a_bad_file_keeps_running_instances(nets_dir: 
     rec.send(engine, 5.0, "/event_monitor/pedestrian", {"data": True})
     assert engine.marking("crosswalk") == [("stop",)]
     assert engine.marking("selector") == [("run_crosswalk",)]
+
+
+def test_the_car_monitors_and_speed_commands_come_from_the_shipped_nets_bindings() -> None:
+    from rulecore.car import monitor_topics, speed_commands, topic_modules
+
+    nets = list(load_bundle(NETS).nets.values())
+    monitors = monitor_topics(nets)
+    # the topics of the module the monitor requests go to (car.rl's event_monitor), by name
+    assert monitors["/event_monitor/pedestrian"] == "pedestrian"
+    assert monitors["/event_monitor/merge"] == "merge"
+    assert "/event_monitor/request" not in monitors  # a command, not a monitor
+    assert all(topic_modules(nets)[t] == "event_monitor" for t in monitors)
+    assert speed_commands(nets)["/local_nav/max_speed"] == "reduce_speed"

@@ -73,12 +73,11 @@ from dispatcher.engine.program import (
     prepare,
     resolve_params,
 )
+from rulecore.car import monitor_topics
 from rulecore.netmodel import FieldRange, Net
 
 MAX_FOLLOWUPS = 1000  # immediate firings of one instance in one step before it is a livelock
 MAX_DEPTH = 16  # nesting of sub-net runs (a hostile net could otherwise recurse forever)
-MONITOR_PREFIX = "/event_monitor/"
-MONITOR_REQUEST_TOPIC = "/event_monitor/request"
 
 StatusKind = Literal["started", "evolved", "ended", "killed", "queued", "refused", "error"]
 Mode = Literal["serial", "parallel"]
@@ -241,6 +240,9 @@ class Engine:
         self._running: dict[tuple[str, str], int] = {}  # (owner, net) -> alive count
         self._progs: dict[str, Program] = {}
         self._params: dict[str, dict[str, Value]] = {}
+        # Event-monitor topics -> monitor names, of every bundle this engine ran (instances
+        # of an older one may still listen): from the nets' bindings (rules/car.rl).
+        self._monitors: dict[str, str] = {}
         self.swap(nets, params)
 
     # ------------------------------------------------------------------ host API
@@ -252,6 +254,7 @@ class Engine:
         progs = {p.name: p for p in (n if isinstance(n, Program) else prepare(n) for n in nets)}
         values = resolve_params(progs, params)
         self._progs, self._params = progs, values
+        self._monitors.update(monitor_topics(p.net for p in progs.values()))
 
     @property
     def nets(self) -> dict[str, Program]:
@@ -364,7 +367,7 @@ class Engine:
         return {t for t, n in self._receptive.items() if n > 0}
 
     def monitors(self) -> set[str]:
-        return {_monitor(t) for t in self.receptive_topics() if _is_monitor(t)}
+        return {self._monitors[t] for t in self.receptive_topics() if t in self._monitors}
 
     def instances(self) -> list[dict[str, Any]]:
         """A snapshot of every running instance, in start order."""
@@ -802,8 +805,8 @@ class Engine:
         self._announced_subs, self._announced_listen = subs, listen
         on = sorted(listen - old_listen)
         off = sorted(old_listen - listen)
-        mon_now = {_monitor(t) for t in listen if _is_monitor(t)}
-        mon_old = {_monitor(t) for t in old_listen if _is_monitor(t)}
+        mon_now = {self._monitors[t] for t in listen if t in self._monitors}
+        mon_old = {self._monitors[t] for t in old_listen if t in self._monitors}
         self._emit_recept(Receptivity(
             subscribe={t: ty for t, ty in sorted(subs.items()) if old_subs.get(t) != ty},
             unsubscribe=tuple(sorted(t for t in old_subs if t not in subs)),
@@ -860,15 +863,6 @@ def _in_range(r: FieldRange, data: dict[str, Any]) -> bool:
 
 def _path_text(path: tuple[str, ...]) -> str:
     return ".".join(path) or "the message"
-
-
-def _is_monitor(topic: str) -> bool:
-    return topic.startswith(MONITOR_PREFIX) and topic != MONITOR_REQUEST_TOPIC
-
-
-def _monitor(topic: str) -> str:
-    """The monitor behind an event-monitor topic (`/event_monitor/merge` -> `merge`)."""
-    return topic[len(MONITOR_PREFIX):]
 
 
 __all__ = ["Drop", "Effect", "Engine", "ParamError", "ProgramError", "Receptivity", "RunTicket",

@@ -32,9 +32,7 @@ from dispatcher.log.protocol import (
     config_of,
     read_dispatcher_log,
 )
-
-SPEED_TOPICS = {"/local_nav/follow_path": "follow path", "/local_nav/max_speed": "max speed"}
-STOP_TOPICS = {"/local_nav/stop_at": "stop at line", "/local_nav/emergency_stop": "emergency stop"}
+from rulecore.car import SPEED_COMMANDS, STOP_COMMANDS, speed_commands
 
 
 class ReplayError(Exception):
@@ -130,6 +128,7 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
     except (ParamError, ProgramError) as exc:
         raise ReplayError(f"the logged bundle does not run: {exc}") from None
     commands = _command_topics(loaded)
+    speeds = speed_commands(loaded.bundle.nets.values())  # topic -> command (rules/car.rl)
     first = True
     # Replayed counts before the latest engine call that decided anything: a log cut by a
     # crash may end inside that step (its inputs are written first, its outputs after).
@@ -156,6 +155,7 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
                 loaded = _load(cfg, None)
                 engine.swap(loaded.bundle.programs.values(), cfg.params)
                 commands |= _command_topics(loaded)
+                speeds.update(speed_commands(loaded.bundle.nets.values()))
                 result.timeline.append(Row(rel(clock[0]), "note",
                                            f"bundle {loaded.version} active for new runs"))
             first = False
@@ -175,7 +175,8 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
             continue
         elif rec.topic in commands:
             result.recorded_commands.append((rec.topic, data))
-            result.timeline.extend(_command_rows(rel(clock[0]), rec.topic, data))
+            result.timeline.extend(_command_rows(rel(clock[0]), rec.topic, data,
+                                                 speeds.get(rec.topic, "")))
         else:
             result.inputs += 1
             result.timeline.append(Row(rel(clock[0]), "event", f"{rec.topic}  {brief(data)}"))
@@ -264,12 +265,14 @@ def _status_row(t: float, s: dict[str, Any]) -> Row:
     return Row(t, kind, text)
 
 
-def _command_rows(t: float, topic: str, data: dict[str, Any]) -> list[Row]:
+def _command_rows(t: float, topic: str, data: dict[str, Any], command: str) -> list[Row]:
+    """A command's row, and a speed row when `command` sets or stops the speed."""
     rows = [Row(t, "command", f"{topic}  {brief(data)}")]
-    if topic in SPEED_TOPICS and isinstance(data.get("data"), (int, float)):
-        rows.append(Row(t, "speed", f"{float(data['data']):.1f} m/s ({SPEED_TOPICS[topic]})"))
-    elif topic in STOP_TOPICS:
-        rows.append(Row(t, "speed", f"0.0 m/s ({STOP_TOPICS[topic]})"))
+    what = command.replace("_", " ")
+    if command in SPEED_COMMANDS and isinstance(data.get("data"), (int, float)):
+        rows.append(Row(t, "speed", f"{float(data['data']):.1f} m/s ({what})"))
+    elif command in STOP_COMMANDS:
+        rows.append(Row(t, "speed", f"0.0 m/s ({what})"))
     return rows
 
 

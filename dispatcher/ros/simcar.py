@@ -28,13 +28,15 @@ from typing import Any
 
 from dispatcher.deploy.loader import Bundle, load_bundle
 from dispatcher.sim.scenario import Message, Scenario, ScenarioError, load_scenario
+from rulecore.car import topic_modules
 
-MODULES = ("map_manager", "event_monitor", "local_nav", "localization", "user_gui")
 TICK = 0.005  # s of real time between clock steps / publication checks
 
 
-def module_of(topic: str) -> str:
-    return topic.strip("/").split("/", 1)[0]
+def module_of(topic: str, known: dict[str, str]) -> str:
+    """The car module of a topic, as the nets' bindings name it (rules/car.rl); a topic no net
+    binds belongs to its first name part."""
+    return known.get(topic) or topic.strip("/").split("/", 1)[0]
 
 
 @dataclass
@@ -57,9 +59,10 @@ class SimCar:
 
     def __init__(self, scenario: Scenario, types: dict[str, str], commands: dict[str, str],
                  ros: Any, modules: set[str] | None = None, rate: float = 1.0,
-                 clock: str = "master") -> None:
+                 clock: str = "master", topic_modules: dict[str, str] | None = None) -> None:
         self.sc, self.types, self.ros = scenario, types, ros
         self.modules = modules
+        self.topic_modules = topic_modules or {}
         self.rate, self.clock = rate, clock
         self.report = Report(scenario.name, rate)
         self._queue: list[tuple[float, int, Message]] = []
@@ -74,7 +77,7 @@ class SimCar:
             ros.subscribe(topic, type_, lambda d, t=topic: self._on_command(t, d))
 
     def _plays(self, topic: str) -> bool:
-        return self.modules is None or module_of(topic) in self.modules
+        return self.modules is None or module_of(topic, self.topic_modules) in self.modules
 
     def _reaction_topics(self) -> set[str]:
         return {p.topic for r in self.sc.reactions for p in r.publish if self._plays(p.topic)}
@@ -171,8 +174,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="compiled nets (for the message types of the topics)")
     p.add_argument("--rate", type=float, default=1.0, help="virtual seconds per real second")
     p.add_argument("--clock", choices=("master", "follow", "wall"), default="master")
-    p.add_argument("--modules", default="", help=f"comma-separated subset of {', '.join(MODULES)}"
-                   " to play (default: all)")
+    p.add_argument("--modules", default="", help="comma-separated car modules to play, as "
+                   "rules/car.rl names them (default: all)")
     p.add_argument("--report", type=Path, default=None, help="write what was sent and received "
                    "as JSON")
     p.add_argument("--wait", type=float, default=60.0,
@@ -193,9 +196,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rulelang-simcar: no nets in {args.nets}", file=sys.stderr)
         return 2
     modules = {m.strip() for m in args.modules.split(",") if m.strip()} or None
-    if modules and not modules <= set(MODULES):
-        print(f"rulelang-simcar: unknown module(s) {', '.join(sorted(modules - set(MODULES)))}",
-              file=sys.stderr)
+    known = topic_modules(bundle.nets.values())
+    if modules and not modules <= set(known.values()):
+        print(f"rulelang-simcar: unknown module(s) {', '.join(sorted(modules - set(known.values())))}"
+              f" (the nets name {', '.join(sorted(set(known.values())))})", file=sys.stderr)
         return 2
     from dispatcher.ros.client import RosSession
 
@@ -204,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     report: Report | None = None
     try:
         car = SimCar(scenario, bundle.topic_types(), command_topics(bundle), ros, modules,
-                     max(args.rate, 0.01), args.clock)
+                     max(args.rate, 0.01), args.clock, topic_modules=known)
         if not car.wait_ready(args.wait):
             print("rulelang-simcar: no dispatcher listened within "
                   f"{args.wait:g} s; is it running on this ROS_DOMAIN_ID?", file=sys.stderr)

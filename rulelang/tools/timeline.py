@@ -25,13 +25,10 @@ from typing import Any, Literal
 from dispatcher.engine.expr import EvalError, ExprError, Scope, compile_expr
 from dispatcher.engine.records import cause_of
 from dispatcher.log.protocol import INTERNAL_PREFIX, T_SNAPSHOT, T_STATUS, TOPIC_TYPES
+from rulecore.car import SPEED_COMMANDS, STOP_COMMANDS, VELOCITY_EVENT
 from rulecore.netmodel import EventBinding, Net
 
 MAX_TRACE_BYTES = 256 * 1024 * 1024
-# Commands that set the speed the car may go (their `data` field, m/s), and those that stop it.
-SPEED_COMMANDS = ("follow_path", "reduce_speed")
-STOP_COMMANDS = ("stop_at_line", "emergency_stop")
-VELOCITY_EVENT = "velocity"  # what the local navigator reports
 MODULE_ORDER = ("event_monitor", "local_nav", "map_manager", "localization", "user_gui")
 
 
