@@ -47,12 +47,14 @@ class Diagnostic:
     element: str | None = None
     witness: tuple[str, ...] | None = None
     notes: tuple[str, ...] = field(default=())
+    # The file a diagnostic without a span is about (a missing path, a stale net file).
+    file: str | None = None
 
     @property
     def location(self) -> str:
         if self.span is not None:
             return str(self.span)
-        parts = [p for p in (self.net, self.element) if p]
+        parts = [p for p in (self.file, self.net, self.element) if p]
         return ":".join(parts) or "<unknown>"
 
     def to_json(self) -> dict[str, Any]:

@@ -155,14 +155,17 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
 def make(code: str, span: Span | None = None, *, net: str | None = None,
          element: str | None = None, witness: tuple[str, ...] | None = None,
          notes: tuple[str, ...] = (), **values: Any) -> Diagnostic:
-    """Build the diagnostic `code` with its message filled in from `values`."""
+    """Build the diagnostic `code` with its message filled in from `values`. Without a span,
+    the file, path or folder the values name is where the diagnostic points."""
     severity, text, help_text = MESSAGES[code]
+    where = next((v for k in ("file", "path", "dir") if isinstance(v := values.get(k), str)
+                  and v), None) if span is None else None
     # A help that is only a computed hint is left out when there is no hint.
     hint_only = help_text == "{hint}" and not values.get("hint")
     help_str = help_text.format(**values) if help_text and not hint_only else None
     return Diagnostic(code=code, severity=severity, message=text.format(**values), span=span,
                       help=help_str or None, net=net, element=element, witness=witness,
-                      notes=notes)
+                      notes=notes, file=where)
 
 
 def hint_for(name: str, candidates: list[str] | set[str] | tuple[str, ...], what: str) -> str:

@@ -150,7 +150,10 @@ def test_the_deploy_command_reports_success_and_refusal_without_a_traceback(tmp_
     bad = rulelang("deploy", broken_copy(NETS, tmp_path / "broken"), tmp_path / "car")
     assert bad.returncode == 1 and "refused" in bad.stderr and "Traceback" not in bad.stderr
     missing = rulelang("deploy", tmp_path / "nothing", tmp_path / "car")
-    assert missing.returncode == 1 and "not a compiled nets folder" in missing.stderr
+    assert missing.returncode == 2 and "nothing: error[io-error] no such file" in missing.stderr
+    (tmp_path / "empty").mkdir()
+    empty = rulelang("deploy", tmp_path / "empty", tmp_path / "car")
+    assert empty.returncode == 1 and "not a compiled nets folder" in empty.stderr
 
 
 # --------------------------------------------------------------------------- a running dispatcher

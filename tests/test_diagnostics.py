@@ -187,6 +187,28 @@ def test_a_missing_rules_folder_is_a_usage_error_with_exit_code_2(tmp_path: Path
     assert "no such file or folder" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.parametrize("argv", [
+    ["compile", "{nope}", "-o", "{out}"], ["compile", "rules", "--check", "{nope}"],
+    ["check", "{nope}"], ["diagram", "{nope}", "-o", "{out}"], ["review", "{nope}", "-o", "{out}"],
+    ["timeline", "{nope}", "-o", "{out}.png"], ["monitor", "{nope}"],
+    ["simulate", "{nope}", "scenarios/stop_intersection.yaml"],
+    ["deploy", "{nope}", "{out}"], ["replay", "{nope}"]],
+    ids=lambda argv: " ".join(a for a in argv if not a.startswith("{")))
+def test_every_command_names_a_missing_path_the_same_way_and_exits_2(
+        tmp_path: Path, argv: list[str], capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from rulelang.cli.main import main
+
+    monkeypatch.chdir(Path(__file__).resolve().parent.parent)
+    nope = tmp_path / "nope"
+    args = [a.format(nope=nope, out=tmp_path / "out") for a in argv]
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    err = captured.err + captured.out  # check prints its report on stdout
+    assert f"{nope}: error[io-error] no such file or folder" in err, err
+    assert "<unknown>" not in err and "Traceback" not in err
+
+
 def test_a_broken_msg_file_is_reported_at_the_messages_from_line(tmp_path: Path) -> None:
     (tmp_path / "pkgs" / "my_msgs" / "msg").mkdir(parents=True)
     (tmp_path / "pkgs" / "my_msgs" / "msg" / "Bad.msg").write_text("@@@ not a field\n")

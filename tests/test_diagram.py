@@ -196,10 +196,10 @@ def test_a_broken_net_file_is_a_clear_error_and_the_others_are_still_drawn(
     assert (tmp_path / "out" / "crosswalk.svg").is_file()
 
 
-def test_a_missing_input_is_a_clear_error(tmp_path: Path,
-                                          capsys: pytest.CaptureFixture[str]) -> None:
-    assert cli.main(["diagram", str(tmp_path / "nope"), "-o", str(tmp_path / "o")]) == 1
-    assert "no such file or folder" in capsys.readouterr().err
+def test_a_missing_input_is_a_clear_io_error(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["diagram", str(tmp_path / "nope"), "-o", str(tmp_path / "o")]) == 2
+    assert "nope: error[io-error] no such file or folder" in capsys.readouterr().err
 
 
 def test_no_layout_engine_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -79,8 +79,8 @@ def _split(paths: list[Path], loaded: Loaded) -> tuple[list[Path], list[Path]]:
         elif p.exists():  # a file; a FIFO or device is refused when read, not waited on
             (rules if p.suffix == ".rl" and p.is_file() else nets).append(p)
         else:
-            loaded.diagnostics.append(make("io-error", None,
-                                           message=f"{p}: no such file or folder"))
+            loaded.diagnostics.append(make("io-error", None, path=str(p),
+                                           message="no such file or folder"))
     return rules, nets
 
 
@@ -128,7 +128,8 @@ def _read_net_file(path: Path, loaded: Loaded, compiled: dict[str, Net],
     try:
         nets = read_pnml(read_limited(path))
     except OSError as exc:
-        loaded.diagnostics.append(make("io-error", None, message=f"{path}: {exc.strerror}"))
+        loaded.diagnostics.append(make("io-error", None, path=str(path),
+                                       message=str(exc.strerror)))
         return
     except PnmlError as exc:
         span = Span.point(str(path), exc.line, 1) if exc.line else None

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from rulecore.diagnostics import SourceCache, render_all, render_json
 from rulecore.messages import make
+from rulelang.cli import errors
 from rulelang.compiler.compile import compile_paths
 from rulelang.compiler.output import build_output, compare_output, write_output
 
@@ -30,6 +31,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.check is not None and (code := errors.missing([args.check])) is not None:
+        return code
     result = compile_paths(args.rules)
     diags = result.diagnostics
     out = sys.stdout
@@ -55,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         changed = write_output(files, args.output)
     except OSError as exc:
-        print(render_all([make("io-error", None, message=str(exc))]), file=sys.stderr)
+        print(render_all([make("io-error", None, path=str(args.output),
+                                  message=exc.strerror or str(exc))]), file=sys.stderr)
         return 2
     if not args.quiet:
         for net in result.nets:

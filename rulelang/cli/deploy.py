@@ -7,6 +7,8 @@ import importlib
 import sys
 from pathlib import Path
 
+from rulelang.cli import errors
+
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("deploy", help="write compiled nets as a bundle a dispatcher reads",
@@ -30,11 +32,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     from dispatcher.deploy.bundle import DeployError, deploy
 
+    if (code := errors.missing([args.nets, args.params])) is not None:
+        return code
     try:
         done = deploy(args.nets, args.target, args.params, check=args.check)
     except DeployError as exc:
-        print(f"rulelang deploy: {exc}", file=sys.stderr)
-        return 1
+        return errors.fail(args, str(exc), errors.INPUT_ERRORS)
     if done.unchanged:
         print(f"bundle {done.version} is already current in {args.target}")
     else:
@@ -47,9 +50,7 @@ def run(args: argparse.Namespace) -> int:
     ros_node = importlib.import_module("dispatcher.ros.client")
     answer = ros_node.request_reload(str(args.target), timeout=args.timeout)
     if answer is None:
-        print(f"rulelang deploy: no dispatcher answered within {args.timeout:g} s",
-              file=sys.stderr)
-        return 2
+        return errors.fail(args, f"no dispatcher answered within {args.timeout:g} s")
     if answer["accepted"]:
         print(f"the dispatcher runs bundle {answer['bundle_version']} for new behaviours")
         return 0

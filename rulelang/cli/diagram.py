@@ -4,10 +4,10 @@ hierarchy overview."""
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
+from rulelang.cli import errors
 from rulelang.tools.diagram import DiagramError, Format, load_or_report, write_diagrams
 
 
@@ -25,6 +25,8 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if (code := errors.missing(args.inputs)) is not None:
+        return code
     loaded = load_or_report(args.inputs)
     if loaded is None:
         return 1
@@ -33,10 +35,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         written = write_diagrams(loaded.nets, args.output, formats, start=loaded.start)
     except DiagramError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, str(exc))
     except OSError as exc:
-        print(f"error: cannot write to {args.output}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, f"cannot write to {args.output}: {exc.strerror or exc}")
     print(f"wrote {len(written)} files for {len(loaded.nets)} nets to {args.output}")
     return 1 if loaded.problems else 0

@@ -6,12 +6,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import ipaddress
-import sys
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
+from rulelang.cli import errors
 from rulelang.cli.timeline import find_nets
 from rulelang.tools.diagram import DiagramError
 from rulelang.tools.monitor import LiveFeed, Playback, Source, make_server, net_views
@@ -58,21 +58,21 @@ def _live_thread(feed: LiveFeed, stop: threading.Event) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if (args.run is None) == (not args.live):
-        print("error: give a trace or log to play back, or --live", file=sys.stderr)
-        return 2
+        return errors.fail(args, "give a trace or log to play back, or --live")
     if args.host not in ("localhost",):
         try:
             if not ipaddress.ip_address(args.host).is_loopback:
-                print(f"warning: listening on {args.host}: other machines can reach the "
-                      "monitor", file=sys.stderr)
+                errors.warn(args, f"listening on {args.host}: other machines can reach the "
+                            "monitor")
         except ValueError:
-            print(f"error: --host {args.host!r} is not an IP address", file=sys.stderr)
-            return 2
+            return errors.fail(args, f"--host {args.host!r} is not an IP address")
+    if (code := errors.missing([args.run, args.nets])) is not None:
+        return code
     try:
         hint = read_run(args.run).nets_dir if args.run is not None else ""
         nets, problems = find_nets(args.nets, hint)
         for problem in problems:
-            print(f"warning: {problem}", file=sys.stderr)
+            errors.warn(args, problem)
         views = net_views(nets)
         stop = threading.Event()
         if args.run is not None:
@@ -86,15 +86,12 @@ def run(args: argparse.Namespace) -> int:
             source, title = Source(live=feed), "live"
         server = make_server(source, views, args.host, args.port, title)
     except RunError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return errors.fail(args, str(exc), errors.INPUT_ERRORS)
     except DiagramError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, str(exc))
     except OSError as exc:
-        print(f"error: cannot listen on {args.host}:{args.port}: {exc.strerror or exc}",
-              file=sys.stderr)
-        return 2
+        return errors.fail(args, f"cannot listen on {args.host}:{args.port}: "
+                           f"{exc.strerror or exc}")
     print(f"monitor ({source.mode}) on http://{args.host}:{server.server_port}/ — "
           "Ctrl-C stops it", flush=True)
     try:

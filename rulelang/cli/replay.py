@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
+
+from rulelang.cli import errors
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -26,11 +27,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     from dispatcher.log.replay import ReplayError, render_timeline, replay
 
+    if (code := errors.missing([args.log, args.nets])) is not None:
+        return code
     try:
         result = replay(args.log, args.nets)
     except ReplayError as exc:
-        print(f"rulelang replay: {exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, str(exc))
     if args.format == "json":
         print(json.dumps({
             "log": str(result.log), "bundle_version": result.bundle_version,

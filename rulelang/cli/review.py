@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
+from rulelang.cli import errors
 from rulelang.tools.diagram import DiagramError, load_or_report
 from rulelang.tools.review import build_site, write_site
 
@@ -24,6 +24,8 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if (code := errors.missing([*args.inputs, *args.sources])) is not None:
+        return code
     loaded = load_or_report(args.inputs)
     if loaded is None:
         return 1
@@ -35,11 +37,9 @@ def run(args: argparse.Namespace) -> int:
                           sources=loaded.sources)
         written = write_site(site, args.output)
     except DiagramError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, str(exc))
     except OSError as exc:
-        print(f"error: cannot write to {args.output}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, f"cannot write to {args.output}: {exc.strerror or exc}")
     print(f"wrote {len(written)} pages to {args.output} (open {args.output / 'index.html'})")
     if site.checker_note:
         print(f"note: {site.checker_note}")

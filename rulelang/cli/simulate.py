@@ -20,6 +20,7 @@ from dispatcher.engine.executive import ParamError
 from dispatcher.sim.scenario import ScenarioError, Simulation, load_scenario
 from rulecore.diagnostics import render
 from rulecore.messages import make
+from rulelang.cli import errors
 
 
 def register(sub: Any) -> None:
@@ -83,6 +84,8 @@ def format_record(rec: dict[str, Any]) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if (code := errors.missing([args.nets_dir, args.scenario, args.params])) is not None:
+        return code
     bundle = load_bundle(args.nets_dir)
     for d in bundle.diagnostics:
         print(render(d), file=sys.stderr)
@@ -96,8 +99,7 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
     except ParamError as exc:
-        print(f"error: parameters: {exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, f"parameters: {exc}")
     result = sim.run()
     out: IO[str] = sys.stdout
     opened = None
@@ -105,8 +107,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             opened = out = args.output.open("w", encoding="utf-8")
         except OSError as exc:
-            print(f"error: cannot write {args.output}: {exc.strerror}", file=sys.stderr)
-            return 2
+            return errors.fail(args, f"cannot write {args.output}: {exc.strerror}")
     try:
         if not args.quiet:
             for rec in result.records:

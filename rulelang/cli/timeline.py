@@ -4,11 +4,11 @@ simulation trace or a dispatcher log: events by module, marked states, commanded
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
 from rulecore.netmodel import Net
+from rulelang.cli import errors
 from rulelang.tools.diagram import load_nets
 from rulelang.tools.timeline import RunError, build_timeline, read_run, render_timeline
 
@@ -57,28 +57,26 @@ def find_nets(explicit: Path | None, from_run: str) -> tuple[list[Net], list[str
 
 def run(args: argparse.Namespace) -> int:
     if args.output.suffix not in (".png", ".svg"):
-        print("error: the output must end in .png or .svg", file=sys.stderr)
-        return 2
+        return errors.fail(args, "the output must end in .png or .svg")
+    if (code := errors.missing([args.run, args.nets])) is not None:
+        return code
     try:
         first = read_run(args.run)  # once without nets: learn where its nets are
         nets, problems = find_nets(args.nets, first.nets_dir)
         for problem in problems:
-            print(f"warning: {problem}", file=sys.stderr)
+            errors.warn(args, problem)
         runlog = read_run(args.run, nets) if nets else first
     except RunError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return errors.fail(args, str(exc), errors.INPUT_ERRORS)
     if not runlog.items:
-        print(f"error: {args.run}: no messages, commands or status records in it",
-              file=sys.stderr)
-        return 1
+        return errors.fail(args, f"{args.run}: no messages, commands or status records in it",
+                           errors.INPUT_ERRORS)
     timeline = build_timeline(runlog, nets)
     try:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         render_timeline(timeline, args.output)
     except OSError as exc:
-        print(f"error: cannot write {args.output}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, f"cannot write {args.output}: {exc.strerror or exc}")
     note = " (the log is cut: a crashed dispatcher; drawn up to the cut)" \
         if runlog.truncated else ""
     print(f"wrote {args.output}: {len(runlog.messages)} messages, {len(runlog.commands)} "

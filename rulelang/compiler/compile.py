@@ -77,7 +77,7 @@ def collect_rule_files(paths: list[Path], sink: Sink) -> list[Path]:
         elif p.is_file():
             files.append(p)
         else:
-            sink.add(make("io-error", None, message=f"{p}: no such file or folder"))
+            sink.add(make("io-error", None, path=str(p), message="no such file or folder"))
     return list({f.resolve(): f for f in files}.values())
 
 
@@ -107,7 +107,7 @@ class _Loader:
         try:
             text = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
-            self.sink.add(make("io-error", None, message=f"{display}: {exc}"))
+            self.sink.add(make("io-error", None, path=display, message=str(exc)))
             self.files[key] = _Loaded(path, display, None)
             return self.files[key]
         self.result.sources[display] = text
