@@ -34,6 +34,7 @@ T_LEFT, T_FRONT = "/event_monitor/left_lane", "/event_monitor/front_car_speed"
 class Watch:
     monitor: str
     element_id: int
+    passing: str | None = None  # right_gap: the car being passed, once known
 
 
 def junction_foes(ts: Any, ego: str, e: Element, lookahead: float = 200.0) -> list[Any]:
@@ -86,12 +87,22 @@ def signal(ts: Any, ego: str, e: Element) -> tuple[str, float] | None:
 
 
 def left_lane(ts: Any, ego: str, net_lanes: list[int]) -> tuple[bool, float]:
-    """(clear to switch into it now, free distance ahead in it)."""
+    """(clear to be in it now, free distance ahead in it) for the passing lane: the car lane
+    left of the rightmost one, whether the ego is still to its right or already in it."""
     lane = int(ts.vehicle.getLaneIndex(ego))
-    if lane + 1 not in net_lanes:
+    if len(net_lanes) < 2:
         return False, 0.0
-    leaders = ts.vehicle.getLeftLeaders(ego)
-    followers = ts.vehicle.getLeftFollowers(ego)
+    passing = net_lanes[1]
+    if lane == passing:
+        lead = ts.vehicle.getLeader(ego, LANE_LOOKAHEAD)
+        leaders = [lead] if lead and lead[0] else []
+        back = ts.vehicle.getFollower(ego, LANE_LOOKAHEAD)
+        followers = [back] if back and back[0] else []
+    elif lane + 1 == passing:
+        leaders = list(ts.vehicle.getLeftLeaders(ego))
+        followers = list(ts.vehicle.getLeftFollowers(ego))
+    else:
+        return False, 0.0
     free = min((float(d) for _, d in leaders), default=LANE_LOOKAHEAD)
     clear = free >= LEFT_MIN_GAP
     for fid, d in followers:
@@ -101,14 +112,18 @@ def left_lane(ts: Any, ego: str, net_lanes: list[int]) -> tuple[bool, float]:
     return clear, max(0.0, free)
 
 
-def right_gap(ts: Any, ego: str) -> bool:
-    """Room to return to the right lane: clear of its leader and its follower."""
+def right_gap(ts: Any, ego: str, passing: str) -> bool:
+    """Room to return to the right lane: the car being passed (`passing`) is no longer
+    ahead in it, and the right lane is clear of its leader and follower."""
     if int(ts.vehicle.getLaneIndex(ego)) == 0:
         return True
+    leaders = list(ts.vehicle.getRightLeaders(ego))
+    if passing and any(lid == passing for lid, _ in leaders):
+        return False
     for fid, d in ts.vehicle.getRightFollowers(ego):
         if float(d) < max(RIGHT_GAP, LEFT_REAR_GAP * float(ts.vehicle.getSpeed(fid))):
             return False
-    return all(float(d) >= RIGHT_GAP for _, d in ts.vehicle.getRightLeaders(ego))
+    return all(float(d) >= RIGHT_GAP for _, d in leaders)
 
 
 class Monitors:
@@ -149,7 +164,10 @@ class Monitors:
                 out.append((T_LEFT, {"header": {"stamp": stamp, "frame_id": "map"},
                                      "clear": clear, "free_distance": free}))
             elif w.monitor == "right_gap":
-                out.append((T_MERGE, {"data": right_gap(ts, ego)}))
+                if w.passing is None:  # the car being passed: the nearest ahead on the right
+                    ahead = sorted(ts.vehicle.getRightLeaders(ego), key=lambda x: x[1])
+                    w.passing = str(ahead[0][0]) if ahead else ""
+                out.append((T_MERGE, {"data": right_gap(ts, ego, w.passing)}))
         leader = ts.vehicle.getLeader(ego, FRONT_RANGE)
         if leader and leader[0]:
             out.append((T_FRONT, {"data": float(ts.vehicle.getSpeed(leader[0]))}))
