@@ -34,9 +34,12 @@ behaviour roundabout {
     on timeout confirm -> wait_gap
   }
 
+  # A gap that closed when the car was already at the line: it is in the roundabout, where
+  # the circulating car has the right of way, and goes on (it must not stop in the ring).
   state wait_gap {
     entry { send stop_at_line(element_id = element.id, distance = element.distance, position = element.position) }
     on safe_merge -> enter
+    on element_passed when element_passed.id == element.id -> END as inside_while_waiting
   }
 
   # Entering slowly takes seconds: a circulating car that comes closer in the meantime

@@ -40,9 +40,12 @@ behaviour yield {
     on element_passed when element_passed.id == element.id -> END as passed_slowly
   }
 
+  # Not safe reported too late to stop before the line: the car is in the junction and
+  # clears it (the closed loop showed it stopping there for good otherwise).
   state stop {
     entry { send stop_at_line(element_id = element.id, distance = element.distance, position = element.position) }
     on safe_merge -> slow
+    on element_passed when element_passed.id == element.id -> END as passed_while_stopping
   }
 
   property no_merge_while_unsafe: never send reduce_speed after not_safe_merge until safe_merge

@@ -134,6 +134,7 @@ def test_the_yield_net_stops_only_while_merging_is_unsafe(shipped: CompileResult
         "slow_not_safe_merge": (["slow"], ["stop"], "on not_safe_merge"),
         "passed_slowly": (["slow"], ["END"], "on element_passed when"),
         "stop_safe_merge": (["stop"], ["slow"], "on safe_merge"),
+        "passed_while_stopping": (["stop"], ["END"], "on element_passed when"),
     }
     assert entry_commands(net) == {"check_merge": ["watch"], "slow": ["reduce_speed"],
                                    "stop": ["stop_at_line"], "END": ["watch"]}
@@ -178,6 +179,7 @@ def test_the_roundabout_net_yields_to_circulating_traffic(shipped: CompileResult
         "yield_entry_not_safe_merge": (["yield_entry"], ["wait_gap"], "on not_safe_merge"),
         "yield_entry_timeout_confirm": (["yield_entry"], ["wait_gap"], "timeout confirm"),
         "wait_gap_safe_merge": (["wait_gap"], ["enter"], "on safe_merge"),
+        "inside_while_waiting": (["wait_gap"], ["END"], "on element_passed when"),
         "gap_closed": (["enter"], ["wait_gap"], "on not_safe_merge"),
         "inside": (["enter"], ["END"], "on element_passed when"),
     }

@@ -226,11 +226,52 @@ def test_no_detector_fires_on_sumos_own_driver(baselines: dict[tuple[str, str], 
     assert r.arrived and r.violations == []
 
 
+def _drive(s: Any, steps: int) -> Any:
+    from dispatcher.sim.sumo.detectors import Detectors
+
+    det = getattr(s, "detectors", None) or Detectors(EGO, s.map)
+    s.detectors = det
+    for _ in range(steps):
+        t = s.step()
+        if EGO not in s.ts.vehicle.getIDList():
+            break  # arrived
+        s.map.update(s.ts, EGO, t)
+        det.step(s.ts, t)
+    return det
+
+
+def test_the_hard_braking_detector_catches_an_emergency_stop(sim: Any) -> None:
+    s = sim("plain_road")
+    s.nav.command("/local_nav/follow_path", {"data": 9.0})
+    assert [v.kind for v in _drive(s, 100).violations] == []
+    s.nav.command("/local_nav/emergency_stop", {})
+    assert [v.kind for v in _drive(s, 30).violations] == ["hard_braking"]
+
+
+def test_the_stuck_detector_catches_a_car_that_never_moves_with_nothing_in_front(
+        sim: Any) -> None:
+    s = sim("plain_road")
+    s.nav.command("/local_nav/follow_path", {"data": 0.0})
+    assert [v.kind for v in _drive(s, 550).violations] == []
+    assert [v.kind for v in _drive(s, 100).violations] == ["stuck"]
+
+
+def test_the_overtaking_detector_catches_a_car_still_left_where_the_zone_ends(sim: Any) -> None:
+    s = sim("overtaking")
+    s.nav.command("/local_nav/follow_path", {"data": 9.0})
+    _drive(s, 150)  # onto the stretch with the passing lane
+    s.nav.command("/local_nav/switch_lane", {"direction": "left", "max_distance": 500.0})
+    det = _drive(s, 40)
+    assert s.ts.vehicle.getLaneIndex(EGO) == 1 and det.violations == []  # legal in the zone
+    det = _drive(s, 1200)
+    assert "illegal_overtaking" in [v.kind for v in det.violations]
+
+
 # --------------------------------------------------------------------------- the loop
 
 
 @pytest.mark.parametrize("name", ["traffic_light", "stop", "allway_stop", "yield",
-                                  "crosswalk", "roundabout", "plain_road"])
+                                  "crosswalk", "roundabout", "overtaking", "plain_road"])
 def test_the_executive_drives_each_small_world_without_violation(name: str) -> None:
     r = run(world(name), "executive", 1, nets=NETS, samples=False)
     assert r.arrived and r.violations == [], r.violations
@@ -241,6 +282,27 @@ def test_the_executive_waits_when_a_circulating_car_closes_the_gap_while_it_ente
     # rules before the fix in roundabout.rl (enter: on not_safe_merge -> wait_gap) cut it off.
     r = run(world("roundabout"), "executive", 7, nets=NETS, samples=False)
     assert r.arrived and r.violations == [], r.violations
+
+
+@pytest.mark.parametrize("seed", [6, 27])
+def test_the_executive_drives_through_the_town(seed: int) -> None:
+    # Seeds the closed loop found problems with before the fixes in yield.rl and
+    # roundabout.rl (the whole 50-seed batch: `rulelang drive ... --seeds 1-50`).
+    r = run(world("town"), "executive", seed, nets=NETS, samples=False)
+    assert r.arrived and r.violations == [], r.violations
+    assert [e.split(":")[0] for e in r.elements] == [
+        "stop", "yield", "crosswalk", "traffic_light", "roundabout"]
+
+
+def test_the_executive_overtakes_the_tractor_and_comes_back() -> None:
+    r = run(world("overtaking"), "executive", 1, nets=NETS)
+    switches = [json.loads(d[2])["direction"] for d in r.decisions
+                if d[1] == "/local_nav/switch_lane"]
+    assert switches == ["left", "right"]
+    peer = run(world("overtaking"), "no_executive", 1, samples=False)
+    assert r.travel_time is not None and peer.travel_time is not None
+    assert r.travel_time < peer.travel_time - 30  # it passed the tractor
+    assert r.violations == []
 
 
 def test_a_run_is_deterministic_for_its_seed() -> None:

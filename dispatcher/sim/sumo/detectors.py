@@ -19,6 +19,8 @@ STOP_NEAR = 3.0  # m before the line the full stop must be made
 YIELD_GAP = 1.0  # s: predicted post-encroachment time with a foe that has priority below
 #                 this is a failure to yield (SUMO's own minimum accepted gap, jmTimegapMinor)
 EGO_ACCEL = 2.6  # m/s^2: the ego's acceleration entering the junction (its vehicle type)
+STEPPING_ONTO = 1.5  # m from the crossing: a person walking onto it within about a second
+PATH_MARGIN = 1.0  # m beside the ego's lane a person on the crossing is still in its way
 HARD_BRAKE = 4.5  # m/s^2: braking beyond the car's comfortable maximum (SUMO's `decel`)
 STUCK_TIME = 60.0  # s without moving, with nothing in front, is stuck
 FRONT_FREE = 30.0  # m: nothing in front within this
@@ -62,6 +64,7 @@ class Detectors:
         self._judged: set[int] = set()
         self._colliders: set[str] = set()
         self._line_odometer: dict[int, float] = {}
+        self._person_gap: dict[str, float] = {}  # person on a crossing -> distance to the path
         self._still_since: float | None = None
         self._stuck = False
         self._braking = False
@@ -104,7 +107,7 @@ class Detectors:
                     line = self._line_odometer.setdefault(e.id, self.odometer)
                     if self.odometer < line + e.beyond:
                         self._approach.setdefault(e.id, _Approach()).pedestrian = \
-                            pedestrian_at(ts, e.crossing)
+                            self._in_the_way(ts, e)
                         continue
                 self._judged.add(e.id)
                 self._judge(ts, e, t)
@@ -135,7 +138,7 @@ class Detectors:
                        str(ts.vehicle.getRoadID(f[0])).startswith(f":{e.node}_"))
                       for f in junction_foes(ts, self.ego, e)]
         if e.kind == "crosswalk":
-            a.pedestrian = pedestrian_at(ts, e.crossing)
+            a.pedestrian = self._in_the_way(ts, e)
 
     def _judge(self, ts: Any, e: Element, t: float) -> None:
         a = self._approach.get(e.id, _Approach())
@@ -158,9 +161,35 @@ class Detectors:
                               f"entered with {fid} {foe_dist:.1f} m from the conflict at "
                               f"{v:.1f} m/s: {max(pet, 0.0):.1f} s apart in the conflict area")
                     break
-        if e.kind == "crosswalk" and (a.pedestrian or pedestrian_at(ts, e.crossing)):
+        if e.kind == "crosswalk" and (a.pedestrian or self._in_the_way(ts, e)):
             self._add("crosswalk", t, e.key, "entered while a person was on or stepping onto "
                       "the crossing")
+
+    def _in_the_way(self, ts: Any, e: Element) -> bool:
+        """A person stepping onto the crossing, or on it and not yet past the ego's lane:
+        within the lane (plus a margin) or walking toward it. Someone who has crossed the
+        ego's half and walks away is not hindered by the car passing behind them."""
+        if pedestrian_at(ts, e.crossing, STEPPING_ONTO, on_crossing=False):
+            return True
+        people = ts.edge.getLastStepPersonIDs(e.crossing) if e.crossing else []
+        if not people:
+            return False
+        if not e.path:
+            return True
+        from sumolib.geomhelper import distancePointToPolygon
+
+        half = float(ts.vehicle.getWidth(self.ego)) / 2
+        seen = {}
+        in_way = False
+        for p in people:
+            d = float(distancePointToPolygon(ts.person.getPosition(p), list(e.path)))
+            seen[p] = d
+            before = self._person_gap.get(p)
+            if d <= half + PATH_MARGIN or (before is not None and d < before - 1e-3) \
+                    or before is None:
+                in_way = True
+        self._person_gap = seen
+        return in_way
 
     # ---- along the way
 

@@ -42,6 +42,7 @@ class Element:
     tls: str = ""  # the signal controlling the ego's link
     crossing: str = ""  # the pedestrian crossing of a crosswalk
     beyond: float = 0.0  # m from the stop line to where the ego's path meets the crossing
+    path: tuple[tuple[float, float], ...] = ()  # the ego's lane through the junction
 
     def fields(self, distance: float, stamp: dict[str, int]) -> dict[str, Any]:
         """rulelang_msgs/msg/RegulatoryElement fields."""
@@ -75,9 +76,10 @@ def route_elements(net: Network, route: list[str]) -> list[Element]:
                 _p: tuple[float, float] = (x, y), _s: str = state, _c: Any = conns) -> None:
             if key not in seen:
                 seen.add(key)
-                beyond = _crossing_offset(net, _c[0], crossing) if crossing and _c else 0.0
+                path = _junction_path(net, _c[0]) if _c else []
+                beyond = _crossing_offset(net, path, crossing) if crossing else 0.0
                 out.append(Element(kind, key, element_id(key), _n, _e, _i, _l, _p, _s,
-                                   tls_id, crossing, beyond))
+                                   tls_id, crossing, beyond, tuple(path)))
 
         for c in net.crossings_over(edge_id, node):
             add("crosswalk", f"crosswalk:{c}", crossing=c)
@@ -92,23 +94,29 @@ def route_elements(net: Network, route: list[str]) -> list[Element]:
     return out
 
 
-def _crossing_offset(net: Network, conn: Any, crossing: str) -> float:
+def _junction_path(net: Network, conn: Any) -> list[tuple[float, float]]:
+    """The ego's lane through the junction: the internal lanes of its connection, chained
+    (SUMO splits them where the car may have to wait, e.g. before a crossing)."""
+    shape: list[tuple[float, float]] = []
+    lane_id = conn.getViaLaneID()
+    for _ in range(8):
+        if not lane_id:
+            break
+        lane = net.sumo.getLane(lane_id)
+        shape += [(float(p[0]), float(p[1])) for p in lane.getShape()]
+        outs = [c for c in lane.getOutgoing() if c.getViaLaneID()]
+        nxt = outs[0].getViaLaneID() if outs else ""
+        lane_id = nxt if nxt.startswith(":") and nxt != lane_id else ""
+    return shape
+
+
+def _crossing_offset(net: Network, path: list[tuple[float, float]], crossing: str) -> float:
     """How far past the stop line the ego's path through the junction meets the crossing
     (its near edge): 0 for a crossing over the incoming road, which starts at the line."""
     from sumolib.geomhelper import intersectsAtLengths2D
 
-    shape: list[tuple[float, float]] = []
-    lane_id = conn.getViaLaneID()
-    for _ in range(8):  # internal lanes chain through the junction (split at crossings)
-        if not lane_id:
-            break
-        lane = net.sumo.getLane(lane_id)
-        shape += [tuple(p) for p in lane.getShape()]
-        outs = [c for c in lane.getOutgoing() if c.getViaLaneID()]
-        nxt = outs[0].getViaLaneID() if outs else ""
-        lane_id = nxt if nxt.startswith(":") and nxt != lane_id else ""
     c_lane = net.sumo.getEdge(crossing).getLanes()[0]
-    hits = intersectsAtLengths2D(shape, [tuple(p) for p in c_lane.getShape()]) if shape else []
+    hits = intersectsAtLengths2D(path, [tuple(p) for p in c_lane.getShape()]) if path else []
     if not hits:
         return 0.0
     return max(0.0, float(min(hits)) - float(c_lane.getWidth()) / 2)

@@ -64,17 +64,30 @@ def merge_safe(ts: Any, ego: str, e: Element, gap: float = MERGE_GAP) -> bool:
     return True
 
 
-def pedestrian_at(ts: Any, crossing: str) -> bool:
-    """Someone on the crossing, or on its walking area heading onto it."""
+def pedestrian_at(ts: Any, crossing: str, near: float | None = None,
+                  on_crossing: bool = True) -> bool:
+    """Someone on the crossing (unless `on_crossing` is false), or on its walking area
+    heading onto it — anywhere on it (the monitor), or within `near` metres of the crossing
+    (the detector's "stepping onto")."""
     if not crossing:
         return False
-    if ts.edge.getLastStepPersonIDs(crossing):
+    if on_crossing and ts.edge.getLastStepPersonIDs(crossing):
         return True
     node = crossing[1:crossing.rfind("_")]
+    shape: list[tuple[float, float]] | None = None
     for p in ts.person.getIDList():
         road = str(ts.person.getRoadID(p))
         if road.startswith(f":{node}_w") and str(ts.person.getNextEdge(p)) == crossing:
-            return True
+            if near is None:
+                return True
+            if shape is None:
+                shape = [tuple(pt) for pt in ts.lane.getShape(f"{crossing}_0")]
+            from sumolib.geomhelper import distancePointToPolygon
+
+            width = float(ts.lane.getWidth(f"{crossing}_0"))
+            gap = float(distancePointToPolygon(ts.person.getPosition(p), shape)) - width / 2
+            if gap <= near:
+                return True
     return False
 
 

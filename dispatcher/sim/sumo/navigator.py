@@ -94,8 +94,9 @@ class Navigator:
         if self.stop is None:
             return None
         e = self.map.by_id.get(self.stop.element_id)
-        if e is not None and e.id not in self.map.passed:
-            return self.map.distance_to(self.ts, self.ego, e)
+        if e is not None:
+            # The element's line, live; a line already behind the car means: stop now.
+            return 0.0 if e.id in self.map.passed else self.map.distance_to(self.ts, self.ego, e)
         return self.stop.offset - float(self.ts.vehicle.getDistance(self.ego))
 
     def desired_speed(self, dt: float) -> float:
