@@ -1,5 +1,5 @@
 """The dispatcher node: conversions with the real message classes, parameters, sim time,
-receptivity-driven subscriptions, run/kill/reload requests, snapshots, start-up errors."""
+subscriptions made at load, run/kill/reload requests, snapshots, start-up errors."""
 
 from __future__ import annotations
 
@@ -193,23 +193,28 @@ def subscriptions(probe: Any, disp: Any) -> dict[str, str]:
 
 
 @pytest.mark.ros
-def test_run_and_kill_requests_subscribe_and_unsubscribe_exactly_the_nets_topics(
+def test_every_topic_of_the_bundle_is_subscribed_at_load_and_stays_while_nets_come_and_go(
         idle_dispatcher, probe, inbox):
+    """Subscriptions are made when the bundle loads, not when a net starts to listen: a
+    subscription made later would wait for discovery and lose what is published meanwhile."""
+    from dispatcher.deploy.loader import load_bundle
+
+    bundle = load_bundle(NETS)
+    want = {b.topic: b.type for p in bundle.programs.values() for b in p.bindings.values()}
+    assert "/event_monitor/pedestrian" in want and "/local_nav/velocity" in want
     status = inbox("/rulelang/status", M + "NetStatus")
     s0 = status.mark()
     assert probe.spin_until(lambda: "/rulelang/run" in probe.node_subscriptions(
         idle_dispatcher.node_name), 60)
-    assert subscriptions(probe, idle_dispatcher) == {}  # no net runs: nothing of the car is heard
+    # No net runs, yet every topic of the bundle is heard.
+    assert probe.spin_until(lambda: subscriptions(probe, idle_dispatcher) == want, 30), \
+        subscriptions(probe, idle_dispatcher)
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run")
     run({"net": "crosswalk", "owner": "test", "priority": 3,
          "args_json": json.dumps({"element": ELEMENT})})
     started = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk", 30, s0)
     assert started is not None and started["owner"] == "test"
-    want = {"/event_monitor/pedestrian": "std_msgs/msg/Bool",
-            "/localization/pose": "geometry_msgs/msg/PoseStamped",
-            "/map_manager/element_passed": M + "RegulatoryElement"}
-    assert probe.spin_until(lambda: subscriptions(probe, idle_dispatcher) == want, 30), subscriptions(probe, idle_dispatcher)
     # Another owner of lower priority may not kill it; its owner may.
     kill = probe.publisher("/rulelang/kill", M + "KillRequest")
     assert probe.wait_matched("/rulelang/kill")
@@ -219,7 +224,8 @@ def test_run_and_kill_requests_subscribe_and_unsubscribe_exactly_the_nets_topics
     kill({"instance": started["instance"], "owner": "test", "priority": 3})
     assert status.wait(lambda m: m["event"] == "killed" and
                        m["instance"] == started["instance"], 30, s0)
-    assert probe.spin_until(lambda: subscriptions(probe, idle_dispatcher) == {}, 30), subscriptions(probe, idle_dispatcher)
+    probe.spin_until(lambda: False, 0.5)
+    assert subscriptions(probe, idle_dispatcher) == want
 
 
 @pytest.mark.ros

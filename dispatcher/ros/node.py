@@ -14,10 +14,11 @@ Parameters (``--ros-args -p name:=value``):
   use_sim_time     the standard ROS parameter: the engine's timers then run on /clock
 
 Topics:
-  subscribed   every topic the running nets bind, with the declared type (any installed
-               message type), created when a net that binds it starts and destroyed when the
-               last one ends; /rulelang/run (RunRequest), /rulelang/kill (KillRequest),
-               /rulelang/reload (ReloadRequest)
+  subscribed   every topic the bundle's nets bind, with the declared type (any installed
+               message type) and QoS, created when the bundle loads (so nothing published
+               after a net starts is lost to discovery; messages no running net binds are
+               ignored and counted) and kept while it is loaded; /rulelang/run (RunRequest),
+               /rulelang/kill (KillRequest), /rulelang/reload (ReloadRequest)
   published    every command topic of the bundle, with its declared type (publishers made when
                the bundle loads, so discovery has matched before the first command);
                /rulelang/status (NetStatus, every change), /rulelang/snapshot (Snapshot, on
@@ -149,6 +150,8 @@ class Dispatcher:
             raise StartupError(f"cannot run the bundle: {exc}") from None
         self.log = self._open_log(p["log"])  # last of what can fail: no half-made log then
         self._restarted_after = self._crashed_predecessor()
+        self._bundle_topics: dict[str, str] = {}
+        self._subscribe_bundle(self.bundle)
         for topic, handler in ((T_RUN, self._on_run), (T_KILL, self._on_kill),
                                (T_RELOAD, self._on_reload)):
             node.create_subscription(convert.message_class(TOPIC_TYPES[topic]), topic,
@@ -378,6 +381,7 @@ class Dispatcher:
             self._event_qos.update(events_qos)
             self._command_qos.update(commands_qos)
             self._make_command_publishers(loaded)
+            self._subscribe_bundle(loaded)
             self._log_config()
             self.log_.info(f"reloaded: bundle {self.version} from {loaded.directory} is active "
                            "for new runs")
@@ -458,30 +462,56 @@ class Dispatcher:
         self._queue.append(lambda: self._apply_receptivity(r))
 
     def _apply_receptivity(self, r: Receptivity) -> None:
+        """What the running nets bind beyond the bundle (instances still on a bundle a reload
+        replaced); the bundle's own topics stay subscribed while it is loaded."""
         for topic in r.unsubscribe:
-            sub = self._subs.pop(topic, None)
-            if sub is not None:
-                self.node.destroy_subscription(sub.handle)
+            if topic not in self._bundle_topics:
+                self._unsubscribe(topic)
         for topic, type_ in r.subscribe.items():
-            old = self._subs.pop(topic, None)
-            if old is not None:
-                self.node.destroy_subscription(old.handle)
+            self._subscribe(topic, type_)
+
+    def _subscribe_bundle(self, loaded: LoadedBundle) -> None:
+        """Subscribe to every topic the bundle binds as it loads, not when a net starts to
+        listen: a subscription made later waits for DDS discovery (hundreds of ms across
+        processes) and loses what is published meanwhile, so a behaviour would miss the
+        reports right after its start. Topics of a replaced bundle that no running net binds
+        any more are dropped."""
+        topics: dict[str, str] = {}
+        for prog in loaded.bundle.programs.values():
+            for b in prog.bindings.values():
+                topics.setdefault(b.topic, b.type)  # one type per topic (the checker's rule)
+        running = self.engine.subscriptions()
+        for topic in [t for t in self._subs if t not in topics and t not in running]:
+            self._unsubscribe(topic)
+        self._bundle_topics = topics
+        for topic, type_ in sorted(topics.items()):
+            self._subscribe(topic, type_)
+
+    def _subscribe(self, topic: str, type_: str) -> None:
+        known = self._subs.get(topic)
+        if known is not None and known.type == type_:
+            return  # matched already: a new subscription would start discovery again
+        self._unsubscribe(topic)
+        try:
+            cls = convert.message_class(type_)
+        except convert.ConvertError as exc:
+            self._drop(topic, f"cannot subscribe: {exc}")
+            return
+        handle = self.node.create_subscription(
+            cls, topic, partial(self._on_raw, topic, type_, self._on_input),
+            ros_qos.profile(self._event_qos.get(topic)), raw=True,
+            event_callbacks=ros_qos.subscription_events(partial(self._on_incompatible, topic)))
+        self._subs[topic] = _Sub(type_, handle)
+        if self.log is not None:
             try:
-                cls = convert.message_class(type_)
-            except convert.ConvertError as exc:
-                self._drop(topic, f"cannot subscribe: {exc}")
-                continue
-            handle = self.node.create_subscription(
-                cls, topic, partial(self._on_raw, topic, type_, self._on_input),
-                ros_qos.profile(self._event_qos.get(topic)), raw=True,
-                event_callbacks=ros_qos.subscription_events(
-                    partial(self._on_incompatible, topic)))
-            self._subs[topic] = _Sub(type_, handle)
-            if self.log is not None:
-                try:
-                    self.log.add_topic(topic, type_)
-                except LogError as exc:
-                    self.log_.warning(str(exc))
+                self.log.add_topic(topic, type_)
+            except LogError as exc:
+                self.log_.warning(str(exc))
+
+    def _unsubscribe(self, topic: str) -> None:
+        sub = self._subs.pop(topic, None)
+        if sub is not None:
+            self.node.destroy_subscription(sub.handle)
 
     # ------------------------------------------------------------------ output helpers
 
