@@ -56,6 +56,12 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "self-run": ("error", "{name!r} runs itself", None),
     "timer-never-started": ("warning", "a transition waits for timer {name!r}, which is never "
                             "started", None),
+    "duration-not-positive": ("error", "{what} waits {value:g} s ({origin}): a duration "
+                              "must be a positive number of seconds",
+                              "give it more than 0 s{also}"),
+    "timer-not-running": ("error", "state {state!r} waits for timer {timer!r}, which cannot be "
+                          "running there: {why}", "start the timer in this state's entry, or "
+                          "in the transition that leads here"),
     "bad-valid-range": ("error", "invalid range `{range}`: {problem}",
                         "write a field's valid values as `valid FIELD >= NUMBER`"),
     # ---- the language: types

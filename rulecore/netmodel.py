@@ -12,6 +12,7 @@ import the compiler) and the checker can both build on it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -504,3 +505,51 @@ def action_exprs(action: Action) -> list[Expr]:
     if isinstance(action, RunNet):
         return [v for _, v in action.args]
     return []
+
+
+@dataclass(frozen=True, slots=True)
+class Duration:
+    """A time a net waits: the `after` of a timer it starts, or a behaviour's deadline.
+    `element` is the id of the place or transition that starts it (the net's name for the
+    deadline), `source` where that is written."""
+
+    what: str
+    seconds: Expr
+    element: str
+    source: SourceRef | None
+
+
+def durations(net: Net) -> list[Duration]:
+    """Every duration of `net`, in declaration order (places, transitions, the deadline)."""
+    out: list[Duration] = []
+    owners: list[tuple[tuple[Action, ...], str, SourceRef | None]] = [
+        (p.entry, p.id, p.source) for p in net.places]
+    owners += [(t.actions, t.id, t.source) for t in net.transitions]
+    for actions, element, source in owners:
+        out += [Duration(f"timer {a.timer!r}", a.seconds, element, source)
+                for a in actions if isinstance(a, StartTimer)]
+    if net.activation is not None:
+        out.append(Duration("the deadline", net.activation.timeout, net.name,
+                            net.activation.source))
+    return out
+
+
+def static_seconds(expr: Expr, params: dict[str, Scalar]) -> tuple[float, str] | None:
+    """A duration's value when it is known before the net runs: a literal (what: ``""``) or a
+    parameter, by its value in `params` (what: its name). None when it is computed at run
+    time (the engine then reports a non-positive one as it happens)."""
+    if isinstance(expr, Unary) and expr.op == "-":
+        inner = static_seconds(expr.operand, params)
+        return None if inner is None else (-inner[0], inner[1])
+    if isinstance(expr, Const) and not isinstance(expr.value, (bool, str)):
+        return float(expr.value), ""
+    if isinstance(expr, Ref) and expr.kind == "param" and not expr.path:
+        value = params.get(expr.name)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value), expr.name
+    return None
+
+
+def positive_duration(seconds: float) -> bool:
+    """A duration must be a positive, finite number of seconds (NaN is not)."""
+    return math.isfinite(seconds) and seconds > 0

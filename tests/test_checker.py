@@ -745,3 +745,29 @@ def test_the_interfaces_valid_ranges_reach_the_solver() -> None:
     (d,) = only(check_nets([Net("n", "behaviour", places, ts, events=(ranged,))]),
                 "guard-never-true")
     assert d.element == "back"
+
+
+def test_a_net_file_whose_duration_is_zero_is_an_error_of_the_checker(tmp_path: Path) -> None:
+    """A net written by another tool (or edited by hand) is checked like a compiled one."""
+    from rulecore.netmodel import (
+        Const,
+        Param,
+        Place,
+        Ref,
+        StartTimer,
+        TimeoutTrigger,
+        Transition,
+    )
+
+    places = (Place("n.p.a", "a", initial=True, entry=(StartTimer("t", Const(0.0)),
+                                                      StartTimer("u", Ref("param", "w")))),
+              Place("n.p.END", "END", end=True))
+    net = Net("n", "behaviour", places, (
+        Transition("n.t.t", "t", ("n.p.a",), ("n.p.END",), TimeoutTrigger("t")),
+        Transition("n.t.u", "u", ("n.p.a",), ("n.p.END",), TimeoutTrigger("u"))),
+        params=(Param("w", "float", -2.0),))
+    found = [d for d in check_nets([net]).diagnostics if d.code == "duration-not-positive"]
+    assert [d.message for d in found] == [
+        "timer 't' waits 0 s (a number): a duration must be a positive number of seconds",
+        "timer 'u' waits -2 s (the default of parameter 'w'): a duration must be a positive "
+        "number of seconds"]

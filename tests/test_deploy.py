@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import threading
@@ -100,6 +101,18 @@ def test_parameters_that_do_not_fit_the_nets_are_refused(tmp_path):
     params = tmp_path / "p.yaml"
     params.write_text("crosswalk: {no_such_param: 1}\n")
     with pytest.raises(DeployError, match="no_such_param"):
+        deploy(NETS, tmp_path / "car", params)
+    assert not (tmp_path / "car" / CURRENT).exists()
+
+
+@pytest.mark.parametrize(("yaml_text", "named"), [
+    ("stop: {hold_time: 0}\n", "timer 'safety' waits 0 s (parameter hold_time = 0.0"),
+    ("crosswalk: {end_timeout: -1}\n", "timer 'crosswalk_deadline' waits -1 s"),
+])
+def test_a_duration_set_to_zero_or_less_is_refused_naming_it(tmp_path, yaml_text, named):
+    params = tmp_path / "p.yaml"
+    params.write_text(yaml_text)
+    with pytest.raises(DeployError, match=re.escape(named)):
         deploy(NETS, tmp_path / "car", params)
     assert not (tmp_path / "car" / CURRENT).exists()
 

@@ -253,3 +253,63 @@ def test_valid_range_mistakes_are_reported_where_they_are_written(rules: Path) -
         ("bad-valid-range", 4, 64), ("unknown-field", 5, 64), ("bad-valid-range", 6, 49),
         ("bad-valid-range", 6, 68), ("bad-valid-range", 7, 72)]
     assert "not a number" in ds[0].message and "finite" in ds[3].message
+
+
+def test_a_duration_of_zero_or_less_is_an_error_naming_the_value_and_its_origin(
+        rules: Path) -> None:
+    ds = diagnose(rules, "b", BASE.format(body="""  param hold = 0.0
+  deadline hold
+  initial state a {
+    entry { start timer t1 after 0 }
+    on timeout t1 -> c
+  }
+  state c {
+    entry { start timer t2 after -1.5 }
+    on timeout t2 -> d
+  }
+  state d {
+    entry { start timer t3 after hold }
+    on timeout t3 -> END
+  }"""))
+    assert [where(d) for d in ds] == [("duration-not-positive", 7, 12),
+                                      ("duration-not-positive", 9, 34),
+                                      ("duration-not-positive", 13, 34),
+                                      ("duration-not-positive", 17, 34)]
+    assert "the deadline waits 0 s" in ds[0].message
+    assert "the default of parameter 'hold', at " in ds[0].message
+    assert "timer 't1' waits 0 s (the number written here)" in ds[1].message
+    assert "timer 't2' waits -1.5 s" in ds[2].message
+    assert "never to 0 or less" in (ds[3].help or "")
+
+
+def test_a_timeout_awaited_where_its_timer_cannot_be_running_is_an_error(rules: Path) -> None:
+    ds = diagnose(rules, "b", BASE.format(body="""  initial state a {
+    entry { start timer t after 2.0 }
+    on pedestrian -> c
+    on timeout t -> END
+  }
+  state c {
+    on timeout t -> END
+    on no_pedestrian -> END
+  }"""))
+    assert [where(d) for d in ds] == [("timer-not-running", 12, 16)]
+    assert "state 'c' waits for timer 't'" in ds[0].message
+    assert "started only in the entry of 'a'" in ds[0].message
+
+
+def test_a_timer_started_by_the_transition_or_in_a_parallel_branch_may_be_awaited(
+        rules: Path) -> None:
+    ds = diagnose(rules, "b", BASE.format(body="""  initial state a {
+    on pedestrian -> c { start timer t after 2.0 }
+    on no_pedestrian -> left, right
+  }
+  state c { on timeout t -> END }
+  state left {
+    entry { start timer p after 1.0 }
+    on timeout p -> left_done
+  }
+  state right { on timeout p -> right_done }
+  state left_done
+  state right_done
+  from left_done, right_done on immediately -> END"""))
+    assert [d.code for d in ds if d.severity == "error"] == []

@@ -586,6 +586,44 @@ def test_a_command_value_that_overflows_is_left_out_not_sent() -> None:
     assert any("could not be computed" in s.detail for s in h.statuses if s.kind == "error")
 
 
+def test_a_duration_a_parameter_makes_zero_or_less_is_refused_naming_value_and_origin(
+        shipped: Bundle) -> None:
+    with pytest.raises(ParamError) as err:
+        Engine(shipped.programs.values(), clock=lambda: 0.0,
+               params={"stop": {"end_timeout": -5}})
+    text = str(err.value)
+    assert "net 'selector': timer 'stop_deadline' waits -5 s (parameter stop.end_timeout = " \
+        "-5.0, set by the deployment as stop.end_timeout)" in text
+    assert "net 'stop': the deadline waits -5 s" in text
+    zero_default = make_net("z", ini("a"), place("a", StartTimer("t", Ref("param", "wait"))),
+                            trans("t", "a", "END", TimeoutTrigger("t")), place("END", end=True),
+                            params=(Param("wait", "float", 0.0),))
+    with pytest.raises(ParamError, match=r"parameter wait = 0.0, the net's default"):
+        Engine([zero_default], clock=lambda: 0.0)
+    Engine([zero_default], clock=lambda: 0.0, params={"z": {"wait": 2.0}})  # fixed by a deployment
+
+
+def test_a_net_file_with_a_literal_duration_of_zero_is_refused_before_it_runs() -> None:
+    net = make_net("z", ini("a"), place("a", StartTimer("t", Const(0.0))),
+                   trans("t", "a", "END", TimeoutTrigger("t")), place("END", end=True))
+    with pytest.raises(ProgramError, match=r"timer 't' waits 0 s \(the number in z.p.a\)"):
+        Engine([net], clock=lambda: 0.0)
+
+
+def test_a_duration_computed_to_zero_or_less_at_run_time_is_reported_and_expires_at_once() -> None:
+    net = make_net("c", ini("a"), place("a", StartTimer("t", Binary(
+        "-", Ref("event", "velocity", ("data",)), Const(5.0)))),
+        place("b"), trans("go", "ini", "a", MessageTrigger("velocity")),
+        trans("t", "a", "b", TimeoutTrigger("t")), forever=True)
+    h = Harness([dataclasses.replace(net, transitions=tuple(
+        t for t in net.transitions if t.name != "ini_timeout"))])
+    h.engine.request_run("c")
+    h.send(1.0, "/local_nav/velocity", data=2.0)
+    assert h.engine.marking("c") == [("b",)]
+    assert [s.detail for s in h.statuses if s.kind == "error"] == [
+        "timer 't': -3.0 s is not a positive duration; it expires at once"]
+
+
 def test_a_net_using_an_undeclared_name_is_refused_before_it_runs() -> None:
     bad = make_net("bad", ini("a"), place("a", publish("follow_path", data=Ref("param", "nope"))),
                    forever=True)

@@ -138,6 +138,18 @@ def test_parameter_overrides_that_do_not_fit_stop_the_start(tmp_path):
     assert out.returncode == 2 and "slow_speed" in out.stderr and "Traceback" not in out.stderr
 
 
+@pytest.mark.ros
+def test_a_duration_overridden_to_zero_stops_the_start_naming_it(tmp_path):
+    (tmp_path / "p.yaml").write_text("stop: {hold_time: 0}
+")
+    out = subprocess.run(dispatcher_argv(NETS, None, params=tmp_path / "p.yaml"), check=False,
+                         capture_output=True, text=True, timeout=120,
+                         env=ros_child_env())
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "timer 'safety' waits 0 s (parameter hold_time = 0.0, set by the deployment as " \
+        "stop.hold_time)" in out.stderr
+
+
 # --------------------------------------------------------------------------- sim time
 
 

@@ -208,6 +208,17 @@ def test_simulate_rejects_a_bad_scenario_or_params_with_exit_2(
     assert "Traceback" not in err
 
 
+def test_simulate_refuses_a_duration_set_to_zero_naming_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    params = tmp_path / "params.yaml"
+    params.write_text("stop: {hold_time: -0.5}\n")
+    ok = ROOT / "scenarios" / "stop_intersection.yaml"
+    assert main(["simulate", str(NETS), str(ok), "--params", str(params)]) == 2
+    err = capsys.readouterr().err
+    assert "timer 'safety' waits -0.5 s (parameter hold_time = -0.5, set by the deployment " \
+        "as stop.hold_time)" in err
+
+
 def test_a_deployment_params_file_changes_the_behaviour(tmp_path: Path, bundle: Bundle) -> None:
     # with the crosswalk activating only within 10 m, the report at 28 m starts nothing
     params = {"crosswalk": {"activation_distance": 10.0}}

@@ -513,6 +513,12 @@ class Engine:
             if isinstance(seconds, bool) or not isinstance(seconds, (int, float)):
                 self._status("error", inst, detail=f"timer {a.timer!r}: duration is not a number")
                 seconds = 0.0
+            elif not (math.isfinite(seconds) and seconds > 0):
+                # Computed at run time (literals and parameters are refused before): the
+                # timer expires at once, and the rule's author learns of it.
+                self._status("error", inst, detail=f"timer {a.timer!r}: {seconds!r} s is not a "
+                             "positive duration; it expires at once")
+                seconds = 0.0
             self._seq += 1
             deadline = self.now + max(0.0, float(seconds))
             inst.timers[a.timer] = (deadline, self._seq)

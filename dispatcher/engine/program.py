@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from dispatcher.engine.expr import ExprError, Fn, Value, compile_expr, event_refs
+from rulecore.messages import make
 from rulecore.netmodel import (
     Action,
     CancelTimer,
@@ -33,7 +34,10 @@ from rulecore.netmodel import (
     StartTimer,
     TimeoutTrigger,
     Transition,
+    durations,
+    positive_duration,
     refs_in,
+    static_seconds,
 )
 
 # An event binding as the engine shares it between nets: two nets that bind the same name to
@@ -242,6 +246,11 @@ def prepare(net: Net) -> Program:
                    for i, p in enumerate(net.places))
     if not any(p.initial for p in net.places):
         raise ProgramError("no place is initially marked")
+    for d in durations(net):
+        known = static_seconds(d.seconds, {})
+        if known is not None and not positive_duration(known[0]):
+            raise ProgramError(make("duration-not-positive", what=d.what, value=known[0],
+                                    origin=f"the number in {d.element}", also="").message)
     reads = _event_reads(net)
     bindings = {e.name: Binding(binding_key(e), e.name, e.topic, e.type, c.where(e),
                                 frozenset(reads.get(e.name, ())), e.ranges)
@@ -338,6 +347,7 @@ def resolve_params(progs: Mapping[str, Program],
     out: dict[str, dict[str, Value]] = {}
     for net, prog in progs.items():
         vals: dict[str, Value] = dict(prog.defaults)
+        set_by: dict[str, str] = {}
         for name, type_ in prog.param_types.items():
             behaviour, dot, short = name.partition(".")
             sources = [(behaviour, short)] if dot and prog.net.kind == "selector" else []
@@ -346,9 +356,29 @@ def resolve_params(progs: Mapping[str, Program],
                 given = overrides.get(src)
                 if isinstance(given, Mapping) and key in given:
                     vals[name] = _typed(given[key], type_, f"{src}.{key}", errors)
+                    set_by[name] = f"{src}.{key}"
+        errors += _bad_durations(prog.net, vals, set_by)
         out[net] = vals
     if errors:
         raise ParamError("; ".join(dict.fromkeys(errors)))
+    return out
+
+
+def _bad_durations(net: Net, values: dict[str, Value], set_by: dict[str, str]) -> list[str]:
+    """Durations that a parameter makes zero or less (or not finite), with where the value
+    came from: the deployment's parameters, or the net's default."""
+    out: list[str] = []
+    for d in durations(net):
+        known = static_seconds(d.seconds, values)
+        if known is None or not known[1] or positive_duration(known[0]):
+            continue
+        param = known[1]
+        origin = (f"parameter {param} = {values[param]!r}, set by the deployment as "
+                  f"{set_by[param]}") if param in set_by else \
+            f"parameter {param} = {values[param]!r}, the net's default"
+        out.append(f"net {net.name!r}: " + make(
+            "duration-not-positive", what=d.what, value=known[0], origin=origin,
+            also="").message)
     return out
 
 

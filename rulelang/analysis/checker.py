@@ -28,6 +28,9 @@ from rulecore.netmodel import (
     StartTimer,
     TimeoutTrigger,
     Transition,
+    durations,
+    positive_duration,
+    static_seconds,
 )
 from rulelang.analysis.guards import Context, conditions, context_for, solve
 from rulelang.analysis.properties import check_properties
@@ -172,6 +175,13 @@ def structural(net: Net, at: _At) -> list[Diagnostic]:
     for timer, (element, source) in started.items():
         if timer not in waited:
             out.append(at("timer-without-timeout", element, source, name=timer))
+    defaults = {p.name: p.default for p in net.params}
+    for d in durations(net):
+        known = static_seconds(d.seconds, defaults)
+        if known is not None and not positive_duration(known[0]):
+            origin = f"the default of parameter {known[1]!r}" if known[1] else "a number"
+            out.append(at("duration-not-positive", d.element, d.source, what=d.what,
+                          value=known[0], origin=origin, also=""))
     for i, t in enumerate(net.transitions):
         if isinstance(t.trigger, TimeoutTrigger) and t.trigger.timer not in started:
             out.append(at.transition("timer-never-started", i, name=t.trigger.timer))

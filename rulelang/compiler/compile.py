@@ -319,6 +319,11 @@ class _NetBuilder:
         self.used_commands: set[str] = set()
         self.started_timers: set[str] = {INI}
         self.awaited_timers: list[ast.Ident] = []
+        # Where each timer is started: in the entry of which states, or by a transition.
+        self.entry_timers: dict[str, set[str]] = {}
+        self.action_timers: set[str] = set()
+        self._entry_of: str | None = None  # the state whose entry is being lowered
+        self.timeouts: list[tuple[ast.Ident, tuple[str, ...]]] = []  # timer, source states
         self.transitions: list[nm.Transition] = []
         self.transition_names: set[str] = set()
 
@@ -362,8 +367,10 @@ class _NetBuilder:
                            entry=(nm.StartTimer(INI, nm.Const(self.start_delay)),),
                            source=_ref(b.name.span))]
         for s in b.states:
+            self._entry_of = s.name.name
             places.append(nm.Place(place_of[s.name.name], s.name.name,
                                    entry=self.actions(s.entry), source=_ref(s.name.span)))
+        self._entry_of = None
         initial = [s for s in b.states if s.initial] or b.states[:1]
         self._add_transition(f"{INI}_timeout", (place_of[INI],),
                              tuple(place_of[s.name.name] for s in initial),
@@ -392,6 +399,7 @@ class _NetBuilder:
                 self.sink.add(make("unknown-timer", timer.span, name=timer.name,
                                    hint=hint_for(timer.name, self.started_timers - {INI},
                                                  "timers")))
+        self._check_timers_running(place_of, places)
         activation = self.activation()
         properties = tuple(p for p in (self.prop(p, states, place_of) for p in b.properties)
                            if p is not None)
@@ -441,6 +449,8 @@ class _NetBuilder:
     def clause(self, sources: tuple[ast.Ident, ...], c: ast.OnClause,
                place_of: dict[str, str]) -> None:
         trigger, word = self.trigger(c)
+        if isinstance(c.trigger, ast.TimeoutTrig):
+            self.timeouts.append((c.trigger.timer, tuple(s.name for s in sources)))
         targets = []
         for t in c.targets:
             if t.name not in place_of or t.name == INI:
@@ -515,7 +525,13 @@ class _NetBuilder:
             return self.lowerer.set_var(a)
         if isinstance(a, ast.StartTimer):
             self.started_timers.add(a.timer.name)
-            return nm.StartTimer(a.timer.name, self.lowerer.seconds(a.seconds, "a timer"))
+            if self._entry_of is not None:
+                self.entry_timers.setdefault(a.timer.name, set()).add(self._entry_of)
+            else:
+                self.action_timers.add(a.timer.name)
+            seconds = self.lowerer.seconds(a.seconds, "a timer")
+            self.check_duration(f"timer {a.timer.name!r}", seconds, a.seconds.span)
+            return nm.StartTimer(a.timer.name, seconds)
         if isinstance(a, ast.CancelTimer):
             self.awaited_timers.append(a.timer)
             return nm.CancelTimer(a.timer.name)
@@ -531,6 +547,38 @@ class _NetBuilder:
             return nm.RunNet(a.net.name, args, a.mode)
         self._check_net(a.net)
         return nm.KillNet(a.net.name)
+
+    def check_duration(self, what: str, seconds: nm.Expr, span: Span) -> None:
+        """A literal or parameter default that is not a positive number of seconds."""
+        decls = {p.name.name: p for p in self.b.params}
+        known = nm.static_seconds(seconds, {n: p.value.value for n, p in decls.items()})
+        if known is None or nm.positive_duration(known[0]):
+            return
+        value, param = known
+        origin = "the number written here" if not param else \
+            f"the default of parameter {param!r}, at {decls[param].span}"
+        also = "" if not param else " (a deployment may override the default, never to 0 or less)"
+        self.sink.add(make("duration-not-positive", span, what=what, value=value, origin=origin,
+                           also=also))
+
+    def _check_timers_running(self, place_of: dict[str, str], places: list[nm.Place]) -> None:
+        """`on timeout T` in a state where T cannot be running: T is started only in the
+        entry of other states (a timer started in a state's entry is cancelled when that state
+        loses its token), none of which can be marked at the same time as this one."""
+        together = _marked_together(places, self.transitions)
+        for timer, sources in self.timeouts:
+            starts = self.entry_timers.get(timer.name, set())
+            if timer.name in self.action_timers or not starts or starts & set(sources):
+                continue  # started by a transition (it runs on), never started (reported), here
+            if together is None or any(
+                    frozenset((place_of[p], place_of[src])) in together
+                    for p in starts for src in sources if src in place_of):
+                continue  # a parallel branch may hold it (or the net is too big to tell)
+            where = ", ".join(repr(p) for p in sorted(starts))
+            self.sink.add(make(
+                "timer-not-running", timer.span, state=", ".join(sources), timer=timer.name,
+                why=f"it is started only in the entry of {where}, and cancelled when that "
+                    "state loses its token"))
 
     # ------------------------------------------------------------------ metadata
 
@@ -554,6 +602,8 @@ class _NetBuilder:
         guard = lowerer.guard(act.guard) if act.guard is not None else None
         deadline = lowerer.seconds(b.deadline, "a deadline") if b.deadline is not None \
             else nm.Const(DEFAULT_DEADLINE)
+        if b.deadline is not None:
+            self.check_duration("the deadline", deadline, b.deadline.span)
         args = list(lowerer.args(act.args))
         given = {a.name.name for a in act.args}
         event_type = self.iface.events[act.event.name].type
@@ -614,6 +664,37 @@ class _NetBuilder:
         left = self.formula(f.left, states, place_of)
         right = self.formula(f.right, states, place_of)
         return nm.StateAnd(left, right) if isinstance(f, ast.SfAnd) else nm.StateOr(left, right)
+
+
+MAX_TOGETHER_MARKINGS = 10_000  # skeleton markings explored before giving up (then: no error)
+
+
+def _marked_together(places: list[nm.Place],
+                     transitions: list[nm.Transition]) -> set[frozenset[str]] | None:
+    """Pairs of places that can hold a token at the same time, over the net's skeleton (every
+    transition may fire: guards and triggers ignored, so this over-approximates); None when
+    the skeleton has more than MAX_TOGETHER_MARKINGS markings. A net without forks marks one
+    place at a time, which is the common case and needs no exploration. (The checker's state
+    space is a later stage and cannot be used here; this is its tiny untimed cousin.)"""
+    if all(len(t.outputs) <= 1 for t in transitions) and \
+            sum(p.initial for p in places) <= 1:
+        return set()
+    start = frozenset(p.id for p in places if p.initial)
+    seen = {start}
+    todo = [start]
+    pairs: set[frozenset[str]] = set()
+    while todo:
+        marking = todo.pop()
+        pairs |= {frozenset((a, b)) for a in marking for b in marking if a != b}
+        for t in transitions:
+            if t.inputs and set(t.inputs) <= marking:
+                nxt = (marking - set(t.inputs)) | set(t.outputs)
+                if nxt not in seen:
+                    if len(seen) >= MAX_TOGETHER_MARKINGS:
+                        return None
+                    seen.add(nxt)
+                    todo.append(nxt)
+    return pairs
 
 
 def input_type(decl: ast.InputDecl, iface: Interface, sink: Sink) -> FieldType:
