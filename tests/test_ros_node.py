@@ -140,8 +140,7 @@ def test_parameter_overrides_that_do_not_fit_stop_the_start(tmp_path):
 
 @pytest.mark.ros
 def test_a_duration_overridden_to_zero_stops_the_start_naming_it(tmp_path):
-    (tmp_path / "p.yaml").write_text("stop: {hold_time: 0}
-")
+    (tmp_path / "p.yaml").write_text("stop: {hold_time: 0}\n")
     out = subprocess.run(dispatcher_argv(NETS, None, params=tmp_path / "p.yaml"), check=False,
                          capture_output=True, text=True, timeout=120,
                          env=ros_child_env())
