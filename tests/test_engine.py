@@ -211,8 +211,10 @@ def test_an_immediate_transition_waiting_on_a_value_fires_when_the_value_arrives
     assert h.engine.marking("imm") == [("stopped",)]
 
 
-def test_a_zero_timer_fires_in_the_same_step() -> None:
-    net = make_net("z", ini("a"), place("a", StartTimer("t", Const(0.0))), place("b"),
+def test_a_timer_computed_to_zero_fires_in_the_same_step() -> None:
+    """(A literal 0 is refused before the net runs; see the timing tests below.)"""
+    zero = Binary("-", Const(1.0), Const(1.0))
+    net = make_net("z", ini("a"), place("a", StartTimer("t", zero)), place("b"),
                    trans("t", "a", "b", TimeoutTrigger("t")), forever=True)
     h = Harness([net])
     h.engine.request_run("z")
