@@ -4,14 +4,14 @@ import car
 
 behaviour crosswalk {
   doc "Slow down near a crosswalk; stop in front of it while a pedestrian is crossing."
-  activate on next_element when next_element.kind == "crosswalk" and next_element.distance < activation_distance
+  activate on next_element when next_element.kind == "crosswalk" and next_element.distance <= activation_distance
   priority 50
   deadline end_timeout
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0   # m: the selector starts this behaviour within it
-  param close_distance = 15.0        # m: slow down from here on
+  param activation_distance = 30.0   # m: the selector starts this behaviour within it (30 m included)
+  param close_distance = 15.0        # m: slow down from here on (at 15 m already)
   param slow_speed = 3.0             # m/s near the crosswalk
   param confirm_timeout = 2.0        # s to wait for the monitors' first report
   param end_timeout = 90.0           # s the selector waits for END before killing it
@@ -31,7 +31,7 @@ behaviour crosswalk {
 
   state follow_path {
     on pedestrian -> stop
-    on pose when distance(pose, element.position) < close_distance -> reduce_speed
+    on pose when distance(pose, element.position) <= close_distance -> reduce_speed
     on element_passed when element_passed.id == element.id -> END
   }
 

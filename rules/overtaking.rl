@@ -9,10 +9,11 @@ behaviour overtaking {
   deadline end_timeout
 
   param desired_speed = 9.0          # m/s the car would drive
-  param min_speed_gain = 2.0         # m/s: slower than desired by this much is worth passing
-  param min_free_distance = 150.0    # m of clear left lane needed
-  param min_zone_distance = 250.0    # m of legal zone needed to start
-  param return_margin = 80.0         # m of legal zone left when the car must head back
+  param min_speed_gain = 2.0         # m/s: slower than desired by more than this is worth passing
+                                     # (exactly this much is not: a risky manoeuvre starts only past the bound)
+  param min_free_distance = 150.0    # m of clear left lane needed (150 m is enough)
+  param min_zone_distance = 250.0    # m of legal zone needed to start (250 m is enough)
+  param return_margin = 80.0         # m of legal zone left when the car must head back (at 80 m already)
   param overtaking_speed = 11.0      # m/s while passing
   param wait_timeout = 20.0          # s to wait for the conditions
   param end_timeout = 90.0           # s
@@ -46,7 +47,7 @@ behaviour overtaking {
     }
     on safe_merge -> return_right as passed
     on left_lane when not left_lane.clear -> return_right as lane_closing
-    on overtaking_zone when overtaking_zone.data < return_margin -> return_right as zone_ending
+    on overtaking_zone when overtaking_zone.data <= return_margin -> return_right as zone_ending
   }
 
   state return_right {

@@ -4,15 +4,15 @@ import car
 
 behaviour roundabout {
   doc "Approach slowly, yield to circulating traffic at the entry line, enter on a gap."
-  activate on next_element when next_element.kind == "roundabout" and next_element.distance < activation_distance
+  activate on next_element when next_element.kind == "roundabout" and next_element.distance <= activation_distance
   priority 55
   deadline end_timeout
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0   # m
+  param activation_distance = 30.0   # m: within it, 30 m included
   param approach_speed = 4.0         # m/s on the approach
-  param entry_distance = 8.0         # m before the line the gap must be known
+  param entry_distance = 8.0         # m before the line the gap must be known (at 8 m already)
   param entry_speed = 3.0            # m/s entering and inside
   param confirm_timeout = 2.0        # s for a report at the line
   param end_timeout = 120.0          # s
@@ -24,7 +24,7 @@ behaviour roundabout {
       send reduce_speed(data = approach_speed)
       send watch(monitor = "roundabout", enable = true, element_id = element.id, position = element.position)
     }
-    on next_element when next_element.id == element.id and next_element.distance < entry_distance -> yield_entry as near_line
+    on next_element when next_element.id == element.id and next_element.distance <= entry_distance -> yield_entry as near_line
   }
 
   state yield_entry {

@@ -4,14 +4,14 @@ import car
 
 behaviour stop {
   doc "Full stop at the line, held at least one second, then cross when the intersection is clear."
-  activate on next_element when next_element.kind == "stop" and next_element.distance < activation_distance
+  activate on next_element when next_element.kind == "stop" and next_element.distance <= activation_distance
   priority 60
   deadline end_timeout
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0   # m
-  param stopped_speed = 0.05         # m/s: at or below this the car has stopped
+  param activation_distance = 30.0   # m: "a stop sign at 30 m" starts it (inclusive)
+  param stopped_speed = 0.05         # m/s: at or below this the car has stopped (above: rolling)
   param hold_time = 1.0              # s of full stop before the intersection is checked
   param crossing_speed = 3.0         # m/s through the intersection
   param end_timeout = 120.0          # s the selector waits for END

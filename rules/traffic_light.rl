@@ -4,13 +4,13 @@ import car
 
 behaviour traffic_light {
   doc "Stop for red, unknown or missing readings; go on green; on amber stop only if there is room to."
-  activate on next_element when next_element.kind == "traffic_light" and next_element.distance < activation_distance
+  activate on next_element when next_element.kind == "traffic_light" and next_element.distance <= activation_distance
   priority 70
   deadline end_timeout
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 40.0   # m
+  param activation_distance = 40.0   # m: within it, 40 m included
   param reading_timeout = 2.0        # s without a reading means stop
   param comfortable_decel = 3.0      # m/s^2 the car may brake with on amber
   param decide_timeout = 0.5         # s to learn the speed on amber; none: stop
@@ -31,7 +31,8 @@ behaviour traffic_light {
     on amber_light -> amber
   }
 
-  # Room to stop: the distance to the line covers v^2 / (2 a) at the current speed.
+  # Room to stop: the distance to the line covers v^2 / (2 a) at the current speed. Exactly
+  # enough room counts as room (stop at the line); the two guards are complements.
   state amber {
     entry { start timer decide after decide_timeout }
     on immediately when amber_light.distance >= velocity.data * velocity.data / (2.0 * comfortable_decel) -> stop as safe_stop

@@ -4,14 +4,14 @@ import car
 
 behaviour yield {
   doc "Give way: slow near the line, stop only while merging is not safe."
-  activate on next_element when next_element.kind == "yield" and next_element.distance < activation_distance
+  activate on next_element when next_element.kind == "yield" and next_element.distance <= activation_distance
   priority 40
   deadline end_timeout
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0   # m
-  param close_distance = 10.0        # m: "yieldClose", slow down from here
+  param activation_distance = 30.0   # m: within it, 30 m included
+  param close_distance = 10.0        # m: "yieldClose", slow down from here (10 m included)
   param slow_speed = 3.0             # m/s near the line
   param confirm_timeout = 3.0        # s for the monitors' first report
   param end_timeout = 120.0          # s
@@ -30,7 +30,7 @@ behaviour yield {
 
   state follow_path {
     on not_safe_merge -> stop
-    on next_element when next_element.id == element.id and next_element.distance < close_distance -> slow as yield_close
+    on next_element when next_element.id == element.id and next_element.distance <= close_distance -> slow as yield_close
     on element_passed when element_passed.id == element.id -> END as passed
   }
 

@@ -94,7 +94,7 @@ def test_the_crosswalk_net_is_the_papers_figure_6(shipped: CompileResult) -> Non
     assert nm.StartTimer("confirm", nm.Ref("param", "confirm_timeout")) in watch.entry
     close = net.transition(nm.transition_id("crosswalk", "follow_path_pose"))
     assert close.trigger.guard == nm.Binary(
-        "<", nm.Call("distance", (nm.Ref("event", "pose"), nm.Ref("input", "element",
+        "<=", nm.Call("distance", (nm.Ref("event", "pose"), nm.Ref("input", "element",
                                                                  ("position",)))),
         nm.Ref("param", "close_distance"))
 
@@ -235,7 +235,7 @@ def test_the_selector_is_generated_from_the_activations(shipped: CompileResult) 
     stop = net.transition(nm.transition_id("selector", "activate_stop")).trigger
     assert stop == nm.MessageTrigger("next_element", nm.Binary(
         "and", nm.Binary("==", nm.Ref("event", "next_element", ("kind",)), nm.Const("stop")),
-        nm.Binary("<", nm.Ref("event", "next_element", ("distance",)),
+        nm.Binary("<=", nm.Ref("event", "next_element", ("distance",)),
                   nm.Ref("param", "stop.activation_distance"))))
     run_stop = net.place(nm.place_id("selector", "run_stop"))
     assert nm.RunNet("stop", (("element", nm.Ref("event", "next_element")),)) in run_stop.entry

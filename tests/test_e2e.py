@@ -184,16 +184,17 @@ def test_no_forbidden_command_arrives_inside_the_scenarios_quiet_windows(paper_r
         assert bad == [], f"{window.line}: {bad}"
 
 
-def test_the_dispatcher_subscribes_to_a_behaviours_topics_only_while_it_runs(stop_run):
+def test_the_dispatcher_hears_every_topic_of_its_bundle_from_the_start(stop_run):
+    """Subscribed when the bundle loads, not when a behaviour starts (no report right after a
+    start is lost to discovery), and kept when the behaviours end."""
     samples = stop_run.report["subscriptions"]
     assert samples, "the graph was sampled"
-    # /local_nav/velocity is bound only by the stop behaviour: subscribed while it ran...
-    assert any("/local_nav/velocity" in s for s in samples)
-    assert "/local_nav/velocity" not in samples[0]
-    # ...and gone once it ended (the last samples: crosswalk over, selector waiting).
-    assert "/local_nav/velocity" not in samples[-1]
+    # /local_nav/velocity is bound only by the stop behaviour: heard before it ran...
+    assert samples[0].get("/local_nav/velocity") == "std_msgs/msg/Float64"
+    # ...and still after every behaviour ended (the last samples: the selector waiting).
+    assert samples[-1]["/local_nav/velocity"] == "std_msgs/msg/Float64"
     assert samples[-1]["/map_manager/next_element"] == M + "RegulatoryElement"
-    assert "/event_monitor/pedestrian" not in samples[-1]  # the crosswalk ended too
+    assert samples[-1]["/event_monitor/pedestrian"] == "std_msgs/msg/Bool"
 
 
 # --------------------------------------------------------------------------- bad input

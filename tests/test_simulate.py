@@ -225,3 +225,133 @@ def test_a_deployment_params_file_changes_the_behaviour(tmp_path: Path, bundle: 
     result = play(bundle, str(ROOT / "scenarios" / "crosswalk_pedestrians.yaml"), params=params)
     assert not result.passed
     assert not any(r["kind"] == "status" and r["net"] == "crosswalk" for r in result.records)
+
+
+# --------------------------------------------------------------------------- boundaries
+# Issue 11, point 5: every shipped activation and threshold is decided at its bound as the
+# traffic rule says it ("a stop sign at 30 m" starts the stop behaviour). Each case is played
+# at the bound and just past it, on the shipped nets; the bound is read from the net's
+# parameter, not written here, so a changed default is tested at its new value.
+
+START = [{"at": 0.5, "topic": "/user_gui/go_to_point",
+          "data": {"header": {"frame_id": "map"},
+                   "pose": {"position": {"x": 300.0, "y": 0.0, "z": 0.0}}}},
+         {"at": 1.0, "topic": "/user_gui/start"}]
+AT_50 = {"x": 50.0, "y": 0.0, "z": 0.0}
+EPS_M = 0.01  # just past a bound
+
+
+def drive(bundle: Bundle, *steps: dict[str, Any]) -> Result:
+    return play(bundle, {"name": "boundary", "until": 15, "steps": START + list(steps)})
+
+
+def default(bundle: Bundle, net: str, param: str) -> float:
+    value = bundle.programs[net].defaults[param]
+    assert isinstance(value, float)
+    return value
+
+
+def element(kind: str, distance: float, id_: int = 9) -> dict[str, Any]:
+    return {"at": 3.0, "topic": "/map_manager/next_element",
+            "data": {"kind": kind, "id": id_, "distance": distance, "position": AT_50}}
+
+
+@pytest.mark.parametrize("kind", ["crosswalk", "stop", "yield", "roundabout", "traffic_light"])
+@pytest.mark.parametrize("past", [False, True], ids=["at", "past"])
+def test_an_element_exactly_at_the_activation_distance_activates_just_past_it_does_not(
+        bundle: Bundle, kind: str, past: bool) -> None:
+    bound = default(bundle, kind, "activation_distance")
+    result = drive(bundle, element(kind, bound + (EPS_M if past else 0.0)),
+                   {"expect_marking": {"at": 3.0, "net": "selector",
+                                       "marking": ["select" if past else f"run_{kind}"]}})
+    assert result.passed, result.failures
+
+
+@pytest.mark.parametrize("past", [False, True], ids=["at", "past"])
+def test_a_car_ahead_exactly_min_speed_gain_slower_is_not_overtaken(
+        bundle: Bundle, past: bool) -> None:
+    """The one exclusive activation: a risky manoeuvre starts only beyond its bound."""
+    bound = default(bundle, "overtaking", "desired_speed") - default(
+        bundle, "overtaking", "min_speed_gain")
+    result = drive(bundle, {"at": 3.0, "topic": "/event_monitor/front_car_speed",
+                            "data": {"data": bound - (EPS_M if past else 0.0)}},
+                   {"expect_marking": {"at": 3.0, "net": "selector",
+                                       "marking": ["run_overtaking" if past else "select"]}})
+    assert result.passed, result.failures
+
+
+def marked(net: str, at: float, state: str) -> dict[str, Any]:
+    return {"expect_marking": {"at": at, "net": net, "marking": [state]}}
+
+
+@pytest.mark.parametrize("past", [False, True], ids=["at", "past"])
+def test_the_crosswalk_slows_down_from_exactly_its_close_distance(
+        bundle: Bundle, past: bool) -> None:
+    bound = default(bundle, "crosswalk", "close_distance")
+    x = AT_50["x"] - bound - (EPS_M if past else 0.0)
+    result = drive(bundle, element("crosswalk", 25.0),
+                   {"at": 4.0, "topic": "/event_monitor/pedestrian", "data": {"data": False}},
+                   {"at": 5.0, "topic": "/localization/pose", "data": {
+                       "header": {"frame_id": "map"},
+                       "pose": {"position": {"x": x, "y": 0.0, "z": 0.0}}}},
+                   marked("crosswalk", 5.0, "follow_path" if past else "reduce_speed"))
+    assert result.passed, result.failures
+
+
+@pytest.mark.parametrize(("kind", "param", "before", "after", "setup"), [
+    ("yield", "close_distance", "follow_path", "slow",
+     [{"at": 4.0, "topic": "/event_monitor/merge", "data": {"data": True}}]),
+    ("roundabout", "entry_distance", "approach", "yield_entry", []),
+])
+@pytest.mark.parametrize("past", [False, True], ids=["at", "past"])
+def test_the_line_thresholds_hold_at_their_bound(
+        bundle: Bundle, kind: str, param: str, before: str, after: str,
+        setup: list[dict[str, Any]], past: bool) -> None:
+    bound = default(bundle, kind, param)
+    near = element(kind, bound + (EPS_M if past else 0.0))
+    near["at"] = 5.0
+    result = drive(bundle, element(kind, 25.0), *setup, near,
+                   marked(kind, 5.0, before if past else after))
+    assert result.passed, result.failures
+
+
+@pytest.mark.parametrize("past", [False, True], ids=["at", "past"])
+def test_a_speed_exactly_at_stopped_speed_is_a_full_stop(bundle: Bundle, past: bool) -> None:
+    bound = default(bundle, "stop", "stopped_speed")
+    result = drive(bundle, element("stop", 20.0),
+                   {"at": 5.0, "topic": "/local_nav/velocity",
+                    "data": {"data": bound + (0.001 if past else 0.0)}},
+                   marked("stop", 5.0, "stop" if past else "wait_for_safety"))
+    assert result.passed, result.failures
+
+
+@pytest.mark.parametrize("past", [False, True], ids=["at", "past"])
+def test_amber_with_exactly_the_room_to_stop_stops(bundle: Bundle, past: bool) -> None:
+    speed = 12.0
+    room = speed * speed / (2.0 * default(bundle, "traffic_light", "comfortable_decel"))
+    result = drive(bundle, element("traffic_light", 35.0),
+                   {"at": 4.0, "topic": "/local_nav/velocity", "data": {"data": speed}},
+                   {"at": 5.0, "topic": "/event_monitor/traffic_light",
+                    "data": {"element_id": 9, "color": "amber",
+                             "distance": room - (EPS_M if past else 0.0)}},
+                   marked("traffic_light", 5.0, "follow_path" if past else "stop"))
+    assert result.passed, result.failures
+
+
+@pytest.mark.parametrize("past", [False, True], ids=["at", "past"])
+def test_overtaking_heads_back_at_exactly_the_return_margin(bundle: Bundle, past: bool) -> None:
+    ot = "overtaking"
+    margin = default(bundle, ot, "return_margin")
+    result = drive(
+        bundle,
+        {"at": 3.0, "topic": "/event_monitor/front_car_speed", "data": {"data": 4.0}},
+        {"at": 3.5, "topic": "/map_manager/overtaking_allowed_distance",
+         "data": {"data": default(bundle, ot, "min_zone_distance")}},
+        {"at": 4.0, "topic": "/event_monitor/left_lane",
+         "data": {"clear": True, "free_distance": default(bundle, ot, "min_free_distance")}},
+        marked(ot, 4.0, "switch_left"),  # both "at least" bounds are met exactly
+        {"at": 5.0, "topic": "/local_nav/lane_switched", "data": {"data": "left"}},
+        {"at": 6.0, "topic": "/map_manager/overtaking_allowed_distance",
+         "data": {"data": margin + (EPS_M if past else 0.0)}},
+        marked(ot, 6.0, "overtaking" if past else "return_right"))
+    assert result.passed, result.failures
