@@ -46,6 +46,10 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                     "add a transition `-> END`, or declare the net `forever`"),
     "forever-with-end": ("error", "{name!r} is declared forever but has transitions to END",
                          None),
+    "system-property-kind": ("error", "property {name!r} is in an interface, so it speaks of the "
+                             "whole executive: only `never send COMMAND after EVENTS until "
+                             "EVENTS` is supported there", "state properties go in the "
+                             "behaviour or task whose states they name"),
     "finally-on-forever": ("error", "{name!r} is declared forever, so its `finally` never runs",
                            None),
     "end-is-reserved": ("error", "END is the end place and cannot be declared as a state", None),
@@ -101,6 +105,16 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "guard-never-true": ("error", "transition {name!r} can never fire: no values make its "
                          "guard (with its event's filter) true", "the conditions contradict "
                          "each other; fix the comparison"),
+    "system-property-violated": ("error", "system property {name!r} fails: {why}",
+                                 "the witness is net/transition firings across the nets; the "
+                                 "notes tell the steps from outside (messages, timeouts)"),
+    "system-state-limit": ("error", "the composed system has more than {limit} states, or "
+                           "more instances at once than the model follows; it was not fully "
+                           "checked", None),
+    "scenario-written": ("note", "the counterexample of {name!r} is in {file}",
+                         "`rulelang simulate NETS {file}` replays it to the violation"),
+    "scenario-not-written": ("note", "no scenario for the counterexample of {name!r}: {why}",
+                             None),
     "tokens-at-end": ("error", "END is reached in marking {marking} with {places} still marked: "
                       "the instance ends there and drops those tokens",
                       "join the branches of the fork before END (`from a, b on ...`)"),

@@ -67,4 +67,11 @@ interface car {
     command user_error : std_msgs/msg/String on /user_gui/error
     command user_info : std_msgs/msg/String on /user_gui/info
   }
+
+  # Properties of the whole executive (start task, selector and behaviours composed; checked
+  # by `rulelang check`, docs/checker.md). Besides these, the checker always proves that at
+  # most one behaviour runs at a time and that each runs under a deadline that kills it and
+  # tells the user.
+  property stop_means_stop: never send follow_path after stop_button until start_button
+  property manual_means_manual: never send follow_path after manual_drive until start_button
 }

@@ -35,6 +35,7 @@ from rulecore.netmodel import (
 from rulelang.analysis.guards import Context, conditions, context_for, solve
 from rulelang.analysis.properties import check_properties
 from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS, StateSpace, explore
+from rulelang.analysis.system import SystemResult, check_system
 
 # The conflict scan visits every marking for each candidate pair; above this many markings it
 # is skipped, and a `conflicts-unchecked` note says so (never silently).
@@ -123,6 +124,38 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
     for pkg in sorted(types.unavailable):
         result.diagnostics.append(messages.make("binding-unchecked", package=pkg))
     return result
+
+
+# --------------------------------------------------------------------------- the system
+
+
+def system_roots(nets: list[Net]) -> list[str]:
+    """The nets the dispatcher starts: tasks no other net runs (the manifest's start)."""
+    run = {a.net for n in nets for a, _, _ in _actions(n) if isinstance(a, RunNet)}
+    return [n.name for n in nets if n.kind == "task" and n.name not in run]
+
+
+def check_whole_system(nets: list[Net], properties: list[Any],
+                       max_states: int = DEFAULT_MAX_MARKINGS
+                       ) -> tuple[list[Diagnostic], SystemResult | None]:
+    """The composed executive (rulelang.analysis.system) with its built-in properties and the
+    interface's, as findings; None when there is no selector to compose."""
+    if not any(n.kind == "selector" for n in nets) or not system_roots(nets):
+        return [], None
+    res = check_system(nets, system_roots(nets), properties, max_states)
+    by_name = {n.name: n for n in nets}
+    out: list[Diagnostic] = []
+    for v in res.violations:
+        src = v.source.source if v.source is not None else None
+        target = by_name.get(v.behaviour)
+        if src is None and target is not None:
+            src = target.activation.source if target.activation else target.source
+        out.append(messages.make("system-property-violated", span_of(src),
+                                 net=v.behaviour or "system", element=None,
+                                 witness=v.witness(), notes=v.story(), name=v.prop, why=v.why))
+    if not res.complete:
+        out.append(messages.make("system-state-limit", None, net="system", limit=max_states))
+    return out, res
 
 
 # --------------------------------------------------------------------------- structure

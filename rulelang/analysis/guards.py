@@ -85,6 +85,8 @@ class Answer:
     sat: bool
     proved: bool
     witness: tuple[str, ...] = ()
+    # The same values by variable: (("msg", topic, path) | ("param", name, ()) | ..., value).
+    values: tuple[tuple[tuple[object, ...], Scalar], ...] = ()
 
     def witness_text(self) -> str:
         return ", ".join(self.witness)
@@ -269,6 +271,18 @@ def _show(v: z3.ExprRef) -> str:
     return str(v)
 
 
+def _python(v: z3.ExprRef) -> Scalar | None:
+    if z3.is_true(v) or z3.is_false(v):
+        return bool(z3.is_true(v))
+    if isinstance(v, z3.RatNumRef):
+        return float(v.as_fraction())
+    if isinstance(v, z3.AlgebraicNumRef):
+        return float(v.approx(9).as_fraction())
+    if z3.is_string_value(v):
+        return str(v.as_string())
+    return None
+
+
 def _trivial(conds: Iterable[Cond]) -> bool:
     return all(c.expr is None for c in conds)
 
@@ -365,13 +379,18 @@ def solve(conds: list[Cond], ctx: Context, *, fast: bool = True) -> Answer:
         return Answer(True, False)
     model = solver.model()
     shown = []
+    values: list[tuple[tuple[object, ...], Scalar]] = []
+    for key, (v, _, _) in tr.vars.items():
+        py = _python(model.eval(v, model_completion=True))
+        if py is not None:
+            values.append((key, py))
     for v, _, name in sorted(tr.vars.values(), key=lambda x: x[2]):
         value = _show(model.eval(v, model_completion=True))
         if name in ctx.defaults:
             default = ctx.defaults[name]
             value += f" (default {str(default).lower() if isinstance(default, bool) else default!r})"
         shown.append(f"{name} = {value}")
-    return Answer(True, True, tuple(shown))
+    return Answer(True, True, tuple(shown), tuple(values))
 
 
 def may_both_hold(conds: list[Cond], ctx: Context) -> bool:

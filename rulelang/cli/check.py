@@ -19,9 +19,17 @@ from rulecore.messages import make
 from rulecore.netmodel import Net
 from rulecore.pnml import PnmlError, read_limited, read_pnml
 from rulecore.schemas import Schemas
-from rulelang.analysis.checker import CheckResult, NetStats, check_nets, span_of
+from rulelang.analysis.checker import (
+    CheckResult,
+    NetStats,
+    check_nets,
+    check_whole_system,
+    span_of,
+)
 from rulelang.analysis.sarif import build_sarif
+from rulelang.analysis.scenarios import scenario_of
 from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS
+from rulelang.analysis.system import SystemResult
 
 _IO_CODES = ("io-error", "no-rules", "no-input")
 
@@ -38,6 +46,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--max-markings", type=_positive, default=DEFAULT_MAX_MARKINGS,
                    metavar="N", help="stop exploring a net after N markings "
                                      f"(default {DEFAULT_MAX_MARKINGS})")
+    p.add_argument("--scenarios", type=Path, metavar="DIR",
+                   help="write each counterexample of a system property as a scenario file "
+                        "that `rulelang simulate` replays to the same violation")
     p.set_defaults(func=run)
 
 
@@ -63,6 +74,7 @@ class Loaded:
     # The message schemas the compiler used (with the interface's `messages from` folders),
     # so the checker judges field paths by the same definitions.
     schemas: Schemas = field(default_factory=lambda: Schemas(search_installed=True))
+    properties: list[Any] = field(default_factory=list)  # the interface's system properties
 
 
 def _split(paths: list[Path], loaded: Loaded) -> tuple[list[Path], list[Path]]:
@@ -102,6 +114,7 @@ def _compile(paths: list[Path], loaded: Loaded) -> None:
     loaded.diagnostics += result.diagnostics
     loaded.sources.update(result.sources)
     loaded.nets += result.nets
+    loaded.properties += result.interface.properties
     loaded.diagnostics += _unused_declarations(result.nets, result.interface)
     loaded.schemas = result.interface.schemas
     loaded.schemas.search_installed = True
@@ -181,6 +194,23 @@ def _render(loaded: Loaded, result: CheckResult, args: argparse.Namespace) -> st
     return text
 
 
+def write_scenarios(system: SystemResult, folder: Path) -> list[Diagnostic]:
+    """One scenario file per counterexample (notes say where, or why one cannot be)."""
+    import yaml
+
+    out = []
+    folder.mkdir(parents=True, exist_ok=True)
+    for v in system.violations:
+        doc, why = scenario_of(v, system)
+        if doc is None:
+            out.append(make("scenario-not-written", None, name=v.prop, why=why))
+            continue
+        path = folder / f"counterexample_{v.prop}.yaml"
+        path.write_text(yaml.safe_dump(doc, sort_keys=False))
+        out.append(make("scenario-written", None, name=v.prop, file=str(path)))
+    return out
+
+
 def stats_table(stats: list[NetStats]) -> str:
     rows = [f"{'net':<20} {'places':>6} {'trans':>6} {'markings':>9} {'edges':>9} {'ms':>8}"]
     rows += [f"{s.net:<20} {s.places:>6} {s.transitions:>6} {s.reachable_markings:>9} "
@@ -192,6 +222,14 @@ def run(args: argparse.Namespace) -> int:
     loaded = load(args.paths)
     result = check_nets(loaded.nets, max_markings=args.max_markings,
                         types=MessageTypes(loaded.schemas))
+    found, system = check_whole_system(loaded.nets, loaded.properties, args.max_markings)
+    result.diagnostics += found
+    if system is not None:
+        result.stats.append(NetStats("system", sum(len(n.places) for n in loaded.nets),
+                                     sum(len(n.transitions) for n in loaded.nets),
+                                     system.states, system.edges, system.seconds))
+        if args.scenarios is not None:
+            result.diagnostics += write_scenarios(system, args.scenarios)
     print(_render(loaded, result, args))
     diags = loaded.diagnostics + result.diagnostics
     if any(d.code in _IO_CODES for d in diags):

@@ -175,7 +175,35 @@ def _build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Int
             lowerer = Lowerer(Scope(iface, own_event=ev.name.name), sink)
             iface.events[ev.name.name] = dataclasses.replace(
                 binding, where=lowerer.guard(ev.where))
+    for unit in {id(u): u for u, _ in decls}.values():  # an interface imported by many files
+        for decl in unit.properties:
+            prop = _system_property(decl, iface, sink)
+            if prop is not None:
+                iface.properties.append(prop)
     return iface
+
+
+def _system_property(p: ast.PropertyDecl, iface: Interface, sink: Sink
+                     ) -> nm.NeverSendAfter | None:
+    """A property declared in the interface: of the whole executive, so it speaks of events and
+    commands (every net's), not of one net's states."""
+    if not isinstance(p, ast.NeverSendProp):
+        sink.add(make("system-property-kind", p.span, name=p.name.name))
+        return None
+    ok = True
+    if p.command.name not in iface.commands:
+        ok = False
+        sink.add(make("unknown-command", p.command.span, name=p.command.name,
+                      hint=hint_for(p.command.name, list(iface.commands), "commands")))
+    for ev in (*p.after, *p.until):
+        if ev.name not in iface.events:
+            ok = False
+            sink.add(make("unknown-event", ev.span, name=ev.name,
+                          hint=hint_for(ev.name, list(iface.events), "events")))
+    if not ok:
+        return None
+    return nm.NeverSendAfter(p.name.name, p.command.name, tuple(e.name for e in p.after),
+                             tuple(e.name for e in p.until), _ref(p.span))
 
 
 def _check_topic_qos(iface: Interface, sink: Sink) -> None:

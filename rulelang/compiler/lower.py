@@ -58,6 +58,9 @@ class Interface:
     events: dict[str, nm.EventBinding] = field(default_factory=dict)
     commands: dict[str, nm.CommandBinding] = field(default_factory=dict)
     schemas: Schemas = field(default_factory=Schemas)
+    # Properties of the whole executive, declared in the interface (checked on the composed
+    # system by rulelang.analysis.system).
+    properties: list[nm.Property] = field(default_factory=list)
 
 
 @dataclass

@@ -367,6 +367,8 @@ class Interface:
     events: tuple[EventDecl, ...]
     commands: tuple[CommandDecl, ...]
     span: Span
+    # Properties of the whole executive (start task, selector and behaviours together).
+    properties: tuple[PropertyDecl, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

@@ -243,8 +243,10 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
             if isinstance(item, tuple):
                 events += [d for d in item if isinstance(d, ast.EventDecl)]
                 commands += [d for d in item if isinstance(d, ast.CommandDecl)]
+        props = tuple(i for i in items
+                      if isinstance(i, (ast.NeverProp, ast.NeverSendProp, ast.LeadsToProp)))
         return ast.Interface(self._ident(name), sources, tuple(events), tuple(commands),
-                             self._span(meta))
+                             self._span(meta), props)
 
     def messages_from(self, meta: Meta, path: Token) -> ast.String:
         return ast.String(_unquote(str(path)), _token_span(self.file, path))
