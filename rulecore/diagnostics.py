@@ -102,6 +102,20 @@ def did_you_mean(word: str, candidates: Iterable[str]) -> str | None:
 # --------------------------------------------------------------------------- rendering
 
 
+def source_root(path: Path) -> Path:
+    """The rules root of a rule (or net) file: the folder holding its folder (for
+    `rules/stop.rl`, the project). Every path the tools write is relative to it."""
+    return path.resolve().parent.parent
+
+
+def source_name(path: Path) -> str:
+    """How every output names a rule or net file: relative to its rules root
+    (`rules/stop.rl`), the same from any working folder, so PNML, manifests, hashes, bundle
+    versions and SARIF do not depend on where a command ran."""
+    resolved = path.resolve()
+    return f"{resolved.parent.name}/{resolved.name}" if resolved.parent.name else resolved.name
+
+
 class SourceCache:
     """Reads each source file once, for excerpts."""
 

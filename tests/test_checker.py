@@ -450,7 +450,7 @@ def test_json_output_lists_findings_and_optional_stats(capsys: pytest.CaptureFix
     _, out = run_cli(capsys, "--format", "json", str(NETS / "two_tokens.pnml"))
     finding, _at_end = json.loads(out)
     assert {"code", "severity", "net", "message", "location", "witness"} <= set(finding)
-    assert finding["location"] == {"file": str(NETS / "two_tokens.pnml"), "net": "two_tokens",
+    assert finding["location"] == {"file": "nets/two_tokens.pnml", "net": "two_tokens",
                                    "element": "right_done"}
     assert finding["witness"] == ["fork", "left_done", "right_done"]
     _, out = run_cli(capsys, "--format", "json", "--stats", str(NETS / "clean.pnml"),

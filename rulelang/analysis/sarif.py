@@ -20,6 +20,11 @@ from rulecore.messages import MESSAGES
 from rulecore.netmodel import Net
 
 SCHEMA = "https://json.schemastore.org/sarif-2.1.0.json"
+# Artifact URIs are relative to their rules root (rulecore.diagnostics.source_name), named by
+# a base id (SRCROOT, SRCROOT2, ... one per root); the run's originalUriBaseIds says where
+# each root is.
+URI_BASE = "SRCROOT"
+Bases = dict[str, str]  # artifact name -> its base id
 _LEVEL = {"error": "error", "warning": "warning", "note": "note"}
 
 
@@ -55,17 +60,22 @@ def _rule(code: str, uri: str | None) -> dict[str, Any]:
     return rule
 
 
+def _artifact(name: str, bases: Bases) -> dict[str, Any]:
+    base = bases.get(name)
+    return {"uri": name, "uriBaseId": base} if base else {"uri": name}
+
+
 def _location(span: Span | None, net: str | None, element: str | None,
-              files: dict[str, str]) -> dict[str, Any]:
+              files: dict[str, str], bases: Bases) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if span is not None:
         out["physicalLocation"] = {
-            "artifactLocation": {"uri": span.file},
+            "artifactLocation": _artifact(span.file, bases),
             "region": {"startLine": span.line, "startColumn": span.col,
                        "endLine": span.end_line, "endColumn": span.end_col + 1},
         }
     elif net is not None and net in files:
-        out["physicalLocation"] = {"artifactLocation": {"uri": files[net]}}
+        out["physicalLocation"] = {"artifactLocation": _artifact(files[net], bases)}
     if net is not None:
         name = element or net
         out["logicalLocations"] = [{
@@ -76,8 +86,8 @@ def _location(span: Span | None, net: str | None, element: str | None,
     return out
 
 
-def _locations(d: Diagnostic, files: dict[str, str]) -> dict[str, Any]:
-    return _location(d.span, d.net, d.element, files)
+def _locations(d: Diagnostic, files: dict[str, str], bases: Bases) -> dict[str, Any]:
+    return _location(d.span, d.net, d.element, files, bases)
 
 
 Steps = dict[str, dict[str, tuple[str, Span | None]]]  # net -> transition name -> (id, span)
@@ -91,17 +101,17 @@ def transition_steps(nets: Iterable[Net]) -> Steps:
 
 
 def _step(d: Diagnostic, name: str, loc: dict[str, Any], files: dict[str, str],
-          steps: Steps) -> dict[str, Any]:
+          steps: Steps, bases: Bases) -> dict[str, Any]:
     """One code-flow step: at the fired transition when it is known, else at the finding.
     A witness that spans nets names its firings `net/transition`."""
     net, _, tname = name.rpartition("/") if "/" in name else (d.net or "", "", name)
     where = steps.get(net, {}).get(tname)
-    at = _location(where[1], net, where[0], files) if where else loc
+    at = _location(where[1], net, where[0], files, bases) if where else loc
     return {"location": {**at, "message": {"text": f"fire {name}"}}}
 
 
 def _result(d: Diagnostic, index: dict[str, int], files: dict[str, str],
-            steps: Steps) -> dict[str, Any]:
+            steps: Steps, bases: Bases) -> dict[str, Any]:
     text = d.message + (f" ({d.help})" if d.help else "")
     result: dict[str, Any] = {
         "ruleId": d.code,
@@ -109,13 +119,13 @@ def _result(d: Diagnostic, index: dict[str, int], files: dict[str, str],
         "level": _LEVEL[d.severity],
         "message": {"text": text},
     }
-    loc = _locations(d, files)
+    loc = _locations(d, files, bases)
     if loc:
         result["locations"] = [loc]
     props: dict[str, Any] = {}
     if d.witness is not None:
         props["witness"] = list(d.witness)
-        flow = [_step(d, name, loc, files, steps) for name in d.witness] if loc else []
+        flow = [_step(d, name, loc, files, steps, bases) for name in d.witness] if loc else []
         if flow:
             result["codeFlows"] = [{"threadFlows": [{"locations": flow}]}]
     if d.notes:
@@ -126,23 +136,29 @@ def _result(d: Diagnostic, index: dict[str, int], files: dict[str, str],
 
 
 def build_sarif(diags: Iterable[Diagnostic], files: dict[str, str] | None = None,
-                nets: Iterable[Net] = ()) -> dict[str, Any]:
+                nets: Iterable[Net] = (), roots: dict[str, Path] | None = None
+                ) -> dict[str, Any]:
     """The SARIF log (data); `files` maps a net name to the PNML file it was read from,
-    `nets` are the checked nets (where their transitions are, for the code-flow steps)."""
+    `nets` are the checked nets (where their transitions are, for the code-flow steps);
+    `roots` maps an artifact name (`rules/stop.rl`) to the rules root it is relative to."""
     diags = list(diags)
     files = files or {}
     steps = transition_steps(nets)
     uri = help_uri()
     codes = list(dict.fromkeys(d.code for d in diags))
     index = {c: i for i, c in enumerate(codes)}
-    return {
-        "$schema": SCHEMA,
-        "version": "2.1.0",
-        "runs": [{
-            "tool": {"driver": {"name": "rulelang check", "version": __version__,
-                                "semanticVersion": __version__,
-                                "rules": [_rule(c, uri) for c in codes]}},
-            "columnKind": "unicodeCodePoints",
-            "results": [_result(d, index, files, steps) for d in diags],
-        }],
+    ids: dict[Path, str] = {}
+    for root in (roots or {}).values():
+        ids.setdefault(root, URI_BASE + (str(len(ids) + 1) if ids else ""))
+    bases = {name: ids[root] for name, root in (roots or {}).items()}
+    run: dict[str, Any] = {
+        "tool": {"driver": {"name": "rulelang check", "version": __version__,
+                            "semanticVersion": __version__,
+                            "rules": [_rule(c, uri) for c in codes]}},
+        "columnKind": "unicodeCodePoints",
+        "results": [_result(d, index, files, steps, bases) for d in diags],
     }
+    if ids:
+        run["originalUriBaseIds"] = {base: {"uri": root.resolve().as_uri() + "/"}
+                                     for root, base in ids.items()}
+    return {"$schema": SCHEMA, "version": "2.1.0", "runs": [run]}

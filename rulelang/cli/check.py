@@ -14,7 +14,14 @@ from pathlib import Path
 from typing import Any
 
 from rulecore.bindings import MessageTypes, events_used, publishes
-from rulecore.diagnostics import Diagnostic, SourceCache, Span, render_all
+from rulecore.diagnostics import (
+    Diagnostic,
+    SourceCache,
+    Span,
+    render_all,
+    source_name,
+    source_root,
+)
 from rulecore.messages import make
 from rulecore.netmodel import Net
 from rulecore.pnml import PnmlError, read_limited, read_pnml
@@ -71,6 +78,7 @@ class Loaded:
     diagnostics: list[Diagnostic] = field(default_factory=list)
     sources: dict[str, str] = field(default_factory=dict)
     net_files: dict[str, str] = field(default_factory=dict)  # net name -> PNML file
+    roots: dict[str, Path] = field(default_factory=dict)  # file as named -> its rules root
     # The message schemas the compiler used (with the interface's `messages from` folders),
     # so the checker judges field paths by the same definitions.
     schemas: Schemas = field(default_factory=lambda: Schemas(search_installed=True))
@@ -113,6 +121,7 @@ def _compile(paths: list[Path], loaded: Loaded) -> None:
     result = compile_paths(paths)
     loaded.diagnostics += result.diagnostics
     loaded.sources.update(result.sources)
+    loaded.roots.update(result.roots)
     loaded.nets += result.nets
     loaded.properties += result.interface.properties
     loaded.diagnostics += _unused_declarations(result.nets, result.interface)
@@ -163,7 +172,8 @@ def _read_net_file(path: Path, loaded: Loaded, compiled: dict[str, Net],
                     rules=" ".join(str(p) for p in rule_paths), out=str(path.parent)))
             continue
         loaded.nets.append(net)
-        loaded.net_files[net.name] = str(path)
+        loaded.net_files[net.name] = source_name(path)
+        loaded.roots[source_name(path)] = source_root(path)
 
 
 # --------------------------------------------------------------------------- output
@@ -187,7 +197,8 @@ def _render(loaded: Loaded, result: CheckResult, args: argparse.Namespace) -> st
             "findings": findings, "stats": [s.to_json() for s in result.stats]}
         return json.dumps(body, indent=2)
     if args.format == "sarif":
-        return json.dumps(build_sarif(diags, loaded.net_files, loaded.nets), indent=2)
+        return json.dumps(build_sarif(diags, loaded.net_files, loaded.nets,
+                                      roots=loaded.roots), indent=2)
     text = render_all(diags, SourceCache(loaded.sources))
     if args.stats:
         text += "\n\n" + stats_table(result.stats)

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from rulecore import netmodel as nm
 from rulecore.bindings import topic_problem
-from rulecore.diagnostics import Diagnostic, Sink, Span
+from rulecore.diagnostics import Diagnostic, Sink, Span, source_name, source_root
 from rulecore.messages import hint_for, make
 from rulecore.schemas import FieldType, is_message_type_name
 from rulelang.compiler.lower import (
@@ -48,6 +47,7 @@ class CompileResult:
     nets: list[nm.Net] = field(default_factory=list)
     diagnostics: list[Diagnostic] = field(default_factory=list)
     sources: dict[str, str] = field(default_factory=dict)  # display path -> text
+    roots: dict[str, Path] = field(default_factory=dict)  # display path -> its rules root
     rule_files: list[str] = field(default_factory=list)  # files that hold a behaviour/task
     interface: Interface = field(default_factory=Interface)
 
@@ -57,13 +57,9 @@ class CompileResult:
 
 
 def display_path(path: Path) -> str:
-    """Paths in diagnostics and source maps: relative to the working folder when inside
-    it, so that output does not depend on where the repository was cloned."""
-    try:
-        return Path(os.path.relpath(path.resolve(), Path.cwd())).as_posix() \
-            if path.resolve().is_relative_to(Path.cwd()) else path.as_posix()
-    except ValueError:
-        return path.as_posix()
+    """Paths in diagnostics and source maps: relative to the rules root (see
+    `rulecore.diagnostics.source_name`), so that no output depends on the working folder."""
+    return source_name(path)
 
 
 def collect_rule_files(paths: list[Path], sink: Sink) -> list[Path]:
@@ -111,6 +107,7 @@ class _Loader:
             self.files[key] = _Loaded(path, display, None)
             return self.files[key]
         self.result.sources[display] = text
+        self.result.roots[display] = source_root(path)
         parsed = parse(text, display)
         self.sink.extend(parsed.diagnostics)
         self.files[key] = _Loaded(path, display, parsed.file)
