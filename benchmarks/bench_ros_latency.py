@@ -153,6 +153,17 @@ def start(argv: list[str], ready: str, tmp: Path, name: str) -> subprocess.Popen
     return proc
 
 
+def signed_bundle(nets: Path, tmp: Path) -> tuple[Path, Path]:
+    """The nets deployed as a bundle signed with a key made for this run (the dispatcher
+    runs as on a car, not in development mode); the target and the public key file."""
+    from dispatcher.deploy.bundle import deploy
+    from dispatcher.deploy.signing import generate, load_private
+
+    generate(tmp / "bench.key", tmp / "bench.pub")
+    deploy(nets, tmp / "car", key=load_private(tmp / "bench.key"))
+    return tmp / "car", tmp / "bench.pub"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--events", type=int, default=2000, help="events per path (>= 2000)")
@@ -163,12 +174,14 @@ def main() -> int:
     load_start = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench-ros-") as t:
         tmp = Path(t)
-        nets = write_nets(tmp)
+        nets, trusted = signed_bundle(write_nets(tmp), tmp)
         procs = [
             start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
+                   "-p", f"trusted_keys:={trusted}",
                    "-p", f"log:={tmp / 'log'}", "-r", "__node:=rulelang_dispatcher"],
                   "running bundle", tmp, "dispatcher"),
             start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
+                   "-p", f"trusted_keys:={trusted}",
                    "-p", "log:=none", "-r", "/bench/dispatcher/in:=/bench/nolog/in",
                    "-r", "/bench/dispatcher/out:=/bench/nolog/out",
                    "-r", "__node:=rulelang_dispatcher_nolog"], "running bundle", tmp, "nolog"),

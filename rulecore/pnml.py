@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import stat
 from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
@@ -321,16 +323,29 @@ def validate(doc: etree._ElementTree) -> list[str]:
 
 
 def read_limited(path: Path, limit: int = MAX_BYTES) -> bytes:
-    """A net file's bytes, for every reader of net files: refuses what is not a regular
-    file (reading a FIFO would block forever) and what is over `limit`, without reading
-    more than `limit` + 1 bytes. Raises `PnmlError` (or `OSError` for I/O)."""
-    if path.exists() and not path.is_file():
-        raise PnmlError("pnml-file", f"{path.name!r} is not a regular file")
-    size = path.stat().st_size
-    if size > limit:
-        raise PnmlError("pnml-too-large", f"file is {size} bytes, the limit is {limit}")
-    with path.open("rb") as fh:
-        data = fh.read(limit + 1)
+    """A file's bytes, for every bounded reader of the project's files (nets, manifests,
+    bundle records, keys, policies): refuses what is not a regular file and what is over
+    `limit`, without reading more than `limit` + 1 bytes. The file is opened non-blocking and
+    checked with fstat on the open descriptor, so a FIFO (or one swapped in after a check)
+    never blocks the reader. Raises `PnmlError` (or `OSError` for I/O)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise PnmlError("pnml-file", f"{path.name!r} is not a regular file")
+        if st.st_size > limit:
+            raise PnmlError("pnml-too-large", f"file is {st.st_size} bytes, the limit is {limit}")
+        chunks: list[bytes] = []
+        size = 0
+        while size <= limit:
+            chunk = os.read(fd, limit + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
     if len(data) > limit:  # it grew between the stat and the read
         raise PnmlError("pnml-too-large", f"file is over the limit of {limit} bytes")
     return data

@@ -39,8 +39,11 @@ step "check the rules and the compiled nets"
 "$BIN/rulelang" check rules
 "$BIN/rulelang" check "$RUN/nets"
 
-step "deploy the nets as a bundle -> $OUT/car"
-"$BIN/rulelang" deploy "$RUN/nets" "$OUT/car"
+step "make a signing key and deploy the nets as a signed bundle -> $OUT/car"
+# The dispatcher trusts only bundles this key signed (docs/security.md); a real car keeps the
+# private key on the deploy workstation, never on the car.
+[ -f "$OUT/keys/deploy.key" ] || "$BIN/rulelang" keys generate deploy -o "$OUT/keys"
+"$BIN/rulelang" deploy "$RUN/nets" "$OUT/car" --key "$OUT/keys/deploy.key"
 
 DISPATCHER_PID=""
 cleanup() {
@@ -54,6 +57,7 @@ trap cleanup EXIT
 
 step "start the dispatcher (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, sim time) and the simulated car (${RATE}x)"
 "$BIN/rulelang-dispatcher" --ros-args -p nets:="$OUT/car" -p log:="$LOG" -p use_sim_time:=true \
+    -p trusted_keys:="$OUT/keys/deploy.pub" \
     >"$RUN/dispatcher.out" 2>"$RUN/dispatcher.err" &
 DISPATCHER_PID=$!
 for _ in $(seq 600); do

@@ -3,10 +3,13 @@ helpers to run the dispatcher and the simulated car as separate processes."""
 
 from __future__ import annotations
 
+import hashlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -104,12 +107,106 @@ class Proc:
         return int(self.popen.returncode)
 
 
+# --------------------------------------------------------------------------- keys and policy
+
+# The clients of the test policy: name -> (priority, extra grants). Every one may run and kill
+# the behaviours ("*"); `admin` may also run and kill the start task and the selector;
+# `deployer` and `test` may reload.
+CLIENTS: dict[str, tuple[int, dict[str, Any]]] = {
+    "test": (3, {"reload": True}), "intruder": (1, {}), "late": (0, {}), "count": (0, {}),
+    "gui": (10, {}), "deployer": (0, {"reload": True}),
+    "admin": (100, {"run": ["*", "start", "selector"], "kill": ["*", "start", "selector"]}),
+}
+
+
+class Security:
+    """Real Ed25519 keys for the test session: a bundle-signing key, the clients of a policy,
+    and signed deploy targets of the compiled nets folders the tests run."""
+
+    def __init__(self, root: Path) -> None:
+        from dispatcher.deploy import signing
+
+        self.root = root
+        self.keys = root / "keys"
+        self.keys.mkdir(parents=True)
+        self.bundles = root / "targets"  # the dispatchers' bundle_root
+        self.bundles.mkdir()
+        self.bundle_key_file = self.keys / "bundles.key"
+        signing.generate(self.bundle_key_file, self.keys / "bundles.pub")
+        policy: dict[str, Any] = {"replay_window": 30, "clients": {}}
+        for name, (priority, extra) in CLIENTS.items():
+            if name == "deployer":  # the deploy workstation: one key signs bundles and reloads
+                for end in ("key", "pub"):
+                    (self.keys / f"deployer.{end}").symlink_to(f"bundles.{end}")
+            else:
+                signing.generate(self.keys / f"{name}.key", self.keys / f"{name}.pub")
+            policy["clients"][name] = {"key": f"keys/{name}.pub", "priority": priority,
+                                       "run": ["*"], "kill": ["*"], **extra}
+        import yaml
+
+        self.policy = root / "policy.yaml"
+        self.policy.write_text(yaml.safe_dump(policy))
+        self._private = {n: signing.load_private(self.keys / f"{n}.key") for n in CLIENTS}
+        self._last = 0
+
+    def key_file(self, client: str) -> Path:
+        return self.keys / f"{client}.key"
+
+    def sign(self, topic: str, fields: dict[str, Any], client: str = "test") -> dict[str, Any]:
+        """`fields` signed by `client`, stamped now (strictly newer than the last one)."""
+        from dispatcher.deploy.signing import sign_request
+
+        self._last = max(time.time_ns(), self._last + 1)
+        return sign_request(topic, fields, self._private[client], self._last)
+
+    def signed(self, nets: Path | str) -> Path:
+        """A deploy target inside the bundle root holding `nets` signed (made once)."""
+        from dispatcher.deploy.bundle import deploy
+        from dispatcher.deploy.signing import load_private
+
+        src = Path(nets).resolve()
+        target = self.bundles / hashlib.sha256(str(src).encode()).hexdigest()[:12]
+        deploy(src, target, check=False, key=load_private(self.bundle_key_file))
+        return target
+
+    def params(self) -> dict[str, Any]:
+        return {"trusted_keys": self.keys / "bundles.pub", "policy": self.policy,
+                "bundle_root": self.bundles}
+
+
+_security: list[Security] = []
+
+
+def security() -> Security:
+    if not _security:
+        _security.append(Security(Path(tempfile.mkdtemp(prefix="rulelang-test-keys-"))))
+    return _security[0]
+
+
+def pytest_sessionfinish() -> None:
+    for sec in _security:
+        shutil.rmtree(sec.root, ignore_errors=True)
+
+
+def sign(topic: str, fields: dict[str, Any], client: str = "test") -> dict[str, Any]:
+    return security().sign(topic, fields, client)
+
+
 def dispatcher_argv(nets: Path | str, log: Path | None, **params: Any) -> list[str]:
+    """The dispatcher's command line. Unless the test asks for `insecure_dev_mode` or gives
+    its own `trusted_keys`, it runs secure: a compiled nets folder is deployed signed into the
+    session's bundle root first, and the session's keys and policy are its parameters."""
+    if not params.get("insecure_dev_mode") and "trusted_keys" not in params:
+        sec = security()
+        path = Path(nets)
+        if (path / "manifest.json").is_file() and not (path / "bundle.json").exists():
+            nets = sec.signed(path)
+        params = {**sec.params(), **params}
     argv = [str(BIN / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
             "-p", f"log:={log if log is not None else 'none'}"]
     for key, value in params.items():
         text = str(value).lower() if isinstance(value, bool) else str(value)
-        argv += ["-p", f"{key}:={text}"]
+        argv += ["-p", f"{key}:={text or chr(34) * 2}"]  # "" is YAML's empty string
     return argv
 
 

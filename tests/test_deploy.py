@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 import yaml
-from conftest import BIN, ROOT, start_dispatcher
+from conftest import BIN, ROOT, security, start_dispatcher
 
 from dispatcher.deploy.bundle import (
     BUNDLES,
@@ -70,7 +70,7 @@ def test_deploy_writes_a_versioned_bundle_and_points_current_at_it(tmp_path):
         json.loads((NETS / "manifest.json").read_text())["nets"])
     info = json.loads((done.directory / "bundle.json").read_text())
     assert info["version"] == done.version and info["compiler"].startswith("rulelang ")
-    assert set(info["files"]) == {f for f in files if f not in ("params.yaml", "bundle.json")}
+    assert set(info["files"]) == {f for f in files if f != "bundle.json"}
     loaded = load_for_dispatch(tmp_path / "car")
     assert loaded.errors == [] and loaded.version == done.version
     assert loaded.params == {"crosswalk": {"slow_speed": 2.5}}
@@ -175,8 +175,12 @@ def test_the_deploy_command_reports_success_and_refusal_without_a_traceback(tmp_
 @pytest.mark.ros
 def test_a_deploy_reaches_a_running_dispatcher_and_a_broken_one_is_refused(
         tmp_path, changed_nets, probe, inbox):
-    target = tmp_path / "car"
-    v1 = deploy(NETS, target).version
+    sec = security()
+    target = sec.bundles / f"car-{tmp_path.name}"
+    key = ["--key", str(sec.bundle_key_file)]
+    from dispatcher.deploy.signing import load_private
+
+    v1 = deploy(NETS, target, key=load_private(sec.bundle_key_file)).version
     status = inbox("/rulelang/status", M + "NetStatus")
     speeds = inbox("/local_nav/max_speed", "std_msgs/msg/Float64")
     results = inbox("/rulelang/reload_result", M + "ReloadResult")
@@ -229,7 +233,7 @@ def test_a_deploy_reaches_a_running_dispatcher_and_a_broken_one_is_refused(
         assert first["bundle_version"] == v1
 
         # The changed rule set arrives while the first crosswalk is still running.
-        out = rulelang("deploy", changed_nets, target, "--reload")
+        out = rulelang("deploy", changed_nets, target, "--reload", *key)
         assert out.returncode == 0, out.stdout + out.stderr
         v2 = load_for_dispatch(target).version
         assert f"runs bundle {v2}" in out.stdout
@@ -248,7 +252,7 @@ def test_a_deploy_reaches_a_running_dispatcher_and_a_broken_one_is_refused(
         # A bundle with a broken net is refused; the old one stays active.
         r0 = results.mark()
         bad = rulelang("deploy", broken_copy(changed_nets, tmp_path / "broken"), target,
-                       "--no-check", "--reload")
+                       "--no-check", "--reload", *key)
         assert bad.returncode == 1 and "refused" in bad.stderr, bad.stdout + bad.stderr
         answer = results.wait(lambda m: not m["accepted"], 30, r0)
         assert answer is not None and answer["bundle_version"] == v2

@@ -20,7 +20,7 @@ from typing import Any
 
 import pytest
 import yaml
-from conftest import ROOT, Inbox, Proc, simcar_argv, start_dispatcher, wait_for
+from conftest import ROOT, Inbox, Proc, security, sign, simcar_argv, start_dispatcher, wait_for
 
 from dispatcher.log.mcaplog import Decoder, read_log
 
@@ -90,16 +90,18 @@ class Car:
                          lambda m: pred(sorted(i["net"] for i in m["instances"])), timeout)
         return None if snap is None else sorted(i["net"] for i in snap["instances"])
 
-    def send_until(self, topic: str, type_: str, data: dict[str, Any], done: Callable[[], bool],
+    def send_until(self, topic: str, type_: str,
+                   data: dict[str, Any] | Callable[[], dict[str, Any]], done: Callable[[], bool],
                    timeout: float = 60.0, every: float = 1.0) -> bool:
         """Publish `data` and repeat it every `every` s until `done()`: the first copy can be
-        lost while DDS matches a new subscription (or a dead one lingers)."""
+        lost while DDS matches a new subscription (or a dead one lingers). A callable `data`
+        is called for every copy (a signed request must be fresh each time)."""
         publish = self.probe.publisher(topic, type_)
         end = time.monotonic() + timeout
         if not self.probe.wait_matched(topic, timeout):
             return False
         while time.monotonic() < end:
-            publish(data)
+            publish(data() if callable(data) else data)
             if self.probe.spin_until(done, every):
                 return True
         return False
@@ -303,9 +305,17 @@ def test_a_behaviour_that_never_ends_is_killed_on_its_deadline_and_driving_goes_
     follow_before = len(car.got("/local_nav/follow_path"))
 
     reload_id = "faults-hostile"
+    # Signed by the trusted key (an insider's mistake, or a stolen key): the loader's own
+    # checks still refuse the file.
+    from dispatcher.deploy.bundle import deploy
+    from dispatcher.deploy.signing import load_private
+
+    hostile = security().bundles / "hostile"
+    deploy(hostile_bundle(tmp_path / "hostile"), hostile, check=False,
+           key=load_private(security().bundle_key_file))
     assert car.send_until("/rulelang/reload", M + "ReloadRequest",
-                          {"path": str(hostile_bundle(tmp_path / "hostile")),
-                           "request_id": reload_id},
+                          lambda: sign("/rulelang/reload", {"path": str(hostile),
+                                                            "request_id": reload_id}),
                           lambda: any(r["request_id"] == reload_id
                                       for r in car.got("/rulelang/reload_result")))
     (answer,) = [r for r in car.got("/rulelang/reload_result") if r["request_id"] == reload_id]

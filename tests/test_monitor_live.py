@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import BIN, ROOT, ros_child_env, start_dispatcher, wait_for
+from conftest import BIN, ROOT, ros_child_env, sign, start_dispatcher, wait_for
 
 M = "rulelang_msgs/msg/"
 ELEMENT = {"kind": "crosswalk", "id": 4, "distance": 20.0,
@@ -42,7 +42,8 @@ def test_the_live_monitor_follows_a_running_dispatcher_and_joins_late(
         run = probe.publisher("/rulelang/run", M + "RunRequest")
         assert probe.wait_matched("/rulelang/run", 60)
         # The crosswalk starts before the monitor exists: the snapshot must tell it.
-        run({"net": "crosswalk", "owner": "live", "args_json": json.dumps({"element": ELEMENT})})
+        run(sign("/rulelang/run", {"net": "crosswalk",
+                                   "args_json": json.dumps({"element": ELEMENT})}))
         monitor = subprocess.Popen(
             [str(BIN / "rulelang"), "monitor", "--live", "--port", "0",
              "--nets", str(ROOT / "generated_nets")],
@@ -63,8 +64,8 @@ def test_the_live_monitor_follows_a_running_dispatcher_and_joins_late(
         ped({"data": False})
         assert wait_for(lambda: _running(_state(port)).get("crosswalk") in (
             ["follow_path"], ["reduce_speed"]), 60), json.dumps(_state(port))[:2000]
-        probe.publisher("/rulelang/kill", M + "KillRequest")({"net": "crosswalk",
-                                                              "owner": "live"})
+        probe.publisher("/rulelang/kill", M + "KillRequest")(
+            sign("/rulelang/kill", {"net": "crosswalk"}))
         assert wait_for(lambda: "crosswalk" not in _running(_state(port)), 60), _state(port)
     finally:
         if monitor is not None:

@@ -10,7 +10,7 @@ import subprocess
 from typing import Any
 
 import pytest
-from conftest import BIN, ROOT, dispatcher_argv, ros_child_env, start_dispatcher
+from conftest import BIN, ROOT, dispatcher_argv, ros_child_env, sign, start_dispatcher
 
 from dispatcher.engine import records
 from dispatcher.log.mcaplog import Decoder, MsgDefs
@@ -222,17 +222,18 @@ def test_every_topic_of_the_bundle_is_subscribed_at_load_and_stays_while_nets_co
         subscriptions(probe, idle_dispatcher)
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run")
-    run({"net": "crosswalk", "owner": "test", "priority": 3,
-         "args_json": json.dumps({"element": ELEMENT})})
+    # The owner and priority come from the policy entry of the signing key ("test", 3).
+    run(sign("/rulelang/run", {"net": "crosswalk", "owner": "someone", "priority": 99,
+                               "args_json": json.dumps({"element": ELEMENT})}, "test"))
     started = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk", 30, s0)
     assert started is not None and started["owner"] == "test"
     # Another owner of lower priority may not kill it; its owner may.
     kill = probe.publisher("/rulelang/kill", M + "KillRequest")
     assert probe.wait_matched("/rulelang/kill")
-    kill({"net": "crosswalk", "owner": "intruder", "priority": 1})
+    kill(sign("/rulelang/kill", {"net": "crosswalk"}, "intruder"))
     refused = status.wait(lambda m: m["event"] == "refused", 30, s0)
     assert refused is not None and "may not kill" in refused["detail"]
-    kill({"instance": started["instance"], "owner": "test", "priority": 3})
+    kill(sign("/rulelang/kill", {"instance": started["instance"]}, "test"))
     assert status.wait(lambda m: m["event"] == "killed" and
                        m["instance"] == started["instance"], 30, s0)
     probe.spin_until(lambda: False, 0.5)
@@ -245,7 +246,8 @@ def test_a_late_joiner_gets_the_snapshot_of_the_running_nets(idle_dispatcher, pr
     s0 = status.mark()
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run")
-    run({"net": "crosswalk", "owner": "late", "args_json": json.dumps({"element": ELEMENT})})
+    run(sign("/rulelang/run", {"net": "crosswalk", "args_json": json.dumps({"element": ELEMENT})},
+             "late"))
     started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "late", 30, s0)
     assert started is not None
     assert status.wait(lambda m: m["instance"] == started["instance"]
@@ -257,7 +259,8 @@ def test_a_late_joiner_gets_the_snapshot_of_the_running_nets(idle_dispatcher, pr
         i["instance"] == started["instance"] and i["marking"] == ["watch_for_pedestrians"]
         for m in late for i in m["instances"]), 30), late[-1:] if late else "no snapshot"
     assert late[-1]["bundle_version"] == started["bundle_version"]
-    probe.publisher("/rulelang/kill", M + "KillRequest")({"net": "crosswalk", "owner": "late"})
+    probe.publisher("/rulelang/kill", M + "KillRequest")(
+        sign("/rulelang/kill", {"net": "crosswalk"}, "late"))
     assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "late", 30, s0)
 
 
@@ -268,14 +271,14 @@ def test_a_reload_of_a_missing_bundle_is_refused_and_the_bundle_stays(idle_dispa
     r0 = results.mark()
     reload = probe.publisher("/rulelang/reload", M + "ReloadRequest")
     assert probe.wait_matched("/rulelang/reload")
-    reload({"path": str(tmp_path / "gone"), "request_id": "t1"})
+    reload(sign("/rulelang/reload", {"path": str(tmp_path / "gone"), "request_id": "t1"}))
     answer = results.wait(lambda m: m["request_id"] == "t1", 30, r0)
     assert answer is not None and not answer["accepted"]
     assert answer["bundle_version"] == answer["previous_version"]
-    assert any("cannot load the nets" in e for e in answer["errors"])
+    assert any("bundle.json" in e and "gone" in e for e in answer["errors"]), answer
     assert "reload" in idle_dispatcher.err and "refused" in idle_dispatcher.err
     # The same bundle again is accepted (the version stays: same content).
-    reload({"path": "", "request_id": "t2"})
+    reload(sign("/rulelang/reload", {"path": "", "request_id": "t2"}))
     again = results.wait(lambda m: m["request_id"] == "t2", 30, r0)
     assert again is not None and again["accepted"]
     assert again["bundle_version"] == answer["bundle_version"]
@@ -327,7 +330,8 @@ def test_the_snapshot_carries_the_engines_counters_of_what_it_heard(
     s0 = status.mark()
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run")
-    run({"net": "crosswalk", "owner": "count", "args_json": json.dumps({"element": ELEMENT})})
+    run(sign("/rulelang/run", {"net": "crosswalk", "args_json": json.dumps({"element": ELEMENT})},
+             "count"))
     started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "count", 30, s0)
     assert started is not None
     assert status.wait(lambda m: m["instance"] == started["instance"]
@@ -348,7 +352,8 @@ def test_the_snapshot_carries_the_engines_counters_of_what_it_heard(
     for _ in range(50):
         passed(other)
     assert probe.spin_until(lambda: heard() >= before + 50, 30), (before, heard())
-    probe.publisher("/rulelang/kill", M + "KillRequest")({"net": "crosswalk", "owner": "count"})
+    probe.publisher("/rulelang/kill", M + "KillRequest")(
+        sign("/rulelang/kill", {"net": "crosswalk"}, "count"))
     assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "count", 30, s0)
 
 

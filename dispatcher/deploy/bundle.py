@@ -8,6 +8,7 @@ Layout of a target folder::
         manifest.json  *.pnml             # the compiled nets, as the compiler wrote them
         params.yaml                       # parameter overrides {net: {param: value}}
         bundle.json                       # version, compiler, hashes, when and from where
+        bundle.sig                        # Ed25519 signature of bundle.json (signing.py)
 
 A bundle is written into `bundles/.tmp-*`, fsync'ed, renamed to `bundles/<version>`, and only
 then does `current` move (a new symlink renamed over the old one: `rename` is atomic), so a
@@ -17,6 +18,13 @@ the net files and the parameters, so deploying the same thing twice gives the sa
 A dispatcher accepts either such a target (it follows `current`), a bundle folder, or a plain
 compiled nets folder / its manifest.json (`generated_nets/`), whose version is then the same
 content hash.
+
+A dispatcher outside development mode is given a `Trust`: the public keys it trusts and the
+folder it may load from. It then loads only a bundle inside that folder whose `bundle.json`
+carries a valid signature of a trusted key and whose manifest and parameters are the ones
+`bundle.json` names by sha256 (the manifest names every net file by sha256, the loader checks
+them): anything else is refused with the reason. Every file is read with a size limit and a
+regular-file check (a FIFO never blocks the reader).
 
 No ROS here: the node (`ros_node`) and the CLI (`rulelang deploy`) both use this module.
 """
@@ -34,8 +42,19 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from dispatcher.deploy.loader import Bundle, load_bundle
+from dispatcher.deploy.signing import (
+    MAX_SIGNATURE_FILE_BYTES,
+    SIGNATURE_FILE,
+    PublicKey,
+    SigningError,
+    key_id_of,
+    read_small,
+    sign_bundle,
+    verify_bundle,
+)
 from dispatcher.engine.executive import ParamError, resolve_params
 from rulecore.diagnostics import Diagnostic
 from rulecore.manifest import MANIFEST, Manifest, ManifestError, read_manifest
@@ -46,10 +65,19 @@ BUNDLE_INFO = "bundle.json"
 PARAMS = "params.yaml"
 KEEP = 5  # bundles kept besides the current one (older ones are pruned)
 MAX_PARAMS_BYTES = 256 * 1024
+MAX_INFO_BYTES = 256 * 1024
 
 
 class DeployError(Exception):
     """A bundle that cannot be written or read; the text says why."""
+
+
+@dataclass(frozen=True, slots=True)
+class Trust:
+    """What a dispatcher trusts: bundles signed by one of `keys`, from inside `root`."""
+
+    keys: dict[str, PublicKey]
+    root: Path
 
 
 @dataclass
@@ -62,6 +90,7 @@ class LoadedBundle:
     bundle: Bundle
     params: dict[str, Any] = field(default_factory=dict)
     problems: list[str] = field(default_factory=list)
+    signed_by: str = ""  # the key id of a verified signature ("" unverified: development)
 
     @property
     def errors(self) -> list[str]:
@@ -79,21 +108,22 @@ def _diag_text(d: Diagnostic) -> str:
 def bundle_dir(path: str | Path) -> Path:
     """The folder holding manifest.json for a target, a bundle, a nets folder or a manifest."""
     p = Path(path)
-    if p.name == MANIFEST and p.is_file():
-        return p.parent
-    if (p / CURRENT).exists():
-        return (p / CURRENT).resolve()
+    try:
+        if p.name == MANIFEST and p.is_file():
+            return p.parent
+        if (p / CURRENT).exists():
+            return (p / CURRENT).resolve()
+    except OSError:  # e.g. a component longer than the OS allows: the caller reports it
+        pass
     return p
 
 
 def read_params(path: Path) -> dict[str, Any]:
     """A parameter-overrides YAML file `{net: {param: value}}` (empty file: none)."""
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise DeployError(f"cannot read parameters {str(path)!r}: {exc.strerror}") from None
-    if len(data) > MAX_PARAMS_BYTES:
-        raise DeployError(f"parameters {str(path)!r} are larger than {MAX_PARAMS_BYTES} bytes")
+        data = read_small(path, MAX_PARAMS_BYTES)
+    except SigningError as exc:
+        raise DeployError(f"parameters: {exc}") from None
     try:
         value = yaml.safe_load(data.decode("utf-8")) if data.strip() else {}
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
@@ -106,26 +136,41 @@ def read_params(path: Path) -> dict[str, Any]:
 
 
 def load_for_dispatch(path: str | Path, params_file: str | Path | None = None,
-                      params_given: dict[str, Any] | None = None) -> LoadedBundle:
+                      params_given: dict[str, Any] | None = None,
+                      trust: Trust | None = None) -> LoadedBundle:
     """Read and validate a whole bundle (never raises on bad content: see `.errors`).
-    Parameters: `params_given`, else the file `params_file`, else the bundle's params.yaml."""
+    Parameters: `params_given`, else the file `params_file`, else the bundle's params.yaml.
+    With `trust`, only a signed bundle inside `trust.root` loads (see the module text)."""
     directory = bundle_dir(path)
     info: dict[str, Any] = {}
     problems: list[str] = []
+    signed_by = ""
+    info_bytes = b""
     try:
-        info = json.loads((directory / BUNDLE_INFO).read_text(encoding="utf-8"))
+        info_bytes = read_small(directory / BUNDLE_INFO, MAX_INFO_BYTES)
+        info = json.loads(info_bytes.decode("utf-8"))
         if not isinstance(info, dict):
             info, problems = {}, [f"{BUNDLE_INFO} is not a JSON object"]
-    except FileNotFoundError:
-        pass
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except SigningError as exc:
+        if _exists(directory / BUNDLE_INFO) or trust is not None:
+            problems.append(f"{BUNDLE_INFO}: {exc}")
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         problems.append(f"{BUNDLE_INFO} is unreadable: {exc}")
+    if trust is not None and not problems:
+        try:
+            signed_by = _verify(directory, info_bytes, info, trust)
+        except (SigningError, DeployError) as exc:
+            problems.append(f"not a trusted bundle: {exc}")
+    if trust is not None and problems:
+        # Nothing of an untrusted bundle is parsed.
+        return LoadedBundle(directory, str(info.get("version", "unknown"))[:64],
+                            Bundle(directory), {}, problems)
     bundle = load_bundle(directory)
     params: dict[str, Any] = {}
     chosen = Path(params_file) if params_file else directory / PARAMS
     if params_given is not None:
         params = params_given
-    elif params_file or chosen.is_file():
+    elif params_file or _exists(chosen):
         try:
             params = read_params(chosen)
         except DeployError as exc:
@@ -139,7 +184,37 @@ def load_for_dispatch(path: str | Path, params_file: str | Path | None = None,
             problems.append(f"parameters do not fit the nets: {exc}")
     if not bundle.programs and not bundle.errors:
         problems.append(f"{str(directory)!r} holds no nets")
-    return LoadedBundle(directory, version, bundle, params, problems)
+    return LoadedBundle(directory, version, bundle, params, problems, signed_by)
+
+
+def _exists(path: Path) -> bool:
+    """Whether anything is at `path` (a name the OS refuses, e.g. too long, is nothing)."""
+    try:
+        return path.exists()
+    except OSError:
+        return False
+
+
+def _verify(directory: Path, info_bytes: bytes, info: dict[str, Any], trust: Trust) -> str:
+    """The key id that signed the bundle; raises when it is not a trusted bundle of the root."""
+    try:
+        real, root = directory.resolve(strict=True), trust.root.resolve(strict=True)
+    except OSError as exc:
+        raise DeployError(f"cannot resolve {str(directory)!r}: {exc.strerror or exc}") from None
+    if not real.is_relative_to(root):
+        raise DeployError(f"{str(real)!r} is outside {str(root)!r}, the folder this "
+                          "dispatcher loads bundles from")
+    sig = read_small(directory / SIGNATURE_FILE, MAX_SIGNATURE_FILE_BYTES)
+    key_id = verify_bundle(info_bytes, sig, trust.keys)
+    files = info.get("files")
+    if not isinstance(files, dict) or MANIFEST not in files or PARAMS not in files:
+        raise DeployError(f"{BUNDLE_INFO} does not name the hashes of {MANIFEST} and {PARAMS}")
+    for name, limit in ((MANIFEST, 1024 * 1024), (PARAMS, MAX_PARAMS_BYTES)):
+        digest = hashlib.sha256(read_small(directory / name, limit)).hexdigest()
+        if digest != files[name]:
+            raise DeployError(f"{name} is not the file that was signed (sha256 {digest[:12]}, "
+                              f"signed {str(files[name])[:12]})")
+    return key_id
 
 
 # --------------------------------------------------------------------------- writing
@@ -173,8 +248,10 @@ class Deployed:
 
 
 def deploy(nets_dir: str | Path, target: str | Path,
-           params_file: str | Path | None = None, check: bool = True) -> Deployed:
-    """Write the nets (and parameter overrides) as the target's new current bundle.
+           params_file: str | Path | None = None, check: bool = True,
+           key: Ed25519PrivateKey | None = None) -> Deployed:
+    """Write the nets (and parameter overrides) as the target's new current bundle, signed
+    with `key` (an unsigned bundle loads only in a dispatcher's development mode).
 
     With `check`, the whole bundle is validated first (every net loads, the parameters fit)
     and a broken one raises `DeployError` before anything is written."""
@@ -192,13 +269,16 @@ def deploy(nets_dir: str | Path, target: str | Path,
     except ManifestError as exc:
         raise DeployError(f"{str(nets_dir)!r}: {exc}") from None
     version = bundle_version(src, params)
+    if key is not None:  # a signed bundle is another bundle than the unsigned one
+        version = hashlib.sha256(f"{version}:{key_id_of(key.public_key())}".encode()
+                                 ).hexdigest()[:12]
     root = Path(target)
     bundles = root / BUNDLES
     bundles.mkdir(parents=True, exist_ok=True)
     previous = _current_version(root)
     final = bundles / version
     if not final.is_dir():
-        _write_bundle_dir(src, manifest, params, version, bundles, final)
+        _write_bundle_dir(src, manifest, params, version, bundles, final, key)
     if previous == version:
         return Deployed(version, final, previous, True)
     _point_current(root, version)
@@ -207,7 +287,8 @@ def deploy(nets_dir: str | Path, target: str | Path,
 
 
 def _write_bundle_dir(src: Path, manifest: Manifest, params: dict[str, Any],
-                      version: str, bundles: Path, final: Path) -> None:
+                      version: str, bundles: Path, final: Path,
+                      key: Ed25519PrivateKey | None) -> None:
     tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=bundles))
     try:
         files = [MANIFEST, *manifest.files]
@@ -218,12 +299,17 @@ def _write_bundle_dir(src: Path, manifest: Manifest, params: dict[str, Any],
             data = (src / name).read_bytes()
             hashes[name] = hashlib.sha256(data).hexdigest()
             _write_synced(tmp / name, data)
-        _write_synced(tmp / PARAMS, yaml.safe_dump(params, sort_keys=True).encode())
+        params_bytes = yaml.safe_dump(params, sort_keys=True).encode()
+        hashes[PARAMS] = hashlib.sha256(params_bytes).hexdigest()
+        _write_synced(tmp / PARAMS, params_bytes)
         info = {"format": 1, "version": version,
                 "compiler": manifest.content.get("compiler", ""),
                 "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "source": str(src.resolve()),
                 "files": hashes, "start": manifest.start}
-        _write_synced(tmp / BUNDLE_INFO, json.dumps(info, indent=2).encode())
+        info_bytes = json.dumps(info, indent=2).encode()
+        _write_synced(tmp / BUNDLE_INFO, info_bytes)
+        if key is not None:
+            _write_synced(tmp / SIGNATURE_FILE, sign_bundle(info_bytes, key))
         _fsync_dir(tmp)
         os.rename(tmp, final)
         _fsync_dir(final.parent)

@@ -15,6 +15,20 @@ if TYPE_CHECKING:
     from dispatcher.engine.executive import Status
 
 MAX_ARGS_JSON = 64 * 1024
+MAX_REASON = 300  # characters of a drop reason or a refusal (a 1 MB input is not repeated)
+MAX_NAME = 80  # characters of a name echoed from a request
+
+
+def clip(text: str, limit: int = MAX_REASON) -> str:
+    """`text`, cut to `limit` characters with a note of how much was left out."""
+    if len(text) <= limit:
+        return text
+    return f"{text[: limit - 30]}... ({len(text) - limit + 30} more characters)"
+
+
+def name_of(value: object) -> str:
+    """A name from a request, quoted and clipped for a message."""
+    return repr(clip(str(value), MAX_NAME))
 
 
 class ConvertError(ValueError):

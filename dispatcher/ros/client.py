@@ -22,6 +22,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from dispatcher.deploy import signing
 from dispatcher.engine import records
 from dispatcher.log.protocol import T_RELOAD, T_RELOAD_RESULT, T_SNAPSHOT, T_STATUS, TOPIC_TYPES
 from dispatcher.ros import convert
@@ -156,9 +157,13 @@ def watch_status(feed: Any, stop: threading.Event) -> None:
 # --------------------------------------------------------------------------- reload request
 
 
-def request_reload(path: str, timeout: float = 20.0) -> dict[str, Any] | None:
+def request_reload(path: str, timeout: float = 20.0,
+                   key_file: str | None = None) -> dict[str, Any] | None:
     """Ask a running dispatcher to reload `path` and wait for its answer (`rulelang deploy
-    --reload`); None if no answer came within `timeout` seconds."""
+    --reload`), the request signed with the private key in `key_file` (unsigned: only a
+    dispatcher in development mode listens); None if no answer came within `timeout` s."""
+    fields: dict[str, Any] = {"path": path}
+    key = signing.load_private(key_file) if key_file else None
     ros_env.require_messages()
     rclpy.init()
     node = Node(f"rulelang_deploy_{os.getpid()}")
@@ -171,8 +176,10 @@ def request_reload(path: str, timeout: float = 20.0) -> dict[str, Any] | None:
             if m.request_id == request_id else None, STATUS_QOS)
         pub = node.create_publisher(convert.message_class(TOPIC_TYPES[T_RELOAD]), T_RELOAD,
                                     RELIABLE)
-        msg = convert.dict_to_msg(TOPIC_TYPES[T_RELOAD], {"path": path,
-                                                          "request_id": request_id})
+        fields["request_id"] = request_id
+        if key is not None:
+            fields = signing.sign_request(T_RELOAD, fields, key, time.time_ns())
+        msg = convert.dict_to_msg(TOPIC_TYPES[T_RELOAD], fields)
         end = time.monotonic() + timeout
         while time.monotonic() < end and not pub.get_subscription_count():
             rclpy.spin_once(node, timeout_sec=0.05)

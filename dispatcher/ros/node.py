@@ -11,6 +11,14 @@ Parameters (``--ros-args -p name:=value``):
   params           parameter-overrides YAML {net: {param: value}}; empty: the bundle's
                    params.yaml if it has one
   snapshot_period  seconds between periodic snapshots (steady clock)               [5.0]
+  trusted_keys     comma-separated public key files (or folders of *.pub) whose signature a
+                   bundle must carry (docs/security.md); required unless insecure_dev_mode
+  bundle_root      the folder bundles may be loaded from, at start and on reload  [nets]
+  policy           YAML: which key may run, kill or reload which nets, as which owner and
+                   priority (dispatcher/deploy/policy.py); empty: no requests are taken
+  insecure_dev_mode  true: unsigned bundles from anywhere and unsigned requests with the owner
+                   and priority they claim; loud (stderr, the log, the snapshot), never the
+                   default                                                       [false]
   use_sim_time     the standard ROS parameter: the engine's timers then run on /clock
 
 Topics:
@@ -35,13 +43,21 @@ Non-blocking: only publish/subscribe, one single-threaded executor; nothing wait
 module. Every callback reads the node clock once and hands that time to the engine and the log,
 so `rulelang replay` can re-run the log on the same times. Reload: the whole new bundle is
 validated first; a broken one is refused (ReloadResult.accepted false, errors listed) and the
-old one stays active; running instances finish on the version they started with.
+old one stays active; running instances finish on the version they started with. A reload is
+read and verified on a worker thread (every file with a regular-file check and a size limit),
+so a slow or hostile folder never blocks a reaction; every request gets an answer.
+
+Security (docs/security.md): a bundle loads only when a trusted key signed it and it lies in
+`bundle_root`; a run, kill or reload request is carried out only when it is signed by a key of
+the policy, fresh (not a replay) and granted; it then runs as the policy's owner and priority.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import json
 import os
+import queue
 import sys
 import time
 from collections.abc import Callable
@@ -65,6 +81,7 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 
 from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
+from dispatcher.deploy.policy import Action, Gatekeeper, PolicyError, Refused
 from dispatcher.engine import records
 from dispatcher.engine.executive import (
     Drop,
@@ -93,6 +110,7 @@ from dispatcher.ros.qos import LATCHED, RELIABLE, STATUS_QOS
 
 NODE_NAME = "rulelang_dispatcher"
 SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
+MAX_PENDING_RELOADS = 4  # reload requests waiting for the worker; more are refused at once
 # No QoS-event handlers on the dispatcher's own topics (rclpy's default adds one waitable per
 # endpoint to every executor wait, which costs more than the rest of a reaction); the car's
 # topics get the incompatible-QoS handler alone (dispatcher/ros/qos.py), because a mismatch
@@ -118,6 +136,13 @@ class Dispatcher:
         self.node = node
         self.log_ = node.get_logger()
         p = self._params()
+        try:
+            self.gate = Gatekeeper.from_params(p["nets"], p["trusted_keys"], p["bundle_root"],
+                                               p["policy"], bool(p["insecure_dev_mode"]))
+        except PolicyError as exc:
+            raise StartupError(str(exc)) from None
+        if self.gate.dev:
+            self.log_.warning("*** " + self.gate.describe() + ": never run a car like this ***")
         self.bundle = self._load_initial(p["nets"], p["params"])
         self.version = self.bundle.version
         self._t_ns = self._clock_ns()
@@ -133,6 +158,12 @@ class Dispatcher:
         self._deadline_timer: Any = None
         self._deadline: float | None = None
         self.log: LogWriter | None = None
+        # Reloads: read and verified on one worker thread, applied on the executor's.
+        self._reload_worker = concurrent.futures.ThreadPoolExecutor(
+            max_workers=1, thread_name_prefix="rulelang-reload")
+        self._reload_done: queue.SimpleQueue[tuple[str, str, Any]] = queue.SimpleQueue()
+        self._reloads_pending = 0
+        self._reload_signal = node.create_guard_condition(self._apply_reloads)
         self._status_cls = convert.message_class(TOPIC_TYPES[T_STATUS])
         self._time_cls = convert.message_class("builtin_interfaces/msg/Time")
         self._own = {t: node.create_publisher(convert.message_class(ty), t,
@@ -154,8 +185,11 @@ class Dispatcher:
         self._subscribe_bundle(self.bundle)
         for topic, handler in ((T_RUN, self._on_run), (T_KILL, self._on_kill),
                                (T_RELOAD, self._on_reload)):
+            # Requests are logged as authorised (owner and priority of the policy) by their
+            # handler, refused ones as drops: a replay carries out exactly what this did.
             node.create_subscription(convert.message_class(TOPIC_TYPES[topic]), topic,
-                                     partial(self._on_raw, topic, TOPIC_TYPES[topic], handler),
+                                     partial(self._on_raw, topic, TOPIC_TYPES[topic], handler,
+                                             log_raw=False),
                                      RELIABLE, raw=True, event_callbacks=SUB_EVENTS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         node.create_timer(max(0.1, float(p["snapshot_period"])), self._periodic_snapshot,
@@ -169,18 +203,23 @@ class Dispatcher:
         self._step(lambda: self._start(start))
         self.log_.info(f"bundle {self.version} from {self.bundle.directory}: "
                        f"{len(self.bundle.bundle.programs)} nets; started {', '.join(start) or 'none'}"
-                       f"; log: {self.log.dir if self.log else 'none'}")
+                       f"; log: {self.log.dir if self.log else 'none'}; {self.gate.describe()}")
 
     # ------------------------------------------------------------------ set-up
 
     def _params(self) -> dict[str, Any]:
         n = self.node
         defaults: dict[str, Any] = {"nets": "generated_nets", "start": "", "log": "",
-                                    "params": "", "snapshot_period": 5.0}
+                                    "params": "", "snapshot_period": 5.0, "trusted_keys": "",
+                                    "bundle_root": "", "policy": "",
+                                    "insecure_dev_mode": False}
         return {k: n.declare_parameter(k, v).value for k, v in defaults.items()}
 
     def _load_initial(self, nets: str, params: str) -> LoadedBundle:
-        loaded = load_for_dispatch(nets, params or None)
+        loaded = load_for_dispatch(nets, params or None, trust=self.gate.trust)
+        if self.gate.trust is not None and loaded.problems and not loaded.bundle.programs:
+            raise StartupError(f"cannot load the nets from {nets!r}: "
+                               + "; ".join(loaded.problems))
         for text in loaded.errors:
             self.log_.error(text)
         for d in loaded.bundle.diagnostics:
@@ -292,12 +331,12 @@ class Dispatcher:
     # ------------------------------------------------------------------ inputs
 
     def _on_raw(self, topic: str, type_: str, handler: Callable[[str, dict[str, Any]], None],
-                data: bytes) -> None:
+                data: bytes, log_raw: bool = True) -> None:
         """Every subscription: decode, hand on, log the bytes as received; never raise.
         The input's record is written right after the step's commands went out (not before:
         that is on the reaction path), and before anything else the step wrote."""
         self._tick()
-        self._unlogged = (topic, type_, data)
+        self._unlogged = (topic, type_, data) if log_raw else None
         try:
             msg = deserialize_message(data, convert.message_class(type_))
             fields = convert.msg_to_dict(msg)
@@ -315,6 +354,28 @@ class Dispatcher:
     def _on_input(self, topic: str, fields: dict[str, Any]) -> None:
         self._step(lambda: self.engine.on_message(topic, fields))
 
+    def _protected(self) -> frozenset[str]:
+        """The nets that keep the executive alive: the start tasks and the selector."""
+        return frozenset(self.bundle.bundle.start) | {
+            n for n, prog in self.bundle.bundle.programs.items() if prog.net.kind == "selector"}
+
+    def _authorise(self, action: Action, topic: str, fields: dict[str, Any],
+                   net: str) -> tuple[str, int] | None:
+        """The owner and priority of a request the policy grants; None (dropped) if not.
+        The authorised request is logged (with that owner and priority)."""
+        try:
+            who = self.gate.authorise(action, topic, fields, net, self._protected())
+        except Refused as exc:
+            key = records.name_of(fields.get("key_id", ""))
+            self._drop(topic, f"{exc} (key {key}, net {records.name_of(net)})")
+            return None
+        if topic != T_RELOAD:
+            logged = dict(fields, owner=who.owner, priority=who.priority)
+            self._log_message(topic, logged)
+        else:
+            self._log_message(topic, fields)
+        return who.owner, who.priority
+
     def _on_run(self, topic: str, fields: dict[str, Any]) -> None:
         try:
             order = records.run_order(fields)
@@ -322,9 +383,13 @@ class Dispatcher:
             self._drop(topic, str(exc))
             return
         if order.net not in self.engine.nets:
-            self._drop(topic, f"run request for unknown net {order.net!r} (known: "
-                       f"{', '.join(sorted(self.engine.nets))})")
+            self._drop(topic, f"run request for unknown net {records.name_of(order.net)} "
+                       f"(known: {records.clip(', '.join(sorted(self.engine.nets)))})")
             return
+        who = self._authorise("run", topic, fields, order.net)
+        if who is None:
+            return
+        order = records.RunOrder(order.net, who[0], who[1], order.mode, order.args)
         self._step(lambda: self._run(order))
 
     def _run(self, order: records.RunOrder) -> None:
@@ -338,12 +403,17 @@ class Dispatcher:
             self._drop(topic, str(exc))
             return
         if isinstance(order.target, str) and order.target not in self.engine.nets:
-            self._drop(topic, f"kill request for unknown net {order.target!r}")
+            self._drop(topic, f"kill request for unknown net {records.name_of(order.target)}")
             return
-        if isinstance(order.target, int) and order.target not in {
-                i["instance"] for i in self.engine.instances()}:
+        running = {i["instance"]: i["net"] for i in self.engine.instances()}
+        if isinstance(order.target, int) and order.target not in running:
             self._drop(topic, f"kill request for instance {order.target}, which is not running")
             return
+        net = order.target if isinstance(order.target, str) else str(running[order.target])
+        who = self._authorise("kill", topic, fields, net)
+        if who is None:
+            return
+        order = records.KillOrder(order.target, who[0], who[1])
         self._step(lambda: self._kill(order))
 
     def _kill(self, order: records.KillOrder) -> None:
@@ -359,20 +429,58 @@ class Dispatcher:
     # ------------------------------------------------------------------ reload
 
     def _on_reload(self, topic: str, fields: dict[str, Any]) -> None:
+        """Authorise on the executor thread; read and verify on the worker; answer always."""
         path = str(fields.get("path", "")) or str(self._nets_param())
-        request_id = str(fields.get("request_id", ""))
+        request_id = records.clip(str(fields.get("request_id", "")), records.MAX_NAME)
+        if self._authorise("reload", topic, fields, "") is None:
+            self._answer_reload(request_id, [f"reload of {records.name_of(path)} refused: "
+                                             "the request is not authorised (see /rulelang/"
+                                             "dropped)"])
+            return
+        if self._reloads_pending >= MAX_PENDING_RELOADS:
+            self._answer_reload(request_id, [f"reload refused: {self._reloads_pending} "
+                                             "reloads are being read already"])
+            return
+        self._reloads_pending += 1
+        params, trust = self._params_param() or None, self.gate.trust
+
+        def read() -> Any:
+            return load_for_dispatch(path, params, trust=trust)
+
+        def finished(future: concurrent.futures.Future[Any]) -> None:
+            self._reload_done.put((request_id, path, future))
+            self._reload_signal.trigger()
+
+        self._reload_worker.submit(read).add_done_callback(finished)
+
+    def _apply_reloads(self) -> None:
+        """On the executor thread: swap in every bundle the worker has read."""
+        self._tick()
+        while True:
+            try:
+                request_id, path, future = self._reload_done.get_nowait()
+            except queue.Empty:
+                return
+            self._reloads_pending -= 1
+            try:
+                loaded: LoadedBundle = future.result()
+                errors = [records.clip(e) for e in loaded.errors]
+            except Exception as exc:  # noqa: BLE001 - every request gets an answer
+                errors = [records.clip(f"cannot read the bundle: {exc!r}")]
+            self._finish_reload(request_id, path, loaded if not errors else None, errors)
+
+    def _finish_reload(self, request_id: str, path: str, loaded: LoadedBundle | None,
+                       errors: list[str]) -> None:
         previous = self.version
-        loaded = load_for_dispatch(path, self._params_param() or None)
-        errors = loaded.errors
-        if not errors:
+        if loaded is not None:
             try:
                 self._step(lambda: self.engine.swap(loaded.bundle.programs.values(),
                                                     loaded.params))
             except (ProgramError, ParamError) as exc:
-                errors = [str(exc)]
-        if errors:
-            self.log_.error(f"reload of {path!r} refused; bundle {previous} stays active: "
-                            + "; ".join(errors))
+                errors = [records.clip(str(exc))]
+        if errors or loaded is None:
+            self.log_.error(f"reload of {records.name_of(path)} refused; bundle {previous} "
+                            "stays active: " + records.clip("; ".join(errors)))
         else:
             self.bundle, self.version = loaded, loaded.version
             events_qos, commands_qos = ros_qos.binding_qos(
@@ -386,13 +494,17 @@ class Dispatcher:
             self.log_.info(f"reloaded: bundle {self.version} from {loaded.directory} is active "
                            "for new runs")
             self._snapshot_due = True
-        result = {"stamp": records.time_fields(self._t_ns / 1e9), "request_id": request_id,
-                  "accepted": not errors, "bundle_version": self.version,
-                  "previous_version": previous, "errors": errors}
-        self._publish_own(T_RELOAD_RESULT, result)
+        self._answer_reload(request_id, errors, previous)
         if self._snapshot_due:
             self._snapshot_due = False
             self._publish_snapshot()
+
+    def _answer_reload(self, request_id: str, errors: list[str],
+                       previous: str | None = None) -> None:
+        result = {"stamp": records.time_fields(self._t_ns / 1e9), "request_id": request_id,
+                  "accepted": not errors, "bundle_version": self.version,
+                  "previous_version": previous or self.version, "errors": errors[:20]}
+        self._publish_own(T_RELOAD_RESULT, result)
 
     def _nets_param(self) -> str:
         return str(self.node.get_parameter("nets").value)
@@ -421,7 +533,8 @@ class Dispatcher:
         crash, which log the dead dispatcher left)."""
         config = {"bundle": str(self.bundle.directory.resolve()), "version": self.version,
                   "params": self.bundle.params, "node": NODE_NAME,
-                  "restarted_after_crash": self._restarted_after}
+                  "restarted_after_crash": self._restarted_after,
+                  "security": self.gate.describe(), "signed_by": self.bundle.signed_by}
         self._log_message(T_CONFIG, {"data": json.dumps(config, sort_keys=True, default=str)})
 
     # ------------------------------------------------------------------ engine ports
@@ -553,6 +666,7 @@ class Dispatcher:
 
     def _drop(self, topic: str, reason: str) -> None:
         self._flush_input()  # the dropped message itself comes first in the log
+        reason = records.clip(reason)
         self.log_.warning(f"dropped ({topic}): {reason}")
         self._publish_own(T_DROPPED, {"stamp": records.time_fields(self._t_ns / 1e9),
                                       "topic": topic, "reason": reason})
@@ -568,6 +682,8 @@ class Dispatcher:
     def _publish_snapshot(self) -> None:
         stats = dict(self.engine.stats)
         stats["qos_incompatible"] = sum(self.qos_incompatible.values())
+        if self.gate.dev:  # loud: every monitor sees it
+            stats["insecure_dev_mode"] = 1
         fields = records.snapshot_fields(self.engine.instances(), self._versions, self.version,
                                          self._t_ns / 1e9, stats)
         self._publish_own(T_SNAPSHOT, fields)
@@ -582,6 +698,7 @@ class Dispatcher:
         self._publish_snapshot()
 
     def close(self) -> None:
+        self._reload_worker.shutdown(wait=False, cancel_futures=True)
         if self.log is not None:
             self.log.close()
 
@@ -605,6 +722,9 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     try:
         dispatcher = Dispatcher(node)
+        if dispatcher.gate.dev:
+            print("rulelang-dispatcher: WARNING: " + dispatcher.gate.describe(),
+                  file=sys.stderr, flush=True)
         print(f"rulelang-dispatcher: running bundle {dispatcher.version}; log: "
               f"{dispatcher.log.dir if dispatcher.log else 'none'}", flush=True)
         rclpy.spin(node)

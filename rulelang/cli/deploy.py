@@ -20,6 +20,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("target", type=Path, help="the folder a dispatcher reads (nets:=TARGET_DIR)")
     p.add_argument("--params", type=Path, default=None, metavar="YAML",
                    help="parameter overrides {net: {param: value}} shipped with the bundle")
+    p.add_argument("--key", type=Path, default=None, metavar="KEY",
+                   help="private key (`rulelang keys generate`) that signs the bundle and the "
+                        "reload request; without it the bundle is unsigned and only a "
+                        "dispatcher in development mode loads it")
     p.add_argument("--no-check", dest="check", action="store_false",
                    help="write the bundle without validating it (the dispatcher still does)")
     p.add_argument("--reload", action="store_true",
@@ -31,13 +35,21 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dispatcher.deploy.bundle import DeployError, deploy
+    from dispatcher.deploy.signing import SigningError, load_private
 
     if (code := errors.missing([args.nets, args.params])) is not None:
         return code
     try:
-        done = deploy(args.nets, args.target, args.params, check=args.check)
+        key = load_private(args.key) if args.key else None
+    except SigningError as exc:
+        return errors.fail(args, str(exc))
+    try:
+        done = deploy(args.nets, args.target, args.params, check=args.check, key=key)
     except DeployError as exc:
         return errors.fail(args, str(exc), errors.INPUT_ERRORS)
+    if key is None:
+        errors.warn(args, "the bundle is unsigned (no --key); only a dispatcher in development "
+                    "mode loads it")
     if done.unchanged:
         print(f"bundle {done.version} is already current in {args.target}")
     else:
@@ -48,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
     # The only module that talks ROS 2; imported by name because rclpy is untyped and stays
     # out of the strictly type-checked code.
     ros_node = importlib.import_module("dispatcher.ros.client")
-    answer = ros_node.request_reload(str(args.target), timeout=args.timeout)
+    answer = ros_node.request_reload(str(args.target), timeout=args.timeout,
+                                     key_file=str(args.key) if args.key else None)
     if answer is None:
         return errors.fail(args, f"no dispatcher answered within {args.timeout:g} s")
     if answer["accepted"]:

@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "deploy": "rulelang.cli.deploy",
     "replay": "rulelang.cli.replay",
     "drive": "rulelang.cli.drive",
+    "keys": "rulelang.cli.keys",
 }
 
 
