@@ -10,6 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from dispatcher.engine.heartbeat import HEARTBEAT_TYPE, T_HEARTBEAT
+
 if TYPE_CHECKING:
     from dispatcher.log.mcaplog import LogContents, LogRecord
 
@@ -21,7 +23,7 @@ M = "rulelang_msgs/msg/"
 TOPIC_TYPES = {T_RUN: M + "RunRequest", T_KILL: M + "KillRequest", T_RELOAD: M + "ReloadRequest",
                T_STATUS: M + "NetStatus", T_SNAPSHOT: M + "Snapshot",
                T_RELOAD_RESULT: M + "ReloadResult", T_DROPPED: M + "Dropped",
-               T_CONFIG: "std_msgs/msg/String"}
+               T_CONFIG: "std_msgs/msg/String", T_HEARTBEAT: HEARTBEAT_TYPE}
 # Every topic of the dispatcher's own (control plane and reports) starts with this.
 INTERNAL_PREFIX = "/rulelang/"
 

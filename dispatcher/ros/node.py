@@ -16,6 +16,8 @@ Parameters (``--ros-args -p name:=value``):
   bundle_root      the folder bundles may be loaded from, at start and on reload  [nets]
   policy           YAML: which key may run, kill or reload which nets, as which owner and
                    priority (dispatcher/deploy/policy.py); empty: no requests are taken
+  heartbeat_period seconds (steady clock) between heartbeats on /rulelang/heartbeat; the car
+                   stops when they stop (docs/dispatcher.md, the heartbeat contract)   [0.1]
   insecure_dev_mode  true: unsigned bundles from anywhere and unsigned requests with the owner
                    and priority they claim; loud (stderr, the log, the snapshot), never the
                    default                                                       [false]
@@ -33,7 +35,8 @@ Topics:
                change at most 10 Hz, and every snapshot_period; transient-local for late joiners),
                /rulelang/reload_result (ReloadResult), /rulelang/dropped (Dropped: malformed
                messages, impossible values (NaN, infinities, outside a `valid` range), unknown
-               nets, bad requests)
+               nets, bad requests), /rulelang/heartbeat (std_msgs/Header, every
+               heartbeat_period from the executor thread; frame_id: the state)
 
 Log (MCAP, rosbag2 layout, see mcaplog): every input as received, every command, status,
 request, reload result and drop, and /rulelang/config (std_msgs/String, JSON: the bundle and its
@@ -92,6 +95,7 @@ from dispatcher.engine.executive import (
     Receptivity,
     Status,
 )
+from dispatcher.engine.heartbeat import HEARTBEAT_PERIOD, HEARTBEAT_TYPE, RUNNING, T_HEARTBEAT
 from dispatcher.log.mcaplog import LogError, LogWriter, bag_file, was_finished
 from dispatcher.log.protocol import (
     T_CONFIG,
@@ -106,7 +110,7 @@ from dispatcher.log.protocol import (
 )
 from dispatcher.ros import convert
 from dispatcher.ros import qos as ros_qos
-from dispatcher.ros.qos import LATCHED, RELIABLE, STATUS_QOS
+from dispatcher.ros.qos import HEARTBEAT_QOS, LATCHED, RELIABLE, STATUS_QOS
 
 NODE_NAME = "rulelang_dispatcher"
 SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
@@ -192,6 +196,7 @@ class Dispatcher:
                                              log_raw=False),
                                      RELIABLE, raw=True, event_callbacks=SUB_EVENTS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._start_heartbeat(float(p["heartbeat_period"]), steady)
         node.create_timer(max(0.1, float(p["snapshot_period"])), self._periodic_snapshot,
                           clock=steady)
         # Snapshots on change, coalesced to at most SNAPSHOT_RATE a second (a burst of
@@ -212,7 +217,8 @@ class Dispatcher:
         defaults: dict[str, Any] = {"nets": "generated_nets", "start": "", "log": "",
                                     "params": "", "snapshot_period": 5.0, "trusted_keys": "",
                                     "bundle_root": "", "policy": "",
-                                    "insecure_dev_mode": False}
+                                    "insecure_dev_mode": False,
+                                    "heartbeat_period": HEARTBEAT_PERIOD}
         return {k: n.declare_parameter(k, v).value for k, v in defaults.items()}
 
     def _load_initial(self, nets: str, params: str) -> LoadedBundle:
@@ -273,6 +279,24 @@ class Dispatcher:
             event_callbacks=ros_qos.publisher_events(partial(self._on_incompatible, topic)))
         self._pubs[topic] = (type_, pub)
         return pub
+
+    # ------------------------------------------------------------------ heartbeat
+
+    def _start_heartbeat(self, period: float, steady: Clock) -> None:
+        """The dispatcher's side of the heartbeat contract: from the executor thread, so a
+        heartbeat means alive and reacting (a blocked executor stops the car too)."""
+        self.heartbeat_state = RUNNING
+        self._hb_cls = convert.message_class(HEARTBEAT_TYPE)
+        self._hb_pub = self.node.create_publisher(
+            self._hb_cls, T_HEARTBEAT, HEARTBEAT_QOS, event_callbacks=PUB_EVENTS)
+        self.node.create_timer(max(0.01, period), self._heartbeat, clock=steady)
+        self._heartbeat()
+
+    def _heartbeat(self) -> None:
+        ns = self._clock_ns()
+        self._hb_pub.publish(self._hb_cls(stamp=self._time_cls(sec=ns // 1_000_000_000,
+                                                               nanosec=ns % 1_000_000_000),
+                                          frame_id=self.heartbeat_state))
 
     # ------------------------------------------------------------------ time
 

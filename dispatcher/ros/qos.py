@@ -81,3 +81,8 @@ def publisher_events(report: Callable[[str], None]) -> PublisherEventCallbacks:
         report(f"incompatible QoS: a subscriber requests more than this publisher offers "
                f"(policy {_policy(info)}; {info.total_count} subscriber(s) so far)")
     return PublisherEventCallbacks(incompatible_qos=on_incompatible, use_default_callbacks=False)
+
+
+# The heartbeat: only the newest counts, and a late one is not worth a retransmission queue.
+HEARTBEAT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                           history=HistoryPolicy.KEEP_LAST)

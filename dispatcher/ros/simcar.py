@@ -12,6 +12,12 @@ the dispatcher's timers scale with it; it holds the clock at 0 until the dispatc
 the scenario's first topic. `--clock follow` follows another simcar's /clock (to split the
 modules over processes with `--modules`, e.g. to kill one); `--clock wall` uses real time.
 
+The heartbeat contract (docs/dispatcher.md): when this process plays the local navigator, it
+watches /rulelang/heartbeat; no heartbeat for HEARTBEAT_TIMEOUT s of real time (or a
+`safe_state` one) -> a controlled stop: /local_nav/velocity 0 and /local_nav/safe_stop (the
+reason), in force until the heartbeat is back and a motion command arrives (in the report
+as `safe_stops`).
+
 Talks ROS only through `dispatcher.ros.client.RosSession` (the one rclpy module).
 """
 
@@ -27,9 +33,13 @@ from pathlib import Path
 from typing import Any
 
 from dispatcher.deploy.loader import Bundle, load_bundle
+from dispatcher.engine.heartbeat import HEARTBEAT_TYPE, T_HEARTBEAT, HeartbeatWatch
 from dispatcher.sim.scenario import Message, Scenario, ScenarioError, load_scenario
 from rulecore.car import topic_modules
 
+SAFE_STOP_TOPIC = "/local_nav/safe_stop"
+VELOCITY_TOPIC = "/local_nav/velocity"
+MOTION_TOPICS = ("/local_nav/follow_path", "/local_nav/max_speed")
 TICK = 0.005  # s of real time between clock steps / publication checks
 
 
@@ -46,11 +56,13 @@ class Report:
     published: list[dict[str, Any]] = field(default_factory=list)
     received: list[dict[str, Any]] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
+    safe_stops: list[dict[str, Any]] = field(default_factory=list)
     finished: bool = False
 
     def to_json(self) -> dict[str, Any]:
         return {"scenario": self.scenario, "rate": self.rate, "finished": self.finished,
-                "published": self.published, "received": self.received, "errors": self.errors}
+                "published": self.published, "received": self.received, "errors": self.errors,
+                "safe_stops": self.safe_stops}
 
 
 class SimCar:
@@ -75,6 +87,34 @@ class SimCar:
             self._pubs[topic] = ros.publisher(topic, self._type(topic))
         for topic, type_ in sorted(commands.items()):
             ros.subscribe(topic, type_, lambda d, t=topic: self._on_command(t, d))
+        self.watch: HeartbeatWatch | None = None
+        if self._plays(VELOCITY_TOPIC):  # we are the local navigator: the contract is ours
+            self.watch = HeartbeatWatch()
+            self._safe_pubs = {SAFE_STOP_TOPIC: ros.publisher(SAFE_STOP_TOPIC,
+                                                              "std_msgs/msg/String"),
+                               VELOCITY_TOPIC: ros.publisher(VELOCITY_TOPIC,
+                                                             "std_msgs/msg/Float64")}
+            ros.subscribe(T_HEARTBEAT, HEARTBEAT_TYPE, self._on_heartbeat)
+
+    # ---- the heartbeat contract
+
+    def _on_heartbeat(self, data: dict[str, Any]) -> None:
+        assert self.watch is not None
+        was = self.watch.stopped
+        self.watch.beat(time.monotonic(), str(data.get("frame_id", "")))
+        if self.watch.stopped and not was:
+            self._safe_stop("the dispatcher declared its safe state")
+
+    def _check_heartbeat(self) -> None:
+        if self.watch is not None and self.watch.check(time.monotonic()):
+            self._safe_stop(f"no dispatcher heartbeat for {self.watch.timeout:g} s")
+
+    def _safe_stop(self, reason: str) -> None:
+        """The local navigator's controlled stop."""
+        self.report.safe_stops.append({"t": round(self.now(), 4), "reason": reason})
+        self._safe_pubs[VELOCITY_TOPIC]({"data": 0.0})
+        self._safe_pubs[SAFE_STOP_TOPIC]({"data": reason})
+        print(f"rulelang-simcar: controlled stop: {reason}", file=sys.stderr, flush=True)
 
     def _plays(self, topic: str) -> bool:
         return self.modules is None or module_of(topic, self.topic_modules) in self.modules
@@ -132,6 +172,8 @@ class SimCar:
     def _on_command(self, topic: str, data: dict[str, Any]) -> None:
         t = self.now()
         self.report.received.append({"t": round(t, 4), "topic": topic, "data": data})
+        if self.watch is not None and topic in MOTION_TOPICS:
+            self.watch.motion_commanded()
         for r in self.sc.reactions:
             if r.matches(topic, data):
                 for p in r.publish:
@@ -140,6 +182,7 @@ class SimCar:
     def tick(self) -> bool:
         """Publish what is due; False once the scenario is over."""
         t = self.now()
+        self._check_heartbeat()
         if self.clock == "master":
             self.ros.publish_clock(t)
         while self._queue and self._queue[0][0] <= t:
@@ -206,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     ros = RosSession(args.name, use_sim_time=args.clock == "follow",
                      args=["rulelang-simcar", *ros_args])
     report: Report | None = None
+    car: SimCar | None = None
     try:
         car = SimCar(scenario, bundle.topic_types(), command_topics(bundle), ros, modules,
                      max(args.rate, 0.01), args.clock, topic_modules=known)
@@ -222,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     finally:
+        report = report or (car.report if car is not None else None)
         if args.report is not None and report is not None:
             args.report.write_text(json.dumps(report.to_json(), indent=1))
         ros.close()

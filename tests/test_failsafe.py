@@ -1,0 +1,58 @@
+"""Fail-safe: the heartbeat contract (a killed dispatcher is a stopped car), with the real
+dispatcher and the real simulated car over DDS on loopback."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import ROOT, Proc, simcar_argv, start_dispatcher, wait_for
+
+from dispatcher.engine.heartbeat import HEARTBEAT_TIMEOUT, SAFE_STATE, HeartbeatWatch
+
+NETS = ROOT / "generated_nets"
+
+
+def test_the_watch_stops_once_after_the_timeout_and_only_motion_with_a_heartbeat_ends_it():
+    w = HeartbeatWatch(timeout=0.5)
+    assert not w.check(100.0), "not armed before the first heartbeat"
+    w.beat(0.0)
+    assert not w.check(0.4)
+    assert w.check(0.51) and w.stopped
+    assert not w.check(0.9), "the stop begins once"
+    w.motion_commanded()  # the heartbeat is still old: nothing changes...
+    w.beat(1.0)
+    w.motion_commanded()  # ...now it is back and motion is commanded: driving again
+    assert not w.stopped
+    w.beat(1.1, SAFE_STATE)
+    assert w.stopped and w.stops == 2
+
+
+@pytest.mark.ros
+def test_a_sigkilled_dispatcher_is_a_stopped_car(tmp_path: Path) -> None:
+    """The simulated local navigator watches the heartbeat; the dispatcher is SIGKILLed; the
+    car makes its controlled stop within the contract's timeout (plus DDS and polling)."""
+    scenario = tmp_path / "nav.yaml"
+    scenario.write_text(yaml.safe_dump({
+        "name": "nav", "until": 120,
+        "steps": [{"at": 0.0, "topic": "/user_gui/go_to_point",  # the start net listens
+                   "data": {"pose": {"position": {"x": 300.0}}}},
+                  {"at": 0.1, "every": 0.5, "until": 120.0, "topic": "/local_nav/velocity",
+                   "data": {"data": 3.0}}]}))
+    disp = start_dispatcher(tmp_path, NETS, tmp_path / "log")
+    car = Proc("simcar", simcar_argv(scenario, "--clock", "wall", "--wait", "120",
+                                     "--report", str(tmp_path / "car.json")), tmp_path)
+    try:
+        assert wait_for(lambda: "playing" in car.out or not car.alive(), 120), car.err
+        # Alive and beating: no stop for a while.
+        assert not wait_for(lambda: "controlled stop" in car.err, 2.0), car.err
+        disp.kill9()
+        assert wait_for(lambda: "controlled stop" in car.err, HEARTBEAT_TIMEOUT + 5.0), car.err
+        assert "no dispatcher heartbeat" in car.err
+    finally:
+        disp.stop()
+        car.stop()
+    report = json.loads((tmp_path / "car.json").read_text())
+    assert len(report["safe_stops"]) == 1
