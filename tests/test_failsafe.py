@@ -56,3 +56,18 @@ def test_a_sigkilled_dispatcher_is_a_stopped_car(tmp_path: Path) -> None:
         car.stop()
     report = json.loads((tmp_path / "car.json").read_text())
     assert len(report["safe_stops"]) == 1
+    # The killed dispatcher's log: cut, and `rulelang log repair` makes it one that mcap's
+    # indexed reader and rosbags open, holding every record the cut left.
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+
+    from dispatcher.log.mcaplog import read_log, repair
+
+    cut = read_log(tmp_path / "log")
+    assert cut.truncated and cut.records
+    repair(tmp_path / "log", tmp_path / "fixed")
+    (fixed,) = (tmp_path / "fixed").glob("*.mcap")
+    with open(fixed, "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) == len(cut.records)
+    with Reader(tmp_path / "fixed") as rb:
+        assert sum(1 for _ in rb.messages()) == len(cut.records)

@@ -168,3 +168,63 @@ def test_a_writer_killed_with_sigkill_leaves_every_acknowledged_record_readable(
     values = [dec.decode(r.type, r.data)["data"] for r in log.records]
     assert len(values) >= acknowledged + 1
     assert values == list(range(len(values)))
+
+
+def _open_with_standard_readers(bag: Path) -> tuple[int, int]:
+    """Messages mcap's indexed reader and rosbags' reader find in a bag folder."""
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+
+    (mcap_file,) = bag.glob("*.mcap")
+    with open(mcap_file, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        indexed = sum(1 for _ in reader.iter_messages())
+    with Reader(bag) as rb:
+        with_rosbags = sum(1 for _ in rb.messages())
+    return indexed, with_rosbags
+
+
+def test_a_log_cut_at_many_points_is_repaired_into_one_the_standard_readers_open(tmp_path,
+                                                                                 msgdefs):
+    """`rulelang log repair`: every record the cut left is in an indexed, summarised copy
+    that mcap's indexed reader and rosbags open, with a metadata.yaml that counts them."""
+    from dispatcher.log.mcaplog import repair
+
+    bag = tmp_path / "full"
+    write_sample(bag, msgdefs, n=30)
+    data = (bag / "full_0.mcap").read_bytes()
+    cuts = sorted({*range(0, len(data), max(1, len(data) // 40)), 9, 100, len(data) - 1})
+    for i, cut in enumerate(cuts):
+        cut_bag = tmp_path / f"cut{i}"
+        cut_bag.mkdir()
+        (cut_bag / f"cut{i}_0.mcap").write_bytes(data[:cut])
+        readable = read_log(cut_bag).records
+        fixed = tmp_path / f"fixed{i}"
+        repair(cut_bag, fixed)
+        assert _open_with_standard_readers(fixed) == (len(readable), len(readable)), cut
+        if readable:
+            from mcap.reader import make_reader
+
+            with open(fixed / f"fixed{i}_0.mcap", "rb") as f:
+                summary = make_reader(f).get_summary()
+            assert summary is not None and summary.chunk_indexes, "not indexed"
+        assert read_log(fixed).records == readable and not read_log(fixed).truncated
+        meta = yaml.safe_load((fixed / "metadata.yaml").read_text())
+        assert meta["rosbag2_bagfile_information"]["message_count"] == len(readable)
+
+
+def test_the_log_repair_command_reports_what_it_kept(tmp_path, msgdefs):
+    bag = tmp_path / "run"
+    write_sample(bag, msgdefs, n=5)
+    data = (bag / "run_0.mcap").read_bytes()
+    (bag / "run_0.mcap").write_bytes(data[: len(data) // 2])
+    out = subprocess.run([str(Path(sys.executable).parent / "rulelang"), "log", "repair",
+                          str(bag), "-o", str(tmp_path / "ok")], capture_output=True,
+                         text=True, check=False, timeout=120)
+    assert out.returncode == 0 and "cut by a crash" in out.stdout, out.stderr
+    again = subprocess.run([str(Path(sys.executable).parent / "rulelang"), "log", "repair",
+                            str(bag), "-o", str(tmp_path / "ok")], capture_output=True,
+                           text=True, check=False, timeout=120)
+    assert again.returncode == 2 and "already holds files" in again.stderr

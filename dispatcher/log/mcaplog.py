@@ -231,25 +231,13 @@ class LogWriter:
 
     def metadata(self) -> dict[str, Any]:
         """rosbag2's metadata.yaml content (version 9, Jazzy)."""
-        start = self._first_ns or 0
-        duration = max(0, self._last_ns - start)
-        count = sum(t.count for t in self._topics.values())
-        name = self.path.name
-        return {"rosbag2_bagfile_information": {
-            "version": BAG_VERSION, "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": count,
-            "topics_with_message_count": [
-                {"topic_metadata": {"name": topic, "type": t.type, "serialization_format": "cdr",
-                                    "offered_qos_profiles": _QOS, "type_description_hash": ""},
-                 "message_count": t.count}
-                for topic, t in sorted(self._topics.items())],
-            "compression_format": "", "compression_mode": "",
-            "relative_file_paths": [name],
-            "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration}, "message_count": count}],
-            "custom_data": {}, "ros_distro": ROS_DISTRO}}
+        return _bag_metadata(self.path.name, self._topics, self._first_ns or 0, self._last_ns)
+
+    def refresh_metadata(self) -> None:
+        """Rewrite metadata.yaml with the current counts (the node calls it periodically, so
+        after a crash it is at most one period stale)."""
+        if not self._closed:
+            self._write_metadata()
 
     def _write_metadata(self) -> None:
         # Written beside the MCAP via a temp file + rename, so it is never half-written.
@@ -259,6 +247,26 @@ class LogWriter:
             os.replace(tmp, self.dir / "metadata.yaml")
         except OSError:
             pass  # the MCAP is the log; the metadata is a convenience for ros2 bag
+
+
+def _bag_metadata(name: str, topics: dict[str, _Topic], start: int, last: int) -> dict[str, Any]:
+    duration = max(0, last - start)
+    count = sum(t.count for t in topics.values())
+    return {"rosbag2_bagfile_information": {
+        "version": BAG_VERSION, "storage_identifier": "mcap",
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": count,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": topic, "type": t.type, "serialization_format": "cdr",
+                                "offered_qos_profiles": _QOS, "type_description_hash": ""},
+             "message_count": t.count}
+            for topic, t in sorted(topics.items())],
+        "compression_format": "", "compression_mode": "",
+        "relative_file_paths": [name],
+        "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": {"nanoseconds": duration}, "message_count": count}],
+        "custom_data": {}, "ros_distro": ROS_DISTRO}}
 
 
 # --------------------------------------------------------------------------- reader
@@ -399,3 +407,43 @@ def encoder(type_name: str, msgdefs: MsgDefs | None = None) -> Callable[[dict[st
     fn: Callable[[dict[str, Any]], bytes] = serialize_dynamic(
         type_name, defs.definition(type_name))[type_name]
     return fn
+
+
+# --------------------------------------------------------------------------- repair
+
+
+def repair(src: str | Path, dst: str | Path) -> LogContents:
+    """Write a valid, indexed copy of a (cut) log: every record the cut left readable, in
+    a chunked MCAP with its summary and index (what mcap's indexed reader and rosbags need),
+    and a current metadata.yaml. `rulelang log repair` calls it; the source is not touched."""
+    contents = read_log(src)
+    out = Path(dst)
+    if out.exists() and any(out.iterdir()):
+        raise LogError(f"{str(out)!r} already holds files; repair into a new folder")
+    out.mkdir(parents=True, exist_ok=True)
+    topics: dict[str, _Topic] = {}
+    first: int | None = None
+    last = 0
+    with open(bag_file(out), "wb") as fh:
+        writer = Writer(fh)  # chunked, indexed, with a summary: what indexed readers want
+        writer.start(profile="ros2", library="rulelang log repair")
+        schema_ids: dict[str, int] = {}
+        for topic, type_name in contents.topics.items():
+            if type_name not in schema_ids:
+                schema_ids[type_name] = writer.register_schema(
+                    name=type_name, encoding="ros2msg",
+                    data=contents.schemas.get(type_name, "").encode())
+            topics[topic] = _Topic(writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=schema_ids[type_name],
+                metadata={"offered_qos_profiles": _QOS}), type_name)
+        for r in contents.records:
+            t = topics[r.topic]
+            writer.add_message(channel_id=t.channel_id, log_time=r.log_time_ns, data=r.data,
+                               publish_time=r.publish_time_ns, sequence=r.sequence)
+            t.count += 1
+            first = r.log_time_ns if first is None else min(first, r.log_time_ns)
+            last = max(last, r.log_time_ns)
+        writer.finish()  # type: ignore[no-untyped-call]
+    meta = _bag_metadata(bag_file(out).name, topics, first or 0, last)
+    (out / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+    return contents

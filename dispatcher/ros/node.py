@@ -720,6 +720,8 @@ class Dispatcher:
     def _periodic_snapshot(self) -> None:
         self._tick()
         self._publish_snapshot()
+        if self.log is not None:  # metadata.yaml at most one period stale after a crash
+            self.log.refresh_metadata()
 
     def close(self) -> None:
         self._reload_worker.shutdown(wait=False, cancel_futures=True)

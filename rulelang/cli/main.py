@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "replay": "rulelang.cli.replay",
     "drive": "rulelang.cli.drive",
     "keys": "rulelang.cli.keys",
+    "log": "rulelang.cli.log",
 }
 
 
