@@ -71,3 +71,35 @@ def test_a_sigkilled_dispatcher_is_a_stopped_car(tmp_path: Path) -> None:
         assert sum(1 for _ in make_reader(f).iter_messages()) == len(cut.records)
     with Reader(tmp_path / "fixed") as rb:
         assert sum(1 for _ in rb.messages()) == len(cut.records)
+
+
+@pytest.mark.ros
+def test_a_closed_log_is_indexed_with_the_qos_and_type_hashes_the_wire_has(tmp_path, probe):
+    """At a clean close the log is a chunked, indexed MCAP with its summary; metadata.yaml
+    records each topic's QoS (the latched snapshot as transient-local) and the RIHS01 type
+    hash that DDS reports for the dispatcher's own publisher."""
+    from mcap.reader import make_reader
+
+    disp = start_dispatcher(tmp_path, NETS, tmp_path / "log")
+    try:
+        assert probe.spin_until(lambda: bool(probe.node.get_publishers_info_by_topic(
+            "/rulelang/status")), 60)
+        wire = {str(i.topic_type_hash) for i in probe.node.get_publishers_info_by_topic(
+            "/rulelang/status") if i.node_name == disp.node_name}
+        # A metadata.yaml of the running node (it is rewritten every snapshot period).
+        assert (tmp_path / "log" / "metadata.yaml").is_file()
+    finally:
+        assert disp.stop() == 0
+    (mcap_file,) = (tmp_path / "log").glob("*.mcap")
+    with open(mcap_file, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.chunk_indexes and summary.statistics is not None
+    meta = yaml.safe_load((tmp_path / "log" / "metadata.yaml").read_text())
+    topics = {t["topic_metadata"]["name"]: t["topic_metadata"]
+              for t in meta["rosbag2_bagfile_information"]["topics_with_message_count"]}
+    snap = yaml.safe_load(topics["/rulelang/snapshot"]["offered_qos_profiles"])[0]
+    assert (snap["durability"], snap["reliability"], snap["depth"]) == (1, 1, 1)
+    status = yaml.safe_load(topics["/rulelang/status"]["offered_qos_profiles"])[0]
+    assert status["durability"] == 2
+    assert {str(h) for h in wire} == {topics["/rulelang/status"]["type_description_hash"]}
+    assert all(t["type_description_hash"].startswith("RIHS01_") for t in topics.values())

@@ -35,12 +35,28 @@ from mcap.writer import Writer
 
 ROS_DISTRO = "jazzy"
 BAG_VERSION = 9  # rosbag2 metadata version of Jazzy
-# rosbag2 stores the publisher QoS per channel; replaying tools fall back to defaults if absent.
-_QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n"
-        "  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n"
-        "  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n"
-        "  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n"
-        "    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n")
+# rosbag2 stores the publisher QoS per channel (rmw enums: history 1 keep_last, reliability
+# 1 reliable / 2 best_effort, durability 1 transient_local / 2 volatile); `ros2 bag play`
+# offers it again, so a latched topic must be recorded as transient-local.
+_RELIABILITY = {"reliable": 1, "best_effort": 2}
+_DURABILITY = {"transient_local": 1, "volatile": 2}
+LogQos = tuple[str, str, int]  # (reliability, durability, depth), the names of rulecore's Qos
+DEFAULT_QOS: LogQos = ("reliable", "volatile", 50)
+
+
+def qos_yaml(qos: LogQos | None) -> str:
+    """rosbag2's `offered_qos_profiles` text of one publisher's QoS."""
+    reliability, durability, depth = qos or DEFAULT_QOS
+    return (f"- history: 1\n  depth: {int(depth)}\n"
+            f"  reliability: {_RELIABILITY.get(reliability, 1)}\n"
+            f"  durability: {_DURABILITY.get(durability, 2)}\n"
+            "  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n"
+            "  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n"
+            "  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n"
+            "    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n")
+
+
+_QOS = qos_yaml(None)
 
 
 class LogError(Exception):
@@ -105,6 +121,15 @@ class MsgDefs:
         self._cache[type_name] = text
         return text
 
+    def type_hash(self, type_name: str) -> str:
+        """The type's RIHS01 hash (what `ros2 topic info -v` shows and rosbag2 records as
+        `type_description_hash`); "" if rosbags cannot compute it."""
+        try:
+            self.definition(type_name)
+            return str(self._store.hash_rihs01(type_name))
+        except Exception:  # noqa: BLE001 - the hash is a convenience for readers
+            return ""
+
 
 def _missing_type(exc: Exception, fallback: str) -> str | None:
     """The type rosbags did not know, from its error text (it names it in quotes or plainly)."""
@@ -144,6 +169,8 @@ class _Topic:
     channel_id: int
     type: str
     count: int = 0
+    qos: str = _QOS  # offered_qos_profiles
+    type_hash: str = ""
 
 
 class LogWriter:
@@ -177,8 +204,9 @@ class LogWriter:
     def path(self) -> Path:
         return bag_file(self.dir)
 
-    def add_topic(self, topic: str, type_name: str) -> None:
-        """Declare a topic (done implicitly by `write`); a topic keeps one type."""
+    def add_topic(self, topic: str, type_name: str, qos: LogQos | None = None) -> None:
+        """Declare a topic (done implicitly by `write`) with the QoS it is published or
+        heard with (default reliable, volatile); a topic keeps one type."""
         known = self._topics.get(topic)
         if known is not None:
             if known.type != type_name:
@@ -190,10 +218,12 @@ class LogWriter:
                 name=type_name, encoding="ros2msg",
                 data=self._defs.definition(type_name).encode())
             self._schemas[type_name] = schema_id
+        offered = qos_yaml(qos)
         channel_id = self._writer.register_channel(
             topic=topic, message_encoding="cdr", schema_id=schema_id,
-            metadata={"offered_qos_profiles": _QOS})
-        self._topics[topic] = _Topic(channel_id, type_name)
+            metadata={"offered_qos_profiles": offered})
+        self._topics[topic] = _Topic(channel_id, type_name, qos=offered,
+                                     type_hash=self._defs.type_hash(type_name))
         self._file.flush()
         self._write_metadata()
 
@@ -220,8 +250,24 @@ class LogWriter:
         try:
             self._writer.finish()  # type: ignore[no-untyped-call]
             self._file.close()
+            self._index_in_place()
         finally:
             self._write_metadata()
+
+    def _index_in_place(self) -> None:
+        """At a clean close, the unchunked file becomes a chunked, indexed one with its
+        summary (indexed readers seek in it). Written beside it and renamed over it: a crash
+        now leaves the finished unchunked file, which every reader opens too."""
+        tmp = self.dir / ".indexing"
+        try:
+            _write_indexed(read_log(self.path), tmp / self.path.name)
+            os.replace(tmp / self.path.name, self.path)
+        except (OSError, LogError) as exc:
+            print(f"rulelang log: could not index {self.path}: {exc}", file=sys.stderr)
+        finally:
+            import shutil
+
+            shutil.rmtree(tmp, ignore_errors=True)
 
     def __enter__(self) -> Self:
         return self
@@ -259,7 +305,8 @@ def _bag_metadata(name: str, topics: dict[str, _Topic], start: int, last: int) -
         "message_count": count,
         "topics_with_message_count": [
             {"topic_metadata": {"name": topic, "type": t.type, "serialization_format": "cdr",
-                                "offered_qos_profiles": _QOS, "type_description_hash": ""},
+                                "offered_qos_profiles": t.qos,
+                                "type_description_hash": t.type_hash},
              "message_count": t.count}
             for topic, t in sorted(topics.items())],
         "compression_format": "", "compression_mode": "",
@@ -288,6 +335,7 @@ class LogContents:
     # topic -> type, for every channel in the file (also those with no message yet)
     topics: dict[str, str] = field(default_factory=dict)
     schemas: dict[str, str] = field(default_factory=dict)  # type -> ros2msg text
+    qos: dict[str, str] = field(default_factory=dict)  # topic -> offered_qos_profiles text
     truncated: bool = False  # the file ends mid-way (a crashed writer): read up to the cut
 
     def on(self, topic: str) -> list[LogRecord]:
@@ -323,6 +371,8 @@ def read_log(path: str | Path) -> LogContents:
                     channels[rec.id] = rec
                     schema = schemas.get(rec.schema_id)
                     out.topics[rec.topic] = schema.name if schema else ""
+                    if "offered_qos_profiles" in rec.metadata:
+                        out.qos[rec.topic] = rec.metadata["offered_qos_profiles"]
                 elif isinstance(rec, Message):
                     ch = channels.get(rec.channel_id)
                     if ch is None:
@@ -421,21 +471,33 @@ def repair(src: str | Path, dst: str | Path) -> LogContents:
     if out.exists() and any(out.iterdir()):
         raise LogError(f"{str(out)!r} already holds files; repair into a new folder")
     out.mkdir(parents=True, exist_ok=True)
+    topics, first, last = _write_indexed(contents, bag_file(out))
+    meta = _bag_metadata(bag_file(out).name, topics, first, last)
+    (out / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+    return contents
+
+
+def _write_indexed(contents: LogContents, file: Path) -> tuple[dict[str, _Topic], int, int]:
+    """`contents` as a chunked MCAP with index and summary; the topics, first and last time."""
+    file.parent.mkdir(parents=True, exist_ok=True)
+    defs = MsgDefs()
     topics: dict[str, _Topic] = {}
     first: int | None = None
     last = 0
-    with open(bag_file(out), "wb") as fh:
+    with open(file, "wb") as fh:
         writer = Writer(fh)  # chunked, indexed, with a summary: what indexed readers want
-        writer.start(profile="ros2", library="rulelang log repair")
+        writer.start(profile="ros2", library="rulelang-dispatcher")
         schema_ids: dict[str, int] = {}
         for topic, type_name in contents.topics.items():
             if type_name not in schema_ids:
                 schema_ids[type_name] = writer.register_schema(
                     name=type_name, encoding="ros2msg",
                     data=contents.schemas.get(type_name, "").encode())
+            offered = contents.qos.get(topic, _QOS)
             topics[topic] = _Topic(writer.register_channel(
                 topic=topic, message_encoding="cdr", schema_id=schema_ids[type_name],
-                metadata={"offered_qos_profiles": _QOS}), type_name)
+                metadata={"offered_qos_profiles": offered}), type_name, qos=offered,
+                type_hash=defs.type_hash(type_name))
         for r in contents.records:
             t = topics[r.topic]
             writer.add_message(channel_id=t.channel_id, log_time=r.log_time_ns, data=r.data,
@@ -444,6 +506,6 @@ def repair(src: str | Path, dst: str | Path) -> LogContents:
             first = r.log_time_ns if first is None else min(first, r.log_time_ns)
             last = max(last, r.log_time_ns)
         writer.finish()  # type: ignore[no-untyped-call]
-    meta = _bag_metadata(bag_file(out).name, topics, first or 0, last)
-    (out / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
-    return contents
+        fh.flush()
+        os.fsync(fh.fileno())
+    return topics, first or 0, last

@@ -123,6 +123,14 @@ PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
+def _log_qos(qos: Any) -> tuple[str, str, int] | None:
+    """A binding's declared QoS (rulecore.netmodel.Qos) as the log records it."""
+    if qos is None:
+        return None
+    reliability, durability, depth = qos.resolved()
+    return str(reliability), str(durability), int(depth)
+
+
 class StartupError(Exception):
     """The node cannot start (bad parameters, no nets); the text is for the user."""
 
@@ -245,8 +253,13 @@ class Dispatcher:
             time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid()}")
         try:
             log = LogWriter(path)
+            # Recorded with the QoS they are offered with (the snapshot is latched), so
+            # `ros2 bag play` offers the same; commands with their binding's QoS.
             for topic, type_ in TOPIC_TYPES.items():
-                log.add_topic(topic, type_)
+                log.add_topic(topic, type_, ("reliable", "transient_local", 1)
+                              if topic == T_SNAPSHOT else None)
+            for topic, (type_, _) in sorted(self._pubs.items()):
+                log.add_topic(topic, type_, _log_qos(self._command_qos.get(topic)))
         except LogError as exc:
             raise StartupError(str(exc)) from None
         return log
@@ -641,7 +654,7 @@ class Dispatcher:
         self._subs[topic] = _Sub(type_, handle)
         if self.log is not None:
             try:
-                self.log.add_topic(topic, type_)
+                self.log.add_topic(topic, type_, _log_qos(self._event_qos.get(topic)))
             except LogError as exc:
                 self.log_.warning(str(exc))
 
