@@ -368,8 +368,9 @@ def test_a_stop_sign_at_minus_infinity_is_dropped_and_reported_not_sent_to_the_c
     s0, d0, c0 = status.mark(), dropped.mark(), stops.mark()
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run")
-    run({"net": "selector", "owner": "inf"})
-    started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "inf", 30, s0)
+    # The selector is protected: only the policy's `admin` may run it remotely.
+    run(sign("/rulelang/run", {"net": "selector"}, "admin"))
+    started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "admin", 30, s0)
     assert started is not None
     assert status.wait(lambda m: m["instance"] == started["instance"]
                        and m["marking"] == ["select"], 30, s0)
@@ -386,5 +387,6 @@ def test_a_stop_sign_at_minus_infinity_is_dropped_and_reported_not_sent_to_the_c
     assert stop is not None and stop["distance"] == 20.0
     assert [m["distance"] for m in stops.items[c0:]] == [20.0]
     assert "dropped (/map_manager/next_element)" in idle_dispatcher.err
-    probe.publisher("/rulelang/kill", M + "KillRequest")({"net": "selector", "owner": "inf"})
-    assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "inf", 30, s0)
+    probe.publisher("/rulelang/kill", M + "KillRequest")(
+        sign("/rulelang/kill", {"net": "selector"}, "admin"))
+    assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "admin", 30, s0)

@@ -7,7 +7,7 @@ import json
 from typing import Any
 
 import pytest
-from conftest import ROOT, start_dispatcher
+from conftest import ROOT, sign, start_dispatcher
 
 from rulecore.netmodel import Qos
 
@@ -30,7 +30,8 @@ def crosswalk(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) 
                             params=work / "params.yaml")
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run", 60)
-    run({"net": "crosswalk", "owner": "qos", "args_json": json.dumps({"element": ELEMENT})})
+    run(sign("/rulelang/run", {"net": "crosswalk", "args_json": json.dumps({"element": ELEMENT})},
+             "qos"))
     started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "qos", 30, s0)
     assert started is not None
     assert status.wait(lambda m: m["instance"] == started["instance"]
