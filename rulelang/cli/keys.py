@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+
+from rulelang.cli import errors
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -35,14 +36,12 @@ def run_generate(args: argparse.Namespace) -> int:
 
     name = str(args.name)
     if not name or "/" in name or name.startswith("."):
-        print(f"rulelang keys: {name!r} is not a plain file name", file=sys.stderr)
-        return 2
+        return errors.fail(args, f"{name!r} is not a plain file name")
     try:
         args.out.mkdir(parents=True, exist_ok=True)
         key = generate(args.out / f"{name}.key", args.out / f"{name}.pub")
     except (SigningError, OSError) as exc:
-        print(f"rulelang keys: {exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, str(exc))
     print(f"key {key.key_id}: private {args.out / (name + '.key')} (keep it secret), "
           f"public {args.out / (name + '.pub')}")
     return 0
@@ -54,6 +53,5 @@ def run_id(args: argparse.Namespace) -> int:
     try:
         print(load_public(args.file).key_id)
     except SigningError as exc:
-        print(f"rulelang keys: {exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, str(exc))
     return 0

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+
+from rulelang.cli import errors
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -33,8 +34,7 @@ def run_repair(args: argparse.Namespace) -> int:
     try:
         contents = repair(args.log, args.out)
     except LogError as exc:
-        print(f"rulelang log: {exc}", file=sys.stderr)
-        return 2
+        return errors.fail(args, str(exc))
     state = "cut by a crash" if contents.truncated else "complete"
     print(f"{len(contents.records)} records of {len(contents.topics)} topics ({state}) "
           f"written to {args.out}")
