@@ -43,8 +43,9 @@ check-generated: setup
 demo: setup
 	bash scripts/demo.sh
 
+# RULELANG_NO_SKIPS: everything is set up here, so a skipped test fails (tests/conftest.py).
 test: setup check-generated
-	$(BIN)/python -m pytest -q -p no:cacheprovider
+	RULELANG_NO_SKIPS=1 $(BIN)/python -m pytest -q -p no:cacheprovider -rs
 
 lint: setup
 	$(BIN)/mypy

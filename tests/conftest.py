@@ -35,6 +35,31 @@ def pytest_report_header() -> str:
     return f"ROS_DOMAIN_ID={_DOMAIN} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
 
 
+# `make test` sets up everything the suite needs (Chromium, SUMO, the message package), so
+# there a skip can only hide a test that did not run: RULELANG_NO_SKIPS=1 turns every skip
+# (in a test, a fixture or at import) into a failure that names its reason.
+NO_SKIPS = os.environ.get("RULELANG_NO_SKIPS") == "1"
+
+
+def _no_skip(report: Any) -> None:
+    if NO_SKIPS and report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[-1] if isinstance(report.longrepr, tuple) else report.longrepr
+        report.outcome = "failed"
+        report.longrepr = f"skipped under make test (RULELANG_NO_SKIPS=1): {reason}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: Any, call: Any) -> Iterator[None]:
+    outcome = yield
+    _no_skip(outcome.get_result())  # type: ignore[attr-defined]
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector: Any) -> Iterator[None]:
+    outcome = yield
+    _no_skip(outcome.get_result())  # type: ignore[attr-defined]
+
+
 def ros_child_env() -> dict[str, str]:
     """The environment for a ROS child process: loopback, our domain, the message package."""
     from dispatcher.ros.env import environment

@@ -174,7 +174,6 @@ def compiled_nets() -> list[Net]:
     return result.nets
 
 
-@pytest.mark.skipif(not (ROOT / "rules").is_dir(), reason="no shipped rules")
 def test_shipped_nets_agree_with_the_reference() -> None:
     nets = compiled_nets()
     assert nets, "the shipped rules compile to nets"
@@ -186,10 +185,11 @@ def test_shipped_nets_agree_with_the_reference() -> None:
         assert not unsafe and not ss.unsafe, net.name
 
 
-@pytest.mark.skipif(not (ROOT / "generated_nets").is_dir(), reason="no generated nets")
 def test_generated_pnml_explores_like_the_compiled_nets() -> None:
     compiled = {n.name: explore(n).num_states for n in compiled_nets()}
-    for path in sorted((ROOT / "generated_nets").glob("*.pnml")):
+    files = sorted((ROOT / "generated_nets").glob("*.pnml"))
+    assert {p.stem for p in files} == set(compiled), "generated_nets/ holds every compiled net"
+    for path in files:
         (net,) = read_pnml(path.read_bytes())
         assert explore(net).num_states == compiled[net.name], path.name
 

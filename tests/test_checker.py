@@ -511,11 +511,6 @@ def test_the_marking_limit_is_an_error(capsys: pytest.CaptureFixture[str]) -> No
 
 # --------------------------------------------------------------------------- shipped rules
 
-needs_rules = pytest.mark.skipif(not (ROOT / "rules" / "crosswalk.rl").is_file(),
-                                 reason="the shipped rules are not there yet")
-
-
-@needs_rules
 def test_the_shipped_rules_and_nets_pass(capsys: pytest.CaptureFixture[str],
                                          monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(ROOT)
@@ -523,7 +518,6 @@ def test_the_shipped_rules_and_nets_pass(capsys: pytest.CaptureFixture[str],
     assert run_cli(capsys, "generated_nets")[0] == 0
 
 
-@needs_rules
 def test_a_broken_crosswalk_fails_its_declared_properties_with_counterexamples(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     for name in ("car.rl", "crosswalk.rl"):
@@ -665,7 +659,6 @@ def test_property_messages_use_state_names_not_place_ids() -> None:
     assert "'stopped'" in d.message and "'END'" in d.message and "crossing.p." not in d.message
 
 
-@needs_rules
 def test_rules_and_their_nets_checked_together_report_each_finding_once(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     for name in ("car.rl", "crosswalk.rl"):

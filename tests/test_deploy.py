@@ -8,6 +8,7 @@ import re
 import shutil
 import subprocess
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -136,25 +137,37 @@ def test_a_dispatcher_reading_while_bundles_are_deployed_never_sees_a_half_writt
     target = tmp_path / "car"
     deploy(NETS, target)
     problems: list[Any] = []
+    seen: list[str] = []  # the version of every complete read
     stop = threading.Event()
+    nets = len(load_for_dispatch(NETS).bundle.programs)
 
     def reader() -> None:
         while not stop.is_set():
             loaded = load_for_dispatch(target)
-            if loaded.errors or len(loaded.bundle.programs) < 8:
+            if loaded.errors or len(loaded.bundle.programs) < nets:
                 problems.append(loaded.errors)
+            seen.append(loaded.version)
 
     thread = threading.Thread(target=reader)
     thread.start()
+    deployed = []
     try:
         for i in range(12):  # alternate: every deploy rewrites current, new versions each time
             params = tmp_path / f"p{i}.yaml"
             params.write_text(yaml.safe_dump({"crosswalk": {"slow_speed": 1.0 + i}}))
-            deploy(changed_nets if i % 2 else NETS, target, params)
+            reads = len(seen)
+            deployed.append(deploy(changed_nets if i % 2 else NETS, target, params).version)
+            # the reader reads on while deploys follow each other: wait for one more read
+            deadline = time.monotonic() + 30
+            while len(seen) <= reads and time.monotonic() < deadline:
+                time.sleep(0.001)
     finally:
         stop.set()
         thread.join()
     assert problems == []
+    # the reader really ran throughout: it read between every two deploys, and what it read
+    # were the versions being deployed
+    assert len(seen) >= 12 and len(set(seen) & set(deployed)) >= 6, (len(seen), set(seen))
 
 
 def test_the_deploy_command_reports_success_and_refusal_without_a_traceback(tmp_path):

@@ -210,10 +210,8 @@ def test_no_layout_engine_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> N
 
 def test_the_shipped_nets_all_draw_with_every_element(tmp_path: Path) -> None:
     shipped = REPO / "generated_nets"
-    if not list(shipped.glob("*.pnml")):
-        pytest.skip("generated_nets/ holds no nets yet (the compiler has not landed)")
     loaded = diagram.load_nets([shipped])
-    assert not loaded.problems
+    assert not loaded.problems and loaded.nets
     diagram.write_diagrams(loaded.nets, tmp_path)
     for net in loaded.nets:
         ids = diagram.svg_ids((tmp_path / f"{diagram.file_stem(net.name)}.svg").read_bytes())

@@ -176,10 +176,16 @@ def test_over_ros_the_commands_are_exactly_those_of_the_virtual_time_simulation(
 @pytest.mark.parametrize("name", PAPER)
 def test_no_forbidden_command_arrives_inside_the_scenarios_quiet_windows(paper_runs, name):
     run = paper_runs[name]
-    slack = 1.0  # virtual seconds: transport and scheduling lag at RATE x real time
+    assert run.scenario.expect_none, "the scenario states quiet windows"
     for window in run.scenario.expect_none:
+        # A command allowed just before the window may arrive inside it (transport and
+        # scheduling lag, at RATE x real time); one caused after the window cannot arrive
+        # before its end. So only the start has slack, and never more than half the window:
+        # every window, however short, is checked over at least half of it.
+        span = window.end - window.start
+        slack = min(1.0, span / 2)  # virtual seconds
         bad = [r for r in run.report["received"] if r["topic"] == window.topic
-               and window.start + slack <= r["t"] <= window.end - slack
+               and window.start + slack <= r["t"] <= window.end
                and (window.data is None or subset(window.data, r["data"]))]
         assert bad == [], f"{window.line}: {bad}"
 

@@ -165,9 +165,6 @@ def test_the_command_writes_the_site(tmp_path: Path, nets: list[Net],
 
 
 def test_the_shipped_rules_review(tmp_path: Path) -> None:
-    if not (REPO / "rulelang" / "compiler.py").is_file() or not list(
-            (REPO / "rules").glob("*.rl")):
-        pytest.skip("the compiler and rules have not landed yet")
     assert cli.main(["review", str(REPO / "rules"), "-o", str(tmp_path / "site")]) == 0
     assert (tmp_path / "site" / "crosswalk.html").is_file()
 

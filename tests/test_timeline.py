@@ -140,14 +140,15 @@ def test_a_broken_trace_is_a_clear_error_naming_the_line(tmp_path: Path,
 
 def test_the_shipped_stop_scenario_figure_is_the_one_in_the_docs(tmp_path: Path) -> None:
     scenario = REPO / "scenarios" / "stop_intersection.yaml"
-    if not scenario.is_file():
-        pytest.skip("no stop-intersection scenario yet")
     result = Simulation(load_bundle(NETS), parse_scenario(yaml.safe_load(
         scenario.read_text()))).run()
     path = tmp_path / "stop.jsonl"
     path.write_text("".join(json.dumps(r) + "\n" for r in result.records))
-    assert cli.main(["timeline", str(path), "-o", str(tmp_path / "stop.png")]) == 0
-    assert (REPO / "docs" / "pictures" / "timeline-stop-intersection.png").is_file()
+    # the SVG is deterministic (fixed hash salt, no date): the docs' figure must be this run's
+    drawn = tmp_path / "stop.svg"
+    assert cli.main(["timeline", str(path), "-o", str(drawn), "--nets", str(NETS)]) == 0
+    shipped = REPO / "docs" / "pictures" / "timeline-stop-intersection.svg"
+    assert drawn.read_bytes() == shipped.read_bytes(), "rerun scripts/docs_pictures.py"
 
 
 @pytest.fixture(scope="module")
