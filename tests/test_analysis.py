@@ -5,6 +5,7 @@ from __future__ import annotations
 import random
 from collections import deque
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -66,9 +67,9 @@ def reference_explore(net: Net, forever_nets: frozenset[str] = frozenset()
     return seen, unsafe
 
 
-def as_sets(net: Net, markings: list[int]) -> set[frozenset[str]]:
+def as_sets(net: Net, markings: Any) -> set[frozenset[str]]:
     ids = [p.id for p in net.places]
-    return {frozenset(ids[i] for i in range(len(ids)) if m >> i & 1) for m in markings}
+    return {frozenset(ids[i] for i in range(len(ids)) if int(m) >> i & 1) for m in markings}
 
 
 # --------------------------------------------------------------------------- random nets
@@ -208,13 +209,13 @@ def test_witness_paths_are_shortest_firing_sequences() -> None:
     # BFS distances from the reference explorer, by firing sequence length.
     for state in range(ss.num_states):
         path = ss.path_to(state)
-        marking = ss.markings[0]
+        marking = ss.marking(0)
         for t in path:
             assert marking & ss.pre[t] == ss.pre[t]
             marking = (marking & ~ss.pre[t]) | ss.post[t]
-        assert marking == ss.markings[state]
-    assert ss.witness(ss.index[1 << [p.id for p in net.places].index("b")]) == \
-        ("enter_loop", "a_to_b")
+        assert marking == ss.marking(state)
+    b = ss.state_of(1 << [p.id for p in net.places].index("b"))
+    assert b is not None and ss.witness(b) == ("enter_loop", "a_to_b")
 
 
 def test_end_marked_states_have_no_successors() -> None:
@@ -233,3 +234,65 @@ def test_a_timeout_of_a_timer_nobody_starts_cannot_fire() -> None:
     ts = (Transition("t", "t", ("a",), ("END",), TimeoutTrigger("never_started")),)
     ss = explore(Net("n", "behaviour", places, ts))
     assert ss.num_states == 1 and ss.enabled(0) == []
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_numpy_explorer_finds_the_same_states_in_the_same_order(seed: int) -> None:
+    """fastspace (layers on arrays) against the one-state-at-a-time explorer: same numbering,
+    parents, edges, unsafe firings, enabled transitions; also when the limit cuts it."""
+    import numpy as np
+
+    nets = [block_net(random.Random(seed), size=3 + seed % 3)]
+    if seed == 0:  # the hand-written fixtures too: a second token, a deadlock, a loop
+        nets += [n for p in sorted(NETS.glob("*.pnml")) for n in read_pnml(p.read_bytes())]
+    for net, limit in ((n, lim) for n in nets for lim in (1_000_000, 7)):
+        fast, slow = explore(net, max_markings=limit), explore(net, max_markings=limit,
+                                                                fast=False)
+        assert [int(m) for m in fast.markings] == list(slow.markings)
+        for name in ("parent", "via", "first", "edge_dst", "edge_t"):
+            assert np.asarray(getattr(fast, name)).tolist() == list(getattr(slow, name)), name
+        assert (fast.unsafe, fast.cut, fast.complete) == (slow.unsafe, slow.cut, slow.complete)
+        assert (fast.enabled_somewhere, fast.ever_marked) == (slow.enabled_somewhere,
+                                                              slow.ever_marked)
+
+
+def _full_verdicts(net: Net) -> tuple[bool, bool]:
+    from rulelang.analysis.checker import check_nets
+
+    codes = {d.code for d in check_nets([net]).diagnostics}
+    return "deadlock" in codes, "no-termination" in codes
+
+
+def _random_nets() -> list[Net]:
+    nets = [block_net(random.Random(seed), size=3 + seed % 3) for seed in range(16)]
+    nets += [n for p in sorted(NETS.glob("*.pnml")) for n in read_pnml(p.read_bytes())]
+    rng = random.Random(7)  # arbitrary (not block-structured) nets: stuck ends and loops
+    for k in range(15):
+        places = [Place(f"p{i}", f"p{i}", initial=i == 0, end=i == 5) for i in range(6)]
+        ts = [Transition(f"t{j}", f"t{j}", tuple(rng.sample([f"p{i}" for i in range(5)],
+                                                             rng.randint(1, 2))),
+                         tuple(rng.sample([f"p{i}" for i in range(6)], rng.randint(1, 2))),
+                         ImmediateTrigger()) for j in range(rng.randint(3, 7))]
+        nets.append(Net(f"r{k}", "plain", tuple(places), tuple(ts)))
+    return nets
+
+
+@pytest.mark.parametrize("net", _random_nets(), ids=lambda n: n.name)
+def test_the_stubborn_set_reduction_decides_deadlock_and_termination_like_the_full_space(
+        net: Net) -> None:
+    from rulelang.analysis.reduction import decide
+
+    red = decide(net)
+    full = explore(net)
+    assert red.states <= full.num_states
+    deadlock, no_term = _full_verdicts(net)
+    assert (red.deadlock is not None) == deadlock
+    if net.end_places:
+        assert (red.no_termination is not None) == no_term
+    for seq in (red.deadlock, red.no_termination):  # witnesses are real firing sequences
+        if seq:
+            m = full.marking(0)
+            for name in seq:
+                t = next(i for i, x in enumerate(net.transitions) if x.name == name)
+                assert m & full.pre[t] == full.pre[t]
+                m = (m & ~full.pre[t]) | full.post[t]

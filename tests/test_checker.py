@@ -459,7 +459,8 @@ def test_json_output_lists_findings_and_optional_stats(capsys: pytest.CaptureFix
     assert [s["net"] for s in body["stats"]] == ["clean", "loop"]
     assert body["stats"][1]["reachable_markings"] == 4
     assert set(body["stats"][0]) == {"net", "places", "transitions", "reachable_markings",
-                                     "edges", "seconds"}
+                                     "edges", "seconds", "reduced_markings",
+                                     "reduced_seconds"}
 
 
 def test_sarif_output_is_a_2_1_0_log(capsys: pytest.CaptureFixture[str]) -> None:
@@ -580,7 +581,7 @@ def three_state_branches(k: int) -> Net:
 
 
 def test_a_capped_exploration_reports_no_deadlock_where_a_transition_is_enabled() -> None:
-    result = check_nets([three_state_branches(6)], max_markings=100)
+    result = check_nets([three_state_branches(6)], max_markings=100, reduction=False)
     assert "deadlock" not in codes(result)
     (limit,) = only(result, "state-space-limit")
     assert "termination" in limit.notes[0]
@@ -764,3 +765,27 @@ def test_a_net_file_whose_duration_is_zero_is_an_error_of_the_checker(tmp_path: 
         "timer 't' waits 0 s (a number): a duration must be a positive number of seconds",
         "timer 'u' waits -2 s (the default of parameter 'w'): a duration must be a positive "
         "number of seconds"]
+
+
+def test_deadlock_and_termination_beyond_the_marking_limit_are_decided_by_the_reduction(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    from rulecore.pnml import render_pnml
+
+    net = three_state_branches(13)  # 3^13 + 2 = 1,594,325 markings
+    result = check_nets([net], max_markings=1000)
+    (limit,) = only(result, "state-space-limit")
+    assert any("decided on the reduced state space" in n for n in limit.notes)
+    assert not {"deadlock", "no-termination"} & set(codes(result))
+    (stats,) = result.stats
+    assert stats.reduced_markings is not None and stats.reduced_markings < 100
+    # A deadlock planted in one branch is found beyond the limit all the same.
+    jam = Transition("jam", "jam", ("b0",), ("x",), ImmediateTrigger())
+    broken = Net(net.name, net.kind, (*net.places, Place("x", "x")), (*net.transitions, jam))
+    found = check_nets([broken], max_markings=1000)
+    assert "deadlock" in codes(found)
+    off = check_nets([broken], max_markings=1000, reduction=False)
+    assert "deadlock" not in codes(off) and off.stats[0].reduced_markings is None
+    path = tmp_path / "b.pnml"
+    path.write_bytes(render_pnml(broken))
+    code, out = run_cli(capsys, "--max-markings", "1000", "--no-reduction", "--stats", str(path))
+    assert code == 1 and "error[deadlock]" not in out

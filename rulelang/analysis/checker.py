@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import networkx as nx
+import numpy as np
 
 from rulecore import messages
 from rulecore.bindings import MessageTypes, binding_problems
@@ -34,12 +35,16 @@ from rulecore.netmodel import (
 )
 from rulelang.analysis.guards import Context, conditions, context_for, solve
 from rulelang.analysis.properties import check_properties
+from rulelang.analysis.reduction import Reduced, decide
 from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS, StateSpace, explore
 from rulelang.analysis.system import SystemResult, check_system
 
 # The conflict scan visits every marking for each candidate pair; above this many markings it
 # is skipped, and a `conflicts-unchecked` note says so (never silently).
 MAX_CONFLICT_STATES = 2_000_000
+# The reduced exploration runs one marking at a time: past this many markings (a net whose
+# branches are not independent) it gives up and only the full exploration counts.
+MAX_REDUCED = 200_000
 
 
 @dataclass(frozen=True)
@@ -50,11 +55,18 @@ class NetStats:
     reachable_markings: int
     edges: int
     seconds: float
+    reduced_markings: int | None = None  # the stubborn-set space (None: not run)
+    reduced_seconds: float | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"net": self.net, "places": self.places, "transitions": self.transitions,
-                "reachable_markings": self.reachable_markings, "edges": self.edges,
-                "seconds": round(self.seconds, 6)}
+        out: dict[str, Any] = {"net": self.net, "places": self.places,
+                               "transitions": self.transitions,
+                               "reachable_markings": self.reachable_markings,
+                               "edges": self.edges, "seconds": round(self.seconds, 6)}
+        if self.reduced_markings is not None:
+            out["reduced_markings"] = self.reduced_markings
+            out["reduced_seconds"] = round(self.reduced_seconds or 0.0, 6)
+        return out
 
 
 @dataclass
@@ -100,7 +112,8 @@ class _At:
 
 def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
                types: MessageTypes | None = None,
-               max_conflict_states: int = MAX_CONFLICT_STATES) -> CheckResult:
+               max_conflict_states: int = MAX_CONFLICT_STATES,
+               reduction: bool = True) -> CheckResult:
     """Check every net; nets see each other only to know which sub-nets run forever."""
     types = types or MessageTypes()
     forever = frozenset(n.name for n in nets if n.forever)
@@ -114,12 +127,16 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
         ctx = context_for(net)
         never, found = unsatisfiable_guards(net, ctx, at)
         result.diagnostics += found
+        red = decide(net, forever_nets=forever, never_fire=never,
+                     max_markings=min(max_markings, MAX_REDUCED)) if reduction else None
         ss = explore(net, max_markings=max_markings, forever_nets=forever, never_fire=never)
         result.diagnostics += behavioural(ss, at, max_markings, max_conflict_states, ctx,
-                                          never)
+                                          never, red)
         result.stats.append(NetStats(net.name, len(net.places), len(net.transitions),
                                      ss.num_states, ss.num_edges,
-                                     time.perf_counter() - started))
+                                     time.perf_counter() - started,
+                                     red.states if red else None,
+                                     red.seconds if red else None))
     result.diagnostics += topic_types(nets)
     for pkg in sorted(types.unavailable):
         result.diagnostics.append(messages.make("binding-unchecked", package=pkg))
@@ -228,11 +245,11 @@ def structural(net: Net, at: _At) -> list[Diagnostic]:
 
 
 def _marking_text(ss: StateSpace, state: int) -> str:
-    return "{" + ", ".join(ss.net.place(p).name for p in ss.places_of(ss.markings[state])) + "}"
+    return "{" + ", ".join(ss.net.place(p).name for p in ss.places_of(ss.marking(state))) + "}"
 
 
 def _first_marked(ss: StateSpace, state: int) -> int:
-    m = ss.markings[state]
+    m = ss.marking(state)
     return (m & -m).bit_length() - 1 if m else -1
 
 
@@ -262,7 +279,8 @@ def unsatisfiable_guards(net: Net, ctx: Context, at: _At) -> tuple[frozenset[int
 def behavioural(ss: StateSpace, at: _At, max_markings: int,
                 max_conflict_states: int = MAX_CONFLICT_STATES,
                 ctx: Context | None = None,
-                never: frozenset[int] = frozenset()) -> list[Diagnostic]:
+                never: frozenset[int] = frozenset(),
+                reduced: Reduced | None = None) -> list[Diagnostic]:
     """The findings of one state space. On an incomplete exploration (the marking limit was
     hit) only what the explored part proves is reported: a witness path that exists (a second
     token, a stuck marking, tokens left at END, an immediate loop, a conflict, a property
@@ -275,7 +293,7 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
         out.append(at.transition("not-1-safe", u.transition, witness=ss.witness(u.state)
                                  + (t.name,), transition=t.name,
                                  place=net.places[u.place].name))
-    deadlocks = [s for s in range(ss.num_states) if ss.is_stuck(s)]
+    deadlocks = [int(s) for s in ss.stuck_states()]
     if deadlocks:
         s = deadlocks[0]
         more = (f"{len(deadlocks)} reachable markings are stuck",) if len(deadlocks) > 1 else ()
@@ -293,8 +311,20 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
     for v in check_properties(ss):
         out.append(at.with_values(v.code, None, v.prop.source, dict(v.values), v.witness))
     if not ss.complete:
+        notes: tuple[str, ...] = (UNDECIDED_WHEN_INCOMPLETE,)
+        if reduced is not None and reduced.complete:
+            # The stubborn-set space was complete: deadlock and termination are decided.
+            notes = (UNDECIDED_WHEN_INCOMPLETE.replace("termination, ", ""),
+                     f"deadlock and termination were decided on the reduced state space "
+                     f"({reduced.states} markings, stubborn sets)")
+            if reduced.deadlock is not None and not deadlocks:
+                out.append(at("deadlock", None, net.source, witness=reduced.deadlock,
+                              marking="(see the witness)"))
+            if reduced.no_termination is not None and not net.forever:
+                out.append(at("no-termination", None, net.source,
+                              witness=reduced.no_termination, marking="(see the witness)"))
         out.append(at("state-space-limit", None, net.source, name=net.name,
-                      limit=max_markings, notes=(UNDECIDED_WHEN_INCOMPLETE,)))
+                      limit=max_markings, notes=notes))
         return out  # the rest needs every reachable marking
     out += _termination(ss, at, deadlocks)
     out += shadowed(ss, at)
@@ -319,7 +349,11 @@ def tokens_at_end(ss: StateSpace, at: _At) -> list[Diagnostic]:
     end = ss.end_mask
     if not end:
         return []
-    for s, m in enumerate(ss.markings):  # BFS order: the first is the closest
+    marks = ss.marking_array()
+    rest = ~end & ((1 << len(ss.place_ids)) - 1)
+    hits = np.flatnonzero(((marks & end) != 0) & ((marks & rest) != 0))
+    for s in hits[:1]:  # BFS order: the first is the closest
+        m = ss.marking(int(s))
         if m & end and m & ~end:
             left = m & ~end
             i = (left & -left).bit_length() - 1
@@ -332,8 +366,8 @@ def tokens_at_end(ss: StateSpace, at: _At) -> list[Diagnostic]:
 def home_state(ss: StateSpace) -> int:
     """The waiting state of a forever net: the marking after its starting sequence (the only
     successor of the initial marking), or the initial marking itself."""
-    succ = {d for _, d in ss.successors(0)}
-    if len(succ) == 1 and not succ & ss.can_reach([0]):
+    succ = {int(d) for _, d in ss.successors(0)}
+    if len(succ) == 1 and not ss.reach_mask([0])[next(iter(succ))]:
         return next(iter(succ))  # the initial marking is left for good: a starting sequence
     return 0
 
@@ -342,17 +376,19 @@ def _termination(ss: StateSpace, at: _At, deadlocks: list[int]) -> list[Diagnost
     # Markings that can only get stuck are the deadlock's; this reports loops (livelocks).
     if ss.net.forever:
         home = home_state(ss)
-        ok = ss.can_reach([home, *deadlocks])
+        ok = ss.reach_mask([home, *deadlocks])
         code, extra = "no-home-marking", {"home": _marking_text(ss, home)}
     elif ss.end_mask:
-        ok = ss.can_reach([s for s in range(ss.num_states) if ss.is_end(s)] + deadlocks)
+        marks = ss.marking_array()
+        ends = np.flatnonzero((marks & ss.end_mask) != 0)
+        ok = ss.reach_mask([*ends.tolist(), *deadlocks])
         code, extra = "no-termination", {}
     else:
         return []
-    bad = [s for s in range(ss.num_states) if s not in ok]
-    if not bad:
+    bad = np.flatnonzero(~ok)
+    if not len(bad):
         return []
-    s = bad[0]
+    s = int(bad[0])
     more = (f"{len(bad)} reachable markings cannot get there",) if len(bad) > 1 else ()
     return [_at_marking(ss, at, code, s, witness=ss.witness(s), notes=more,
                         marking=_marking_text(ss, s), **extra)]
@@ -460,15 +496,13 @@ def conflicts(ss: StateSpace, at: _At, ctx: Context) -> list[Diagnostic]:
         return []
     keys = [_trigger_key(net, t) for t in net.transitions]
     both = {(a, b): ss.pre[a] | ss.pre[b] for a, b in pairs}
+    marks = ss.marking_array()
+    live = (marks & ss.end_mask) == 0
     found: dict[tuple[int, int], int] = {}
-    for s, m in enumerate(ss.markings):
-        if m & ss.end_mask:
-            continue
-        for pair, mask in both.items():
-            if pair not in found and m & mask == mask:
-                found[pair] = s
-        if len(found) == len(both):
-            break
+    for pair, mask in both.items():
+        hit = np.flatnonzero(live & ((marks & mask) == mask))
+        if len(hit):
+            found[pair] = int(hit[0])
     return [_conflict(ss, at, found[p], p[0], p[1], _trigger_text(keys[p[0]]), pairs[p])
             for p in sorted(found, key=lambda p: (found[p], p))]
 

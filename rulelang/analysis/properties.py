@@ -117,7 +117,8 @@ def _never(ss: StateSpace, prop: Never) -> list[Verdict]:
             return [_unknown(prop, "place", name)]
         bits[name] = 1 << i
     holds = _compile(prop.formula, bits)
-    for state, m in enumerate(ss.markings):  # BFS order: the first is the closest
+    for state in range(ss.num_states):  # BFS order: the first is the closest
+        m = ss.marking(state)
         if holds(m):
             marked = ", ".join(ss.net.place(p).name for p in ss.places_of(m))
             return [_violated(prop, f"a reachable marking satisfies it: {{{marked}}}",
@@ -233,15 +234,15 @@ def _leads_to(ss: StateSpace, prop: LeadsTo) -> list[Verdict]:
     def step(q: int, t: int, dst: int) -> tuple[int, str | None]:
         fired = events[t] == prop.after if after_id is None else after_id in marks[t]
         pending = 1 if fired else q
-        if pending and ss.markings[dst] & reach_bit:
+        if pending and ss.marking(dst) & reach_bit:
             return 0, None
         if pending and before_id in marks[t]:
             return pending, (f"{net.transitions[t].name!r} marks {before_name!r} after "
                              f"{after_name!r}, before {reach_name!r} was reached")
         return pending, None
 
-    initially = after_place is not None and bool(ss.markings[0] >> after_place & 1) \
-        and not ss.markings[0] & reach_bit
+    initially = after_place is not None and bool(ss.marking(0) >> after_place & 1) \
+        and not ss.marking(0) & reach_bit
     order, parent, via, index, graph, bad = _product(ss, int(initially), step)
     if bad is not None:
         node, t, why = bad

@@ -21,8 +21,10 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 import networkx as nx
+import numpy as np
 
 from rulecore.netmodel import EndedTrigger, Net, StartTimer, TimeoutTrigger
+from rulelang.analysis.fastspace import MAX_PLACES, bfs, reach_mask
 
 DEFAULT_MAX_MARKINGS = 1_000_000
 
@@ -80,8 +82,40 @@ class StateSpace:
         """The ids of the places marked in `marking`, in net order."""
         return [pid for i, pid in enumerate(self.place_ids) if marking >> i & 1]
 
+    def marking(self, state: int) -> int:
+        return int(self.markings[state])
+
+    def state_of(self, marking: int) -> int | None:
+        """The state number of a reachable marking (None if not reached)."""
+        if self.index:
+            return self.index.get(marking)
+        hit = np.flatnonzero(self.marking_array() == marking)
+        return int(hit[0]) if len(hit) else None
+
     def is_end(self, state: int) -> bool:
-        return bool(self.markings[state] & self.end_mask)
+        return bool(int(self.markings[state]) & self.end_mask)
+
+    def marking_array(self) -> np.ndarray:
+        """The markings as uint64 (nets of up to 63 places) or Python ints (object array)."""
+        if isinstance(self.markings, np.ndarray):
+            return self.markings
+        if len(self.place_ids) <= MAX_PLACES:
+            return np.array(self.markings, dtype=np.uint64).reshape(-1)
+        return np.array(self.markings, dtype=object)
+
+    def stuck_states(self) -> np.ndarray:
+        """Every deadlock (see `is_stuck`), in BFS order."""
+        first = np.asarray(self.first)
+        m = self.marking_array()
+        stuck = (first[1:] == first[:-1]) & ((m & self.end_mask) == 0)
+        for s in self.cut:
+            stuck[s] = False
+        return np.flatnonzero(stuck)
+
+    def reach_mask(self, targets: Iterable[int]) -> np.ndarray:
+        """Per state: can it reach a state of `targets`? (Backward search on the edges.)"""
+        return reach_mask(np.asarray(self.first), np.asarray(self.edge_dst), self.num_states,
+                          np.asarray(list(targets), dtype=np.int64))
 
     def is_stuck(self, state: int) -> bool:
         """No transition enabled (so no firing at all) and END not marked: a deadlock. Decided
@@ -160,9 +194,11 @@ def firing_allowed(net: Net, forever_nets: frozenset[str] = frozenset()) -> tupl
 
 def explore(net: Net, *, max_markings: int = DEFAULT_MAX_MARKINGS,
             forever_nets: frozenset[str] = frozenset(),
-            never_fire: frozenset[int] = frozenset()) -> StateSpace:
+            never_fire: frozenset[int] = frozenset(), fast: bool = True) -> StateSpace:
     """Breadth-first exploration of the reachable markings of `net`; `never_fire` are
-    transitions known never to fire (a guard that cannot be true)."""
+    transitions known never to fire (a guard that cannot be true). Nets of up to 63 places
+    are explored on numpy arrays (`fastspace`), others (or `fast=False`) one state at a time
+    on Python ints: the same states in the same order."""
     started = time.perf_counter()
     bit = {p.id: 1 << i for i, p in enumerate(net.places)}
     pre = tuple(_mask(bit, t.inputs) for t in net.transitions)
@@ -171,7 +207,11 @@ def explore(net: Net, *, max_markings: int = DEFAULT_MAX_MARKINGS,
                     can_fire=tuple(ok and t not in never_fire for t, ok
                                    in enumerate(firing_allowed(net, forever_nets))),
                     end_mask=_mask(bit, [p.id for p in net.end_places]))
-    _bfs(ss, _mask(bit, [p.id for p in net.initial_places]), max_markings)
+    initial = _mask(bit, [p.id for p in net.initial_places])
+    if fast and len(net.places) <= MAX_PLACES:
+        bfs(ss, initial, max_markings)
+    else:
+        _bfs(ss, initial, max_markings)
     ss.seconds = time.perf_counter() - started
     return ss
 

@@ -53,6 +53,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--max-markings", type=_positive, default=DEFAULT_MAX_MARKINGS,
                    metavar="N", help="stop exploring a net after N markings "
                                      f"(default {DEFAULT_MAX_MARKINGS})")
+    p.add_argument("--no-reduction", action="store_true",
+                   help="do not decide deadlock and termination on the stubborn-set reduced "
+                        "state space (compare its size with --stats)")
     p.add_argument("--scenarios", type=Path, metavar="DIR",
                    help="write each counterexample of a system property as a scenario file "
                         "that `rulelang simulate` replays to the same violation")
@@ -223,16 +226,18 @@ def write_scenarios(system: SystemResult, folder: Path) -> list[Diagnostic]:
 
 
 def stats_table(stats: list[NetStats]) -> str:
-    rows = [f"{'net':<20} {'places':>6} {'trans':>6} {'markings':>9} {'edges':>9} {'ms':>8}"]
+    rows = [f"{'net':<20} {'places':>6} {'trans':>6} {'markings':>9} {'edges':>9} {'ms':>8} "
+            f"{'reduced':>8}"]
     rows += [f"{s.net:<20} {s.places:>6} {s.transitions:>6} {s.reachable_markings:>9} "
-             f"{s.edges:>9} {s.seconds * 1000:>8.1f}" for s in stats]
+             f"{s.edges:>9} {s.seconds * 1000:>8.1f} "
+             f"{'' if s.reduced_markings is None else s.reduced_markings:>8}" for s in stats]
     return "\n".join(rows)
 
 
 def run(args: argparse.Namespace) -> int:
     loaded = load(args.paths)
     result = check_nets(loaded.nets, max_markings=args.max_markings,
-                        types=MessageTypes(loaded.schemas))
+                        types=MessageTypes(loaded.schemas), reduction=not args.no_reduction)
     found, system = check_whole_system(loaded.nets, loaded.properties, args.max_markings)
     result.diagnostics += found
     if system is not None:
