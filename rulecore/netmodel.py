@@ -55,9 +55,12 @@ class Ref:
       - ``param``: a net parameter (default in the net, overridable by a deployment).
       - ``global``: a global variable of the running instance.
       - ``input``: start data passed by the run request that started this instance.
+      - ``state``: whether the running sub-net ``name`` that this instance started has the
+        place named ``path[0]`` marked (false when no such sub-net runs); the selector reads it
+        to hold a preemption while a behaviour is in a state it may not be interrupted in.
     """
 
-    kind: Literal["event", "param", "global", "input"]
+    kind: Literal["event", "param", "global", "input", "state"]
     name: str
     path: tuple[str, ...] = ()
 
@@ -155,10 +158,14 @@ Action = Publish | SetGlobal | StartTimer | CancelTimer | RunNet | KillNet
 @dataclass(frozen=True, slots=True)
 class MessageTrigger:
     """Fires on the arrival of a message of `event` (topic+type, optionally filtered by the
-    event's own `where` condition) when `guard` holds."""
+    event's own `where` condition) when `guard` holds.
+
+    ``current``: also fires as soon as the transition becomes enabled when the event's latest
+    value is there (the monitor's current state), not only on a new message."""
 
     event: str
     guard: Expr | None = None
+    current: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -265,6 +272,9 @@ class EventBinding:
     source: SourceRef | None = None
     qos: Qos | None = None  # None: the interface says nothing, the dispatcher's default
     ranges: tuple[FieldRange, ...] = ()
+    # The field naming the regulatory element a message is about (`element_id`); empty: the
+    # event is about no element in particular.
+    about: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -295,6 +305,9 @@ class Variable:
     message_type: str = ""  # for message-typed inputs, e.g. rulelang_msgs/msg/RegulatoryElement
     kind: Literal["global", "input"] = "global"
     source: SourceRef | None = None
+    # An input that follows its element: each later message of this event about the same
+    # element (same `about` field) replaces the value (live distance and position).
+    follows: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -307,6 +320,12 @@ class Activation:
     timeout: Expr
     args: tuple[tuple[str, Expr], ...] = ()
     source: SourceRef | None = None
+    # Who may interrupt the running behaviour: ``never`` (it runs to END or its deadline),
+    # ``priority`` (any behaviour of higher priority) or ``listed`` (the behaviours in `by`).
+    interruptible: Literal["never", "priority", "listed"] = "never"
+    by: tuple[str, ...] = ()
+    # States (place names) in which an interruption waits until the behaviour has left them.
+    atomic: tuple[str, ...] = ()
 
 
 # --------------------------------------------------------------------------- properties
@@ -398,6 +417,8 @@ class Transition:
     actions: tuple[Action, ...] = ()
     priority: int = 0
     source: SourceRef | None = None
+    # Declared `abort`: it ends the legality of a manoeuvre (every state must handle it).
+    abort: bool = False
 
 
 NetKind = Literal["behaviour", "task", "selector", "plain"]
@@ -414,6 +435,8 @@ class Net:
     transitions: tuple[Transition, ...]
     forever: bool = False
     doc: str = ""
+    # Started by the dispatcher on its own when the bundle loads (`autostart`).
+    autostart: bool = False
     events: tuple[EventBinding, ...] = ()
     commands: tuple[CommandBinding, ...] = ()
     params: tuple[Param, ...] = ()

@@ -168,6 +168,8 @@ def _write_actions(parent: etree._Element, tag: str, actions: Iterable[Action]) 
 def _write_trigger(parent: etree._Element, trigger: Trigger) -> None:
     if isinstance(trigger, MessageTrigger):
         node = _el(parent, "trigger", kind="message", event=trigger.event)
+        if trigger.current:
+            node.set("current", "true")
     elif isinstance(trigger, TimeoutTrigger):
         node = _el(parent, "trigger", kind="timeout", timer=trigger.timer)
     elif isinstance(trigger, EndedTrigger):
@@ -227,11 +229,15 @@ def _write_qos(parent: etree._Element, qos: Qos | None) -> None:
 def _write_net_info(parent: etree._Element, net: Net) -> None:
     info = _el(_toolspecific(parent), "net", kind=net.kind, forever=_scalar_text(net.forever),
                source_file=net.source_file)
+    if net.autostart:
+        info.set("autostart", "true")
     if net.doc:
         _el(info, "doc").text = net.doc
     _write_source(info, net.source)
     for e in net.events:
         node = _el(info, "event", name=e.name, topic=e.topic, type=e.type, module=e.module)
+        if e.about:
+            node.set("about", ".".join(e.about))
         if e.where is not None:
             _write_expr(_el(node, "where"), e.where)
         _write_qos(node, e.qos)
@@ -251,10 +257,18 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
             attrs["initial"] = _scalar_text(v.initial)
         if v.message_type:
             attrs["message_type"] = v.message_type
+        if v.follows:
+            attrs["follows"] = v.follows
         _write_source(_el(info, "variable", **attrs), v.source)
     if net.activation is not None:
         act = net.activation
         node = _el(info, "activation", priority=str(act.priority))
+        if act.interruptible != "never":
+            node.set("interruptible", act.interruptible)
+        if act.by:
+            node.set("by", " ".join(act.by))
+        if act.atomic:
+            node.set("atomic", " ".join(act.atomic))
         _write_trigger(node, act.trigger)
         _write_expr(_el(node, "timeout"), act.timeout)
         for name, value in act.args:
@@ -283,6 +297,8 @@ def build_pnml(net: Net) -> etree._ElementTree:
         el = etree.SubElement(page, _P + "transition", id=t.id)
         _name(el, t.name)
         info = _el(_toolspecific(el), "transition", priority=str(t.priority))
+        if t.abort:
+            info.set("abort", "true")
         _write_source(info, t.source)
         _write_trigger(info, t.trigger)
         _write_actions(info, "actions", t.actions)
@@ -447,7 +463,7 @@ def _read_expr(el: etree._Element, depth: int = 0) -> Expr:
         return Const(_parse_scalar(el.text or "", _req(el, "type"), el))
     if tag == "ref":
         kind = _req(el, "kind")
-        if kind not in ("event", "param", "global", "input"):
+        if kind not in ("event", "param", "global", "input", "state"):
             raise PnmlError("pnml-ext", f"unknown ref kind {kind!r}", line=_line(el))
         path = tuple(p for p in el.get("path", "").split(".") if p)
         return Ref(kind, _req(el, "name"), path)  # type: ignore[arg-type]
@@ -523,7 +539,7 @@ def _read_trigger(el: etree._Element | None) -> Trigger:
     guard = _read_single_expr(_one(el, "guard"))
     kind = _req(el, "kind")
     if kind == "message":
-        return MessageTrigger(_req(el, "event"), guard)
+        return MessageTrigger(_req(el, "event"), guard, el.get("current") == "true")
     if kind == "timeout":
         return TimeoutTrigger(_req(el, "timer"), guard)
     if kind == "ended":
@@ -620,6 +636,7 @@ def _read_net(net_el: etree._Element) -> Net:
         places=tuple(places),
         transitions=tuple(transitions),
         forever=info.get("forever") == "true",
+        autostart=info.get("autostart") == "true",
         doc=(_one(info, "doc").text or "") if _one(info, "doc") is not None else "",  # type: ignore[union-attr]
         events=tuple(_read_event(e) for e in _children(info, "event")),
         commands=tuple(CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
@@ -690,7 +707,7 @@ def _read_transitions(els: list[etree._Element], arcs: list[etree._Element],
         result.append(Transition(
             tid, _text_name(el), tuple(ins.get(tid, ())), tuple(outs.get(tid, ())),
             _read_trigger(_one(info, "trigger")), _read_actions(_one(info, "actions")),
-            priority, _read_source(info)))
+            priority, _read_source(info), info.get("abort") == "true"))
     return result
 
 
@@ -698,7 +715,8 @@ def _read_event(e: etree._Element) -> EventBinding:
     return EventBinding(_req(e, "name"), _req(e, "topic"), _req(e, "type"),
                         _read_single_expr(_one(e, "where")), e.get("module", ""),
                         _read_source(e), _read_qos(e),
-                        tuple(_read_range(r) for r in _children(e, "valid")))
+                        tuple(_read_range(r) for r in _children(e, "valid")),
+                        tuple(p for p in e.get("about", "").split(".") if p))
 
 
 def _read_qos(binding: etree._Element) -> Qos | None:
@@ -749,7 +767,8 @@ def _read_variable(v: etree._Element) -> Variable:
     return Variable(_req(v, "name"), type_,  # type: ignore[arg-type]
                     None if initial is None or type_ in ("message", "any")
                     else _parse_scalar(initial, type_, v),
-                    v.get("message-type", ""), kind, _read_source(v))  # type: ignore[arg-type]
+                    v.get("message-type", ""), kind, _read_source(v),  # type: ignore[arg-type]
+                    v.get("follows", ""))
 
 
 def _read_activation(el: etree._Element | None) -> Activation | None:
@@ -763,11 +782,15 @@ def _read_activation(el: etree._Element | None) -> Activation | None:
     except ValueError:
         raise PnmlError("pnml-ext", "activation priority is not an integer",
                         line=_line(el)) from None
+    interruptible = el.get("interruptible", "never")
+    if interruptible not in ("never", "priority", "listed"):
+        raise PnmlError("pnml-ext", f"unknown interruptible {interruptible!r}", line=_line(el))
     return Activation(trigger, priority,
                       _need(_read_single_expr(_one(el, "timeout")), el),
                       tuple((_req(a, "name"), _need(_read_single_expr(a), a))
                             for a in _children(el, "arg")),
-                      _read_source(el))
+                      _read_source(el), interruptible,  # type: ignore[arg-type]
+                      tuple(el.get("by", "").split()), tuple(el.get("atomic", "").split()))
 
 
 def read_pnml(data: bytes, *, check_grammar: bool = True,

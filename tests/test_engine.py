@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers_nets import ini, make_net, place, publish, trans
+from helpers_nets import EVENTS, ini, make_net, place, publish, trans
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -24,6 +24,7 @@ from rulecore.netmodel import (
     CancelTimer,
     Const,
     EndedTrigger,
+    EventBinding,
     ImmediateTrigger,
     KillNet,
     MessageTrigger,
@@ -34,6 +35,7 @@ from rulecore.netmodel import (
     SetGlobal,
     StartTimer,
     TimeoutTrigger,
+    Unary,
     Variable,
 )
 
@@ -211,6 +213,99 @@ def test_an_immediate_transition_waiting_on_a_value_fires_when_the_value_arrives
     assert h.engine.marking("imm") == [("stopped",)]
 
 
+def current_merge_net() -> Net:
+    """hold --(timer)--> wait, which waits for the *current* merge state to be safe."""
+    return make_net("wait", ini("hold"), place("hold", StartTimer("hold", Const(1.0))),
+                    place("wait"), place("go", publish("follow_path", data=3.0)),
+                    place("END", end=True),
+                    trans("held", "hold", "wait", TimeoutTrigger("hold")),
+                    trans("safe", "wait", "go", MessageTrigger("safe_merge", current=True)),
+                    trans("passed", "go", "END", MessageTrigger("velocity")))
+
+
+def test_a_current_trigger_takes_a_state_reported_before_the_state_was_entered() -> None:
+    h = Harness([current_merge_net()])
+    h.engine.request_run("wait")
+    h.send(0.8, MERGE, data=True)  # reported once, during the hold
+    assert h.engine.marking("wait") == [("hold",)]
+    h.at(1.31)
+    assert h.engine.marking("wait") == [("go",)]
+    assert h.commands() == [(1.3, "follow_path", {"data": 3.0})]
+    (fired,) = [s for s in h.statuses if s.transition == "safe"]
+    assert fired.trigger is not None and fired.trigger["current"] is True
+
+
+def test_a_current_trigger_ignores_a_state_that_was_replaced_by_another() -> None:
+    h = Harness([current_merge_net()])
+    h.engine.request_run("wait")
+    h.send(0.5, MERGE, data=True)
+    h.send(0.8, MERGE, data=False)  # not safe any more: safe_merge is no longer current
+    h.at(2.0)
+    assert h.engine.marking("wait") == [("wait",)]
+    h.send(3.0, MERGE, data=True)  # and a new report still fires it as a plain edge
+    assert h.engine.marking("wait") == [("go",)]
+
+
+def test_a_plain_message_trigger_does_not_take_an_earlier_report() -> None:
+    net = current_merge_net()
+    net = Net(**{**{f: getattr(net, f) for f in net.__dataclass_fields__},
+                 "transitions": tuple(
+                     t if t.name != "safe" else type(t)(t.id, t.name, t.inputs, t.outputs,
+                                                        MessageTrigger("safe_merge"))
+                     for t in net.transitions)})
+    h = Harness([net])
+    h.engine.request_run("wait")
+    h.send(0.8, MERGE, data=True)
+    h.at(2.0)
+    assert h.engine.marking("wait") == [("wait",)]
+
+
+def following_net() -> Net:
+    elem = Variable("element", "message", message_type="rulelang_msgs/msg/RegulatoryElement",
+                    kind="input", follows="next_element")
+    events = tuple(e if e.name != "next_element" else EventBinding(
+        e.name, e.topic, e.type, about=("id",)) for e in EVENTS.values())
+    net = make_net("follow", ini("go"),
+                   place("go", publish("reduce_speed", data=Ref("input", "element",
+                                                                ("distance",)))),
+                   place("again", publish("reduce_speed", data=Ref("input", "element",
+                                                                   ("distance",)))),
+                   trans("slow", "go", "again", MessageTrigger("velocity")),
+                   variables=(elem,), forever=True)
+    return Net(**{**{f: getattr(net, f) for f in net.__dataclass_fields__}, "events": events})
+
+
+def test_an_input_that_follows_its_element_reads_the_latest_report_about_it() -> None:
+    h = Harness([following_net()])
+    h.engine.request_run("follow", args={"element": {"id": 7, "distance": 28.0}})
+    h.at(0.5)
+    h.send(1.0, "/map_manager/next_element", id=7, distance=20.0)
+    h.send(1.5, "/map_manager/next_element", id=9, distance=3.0)  # another element
+    h.send(2.0, "/local_nav/velocity", data=1.0)
+    assert [c[2]["data"] for c in h.commands()] == [28.0, 20.0]
+
+
+def test_a_state_reference_reads_the_marking_of_the_running_sub_net() -> None:
+    child = make_net("child", ini("busy"), place("busy"), place("free"),
+                     place("END", end=True),
+                     trans("relax", "busy", "free", MessageTrigger("velocity")),
+                     trans("done", "free", "END", MessageTrigger("start_button")))
+    busy = Ref("state", "child", ("busy",))
+    parent = make_net("parent", ini("run"), place("run", RunNet("child")), place("out"),
+                      trans("take_over", "run", "out",
+                            MessageTrigger("front_car", Unary("not", busy)), KillNet("child")),
+                      forever=True)
+    h = Harness([child, parent])
+    h.engine.request_run("parent")
+    h.at(0.7)
+    h.send(1.0, "/event_monitor/front_car_speed", data=2.0)
+    assert h.engine.marking("parent") == [("run",)]  # the child is busy: held
+    h.send(1.5, "/local_nav/velocity", data=0.0)
+    h.send(2.0, "/event_monitor/front_car_speed", data=2.0)
+    assert h.engine.marking("parent") == [("out",)] and h.engine.marking("child") == []
+
+
+    net = make_net("z", ini("a"), place("a", StartTimer("t", Const(0.0))), place("b"),
 def test_a_timer_computed_to_zero_fires_in_the_same_step() -> None:
     """(A literal 0 is refused before the net runs; see the timing tests below.)"""
     zero = Binary("-", Const(1.0), Const(1.0))
@@ -322,6 +417,64 @@ def test_kill_net_stops_the_child_and_its_children() -> None:
     assert h.kinds("grandchild")[-1] == "killed" and h.kinds("child")[-1] == "killed"
     assert h.engine.marking("parent") == [("after",)]
     assert not any(c[1] == "user_info" for c in h.commands())  # a kill is no END
+
+
+def cleaning_child() -> Net:
+    """A behaviour whose `finally` switches something off (its END place's entry)."""
+    return make_net("child", ini("work"), place("work", publish("reduce_speed", data=2.0)),
+                    place("END", publish("user_info", data="child cleaned up"), end=True),
+                    trans("done", "work", "END", MessageTrigger("velocity")))
+
+
+@pytest.mark.parametrize("how", ["parent kill", "host kill", "parent killed", "parent ended"])
+def test_finally_runs_however_the_child_is_stopped(how: str) -> None:
+    nets = parent_and_child()
+    nets[0] = cleaning_child()
+    if how == "parent ended":  # the parent reaches its own END while the child still runs
+        nets[1] = make_net("parent", ini("run"), place("run", RunNet("child")),
+                           place("END", end=True),
+                           trans("quit", "run", "END", MessageTrigger("start_button")))
+    h = Harness(nets)
+    h.engine.request_run("parent", owner="gui")
+    h.at(1.0)
+    assert h.engine.marking("child") == [("work",)]
+    if how == "host kill":
+        h.at(2.0).request_kill("child", owner="gui", priority=10)
+    elif how == "parent killed":
+        h.at(2.0).request_kill("parent", owner="gui")
+    else:
+        h.send(2.0, "/user_gui/start")
+    assert h.engine.marking("child") == []
+    assert (2.0, "user_info", {"data": "child cleaned up"}) in h.commands()
+    assert h.kinds("child")[-1] == "killed"
+
+
+def test_finally_runs_once_when_the_child_reaches_end_itself() -> None:
+    nets = parent_and_child()
+    nets[0] = cleaning_child()
+    h = Harness(nets)
+    h.engine.request_run("parent")
+    h.send(1.0, "/local_nav/velocity", data=0.0)
+    assert [c for c in h.commands() if c[1] == "user_info"] == [
+        (1.0, "user_info", {"data": "child cleaned up"}), (1.0, "user_info", {"data": "child ended"})]
+
+
+def test_a_child_killed_from_outside_counts_as_ended_for_its_parent() -> None:
+    """The selector must not wait for the deadline with nothing commanding the car: a kill
+    request it did not make brings it back to its fallback at once."""
+    h = Harness(parent_and_child())
+    h.engine.request_run("parent", owner="gui")
+    h.at(1.0).request_kill("child", owner="gui", priority=10)
+    assert h.engine.marking("parent") == [("after",)]
+    assert (1.0, "user_info", {"data": "child ended"}) in h.commands()
+
+
+def test_a_child_killed_by_its_parent_is_not_reported_back_as_ended() -> None:
+    h = Harness(parent_and_child())
+    h.engine.request_run("parent")
+    h.send(1.0, "/user_gui/start")  # stop_it: the parent kills the child itself
+    assert h.engine.marking("parent") == [("after",)]
+    assert not any(c[1] == "user_info" for c in h.commands())
 
 
 def test_an_end_the_parent_cannot_take_yet_waits_for_it() -> None:

@@ -37,6 +37,9 @@ Semantics: docs/contracts.md, "Execution semantics". Choices the contract leaves
   - A kill request succeeds when the requester is the instance's owner or has a strictly higher
     priority (paper, section 4.2); children of a killed or ended instance are killed. A sub-net
     run is owned by its parent (owner `net#id`) and inherits the parent's priority.
+  - A killed instance runs its `finally` (the publishes and assignments of its END place),
+    children first; a kill its parent did not ask for (a host's kill request) counts as an
+    END for the parent, so the selector falls back to its default command at once.
 Impossible values never reach a guard or a command: a message on a bound topic that holds a
 NaN or an infinity anywhere is refused whole; one whose field breaks a `valid` range its event
 declares is refused for that event. A refused message never becomes a latest value and fires
@@ -178,6 +181,8 @@ class _Instance:
     timer_place: dict[str, int] = field(default_factory=dict)
     children: list[_Instance] = field(default_factory=list)
     ended_pending: list[str] = field(default_factory=list)
+    # `current` message transitions just enabled: they fire at once on the latest value.
+    fresh: set[int] = field(default_factory=set)
     alive: bool = True
 
     @property
@@ -224,6 +229,8 @@ class Engine:
         self._listen: dict[BindingKey, set[tuple[int, int]]] = {}
         self._imm_watch: dict[BindingKey, dict[int, int]] = {}
         self._imm: dict[int, set[int]] = {}  # instance -> enabled immediate transitions
+        # binding -> (instance, input, element field): inputs that follow their element
+        self._follow: dict[BindingKey, set[tuple[int, str, tuple[str, ...]]]] = {}
         self._topic_keys: dict[str, dict[BindingKey, int]] = {}  # topic -> binding -> refs
         self._wheres: dict[BindingKey, Any] = {}
         self._reads: dict[BindingKey, dict[tuple[str, ...], int]] = {}  # paths nets read
@@ -287,7 +294,9 @@ class Engine:
             if not inst.alive:
                 continue
             if inst.owner == owner or priority > inst.priority:
-                self._retire(inst, "killed", f"killed by {owner}")
+                # Killed from outside: its parent (the selector) must learn it is over, or it
+                # would wait for the deadline with no behaviour commanding the car.
+                self._retire(inst, "killed", f"killed by {owner}", notify_parent=True)
                 killed.append(inst.id)
             else:
                 self._status("refused", inst, detail=f"{owner} (priority {priority}) may not "
@@ -328,12 +337,19 @@ class Engine:
                 f"{k[0]}" for k, r in broken)), [k for k, _ in broken])
             complete = [k for k in complete if k not in {k for k, _ in broken}]
         matched = [k for k in complete if self._matches(k, data)]
+        for key in complete:
+            if key not in matched:
+                # The monitor's state is now another one: this event is no longer current
+                # (a `safe_merge` followed by a `not_safe_merge` leaves no current safe one).
+                self._latest.pop(key, None)
         if not matched:
             return
         self.stats["matched_messages"] += 1
         candidates: set[tuple[int, int]] = set()
         for key in matched:
             self._latest[key] = data
+            for iid, name, about in self._follow.get(key, ()):
+                self._follow_element(iid, name, about, data)
             candidates.update(self._listen.get(key, ()))
             for iid in self._imm_watch.get(key, {}):
                 self._mark_dirty(iid)
@@ -349,6 +365,18 @@ class Engine:
     def _refuse(self, topic: str, reason: str, keys: list[BindingKey]) -> None:
         self.stats["invalid_values"] += 1
         self._emit_drop(Drop(topic, reason, tuple(sorted({k[0] for k in keys})), self.now))
+
+    def _follow_element(self, iid: int, name: str, about: tuple[str, ...],
+                        data: dict[str, Any]) -> None:
+        """A report about the element an input follows replaces it (live distance)."""
+        inst = self._instances.get(iid)
+        if inst is None:
+            return
+        old = inst.scope.inputs.get(name)
+        if isinstance(old, dict) and _at_path(old, about) == _at_path(data, about) \
+                and _at_path(data, about) is not _FAILED:
+            inst.scope.inputs[name] = data
+            self._mark_dirty(iid)
 
     def advance(self, now: float | None = None) -> None:
         """Let time pass up to `now` (default: the clock), expiring due timers in order."""
@@ -420,7 +448,10 @@ class Engine:
                       dict(prog.globals), run.args)
         inst = _Instance(iid, prog, run.owner, run.parent, run.priority,
                          0 if run.parent is None else run.parent.depth + 1, scope)
+        scope.child_marked = _child_marked(inst)
         self._instances[iid] = inst
+        for name, key, about in prog.follows:
+            self._follow.setdefault(key, set()).add((iid, name, about))
         self._running[(run.owner, run.net)] = self._running.get((run.owner, run.net), 0) + 1
         if run.parent is not None:
             run.parent.children.append(inst)
@@ -436,9 +467,17 @@ class Engine:
         self._mark_dirty(iid)
         return RunTicket(iid)
 
-    def _retire(self, inst: _Instance, kind: Literal["ended", "killed"], detail: str = "") -> None:
+    def _retire(self, inst: _Instance, kind: Literal["ended", "killed"], detail: str = "",
+                notify_parent: bool = False) -> None:
+        """End or kill `inst`. A kill runs the net's `finally` (its END place's entry
+        actions) after its children's, so however a behaviour ends its monitors are switched
+        off; `notify_parent` (a kill the parent did not ask for) tells the parent it is over."""
         if not inst.alive:
             return
+        if kind == "killed":
+            for child in list(inst.children):
+                self._retire(child, "killed", f"its parent {inst.label} was killed")
+            self._run_finally(inst)
         inst.alive = False
         for child in list(inst.children):
             self._retire(child, "killed", f"its parent {inst.label} {kind}")
@@ -446,6 +485,13 @@ class Engine:
             self._disable(inst, inst.prog.transitions[ti])
         inst.timers.clear()
         inst.timer_place.clear()
+        inst.fresh.clear()
+        for name, followed, about in inst.prog.follows:
+            followers = self._follow.get(followed)
+            if followers is not None:
+                followers.discard((inst.id, name, about))
+                if not followers:
+                    del self._follow[followed]
         self._subscribe(inst.prog, -1)
         del self._instances[inst.id]
         key = (inst.owner, inst.prog.name)
@@ -459,7 +505,7 @@ class Engine:
         if parent is not None:
             if inst in parent.children:
                 parent.children.remove(inst)
-            if kind == "ended" and parent.alive:
+            if (kind == "ended" or notify_parent) and parent.alive:
                 parent.ended_pending.append(inst.prog.name)
                 self._mark_dirty(parent.id)
         queue = self._serial.get(key)
@@ -467,6 +513,16 @@ class Engine:
             self._pending.append((queue.popleft(), True))
             if not queue:
                 del self._serial[key]
+
+    def _run_finally(self, inst: _Instance) -> None:
+        """The `finally` of a killed instance: the publishes and assignments of its END
+        place(s). Runs, timers and kills are skipped: a dying instance owns none of them."""
+        for p in sorted(inst.prog.end_places):
+            if p in inst.marking:
+                continue  # END is already marked: its entry actions ran when it was
+            for a in inst.prog.places[p].entry:
+                if isinstance(a, (XPublish, XSet)):
+                    self._act(inst, a, None)
 
     # ------------------------------------------------------------------ firing
 
@@ -629,6 +685,9 @@ class Engine:
             if t.kind == "message" and t.key is not None:
                 self._listen.setdefault(t.key, set()).add((inst.id, ti))
                 self._receptive_count(t.key[1], +1)
+                if t.current:
+                    inst.fresh.add(ti)
+                    self._mark_dirty(inst.id)
             elif t.kind == "immediate":
                 self._imm.setdefault(inst.id, set()).add(ti)
                 for k in t.reads:
@@ -639,6 +698,7 @@ class Engine:
 
     def _disable(self, inst: _Instance, t: XTransition) -> None:
         inst.enabled.discard(t.index)
+        inst.fresh.discard(t.index)
         if t.kind == "message" and t.key is not None:
             listeners = self._listen[t.key]
             listeners.discard((inst.id, t.index))
@@ -772,6 +832,16 @@ class Engine:
                     inst.ended_pending.remove(child)
                     self._fire(inst, t, {"kind": "ended", "net": child})
                     return True
+        for ti in sorted(inst.fresh, key=lambda i: inst.prog.transitions[i].order):
+            # A `current` transition just enabled: the monitor's latest report counts as if
+            # it arrived now (a "safe" reported before the behaviour started waiting).
+            inst.fresh.discard(ti)
+            t = inst.prog.transitions[ti]
+            value = self._latest.get(t.key) if t.key is not None else None
+            if ti in inst.enabled and value is not None and self._guard(inst, t):
+                self._fire(inst, t, {"kind": "message", "event": t.event, "topic": t.key[1]
+                                     if t.key else "", "data": value, "current": True})
+                return True
         for ti in sorted(self._imm.get(inst.id, ()),
                          key=lambda i: inst.prog.transitions[i].order):
             t = inst.prog.transitions[ti]
@@ -869,6 +939,26 @@ def _in_range(r: FieldRange, data: dict[str, Any]) -> bool:
 
 def _path_text(path: tuple[str, ...]) -> str:
     return ".".join(path) or "the message"
+
+
+def _at_path(data: Any, path: tuple[str, ...]) -> Any:
+    for part in path:
+        if not isinstance(data, dict) or part not in data:
+            return _FAILED
+        data = data[part]
+    return data
+
+
+def _child_marked(inst: _Instance) -> Callable[[str, str], bool]:
+    """What a `state` reference of `inst` reads: is `place` marked in its running `net`?"""
+    def marked(net: str, place: str) -> bool:
+        for child in inst.children:
+            if child.alive and child.prog.name == net:
+                index = child.prog.place_index(place)
+                return index is not None and index in child.marking
+        return False
+    return marked
+
 
 
 __all__ = ["Drop", "Effect", "Engine", "ParamError", "ProgramError", "Receptivity", "RunTicket",

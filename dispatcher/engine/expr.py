@@ -53,6 +53,9 @@ class Scope:
     inputs: dict[str, Value] = field(default_factory=dict)
     override_key: BindingKey | None = None
     override_value: Value = None
+    # (sub-net, place name) -> is that place marked in the running sub-net this instance
+    # started? The engine sets it per instance (a `state` reference reads it).
+    child_marked: Callable[[str, str], bool] = field(default=lambda net, place: False)
 
 
 # A resolver maps an event name of the net to its binding key, or None when undeclared.
@@ -85,6 +88,14 @@ def _compile_ref(ref: Ref, resolve: Resolver, params: set[str], names: set[str])
                 raise EvalError("no_value", f"no message of event {ref.name!r} yet")
             return _walk(v, path, what) if path else v
         return event
+    if ref.kind == "state":
+        if len(path) != 1:
+            raise ExprError(f"state reference to {ref.name!r} needs exactly one place name")
+        place = path[0]
+
+        def state(s: Scope) -> Value:
+            return s.child_marked(ref.name, place)
+        return state
     if ref.kind == "param":
         if ref.name not in params:
             raise ExprError(f"parameter {ref.name!r} is used but not declared")

@@ -130,6 +130,7 @@ class XTransition:
     order: tuple[int, int]  # sort key: priority descending, then declaration order
     reads: tuple[BindingKey, ...]  # event bindings the guard reads (immediate index)
     source: SourceRef | None
+    current: bool = False  # message trigger that also takes the event's latest value
 
 
 @dataclass(slots=True)
@@ -151,6 +152,9 @@ class Program:
     param_types: dict[str, str]
     globals: dict[str, Scalar]
     children: frozenset[str] = field(default_factory=frozenset)
+    # Inputs that follow their element: (input name, binding of the followed event, the
+    # field path naming the element in both the input and the event's messages).
+    follows: tuple[tuple[str, BindingKey, tuple[str, ...]], ...] = ()
 
     def marking_names(self, marking: set[int]) -> tuple[str, ...]:
         return tuple(p.name for p in self.places if p.index in marking)
@@ -267,6 +271,14 @@ def prepare(net: Net) -> Program:
             timeouts.setdefault(t.timer, []).append(t.index)
         elif t.kind == "ended":
             ended.setdefault(t.child, []).append(t.index)
+    follows = []
+    for v in net.variables:
+        if v.kind == "input" and v.follows:
+            followed = c.events.get(v.follows)
+            if followed is None or not followed.about:
+                raise ProgramError(f"input {v.name!r} follows event {v.follows!r}, which the "
+                                   "net does not bind with an `about` field")
+            follows.append((v.name, binding_key(followed), followed.about))
     runs = {a.net for p in places for a in p.entry if isinstance(a, XRun)}
     runs |= {a.net for t in transitions for a in t.actions if isinstance(a, XRun)}
     return Program(
@@ -283,6 +295,7 @@ def prepare(net: Net) -> Program:
         globals={v.name: v.initial for v in net.variables
                  if v.kind == "global" and v.initial is not None},
         children=frozenset(runs),
+        follows=tuple(follows),
     )
 
 
@@ -315,7 +328,8 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
         inputs=tuple(index[p] for p in t.inputs), outputs=tuple(index[p] for p in t.outputs),
         kind=kind, event=event, key=key, timer=timer, child=child, guard=guard,
         actions=tuple(c.action(a, where) for a in t.actions),
-        order=(-t.priority, i), reads=tuple(dict.fromkeys(reads)), source=t.source)
+        order=(-t.priority, i), reads=tuple(dict.fromkeys(reads)), source=t.source,
+        current=isinstance(trig, MessageTrigger) and trig.current)
 
 
 # =========================================================================== params
