@@ -58,6 +58,16 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "no-activation": ("error", "behaviour {name!r} has no activation, so the selector can "
                       "never start it", "add `activate on EVENT when ...`, or make it a task"),
     "self-run": ("error", "{name!r} runs itself", None),
+    "autostart-on-behaviour": ("error", "a behaviour cannot be `autostart`: the selector starts "
+                               "it when its situation comes up", "write `task` instead"),
+    "interrupt-on-task": ("error", "a task is not run by the selector, so it cannot be "
+                          "interrupted by a behaviour", "only behaviours take `interruptible`"),
+    "interrupt-by-unknown": ("error", "{name!r} is not a behaviour the selector starts",
+                             "{hint}"),
+    "uninterruptible-without-interrupt": ("warning", "`uninterruptible in` has no effect: "
+                                          "{name!r} is never interrupted",
+                                          "add `interruptible by priority` or by name"),
+    "about-not-a-field": ("error", "`about {field}`: {type} has no such field", "{hint}"),
     "timer-never-started": ("warning", "a transition waits for timer {name!r}, which is never "
                             "started", None),
     "duration-not-positive": ("error", "{what} waits {value:g} s ({origin}): a duration "
@@ -148,6 +158,21 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                           "interface names its `messages from` folder), or run in the "
                           "project's environment (see the Makefile)"),
     "unreadable-net": ("error", "{file} cannot be checked: {message}", None),
+    # ---- checker: driving semantics (rulelang/analysis/driving.py)
+    "two-behaviours-commanding": ("error", "after {transition!r} both {first!r} and {second!r} "
+                                  "are running: two behaviours command the car at once",
+                                  "an interruption must kill the running behaviour before it "
+                                  "starts the next one"),
+    "net-never-started": ("warning", "{kind} {name!r} is never started: it is not `autostart`, "
+                          "no net runs it and the selector does not activate it",
+                          "add `autostart`, run it from another net, or remove it"),
+    "element-not-matched": ("error", "transition {transition!r} reacts to {event!r} without "
+                            "checking that it is about this behaviour's element",
+                            "compare {event}.{about} with {input}.{key} (the compiler does "
+                            "it for every event declared `about` a field)"),
+    "manoeuvre-ignores-abort": ("error", "state {state!r} ignores {event!r}, which state "
+                                "{other!r} treats as an abort ({transition!r})",
+                                "handle it here too: `abort on {event} ... -> ...`"),
     "no-input": ("error", "no rule files (*.rl) or nets (*.pnml) in {path!r}", None),
     # ---- dispatcher: loading compiled nets, scenarios (dispatcher/deploy/loader.py, scenario.py)
     "manifest-unreadable": ("error", "cannot load the nets in {dir!r}: {reason}",

@@ -6,12 +6,14 @@ interface car {
   messages from "../interfaces"
 
   module map_manager {
+    # Reports about one regulatory element (`about id`): a behaviour activated for an element
+    # hears only the reports about that element.
     # An element ahead is 0 m away or more; a negative, NaN or infinite distance is a fault of
     # the map manager, dropped and reported by the dispatcher (never a reason to stop or go).
-    event next_element : rulelang_msgs/msg/RegulatoryElement on /map_manager/next_element
+    event next_element : rulelang_msgs/msg/RegulatoryElement on /map_manager/next_element about id
       valid distance >= 0
     # Once passed, the element may be behind the car: its distance is not restricted.
-    event element_passed : rulelang_msgs/msg/RegulatoryElement on /map_manager/element_passed
+    event element_passed : rulelang_msgs/msg/RegulatoryElement on /map_manager/element_passed about id
     # Remaining distance, in metres, in which overtaking is allowed (0 outside a legal zone).
     event overtaking_zone : std_msgs/msg/Float64 on /map_manager/overtaking_allowed_distance
       valid data >= 0
@@ -23,14 +25,14 @@ interface car {
     event no_pedestrian : std_msgs/msg/Bool on /event_monitor/pedestrian where data == false
     event safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == true
     event not_safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == false
-    # Traffic-light readings, split by colour (one topic).
-    event red_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "red"
+    # Traffic-light readings, split by colour (one topic), each about one light.
+    event red_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light about element_id where color == "red"
       valid distance >= 0
-    event amber_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "amber"
+    event amber_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light about element_id where color == "amber"
       valid distance >= 0
-    event green_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color == "green"
+    event green_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light about element_id where color == "green"
       valid distance >= 0
-    event unknown_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light where color != "red" and color != "amber" and color != "green"
+    event unknown_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light about element_id where color != "red" and color != "amber" and color != "green"
       valid distance >= 0
     event left_lane : rulelang_msgs/msg/LaneInfo on /event_monitor/left_lane valid free_distance >= 0
     # Speed of the car in front, m/s.

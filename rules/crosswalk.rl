@@ -24,23 +24,24 @@ behaviour crosswalk {
       send watch(monitor = "pedestrians", enable = true, element_id = element.id, position = element.position)
       start timer confirm after confirm_timeout
     }
-    on no_pedestrian -> follow_path
-    on pedestrian -> stop
+    on current no_pedestrian -> follow_path
+    on current pedestrian -> stop
     on timeout confirm -> stop        # no confirmation from the monitors: stop
   }
 
   state follow_path {
     on pedestrian -> stop
     on pose when distance(pose, element.position) <= close_distance -> reduce_speed
-    on element_passed when element_passed.id == element.id -> END
+    on element_passed -> END
   }
 
   state reduce_speed {
     entry { send reduce_speed(data = slow_speed) }
     on pedestrian -> stop
-    on element_passed when element_passed.id == element.id -> END
+    on element_passed -> END
   }
 
+  # `element` follows the map's reports about this crosswalk: the distance is the latest one.
   state stop {
     entry { send stop_at_line(element_id = element.id, distance = element.distance, position = element.position) }
     on no_pedestrian -> reduce_speed

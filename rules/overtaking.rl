@@ -1,5 +1,7 @@
 # Overtaking (paper, Fig. 9): only in a legal zone, with the left lane clear and a slower car
-# ahead; abort when the left lane closes; return before the legal zone ends.
+# ahead; abort when the left lane closes; return before the legal zone ends. While it only
+# waits for the conditions, a more urgent situation (any behaviour of higher priority) takes
+# over; once the car leaves its lane it first finishes or aborts back.
 import car
 
 behaviour overtaking {
@@ -7,6 +9,8 @@ behaviour overtaking {
   activate on front_car when front_car.data < desired_speed - min_speed_gain
   priority 10
   deadline end_timeout
+  interruptible by priority
+  uninterruptible in switch_left, overtaking, return_right
 
   param desired_speed = 9.0          # m/s the car would drive
   param min_speed_gain = 2.0         # m/s: slower than desired by more than this is worth passing
@@ -14,6 +18,7 @@ behaviour overtaking {
   param min_free_distance = 150.0    # m of clear left lane needed (150 m is enough)
   param min_zone_distance = 250.0    # m of legal zone needed to start (250 m is enough)
   param return_margin = 80.0         # m of legal zone left when the car must head back (at 80 m already)
+  param element_margin = 60.0        # m: no passing this close to a regulatory element (at 60 m already)
   param overtaking_speed = 11.0      # m/s while passing
   param wait_timeout = 20.0          # s to wait for the conditions
   param end_timeout = 90.0           # s
@@ -34,10 +39,13 @@ behaviour overtaking {
     on timeout give_up -> END as gave_up
   }
 
+  # The manoeuvre: every state of it aborts back on the same events (the checker wants it).
   state switch_left {
     entry { send switch_lane(direction = "left", max_distance = overtaking_zone.data) }
     on lane_switched when lane_switched.data == "left" -> overtaking
-    on left_lane when not left_lane.clear -> return_right as abort
+    abort on left_lane when not left_lane.clear -> return_right as abort
+    abort on overtaking_zone when overtaking_zone.data <= return_margin -> return_right as zone_ending_while_switching
+    abort on next_element when next_element.distance <= element_margin -> return_right as element_ahead_while_switching
   }
 
   state overtaking {
@@ -46,8 +54,9 @@ behaviour overtaking {
       send watch(monitor = "right_gap", enable = true)
     }
     on safe_merge -> return_right as passed
-    on left_lane when not left_lane.clear -> return_right as lane_closing
-    on overtaking_zone when overtaking_zone.data <= return_margin -> return_right as zone_ending
+    abort on left_lane when not left_lane.clear -> return_right as lane_closing
+    abort on overtaking_zone when overtaking_zone.data <= return_margin -> return_right as zone_ending
+    abort on next_element when next_element.distance <= element_margin -> return_right as element_ahead
   }
 
   state return_right {

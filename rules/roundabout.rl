@@ -24,13 +24,15 @@ behaviour roundabout {
       send reduce_speed(data = approach_speed)
       send watch(monitor = "roundabout", enable = true, element_id = element.id, position = element.position)
     }
-    on next_element when next_element.id == element.id and next_element.distance <= entry_distance -> yield_entry as near_line
+    on next_element when next_element.distance <= entry_distance -> yield_entry as near_line
   }
 
+  # The monitor has watched since the approach and may report only on change: its current
+  # state at the line decides.
   state yield_entry {
     entry { start timer confirm after confirm_timeout }
-    on safe_merge -> enter
-    on not_safe_merge -> wait_gap
+    on current safe_merge -> enter
+    on current not_safe_merge -> wait_gap
     on timeout confirm -> wait_gap
   }
 
@@ -47,7 +49,7 @@ behaviour roundabout {
   state enter {
     entry { send follow_path(data = entry_speed) }
     on not_safe_merge -> wait_gap as gap_closed
-    on element_passed when element_passed.id == element.id -> END as inside
+    on element_passed -> END as inside
   }
 
   property yields_to_circulating: never send follow_path after not_safe_merge until safe_merge

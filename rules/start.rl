@@ -4,6 +4,7 @@ import car
 
 task start {
   doc "Wait for a destination and the start button, then drive autonomously; manual drive and the stop button take the car back."
+  autostart
   forever
 
   param cruise_speed = 9.0   # m/s: the default behaviour, follow the path

@@ -33,19 +33,21 @@ behaviour stop {
     on timeout safety -> wait_safe_merge
   }
 
+  # The merge monitor may report only on change: a "safe" reported during the hold counts.
   state wait_safe_merge {
-    on safe_merge -> follow_path
+    on current safe_merge -> follow_path
   }
 
   state follow_path {
     entry { send follow_path(data = crossing_speed) }
     on not_safe_merge -> stop_again
-    on element_passed when element_passed.id == element.id -> END as crossed
+    on element_passed -> END as crossed
   }
 
-  # Not safe any more before the line: stop again, without a new full-stop hold.
+  # Not safe any more before the line: stop again, without a new full-stop hold. `element`
+  # follows the map's reports about this stop: the distance is the latest one.
   state stop_again {
-    entry { send stop_at_line(element_id = element.id, distance = 0.0, position = element.position) }
+    entry { send stop_at_line(element_id = element.id, distance = element.distance, position = element.position) }
     on safe_merge -> follow_path
   }
 

@@ -24,11 +24,11 @@ behaviour traffic_light {
       send watch(monitor = "traffic_light", enable = true, element_id = element.id, position = element.position)
       start timer reading after reading_timeout
     }
-    on red_light -> stop as red
-    on unknown_light -> stop as unknown
+    on current red_light -> stop as red
+    on current unknown_light -> stop as unknown
     on timeout reading -> stop as no_reading
-    on green_light -> follow_path as green
-    on amber_light -> amber
+    on current green_light -> follow_path as green
+    on current amber_light -> amber
   }
 
   # Room to stop: the distance to the line covers v^2 / (2 a) at the current speed. Exactly
@@ -49,7 +49,7 @@ behaviour traffic_light {
     entry { send follow_path(data = proceed_speed) }
     on red_light -> stop as turned_red
     on amber_light -> amber as turned_amber
-    on element_passed when element_passed.id == element.id -> END as crossed
+    on element_passed -> END as crossed
   }
 
   property no_go_on_red: never send follow_path after red_light or unknown_light until green_light or amber_light

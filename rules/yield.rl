@@ -23,21 +23,21 @@ behaviour yield {
       send watch(monitor = "merge", enable = true, element_id = element.id, position = element.position)
       start timer confirm after confirm_timeout
     }
-    on safe_merge -> follow_path
-    on not_safe_merge -> stop
+    on current safe_merge -> follow_path
+    on current not_safe_merge -> stop
     on timeout confirm -> stop       # no report from the monitors: do not merge blind
   }
 
   state follow_path {
     on not_safe_merge -> stop
-    on next_element when next_element.id == element.id and next_element.distance <= close_distance -> slow as yield_close
-    on element_passed when element_passed.id == element.id -> END as passed
+    on next_element when next_element.distance <= close_distance -> slow as yield_close
+    on element_passed -> END as passed
   }
 
   state slow {
     entry { send reduce_speed(data = slow_speed) }
     on not_safe_merge -> stop
-    on element_passed when element_passed.id == element.id -> END as passed_slowly
+    on element_passed -> END as passed_slowly
   }
 
   # Not safe reported too late to stop before the line: the car is in the junction and

@@ -145,27 +145,37 @@ def test_the_traffic_light_net_stops_unless_green_or_committed_on_amber(
     net = _net(shipped, "traffic_light")
     assert structure(net) == {
         "ini_timeout": (["ini"], ["check_traffic_light"], "timeout ini"),
-        "red": (["check_traffic_light"], ["stop"], "on red_light"),
-        "unknown": (["check_traffic_light"], ["stop"], "on unknown_light"),
+        # every reading is matched to this light (`about element_id`): all guarded
+        "red": (["check_traffic_light"], ["stop"], "on red_light when"),
+        "unknown": (["check_traffic_light"], ["stop"], "on unknown_light when"),
         "no_reading": (["check_traffic_light"], ["stop"], "timeout reading"),
-        "green": (["check_traffic_light"], ["follow_path"], "on green_light"),
+        "green": (["check_traffic_light"], ["follow_path"], "on green_light when"),
         "check_traffic_light_amber_light": (["check_traffic_light"], ["amber"],
-                                            "on amber_light"),
+                                            "on amber_light when"),
         "safe_stop": (["amber"], ["stop"], "immediately when"),
         "not_safe_stop": (["amber"], ["follow_path"], "immediately when"),
         "no_speed": (["amber"], ["stop"], "timeout decide"),
-        "green_again": (["stop"], ["follow_path"], "on green_light"),
-        "turned_red": (["follow_path"], ["stop"], "on red_light"),
-        "turned_amber": (["follow_path"], ["amber"], "on amber_light"),
+        "green_again": (["stop"], ["follow_path"], "on green_light when"),
+        "turned_red": (["follow_path"], ["stop"], "on red_light when"),
+        "turned_amber": (["follow_path"], ["amber"], "on amber_light when"),
         "crossed": (["follow_path"], ["END"], "on element_passed when"),
     }
     assert entry_commands(net) == {"check_traffic_light": ["watch"], "stop": ["stop_at_line"],
                                    "follow_path": ["follow_path"], "END": ["watch"]}
     safe = net.transition(nm.transition_id("traffic_light", "safe_stop")).trigger.guard
     speed = nm.Ref("event", "velocity", ("data",))
-    assert safe == nm.Binary(">=", nm.Ref("event", "amber_light", ("distance",)), nm.Binary(
-        "/", nm.Binary("*", speed, speed),
-        nm.Binary("*", nm.Const(2.0), nm.Ref("param", "comfortable_decel"))))
+    this_light = nm.Binary("==", nm.Ref("event", "amber_light", ("element_id",)),
+                           nm.Ref("input", "element", ("id",)))
+    assert safe == nm.Binary("and", this_light, nm.Binary(
+        ">=", nm.Ref("event", "amber_light", ("distance",)), nm.Binary(
+            "/", nm.Binary("*", speed, speed),
+            nm.Binary("*", nm.Const(2.0), nm.Ref("param", "comfortable_decel")))))
+    red = net.transition(nm.transition_id("traffic_light", "red")).trigger
+    assert isinstance(red, nm.MessageTrigger) and red.current
+    assert red.guard == nm.Binary("==", nm.Ref("event", "red_light", ("element_id",)),
+                                  nm.Ref("input", "element", ("id",)))
+    (element,) = [v for v in net.variables if v.name == "element"]
+    assert element.follows == "next_element"
     unknown = net.event("unknown_light")
     assert unknown is not None and unknown.where is not None
 
@@ -197,9 +207,14 @@ def test_the_overtaking_net_is_the_papers_figure_9(shipped: CompileResult) -> No
         "gave_up": (["evaluate"], ["END"], "timeout give_up"),
         "switch_left_lane_switched": (["switch_left"], ["overtaking"], "on lane_switched when"),
         "abort": (["switch_left"], ["return_right"], "on left_lane when"),
+        "zone_ending_while_switching": (["switch_left"], ["return_right"],
+                                        "on overtaking_zone when"),
+        "element_ahead_while_switching": (["switch_left"], ["return_right"],
+                                          "on next_element when"),
         "passed": (["overtaking"], ["return_right"], "on safe_merge"),
         "lane_closing": (["overtaking"], ["return_right"], "on left_lane when"),
         "zone_ending": (["overtaking"], ["return_right"], "on overtaking_zone when"),
+        "element_ahead": (["overtaking"], ["return_right"], "on next_element when"),
         "back": (["return_right"], ["END"], "on lane_switched when"),
     }
     met = net.transition(nm.transition_id("overtaking", "conditions_met")).trigger.guard
@@ -208,6 +223,11 @@ def test_the_overtaking_net_is_the_papers_figure_9(shipped: CompileResult) -> No
     assert net.activation is not None
     assert net.activation.trigger.event == "front_car"
     assert entry_commands(net)["END"] == ["watch", "watch"]
+    assert {t.name for t in net.transitions if t.abort} == {
+        "abort", "zone_ending_while_switching", "element_ahead_while_switching",
+        "lane_closing", "zone_ending", "element_ahead"}
+    assert (net.activation.interruptible, net.activation.atomic) == (
+        "priority", ("switch_left", "overtaking", "return_right"))
 
 
 def test_the_start_net_runs_the_selector_and_the_default_behaviour(

@@ -33,6 +33,7 @@ from rulecore.netmodel import (
     positive_duration,
     static_seconds,
 )
+from rulelang.analysis.driving import driving_findings
 from rulelang.analysis.guards import Context, conditions, context_for, solve
 from rulelang.analysis.properties import check_properties
 from rulelang.analysis.reduction import Reduced, decide
@@ -138,6 +139,7 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
                                      red.states if red else None,
                                      red.seconds if red else None))
     result.diagnostics += topic_types(nets)
+    result.diagnostics += driving_findings(nets)
     for pkg in sorted(types.unavailable):
         result.diagnostics.append(messages.make("binding-unchecked", package=pkg))
     return result

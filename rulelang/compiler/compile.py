@@ -12,6 +12,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from rulecore import netmodel as nm
 from rulecore.bindings import topic_problem
@@ -154,7 +155,7 @@ def _build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Int
             _check_binding(ev.type, ev.topic, iface, sink)
             iface.events[ev.name.name] = nm.EventBinding(
                 ev.name.name, ev.topic.name, ev.type.name, None, ev.module, _ref(ev.span),
-                _qos(ev.qos, sink), _ranges(ev, iface, sink))
+                _qos(ev.qos, sink), _ranges(ev, iface, sink), _about(ev, iface, sink))
         for cmd in unit.commands:
             if _duplicate(("command", cmd.name.name), cmd.name.span, first, sink):
                 continue
@@ -291,6 +292,20 @@ def _ranges(ev: ast.EventDecl, iface: Interface, sink: Sink) -> tuple[nm.FieldRa
     return tuple(out)
 
 
+def _about(ev: ast.EventDecl, iface: Interface, sink: Sink) -> tuple[str, ...]:
+    """The `about FIELD` path of an event, checked against its message type."""
+    path = tuple(p.name for p in ev.about)
+    if not path or not iface.schemas.knows(ev.type.name):
+        return path
+    found = iface.schemas.resolve(ev.type.name, path)
+    if isinstance(found, str) or found.kind not in ("int", "string"):
+        fields = list(iface.schemas.fields(ev.type.name))
+        sink.add(make("about-not-a-field", ev.about[0].span, field=".".join(path),
+                      type=ev.type.name, hint=hint_for(path[-1], fields, "fields")))
+        return ()
+    return path
+
+
 def _duplicate(key: tuple[str, str], span: Span, first: dict[tuple[str, str], Span],
                sink: Sink) -> bool:
     if key in first:
@@ -351,6 +366,9 @@ class _NetBuilder:
         self.timeouts: list[tuple[ast.Ident, tuple[str, ...]]] = []  # timer, source states
         self.transitions: list[nm.Transition] = []
         self.transition_names: set[str] = set()
+        # The input that holds the element the behaviour was activated for, and the field
+        # naming it: (input, field path), or None (no activation about an element).
+        self.element: tuple[str, tuple[str, ...]] | None = None
 
     # ------------------------------------------------------------------ declarations
 
@@ -377,6 +395,27 @@ class _NetBuilder:
         for key, span in self.b.repeated:
             self.sink.add(make("duplicate-name", span, what="declaration", name=key,
                                first=str(self.b.span)))
+        self.element = self._own_element()
+
+    def _own_element(self) -> tuple[str, tuple[str, ...]] | None:
+        """The input that receives the activating message, when that event names an element
+        (`about`): every reading about an element is matched against it, and it follows the
+        activating event's reports about that element."""
+        act = self.b.activate
+        if self.b.kind != "behaviour" or act is None:
+            return None
+        binding = self.iface.events.get(act.event.name)
+        if binding is None or not binding.about:
+            return None
+        given = {a.name.name for a in act.args}
+        for name, t in self.scope.inputs.items():
+            if name not in given and t.kind == "message" and t.message == binding.type:
+                return name, binding.about
+        for a in act.args:  # `with element = next_element`
+            if isinstance(a.value, ast.Name) and a.value.dotted == act.event.name \
+                    and a.name.name in self.scope.inputs:
+                return a.name.name, binding.about
+        return None
 
     # ------------------------------------------------------------------ lowering
 
@@ -426,6 +465,10 @@ class _NetBuilder:
                                                  "timers")))
         self._check_timers_running(place_of, places)
         activation = self.activation()
+        if self.element is not None and b.activate is not None:
+            self.scope.used_events.add(b.activate.event.name)  # the element input follows it
+        if b.autostart is not None and b.kind == "behaviour":
+            self.sink.add(make("autostart-on-behaviour", b.autostart))
         properties = tuple(p for p in (self.prop(p, states, place_of) for p in b.properties)
                            if p is not None)
         events = tuple(self.iface.events[e] for e in sorted(self.scope.used_events))
@@ -445,13 +488,20 @@ class _NetBuilder:
                 [nm.Variable(v.name.name, literal_type(v.value.value).kind, v.value.value,
                              source=_ref(v.span)) for v in b.variables]
                 + [nm.Variable(i.name.name, self.scope.inputs[i.name.name].kind, None,
-                               self.scope.inputs[i.name.name].message, "input", _ref(i.span))
+                               self.scope.inputs[i.name.name].message, "input", _ref(i.span),
+                               self._follows(i.name.name))
                    for i in b.inputs if i.name.name in self.scope.inputs]),
             activation=activation,
             properties=properties,
             source_file=self.source_file,
             source=_ref(b.span),
+            autostart=b.autostart is not None,
         )
+
+    def _follows(self, name: str) -> str:
+        if self.element is None or self.element[0] != name or self.b.activate is None:
+            return ""
+        return self.b.activate.event.name
 
     def _check_states(self, states: dict[str, ast.State]) -> None:
         b = self.b
@@ -494,14 +544,15 @@ class _NetBuilder:
                                    name=c.name.name, first="an earlier clause"))
             name, n = f"{base}_{n}", n + 1
         self._add_transition(name, src_places, tuple(targets), trigger, self.actions(c.actions),
-                             c.priority or 0, _ref(c.span))
+                             c.priority or 0, _ref(c.span), c.abort)
 
     def _add_transition(self, name: str, inputs: tuple[str, ...], outputs: tuple[str, ...],
                         trigger: nm.Trigger, actions: tuple[nm.Action, ...], priority: int,
-                        source: nm.SourceRef | None) -> None:
+                        source: nm.SourceRef | None, abort: bool = False) -> None:
         self.transition_names.add(name)
         self.transitions.append(nm.Transition(nm.transition_id(self.name, name), name, inputs,
-                                              outputs, trigger, actions, priority, source))
+                                              outputs, trigger, actions, priority, source,
+                                              abort))
 
     def trigger(self, c: ast.OnClause) -> tuple[nm.Trigger, str]:
         guard = self.lowerer.guard(c.guard) if c.guard is not None else None
@@ -513,7 +564,9 @@ class _NetBuilder:
                                                  "events")))
             else:
                 self.scope.used_events.add(t.event.name)
-            return nm.MessageTrigger(t.event.name, guard), t.event.name
+            guard = self._own_element_only(guard, t.event.name)
+            return nm.MessageTrigger(t.event.name, guard, t.current), t.event.name
+        guard = self._own_element_only(guard, None)
         if isinstance(t, ast.TimeoutTrig):
             self.awaited_timers.append(t.timer)
             return nm.TimeoutTrigger(t.timer.name, guard), f"timeout_{t.timer.name}"
@@ -521,6 +574,25 @@ class _NetBuilder:
             self._check_net(t.net)
             return nm.EndedTrigger(t.net.name, guard), f"end_of_{t.net.name}"
         return nm.ImmediateTrigger(guard), "immediately"
+
+    def _own_element_only(self, guard: nm.Expr | None, event: str | None) -> nm.Expr | None:
+        """The guard, and-ed first with `E.about == element.id` for the triggering event and
+        every event the guard reads that names an element: a reading about another element
+        (a green for another light) never decides for this behaviour."""
+        if self.element is None:
+            return guard
+        name, key = self.element
+        read = [event] if event is not None else []
+        read += [r.name for r in nm.refs_in(guard) if r.kind == "event"]
+        matches: list[nm.Expr] = []
+        for ev in dict.fromkeys(read):
+            binding = self.iface.events.get(ev)
+            if binding is not None and binding.about:
+                matches.append(nm.Binary("==", nm.Ref("event", ev, binding.about),
+                                         nm.Ref("input", name, key)))
+        for m in reversed(matches):
+            guard = m if guard is None else nm.Binary("and", m, guard)
+        return guard
 
     def _check_net(self, ident: ast.Ident) -> bool:
         if ident.name == self.name:
@@ -612,6 +684,8 @@ class _NetBuilder:
         if b.kind == "task":
             if b.activate is not None:
                 self.sink.add(make("activation-on-task", b.activate.span))
+            if b.interruptible is not None:
+                self.sink.add(make("interrupt-on-task", b.interruptible.span))
             return None
         if b.activate is None:
             self.sink.add(make("no-activation", b.name.span, name=self.name))
@@ -639,8 +713,27 @@ class _NetBuilder:
             if a.name.name not in self.scope.inputs:
                 self.sink.add(make("unknown-name", a.name.span, name=a.name.name,
                                    hint=hint_for(a.name.name, list(self.scope.inputs), "inputs")))
+        interruptible: Literal["never", "priority", "listed"] = "never"
+        by: tuple[str, ...] = ()
+        if b.interruptible is not None:
+            interruptible = "priority" if b.interruptible.by_priority else "listed"
+            by = tuple(n.name for n in b.interruptible.names)
+            for n in b.interruptible.names:
+                sig = self.nets.get(n.name)
+                if sig is None or sig.kind != "behaviour" or n.name == self.name:
+                    self.sink.add(make("interrupt-by-unknown", n.span, name=n.name, hint=hint_for(
+                        n.name, [k for k, v in self.nets.items()
+                                 if v.kind == "behaviour" and k != self.name], "behaviours")))
+        states = {s.name.name for s in b.states}
+        for s in b.uninterruptible:
+            if s.name not in states:
+                self._unknown_state(s, states)
+        if b.uninterruptible and b.interruptible is None:
+            self.sink.add(make("uninterruptible-without-interrupt", b.uninterruptible[0].span,
+                               name=self.name))
         return nm.Activation(nm.MessageTrigger(act.event.name, guard), b.priority or 0,
-                             deadline, tuple(args), _ref(act.span))
+                             deadline, tuple(args), _ref(act.span), interruptible, by,
+                             tuple(s.name for s in b.uninterruptible))
 
     def prop(self, p: ast.PropertyDecl, states: dict[str, ast.State],
              place_of: dict[str, str]) -> nm.Property | None:

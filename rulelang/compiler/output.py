@@ -40,7 +40,7 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
         "format": MANIFEST_FORMAT,
         "compiler": f"rulelang {__version__}",
         "nets": nets,
-        "start": sorted(n.name for n in result.nets if n.kind == "task"),
+        "start": sorted(n.name for n in result.nets if n.autostart),
         "events": [_binding_entry(*b) for b in sorted(events, key=lambda b: b[:3])],
         "commands": [_binding_entry(*b) for b in sorted(commands, key=lambda b: b[:3])],
     }

@@ -4,6 +4,9 @@
     select --(activation of B, priority of B)--> run_B      [run B, start B's deadline]
     run_B  --(end of B)------------------------> select     [back to the default behaviour]
     run_B  --(timeout of B's deadline)---------> select     [kill B, tell the user]
+    run_B  --(activation of A, priority of A)--> run_A      [kill B (its finally runs), run A]
+             only when B is interruptible by A: by priority (A's is higher) or by name, and
+             B is in none of its uninterruptible states (a `state` reference to B's marking)
 
 `select` restores the default behaviour (follow the path at the default speed) each time it
 is marked. Adding a rule file with an `activate` adds it here with no other change.
@@ -41,6 +44,46 @@ def _prefixed(expr: nm.Expr, net: str) -> nm.Expr:
 
 def _params_read(exprs: list[nm.Expr | None]) -> set[str]:
     return {r.name for e in exprs for r in nm.refs_in(e) if r.kind == "param"}
+
+
+def interrupters(b: nm.Net, behaviours: list[nm.Net]) -> list[nm.Net]:
+    """The behaviours that may interrupt `b` while it runs, most urgent first."""
+    act = b.activation
+    assert act is not None
+    out = []
+    for a in behaviours:
+        other = a.activation
+        if a.name == b.name or other is None:
+            continue
+        if (act.interruptible == "priority" and other.priority > act.priority) or \
+                (act.interruptible == "listed" and a.name in act.by):
+            out.append(a)
+    return out
+
+
+def _preemptions(b: nm.Net, behaviours: list[nm.Net]) -> list[nm.Transition]:
+    """run_B -> run_A for every A that may interrupt B: one firing kills B (its `finally`
+    runs, its deadline timer is cancelled with run_B's token) and starts A."""
+    act = b.activation
+    assert act is not None
+    held: nm.Expr | None = None  # B is in a state it may not be interrupted in
+    for state in act.atomic:
+        marked = nm.Ref("state", b.name, (state,))
+        held = marked if held is None else nm.Binary("or", held, marked)
+    out = []
+    for a in interrupters(b, behaviours):
+        other = a.activation
+        assert other is not None
+        guard = None if other.trigger.guard is None else _prefixed(other.trigger.guard, a.name)
+        if held is not None:
+            free = nm.Unary("not", held)
+            guard = free if guard is None else nm.Binary("and", free, guard)
+        name = f"{a.name}_interrupts_{b.name}"
+        out.append(nm.Transition(
+            nm.transition_id(NAME, name), name, (nm.place_id(NAME, f"run_{b.name}"),),
+            (nm.place_id(NAME, f"run_{a.name}"),), nm.MessageTrigger(other.trigger.event, guard),
+            (nm.KillNet(b.name),), other.priority, other.source))
+    return out
 
 
 def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink,
@@ -100,6 +143,7 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink,
                                    "deadline; it was killed and the car follows the path")),
                            ))), source=act.source),
         ]
+        transitions += _preemptions(b, ordered)
         read = _params_read([act.trigger.guard, act.timeout, *(v for _, v in act.args)])
         params += [nm.Param(f"{b.name}.{p.name}", p.type, p.default, p.source)
                    for p in b.params if p.name in read]

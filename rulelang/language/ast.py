@@ -146,6 +146,8 @@ Action = Send | SetVar | StartTimer | CancelTimer | Run | Kill
 class MessageTrig:
     event: Ident
     span: Span
+    # `on current EVENT`: also the latest report, not only a new one.
+    current: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,6 +181,8 @@ class OnClause:
     name: Ident | None
     actions: tuple[Action, ...]
     span: Span
+    # `abort on ...`: it ends the manoeuvre's legality.
+    abort: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,6 +211,15 @@ class Activate:
     event: Ident
     guard: Expr | None
     args: tuple[Arg, ...]
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Interruptible:
+    """`interruptible by priority` (by_priority) or `interruptible by A, B` (names)."""
+
+    by_priority: bool
+    names: tuple[Ident, ...]
     span: Span
 
 
@@ -308,6 +321,9 @@ class Behaviour:
     finally_actions: tuple[Action, ...] = ()
     # Members that may appear once but were written twice, for a diagnostic.
     repeated: tuple[tuple[str, Span], ...] = ()
+    autostart: Span | None = None
+    interruptible: Interruptible | None = None
+    uninterruptible: tuple[Ident, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -348,6 +364,7 @@ class EventDecl:
     span: Span
     qos: QosDecl | None = None
     valid: tuple[ValidDecl, ...] = ()
+    about: tuple[Ident, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

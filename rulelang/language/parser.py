@@ -256,10 +256,14 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
         return tuple(dataclasses.replace(b, module=str(name)) for b in bindings)
 
     def event_decl(self, meta: Meta, name: Token, type_: Token, topic: Token,
-                   qos: ast.QosDecl | None, where: ast.Expr | None,
+                   qos: ast.QosDecl | None, about: tuple[ast.Ident, ...] | None,
+                   where: ast.Expr | None,
                    valid: tuple[ast.ValidDecl, ...] | None) -> ast.EventDecl:
         return ast.EventDecl(self._ident(name), self._ident(type_), self._ident(topic), where, "",
-                             self._span(meta), qos, valid or ())
+                             self._span(meta), qos, valid or (), about or ())
+
+    def about(self, meta: Meta, path: tuple[ast.Ident, ...]) -> tuple[ast.Ident, ...]:
+        return path
 
     def valid(self, meta: Meta, *conds: ast.ValidDecl) -> tuple[ast.ValidDecl, ...]:
         return conds
@@ -320,7 +324,27 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
             span=self._span(meta),
             finally_actions=single.get("finally", ()),
             repeated=tuple(repeated),
+            autostart=single.get("autostart"),
+            interruptible=single.get("interruptible"),
+            uninterruptible=single.get("uninterruptible", ()),
         )
+
+    def autostart(self, meta: Meta) -> _Single:
+        return _Single("autostart", self._span(meta), self._span(meta))
+
+    def interruptible(self, meta: Meta, by: ast.Interruptible) -> _Single:
+        value = dataclasses.replace(by, span=self._span(meta))
+        return _Single("interruptible", value, self._span(meta))
+
+    def by_priority(self, meta: Meta) -> ast.Interruptible:
+        return ast.Interruptible(True, (), self._span(meta))
+
+    def by_names(self, meta: Meta, *names: Token) -> ast.Interruptible:
+        return ast.Interruptible(False, tuple(self._ident(n) for n in names), self._span(meta))
+
+    def uninterruptible(self, meta: Meta, *names: Token) -> _Single:
+        return _Single("uninterruptible", tuple(self._ident(n) for n in names),
+                       self._span(meta))
 
     def doc(self, meta: Meta, text: Token) -> _Single:
         return _Single("doc", _unquote(str(text)), self._span(meta))
@@ -376,6 +400,9 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
         return ast.OnClause(trigger, guard, targets, priority, name, actions or (),
                             self._span(meta))
 
+    def abort_clause(self, meta: Meta, clause: ast.OnClause) -> ast.OnClause:
+        return dataclasses.replace(clause, abort=True, span=self._span(meta))
+
     def join(self, meta: Meta, sources: tuple[ast.Ident, ...], clause: ast.OnClause) -> ast.Join:
         return ast.Join(sources, clause, self._span(meta))
 
@@ -399,6 +426,9 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
 
     def message_trigger(self, meta: Meta, event: Token) -> ast.MessageTrig:
         return ast.MessageTrig(self._ident(event), self._span(meta))
+
+    def current_trigger(self, meta: Meta, event: Token) -> ast.MessageTrig:
+        return ast.MessageTrig(self._ident(event), self._span(meta), current=True)
 
     def timeout_trigger(self, meta: Meta, timer: Token) -> ast.TimeoutTrig:
         return ast.TimeoutTrig(self._ident(timer), self._span(meta))

@@ -439,8 +439,8 @@ def _compile_rules(paths: list[Path], out: LoadedNets) -> None:
         return
     for net in result.nets:
         out.nets.extend(read_pnml(render_pnml(net)))
-    # As the manifest does (rulelang/compiler/output.py): the tasks start on their own.
-    out.start.extend(sorted(n.name for n in out.nets if n.kind == "task"))
+    # As the manifest does (rulelang/compiler/output.py): the `autostart` nets start on their own.
+    out.start.extend(sorted(n.name for n in out.nets if n.autostart))
 
 
 def print_problems(loaded: LoadedNets) -> None:
