@@ -12,6 +12,8 @@ steps:
   - expect_marking: {at: 8.9, net: crosswalk, marking: [stop]}
   # the pedestrian never leaves, the crosswalk never ends: at 4 + 5 s the selector kills it
   - expect: {at: 9.0, topic: /user_gui/error}
+  # killed, not ended: its `finally` still switches the pedestrian monitor off
+  - expect: {at: 9.0, topic: /event_monitor/request, data: {monitor: pedestrians, enable: false, element_id: 9}}
   - expect_marking: {at: 9.0, net: crosswalk, running: false}
   - expect_marking: {at: 9.0, net: selector, marking: [select]}
   - expect: {at: 9.0, topic: /local_nav/follow_path, data: {data: 9.0}}

@@ -1,0 +1,255 @@
+"""Driving semantics (issue 11): preemption, `finally` however a behaviour ends, readings of
+the own element only, live values, state monitors, manoeuvres, explicit starts — at the
+language, compiler, checker (rulelang/analysis/driving.py) and shipped-rules levels. The
+engine's side is in test_engine.py, the scenarios in scenarios/ (played by test_simulate.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from rulecore import netmodel as nm
+from rulelang.analysis.checker import check_nets
+from rulelang.analysis.driving import (
+    element_matching,
+    manoeuvre_aborts,
+    never_started,
+    one_commanding,
+)
+from rulelang.compiler.compile import CompileResult, compile_paths
+from rulelang.compiler.output import build_output
+from rulelang.language import ast
+from rulelang.language.parser import parse
+
+ROOT = Path(__file__).parent.parent
+RULES = ROOT / "rules"
+
+
+@pytest.fixture(scope="module")
+def shipped() -> CompileResult:
+    result = compile_paths([RULES])
+    assert result.ok
+    return result
+
+
+def net_of(result: CompileResult, name: str) -> nm.Net:
+    return next(n for n in result.nets if n.name == name)
+
+
+def with_rule(tmp_path: Path, name: str, text: str, *, keep: bool = True) -> CompileResult:
+    """The shipped rules (or only the interface) plus one more file, compiled."""
+    rules = tmp_path / "rules"
+    if keep:
+        shutil.copytree(RULES, rules)
+    else:
+        rules.mkdir()
+        shutil.copy(RULES / "car.rl", rules / "car.rl")
+    (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
+    (rules / f"{name}.rl").write_text(text)
+    return compile_paths([rules])
+
+
+def codes(result: CompileResult) -> list[str]:
+    return sorted(d.code for d in result.diagnostics)
+
+
+# --------------------------------------------------------------------------- the language
+
+
+def test_the_new_members_and_clauses_parse_into_the_syntax_tree() -> None:
+    text = '''behaviour b {
+  autostart
+  interruptible by priority
+  uninterruptible in a, b
+  initial state a {
+    on current safe_merge -> b
+    abort on left_lane when not left_lane.clear -> END as back
+  }
+  state b { on x -> END }
+}
+'''
+    result = parse(text, "b.rl")
+    assert result.file is not None, result.diagnostics
+    (b,) = result.file.units
+    assert isinstance(b, ast.Behaviour)
+    assert b.autostart is not None and b.interruptible is not None
+    assert b.interruptible.by_priority and [s.name for s in b.uninterruptible] == ["a", "b"]
+    current, abort = b.states[0].clauses
+    assert isinstance(current.trigger, ast.MessageTrig) and current.trigger.current
+    assert not current.abort and abort.abort
+
+
+def test_interruptible_by_names_and_an_event_about_a_field_parse() -> None:
+    text = '''interface i {
+  module m { event light : rulelang_msgs/msg/TrafficLight on /l about element_id where color == "red" }
+}
+behaviour b { interruptible by stop, traffic_light  state s { on light -> END } }
+'''
+    result = parse(text, "x.rl")
+    assert result.file is not None, result.diagnostics
+    iface, b = result.file.units
+    assert isinstance(iface, ast.Interface) and isinstance(b, ast.Behaviour)
+    assert [p.name for p in iface.events[0].about] == ["element_id"]
+    assert iface.events[0].where is not None
+    assert b.interruptible is not None and not b.interruptible.by_priority
+    assert [n.name for n in b.interruptible.names] == ["stop", "traffic_light"]
+
+
+# --------------------------------------------------------------------------- the compiler
+
+
+def test_only_autostart_nets_are_started_by_the_manifest(shipped: CompileResult) -> None:
+    manifest = json.loads(build_output(shipped)["manifest.json"])
+    assert manifest["start"] == ["start"]
+    assert net_of(shipped, "start").autostart
+
+
+def test_a_sub_net_task_does_not_start_on_its_own(tmp_path: Path) -> None:
+    result = with_rule(tmp_path, "blink", '''import car
+task blink {
+  initial state lit {
+    entry { send user_info(data = "on") start timer t after 1.0 }
+    on timeout t -> END
+  }
+}
+''')
+    assert result.ok, [str(d) for d in result.diagnostics]
+    assert "blink" not in json.loads(build_output(result)["manifest.json"])["start"]
+
+
+def test_autostart_on_a_behaviour_and_interrupting_a_task_are_errors(tmp_path: Path) -> None:
+    result = with_rule(tmp_path, "bad", '''import car
+behaviour bad {
+  autostart
+  activate on front_car when front_car.data < 1.0
+  interruptible by nobody
+  uninterruptible in nowhere
+  initial state a { on velocity -> END }
+}
+''')
+    assert {"autostart-on-behaviour", "interrupt-by-unknown", "unknown-state"} <= set(codes(result))
+
+
+def test_an_interruptible_behaviour_gets_kill_and_run_in_one_selector_firing(
+        shipped: CompileResult) -> None:
+    selector = net_of(shipped, "selector")
+    preempt = selector.transition(nm.transition_id("selector",
+                                                   "traffic_light_interrupts_overtaking"))
+    assert [selector.place(p).name for p in preempt.inputs] == ["run_overtaking"]
+    assert [selector.place(p).name for p in preempt.outputs] == ["run_traffic_light"]
+    assert preempt.actions == (nm.KillNet("overtaking"),)
+    assert preempt.priority == 70
+    held = {r.path[0] for r in nm.refs_in(preempt.trigger.guard) if r.kind == "state"}
+    assert held == {"switch_left", "overtaking", "return_right"}
+    # every behaviour of higher priority interrupts overtaking; nothing interrupts the others
+    names = {t.name for t in selector.transitions if "_interrupts_" in t.name}
+    assert names == {f"{b}_interrupts_overtaking" for b in
+                     ("traffic_light", "stop", "roundabout", "crosswalk", "yield")}
+
+
+def test_interruptible_by_name_only_lets_the_named_behaviours_in(tmp_path: Path) -> None:
+    result = with_rule(tmp_path, "school_zone", '''import car
+behaviour school_zone {
+  activate on next_element when next_element.kind == "school_zone" and next_element.distance < 50.0
+  priority 45
+  interruptible by crosswalk
+  input element : rulelang_msgs/msg/RegulatoryElement
+  initial state inside { on element_passed -> END }
+}
+''')
+    assert result.ok, [str(d) for d in result.diagnostics]
+    names = {t.name for t in net_of(result, "selector").transitions if "_interrupts_" in t.name}
+    assert {n for n in names if n.endswith("school_zone")} == {"crosswalk_interrupts_school_zone"}
+
+
+def test_every_reading_about_an_element_is_matched_to_the_own_one(shipped: CompileResult) -> None:
+    stop = net_of(shipped, "stop")
+    crossed = stop.transition(nm.transition_id("stop", "crossed")).trigger
+    assert crossed.guard == nm.Binary("==", nm.Ref("event", "element_passed", ("id",)),
+                                      nm.Ref("input", "element", ("id",)))
+    # the merge monitor's Bool reports name no element: no match is added
+    safe = stop.transition(nm.transition_id("stop", "wait_safe_merge_safe_merge")).trigger
+    assert isinstance(safe, nm.MessageTrigger) and safe.current and safe.guard is None
+    (element,) = [v for v in stop.variables if v.name == "element"]
+    assert element.follows == "next_element"
+
+
+def test_a_bad_about_field_is_an_error(tmp_path: Path) -> None:
+    car = (RULES / "car.rl").read_text().replace(
+        "/map_manager/next_element about id", "/map_manager/next_element about idd")
+    (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
+    rules = tmp_path / "rules"
+    rules.mkdir()
+    (rules / "car.rl").write_text(car)
+    (rules / "start.rl").write_text((RULES / "start.rl").read_text())
+    assert "about-not-a-field" in codes(compile_paths([rules]))
+
+
+# --------------------------------------------------------------------------- the checker
+
+
+def test_the_shipped_selector_never_has_two_behaviours_commanding(shipped: CompileResult) -> None:
+    behaviours = frozenset(n.name for n in shipped.nets if n.kind == "behaviour")
+    assert one_commanding(net_of(shipped, "selector"), behaviours) == []
+
+
+def test_an_interruption_that_does_not_kill_leaves_two_behaviours_commanding(
+        shipped: CompileResult) -> None:
+    selector = net_of(shipped, "selector")
+    broken = dataclasses.replace(selector, transitions=tuple(
+        dataclasses.replace(t, actions=()) if t.name == "stop_interrupts_overtaking" else t
+        for t in selector.transitions))
+    behaviours = frozenset(n.name for n in shipped.nets if n.kind == "behaviour")
+    (finding,) = one_commanding(broken, behaviours)
+    assert finding.code == "two-behaviours-commanding"
+    assert finding.witness is not None and finding.witness[-1] == "stop_interrupts_overtaking"
+    assert "activate_overtaking" in finding.witness
+    assert {"overtaking", "stop"} <= set(finding.message.split("'"))
+
+
+def test_a_deadline_that_does_not_kill_is_found_too(shipped: CompileResult) -> None:
+    selector = net_of(shipped, "selector")
+    broken = dataclasses.replace(selector, transitions=tuple(
+        dataclasses.replace(t, actions=t.actions[1:]) if t.name == "yield_timeout" else t
+        for t in selector.transitions))
+    (finding,) = one_commanding(broken, frozenset({"yield", "stop", "crosswalk"}))
+    assert finding.witness is not None and "yield_timeout" in finding.witness
+
+
+def test_a_net_that_nothing_starts_is_reported_on_a_bundle(shipped: CompileResult) -> None:
+    start = net_of(shipped, "start")
+    lonely = dataclasses.replace(start, name="lonely", autostart=False)
+    (finding,) = never_started([*shipped.nets, lonely])
+    assert (finding.code, finding.net) == ("net-never-started", "lonely")
+    assert never_started(list(shipped.nets)) == []
+    assert never_started([lonely]) == []  # one file alone cannot know who runs it
+
+
+def test_a_reading_not_matched_to_the_own_element_is_an_error(shipped: CompileResult) -> None:
+    light = net_of(shipped, "traffic_light")
+    assert element_matching(light) == []
+    unmatched = dataclasses.replace(light, transitions=tuple(
+        dataclasses.replace(t, trigger=nm.MessageTrigger("green_light"))
+        if t.name == "green" else t for t in light.transitions))
+    (finding,) = element_matching(unmatched)
+    assert (finding.code, finding.element) == ("element-not-matched", "traffic_light.t.green")
+
+
+def test_a_manoeuvre_state_that_ignores_an_abort_is_flagged(shipped: CompileResult) -> None:
+    overtaking = net_of(shipped, "overtaking")
+    assert manoeuvre_aborts(overtaking) == []
+    before_fix = dataclasses.replace(overtaking, transitions=tuple(
+        t for t in overtaking.transitions if t.name != "zone_ending_while_switching"))
+    (finding,) = manoeuvre_aborts(before_fix)
+    assert finding.code == "manoeuvre-ignores-abort"
+    assert finding.element == "overtaking.p.switch_left" and "overtaking_zone" in finding.message
+
+
+def test_the_checker_is_clean_on_the_shipped_rules(shipped: CompileResult) -> None:
+    result = check_nets(list(shipped.nets))
+    assert [str(d) for d in result.diagnostics if d.severity in ("error", "warning")] == []
