@@ -336,9 +336,10 @@ class Engine:
                 f"{_path_text(r.path)} = {_data_at(data, r.path)!r} is outside `valid {r}` of "
                 f"{k[0]}" for k, r in broken)), [k for k, _ in broken])
             complete = [k for k in complete if k not in {k for k, _ in broken}]
-        matched = [k for k in complete if self._matches(k, data)]
-        for key in complete:
-            if key not in matched:
+        verdicts = {k: self._matches(k, data) for k in complete}
+        matched = [k for k, ok in verdicts.items() if ok]
+        for key, ok in verdicts.items():
+            if ok is False:
                 # The monitor's state is now another one: this event is no longer current
                 # (a `safe_merge` followed by a `not_safe_merge` leaves no current safe one).
                 self._latest.pop(key, None)
@@ -651,7 +652,9 @@ class Engine:
                 node = node[part]
         return True
 
-    def _matches(self, key: BindingKey, data: dict[str, Any]) -> bool:
+    def _matches(self, key: BindingKey, data: dict[str, Any]) -> bool | None:
+        """Whether `data` is a message of that event; None when its filter cannot be
+        decided on it (a wrongly typed field): such a message says nothing either way."""
         where = self._wheres.get(key)
         if where is None:
             return True
@@ -661,10 +664,10 @@ class Engine:
             value = where(s)
         except EvalError as exc:
             self.stats[exc.reason] += 1
-            return False
+            return None
         finally:
             s.override_key, s.override_value = None, None
-        return value is True
+        return value if isinstance(value, bool) else None
 
     def _ordered(self, cands: Iterable[tuple[int, int]]) -> list[tuple[int, int]]:
         def key(c: tuple[int, int]) -> tuple[int, int, int, int]:
