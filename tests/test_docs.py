@@ -20,6 +20,12 @@ def blocks(doc: Path, lang: str) -> list[str]:
     return re.findall(rf"```{lang}\n(.*?)```", doc.read_text(), flags=re.DOTALL)
 
 
+def file_blocks(doc: Path) -> dict[str, str]:
+    """The examples that are whole rule files of their own: ```rulelang file=NAME.rl"""
+    return dict(re.findall(r"```rulelang file=(\S+)\n(.*?)```", doc.read_text(),
+                           flags=re.DOTALL))
+
+
 @pytest.fixture
 def rules(tmp_path: Path) -> Path:
     shutil.copytree(ROOT / "rules", tmp_path / "rules")
@@ -34,6 +40,30 @@ def test_the_tutorial_rule_compiles_into_the_selector(rules: Path) -> None:
     selector = next(n for n in result.nets if n.name == "selector")
     for name in ("activate_school_zone", "school_zone_ended", "school_zone_timeout"):
         selector.transition(nm.transition_id("selector", name))
+
+
+def test_the_tutorials_sub_net_task_and_preempting_behaviour_compile_and_check_clean(
+        rules: Path) -> None:
+    from rulelang.analysis.checker import check_nets
+
+    files = file_blocks(DOCS / "tutorial.md")
+    assert set(files) == {"tell_user.rl", "level_crossing.rl"}
+    for name, text in files.items():
+        (rules / name).write_text(text)
+    result = compile_paths([rules])
+    assert result.ok, [str(d) for d in result.diagnostics]
+    selector = next(n for n in result.nets if n.name == "selector")
+    interrupt = selector.transition(nm.transition_id("selector",
+                                                     "level_crossing_interrupts_overtaking"))
+    assert interrupt.actions == (nm.KillNet("overtaking"),)
+    assert "tell_user" not in [n.name for n in result.nets if n.autostart]
+    found = check_nets(list(result.nets)).diagnostics
+    assert [str(d) for d in found if d.severity in ("error", "warning")] == []
+    # written but run by no net, the sub-net task is reported
+    (rules / "level_crossing.rl").unlink()
+    alone = check_nets(list(compile_paths([rules]).nets)).diagnostics
+    assert [(d.code, d.net) for d in alone if d.code == "net-never-started"] == [
+        ("net-never-started", "tell_user")]
 
 
 def test_the_tutorial_shows_the_error_the_compiler_really_prints(
