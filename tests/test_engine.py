@@ -459,6 +459,28 @@ def test_finally_runs_once_when_the_child_reaches_end_itself() -> None:
         (1.0, "user_info", {"data": "child cleaned up"}), (1.0, "user_info", {"data": "child ended"})]
 
 
+def test_an_interruption_kills_the_running_child_and_starts_the_next_in_one_step() -> None:
+    """The selector's `A_interrupts_B`: kill B (its finally runs first), start A, one step."""
+    b = cleaning_child()
+    a = make_net("urgent", ini("act"), place("act", publish("reduce_speed", data=0.0)),
+                 place("END", end=True),
+                 trans("done", "act", "END", MessageTrigger("velocity")))
+    selector = make_net("sel", ini("run_child"), place("run_child", RunNet("child")),
+                        place("run_urgent", RunNet("urgent")),
+                        trans("urgent_interrupts_child", "run_child", "run_urgent",
+                              MessageTrigger("front_car"), KillNet("child")),
+                        forever=True)
+    h = Harness([b, a, selector])
+    h.engine.request_run("sel")
+    h.at(1.0)
+    h.effects.clear()
+    h.send(2.0, "/event_monitor/front_car_speed", data=3.0)
+    assert h.engine.marking("child") == [] and h.engine.marking("urgent") == [("ini",)]
+    assert [(e.command, e.net, e.time) for e in h.effects] == [("user_info", "child", 2.0)]
+    kinds = [(s.kind, s.net) for s in h.statuses if s.time == 2.0]
+    assert kinds.index(("killed", "child")) < kinds.index(("started", "urgent"))
+
+
 def test_a_child_killed_from_outside_counts_as_ended_for_its_parent() -> None:
     """The selector must not wait for the deadline with nothing commanding the car: a kill
     request it did not make brings it back to its fallback at once."""

@@ -214,7 +214,8 @@ def test_every_topic_of_the_bundle_is_subscribed_at_load_and_stays_while_nets_co
     want = {b.topic: b.type for p in bundle.programs.values() for b in p.bindings.values()}
     assert "/event_monitor/pedestrian" in want and "/local_nav/velocity" in want
     status = inbox("/rulelang/status", M + "NetStatus")
-    s0 = status.mark()
+    requests = inbox("/event_monitor/request", M + "MonitorRequest")
+    s0, r0 = status.mark(), requests.mark()
     assert probe.spin_until(lambda: "/rulelang/run" in probe.node_subscriptions(
         idle_dispatcher.node_name), 60)
     # No net runs, yet every topic of the bundle is heard.
@@ -236,6 +237,8 @@ def test_every_topic_of_the_bundle_is_subscribed_at_load_and_stays_while_nets_co
     kill(sign("/rulelang/kill", {"instance": started["instance"]}, "test"))
     assert status.wait(lambda m: m["event"] == "killed" and
                        m["instance"] == started["instance"], 30, s0)
+    # killed from outside, its `finally` still switched the pedestrian monitor off
+    assert requests.wait(lambda m: m["monitor"] == "pedestrians" and not m["enable"], 30, r0)
     probe.spin_until(lambda: False, 0.5)
     assert subscriptions(probe, idle_dispatcher) == want
 
