@@ -305,7 +305,6 @@ def test_a_state_reference_reads_the_marking_of_the_running_sub_net() -> None:
     assert h.engine.marking("parent") == [("out",)] and h.engine.marking("child") == []
 
 
-    net = make_net("z", ini("a"), place("a", StartTimer("t", Const(0.0))), place("b"),
 def test_a_timer_computed_to_zero_fires_in_the_same_step() -> None:
     """(A literal 0 is refused before the net runs; see the timing tests below.)"""
     zero = Binary("-", Const(1.0), Const(1.0))
