@@ -435,8 +435,6 @@ class Net:
     transitions: tuple[Transition, ...]
     forever: bool = False
     doc: str = ""
-    # Started by the dispatcher on its own when the bundle loads (`autostart`).
-    autostart: bool = False
     events: tuple[EventBinding, ...] = ()
     commands: tuple[CommandBinding, ...] = ()
     params: tuple[Param, ...] = ()
@@ -445,6 +443,8 @@ class Net:
     properties: tuple[Property, ...] = ()
     source_file: str = ""
     source: SourceRef | None = None
+    # Started by the dispatcher on its own when the bundle loads (`autostart`).
+    autostart: bool = False
     # Declared bindings that the interface offered but no element of this net uses are not
     # kept here; the compiler reports them instead.
     extra: dict[str, str] = field(default_factory=dict, compare=False, hash=False)

@@ -20,7 +20,9 @@ immediate transitions fire, zero-length timers expire. Firing removes the input 
 (cancelling the timers their places started), adds the output tokens, runs the transition's
 actions, then the entry actions of the places it marked; a net that marks END ends, its
 children are killed first; a kill (`kill B`, or the death of the parent) ends an instance
-without its END entry actions, exactly as the engine does today.
+after its children, running the publishes and assignments of its END place (its `finally`),
+as the engine does. A `current` message transition (`on current EVENT`) may also fire as soon
+as it becomes enabled (the event's latest value may or may not be there: both are followed).
 
 Abstractions (each only adds behaviour, so a property proven here holds for the engine):
 time is not modelled (any running timer may expire at any step), and guards over latest
@@ -54,6 +56,7 @@ from rulecore.netmodel import (
     Publish,
     Ref,
     RunNet,
+    SetGlobal,
     StartTimer,
     TimeoutTrigger,
     Unary,
@@ -85,6 +88,7 @@ class _T:
     guard: Expr | None
     actions: tuple[Action, ...]
     order: tuple[int, int]
+    current: bool = False
 
 
 @dataclass
@@ -131,7 +135,8 @@ def _prepare(net: Net) -> _Net:
             trig.event if isinstance(trig, MessageTrigger) else "",
             trig.timer if isinstance(trig, TimeoutTrigger) else "",
             trig.net if isinstance(trig, EndedTrigger) else "",
-            _qualify(trig.guard, net.name), t.actions, (-t.priority, i)))
+            _qualify(trig.guard, net.name), t.actions, (-t.priority, i),
+            isinstance(trig, MessageTrigger) and trig.current))
     sn = _Net(net, trans, [p.entry for p in net.places],
               sum(bit[p.id] for p in net.initial_places), sum(bit[p.id] for p in net.end_places))
     for xt in sorted(trans, key=lambda x: x.order):
@@ -157,7 +162,7 @@ State = tuple[Inst, ...]
 class _I:
     """A mutable instance while a step is computed."""
 
-    __slots__ = ("alive", "children", "marking", "net", "parent", "pending", "timers")
+    __slots__ = ("alive", "children", "fresh", "marking", "net", "parent", "pending", "timers")
 
     def __init__(self, net: str, parent: _I | None, marking: int = 0) -> None:
         self.net, self.parent, self.marking = net, parent, marking
@@ -165,6 +170,8 @@ class _I:
         self.pending: list[str] = []
         self.children: list[_I] = []
         self.alive = True
+        # `current` transitions enabled in this step: they may fire on the latest value
+        self.fresh: list[int] = []
 
 
 Label = tuple[str, ...]  # ("fire", net, transition) | ("publish", net, command) | ...
@@ -426,6 +433,7 @@ class _Work:
                 self.labels.append(("unsafe", inst.net, t.name))
             inst.marking |= 1 << p
         self.labels.append(("fire", inst.net, t.name))
+        self._freshly_enabled(inst, before)
         for a in t.actions:
             self.act(inst, a, -1)
         for p in t.outputs:
@@ -436,6 +444,11 @@ class _Work:
             self.retire(inst, "ended")
         elif inst.alive:
             self.dirty.add(id(inst))
+
+    def _freshly_enabled(self, inst: _I, before: int) -> None:
+        for t in self.s.nets[inst.net].trans:
+            if t.current and before & t.pre != t.pre and inst.marking & t.pre == t.pre:
+                inst.fresh.append(t.index)
 
     def entry(self, inst: _I, p: int) -> None:
         for a in self.s.nets[inst.net].entry[p]:
@@ -464,6 +477,15 @@ class _Work:
     def retire(self, inst: _I, kind: str) -> None:
         if not inst.alive:
             return
+        if kind == "killed":
+            for child in list(inst.children):
+                self.retire(child, "killed")
+            sn = self.s.nets[inst.net]
+            for p_i, actions in enumerate(sn.entry):
+                if sn.end >> p_i & 1 and not inst.marking >> p_i & 1:
+                    for a in actions:  # its `finally`: publishes and assignments only
+                        if isinstance(a, (Publish, SetGlobal)):
+                            self.act(inst, a, -1)
         inst.alive = False
         for child in list(inst.children):
             self.retire(child, "killed")
@@ -500,6 +522,7 @@ class _Work:
         if parent is not None:
             parent.children.append(inst)
         self.labels.append(("started", net))
+        self._freshly_enabled(inst, 0)
         for p_i in range(len(sn.entry)):
             if sn.initial >> p_i & 1:
                 self.entry(inst, p_i)
@@ -538,6 +561,13 @@ class _Work:
                     inst.pending.remove(child)
                     self.fire(inst, t)
                     return True
+        while inst.fresh:
+            t = sn.trans[inst.fresh.pop(0)]
+            # the latest value is there and the guard holds on it — or not: both followed
+            if inst.marking & t.pre == t.pre and self.ch.choose() and \
+                    self.guard(inst, t, False):
+                self.fire(inst, t)
+                return True
         for ti in sn.immediate:
             t = sn.trans[ti]
             if inst.marking & t.pre == t.pre and self.guard(inst, t, False):
