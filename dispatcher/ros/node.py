@@ -285,7 +285,7 @@ class Dispatcher:
         known = self._pubs.get(topic)
         if known is not None:
             if known[0] != type_:
-                raise convert.ConvertError(f"{topic} is published as {known[0]}, not {type_}")
+                raise records.ConvertError(f"{topic} is published as {known[0]}, not {type_}")
             return known[1]
         pub = self.node.create_publisher(
             convert.message_class(type_), topic, ros_qos.profile(self._command_qos.get(topic)),
@@ -416,7 +416,7 @@ class Dispatcher:
     def _on_run(self, topic: str, fields: dict[str, Any]) -> None:
         try:
             order = records.run_order(fields)
-        except convert.ConvertError as exc:
+        except records.ConvertError as exc:
             self._drop(topic, str(exc))
             return
         if order.net not in self.engine.nets:
@@ -436,7 +436,7 @@ class Dispatcher:
     def _on_kill(self, topic: str, fields: dict[str, Any]) -> None:
         try:
             order = records.kill_order(fields)
-        except convert.ConvertError as exc:
+        except records.ConvertError as exc:
             self._drop(topic, str(exc))
             return
         if isinstance(order.target, str) and order.target not in self.engine.nets:
@@ -580,7 +580,7 @@ class Dispatcher:
         try:
             msg = convert.dict_to_msg(effect.type, effect.fields)
             pub = self._publisher(effect.topic, effect.type)
-        except convert.ConvertError as exc:
+        except records.ConvertError as exc:
             self._drop(effect.topic, f"command {effect.command!r} of {effect.net} not sent: {exc}")
             return
         data = serialize_message(msg)  # once, for the wire and for the log
@@ -644,7 +644,7 @@ class Dispatcher:
         self._unsubscribe(topic)
         try:
             cls = convert.message_class(type_)
-        except convert.ConvertError as exc:
+        except records.ConvertError as exc:
             self._drop(topic, f"cannot subscribe: {exc}")
             return
         handle = self.node.create_subscription(
