@@ -491,10 +491,6 @@ def arc_id(source: str, target: str) -> str:
     return f"a.{source}.to.{target}"
 
 
-def guard_of(trigger: Trigger) -> Expr | None:
-    return trigger.guard
-
-
 def refs_in(expr: Expr | None) -> list[Ref]:
     """Every `Ref` in an expression, in reading order."""
     out: list[Ref] = []

@@ -47,10 +47,6 @@ def time_fields(seconds: float) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
-def seconds_of(stamp: dict[str, Any]) -> float:
-    return float(stamp.get("sec", 0)) + float(stamp.get("nanosec", 0)) / 1e9
-
-
 # --------------------------------------------------------------------------- status records
 
 

@@ -665,9 +665,6 @@ class Dispatcher:
 
     # ------------------------------------------------------------------ output helpers
 
-    def subscribed_topics(self) -> dict[str, str]:
-        return {t: s.type for t, s in self._subs.items()}
-
     def _publish_own(self, topic: str, fields: dict[str, Any]) -> None:
         if topic == T_STATUS:
             msg = self._status_msg(fields)

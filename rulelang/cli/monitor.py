@@ -35,21 +35,17 @@ def register(subparsers: Any) -> None:
 
 
 def _live_thread(feed: LiveFeed, stop: threading.Event) -> None:
-    """The live source: the ROS 2 adapter of the dispatcher's node module (the only module
-    allowed to import rclpy) pushes into `feed` until `stop` is set."""
+    """The live source: the ROS 2 client (`dispatcher.ros`, the only package allowed to import
+    rclpy) pushes into `feed` until `stop` is set. Imported by name: ROS may be missing here,
+    which the page then says."""
     try:
-        ros_node = importlib.import_module("dispatcher.ros.client")
+        client = importlib.import_module("dispatcher.ros.client")
     except Exception as exc:  # noqa: BLE001 - ROS missing or broken: say so on the page
         feed.error = f"live mode needs ROS 2 (dispatcher.ros.client): {exc}"
         return
-    watch = getattr(ros_node, "watch_status", None)
-    if watch is None:
-        feed.error = ("this dispatcher has no dispatcher.ros.client.watch_status(feed, stop) "
-                      "yet; see docs/monitor.md")
-        return
     feed.connected = True
     try:
-        watch(feed, stop)
+        client.watch_status(feed, stop)
     except Exception as exc:  # noqa: BLE001 - shown on the page, the server keeps running
         feed.error = f"live source stopped: {exc}"
     finally:

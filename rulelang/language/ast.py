@@ -50,10 +50,6 @@ class Name:
     parts: tuple[Ident, ...]
     span: Span
 
-    @property
-    def dotted(self) -> str:
-        return ".".join(p.name for p in self.parts)
-
 
 @dataclass(frozen=True, slots=True)
 class CallExpr:

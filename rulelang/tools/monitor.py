@@ -8,7 +8,7 @@ and the behaviour history (started / ended / killed). Two sources feed one `Moni
   dispatcher log; the page plays it at the recorded pace or faster, pauses, steps one change
   forward or back, jumps to a time, and lists the messages that had arrived;
 - live (`LiveFeed`): status records, snapshots and messages pushed by an adapter as they
-  arrive. The ROS 2 adapter lives with the node (only `dispatcher.ros` may import
+  arrive. The ROS 2 adapter is the ROS client (only `dispatcher.ros` may import
   rclpy): `dispatcher.ros.client.watch_status(feed, stop_event)` is called in a thread and calls
   `feed.status(fields)`, `feed.snapshot(fields)` (a late joiner gets the latched snapshot) and
   `feed.message(topic, type, fields)`; see docs/monitor.md.
