@@ -50,6 +50,10 @@ class Name:
     parts: tuple[Ident, ...]
     span: Span
 
+    @property
+    def dotted(self) -> str:
+        return ".".join(p.name for p in self.parts)
+
 
 @dataclass(frozen=True, slots=True)
 class CallExpr:
