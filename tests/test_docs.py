@@ -109,3 +109,30 @@ def test_the_readme_shows_the_error_the_compiler_really_prints(
     readme = (ROOT / "README.md").read_text()
     shown = re.findall(r"```text\n(.*?)```", readme, flags=re.DOTALL)[-1].strip("\n")
     assert render(diag, SourceCache({"rules/crosswalk.rl": text})) == shown
+
+
+def _table_rows(text: str, header: str) -> list[list[str]]:
+    """The rows of the markdown table whose header line starts with `header`."""
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(header))
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in line.strip("|").split("|")])
+    return rows
+
+
+def test_the_car_interface_in_contracts_md_is_the_one_in_car_rl() -> None:
+    from rulelang.compiler.compile import compile_paths as compile_rules
+
+    interface = compile_rules([ROOT / "rules"]).interface
+    text = (DOCS / "contracts.md").read_text()
+    events = {}
+    for name, topic, type_, _ in _table_rows(text, "| event | topic"):
+        for one in name.split(","):
+            events[one.strip()] = (topic, type_)
+    commands = {name: (topic, type_.split(" (")[0])
+                for name, topic, type_ in _table_rows(text, "| command | topic")}
+    assert events == {n: (e.topic, e.type) for n, e in interface.events.items()}
+    assert commands == {n: (c.topic, c.type) for n, c in interface.commands.items()}
