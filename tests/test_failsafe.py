@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -82,10 +83,13 @@ def test_a_closed_log_is_indexed_with_the_qos_and_type_hashes_the_wire_has(tmp_p
 
     disp = start_dispatcher(tmp_path, NETS, tmp_path / "log")
     try:
-        assert probe.spin_until(lambda: bool(probe.node.get_publishers_info_by_topic(
-            "/rulelang/status")), 60)
-        wire = {str(i.topic_type_hash) for i in probe.node.get_publishers_info_by_topic(
-            "/rulelang/status") if i.node_name == disp.node_name}
+        def own_publishers() -> list[Any]:
+            # DDS may announce the endpoint before the node's name (_NODE_NAME_UNKNOWN_).
+            return [i for i in probe.node.get_publishers_info_by_topic("/rulelang/status")
+                    if i.node_name == disp.node_name]
+
+        assert probe.spin_until(lambda: bool(own_publishers()), 60)
+        wire = {str(i.topic_type_hash) for i in own_publishers()}
         # A metadata.yaml of the running node (it is rewritten every snapshot period).
         assert (tmp_path / "log" / "metadata.yaml").is_file()
     finally:
