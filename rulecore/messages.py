@@ -170,6 +170,10 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                             "checking that it is about this behaviour's element",
                             "compare {event}.{about} with {input}.{key} (the compiler does "
                             "it for every event declared `about` a field)"),
+    "command-reads-any-element": ("warning", "{command}.{field} is sent from {event!r}, the "
+                                  "latest report about any element, not about this "
+                                  "behaviour's own", "send {input}.{path}: it follows this "
+                                  "behaviour's element"),
     "manoeuvre-ignores-abort": ("error", "state {state!r} ignores {event!r}, which state "
                                 "{other!r} treats as an abort ({transition!r})",
                                 "handle it here too: `abort on {event} ... -> ...`"),

@@ -253,3 +253,32 @@ def test_a_manoeuvre_state_that_ignores_an_abort_is_flagged(shipped: CompileResu
 def test_the_checker_is_clean_on_the_shipped_rules(shipped: CompileResult) -> None:
     result = check_nets(list(shipped.nets))
     assert [str(d) for d in result.diagnostics if d.severity in ("error", "warning")] == []
+
+
+def test_an_immediate_guard_reading_another_lights_reading_is_not_matched(
+        shipped: CompileResult) -> None:
+    light = net_of(shipped, "traffic_light")
+    speed = nm.Ref("event", "velocity", ("data",))
+    bare = nm.Binary(">=", nm.Ref("event", "amber_light", ("distance",)), speed)
+    unmatched = dataclasses.replace(light, transitions=tuple(
+        dataclasses.replace(t, trigger=nm.ImmediateTrigger(bare))
+        if t.name == "safe_stop" else t for t in light.transitions))
+    (finding,) = element_matching(unmatched)
+    assert (finding.code, finding.element) == ("element-not-matched", "traffic_light.t.safe_stop")
+
+
+def test_a_command_sending_the_latest_report_of_any_element_is_flagged(tmp_path: Path) -> None:
+    result = with_rule(tmp_path, "stale", '''import car
+behaviour stale {
+  activate on next_element when next_element.kind == "stale" and next_element.distance <= 30.0
+  input element : rulelang_msgs/msg/RegulatoryElement
+  initial state stop {
+    entry { send stop_at_line(element_id = element.id, distance = next_element.distance) }
+    on element_passed -> END
+  }
+}
+''')
+    assert result.ok, [str(d) for d in result.diagnostics]
+    (finding,) = [d for d in element_matching(net_of(result, "stale"))]
+    assert (finding.code, finding.severity) == ("command-reads-any-element", "warning")
+    assert "element.distance" in (finding.help or "")

@@ -22,11 +22,13 @@ from rulecore.netmodel import (
     KillNet,
     MessageTrigger,
     Net,
+    Publish,
     Ref,
     RunNet,
     SourceRef,
     StartTimer,
     TimeoutTrigger,
+    refs_in,
 )
 
 MAX_COMMAND_STATES = 100_000  # (marking, running behaviours) pairs; selectors have a few dozen
@@ -207,26 +209,46 @@ def _matches(c: Expr, event: str, about: tuple[str, ...], element: str,
 
 
 def element_matching(net: Net) -> list[Diagnostic]:
-    """A behaviour with an element input that reacts to a reading about an element without
-    checking it is about *its* element (a green for another light)."""
+    """A behaviour with an element input that decides on a reading about an element without
+    checking it is about *its* element (a green for another light), or that sends a field of
+    such a reading (the latest report about any element) instead of its own element's."""
     own = own_element(net)
     if own is None:
         return []
     element, key = own
     out = []
     for t in net.transitions:
-        if not isinstance(t.trigger, MessageTrigger):
-            continue
-        ev = net.event(t.trigger.event)
-        if ev is None or not ev.about:
-            continue
-        if not any(_matches(c, ev.name, ev.about, element, key)
-                   for c in _conjuncts(t.trigger.guard)):
-            out.append(messages.make(
-                "element-not-matched", _span(t.source), net=net.name, element=t.id,
-                transition=t.name, event=ev.name, about=".".join(ev.about), input=element,
-                key=".".join(key)))
+        read = [r.name for r in refs_in(t.trigger.guard) if r.kind == "event"]
+        if isinstance(t.trigger, MessageTrigger):
+            read.insert(0, t.trigger.event)
+        for name in dict.fromkeys(read):
+            ev = net.event(name)
+            if ev is None or not ev.about:
+                continue
+            if not any(_matches(c, ev.name, ev.about, element, key)
+                       for c in _conjuncts(t.trigger.guard)):
+                out.append(messages.make(
+                    "element-not-matched", _span(t.source), net=net.name, element=t.id,
+                    transition=t.name, event=ev.name, about=".".join(ev.about),
+                    input=element, key=".".join(key)))
+    for actions, where, src in [(p.entry, p.id, p.source) for p in net.places] + \
+            [(t.actions, t.id, t.source) for t in net.transitions]:
+        for a in actions:
+            if not isinstance(a, Publish):
+                continue
+            for path, value in a.fields:
+                for r in refs_in(value):
+                    ev = net.event(r.name) if r.kind == "event" else None
+                    if ev is not None and ev.about and ev.type == _element_type(net, element):
+                        out.append(messages.make(
+                            "command-reads-any-element", _span(src), net=net.name,
+                            element=where, command=a.command, field=".".join(path),
+                            event=ev.name, input=element, path=".".join(r.path)))
     return out
+
+
+def _element_type(net: Net, element: str) -> str:
+    return next((v.message_type for v in net.variables if v.name == element), "")
 
 
 # --------------------------------------------------------------------------- manoeuvres
