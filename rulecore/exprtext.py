@@ -64,7 +64,10 @@ def scalar_text(value: Scalar) -> str:
 
 
 def ref_text(ref: Ref) -> str:
-    """`event.field.sub` for event fields; parameters, globals and inputs by their name."""
+    """`event.field.sub` for event fields; parameters, globals and inputs by their name; a
+    sub-net's state as `net in place`."""
+    if ref.kind == "state" and ref.path:
+        return f"{ref.name} in {ref.path[0]}"
     return ".".join((ref.name, *ref.path))
 
 
@@ -146,8 +149,11 @@ def trigger_event_text(trigger: Trigger) -> str:
 
 
 def trigger_text(trigger: Trigger) -> str:
-    """The event and its guard: `next_element [distance < 30]`."""
+    """The event and its guard: `next_element [distance < 30]` (`current safe_merge`: the
+    monitor's latest report counts too)."""
     head = trigger_event_text(trigger)
+    if isinstance(trigger, MessageTrigger) and trigger.current:
+        head = f"current {head}"
     if trigger.guard is None:
         return head
     return f"{head} [{expr_text(trigger.guard)}]"
