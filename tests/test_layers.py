@@ -42,3 +42,20 @@ def test_the_tools_replay_and_deploy_load_without_rclpy() -> None:
     out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True,
                          text=True, timeout=60)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_importing_the_ros_modules_changes_nothing_and_never_re_executes() -> None:
+    """`dispatcher.ros.env.activate` (which may re-execute the process) runs only when an
+    entry point or client starts (`require_messages`), not at import."""
+    code = ("import os, sys\n"
+            "import dispatcher.ros.env as env\n"
+            "def refuse(*args):\n"
+            "    print('activate called at import'); sys.exit(3)\n"
+            "env.activate = refuse\n"
+            "before = (dict(os.environ), list(sys.path))\n"
+            "import dispatcher.ros.node, dispatcher.ros.client, dispatcher.ros.simcar\n"
+            "assert (dict(os.environ), list(sys.path)) == before, 'import changed the process'\n"
+            "print('clean')\n")
+    out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == "clean", out.stdout + out.stderr

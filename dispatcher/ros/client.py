@@ -10,11 +10,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from dispatcher.ros import env as ros_env
-
-ros_env.activate(str(ros_env.default_prefix()))
-
-import rclpy  # after activate(): the message package must be importable first
+import rclpy
 import rclpy.context
 import rclpy.executors
 import rclpy.parameter
@@ -26,6 +22,7 @@ from dispatcher.deploy import signing
 from dispatcher.engine import records
 from dispatcher.log.protocol import T_RELOAD, T_RELOAD_RESULT, T_SNAPSHOT, T_STATUS, TOPIC_TYPES
 from dispatcher.ros import convert
+from dispatcher.ros import env as ros_env
 from dispatcher.ros.qos import LATCHED, RELIABLE, STATUS_QOS, profile
 from rulecore.netmodel import Qos
 

@@ -20,7 +20,8 @@ itself. The Makefile's exports do the same for make's own children and are harml
 On a car with a system ROS 2 the package is built with colcon and found by `setup.bash`, and
 none of this runs (no .pth is installed there).
 
-This module has no imports from the project and no side effects on import.
+This module has no imports from the project and no side effects on import; nor have the
+modules that use it (node, client, simcar): `require_messages` activates at run time.
 """
 
 from __future__ import annotations
@@ -97,7 +98,16 @@ class MessagesMissing(RuntimeError):
 
 
 def require_messages() -> None:
-    """Raise a clear error (not an ImportError traceback) when rulelang_msgs is unavailable."""
+    """Make this venv's rulelang_msgs install visible (`activate`: a no-op when the .pth hook
+    did it at start-up, or on a car whose ROS 2 set-up finds the package), then raise a clear
+    error (not an ImportError traceback) when rulelang_msgs is unavailable.
+
+    Every entry point and client calls this before `rclpy.init`, never at import time: so
+    importing a module of `dispatcher.ros` has no side effects (no environment change, no
+    re-exec), and a process that only imports one (the layer test, a tool) is left alone.
+    Importing rclpy itself needs none of this (the wheels' own bootstrapper sets up its
+    libraries); only the message package does, when a message type is first used."""
+    activate(str(default_prefix()))
     try:
         import rulelang_msgs.msg  # noqa: F401
     except ImportError as exc:

@@ -69,11 +69,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from dispatcher.ros import env as ros_env
-
-ros_env.activate(str(ros_env.default_prefix()))
-
-import rclpy  # after activate(): the message package must be importable first
+import rclpy
 import rclpy.context
 import rclpy.executors
 import rclpy.parameter
@@ -109,6 +105,7 @@ from dispatcher.log.protocol import (
     TOPIC_TYPES,
 )
 from dispatcher.ros import convert
+from dispatcher.ros import env as ros_env
 from dispatcher.ros import qos as ros_qos
 from dispatcher.ros.qos import HEARTBEAT_QOS, LATCHED, RELIABLE, STATUS_QOS
 
