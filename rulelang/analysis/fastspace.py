@@ -125,29 +125,20 @@ def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
 
 
 def reach_mask(first: np.ndarray, dst: np.ndarray, n: int, targets: np.ndarray) -> np.ndarray:
-    """Which states can reach one of `targets` (indices): a breadth-first search backwards
-    over the CSR edges, one layer at a time."""
+    """Which states can reach one of `targets` (indices). A fixpoint over the forward CSR
+    edges — a state is in when one of its successors is — computed for all states at once
+    per round (`np.logical_or.reduceat` over each state's edges), so no reverse graph is
+    built: one byte per edge of working memory. Rounds: the longest distance to a target."""
     ok = np.zeros(n, dtype=bool)
     if len(targets) == 0:
         return ok
-    src = np.repeat(np.arange(n, dtype=np.int64), np.diff(first))
-    order = np.argsort(dst, kind="stable")
-    rsrc = src[order]
-    rfirst = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(dst, minlength=n), out=rfirst[1:])
     ok[targets] = True
-    frontier = np.unique(targets)
-    while len(frontier):
-        starts, ends = rfirst[frontier], rfirst[frontier + 1]
-        lens = ends - starts
-        total = int(lens.sum())
-        if total == 0:
-            break
-        offs = np.repeat(starts - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
-        preds = rsrc[offs + np.arange(total)]
-        preds = preds[~ok[preds]]
-        fresh = np.zeros(n, dtype=bool)
-        fresh[preds] = True  # deduplicated without a sort
-        ok |= fresh
-        frontier = np.flatnonzero(fresh)
-    return ok
+    has = first[1:] > first[:-1]
+    starts = first[:-1][has]
+    while True:
+        via = np.logical_or.reduceat(ok[dst], starts) if len(starts) else np.zeros(0, bool)
+        grown = ok.copy()
+        grown[has] |= via
+        if np.array_equal(grown, ok):
+            return ok
+        ok = grown
