@@ -46,9 +46,12 @@ behaviour stop {
 
   # Not safe any more before the line: stop again, without a new full-stop hold. `element`
   # follows the map's reports about this stop: the distance is the latest one.
+  # Not safe reported too late to stop before the line: the car is in the intersection and
+  # clears it (the closed loop showed it standing inside the junction for good otherwise).
   state stop_again {
     entry { send stop_at_line(element_id = element.id, distance = element.distance, position = element.position) }
     on safe_merge -> follow_path
+    on element_passed -> END as crossed_while_stopping
   }
 
   property full_stop_first: after stop reach wait_for_safety before follow_path

@@ -408,3 +408,16 @@ def test_drive_reports_a_bad_world_with_exit_1_and_writes_nothing(tmp_path: Path
     err = capsys.readouterr().err
     assert f"{p}:2:" in err and "error[world-invalid]" in err
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------- batches
+
+
+def test_a_batch_on_a_dask_local_cluster_gives_the_local_results() -> None:
+    from dispatcher.sim.sumo.batch import run_batch, tasks_for
+
+    tasks = tasks_for([str(WORLDS / "yield" / "world.yaml")], [1, 2], str(NETS))
+    local = run_batch(tasks, jobs=1)
+    on_dask = run_batch(tasks, dask="local")
+    assert len(local) == 6 and on_dask == local
+    assert {r["mode"] for r in local} == {"executive", "sumo", "no_executive"}

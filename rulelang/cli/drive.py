@@ -33,7 +33,12 @@ def register(sub: Any) -> None:
                    help="run the batch on a Dask cluster (a scheduler address, or local)")
     p.add_argument("--ros", action="store_true",
                    help="over ROS 2 against rulelang-dispatcher (not available yet)")
+    p.add_argument("--params", type=Path, help="deployment YAML {net: {param: value}} for the "
+                   "executive (as `rulelang deploy` and `simulate` take it)")
     p.add_argument("--no-log", action="store_true", help="do not write MCAP logs")
+    p.add_argument("--figures", choices=("all", "first", "none"), default="all",
+                   help="a figure per executive run (default), for each world's first seed "
+                   "only, or none")
     p.set_defaults(func=run)
 
 
@@ -72,28 +77,50 @@ def _write_json(path: Path, doc: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def _figures(rows: list[dict[str, Any]], folder: Path, which: str, nets: Path) -> int:
+    """A figure per executive run (or each world's first seed); the samples they need are
+    taken out of the rows (the JSON report stays small)."""
+    from rulelang.tools.drivefig import render_drive_figure
+
+    done: set[str] = set()
+    count = 0
+    for row in rows:
+        samples = row.pop("samples", None)
+        if which == "none" or row.get("mode") != "executive" or "error" in row \
+                or (which == "first" and row["world"] in done):
+            continue
+        done.add(row["world"])
+        folder.mkdir(parents=True, exist_ok=True)
+        name = f"{row['situation']}-{Path(row['world']).name}-seed{row['seed']}.png"
+        render_drive_figure({**row, "samples": samples}, folder / name.replace(" ", "_"), nets)
+        row["figure"] = str(folder / name.replace(" ", "_"))
+        count += 1
+    return count
+
+
 def run(args: argparse.Namespace) -> int:
+    from rulelang.cli.errors import fail, missing
+
+    gone = missing([args.nets_dir, *args.worlds, args.params])
+    if gone is not None:
+        return gone
     try:
         from dispatcher.sim.sumo.batch import run_batch, tasks_for
         from dispatcher.sim.sumo.report import build_report, render_table
         from dispatcher.sim.sumo.world import WorldError, load_world
     except ImportError as exc:
-        print(f"rulelang drive needs the simulation extra ({exc.name} is missing): "
-              "pip install -e '.[sim]'", file=sys.stderr)
-        return 2
+        return fail(args, f"the simulation extra is needed ({exc.name} is missing): "
+                    "pip install -e '.[sim]'")
     if args.ros:
-        print("rulelang drive --ros: the ROS 2 mode is not implemented yet; run without --ros "
-              "for the in-process closed loop", file=sys.stderr)
-        return 2
+        return fail(args, "the ROS 2 mode (--ros) is not implemented yet; run without --ros "
+                    "for the in-process closed loop")
     try:
         seeds = parse_seeds(args.seeds)
     except ValueError:
-        print(f"--seeds {args.seeds!r}: expected 1-50, 1,2,7 or a count", file=sys.stderr)
-        return 2
+        return fail(args, f"--seeds {args.seeds!r}: expected 1-50, 1,2,7 or a count")
     if not (args.nets_dir / "manifest.json").is_file():
-        print(f"{args.nets_dir}: no compiled nets (manifest.json) here; run "
-              f"`rulelang compile rules -o {args.nets_dir}`", file=sys.stderr)
-        return 2
+        return fail(args, f"{args.nets_dir}: no compiled nets (manifest.json) here; run "
+                    f"`rulelang compile rules -o {args.nets_dir}`")
     notes = []
     for w in args.worlds:  # every world checked before any run starts: nothing half-done
         try:
@@ -116,18 +143,26 @@ def run(args: argparse.Namespace) -> int:
     if log_root is not None:
         taken = [p for p in log_root.glob("*") if p.is_dir()] if log_root.is_dir() else []
         if taken:
-            print(f"{log_root}: holds logs of an earlier run; choose another --output or "
-                  "remove it", file=sys.stderr)
-            return 2
-    tasks = tasks_for([str(w) for w in args.worlds], seeds, str(args.nets_dir), log_root)
+            return fail(args, f"{log_root}: holds logs of an earlier run; choose another "
+                        "--output or remove it")
+    params = None
+    if args.params is not None:
+        from rulelang.cli.simulate import _params
+
+        try:
+            params = _params(args.params)
+        except ValueError as exc:
+            return fail(args, str(exc))
+    tasks = tasks_for([str(w) for w in args.worlds], seeds, str(args.nets_dir), log_root,
+                      samples=args.figures != "none", params=params)
     rows = run_batch(tasks, jobs=args.jobs, dask=args.dask,
                      progress=_bar if len(tasks) > 3 else None)
+    figures = _figures(rows, out / "figures", args.figures, args.nets_dir)
     report = build_report(rows)
     try:
         _write_json(out / "report.json", report)
     except OSError as exc:
-        print(f"cannot write {out / 'report.json'}: {exc.strerror}", file=sys.stderr)
-        return 2
+        return fail(args, f"cannot write {out / 'report.json'}: {exc.strerror}")
     print(render_table(report))
-    print(f"report: {out / 'report.json'}")
+    print(f"report: {out / 'report.json'}" + (f"; figures: {out / 'figures'}" if figures else ""))
     return 0 if report["passed"] else 1

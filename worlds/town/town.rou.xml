@@ -11,7 +11,7 @@
   <flow id="back_west" begin="0" end="400" probability="0.03" from="main6r" to="main3r" departSpeed="max"/>
   <personFlow id="walkers" begin="0" end="400" probability="0.03"><walk edges="foot_s foot_n"/></personFlow>
   <personFlow id="walkers_south" begin="0" end="400" probability="0.02"><walk edges="foot_n foot_s"/></personFlow>
-  <vehicle id="tractor" type="tractor" depart="30" departLane="0" departSpeed="max">
+  <vehicle id="tractor" type="tractor" depart="150" departLane="0" departSpeed="max">
     <route edges="country country_end"/>
   </vehicle>
 </routes>

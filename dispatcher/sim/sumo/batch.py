@@ -22,10 +22,13 @@ class Task:
     seed: int
     nets: str
     log_dir: str = ""  # the executive's MCAP log ("" for none)
+    samples: bool = False  # keep the run's samples (for its figure)
+    params: dict[str, dict[str, Any]] | None = None  # deployment overrides for the executive
 
 
 def tasks_for(worlds: Iterable[str], seeds: Iterable[int], nets: str,
-              log_root: Path | None = None) -> list[Task]:
+              log_root: Path | None = None, samples: bool = False,
+              params: dict[str, dict[str, Any]] | None = None) -> list[Task]:
     out = []
     for w in worlds:
         for s in seeds:
@@ -33,7 +36,7 @@ def tasks_for(worlds: Iterable[str], seeds: Iterable[int], nets: str,
                 log = ""
                 if log_root is not None and m == "executive":
                     log = str(log_root / f"{Path(w).parent.name}-{Path(w).stem}-seed{s}")
-                out.append(Task(w, m, s, nets, log))
+                out.append(Task(w, m, s, nets, log, samples and m == "executive", params))
     return out
 
 
@@ -42,11 +45,15 @@ def run_task(task: Task) -> dict[str, Any]:
     try:
         world = load_world(task.world)
         result = run(world, task.mode, task.seed, nets=task.nets,
-                     log_dir=Path(task.log_dir) if task.log_dir else None, samples=False)
+                     log_dir=Path(task.log_dir) if task.log_dir else None,
+                     samples=task.samples, params=task.params)
     except (WorldError, RunError) as exc:
         return {"error": str(exc.diagnostic.message), "world": task.world, "mode": task.mode,
                 "seed": task.seed}
-    return result.to_json()
+    row = result.to_json()
+    if task.samples:
+        row["samples"] = result.samples_json()
+    return row
 
 
 def run_batch(tasks: list[Task], jobs: int = 0, dask: str = "",

@@ -64,6 +64,7 @@ class Detectors:
         self._judged: set[int] = set()
         self._colliders: set[str] = set()
         self._line_odometer: dict[int, float] = {}
+        self.passed: list[tuple[float, float, str]] = []  # t, odometer, element key
         self._person_gap: dict[str, float] = {}  # person on a crossing -> distance to the path
         self._still_since: float | None = None
         self._stuck = False
@@ -110,6 +111,7 @@ class Detectors:
                             self._in_the_way(ts, e)
                         continue
                 self._judged.add(e.id)
+                self.passed.append((round(t, 3), round(self.odometer, 2), e.key))
                 self._judge(ts, e, t)
             elif idx == e.route_index or idx + 1 == e.route_index:
                 self._observe(ts, e, speed)
@@ -217,8 +219,8 @@ class Detectors:
         self._braking = hard
 
     def _stuck_check(self, ts: Any, t: float, speed: float) -> None:
-        leader = ts.vehicle.getLeader(self.ego, FRONT_FREE)
-        blocked = bool(leader and leader[0])
+        leader = ts.vehicle.getLeader(self.ego, FRONT_FREE)  # a minimum look-ahead
+        blocked = bool(leader and leader[0] and float(leader[1]) <= FRONT_FREE)
         if speed > STOP_SPEED or blocked:
             self._still_since = None
             return

@@ -64,6 +64,7 @@ class RunResult:
     samples: list[Sample] = field(default_factory=list)
     decisions: list[tuple[float, str, str]] = field(default_factory=list)  # t, topic, data
     log: str = ""
+    passed: list[tuple[float, float, str]] = field(default_factory=list)  # t, odometer, key
 
     @property
     def collisions(self) -> int:
@@ -74,7 +75,19 @@ class RunResult:
                 "seed": self.seed, "arrived": self.arrived, "travel_time": self.travel_time,
                 "distance": round(self.distance, 2), "collisions": self.collisions,
                 "violations": [v.to_json() for v in self.violations],
-                "elements": self.elements, "log": self.log}
+                "elements": self.elements, "log": self.log,
+                "passed": [list(p) for p in self.passed]}
+
+    def samples_json(self, every: float = 0.5) -> list[list[Any]]:
+        """The samples thinned to one per `every` seconds (for figures): t, speed, odometer,
+        behaviours running, next element kind."""
+        out: list[list[Any]] = []
+        next_t = -1.0
+        for s in self.samples:
+            if s.t + 1e-9 >= next_t:
+                out.append([s.t, s.speed, s.odometer, list(s.behaviours), s.element])
+                next_t = s.t + every
+        return out
 
 
 def sumo_args(world: World, seed: int) -> list[str]:
@@ -237,6 +250,7 @@ class _Run:
             self.detectors.step(ts, float(ts.simulation.getTime()))
         self.result.distance = self.detectors.odometer
         self.result.violations = list(self.detectors.violations)
+        self.result.passed = list(self.detectors.passed)
         for t, text in bridge.user_errors:
             self.result.violations.append(Violation("user_error", round(t, 3), "", text,
                                                     round(self.detectors.odometer, 2)))

@@ -8,12 +8,16 @@ in docs/drive.md (the time gaps below), the same whatever runs the ego.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 from dispatcher.sim.sumo.mapmanager import Element, MapManager, stamp_of
 
 MERGE_GAP = 4.0  # s: a foe with priority arriving sooner makes the merge not safe
+MERGE_MARGIN = 1.5  # s the ego must have cleared the conflict area before the foe arrives
+CROSS_SPEED = 3.0  # m/s: the speed the rules cross a junction at (stop, yield, roundabout)
+EGO_ACCEL = 2.6  # m/s^2: the ego's vehicle type
 ALLWAY_WAITING = 15.0  # m: a foe stopped this close to the conflict is waiting at its line
 MOVING = 0.5  # m/s: a foe slower than this waits at its own line
 FRONT_RANGE = 60.0  # m: the front car is reported within this distance
@@ -46,8 +50,10 @@ def junction_foes(ts: Any, ego: str, e: Element, lookahead: float = 200.0) -> li
 
 
 def merge_safe(ts: Any, ego: str, e: Element, gap: float = MERGE_GAP) -> bool:
-    """No foe with priority is inside the junction on a crossing path or arrives within
-    `gap` seconds; foes waiting at their own line do not count."""
+    """No foe with priority is inside the junction, or arrives at the conflict area before
+    the ego could have cleared it (crossing at CROSS_SPEED at most) plus a margin, or within
+    `gap` seconds at all; foes waiting at their own line do not count."""
+    v_ego = float(ts.vehicle.getSpeed(ego))
     for f in junction_foes(ts, ego, e):
         foe, foe_dist, foe_exit = f[0], float(f[2]), float(f[4])
         if foe_exit < 0:  # already beyond the conflict
@@ -59,9 +65,27 @@ def merge_safe(ts: Any, ego: str, e: Element, gap: float = MERGE_GAP) -> bool:
             if speed < MOVING and foe_dist < ALLWAY_WAITING:
                 return False
             continue
-        if inside or (speed >= MOVING and foe_dist / speed < gap):
+        if inside:
             return False
+        if speed >= MOVING:
+            arrival = foe_dist / speed
+            if arrival < max(gap, clear_time(float(f[3]), v_ego) + MERGE_MARGIN):
+                return False
     return True
+
+
+def clear_time(dist: float, v0: float, accel: float = EGO_ACCEL,
+               v_max: float = CROSS_SPEED) -> float:
+    """Seconds for the ego to cover `dist` from speed v0, accelerating up to v_max (or
+    keeping v0 if it is faster)."""
+    d = max(dist, 0.0)
+    top = max(v0, v_max)
+    if v0 >= top:
+        return d / top
+    ramp = (top * top - v0 * v0) / (2 * accel)
+    if d <= ramp:
+        return (-v0 + math.sqrt(v0 * v0 + 2 * accel * d)) / accel
+    return (top - v0) / accel + (d - ramp) / top
 
 
 def pedestrian_at(ts: Any, crossing: str, near: float | None = None,
@@ -181,7 +205,8 @@ class Monitors:
                     ahead = sorted(ts.vehicle.getRightLeaders(ego), key=lambda x: x[1])
                     w.passing = str(ahead[0][0]) if ahead else ""
                 out.append((T_MERGE, {"data": right_gap(ts, ego, w.passing)}))
+        # getLeader's distance is a minimum look-ahead: farther leaders come back too.
         leader = ts.vehicle.getLeader(ego, FRONT_RANGE)
-        if leader and leader[0]:
+        if leader and leader[0] and float(leader[1]) <= FRONT_RANGE:
             out.append((T_FRONT, {"data": float(ts.vehicle.getSpeed(leader[0]))}))
         return out
