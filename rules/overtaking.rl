@@ -6,7 +6,7 @@ import car
 
 behaviour overtaking {
   doc "Pass a slower car in a legal zone with a clear left lane, and be back before the zone ends."
-  activate on front_car when front_car.data < desired_speed - min_speed_gain and overtaking_zone.data >= min_zone_distance
+  activate on front_car when front_car.data < desired_speed - min_speed_gain
   priority 10
   deadline end_timeout
   interruptible by priority

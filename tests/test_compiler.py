@@ -112,6 +112,7 @@ def test_the_stop_net_holds_a_full_stop_before_checking_the_merge(
         "follow_path_not_safe_merge": (["follow_path"], ["stop_again"], "on not_safe_merge"),
         "crossed": (["follow_path"], ["END"], "on element_passed when"),
         "stop_again_safe_merge": (["stop_again"], ["follow_path"], "on safe_merge"),
+        "crossed_while_stopping": (["stop_again"], ["END"], "on element_passed when"),
     }
     assert entry_commands(net) == {"stop": ["watch", "stop_at_line"],
                                    "follow_path": ["follow_path"], "stop_again": ["stop_at_line"],
