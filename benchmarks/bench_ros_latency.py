@@ -1,19 +1,27 @@
 """Reaction latency over ROS 2: a module publishes an event, the dispatcher fires and publishes
 a command, the module receives it. Prints one JSON document.
 
-    .venv/bin/python benchmarks/bench_ros_latency.py [--events 2000] [--block 100]
+    .venv/bin/python benchmarks/bench_ros_latency.py [--events 2000] [--block 100] [--cycles 400]
 
 Measured in the same run, each in its own process, DDS on loopback:
   - `dispatcher`: `rulelang-dispatcher` running a one-transition net (event `ping` on
     /bench/dispatcher/in -> command `pong` with the event's value), logging to MCAP as it does
     on the car (every input, status record and command flushed to the file);
   - `dispatcher_nolog`: the same with `log:=none` (what the crash-safe log costs);
+  - `behaviour_first_command` / `behaviour_stop_at`: `rulelang-dispatcher` on the shipped
+    `generated_nets` (logging), the selector running: a stop sign reported on
+    /map_manager/next_element makes the selector start the real `stop` behaviour, whose first
+    commands (the merge monitor's `watch`, then `stop_at_line`) are timed from the report.
+    Each cycle then drives the behaviour to its END (stopped, the hold — shortened by a
+    deployment parameter — a safe merge, the line passed, the selector's default again)
+    before the next report, with a new element id;
   - `relay`: a minimal rclpy node that only republishes what it receives: the floor of this
     transport (two DDS hops and two Python callbacks).
 Events go one at a time (the next after the answer), in blocks of `--block` that alternate
 between the paths, so machine load drifts affect all alike. `ratio` divides the dispatcher's
-figures by the relay's; the goal is a p50 within 1.5x of the relay. The paper measured 47 ms
-on average for RoboGraph's reaction on an i7 (with a 40 ms process loop).
+figures by the relay's; the goals: the echo's p50 within 1.5x of the relay, and activation to
+the behaviour's first command within 2x of the relay at p50 (issue 11: no start delay). The
+paper measured 47 ms on average for RoboGraph's reaction on an i7 (with a 40 ms process loop).
 """
 
 from __future__ import annotations
@@ -44,7 +52,12 @@ os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 import rclpy  # a benchmark, not part of the package: plain rclpy on purpose
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64
+from std_msgs.msg import Bool, Float64
+
+from dispatcher.ros import env as ros_env
+
+ros_env.activate(str(ros_env.default_prefix()))  # the project's messages, as the node does
+from rulelang_msgs.msg import MonitorRequest, RegulatoryElement, StopAt
 
 from rulecore.netmodel import (
     CommandBinding,
@@ -90,6 +103,14 @@ def echo_net() -> Net:
                commands=(CommandBinding("pong", "/bench/dispatcher/out", F64),))
 
 
+def write_params(folder: Path) -> Path:
+    """The deployment parameters of the behaviour run: a short full-stop hold, so a cycle
+    takes milliseconds (the hold is not on the measured path)."""
+    path = folder / "behaviour_params.yaml"
+    path.write_text(f"stop: {{hold_time: {HOLD}}}\n")
+    return path
+
+
 def write_nets(folder: Path) -> Path:
     data = render_pnml(echo_net())
     (folder / "echo.pnml").write_bytes(data)
@@ -114,6 +135,71 @@ class Path_:
                                  QOS)
         self.samples: list[float] = []
         self.lost = 0
+
+
+NETS = ROOT / "generated_nets"
+HOLD = 0.02  # s: the stop behaviour's full-stop hold in this run (a deployment parameter)
+ELEMENT_AT = {"x": 100.0, "y": 0.0, "z": 0.0}
+
+
+class Behaviour:
+    """The stop behaviour's cycle over the car's topics, as the map manager, the local
+    navigator and the merge monitor would play it."""
+
+    def __init__(self, node: Node) -> None:
+        self.name = "behaviour"
+        self.element = node.create_publisher(RegulatoryElement, "/map_manager/next_element", QOS)
+        self.passed = node.create_publisher(RegulatoryElement, "/map_manager/element_passed",
+                                            QOS)
+        self.velocity = node.create_publisher(Float64, "/local_nav/velocity", QOS)
+        self.merge = node.create_publisher(Bool, "/event_monitor/merge", QOS)
+        self.watch: dict[int, int] = {}
+        self.stop_at: dict[int, int] = {}
+        self.follow: list[float] = []
+        node.create_subscription(MonitorRequest, "/event_monitor/request", lambda m: (
+            self.watch.setdefault(m.element_id, time.perf_counter_ns()) if m.enable else None),
+            QOS)
+        node.create_subscription(StopAt, "/local_nav/stop_at", lambda m: self.stop_at.setdefault(
+            m.element_id, time.perf_counter_ns()), QOS)
+        node.create_subscription(Float64, "/local_nav/follow_path",
+                                 lambda m: self.follow.append(m.data), QOS)
+        self.first: list[float] = []
+        self.stops: list[float] = []
+        self.lost = 0
+
+    def ready(self) -> bool:
+        return all(p.get_subscription_count() > 0 for p in
+                   (self.element, self.passed, self.velocity, self.merge))
+
+    def _msg(self, eid: int, distance: float) -> RegulatoryElement:
+        m = RegulatoryElement(kind="stop", id=eid, distance=distance)
+        m.position.x, m.position.y, m.position.z = (ELEMENT_AT[k] for k in "xyz")
+        return m
+
+    def _until_follow(self, node: Node, speed: float, timeout: float,
+                      also: Any = None) -> bool:
+        def done() -> bool:
+            if also is not None:
+                also()
+            return speed in self.follow
+        ok = spin_until(node, done, timeout)
+        self.follow.clear()
+        return ok
+
+    def cycle(self, node: Node, eid: int) -> None:
+        self.follow.clear()
+        sent = time.perf_counter_ns()
+        self.element.publish(self._msg(eid, 20.0))
+        if not spin_until(node, lambda: eid in self.watch and eid in self.stop_at, 2.0):
+            self.lost += 1
+        else:
+            self.first.append((min(self.watch[eid], self.stop_at[eid]) - sent) / 1e6)
+            self.stops.append((self.stop_at[eid] - sent) / 1e6)
+        # To END: stopped, held, a safe merge (repeated: the monitor reports on), the line.
+        self.velocity.publish(Float64(data=0.0))
+        self._until_follow(node, 3.0, 2.0, also=lambda: self.merge.publish(Bool(data=True)))
+        self.passed.publish(self._msg(eid, 0.0))
+        self._until_follow(node, 9.0, 2.0)  # the selector's default behaviour again
 
 
 def spin_until(node: Node, done: Any, timeout: float) -> bool:
@@ -169,6 +255,8 @@ def main() -> int:
     ap.add_argument("--events", type=int, default=2000, help="events per path (>= 2000)")
     ap.add_argument("--block", type=int, default=100)
     ap.add_argument("--warmup", type=int, default=50)
+    ap.add_argument("--cycles", type=int, default=400,
+                    help="stop-behaviour activations (spread over the blocks)")
     args = ap.parse_args()
     bin_dir = Path(sys.executable).parent
     load_start = os.getloadavg()[0]
@@ -186,17 +274,25 @@ def main() -> int:
                    "-r", "/bench/dispatcher/out:=/bench/nolog/out",
                    "-r", "__node:=rulelang_dispatcher_nolog"], "running bundle", tmp, "nolog"),
             start([sys.executable, "-c", RELAY], "relay up", tmp, "relay"),
+            start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={NETS}",
+                   "-p", "start:=selector", "-p", f"params:={write_params(tmp)}",
+                   "-p", f"log:={tmp / 'behaviour_log'}",
+                   "-r", "__node:=rulelang_dispatcher_behaviour"],
+                  "running bundle", tmp, "behaviour"),
         ]
         rclpy.init()
         node = Node("bench_module")
         paths = [Path_(node, "dispatcher", "/bench/dispatcher"),
                  Path_(node, "dispatcher_nolog", "/bench/nolog"),
                  Path_(node, "relay", "/bench/relay")]
+        behaviour = Behaviour(node)
         try:
             for p in paths:  # discovery, then warm-up (first messages pay for lazy set-up)
                 if not spin_until(node, lambda p=p: p.pub.get_subscription_count() > 0, 60):
                     raise SystemExit(f"{p.name}: nothing listens")
-            time.sleep(1.0)  # the echo net needs no ini delay, but discovery settles
+            if not spin_until(node, behaviour.ready, 60):
+                raise SystemExit("behaviour: the dispatcher does not listen to the car")
+            time.sleep(1.0)  # discovery settles (the dispatcher subscribed at load)
             seq = 0
             for p in paths:
                 for _ in range(args.warmup):
@@ -204,7 +300,15 @@ def main() -> int:
                     measure(node, p, seq)
                 p.samples.clear()
                 p.lost = 0
+            eid = 0
+            for _ in range(10):
+                eid += 1
+                behaviour.cycle(node, eid)
+            behaviour.first.clear()
+            behaviour.stops.clear()
+            behaviour.lost = 0
             done = 0
+            cycles = 0
             while done < args.events:
                 n = min(args.block, args.events - done)
                 for p in paths:
@@ -212,6 +316,11 @@ def main() -> int:
                         seq += 1
                         measure(node, p, seq)
                 done += n
+                share = round(args.cycles * done / args.events) - cycles
+                for _ in range(share):
+                    eid += 1
+                    behaviour.cycle(node, eid)
+                cycles += share
         finally:
             node.destroy_node()
             rclpy.try_shutdown()
@@ -224,6 +333,8 @@ def main() -> int:
                 except subprocess.TimeoutExpired:
                     os.killpg(proc.pid, signal.SIGKILL)
     figures = {p.name: {**summary(p.samples), "lost": p.lost} for p in paths}
+    figures["behaviour_first_command"] = {**summary(behaviour.first), "lost": behaviour.lost}
+    figures["behaviour_stop_at"] = {**summary(behaviour.stops), "lost": behaviour.lost}
     relay = figures["relay"]
 
     def ratio(name: str) -> dict[str, float]:
@@ -238,10 +349,15 @@ def main() -> int:
                     # Other work on the machine moves these figures; the ratio less so.
                     "load_average_1min": {"start": load_start, "end": os.getloadavg()[0]}},
         "paths": figures,
-        "ratio_to_relay": {"dispatcher": ratio("dispatcher"),
-                           "dispatcher_nolog": ratio("dispatcher_nolog")},
-        "goal": "dispatcher p50 within 1.5x of the relay",
-        "goal_met": ratio("dispatcher")["p50"] <= 1.5,
+        "ratio_to_relay": {name: ratio(name) for name in (
+            "dispatcher", "dispatcher_nolog", "behaviour_first_command", "behaviour_stop_at")},
+        "goals": {"echo: dispatcher p50 within 1.5x of the relay":
+                  ratio("dispatcher")["p50"] <= 1.5,
+                  "activation -> the behaviour's first command, p50 within 2x of the relay":
+                  ratio("behaviour_first_command")["p50"] <= 2.0},
+        "behaviour": {"nets": str(NETS.relative_to(ROOT)), "net": "stop", "cycles":
+                      len(behaviour.first) + behaviour.lost, "hold_time_s": HOLD,
+                      "activation": "next_element kind=stop distance=20 m"},
         "paper_mean_ms": 47.0,
     }, indent=2))
     return 0
