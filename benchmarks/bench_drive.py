@@ -1,0 +1,76 @@
+"""Closed-loop speed: simulated seconds per wall second for the town, in-process; prints one
+JSON document.
+
+    .venv/bin/python benchmarks/bench_drive.py [--seeds 3] [--batch 0]
+
+Measured in one run on the same machine:
+  - `in_process`: for each mode (executive, SUMO's driver, car without the executive) the
+    simulated seconds of the town per wall second (goal >= 100 for the executive), and the
+    executive's overhead as a ratio to SUMO's driver alone (the same simulation, no engine);
+  - `batch` (with --batch N): the wall time of an N-seed batch of the town (3 runs per seed)
+    on the local process pool, and per run.
+Over ROS 2 is not measured: the ROS mode of the bridge is not implemented yet.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from dispatcher.sim.sumo.batch import run_batch, tasks_for
+from dispatcher.sim.sumo.loop import MODES, run
+from dispatcher.sim.sumo.world import load_world
+
+GOAL = 100.0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3, help="seeds per mode for the rates")
+    ap.add_argument("--batch", type=int, default=0, help="also time an N-seed batch")
+    args = ap.parse_args()
+    world_file = ROOT / "worlds" / "town" / "world.yaml"
+    world = load_world(world_file)
+    nets = ROOT / "generated_nets"
+    rates: dict[str, dict[str, float]] = {}
+    for mode in MODES:
+        sim = wall = 0.0
+        for seed in range(1, args.seeds + 1):
+            t0 = time.perf_counter()
+            r = run(world, mode, seed, nets=nets, samples=False)
+            wall += time.perf_counter() - t0
+            sim += (r.travel_time or world.until) + world.start + 0.5
+        rates[mode] = {"sim_seconds": round(sim, 1), "wall_seconds": round(wall, 3),
+                       "sim_per_wall": round(sim / wall, 1)}
+    out: dict[str, object] = {
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
+        "world": str(world_file.relative_to(ROOT)), "seeds": args.seeds,
+        "in_process": rates,
+        "executive_overhead": round(rates["sumo"]["sim_per_wall"]
+                                    / rates["executive"]["sim_per_wall"], 2),
+        "goal_sim_per_wall": GOAL,
+        "goal_met": rates["executive"]["sim_per_wall"] >= GOAL,
+        "over_ros": None,
+    }
+    if args.batch:
+        tasks = tasks_for([str(world_file)], range(1, args.batch + 1), str(nets))
+        t0 = time.perf_counter()
+        rows = run_batch(tasks)
+        wall = time.perf_counter() - t0
+        out["batch"] = {"seeds": args.batch, "runs": len(rows), "wall_seconds": round(wall, 1),
+                        "per_run_seconds": round(wall / max(len(rows), 1), 3),
+                        "workers": os.cpu_count()}
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
