@@ -17,14 +17,12 @@ from rulecore.bindings import MessageTypes, events_used, publishes
 from rulecore.diagnostics import (
     Diagnostic,
     SourceCache,
-    Span,
     render_all,
     source_name,
     source_root,
 )
 from rulecore.messages import make
 from rulecore.netmodel import Net
-from rulecore.pnml import PnmlError, read_limited, read_pnml
 from rulecore.schemas import Schemas
 from rulelang.analysis.checker import (
     CheckResult,
@@ -37,6 +35,7 @@ from rulelang.analysis.sarif import build_sarif
 from rulelang.analysis.scenarios import scenario_of
 from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS
 from rulelang.analysis.system import SystemResult
+from rulelang.compiler.inputs import read_net_file, split_inputs
 
 _IO_CODES = ("io-error", "no-rules", "no-input")
 
@@ -88,28 +87,9 @@ class Loaded:
     properties: list[Any] = field(default_factory=list)  # the interface's system properties
 
 
-def _split(paths: list[Path], loaded: Loaded) -> tuple[list[Path], list[Path]]:
-    rules: list[Path] = []
-    nets: list[Path] = []
-    for p in paths:
-        if p.is_dir():
-            found_rules, found_nets = sorted(p.glob("*.rl")), sorted(p.glob("*.pnml"))
-            if found_rules:
-                rules.append(p)
-            nets += found_nets
-            if not found_rules and not found_nets:
-                loaded.diagnostics.append(make("no-input", None, path=str(p)))
-        elif p.exists():  # a file; a FIFO or device is refused when read, not waited on
-            (rules if p.suffix == ".rl" and p.is_file() else nets).append(p)
-        else:
-            loaded.diagnostics.append(make("io-error", None, path=str(p),
-                                           message="no such file or folder"))
-    return rules, nets
-
-
 def load(paths: list[Path]) -> Loaded:
     loaded = Loaded()
-    rule_paths, net_paths = _split(paths, loaded)
+    rule_paths, net_paths = split_inputs(paths, loaded.diagnostics)
     if rule_paths:
         _compile(rule_paths, loaded)
     compiled = {n.name: n for n in loaded.nets}
@@ -150,19 +130,7 @@ def _unused_declarations(nets: list[Net], interface: Any) -> list[Diagnostic]:
 
 def _read_net_file(path: Path, loaded: Loaded, compiled: dict[str, Net],
                    rule_paths: list[Path]) -> None:
-    try:
-        nets = read_pnml(read_limited(path))
-    except OSError as exc:
-        loaded.diagnostics.append(make("io-error", None, path=str(path),
-                                       message=str(exc.strerror)))
-        return
-    except PnmlError as exc:
-        span = Span.point(str(path), exc.line, 1) if exc.line else None
-        loaded.diagnostics.append(make("unreadable-net", span, file=str(path),
-                                       message=exc.message, element=exc.where or None,
-                                       notes=(f"code: {exc.code}",)))
-        return
-    for net in nets:
+    for net in read_net_file(path, loaded.diagnostics):
         same = compiled.get(net.name)
         if same is not None:
             # Rules and the nets compiled from them, checked together: check each net once

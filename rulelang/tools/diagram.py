@@ -43,7 +43,8 @@ from rulecore.netmodel import (
     TimeoutTrigger,
     Transition,
 )
-from rulecore.pnml import PnmlError, read_pnml, render_pnml
+from rulecore.pnml import read_pnml, render_pnml
+from rulelang.compiler.inputs import read_net_file, split_inputs
 
 Format = Literal["svg", "png"]
 Linker = Callable[[str], str]
@@ -405,12 +406,9 @@ class LoadedNets:
 
 
 def _read_pnml_file(path: Path, out: LoadedNets) -> None:
-    try:
-        out.nets.extend(read_pnml(path.read_bytes()))
-    except PnmlError as exc:
-        out.problems.append(f"{path}: {exc}")
-    except OSError as exc:
-        out.problems.append(f"{path}: {exc.strerror or exc}")
+    found: list[Diagnostic] = []
+    out.nets.extend(read_net_file(path, found))
+    out.problems += [f"{d.location}: {d.message}" for d in found]
 
 
 def _read_manifest_start(folder: Path, out: LoadedNets) -> None:
@@ -464,27 +462,16 @@ def load_or_report(paths: Sequence[Path]) -> LoadedNets | None:
 
 
 def load_nets(paths: Sequence[Path]) -> LoadedNets:
-    """Nets from .pnml files, folders of them (with manifest.json), or rule files/folders."""
+    """Nets from .pnml files, folders of them (with manifest.json), or rule files/folders
+    (`rulelang.compiler.inputs`: a folder holding nets gives those, not its rules)."""
     out = LoadedNets()
-    rules: list[Path] = []
-    for path in paths:
-        if path.is_dir():
-            pnml = sorted(path.glob("*.pnml"))
-            found_rules = sorted(path.glob("*.rl"))
-            if pnml:
-                for file in pnml:
-                    _read_pnml_file(file, out)
-                _read_manifest_start(path, out)
-            elif found_rules:
-                rules.append(path)
-            else:
-                out.problems.append(f"{path}: no .pnml or .rl files in this folder")
-        elif path.suffix == ".rl":
-            rules.append(path)
-        elif path.is_file():
-            _read_pnml_file(path, out)
-        else:
-            out.problems.append(f"{path}: no such file or folder")
+    found: list[Diagnostic] = []
+    rules, nets = split_inputs(list(paths), found, prefer_nets=True)
+    out.problems += [f"{d.location}: {d.message}" for d in found]
+    for file in nets:
+        _read_pnml_file(file, out)
+    for folder in dict.fromkeys(p.parent for p in nets if p.parent in set(paths)):
+        _read_manifest_start(folder, out)
     if rules:
         _compile_rules(rules, out)
     return out
