@@ -1,19 +1,21 @@
-"""Fail-safe: the heartbeat contract (a killed dispatcher is a stopped car), with the real
-dispatcher and the real simulated car over DDS on loopback."""
+"""Fail-safe: the heartbeat contract (a killed dispatcher is a stopped car), crash resume and
+the declared safe state, the log after a crash; real processes over DDS on loopback."""
 
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
-from conftest import ROOT, Proc, simcar_argv, start_dispatcher, wait_for
+from conftest import ROOT, Proc, security, sign, simcar_argv, start_dispatcher, wait_for
 
 from dispatcher.engine.heartbeat import HEARTBEAT_TIMEOUT, SAFE_STATE, HeartbeatWatch
 
 NETS = ROOT / "generated_nets"
+M = "rulelang_msgs/msg/"
 
 
 def test_the_watch_stops_once_after_the_timeout_and_only_motion_with_a_heartbeat_ends_it():
@@ -107,3 +109,113 @@ def test_a_closed_log_is_indexed_with_the_qos_and_type_hashes_the_wire_has(tmp_p
     assert status["durability"] == 2
     assert {str(h) for h in wire} == {topics["/rulelang/status"]["type_description_hash"]}
     assert all(t["type_description_hash"].startswith("RIHS01_") for t in topics.values())
+
+
+# --------------------------------------------------------------------------- crash resume
+
+
+@pytest.mark.ros
+def test_a_sigkilled_dispatcher_resumes_to_the_same_marking_with_its_timers_at_the_recorded_times(
+        tmp_path: Path, probe: Any, inbox: Any) -> None:
+    """The crosswalk waits for its monitors (a 6 s confirmation timer); the dispatcher is
+    SIGKILLed; a new one beside the old log rebuilds the same instance in the same marking,
+    says so, and the timer fires at the deadline the dead one armed, not 6 s after the resume."""
+    status = inbox("/rulelang/status", M + "NetStatus")
+    snapshots = inbox("/rulelang/snapshot", M + "Snapshot")
+    s0 = status.mark()
+    params = tmp_path / "params.yaml"
+    params.write_text("crosswalk: {confirm_timeout: 6.0}\n")
+    logs = tmp_path / "logs"
+    first = start_dispatcher(tmp_path, NETS, logs / "a", name="first", start="none",
+                             params=params)
+    try:
+        run = probe.publisher("/rulelang/run", M + "RunRequest")
+        assert probe.wait_matched("/rulelang/run", 60)
+        run(sign("/rulelang/run", {"net": "crosswalk", "args_json": json.dumps(
+            {"element": {"kind": "crosswalk", "id": 4, "distance": 20.0,
+                         "position": {"x": 50.0, "y": 1.0, "z": 0.0}}})}))
+        watching = status.wait(lambda m: m["net"] == "crosswalk"
+                               and m["marking"] == ["watch_for_pedestrians"], 30, s0)
+        assert watching is not None, first.err
+        armed = watching["stamp"]["sec"] + watching["stamp"]["nanosec"] / 1e9
+        probe.spin_until(lambda: False, 1.0)
+    finally:
+        first.kill9()
+    s1, n1 = status.mark(), snapshots.mark()
+    second = start_dispatcher(tmp_path, NETS, logs / "b", name="second", start="none",
+                              params=params)
+    try:
+        # The latched snapshot (a status sent before we matched may not reach us).
+        snap = snapshots.wait(lambda m: json.loads(m["stats_json"] or "{}").get(
+            "resumed_instances") == 1, 30, n1)
+        assert snap is not None, second.err
+        assert [(i["net"], i["instance"], i["marking"]) for i in snap["instances"]] == [
+            ("crosswalk", watching["instance"], ["watch_for_pedestrians"])]
+        assert "resumed after a crash" in second.err
+        fired = status.wait(lambda m: m["net"] == "crosswalk" and m["event"] == "evolved"
+                            and m["cause"].startswith("timeout"), 30, s1)
+        assert fired is not None, second.err
+        at = fired["stamp"]["sec"] + fired["stamp"]["nanosec"] / 1e9
+        assert abs(at - (armed + 6.0)) < 0.5, (at - armed)
+        assert fired["instance"] == watching["instance"]
+    finally:
+        assert second.stop() == 0
+    # The new log says it resumed, and replaying it (it continues the old one) decides alike.
+    from dispatcher.log.protocol import read_dispatcher_log
+    from dispatcher.log.replay import replay
+
+    new_log = read_dispatcher_log(logs / "b")
+    config = new_log.configs[0].raw
+    assert config["resumed_from"] == str((logs / "a").resolve())
+    assert config["resume"]["outcome"] == "resumed"
+    (timer,) = config["resume"]["instances"][0]["timers"].values()
+    assert abs(timer - (armed + 6.0)) < 0.05, "the timer is the one the dead dispatcher armed"
+    told = [e.data for e in new_log.entries(only=("/rulelang/status",))
+            if e.data and e.data["event"] == "resumed"]
+    assert [(d["net"], d["instance"]) for d in told] == [("crosswalk", watching["instance"])]
+    again = replay(logs / "b")
+    assert again.same, again.mismatches
+
+
+@pytest.mark.ros
+def test_a_crash_log_of_another_bundle_is_a_declared_safe_state_not_a_fresh_start(
+        tmp_path: Path, probe: Any, inbox: Any) -> None:
+    from dispatcher.deploy.bundle import deploy
+    from dispatcher.deploy.signing import load_private
+
+    status = inbox("/rulelang/status", M + "NetStatus")
+    beats = inbox("/rulelang/heartbeat", "std_msgs/msg/Header")
+    snapshots = inbox("/rulelang/snapshot", M + "Snapshot")
+    logs = tmp_path / "logs"
+    first = start_dispatcher(tmp_path, NETS, logs / "a", name="first")
+    first.kill9()
+    sec = security()
+    (tmp_path / "p.yaml").write_text("crosswalk: {slow_speed: 2.0}\n")
+    other = sec.bundles / f"other-{tmp_path.name}"
+    deploy(NETS, other, params_file=tmp_path / "p.yaml",
+           key=load_private(sec.bundle_key_file))
+    s0, b0, n0 = status.mark(), beats.mark(), snapshots.mark()
+    t_second = time.time_ns()  # the killed one's late statuses do not count
+    second = start_dispatcher(tmp_path, other, logs / "b", name="second")
+    try:
+        assert beats.wait(lambda m: m["frame_id"] == "safe_state", 30, b0), second.err
+        assert snapshots.wait(lambda m: json.loads(m["stats_json"] or "{}").get(
+            "safe_state") == 1 and not m["instances"], 30, n0), second.err
+        assert "SAFE STATE" in second.err and "bundle" in second.err
+        probe.spin_until(lambda: False, 1.0)
+        assert not [m for m in status.items[s0:] if m["event"] == "started"
+                    and m["stamp"]["sec"] * 10**9 + m["stamp"]["nanosec"] >= t_second], \
+            "started fresh"
+        # The operator ends it with an authorised run of the start task.
+        b1 = beats.mark()
+        probe.publisher("/rulelang/run", M + "RunRequest")(
+            sign("/rulelang/run", {"net": "start"}, "admin"))
+        assert status.wait(lambda m: m["event"] == "started" and m["net"] == "start", 30, s0)
+        assert beats.wait(lambda m: m["frame_id"] == "running", 30, b1)
+    finally:
+        second.stop()
+    from dispatcher.log.protocol import read_dispatcher_log
+
+    told = [e.data for e in read_dispatcher_log(logs / "b").entries(only=("/rulelang/status",))
+            if e.data and e.data["event"] == "safe_state"]
+    assert len(told) == 1 and "bundle" in told[0]["detail"]

@@ -13,6 +13,7 @@ Pure Python: the log is decoded with the schemas it stores; no rclpy.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,10 +30,15 @@ from dispatcher.log.protocol import (
     T_RUN,
     T_STATUS,
     Config,
+    DispatcherLog,
     config_of,
     read_dispatcher_log,
 )
 from rulecore.car import SPEED_COMMANDS, STOP_COMMANDS, speed_commands
+
+# Status records the node writes about itself (a crash resume), not decisions of the engine.
+NODE_EVENTS = frozenset({"resumed", "safe_state"})
+MAX_RESUME_CHAIN = 20  # crash resumes followed back through predecessor logs
 
 
 class ReplayError(Exception):
@@ -109,30 +115,103 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
     loaded = _load(log.configs[0], nets)
     params = log.configs[0].params
     result = ReplayResult(Path(log_path), loaded.version, truncated=log.truncated)
+    clock = [chain_start_ns(log) / 1e9]  # an engine's clock never goes back
+    try:
+        engine = Engine(loaded.bundle.programs.values(), clock=lambda: clock[0],
+                        on_effect=lambda e: record_effect(result, e),
+                        on_status=lambda s: record_status(result, s), params=params)
+    except (ParamError, ProgramError) as exc:
+        raise ReplayError(f"the logged bundle does not run: {exc}") from None
+    drive(log, engine, loaded, result, lambda t: clock.__setitem__(0, t))
+    return result
+
+
+def chain_start_ns(log: DispatcherLog) -> int:
+    """The first log time of a log and the predecessors its crash resumes continue."""
     t0 = log.t0_ns
-    clock = [t0 / 1e9]
+    for _ in range(MAX_RESUME_CHAIN):
+        prior = str(log.configs[0].raw.get("resumed_from") or "") if log.configs else ""
+        if not prior:
+            break
+        try:
+            log = read_dispatcher_log(prior)
+        except LogError:
+            break
+        t0 = min(t0, log.t0_ns) if log.records else t0
+    return t0
+
+
+def record_effect(result: ReplayResult, e: Effect) -> None:
+    """What an engine driven by `drive` decided: a command (the host's on_effect)."""
+    result.replayed_commands.append((e.topic, e.fields))
+
+
+def record_status(result: ReplayResult, s: Status) -> None:
+    """What an engine driven by `drive` decided: a status record (the host's on_status)."""
+    result.replayed_status.append(_status_key(s.kind, s.net, s.instance or 0, s.transition,
+                                              s.marking))
+
+
+def restore(log_path: str | Path, engine: Engine, loaded: LoadedBundle,
+            set_clock: Callable[[float], None], result: ReplayResult) -> ReplayResult:
+    """Crash resume: drive a host's fresh `engine` (built on `loaded`, the bundle the dead
+    dispatcher ran) through its predecessor's log, exactly as a replay does, so it ends in the
+    same markings with its timers at the recorded times. The host's engine callbacks must
+    hand the decisions to `record_effect` / `record_status` with `result` (and publish
+    nothing); `result.same` says whether every logged decision was made again — only then is
+    the state trusted. Raises ReplayError for a log that cannot be used."""
+    try:
+        log = read_dispatcher_log(log_path)
+    except LogError as exc:
+        raise ReplayError(str(exc)) from None
+    if not log.configs:
+        raise ReplayError(f"{str(log_path)!r} has no {T_CONFIG} record")
+    versions = {c.version for c in log.configs}
+    if versions != {loaded.version}:
+        raise ReplayError(f"the log ran bundle(s) {', '.join(sorted(versions))}, this "
+                          f"dispatcher runs {loaded.version}")
+    result.truncated = log.truncated
+    drive(log, engine, loaded, result, set_clock)
+    return result
+
+
+def drive(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: ReplayResult,
+          set_clock: Callable[[float], None]) -> None:
+    """Feed `engine` the log's inputs, requests and bundle changes at their logged times and
+    collect the logged decisions beside the replayed ones, then compare them (the one
+    definition replay and crash resume share). A log that begins with a crash resume
+    (`resumed_from` in its first config) continues its predecessor: that one is fed first,
+    into the same engine and the same result, so the chain is compared as one run."""
+    chain = [log]
+    for _ in range(MAX_RESUME_CHAIN):
+        prior = str(chain[0].configs[0].raw.get("resumed_from") or "") if chain[0].configs \
+            else ""
+        if not prior:
+            break
+        try:
+            chain.insert(0, read_dispatcher_log(prior))
+        except LogError as exc:
+            raise ReplayError(f"the log continues {prior!r} after a crash, which is "
+                              f"unreadable: {exc}") from None
+    for one in chain:
+        _feed(one, engine, loaded, result, set_clock)
+    result.truncated = log.truncated
+    _compare(result)
+
+
+def _feed(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: ReplayResult,
+          set_clock: Callable[[float], None]) -> None:
+    t0 = log.t0_ns
 
     def rel(t: float) -> float:
         return t - t0 / 1e9
 
-    def on_effect(e: Effect) -> None:
-        result.replayed_commands.append((e.topic, e.fields))
-
-    def on_status(s: Status) -> None:
-        result.replayed_status.append(_status_key(s.kind, s.net, s.instance or 0,
-                                                  s.transition, s.marking))
-
-    try:
-        engine = Engine(loaded.bundle.programs.values(), clock=lambda: clock[0],
-                        on_effect=on_effect, on_status=on_status, params=params)
-    except (ParamError, ProgramError) as exc:
-        raise ReplayError(f"the logged bundle does not run: {exc}") from None
     commands = _command_topics(loaded)
     speeds = speed_commands(loaded.bundle.nets.values())  # topic -> command (rules/car.rl)
     first = True
     # Replayed counts before the latest engine call that decided anything: a log cut by a
     # crash may end inside that step (its inputs are written first, its outputs after).
-    last_step = [(0, 0)]
+    last_step = [(len(result.replayed_commands), len(result.replayed_status))]
 
     def decide(call: Any, *args: Any) -> None:
         before = (len(result.replayed_commands), len(result.replayed_status))
@@ -141,12 +220,13 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
             last_step[0] = before
 
     for rec in log.entries():
-        clock[0] = rec.log_time_ns / 1e9
-        decide(engine.advance, clock[0])
+        now = rec.log_time_ns / 1e9
+        set_clock(now)
+        decide(engine.advance, now)
         data = rec.data
         if data is None:
             if rec.topic not in commands and not rec.topic.startswith(INTERNAL_PREFIX):
-                result.timeline.append(Row(rel(clock[0]), "dropped",
+                result.timeline.append(Row(rel(now), "dropped",
                                            f"{rec.topic}: malformed message"))
             continue
         if rec.topic == T_CONFIG:
@@ -156,35 +236,35 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
                 engine.swap(loaded.bundle.programs.values(), cfg.params)
                 commands |= _command_topics(loaded)
                 speeds.update(speed_commands(loaded.bundle.nets.values()))
-                result.timeline.append(Row(rel(clock[0]), "note",
+                result.timeline.append(Row(rel(now), "note",
                                            f"bundle {loaded.version} active for new runs"))
             first = False
         elif rec.topic == T_RUN:
-            decide(_replay_run, engine, data, result, rel(clock[0]))
+            decide(_replay_run, engine, data, result, rel(now))
         elif rec.topic == T_KILL:
             decide(_replay_kill, engine, data)
+        elif rec.topic == T_STATUS and data["event"] in NODE_EVENTS:
+            result.timeline.append(_status_row(rel(now), data))
         elif rec.topic == T_STATUS:
             result.recorded_status.append(_status_key(data["event"], data["net"],
                                                       data["instance"], data["transition"],
                                                       data["marking"]))
-            result.timeline.append(_status_row(rel(clock[0]), data))
+            result.timeline.append(_status_row(rel(now), data))
         elif rec.topic == T_DROPPED:
-            result.timeline.append(Row(rel(clock[0]), "dropped",
+            result.timeline.append(Row(rel(now), "dropped",
                                        f"{data['topic']}: {data['reason']}"))
         elif rec.topic.startswith(INTERNAL_PREFIX):
             continue
         elif rec.topic in commands:
             result.recorded_commands.append((rec.topic, data))
-            result.timeline.extend(_command_rows(rel(clock[0]), rec.topic, data,
+            result.timeline.extend(_command_rows(rel(now), rec.topic, data,
                                                  speeds.get(rec.topic, "")))
         else:
             result.inputs += 1
-            result.timeline.append(Row(rel(clock[0]), "event", f"{rec.topic}  {brief(data)}"))
+            result.timeline.append(Row(rel(now), "event", f"{rec.topic}  {brief(data)}"))
             decide(engine.on_message, rec.topic, data)
     if log.truncated:
         _trim_cut_step(result, last_step[0])
-    _compare(result)
-    return result
 
 
 def _trim_cut_step(result: ReplayResult, step_start: tuple[int, int]) -> None:

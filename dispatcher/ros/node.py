@@ -18,6 +18,8 @@ Parameters (``--ros-args -p name:=value``):
                    priority (dispatcher/deploy/policy.py); empty: no requests are taken
   heartbeat_period seconds (steady clock) between heartbeats on /rulelang/heartbeat; the car
                    stops when they stop (docs/dispatcher.md, the heartbeat contract)   [0.1]
+  resume           after a crash (the newest log beside ours unclosed): rebuild the state from
+                   that log, or go to the declared safe state (dispatcher/ros/resume.py) [true]
   insecure_dev_mode  true: unsigned bundles from anywhere and unsigned requests with the owner
                    and priority they claim; loud (stderr, the log, the snapshot), never the
                    default                                                       [false]
@@ -91,7 +93,14 @@ from dispatcher.engine.executive import (
     Receptivity,
     Status,
 )
-from dispatcher.engine.heartbeat import HEARTBEAT_PERIOD, HEARTBEAT_TYPE, RUNNING, T_HEARTBEAT
+from dispatcher.engine.heartbeat import (
+    HEARTBEAT_PERIOD,
+    HEARTBEAT_TYPE,
+    RUNNING,
+    SAFE_STATE,
+    T_HEARTBEAT,
+)
+from dispatcher.engine.heartbeat import RESUMED as HB_RESUMED
 from dispatcher.log.mcaplog import LogError, LogWriter, bag_file, was_finished
 from dispatcher.log.protocol import (
     T_CONFIG,
@@ -104,10 +113,13 @@ from dispatcher.log.protocol import (
     T_STATUS,
     TOPIC_TYPES,
 )
+from dispatcher.log.replay import ReplayResult, record_effect, record_status
 from dispatcher.ros import convert
 from dispatcher.ros import env as ros_env
 from dispatcher.ros import qos as ros_qos
 from dispatcher.ros.qos import HEARTBEAT_QOS, LATCHED, RELIABLE, STATUS_QOS
+from dispatcher.ros.resume import RESUMED, ResumeOutcome
+from dispatcher.ros.resume import rebuild as rebuild_state
 
 NODE_NAME = "rulelang_dispatcher"
 SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
@@ -182,16 +194,17 @@ class Dispatcher:
                      if t in (T_STATUS, T_SNAPSHOT, T_RELOAD_RESULT, T_DROPPED)}
         self._make_command_publishers(self.bundle)
         try:
-            self.engine = Engine(self.bundle.bundle.programs.values(), clock=self._engine_clock,
-                                 on_effect=self._on_effect, on_status=self._on_status,
-                                 on_receptivity=self._on_receptivity, params=self.bundle.params,
-                                 on_drop=self._on_drop)
+            self.engine = self._make_engine()
         except (ParamError, ProgramError) as exc:
             raise StartupError(f"cannot run the bundle: {exc}") from None
         self.log = self._open_log(p["log"])  # last of what can fail: no half-made log then
         self._restarted_after = self._crashed_predecessor()
         self._bundle_topics: dict[str, str] = {}
         self._subscribe_bundle(self.bundle)
+        self.restoring: ReplayResult | None = None  # set while a crash resume drives the engine
+        self.resume: ResumeOutcome | None = None
+        if self._restarted_after and p["resume"]:
+            self.resume = self._resume(self._restarted_after)
         for topic, handler in ((T_RUN, self._on_run), (T_KILL, self._on_kill),
                                (T_RELOAD, self._on_reload)):
             # Requests are logged as authorised (owner and priority of the policy) by their
@@ -210,7 +223,10 @@ class Dispatcher:
         self._tick()
         self._log_config()
         start = self._start_list(p["start"])
-        self._step(lambda: self._start(start))
+        if self.resume is None:
+            self._step(lambda: self._start(start))
+        else:
+            self._announce_resume(self.resume)
         self.log_.info(f"bundle {self.version} from {self.bundle.directory}: "
                        f"{len(self.bundle.bundle.programs)} nets; started {', '.join(start) or 'none'}"
                        f"; log: {self.log.dir if self.log else 'none'}; {self.gate.describe()}")
@@ -223,7 +239,7 @@ class Dispatcher:
                                     "params": "", "snapshot_period": 5.0, "trusted_keys": "",
                                     "bundle_root": "", "policy": "",
                                     "insecure_dev_mode": False,
-                                    "heartbeat_period": HEARTBEAT_PERIOD}
+                                    "heartbeat_period": HEARTBEAT_PERIOD, "resume": True}
         return {k: n.declare_parameter(k, v).value for k, v in defaults.items()}
 
     def _load_initial(self, nets: str, params: str) -> LoadedBundle:
@@ -427,6 +443,9 @@ class Dispatcher:
         self._step(lambda: self._run(order))
 
     def _run(self, order: records.RunOrder) -> None:
+        if self.heartbeat_state == SAFE_STATE:  # the operator takes over
+            self.log_.warning(f"safe state ended by a run of {order.net} ({order.owner})")
+            self.heartbeat_state = RUNNING
         self.engine.request_run(order.net, owner=order.owner, priority=order.priority,
                                 mode=order.mode, args=order.args)
 
@@ -568,12 +587,75 @@ class Dispatcher:
         config = {"bundle": str(self.bundle.directory.resolve()), "version": self.version,
                   "params": self.bundle.params, "node": NODE_NAME,
                   "restarted_after_crash": self._restarted_after,
+                  "resumed_from": self._restarted_after if self.resume is not None
+                  and self.resume.kind == RESUMED else "",
+                  "resume": self.resume.to_json() if self.resume is not None else None,
                   "security": self.gate.describe(), "signed_by": self.bundle.signed_by}
         self._log_message(T_CONFIG, {"data": json.dumps(config, sort_keys=True, default=str)})
 
     # ------------------------------------------------------------------ engine ports
 
+    # ------------------------------------------------------------------ crash resume
+
+    def _make_engine(self) -> Engine:
+        return Engine(self.bundle.bundle.programs.values(), clock=self._engine_clock,
+                      on_effect=self._on_effect, on_status=self._on_status,
+                      on_receptivity=self._on_receptivity, params=self.bundle.params,
+                      on_drop=self._on_drop)
+
+    def set_engine_time(self, seconds: float) -> None:
+        """The engine's clock during a resume: the logged times of the dead dispatcher."""
+        self._t_ns = round(seconds * 1e9)
+
+    def fresh_engine(self, seconds: float) -> None:
+        """A new, empty engine whose clock starts at `seconds` (a resume replays from there)."""
+        self.set_engine_time(seconds)
+        self.engine = self._make_engine()
+
+    def _resume(self, predecessor: str) -> ResumeOutcome:
+        outcome = rebuild_state(self, predecessor)
+        self._tick()  # back to the node clock
+        if outcome.kind != RESUMED:
+            # Nothing of a half-rebuilt state survives: a fresh engine, no subscriptions.
+            self._queue.clear()
+            self._versions.clear()
+            self.engine = self._make_engine()
+        return outcome
+
+    def _announce_resume(self, outcome: ResumeOutcome) -> None:
+        """Say what the resume did (log, status, heartbeat), then carry on."""
+        self._tick()
+        if outcome.kind == RESUMED:
+            self.heartbeat_state = HB_RESUMED
+            running = ", ".join(f"{i['net']}#{i['instance']} {i['marking']}"
+                                for i in outcome.instances) or "no net"
+            self.log_.warning(f"resumed after a crash from {outcome.source}: {running}")
+            for i in outcome.instances:
+                self._publish_own(T_STATUS, self._node_status(
+                    "resumed", i["net"], i["instance"], i["marking"],
+                    f"rebuilt from {outcome.source}", i.get("owner", "")))
+            # Subscriptions of the rebuilt nets, then timers that expired meanwhile fire.
+            self._step(self.engine.advance)
+        else:
+            self.heartbeat_state = SAFE_STATE
+            self.log_.error(f"SAFE STATE after a crash: {outcome.reason}; no net runs until "
+                            "an authorised run request")
+            self._publish_own(T_STATUS, self._node_status(
+                "safe_state", "dispatcher", 0, [], records.clip(outcome.reason)))
+        self._heartbeat()
+        self._publish_snapshot()
+
+    def _node_status(self, event: str, net: str, instance: int, marking: list[str],
+                     detail: str, owner: str = "") -> dict[str, Any]:
+        return {"stamp": records.time_fields(self._t_ns / 1e9), "event": event,
+                "instance": instance, "net": net, "owner": owner, "parent": 0,
+                "marking": list(marking), "transition": "", "cause": "resume",
+                "detail": detail, "bundle_version": self.version}
+
     def _on_effect(self, effect: Effect) -> None:
+        if self.restoring is not None:  # a resume: decided again, not sent again
+            record_effect(self.restoring, effect)
+            return
         try:
             msg = convert.dict_to_msg(effect.type, effect.fields)
             pub = self._publisher(effect.topic, effect.type)
@@ -585,6 +667,13 @@ class Dispatcher:
         self._queue.append(lambda: self._log(effect.topic, effect.type, data))
 
     def _on_status(self, status: Status) -> None:
+        if self.restoring is not None:
+            record_status(self.restoring, status)
+            if status.instance is not None and status.kind == "started":
+                self._versions[status.instance] = self.version
+            elif status.instance is not None and status.kind in ("ended", "killed"):
+                self._versions.pop(status.instance, None)
+            return
         if status.instance is not None:
             if status.kind == "started":
                 self._versions[status.instance] = self.version
@@ -601,6 +690,8 @@ class Dispatcher:
         self._snapshot_due = True
 
     def _on_drop(self, drop: Drop) -> None:
+        if self.restoring is not None:  # reported when it first happened
+            return
         # An impossible value (NaN, infinity, outside its `valid` range): logged, reported.
         self._queue.append(lambda: self._drop(drop.topic, drop.reason))
 
@@ -715,6 +806,10 @@ class Dispatcher:
         stats["qos_incompatible"] = sum(self.qos_incompatible.values())
         if self.gate.dev:  # loud: every monitor sees it
             stats["insecure_dev_mode"] = 1
+        if self.heartbeat_state == SAFE_STATE:  # the latched snapshot tells a late joiner too
+            stats["safe_state"] = 1
+        if self.resume is not None and self.resume.kind == RESUMED:
+            stats["resumed_instances"] = len(self.resume.instances)
         fields = records.snapshot_fields(self.engine.instances(), self._versions, self.version,
                                          self._t_ns / 1e9, stats)
         self._publish_own(T_SNAPSHOT, fields)
