@@ -240,7 +240,8 @@ def test_a_dispatcher_sigkilled_mid_behaviour_and_restarted_comes_back_with_the_
     assert ("started", "crosswalk") in {(e, n) for e, n, _ in logged}
 
     car.mark()
-    second = start_dispatcher(tmp_path, NETS, log2, name="dispatcher2")
+    # resume:=false: the start-fresh path (the default resume is tests/test_failsafe.py's).
+    second = start_dispatcher(tmp_path, NETS, log2, name="dispatcher2", resume=False)
     procs.append(second)
     # Back with the start net only: the selector and the crosswalk died with the old process.
     assert car.running(pred=lambda nets: nets == ["start"]) == ["start"], second.err
