@@ -173,10 +173,23 @@ def test_reasons_and_echoed_names_are_clipped():
 
 
 @pytest.fixture(scope="module")
-def secure(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    """A dispatcher with the session's keys and policy; the start task runs."""
+def secure(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) -> Any:
+    """A dispatcher with the session's keys and policy; the start task runs. Ready when its
+    report publishers have matched our inboxes (a drop is sent only to matched readers)."""
+    for topic, type_ in (("/rulelang/dropped", M + "Dropped"),
+                         ("/rulelang/status", M + "NetStatus"),
+                         ("/rulelang/reload_result", M + "ReloadResult")):
+        inbox(topic, type_)
     work = tmp_path_factory.mktemp("secure")
     disp = start_dispatcher(work, NETS, work / "log", snapshot_period=0.5)
+
+    def matched() -> bool:
+        return all(any(i.node_name == disp.node_name
+                       for i in probe.node.get_publishers_info_by_topic(t))
+                   for t in ("/rulelang/dropped", "/rulelang/status", "/rulelang/reload_result"))
+
+    assert probe.spin_until(matched, 60), disp.err
+    probe.spin_until(lambda: False, 1.0)  # both ends of each match see each other
     yield disp
     disp.stop()
 
