@@ -192,7 +192,8 @@ def test_a_missing_rules_folder_is_a_usage_error_with_exit_code_2(tmp_path: Path
     ["check", "{nope}"], ["diagram", "{nope}", "-o", "{out}"], ["review", "{nope}", "-o", "{out}"],
     ["timeline", "{nope}", "-o", "{out}.png"], ["monitor", "{nope}"],
     ["simulate", "{nope}", "scenarios/stop_intersection.yaml"],
-    ["deploy", "{nope}", "{out}"], ["replay", "{nope}"]],
+    ["deploy", "{nope}", "{out}"], ["replay", "{nope}"],
+    ["drive", "generated_nets", "{nope}", "-o", "{out}"]],
     ids=lambda argv: " ".join(a for a in argv if not a.startswith("{")))
 def test_every_command_names_a_missing_path_the_same_way_and_exits_2(
         tmp_path: Path, argv: list[str], capsys: pytest.CaptureFixture[str],
