@@ -34,10 +34,8 @@ from rulelang.language import ast
 from rulelang.language.parser import parse
 
 RULE_SUFFIX = ".rl"
-START_DELAY = 0.3  # s: the paper's starting sequence, waiting out ROS discovery
 DEFAULT_DEADLINE = 120.0  # s the selector waits for a behaviour's END when it gives none
 END = "END"
-INI = "ini"
 SELECTOR = "selector"
 
 _SCALARS: dict[str, FieldType] = {"bool": BOOL, "int": INT, "float": FLOAT, "string": STRING}
@@ -346,18 +344,17 @@ class _NetBuilder:
     """Lowers one behaviour or task to a net."""
 
     def __init__(self, b: ast.Behaviour, iface: Interface, nets: dict[str, NetSignature],
-                 sink: Sink, source_file: str, start_delay: float) -> None:
+                 sink: Sink, source_file: str) -> None:
         self.b = b
         self.iface = iface
         self.nets = nets
         self.sink = sink
         self.source_file = source_file
-        self.start_delay = start_delay
         self.name = b.name.name
         self.scope = Scope(iface)
         self.lowerer = Lowerer(self.scope, sink)
         self.used_commands: set[str] = set()
-        self.started_timers: set[str] = {INI}
+        self.started_timers: set[str] = set()
         self.awaited_timers: list[ast.Ident] = []
         # Where each timer is started: in the entry of which states, or by a transition.
         self.entry_timers: dict[str, set[str]] = {}
@@ -426,19 +423,17 @@ class _NetBuilder:
         self._check_states(states)
         place_of = {n: nm.place_id(self.name, n) for n in states}
         place_of[END] = nm.place_id(self.name, END)
-        place_of[INI] = nm.place_id(self.name, INI)
-        places = [nm.Place(place_of[INI], INI, initial=True,
-                           entry=(nm.StartTimer(INI, nm.Const(self.start_delay)),),
-                           source=_ref(b.name.span))]
+        # The initial states are marked when the net starts and their entry actions run in
+        # that step: no start delay. (The paper opens every net with a 0.3 s `ini` wait for
+        # ROS discovery; the dispatcher subscribes at load instead, see docs/dispatcher.md.)
+        initial = {s.name.name for s in ([s for s in b.states if s.initial] or b.states[:1])}
+        places: list[nm.Place] = []
         for s in b.states:
             self._entry_of = s.name.name
             places.append(nm.Place(place_of[s.name.name], s.name.name,
+                                   initial=s.name.name in initial,
                                    entry=self.actions(s.entry), source=_ref(s.name.span)))
         self._entry_of = None
-        initial = [s for s in b.states if s.initial] or b.states[:1]
-        self._add_transition(f"{INI}_timeout", (place_of[INI],),
-                             tuple(place_of[s.name.name] for s in initial),
-                             nm.TimeoutTrigger(INI), (), 0, _ref(b.name.span))
         for s in b.states:
             for clause in s.clauses:
                 self.clause((s.name,), clause, place_of)
@@ -461,7 +456,7 @@ class _NetBuilder:
         for timer in self.awaited_timers:
             if timer.name not in self.started_timers:
                 self.sink.add(make("unknown-timer", timer.span, name=timer.name,
-                                   hint=hint_for(timer.name, self.started_timers - {INI},
+                                   hint=hint_for(timer.name, self.started_timers,
                                                  "timers")))
         self._check_timers_running(place_of, places)
         activation = self.activation()
@@ -509,9 +504,6 @@ class _NetBuilder:
         for s in b.states:
             if s.name.name == END:
                 self.sink.add(make("end-is-reserved", s.name.span))
-            elif s.name.name == INI:
-                self.sink.add(make("duplicate-name", s.name.span, what="state", name=INI,
-                                   first="the compiler's starting place"))
             else:
                 _duplicate(("state", s.name.name), s.name.span, first, self.sink)
         if not b.states:
@@ -528,8 +520,8 @@ class _NetBuilder:
             self.timeouts.append((c.trigger.timer, tuple(s.name for s in sources)))
         targets = []
         for t in c.targets:
-            if t.name not in place_of or t.name == INI:
-                self._unknown_state(t, [k for k in place_of if k not in (INI, END)])
+            if t.name not in place_of:
+                self._unknown_state(t, [k for k in place_of if k != END])
             else:
                 targets.append(place_of[t.name])
         src_places = tuple(place_of[s.name] for s in sources if s.name in place_of)
@@ -763,7 +755,7 @@ class _NetBuilder:
                                hint=hint_for(p.after.name, [*states, *self.iface.events],
                                              "states and events")))
         for ident in (p.reach, p.before):
-            if ident.name not in place_of or ident.name == INI:
+            if ident.name not in place_of:
                 self._unknown_state(ident, states)
         if len(self.sink.errors) != before:
             return None
@@ -774,7 +766,7 @@ class _NetBuilder:
     def formula(self, f: ast.StateFormula, states: dict[str, ast.State],
                 place_of: dict[str, str]) -> nm.StateFormula:
         if isinstance(f, ast.SfMarked):
-            if f.state.name not in place_of or f.state.name == INI:
+            if f.state.name not in place_of:
                 self._unknown_state(f.state, states)
             return nm.Marked(place_of.get(f.state.name, f.state.name))
         if isinstance(f, ast.SfNot):
@@ -830,7 +822,7 @@ def input_type(decl: ast.InputDecl, iface: Interface, sink: Sink) -> FieldType:
 # =========================================================================== driver
 
 
-def compile_paths(paths: list[Path], *, start_delay: float = START_DELAY) -> CompileResult:
+def compile_paths(paths: list[Path]) -> CompileResult:
     """Compile every rule file under `paths` (files or folders) into nets + the selector."""
     from rulelang.compiler.selector import build_selector  # the selector stage builds on this one
 
@@ -861,12 +853,11 @@ def compile_paths(paths: list[Path], *, start_delay: float = START_DELAY) -> Com
     nets: list[nm.Net] = []
     for b, loaded in units:
         before = len(sink.errors)
-        net = _NetBuilder(b, iface, signatures, sink, loaded.display, start_delay).build()
+        net = _NetBuilder(b, iface, signatures, sink, loaded.display).build()
         if len(sink.errors) == before:
             nets.append(net)
     if not sink.has_errors and nets:
-        selector = build_selector([n for n in nets if n.activation is not None], iface, sink,
-                                  start_delay)
+        selector = build_selector([n for n in nets if n.activation is not None], iface, sink)
         if selector is not None:
             nets.append(selector)
     result.nets = sorted(nets, key=lambda n: n.name) if not sink.has_errors else []

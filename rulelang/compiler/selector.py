@@ -1,6 +1,5 @@
 """The generated selector net (paper, Figs. 4-5), built from the behaviours' activations.
 
-    ini --(start delay)--> select
     select --(activation of B, priority of B)--> run_B      [run B, start B's deadline]
     run_B  --(end of B)------------------------> select     [back to the default behaviour]
     run_B  --(timeout of B's deadline)---------> select     [kill B, tell the user]
@@ -86,8 +85,7 @@ def _preemptions(b: nm.Net, behaviours: list[nm.Net]) -> list[nm.Transition]:
     return out
 
 
-def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink,
-                   start_delay: float) -> nm.Net | None:
+def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm.Net | None:
     """The selector for `behaviours` (nets with an activation), or None if none has one."""
     if not behaviours:
         return None
@@ -99,18 +97,16 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink,
         return None
     follow = iface.commands[DEFAULT_COMMAND]
     error = iface.commands[ERROR_COMMAND]
-    pid = {n: nm.place_id(NAME, n) for n in ("ini", "select")}
+    pid = {n: nm.place_id(NAME, n) for n in ("select",)}
     places = [
-        nm.Place(pid["ini"], "ini", initial=True,
-                 entry=(nm.StartTimer("ini", nm.Const(start_delay)),)),
-        nm.Place(pid["select"], "select", entry=(
+        # Initially marked: the default behaviour is commanded in the step that starts it.
+        nm.Place(pid["select"], "select", initial=True, entry=(
             nm.SetGlobal(CURRENT, nm.Const(DEFAULT_BEHAVIOUR)),
             nm.Publish(follow.name, follow.topic, follow.type,
                        ((("data",), nm.Ref("param", "default_speed")),)),
         )),
     ]
-    transitions = [nm.Transition(nm.transition_id(NAME, "ini_timeout"), "ini_timeout",
-                                 (pid["ini"],), (pid["select"],), nm.TimeoutTrigger("ini"))]
+    transitions: list[nm.Transition] = []
     params = [nm.Param("default_speed", "float", DEFAULT_SPEED)]
     events: dict[str, nm.EventBinding] = {}
     # Highest priority first, so the selector reads in the order it decides.
