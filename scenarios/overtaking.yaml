@@ -10,8 +10,8 @@ steps:
   # a car ahead at 5 m/s (desired 9, gain 2): the selector starts overtaking
   - {at: 5.0, topic: /event_monitor/front_car_speed, data: {data: 5.0}}
   - expect_marking: {at: 5.0, net: selector, marking: [run_overtaking]}
-  - expect: {at: 5.3, topic: /event_monitor/request, data: {monitor: left_lane, enable: true}}
-  - expect_marking: {at: 5.3, net: overtaking, marking: [evaluate]}
+  - expect: {at: 5.0, topic: /event_monitor/request, data: {monitor: left_lane, enable: true}}
+  - expect_marking: {at: 5.0, net: overtaking, marking: [evaluate]}
   # conditions arrive one by one: the left lane too short first, then long enough
   - {at: 6.0, topic: /map_manager/overtaking_allowed_distance, data: {data: 400.0}}
   - {at: 6.5, topic: /event_monitor/left_lane, data: {clear: true, free_distance: 100.0}}

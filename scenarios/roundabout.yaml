@@ -7,11 +7,11 @@ until: 40
 steps:
   - {at: 0.5, topic: /user_gui/go_to_point, data: {header: {frame_id: map}, pose: {position: {x: 400.0, y: 0.0, z: 0.0}}}}
   - {at: 1.0, topic: /user_gui/start}
-  - expect: {at: 1.3, topic: /local_nav/follow_path, data: {data: 9.0}}
+  - expect: {at: 1.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   # the crosswalk before the roundabout, nobody crossing
   - {at: 6.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 3, distance: 28.0, position: {x: 60.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 6.0, net: selector, marking: [run_crosswalk]}
-  - expect: {at: 6.3, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 3}}
+  - expect: {at: 6.0, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 3}}
   - {at: 7.0, topic: /event_monitor/pedestrian, data: {data: false}}
   - expect_marking: {at: 7.0, net: crosswalk, marking: [follow_path]}
   - {at: 8.0, every: 1.0, until: 11.0, topic: /localization/pose, data: {header: {frame_id: map}, pose: {position: {x: 40.0, y: 0.0, z: 0.0}}}}
@@ -26,7 +26,7 @@ steps:
   # the yield sign at the roundabout entry
   - {at: 16.0, topic: /map_manager/next_element, data: {kind: yield, id: 4, distance: 29.0, position: {x: 90.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 16.0, net: selector, marking: [run_yield]}
-  - expect: {at: 16.3, topic: /event_monitor/request, data: {monitor: merge, enable: true, element_id: 4}}
+  - expect: {at: 16.0, topic: /event_monitor/request, data: {monitor: merge, enable: true, element_id: 4}}
   - {at: 17.0, topic: /event_monitor/merge, data: {data: true}}
   - expect_marking: {at: 17.0, net: yield, marking: [follow_path]}
   - {at: 19.0, topic: /map_manager/next_element, data: {kind: yield, id: 4, distance: 15.0, position: {x: 90.0, y: 0.0, z: 0.0}}}

@@ -6,8 +6,8 @@ steps:
   - {at: 0.5, topic: /user_gui/go_to_point, data: {header: {frame_id: map}, pose: {position: {x: 500.0, y: 0.0, z: 0.0}}}}
   - {at: 1.0, topic: /user_gui/start}
   - {at: 5.0, topic: /map_manager/next_element, data: {kind: roundabout, id: 20, distance: 25.0, position: {x: 80.0, y: 0.0, z: 0.0}}}
-  - expect: {at: 5.3, topic: /local_nav/max_speed, data: {data: 4.0}}
-  - expect: {at: 5.3, topic: /event_monitor/request, data: {monitor: roundabout, enable: true, element_id: 20}}
+  - expect: {at: 5.0, topic: /local_nav/max_speed, data: {data: 4.0}}
+  - expect: {at: 5.0, topic: /event_monitor/request, data: {monitor: roundabout, enable: true, element_id: 20}}
   - {at: 7.0, topic: /map_manager/next_element, data: {kind: roundabout, id: 20, distance: 12.0, position: {x: 80.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 7.0, net: roundabout, marking: [approach]}
   - {at: 8.0, topic: /map_manager/next_element, data: {kind: roundabout, id: 20, distance: 7.5, position: {x: 80.0, y: 0.0, z: 0.0}}}

@@ -21,12 +21,12 @@ steps:
   - expect_marking: {at: 8.0, net: stop, running: false}
   - {at: 10.0, topic: /map_manager/next_element, data: {kind: stop, id: 7, distance: 29.5, position: {x: 100.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 10.0, net: selector, marking: [run_stop]}
-  - expect: {at: 10.3, topic: /event_monitor/request, data: {monitor: merge, enable: true, element_id: 7}}
-  - expect: {at: 10.3, topic: /local_nav/stop_at, data: {element_id: 7, distance: 29.5}}
+  - expect: {at: 10.0, topic: /event_monitor/request, data: {monitor: merge, enable: true, element_id: 7}}
+  - expect: {at: 10.0, topic: /local_nav/stop_at, data: {element_id: 7, distance: 29.5}}
   # approaching: the car still moves
   - {at: 11.0, every: 2.0, until: 21.0, topic: /local_nav/velocity, data: {data: 3.0}}
   - expect_marking: {at: 20.0, net: stop, marking: [stop]}
-  # 22.3: the reaction reports velocity 0 -> a full stop held for 1 s
+  # 22.0: the reaction reports velocity 0 -> a full stop held for 1 s
   - expect_marking: {at: 22.5, net: stop, marking: [wait_for_safety]}
   - expect_marking: {at: 23.4, net: stop, marking: [wait_safe_merge]}
   # a car comes along the other lane: not safe for about 8 s
@@ -44,7 +44,7 @@ steps:
   # the crosswalk at the beginning of the new lane
   - {at: 37.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 8, distance: 25.0, position: {x: 100.0, y: 40.0, z: 0.0}}}
   - expect_marking: {at: 37.0, net: selector, marking: [run_crosswalk]}
-  - expect: {at: 37.3, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 8}}
+  - expect: {at: 37.0, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 8}}
   - {at: 38.0, topic: /event_monitor/pedestrian, data: {data: false}}
   - expect_marking: {at: 38.0, net: crosswalk, marking: [follow_path]}
   - {at: 39.0, topic: /localization/pose, data: {header: {frame_id: map}, pose: {position: {x: 100.0, y: 20.0, z: 0.0}}}}

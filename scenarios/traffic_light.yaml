@@ -13,7 +13,7 @@ steps:
   - {at: 1.0, topic: /user_gui/start}
   # 11: green
   - {at: 5.0, topic: /map_manager/next_element, data: {kind: traffic_light, id: 11, distance: 39.0, position: {x: 100.0, y: 0.0, z: 0.0}}}
-  - expect: {at: 5.3, topic: /event_monitor/request, data: {monitor: traffic_light, enable: true, element_id: 11}}
+  - expect: {at: 5.0, topic: /event_monitor/request, data: {monitor: traffic_light, enable: true, element_id: 11}}
   - {at: 6.0, topic: /event_monitor/traffic_light, data: {element_id: 11, color: green, distance: 30.0}}
   - expect_marking: {at: 6.0, net: traffic_light, marking: [follow_path]}
   - {at: 9.0, topic: /map_manager/element_passed, data: {kind: traffic_light, id: 11, distance: 0.0}}
@@ -54,9 +54,9 @@ steps:
   - expect_marking: {at: 37.0, net: traffic_light, running: false}
   # 15: no reading at all: stop 2 s after watching starts
   - {at: 40.0, topic: /map_manager/next_element, data: {kind: traffic_light, id: 15, distance: 38.0, position: {x: 500.0, y: 0.0, z: 0.0}}}
-  - expect_marking: {at: 42.2, net: traffic_light, marking: [check_traffic_light]}
-  - expect: {at: 42.3, topic: /local_nav/stop_at, data: {element_id: 15, distance: 38.0}}
-  - expect_marking: {at: 42.3, net: traffic_light, marking: [stop]}
+  - expect_marking: {at: 41.9, net: traffic_light, marking: [check_traffic_light]}
+  - expect: {at: 42.0, topic: /local_nav/stop_at, data: {element_id: 15, distance: 38.0}}
+  - expect_marking: {at: 42.0, net: traffic_light, marking: [stop]}
   - {at: 45.0, topic: /event_monitor/traffic_light, data: {element_id: 15, color: green, distance: 1.0}}
   - expect: {at: 45.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   - {at: 47.0, topic: /map_manager/element_passed, data: {kind: traffic_light, id: 15, distance: 0.0}}

@@ -139,7 +139,7 @@ class Proc:
 # `deployer` and `test` may reload.
 CLIENTS: dict[str, tuple[int, dict[str, Any]]] = {
     "test": (3, {"reload": True}), "intruder": (1, {}), "late": (0, {}), "count": (0, {}),
-    "qos": (0, {}),
+    "qos": (0, {}), "early": (0, {}),
     "gui": (10, {}), "deployer": (0, {"reload": True}),
     "admin": (100, {"run": ["*", "start", "selector"], "kill": ["*", "start", "selector"]}),
 }

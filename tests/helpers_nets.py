@@ -75,7 +75,8 @@ def trans(name: str, src: str | list[str], dst: str | list[str], trigger: Trigge
 
 
 def ini(first: str) -> list[dict[str, Any]]:
-    """The compiler's starting sequence: ini --(timer "ini", 0.3 s)--> first."""
+    """A 0.3 s starting sequence, as the paper opens every net (the compiler no longer adds
+    one: engine tests use it as a plain timer): ini --(timer "ini", 0.3 s)--> first."""
     return [place("ini", StartTimer("ini", Const(0.3)), initial=True),
             trans("ini_timeout", "ini", first, TimeoutTrigger("ini"))]
 

@@ -59,19 +59,23 @@ def test_the_seven_behaviours_and_the_selector_are_compiled(shipped: CompileResu
     assert {n.name for n in shipped.nets if n.forever} == {"start", "selector"}
 
 
-def test_every_net_begins_with_the_starting_sequence(shipped: CompileResult) -> None:
+def test_every_net_starts_in_its_initial_states_with_no_start_delay(
+        shipped: CompileResult) -> None:
+    """No `ini` wait (issue 11): the initial states are marked, and their entry actions run,
+    in the step that starts the net."""
+    first = {"crosswalk": "watch_for_pedestrians", "stop": "stop", "yield": "check_merge",
+             "traffic_light": "check_traffic_light", "roundabout": "approach",
+             "overtaking": "evaluate", "start": "wait", "selector": "select"}
     for net in shipped.nets:
-        (ini,) = net.initial_places
-        assert ini.name == "ini"
-        assert ini.entry == (nm.StartTimer("ini", nm.Const(0.3)),)
-        first = next(t for t in net.transitions if t.inputs == (ini.id,))
-        assert first.trigger == nm.TimeoutTrigger("ini")
+        assert [p.name for p in net.initial_places] == [first[net.name]]
+        assert all(p.name != "ini" for p in net.places)
+        assert all(not isinstance(t.trigger, nm.TimeoutTrigger) or t.trigger.timer != "ini"
+                   for t in net.transitions)
 
 
 def test_the_crosswalk_net_is_the_papers_figure_6(shipped: CompileResult) -> None:
     net = _net(shipped, "crosswalk")
     assert structure(net) == {
-        "ini_timeout": (["ini"], ["watch_for_pedestrians"], "timeout ini"),
         "watch_for_pedestrians_no_pedestrian": (["watch_for_pedestrians"], ["follow_path"],
                                                 "on no_pedestrian"),
         "watch_for_pedestrians_pedestrian": (["watch_for_pedestrians"], ["stop"],
@@ -103,7 +107,6 @@ def test_the_stop_net_holds_a_full_stop_before_checking_the_merge(
         shipped: CompileResult) -> None:
     net = _net(shipped, "stop")
     assert structure(net) == {
-        "ini_timeout": (["ini"], ["stop"], "timeout ini"),
         "stopped": (["stop"], ["wait_for_safety"], "on velocity when"),
         "rolled": (["wait_for_safety"], ["stop"], "on velocity when"),
         "wait_for_safety_timeout_safety": (["wait_for_safety"], ["wait_safe_merge"],
@@ -125,7 +128,6 @@ def test_the_stop_net_holds_a_full_stop_before_checking_the_merge(
 def test_the_yield_net_stops_only_while_merging_is_unsafe(shipped: CompileResult) -> None:
     net = _net(shipped, "yield")
     assert structure(net) == {
-        "ini_timeout": (["ini"], ["check_merge"], "timeout ini"),
         "check_merge_safe_merge": (["check_merge"], ["follow_path"], "on safe_merge"),
         "check_merge_not_safe_merge": (["check_merge"], ["stop"], "on not_safe_merge"),
         "check_merge_timeout_confirm": (["check_merge"], ["stop"], "timeout confirm"),
@@ -145,7 +147,6 @@ def test_the_traffic_light_net_stops_unless_green_or_committed_on_amber(
         shipped: CompileResult) -> None:
     net = _net(shipped, "traffic_light")
     assert structure(net) == {
-        "ini_timeout": (["ini"], ["check_traffic_light"], "timeout ini"),
         # every reading is matched to this light (`about element_id`): all guarded
         "red": (["check_traffic_light"], ["stop"], "on red_light when"),
         "unknown": (["check_traffic_light"], ["stop"], "on unknown_light when"),
@@ -184,7 +185,6 @@ def test_the_traffic_light_net_stops_unless_green_or_committed_on_amber(
 def test_the_roundabout_net_yields_to_circulating_traffic(shipped: CompileResult) -> None:
     net = _net(shipped, "roundabout")
     assert structure(net) == {
-        "ini_timeout": (["ini"], ["approach"], "timeout ini"),
         "near_line": (["approach"], ["yield_entry"], "on next_element when"),
         "yield_entry_safe_merge": (["yield_entry"], ["enter"], "on safe_merge"),
         "yield_entry_not_safe_merge": (["yield_entry"], ["wait_gap"], "on not_safe_merge"),
@@ -202,7 +202,6 @@ def test_the_roundabout_net_yields_to_circulating_traffic(shipped: CompileResult
 def test_the_overtaking_net_is_the_papers_figure_9(shipped: CompileResult) -> None:
     net = _net(shipped, "overtaking")
     assert structure(net) == {
-        "ini_timeout": (["ini"], ["evaluate"], "timeout ini"),
         "conditions_met": (["evaluate"], ["switch_left"], "immediately when"),
         "not_slower": (["evaluate"], ["END"], "on front_car when"),
         "gave_up": (["evaluate"], ["END"], "timeout give_up"),

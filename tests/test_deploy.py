@@ -219,8 +219,6 @@ def test_a_deploy_reaches_a_running_dispatcher_and_a_broken_one_is_refused(
         started = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk",
                               60, since)
         assert started is not None, disp.err
-        assert status.wait(lambda m: m["instance"] == started["instance"] and
-                           m["transition"] == "ini_timeout", 60, since)
         send("/event_monitor/pedestrian", {"data": False})
         assert status.wait(lambda m: m["instance"] == started["instance"] and
                            m["marking"] == ["follow_path"], 60, since)

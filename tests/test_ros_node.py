@@ -154,34 +154,35 @@ def test_a_duration_overridden_to_zero_stops_the_start_naming_it(tmp_path):
 
 @pytest.mark.ros
 def test_the_nets_timers_run_on_the_node_clock_so_use_sim_time_works(tmp_path, probe, inbox):
+    """The crosswalk's confirmation timer (2 s, started as it starts) on /clock."""
     status = inbox("/rulelang/status", M + "NetStatus")
     snapshots = inbox("/rulelang/snapshot", M + "Snapshot")
     s0, n0 = status.mark(), snapshots.mark()
-    disp = start_dispatcher(tmp_path, NETS, None, use_sim_time=True)
+    disp = start_dispatcher(tmp_path, NETS, None, use_sim_time=True, start="crosswalk")
     try:
         probe.publish_clock(0.0)
-        first = snapshots.wait(lambda m: any(i["net"] == "start" for i in m["instances"]), 60,
-                               n0)
+        first = snapshots.wait(lambda m: any(i["net"] == "crosswalk" for i in m["instances"]),
+                               60, n0)
         assert first is not None
         assert probe.wait_matched("/clock", 60)
 
-        def start_marking() -> list[str]:
+        def marking() -> list[str]:
             snaps = [m for m in snapshots.items[n0:] if m["instances"]]
             return snaps[-1]["instances"][0]["marking"] if snaps else []
 
-        # Wall time passes, /clock stays below the 0.3 s of the ini timer: nothing fires.
-        for t in (0.1, 0.2, 0.29):
+        confirm = "watch_for_pedestrians_timeout_confirm"
+        # Wall time passes, /clock stays below the 2 s of the confirm timer: nothing fires.
+        for t in (0.5, 1.5, 1.99):
             probe.publish_clock(t)
             probe.spin_until(lambda: False, 0.5)
-        assert start_marking() == ["ini"]
-        assert not any(m["transition"] == "ini_timeout" and m["net"] == "start"
-                       for m in status.items[s0:])
-        # /clock passes 0.3 s: the timer expires at once.
-        probe.publish_clock(0.31)
-        fired = status.wait(lambda m: m["transition"] == "ini_timeout"
-                            and m["net"] == "start", 30, s0)
-        assert fired is not None and fired["stamp"]["sec"] == 0
-        assert 0.3 <= fired["stamp"]["nanosec"] / 1e9 <= 0.31
+        assert marking() == ["watch_for_pedestrians"]
+        assert not any(m["transition"] == confirm for m in status.items[s0:])
+        # /clock passes 2 s: the timer expires at once.
+        probe.publish_clock(2.01)
+        fired = status.wait(lambda m: m["transition"] == confirm and m["net"] == "crosswalk",
+                            30, s0)
+        assert fired is not None and fired["stamp"]["sec"] == 2
+        assert fired["stamp"]["nanosec"] / 1e9 <= 0.01
     finally:
         disp.stop()
 
@@ -244,6 +245,34 @@ def test_every_topic_of_the_bundle_is_subscribed_at_load_and_stays_while_nets_co
 
 
 @pytest.mark.ros
+def test_a_report_right_after_a_behaviour_starts_is_acted_on_in_its_first_state(
+        idle_dispatcher, probe, inbox):
+    """Issue 11, point 10: no start delay and nothing lost to discovery. The module's
+    publisher is matched before any net runs (the dispatcher subscribed at load); a pedestrian
+    reported the moment the crosswalk has started stops the car from its very first state."""
+    status = inbox("/rulelang/status", M + "NetStatus")
+    stops = inbox("/local_nav/stop_at", M + "StopAt")
+    s0, c0 = status.mark(), stops.mark()
+    pedestrian = probe.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool")
+    assert probe.wait_matched("/event_monitor/pedestrian", 30)  # no net runs yet
+    run = probe.publisher("/rulelang/run", M + "RunRequest")
+    assert probe.wait_matched("/rulelang/run")
+    run(sign("/rulelang/run", {"net": "crosswalk", "args_json": json.dumps({"element": ELEMENT})},
+             "early"))
+    started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "early", 30, s0)
+    assert started is not None and started["marking"] == ["watch_for_pedestrians"]
+    pedestrian({"data": True})  # at once: no wait for anything
+    fired = status.wait(lambda m: m["instance"] == started["instance"]
+                        and m["transition"] == "watch_for_pedestrians_pedestrian", 30, s0)
+    assert fired is not None and fired["marking"] == ["stop"]
+    stop = stops.wait(lambda m: m["element_id"] == ELEMENT["id"], 30, c0)
+    assert stop is not None
+    probe.publisher("/rulelang/kill", M + "KillRequest")(
+        sign("/rulelang/kill", {"net": "crosswalk"}, "early"))
+    assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "early", 30, s0)
+
+
+@pytest.mark.ros
 def test_a_late_joiner_gets_the_snapshot_of_the_running_nets(idle_dispatcher, probe, inbox):
     status = inbox("/rulelang/status", M + "NetStatus")
     s0 = status.mark()
@@ -253,8 +282,6 @@ def test_a_late_joiner_gets_the_snapshot_of_the_running_nets(idle_dispatcher, pr
              "late"))
     started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "late", 30, s0)
     assert started is not None
-    assert status.wait(lambda m: m["instance"] == started["instance"]
-                       and m["transition"] == "ini_timeout", 30, s0)
     # A monitor that joins now (a new latched subscription) still learns what runs.
     late: list[dict[str, Any]] = []
     probe.subscribe("/rulelang/snapshot", M + "Snapshot", late.append, latched=True)
@@ -337,8 +364,6 @@ def test_the_snapshot_carries_the_engines_counters_of_what_it_heard(
              "count"))
     started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "count", 30, s0)
     assert started is not None
-    assert status.wait(lambda m: m["instance"] == started["instance"]
-                       and m["transition"] == "ini_timeout", 30, s0)
 
     def heard() -> int:
         snaps = [json.loads(m["stats_json"]) for m in snapshots.items if m["stats_json"]]

@@ -34,8 +34,6 @@ def crosswalk(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) 
              "qos"))
     started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "qos", 30, s0)
     assert started is not None
-    assert status.wait(lambda m: m["instance"] == started["instance"]
-                       and m["transition"] == "ini_timeout", 30, s0)
     pedestrian = probe.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool")
     assert probe.wait_matched("/event_monitor/pedestrian", 30)
     pedestrian({"data": False})

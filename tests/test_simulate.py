@@ -94,7 +94,7 @@ def test_reactions_play_the_car_and_are_marked_in_the_trace(bundle: Bundle) -> N
     result = play(bundle, str(ROOT / "scenarios" / "stop_intersection.yaml"))
     reacted = [r for r in result.records if r["kind"] == "message" and r["origin"] == "reaction"]
     assert [(r["t"], r["topic"], r["data"]) for r in reacted] == [
-        (pytest.approx(22.3), "/local_nav/velocity", {"data": 0.0})]
+        (pytest.approx(22.0), "/local_nav/velocity", {"data": 0.0})]
 
 
 def test_the_simulation_is_deterministic(bundle: Bundle) -> None:
@@ -331,10 +331,10 @@ def test_amber_with_exactly_the_room_to_stop_stops(bundle: Bundle, past: bool) -
     room = speed * speed / (2.0 * default(bundle, "traffic_light", "comfortable_decel"))
     result = drive(bundle, element("traffic_light", 35.0),
                    {"at": 4.0, "topic": "/local_nav/velocity", "data": {"data": speed}},
-                   {"at": 5.0, "topic": "/event_monitor/traffic_light",
+                   {"at": 4.5, "topic": "/event_monitor/traffic_light",
                     "data": {"element_id": 9, "color": "amber",
                              "distance": room - (EPS_M if past else 0.0)}},
-                   marked("traffic_light", 5.0, "follow_path" if past else "stop"))
+                   marked("traffic_light", 4.5, "follow_path" if past else "stop"))
     assert result.passed, result.failures
 
 

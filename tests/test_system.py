@@ -61,8 +61,9 @@ def test_a_stop_button_that_leaves_the_selector_running_is_a_counterexample_acro
     assert stop.severity == "error" and stop.span is not None
     assert stop.span.file.endswith("car.rl")
     assert stop.witness is not None
-    assert {w.split("/")[0] for w in stop.witness} == {"start", "selector"}
-    assert stop.witness[-1] == "selector/ini_timeout"  # the selector goes on: follow_path
+    assert {"start", "selector"} <= {w.split("/")[0] for w in stop.witness}
+    # The selector goes on: a behaviour ends and `select` sends follow_path again.
+    assert stop.witness[-1].startswith("selector/") and stop.witness[-1].endswith("_ended")
     assert any("message stop_button" in n for n in stop.notes)
     # Pressing start again runs a second selector beside the first.
     assert "one_run_at_a_time" in by_name

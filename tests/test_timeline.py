@@ -50,13 +50,13 @@ def _segments(run: timeline.Run, nets: list[Net], net: str) -> list[tuple[float,
 def test_a_trace_gives_each_nets_states_over_time(trace: Path, nets: list[Net]) -> None:
     run = timeline.read_run(trace, nets)
     assert run.name == "short stop"
-    assert _segments(run, nets, "start") == [(0.0, "ini"), (0.3, "wait"), (1.0, "wait_start"),
+    assert _segments(run, nets, "start") == [(0.0, "wait"), (1.0, "wait_start"),
                                              (2.0, "run_start")]
-    assert _segments(run, nets, "selector") == [(2.0, "ini"), (2.3, "select"),
-                                                (4.0, "run_stop"), (14.0, "select")]
+    assert _segments(run, nets, "selector") == [(2.0, "select"), (4.0, "run_stop"),
+                                                (14.0, "select")]
     stop = _segments(run, nets, "stop")
     assert [label for _, label in stop] == [
-        "ini", "stop", "wait_for_safety", "wait_safe_merge", "follow_path"]
+        "stop", "wait_for_safety", "wait_safe_merge", "follow_path"]
     tl = timeline.build_timeline(run, nets)
     assert [s.end for s in tl.segments if s.net == "stop"][-1] == "ended"
     assert tl.nets == ["stop", "selector", "start"]  # behaviours above the selector and start
