@@ -27,6 +27,7 @@ paper measured 47 ms on average for RoboGraph's reaction on an i7 (with a 40 ms 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import platform
@@ -136,9 +137,19 @@ class Path_:
         self.samples: list[float] = []
         self.lost = 0
 
+    def twin(self, name: str) -> Path_:
+        """The same endpoints, its own samples (the same path timed in other conditions)."""
+        other = copy.copy(self)
+        other.name, other.samples, other.lost = name, [], 0
+        return other
+
 
 NETS = ROOT / "generated_nets"
 HOLD = 0.02  # s: the stop behaviour's full-stop hold in this run (a deployment parameter)
+# s of quiet before each activation (and before its relay sample): a stop sign is not
+# reported within a millisecond of the previous element's END, whose status and log records
+# the dispatcher writes after its commands went out.
+PAUSE = 0.02
 ELEMENT_AT = {"x": 100.0, "y": 0.0, "z": 0.0}
 
 
@@ -186,7 +197,12 @@ class Behaviour:
         self.follow.clear()
         return ok
 
-    def cycle(self, node: Node, eid: int) -> None:
+    def cycle(self, node: Node, eid: int, relay: Path_, seq: int) -> None:
+        """One activation, timed from an idle dispatcher: PAUSE after the previous cycle
+        (whose records it is still writing), and the relay timed after the same pause."""
+        spin_until(node, lambda: False, PAUSE)
+        measure(node, relay, seq)
+        spin_until(node, lambda: False, PAUSE)
         self.follow.clear()
         sent = time.perf_counter_ns()
         self.element.publish(self._msg(eid, 20.0))
@@ -301,9 +317,13 @@ def main() -> int:
                 p.samples.clear()
                 p.lost = 0
             eid = 0
+            relay_idle = paths[2].twin("relay_after_pause")
             for _ in range(10):
                 eid += 1
-                behaviour.cycle(node, eid)
+                seq += 1
+                behaviour.cycle(node, eid, relay_idle, seq)
+            relay_idle.samples.clear()
+            relay_idle.lost = 0
             behaviour.first.clear()
             behaviour.stops.clear()
             behaviour.lost = 0
@@ -319,7 +339,8 @@ def main() -> int:
                 share = round(args.cycles * done / args.events) - cycles
                 for _ in range(share):
                     eid += 1
-                    behaviour.cycle(node, eid)
+                    seq += 1
+                    behaviour.cycle(node, eid, relay_idle, seq)
                 cycles += share
         finally:
             node.destroy_node()
@@ -332,14 +353,16 @@ def main() -> int:
                     proc.wait(15)
                 except subprocess.TimeoutExpired:
                     os.killpg(proc.pid, signal.SIGKILL)
-    figures = {p.name: {**summary(p.samples), "lost": p.lost} for p in paths}
+    figures = {p.name: {**summary(p.samples), "lost": p.lost} for p in (*paths, relay_idle)}
     figures["behaviour_first_command"] = {**summary(behaviour.first), "lost": behaviour.lost}
     figures["behaviour_stop_at"] = {**summary(behaviour.stops), "lost": behaviour.lost}
     relay = figures["relay"]
 
-    def ratio(name: str) -> dict[str, float]:
-        return {k: round(figures[name][f"{k}_ms"] / relay[f"{k}_ms"], 3)
+    def ratio(name: str, base: dict[str, Any] = relay) -> dict[str, float]:
+        return {k: round(figures[name][f"{k}_ms"] / base[f"{k}_ms"], 3)
                 for k in ("p50", "p99", "mean")}
+
+    paused = figures["relay_after_pause"]
 
     print(json.dumps({
         "benchmark": "ros_reaction_latency",
@@ -351,10 +374,14 @@ def main() -> int:
         "paths": figures,
         "ratio_to_relay": {name: ratio(name) for name in (
             "dispatcher", "dispatcher_nolog", "behaviour_first_command", "behaviour_stop_at")},
+        # The activations come after a pause: compared with the relay after the same pause.
+        "ratio_to_relay_after_pause": {name: ratio(name, paused) for name in (
+            "behaviour_first_command", "behaviour_stop_at")},
         "goals": {"echo: dispatcher p50 within 1.5x of the relay":
                   ratio("dispatcher")["p50"] <= 1.5,
-                  "activation -> the behaviour's first command, p50 within 2x of the relay":
-                  ratio("behaviour_first_command")["p50"] <= 2.0},
+                  "activation -> the behaviour's first command, p50 within 2x of the relay "
+                  "(after the same pause)":
+                  ratio("behaviour_first_command", paused)["p50"] <= 2.0},
         "behaviour": {"nets": str(NETS.relative_to(ROOT)), "net": "stop", "cycles":
                       len(behaviour.first) + behaviour.lost, "hold_time_s": HOLD,
                       "activation": "next_element kind=stop distance=20 m"},
