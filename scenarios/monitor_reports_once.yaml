@@ -13,12 +13,12 @@ steps:
   - {at: 0.5, topic: /user_gui/go_to_point, data: {header: {frame_id: map}, pose: {position: {x: 900.0, y: 0.0, z: 0.0}}}}
   - {at: 1.0, topic: /user_gui/start}
   - {at: 5.0, topic: /map_manager/next_element, data: {kind: stop, id: 41, distance: 20.0, position: {x: 100.0, y: 0.0, z: 0.0}}}
-  # 7.3: stopped; the hold lasts 1 s; the monitor reports "safe" once, during the hold
+  # 7.0: stopped; the hold lasts 1 s; the monitor reports "safe" once, during the hold
   - expect_marking: {at: 7.4, net: stop, marking: [wait_for_safety]}
   - {at: 7.8, topic: /event_monitor/merge, data: {data: true}}
   - expect_marking: {at: 7.9, net: stop, marking: [wait_for_safety]}
-  - expect: {at: 8.3, topic: /local_nav/follow_path, data: {data: 3.0}}
-  - expect_marking: {at: 8.3, net: stop, marking: [follow_path]}
+  - expect: {at: 8.0, topic: /local_nav/follow_path, data: {data: 3.0}}
+  - expect_marking: {at: 8.0, net: stop, marking: [follow_path]}
   - {at: 12.0, topic: /map_manager/element_passed, data: {kind: stop, id: 41, distance: 0.0}}
   - expect_marking: {at: 12.0, net: selector, marking: [select]}
   # the roundabout: one "not safe" on the approach, nothing more until a gap

@@ -9,15 +9,15 @@ steps:
   - {at: 0.5, topic: /user_gui/go_to_point, data: {header: {frame_id: map}, pose: {position: {x: 900.0, y: 0.0, z: 0.0}}}}
   - {at: 1.0, topic: /user_gui/start}
   - {at: 5.0, topic: /map_manager/next_element, data: {kind: traffic_light, id: 31, distance: 39.0, position: {x: 100.0, y: 0.0, z: 0.0}}}
-  - expect_marking: {at: 5.3, net: traffic_light, marking: [check_traffic_light]}
+  - expect_marking: {at: 5.0, net: traffic_light, marking: [check_traffic_light]}
   # green for the light after this one: not ours
   - {at: 5.5, topic: /event_monitor/traffic_light, data: {element_id: 32, color: green, distance: 80.0}}
   - expect_marking: {at: 5.5, net: traffic_light, marking: [check_traffic_light]}
-  - expect_none: {from: 5.0, to: 7.2, topic: /local_nav/follow_path}
+  - expect_none: {from: 5.0, to: 6.9, topic: /local_nav/follow_path}
   # no reading of light 31 within 2 s: stop, at the latest distance the map reported
   - {at: 6.0, topic: /map_manager/next_element, data: {kind: traffic_light, id: 31, distance: 30.0, position: {x: 100.0, y: 0.0, z: 0.0}}}
-  - expect: {at: 7.3, topic: /local_nav/stop_at, data: {element_id: 31, distance: 30.0}}
-  - expect_marking: {at: 7.3, net: traffic_light, marking: [stop]}
+  - expect: {at: 7.0, topic: /local_nav/stop_at, data: {element_id: 31, distance: 30.0}}
+  - expect_marking: {at: 7.0, net: traffic_light, marking: [stop]}
   - {at: 8.0, topic: /event_monitor/traffic_light, data: {element_id: 32, color: green, distance: 70.0}}
   - expect_marking: {at: 8.0, net: traffic_light, marking: [stop]}
   # another element passed: the light stays

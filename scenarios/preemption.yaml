@@ -13,14 +13,14 @@ steps:
   - {at: 1.0, topic: /user_gui/start}
   - {at: 5.0, topic: /event_monitor/front_car_speed, data: {data: 5.0}}
   - expect_marking: {at: 5.0, net: selector, marking: [run_overtaking]}
-  - expect_marking: {at: 5.3, net: overtaking, marking: [evaluate]}
+  - expect_marking: {at: 5.0, net: overtaking, marking: [evaluate]}
   # a traffic light within 40 m while overtaking only waits for its conditions
   - {at: 8.0, topic: /map_manager/next_element, data: {kind: traffic_light, id: 21, distance: 35.0, position: {x: 300.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 8.0, net: selector, marking: [run_traffic_light]}
   - expect_marking: {at: 8.0, net: overtaking, running: false}
   - expect: {at: 8.0, topic: /event_monitor/request, data: {monitor: left_lane, enable: false}}
   - expect_none: {from: 5.0, to: 10.9, topic: /local_nav/follow_path}
-  - expect: {at: 8.3, topic: /event_monitor/request, data: {monitor: traffic_light, enable: true, element_id: 21}}
+  - expect: {at: 8.0, topic: /event_monitor/request, data: {monitor: traffic_light, enable: true, element_id: 21}}
   - {at: 9.0, topic: /event_monitor/traffic_light, data: {element_id: 21, color: red, distance: 30.0}}
   - expect: {at: 9.0, topic: /local_nav/stop_at, data: {element_id: 21}}
   - {at: 11.0, topic: /event_monitor/traffic_light, data: {element_id: 21, color: green, distance: 2.0}}

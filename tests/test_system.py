@@ -62,8 +62,10 @@ def test_a_stop_button_that_leaves_the_selector_running_is_a_counterexample_acro
     assert stop.span.file.endswith("car.rl")
     assert stop.witness is not None
     assert {"start", "selector"} <= {w.split("/")[0] for w in stop.witness}
-    # The selector goes on: a behaviour ends and `select` sends follow_path again.
-    assert stop.witness[-1].startswith("selector/") and stop.witness[-1].endswith("_ended")
+    # The selector goes on: it leaves a behaviour (ended, or killed on its deadline) and
+    # `select` sends follow_path again.
+    assert stop.witness[-1].startswith("selector/")
+    assert "'selector' sends 'follow_path'" in stop.message
     assert any("message stop_button" in n for n in stop.notes)
     # Pressing start again runs a second selector beside the first.
     assert "one_run_at_a_time" in by_name

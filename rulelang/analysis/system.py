@@ -523,6 +523,12 @@ class _Work:
             parent.children.append(inst)
         self.labels.append(("started", net))
         self._freshly_enabled(inst, 0)
+        # As in the engine, a latest value lives only while a running net binds its event:
+        # at its start a net's `current` transition can find one only if another running
+        # instance binds that event already (nets start in their first state, no delay).
+        held = {e.name for i in self.insts if i.alive and i is not inst
+                for e in self.s.nets[i.net].net.events}
+        inst.fresh = [ti for ti in inst.fresh if sn.trans[ti].event in held]
         for p_i in range(len(sn.entry)):
             if sn.initial >> p_i & 1:
                 self.entry(inst, p_i)
