@@ -255,15 +255,28 @@ def start(argv: list[str], ready: str, tmp: Path, name: str) -> subprocess.Popen
     return proc
 
 
-def signed_bundle(nets: Path, tmp: Path) -> tuple[Path, Path]:
+def signed_bundle(nets: Path, tmp: Path, name: str = "car",
+                  params: Path | None = None) -> tuple[Path, Path]:
     """The nets deployed as a bundle signed with a key made for this run (the dispatcher
     runs as on a car, not in development mode); the target and the public key file."""
     from dispatcher.deploy.bundle import deploy
     from dispatcher.deploy.signing import generate, load_private
 
-    generate(tmp / "bench.key", tmp / "bench.pub")
-    deploy(nets, tmp / "car", key=load_private(tmp / "bench.key"))
-    return tmp / "car", tmp / "bench.pub"
+    if not (tmp / "bench.key").exists():
+        generate(tmp / "bench.key", tmp / "bench.pub")
+    deploy(nets, tmp / name, params, key=load_private(tmp / "bench.key"))
+    return tmp / name, tmp / "bench.pub"
+
+
+def stop(procs: list[subprocess.Popen[str]]) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+    for proc in procs:
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
 
 
 def main() -> int:
@@ -279,23 +292,31 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench-ros-") as t:
         tmp = Path(t)
         nets, trusted = signed_bundle(write_nets(tmp), tmp)
-        procs = [
-            start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
+        shipped, _ = signed_bundle(NETS, tmp, "behaviour_car", write_params(tmp))
+        procs: list[subprocess.Popen[str]] = []
+        launch = [
+            lambda: start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
                    "-p", f"trusted_keys:={trusted}",
                    "-p", f"log:={tmp / 'log'}", "-r", "__node:=rulelang_dispatcher"],
                   "running bundle", tmp, "dispatcher"),
-            start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
+            lambda: start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={nets}",
                    "-p", f"trusted_keys:={trusted}",
                    "-p", "log:=none", "-r", "/bench/dispatcher/in:=/bench/nolog/in",
                    "-r", "/bench/dispatcher/out:=/bench/nolog/out",
                    "-r", "__node:=rulelang_dispatcher_nolog"], "running bundle", tmp, "nolog"),
-            start([sys.executable, "-c", RELAY], "relay up", tmp, "relay"),
-            start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={NETS}",
-                   "-p", "start:=selector", "-p", f"params:={write_params(tmp)}",
+            lambda: start([sys.executable, "-c", RELAY], "relay up", tmp, "relay"),
+            lambda: start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={shipped}",
+                   "-p", f"trusted_keys:={trusted}", "-p", "start:=selector",
                    "-p", f"log:={tmp / 'behaviour_log'}",
                    "-r", "__node:=rulelang_dispatcher_behaviour"],
                   "running bundle", tmp, "behaviour"),
         ]
+        try:
+            for make in launch:
+                procs.append(make())
+        except SystemExit:
+            stop(procs)  # what started must not outlive a failed start
+            raise
         rclpy.init()
         node = Node("bench_module")
         paths = [Path_(node, "dispatcher", "/bench/dispatcher"),
@@ -345,14 +366,7 @@ def main() -> int:
         finally:
             node.destroy_node()
             rclpy.try_shutdown()
-            for proc in procs:
-                if proc.poll() is None:
-                    os.killpg(proc.pid, signal.SIGINT)
-            for proc in procs:
-                try:
-                    proc.wait(15)
-                except subprocess.TimeoutExpired:
-                    os.killpg(proc.pid, signal.SIGKILL)
+            stop(procs)
     figures = {p.name: {**summary(p.samples), "lost": p.lost} for p in (*paths, relay_idle)}
     figures["behaviour_first_command"] = {**summary(behaviour.first), "lost": behaviour.lost}
     figures["behaviour_stop_at"] = {**summary(behaviour.stops), "lost": behaviour.lost}
