@@ -288,6 +288,8 @@ def test_stepping_through_a_recorded_log_in_chromium_moves_the_marking(
     page.goto(server + "/")
     page.wait_for_selector("body[data-step='0']")
     changes = _changes_in(records)
+    waiting = next(k for k, rec in enumerate(changes, start=1)
+                   if rec["net"] == "stop" and rec.get("marking") == ["wait_safe_merge"])
     for k, rec in enumerate(changes, start=1):
         page.click("#forward")
         page.wait_for_selector(f"body[data-step='{k}']")
@@ -297,7 +299,7 @@ def test_stepping_through_a_recorded_log_in_chromium_moves_the_marking(
         # the page shows the net that changed, with exactly the places the log says
         assert page.locator(f'[id="tab-{rec["net"]}"].active').count() == 1
         assert _marked(page, rec["net"]) == [f"{rec['net']}.p.{m}" for m in rec["marking"]]
-        if k == 12:  # the stop net waits for a safe merge: show it, as in the paper
+        if k == waiting:  # the stop net waits for a safe merge: show it, as in the paper
             ARTIFACTS.mkdir(exist_ok=True)
             page.screenshot(path=str(ARTIFACTS / "monitor-playback.png"))
             assert page.locator('[id="panel-stop"] g.transition.enabled').count() >= 1
