@@ -15,6 +15,8 @@ Measured in the same run, each in its own process, DDS on loopback:
     Each cycle then drives the behaviour to its END (stopped, the hold — shortened by a
     deployment parameter — a safe merge, the line passed, the selector's default again)
     before the next report, with a new element id;
+  - `dispatcher_noparams`: the dispatcher with its log but `--no-parameter-services` (what
+    the parameter services `ros2 param` uses cost: `parameter_services_cost`, in ms);
   - `relay`: a minimal rclpy node that only republishes what it receives: the floor of this
     transport (two DDS hops and two Python callbacks).
 Events go one at a time (the next after the answer), in blocks of `--block` that alternate
@@ -304,6 +306,14 @@ def main() -> int:
                    "-p", "log:=none", "-r", "/bench/dispatcher/in:=/bench/nolog/in",
                    "-r", "/bench/dispatcher/out:=/bench/nolog/out",
                    "-r", "__node:=rulelang_dispatcher_nolog"], "running bundle", tmp, "nolog"),
+            # Without the six parameter services (what `ros2 param` needs): their cost.
+            lambda: start([str(bin_dir / "rulelang-dispatcher"), "--no-parameter-services",
+                   "--ros-args", "-p", f"nets:={nets}", "-p", f"trusted_keys:={trusted}",
+                   "-p", f"log:={tmp / 'log_np'}",
+                   "-r", "/bench/dispatcher/in:=/bench/noparams/in",
+                   "-r", "/bench/dispatcher/out:=/bench/noparams/out",
+                   "-r", "__node:=rulelang_dispatcher_noparams"], "running bundle", tmp,
+                  "noparams"),
             lambda: start([sys.executable, "-c", RELAY], "relay up", tmp, "relay"),
             lambda: start([str(bin_dir / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={shipped}",
                    "-p", f"trusted_keys:={trusted}", "-p", "start:=selector",
@@ -321,6 +331,7 @@ def main() -> int:
         node = Node("bench_module")
         paths = [Path_(node, "dispatcher", "/bench/dispatcher"),
                  Path_(node, "dispatcher_nolog", "/bench/nolog"),
+                 Path_(node, "dispatcher_noparams", "/bench/noparams"),
                  Path_(node, "relay", "/bench/relay")]
         behaviour = Behaviour(node)
         try:
@@ -387,7 +398,14 @@ def main() -> int:
                     "load_average_1min": {"start": load_start, "end": os.getloadavg()[0]}},
         "paths": figures,
         "ratio_to_relay": {name: ratio(name) for name in (
-            "dispatcher", "dispatcher_nolog", "behaviour_first_command", "behaviour_stop_at")},
+            "dispatcher", "dispatcher_nolog", "dispatcher_noparams", "behaviour_first_command",
+            "behaviour_stop_at")},
+        # What the parameter services cost a reaction: the dispatcher with them (default)
+        # over the same dispatcher started with --no-parameter-services.
+        "parameter_services_cost": {
+            k: round(figures["dispatcher"][f"{k}_ms"]
+                     - figures["dispatcher_noparams"][f"{k}_ms"], 3)
+            for k in ("p50", "p99", "mean")},
         # The activations come after a pause: compared with the relay after the same pause.
         "ratio_to_relay_after_pause": {name: ratio(name, paused) for name in (
             "behaviour_first_command", "behaviour_stop_at")},

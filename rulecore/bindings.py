@@ -8,12 +8,14 @@ depend on ROS, and only the ROS adapter may import rclpy.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Literal
 
 from rulecore.netmodel import (
+    Action,
     Binary,
     Call,
     Const,
@@ -33,10 +35,43 @@ _TOKEN = re.compile(r"^(?:[A-Za-z_][A-Za-z0-9_]*|\{[A-Za-z_][A-Za-z0-9_]*\})+$")
 Category = Literal["bool", "int", "float", "string", "message", "other"]
 
 
-def topic_problem(topic: str, *, absolute: bool = False) -> str | None:
+def root_resolved(topic: str) -> str:
+    """A topic as it resolves in the root namespace: a relative name gets its leading '/'.
+    The executive's one spelling of a topic (engine, log, scenarios, tools); only the ROS
+    node makes the endpoint with the relative name, so it resolves in the node's namespace."""
+    return topic if topic.startswith(("/", "~")) else "/" + topic
+
+
+def rooted(net: Net) -> tuple[Net, frozenset[str]]:
+    """`net` with every binding and publish topic `root_resolved`, and the set of the
+    resolved names that were written relative."""
+    relative = frozenset(root_resolved(t) for t in
+                         [e.topic for e in net.events] + [c.topic for c in net.commands]
+                         + [p.topic for p, _, _ in publishes(net)]
+                         if root_resolved(t) != t)
+    if not relative:
+        return net, relative
+
+    def actions(acts: tuple[Action, ...]) -> tuple[Action, ...]:
+        return tuple(dataclasses.replace(a, topic=root_resolved(a.topic))
+                     if isinstance(a, Publish) else a for a in acts)
+
+    return dataclasses.replace(
+        net,
+        events=tuple(dataclasses.replace(e, topic=root_resolved(e.topic)) for e in net.events),
+        commands=tuple(dataclasses.replace(c, topic=root_resolved(c.topic))
+                       for c in net.commands),
+        places=tuple(dataclasses.replace(p, entry=actions(p.entry)) for p in net.places),
+        transitions=tuple(dataclasses.replace(t, actions=actions(t.actions))
+                          for t in net.transitions)), relative
+
+
+def topic_problem(topic: str, *, absolute: bool = False,
+                  interface: bool = False) -> str | None:
     """Why `topic` is not a valid ROS 2 topic name, or None: the one topic validator, for the
-    compiler (an interface declares `absolute` names: fully qualified, no `~` or
-    `{substitution}`), the checker and the loader. The rules are the ROS 2 name design's
+    compiler (an `interface` names a car module's topic: absolute, or relative to resolve in
+    the dispatcher's namespace; no `~` and no `{substitution}`), the checker and the loader.
+    `absolute` demands a fully qualified name. The rules are the ROS 2 name design's
     (design.ros2.org, topic_and_service_names), as rcl and rmw validate them."""
     if not topic:
         return "it is empty"
@@ -44,9 +79,10 @@ def topic_problem(topic: str, *, absolute: bool = False) -> str | None:
     if bad:
         return f"it contains {''.join(bad)!r}; only letters, digits, _, / and ~ are allowed"
     if absolute and not topic.startswith("/"):
-        return "topics in the interface are absolute: start with /"
-    if absolute and ("~" in topic or "{" in topic or "}" in topic):
-        return "topics in the interface are fully qualified: no ~ and no {substitution}"
+        return "it must be absolute: start with /"
+    if (absolute or interface) and ("~" in topic or "{" in topic or "}" in topic):
+        return ("a car module's topic is absolute (/a/b) or relative to the dispatcher's "
+                "namespace (a/b): no ~ and no {substitution}")
     if topic.endswith("/") and topic != "/":
         return "it ends with '/'"
     if topic == "/":

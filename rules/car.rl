@@ -1,5 +1,7 @@
 # The car interface: every message the executive hears (events) or sends (commands),
 # grouped by the car module that publishes or obeys it. Declared once; rules `import car`.
+# Topics are relative, as in a car stack: they resolve in the dispatcher's namespace
+# (`-r __ns:=/car1` puts them under /car1; without a namespace they are /map_manager/...).
 
 interface car {
   # The project's own message package (interfaces/rulelang_msgs), beside the standard ones.
@@ -10,64 +12,64 @@ interface car {
     # hears only the reports about that element.
     # An element ahead is 0 m away or more; a negative, NaN or infinite distance is a fault of
     # the map manager, dropped and reported by the dispatcher (never a reason to stop or go).
-    event next_element : rulelang_msgs/msg/RegulatoryElement on /map_manager/next_element about id
+    event next_element : rulelang_msgs/msg/RegulatoryElement on map_manager/next_element about id
       valid distance >= 0
     # Once passed, the element may be behind the car: its distance is not restricted.
-    event element_passed : rulelang_msgs/msg/RegulatoryElement on /map_manager/element_passed about id
+    event element_passed : rulelang_msgs/msg/RegulatoryElement on map_manager/element_passed about id
     # Remaining distance, in metres, in which overtaking is allowed (0 outside a legal zone).
-    event overtaking_zone : std_msgs/msg/Float64 on /map_manager/overtaking_allowed_distance
+    event overtaking_zone : std_msgs/msg/Float64 on map_manager/overtaking_allowed_distance
       valid data >= 0
-    command plan_route : geometry_msgs/msg/PoseStamped on /map_manager/plan_route
+    command plan_route : geometry_msgs/msg/PoseStamped on map_manager/plan_route
   }
 
   module event_monitor {
-    event pedestrian : std_msgs/msg/Bool on /event_monitor/pedestrian where data == true
-    event no_pedestrian : std_msgs/msg/Bool on /event_monitor/pedestrian where data == false
-    event safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == true
-    event not_safe_merge : std_msgs/msg/Bool on /event_monitor/merge where data == false
+    event pedestrian : std_msgs/msg/Bool on event_monitor/pedestrian where data == true
+    event no_pedestrian : std_msgs/msg/Bool on event_monitor/pedestrian where data == false
+    event safe_merge : std_msgs/msg/Bool on event_monitor/merge where data == true
+    event not_safe_merge : std_msgs/msg/Bool on event_monitor/merge where data == false
     # Traffic-light readings, split by colour (one topic), each about one light.
-    event red_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light about element_id where color == "red"
+    event red_light : rulelang_msgs/msg/TrafficLight on event_monitor/traffic_light about element_id where color == "red"
       valid distance >= 0
-    event amber_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light about element_id where color == "amber"
+    event amber_light : rulelang_msgs/msg/TrafficLight on event_monitor/traffic_light about element_id where color == "amber"
       valid distance >= 0
-    event green_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light about element_id where color == "green"
+    event green_light : rulelang_msgs/msg/TrafficLight on event_monitor/traffic_light about element_id where color == "green"
       valid distance >= 0
-    event unknown_light : rulelang_msgs/msg/TrafficLight on /event_monitor/traffic_light about element_id where color != "red" and color != "amber" and color != "green"
+    event unknown_light : rulelang_msgs/msg/TrafficLight on event_monitor/traffic_light about element_id where color != "red" and color != "amber" and color != "green"
       valid distance >= 0
-    event left_lane : rulelang_msgs/msg/LaneInfo on /event_monitor/left_lane valid free_distance >= 0
+    event left_lane : rulelang_msgs/msg/LaneInfo on event_monitor/left_lane valid free_distance >= 0
     # Speed of the car in front, m/s.
-    event front_car : std_msgs/msg/Float64 on /event_monitor/front_car_speed qos sensor_data
+    event front_car : std_msgs/msg/Float64 on event_monitor/front_car_speed qos sensor_data
       valid data >= 0
-    command watch : rulelang_msgs/msg/MonitorRequest on /event_monitor/request
+    command watch : rulelang_msgs/msg/MonitorRequest on event_monitor/request
   }
 
   module local_nav {
     # The car's current speed, m/s.
     # Forward only: the executive never drives the car backwards, so a negative speed is a fault.
-    event velocity : std_msgs/msg/Float64 on /local_nav/velocity qos sensor_data valid data >= 0
+    event velocity : std_msgs/msg/Float64 on local_nav/velocity qos sensor_data valid data >= 0
     # "left" or "right" once a lane change is complete.
-    event lane_switched : std_msgs/msg/String on /local_nav/lane_switched
+    event lane_switched : std_msgs/msg/String on local_nav/lane_switched
     # Follow the planned path at up to `data` m/s.
-    command follow_path : std_msgs/msg/Float64 on /local_nav/follow_path
-    command reduce_speed : std_msgs/msg/Float64 on /local_nav/max_speed
-    command stop_at_line : rulelang_msgs/msg/StopAt on /local_nav/stop_at
-    command switch_lane : rulelang_msgs/msg/LaneChange on /local_nav/switch_lane
-    command emergency_stop : std_msgs/msg/Empty on /local_nav/emergency_stop
-    command manual_mode : std_msgs/msg/Bool on /local_nav/manual_mode
+    command follow_path : std_msgs/msg/Float64 on local_nav/follow_path
+    command reduce_speed : std_msgs/msg/Float64 on local_nav/max_speed
+    command stop_at_line : rulelang_msgs/msg/StopAt on local_nav/stop_at
+    command switch_lane : rulelang_msgs/msg/LaneChange on local_nav/switch_lane
+    command emergency_stop : std_msgs/msg/Empty on local_nav/emergency_stop
+    command manual_mode : std_msgs/msg/Bool on local_nav/manual_mode
   }
 
   module localization {
-    event pose : geometry_msgs/msg/PoseStamped on /localization/pose qos sensor_data
+    event pose : geometry_msgs/msg/PoseStamped on localization/pose qos sensor_data
   }
 
   module user_gui {
-    event go_to_point : geometry_msgs/msg/PoseStamped on /user_gui/go_to_point
-    event start_button : std_msgs/msg/Empty on /user_gui/start
-    event manual_drive : std_msgs/msg/Bool on /user_gui/manual_drive where data == true
-    event auto_drive : std_msgs/msg/Bool on /user_gui/manual_drive where data == false
-    event stop_button : std_msgs/msg/Empty on /user_gui/stop
-    command user_error : std_msgs/msg/String on /user_gui/error
-    command user_info : std_msgs/msg/String on /user_gui/info
+    event go_to_point : geometry_msgs/msg/PoseStamped on user_gui/go_to_point
+    event start_button : std_msgs/msg/Empty on user_gui/start
+    event manual_drive : std_msgs/msg/Bool on user_gui/manual_drive where data == true
+    event auto_drive : std_msgs/msg/Bool on user_gui/manual_drive where data == false
+    event stop_button : std_msgs/msg/Empty on user_gui/stop
+    command user_error : std_msgs/msg/String on user_gui/error
+    command user_info : std_msgs/msg/String on user_gui/info
   }
 
   # Properties of the whole executive (start task, selector and behaviours composed; checked

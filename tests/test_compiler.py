@@ -365,8 +365,8 @@ def test_the_manifest_lists_nets_hashes_and_every_topic(shipped: CompileResult) 
     for entry in manifest["nets"]:
         assert entry["sha256"] == hashlib.sha256(files[entry["file"]]).hexdigest()
     topics = {e["topic"] for e in manifest["events"]}
-    assert "/event_monitor/pedestrian" in topics and "/localization/pose" in topics
-    assert {"name": "stop_at_line", "topic": "/local_nav/stop_at",
+    assert "event_monitor/pedestrian" in topics and "localization/pose" in topics
+    assert {"name": "stop_at_line", "topic": "local_nav/stop_at",
             "type": "rulelang_msgs/msg/StopAt"} in manifest["commands"]
 
 

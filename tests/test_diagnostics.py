@@ -117,7 +117,8 @@ def test_interface_mistakes_bad_topic_and_type_names(rules: Path) -> None:
                                       ("bad-topic", 5, 40)]
 
 
-@pytest.mark.parametrize("topic", ["/a/b", "/a__b", "/a/_b", "/x/{ns}", "/2a", "/a/~x", "/a//b"])
+@pytest.mark.parametrize("topic", ["/a/b", "/a__b", "/a/_b", "/x/{ns}", "/2a", "/a/~x", "/a//b",
+                                   "a/b", "a", "~/a", "2a/b", "a/"])
 def test_the_compiler_and_the_checker_judge_a_topic_with_the_one_validator(
         rules: Path, topic: str) -> None:
     from rulecore.bindings import topic_problem
@@ -125,16 +126,26 @@ def test_the_compiler_and_the_checker_judge_a_topic_with_the_one_validator(
     (rules / "extra.rl").write_text("interface extra {\n  module m {\n"
                                     f"    event e1 : std_msgs/msg/Float64 on {topic}\n  }}\n}}\n")
     codes = [d.code for d in compile_paths([rules / "extra.rl"]).diagnostics]
-    # the interface asks for fully qualified names; the checker takes any valid name
-    assert ("bad-topic" in codes) == (topic_problem(topic, absolute=True) is not None)
+    # the interface takes absolute and relative names, without ~ or {substitution}; the
+    # checker takes any valid name
+    assert ("bad-topic" in codes) == (topic_problem(topic, interface=True) is not None)
     if topic_problem(topic) is not None:
         assert "bad-topic" in codes
+
+
+def test_an_interface_topic_may_be_relative_but_not_private_or_substituted() -> None:
+    from rulecore.bindings import topic_problem
+
+    assert topic_problem("local_nav/velocity", interface=True) is None
+    assert topic_problem("~/velocity", interface=True) is not None
+    assert topic_problem("{ns}/velocity", interface=True) is not None
+    assert topic_problem("local_nav/velocity", absolute=True) is not None
 
 
 def test_repeated_underscores_are_refused_in_every_stage() -> None:
     from rulecore.bindings import topic_problem
 
-    assert topic_problem("/a__b") is not None and topic_problem("/a__b", absolute=True)
+    assert topic_problem("/a__b") is not None and topic_problem("/a__b", interface=True)
 
 
 def test_an_import_of_a_missing_file_and_a_file_name_mismatch(rules: Path) -> None:

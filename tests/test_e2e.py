@@ -52,10 +52,20 @@ class Run:
 
 
 def logged_commands(log_dir: Path) -> list[tuple[str, dict[str, Any]]]:
+    """The commands of the run, up to the dispatcher's shutdown: what it sends as it stops
+    (the nets' `finally` actions, the safe command) comes after the scenario."""
     log = read_log(log_dir)
     dec = Decoder(log.schemas)
     topics = command_topics(load_bundle(NETS))
-    return [(r.topic, dec.decode(r.type, r.data)) for r in log.records if r.topic in topics]
+    out = []
+    for r in log.records:
+        if r.topic == "/rulelang/lifecycle" and "deactivate" in dec.decode(r.type, r.data)["data"]:
+            break
+        if r.topic == "/rulelang/kill" and dec.decode(r.type, r.data)["owner"] == "lifecycle":
+            break
+        if r.topic in topics:
+            out.append((r.topic, dec.decode(r.type, r.data)))
+    return out
 
 
 def per_topic(commands: list[tuple[str, dict[str, Any]]]) -> dict[str, list[dict[str, Any]]]:
@@ -251,9 +261,16 @@ def test_rulelang_replay_of_the_log_reproduces_the_same_command_sequence(paper_r
                              capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, f"{name}: {out.stdout[-2000:]}{out.stderr}"
         result = json.loads(out.stdout)
-        assert result["same"] and result["commands"] == len(run.commands), name
+        # What the car got, then what the dispatcher sent as it shut down (the safe command).
+        log = read_log(run.log)
+        shutdown = sum(r.topic in command_topics(load_bundle(NETS))
+                       for r in log.records) - len(run.issued)
+        assert shutdown == 1, name
+        assert result["same"] and result["commands"] == len(run.commands) + shutdown, name
         commands = [r for r in result["timeline"] if r["kind"] == "command"]
-        assert [c["text"].split()[0] for c in commands] == [t for t, _ in run.issued]
+        assert [c["text"].split()[0] for c in commands][:len(run.issued)] == \
+            [t for t, _ in run.issued]
+        assert commands[-1]["text"].split()[0] == "/local_nav/emergency_stop"
 
 
 def test_replay_of_the_log_cut_anywhere_still_finds_the_same_decisions(stop_run, tmp_path):

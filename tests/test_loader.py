@@ -109,8 +109,8 @@ def test_a_file_changed_after_compiling_fails_its_hash(nets_dir: Path) -> None:
 
 def test_wrong_bindings_are_rejected(nets_dir: Path) -> None:
     data = (nets_dir / "stop.pnml").read_bytes()
-    assert b"/local_nav/velocity" in data
-    rewrite(nets_dir, "stop", data.replace(b"/local_nav/velocity", b"/local_nav/speed"))
+    assert b"\"local_nav/velocity\"" in data
+    rewrite(nets_dir, "stop", data.replace(b"\"local_nav/velocity\"", b"\"local_nav/speed\""))
     bundle = load_bundle(nets_dir)
     (err,) = bundle.errors
     assert err.code == "net-rejected" and err.net == "stop"

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from dispatcher.engine.program import Program, ProgramError, prepare
+from rulecore.bindings import root_resolved, rooted
 from rulecore.diagnostics import Diagnostic
 from rulecore.manifest import ManifestError, read_manifest
 from rulecore.messages import make
@@ -43,6 +44,9 @@ class Bundle:
     events: dict[str, tuple[str, str]] = field(default_factory=dict)  # name -> (topic, type)
     commands: dict[str, tuple[str, str]] = field(default_factory=dict)
     diagnostics: list[Diagnostic] = field(default_factory=list)
+    # Topics are spelt as they resolve in the root namespace (bindings.root_resolved); these
+    # were written relative, and a ROS node makes their endpoints in its own namespace.
+    relative: set[str] = field(default_factory=set)
 
     @property
     def nets(self) -> dict[str, Net]:
@@ -100,7 +104,8 @@ def _load_entry(bundle: Bundle, entry: Any) -> Program:
     nets = read_pnml(data)
     if len(nets) != 1:
         raise _Invalid(f"holds {len(nets)} nets, a net file holds one")
-    net = nets[0]
+    net, relative = rooted(nets[0])
+    bundle.relative |= relative
     if net.name != entry["name"]:
         raise _Invalid(f"holds net {net.name!r}, the manifest says {entry['name']!r}")
     if entry.get("kind") not in (None, net.kind):
@@ -114,7 +119,9 @@ def load_bundle(directory: Path | str) -> Bundle:
     bundle = Bundle(Path(directory))
     try:
         manifest = read_manifest(bundle.directory)
-        bundle.events, bundle.commands = manifest.events, manifest.commands
+        bundle.events, bundle.commands = ({name: (root_resolved(topic), type_)
+                                           for name, (topic, type_) in table.items()}
+                                          for table in (manifest.events, manifest.commands))
     except ManifestError as exc:
         bundle.diagnostics.append(make("manifest-unreadable", dir=str(directory), reason=str(exc)))
         return bundle

@@ -19,11 +19,15 @@ T_RUN, T_KILL, T_RELOAD = "/rulelang/run", "/rulelang/kill", "/rulelang/reload"
 T_STATUS, T_SNAPSHOT = "/rulelang/status", "/rulelang/snapshot"
 T_RELOAD_RESULT, T_DROPPED, T_CONFIG = ("/rulelang/reload_result", "/rulelang/dropped",
                                         "/rulelang/config")
+# Lifecycle transitions (JSON: {"lifecycle": "activate"|"deactivate", "safe_command": ...}):
+# a log record only, so that replay knows which command the node itself sent.
+T_LIFECYCLE = "/rulelang/lifecycle"
 M = "rulelang_msgs/msg/"
 TOPIC_TYPES = {T_RUN: M + "RunRequest", T_KILL: M + "KillRequest", T_RELOAD: M + "ReloadRequest",
                T_STATUS: M + "NetStatus", T_SNAPSHOT: M + "Snapshot",
                T_RELOAD_RESULT: M + "ReloadResult", T_DROPPED: M + "Dropped",
-               T_CONFIG: "std_msgs/msg/String", T_HEARTBEAT: HEARTBEAT_TYPE}
+               T_CONFIG: "std_msgs/msg/String", T_HEARTBEAT: HEARTBEAT_TYPE,
+               T_LIFECYCLE: "std_msgs/msg/String"}
 # Every topic of the dispatcher's own (control plane and reports) starts with this.
 INTERNAL_PREFIX = "/rulelang/"
 

@@ -27,6 +27,7 @@ from dispatcher.log.protocol import (
     T_CONFIG,
     T_DROPPED,
     T_KILL,
+    T_LIFECYCLE,
     T_RUN,
     T_STATUS,
     Config,
@@ -253,6 +254,8 @@ def _feed(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
         elif rec.topic == T_DROPPED:
             result.timeline.append(Row(rel(now), "dropped",
                                        f"{data['topic']}: {data['reason']}"))
+        elif rec.topic == T_LIFECYCLE:
+            _replay_lifecycle(data, result, rel(clock[0]))
         elif rec.topic.startswith(INTERNAL_PREFIX):
             continue
         elif rec.topic in commands:
@@ -296,6 +299,19 @@ def _replay_run(engine: Engine, data: dict[str, Any], result: ReplayResult, t: f
             result.timeline.append(Row(t, "request", f"run {order.net} (owner {order.owner})"))
         engine.request_run(order.net, owner=order.owner, priority=order.priority,
                            mode=order.mode, args=order.args)
+
+
+def _replay_lifecycle(data: dict[str, Any], result: ReplayResult, t: float) -> None:
+    """A deactivation's safe command is the node's, not a net's: expected as logged."""
+    try:
+        info = json.loads(str(data.get("data", "")))
+    except ValueError:
+        return
+    safe = info.get("safe_command") if isinstance(info, dict) else None
+    if isinstance(safe, dict) and isinstance(safe.get("topic"), str):
+        result.replayed_commands.append((safe["topic"], safe.get("fields") or {}))
+    if isinstance(info, dict):
+        result.timeline.append(Row(t, "note", f"lifecycle: {info.get('lifecycle', '?')}"))
 
 
 def _replay_kill(engine: Engine, data: dict[str, Any]) -> None:

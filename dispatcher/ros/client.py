@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 import threading
 import time
@@ -42,6 +43,8 @@ class RosSession:
             self.node.set_parameters([rclpy.parameter.Parameter(
                 "use_sim_time", rclpy.parameter.Parameter.Type.BOOL, True)])
         self._pubs: dict[str, Any] = {}
+        self._clients: dict[str, Any] = {}
+        self._subs: dict[str, list[Any]] = {}
         self._clock_pub: Any = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
@@ -72,9 +75,14 @@ class RosSession:
     def subscribe(self, topic: str, type_: str, callback: Callable[[dict[str, Any]], None],
                   latched: bool = False) -> None:
         """`latched`: also receive what a transient-local publisher (the snapshot) last sent."""
-        self.node.create_subscription(convert.message_class(type_), topic,
-                                      lambda m: callback(convert.msg_to_dict(m)),
-                                      LATCHED if latched else RELIABLE)
+        self._subs.setdefault(topic, []).append(self.node.create_subscription(
+            convert.message_class(type_), topic, lambda m: callback(convert.msg_to_dict(m)),
+            LATCHED if latched else RELIABLE))
+
+    def publisher_count(self, topic: str) -> int:
+        """Publishers our subscriptions of `topic` have matched (QoS-compatible, discovered
+        both ways): after this, a reliable message sent to us arrives."""
+        return sum(int(s.get_publisher_count()) for s in self._subs.get(topic, []))
 
     def subscriber_count(self, topic: str) -> int:
         pub = self._pubs.get(topic)
@@ -88,6 +96,24 @@ class RosSession:
         except Exception:  # noqa: BLE001 - the node is not (yet) in the graph
             return {}
         return {topic: types[0] for topic, types in pairs}
+
+    def call(self, service: str, type_name: str, fields: dict[str, Any],
+             timeout: float = 10.0) -> dict[str, Any] | None:
+        """Call `service` (type `pkg/srv/Type`) with a request built from `fields`; the
+        response as a dict, or None when the service is not there or does not answer in
+        `timeout` s. What `ros2 param` and `ros2 lifecycle` do, without ros2cli."""
+        package, _, name = type_name.partition("/srv/")
+        srv = getattr(importlib.import_module(f"{package}.srv"), name)
+        client = self._clients.get(service)
+        if client is None:
+            client = self._clients[service] = self.node.create_client(srv, service)
+        if not client.wait_for_service(timeout_sec=timeout):
+            return None
+        request = convert.fill(srv.Request(), fields, type_name)
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout)
+        result = future.result() if future.done() else None
+        return None if result is None else convert.msg_to_dict(result)
 
     def publish_clock(self, seconds: float) -> None:
         """Drive /clock (for nodes with use_sim_time)."""

@@ -86,6 +86,8 @@ def _plain(value: Any) -> Any:
         return msg_to_dict(value)
     if isinstance(value, (bool, int, float, str)):
         return value
+    if isinstance(value, bytes) and len(value) == 1:
+        return value[0]  # a `byte` field (rclpy's 1-byte bytes): the number, as decoders give
     if isinstance(value, (bytes, bytearray)):
         return list(value)
     if isinstance(value, (list, tuple)):
@@ -101,6 +103,11 @@ def _plain(value: Any) -> Any:
 def dict_to_msg(type_name: str, data: dict[str, Any]) -> Any:
     """Build a message of `type_name` from a (partial) dict; unset fields keep defaults."""
     return _fill(message_class(type_name)(), data, type_name)
+
+
+def fill(msg: Any, data: dict[str, Any], where: str) -> Any:
+    """Set the fields of an existing message object (a service request, say) from a dict."""
+    return _fill(msg, data, where)
 
 
 def _fill(msg: Any, data: Any, where: str) -> Any:
@@ -165,7 +172,9 @@ def _basic(typename: str, value: Any, path: str) -> Any:
         if not low <= value <= high:
             raise ConvertError(f"{path}: {value} is out of range for {typename} "
                                f"({low}..{high})")
-        return value
+        # rclpy holds `byte`/`octet` as a 1-byte bytes object; an int there serializes
+        # as garbage instead of failing.
+        return bytes([value]) if typename in ("byte", "octet") else value
     if typename in _FLOATS:
         return float(value)
     return value

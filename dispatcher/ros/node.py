@@ -1,48 +1,62 @@
 """The ROS 2 dispatcher node `rulelang-dispatcher`: the engine on real topics (the only rclpy user).
 
-Started as ``rulelang-dispatcher --ros-args -p nets:=generated_nets -p log:=run1``.
+Started as ``rulelang-dispatcher --ros-args -p nets:=generated_nets -p log:=run1``; with
+``--managed`` it is a lifecycle node (dispatcher/ros/lifecycle.py) that waits unconfigured for
+a manager; without (the default) it configures and activates itself at start.
 
-Parameters (``--ros-args -p name:=value``):
-  nets             bundle to run: a `rulelang deploy` target (follows `current`), a bundle
-                   folder, a compiled nets folder or its manifest.json   [generated_nets]
-  start            comma-separated nets to start; empty: the manifest's `start`; `none`: none
-  log              folder of the MCAP log (rosbag2 layout); empty: rulelang_logs/<time>-<pid>;
-                   `none`: no log
-  params           parameter-overrides YAML {net: {param: value}}; empty: the bundle's
-                   params.yaml if it has one
-  snapshot_period  seconds between periodic snapshots (steady clock)               [5.0]
-  trusted_keys     comma-separated public key files (or folders of *.pub) whose signature a
-                   bundle must carry (docs/security.md); required unless insecure_dev_mode
-  bundle_root      the folder bundles may be loaded from, at start and on reload  [nets]
-  policy           YAML: which key may run, kill or reload which nets, as which owner and
-                   priority (dispatcher/deploy/policy.py); empty: no requests are taken
-  heartbeat_period seconds (steady clock) between heartbeats on /rulelang/heartbeat; the car
-                   stops when they stop (docs/dispatcher.md, the heartbeat contract)   [0.1]
-  resume           after a crash (the newest log beside ours unclosed): rebuild the state from
-                   that log, or go to the declared safe state (dispatcher/ros/resume.py) [true]
+Parameters (``--ros-args -p name:=value``; declared with descriptors, the table is
+`dispatcher.ros.params.SPECS`, docs/ros2.md prints it; parameter services are on):
+  nets               bundle to run: a `rulelang deploy` target (follows `current`), a bundle
+                     folder, a compiled nets folder or its manifest.json   [generated_nets]
+  start              string array of nets started on activation; unset: the manifest's
+                     `start`; `[]`: none (the old `a,b` / `none` string still works, warned)
+  log                folder of the MCAP log (rosbag2 layout); empty: rulelang_logs/<time>-<pid>;
+                     `none`: no log
+  params             parameter-overrides YAML {net: {param: value}}; empty: the bundle's
+                     params.yaml if it has one
+  safe_command       command of the bundle sent on deactivation and on shutdown of an active
+                     node (default fields)                                   [emergency_stop]
+  snapshot_period    seconds between periodic snapshots (steady clock)               [5.0]
+  diagnostics_period seconds between /diagnostics messages                           [1.0]
+  trusted_keys       comma-separated public key files (or folders of *.pub) whose signature a
+                     bundle must carry (docs/security.md); required unless insecure_dev_mode
+  bundle_root        the folder bundles may be loaded from, at start and on reload  [nets]
+  policy             YAML: which key may run, kill or reload which nets, as which owner and
+                     priority (dispatcher/deploy/policy.py); empty: no requests are taken
+  heartbeat_period   seconds (steady clock) between heartbeats on rulelang/heartbeat; the car
+                     stops when they stop (docs/dispatcher.md, the heartbeat contract)  [0.1]
+  resume             after a crash (the newest log beside ours unclosed): rebuild the state from
+                     that log, or go to the declared safe state (dispatcher/ros/resume.py) [true]
   insecure_dev_mode  true: unsigned bundles from anywhere and unsigned requests with the owner
-                   and priority they claim; loud (stderr, the log, the snapshot), never the
-                   default                                                       [false]
-  use_sim_time     the standard ROS parameter: the engine's timers then run on /clock
+                     and priority they claim; loud (stderr, the log, the snapshot), never the
+                     default                                                       [false]
+  use_sim_time       the standard ROS parameter: the engine's timers then run on /clock
 
-Topics:
+Topics (car topics as the bundle binds them: relative names resolve in the node's namespace,
+`-r from:=to` remaps them; the control plane is relative, `rulelang/...` in the namespace):
   subscribed   every topic the bundle's nets bind, with the declared type (any installed
-               message type) and QoS, created when the bundle loads (so nothing published
-               after a net starts is lost to discovery; messages no running net binds are
-               ignored and counted) and kept while it is loaded; /rulelang/run (RunRequest),
-               /rulelang/kill (KillRequest), /rulelang/reload (ReloadRequest)
-  published    every command topic of the bundle, with its declared type (publishers made when
-               the bundle loads, so discovery has matched before the first command);
-               /rulelang/status (NetStatus, every change), /rulelang/snapshot (Snapshot, on
-               change at most 10 Hz, and every snapshot_period; transient-local for late joiners),
-               /rulelang/reload_result (ReloadResult), /rulelang/dropped (Dropped: malformed
-               messages, impossible values (NaN, infinities, outside a `valid` range), unknown
-               nets, bad requests), /rulelang/heartbeat (std_msgs/Header, every
-               heartbeat_period from the executor thread; frame_id: the state)
+               message type) and QoS, created at activation (so nothing published after a
+               net starts is lost to discovery; messages no running net binds are ignored and
+               counted) and kept while the bundle is loaded and the node active;
+               rulelang/run (RunRequest), rulelang/kill (KillRequest), rulelang/reload
+               (ReloadRequest)
+  published    every command topic of the bundle, with its declared type and QoS (publishers
+               made at configure, so discovery has matched before the first command);
+               rulelang/status (NetStatus, every change), rulelang/snapshot (Snapshot, on
+               change at most 10 Hz, and every snapshot_period; transient-local for late
+               joiners), rulelang/reload_result (ReloadResult), rulelang/dropped (Dropped:
+               malformed messages, impossible values (NaN, infinities, outside a `valid`
+               range), unknown nets, bad requests, incompatible QoS);
+               rulelang/heartbeat (std_msgs/Header, every heartbeat_period from the
+               executor thread; frame_id: the state); /diagnostics
+               (diagnostic_msgs/DiagnosticArray: bundle, drops, running nets, log health,
+               lifecycle state)
 
 Log (MCAP, rosbag2 layout, see mcaplog): every input as received, every command, status,
-request, reload result and drop, and /rulelang/config (std_msgs/String, JSON: the bundle and its
-parameters) at start and on each accepted reload.
+request, reload result and drop, /rulelang/config (std_msgs/String, JSON: the bundle and its
+parameters) at configure and on each accepted reload, /rulelang/lifecycle at activation and
+deactivation. Records carry the names as the bundle and protocol.py write them (namespace-free:
+`/rulelang/status`), so one log reader serves every namespace; the config names the node.
 
 Non-blocking: only publish/subscribe, one single-threaded executor; nothing waits for another
 module. Every callback reads the node clock once and hands that time to the engine and the log,
@@ -63,6 +77,7 @@ import concurrent.futures
 import json
 import os
 import queue
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -76,10 +91,12 @@ import rclpy.context
 import rclpy.executors
 import rclpy.parameter
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.signals import SignalHandlerOptions
 
 from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
 from dispatcher.deploy.policy import Action, Gatekeeper, PolicyError, Refused
@@ -94,7 +111,6 @@ from dispatcher.engine.executive import (
     Status,
 )
 from dispatcher.engine.heartbeat import (
-    HEARTBEAT_PERIOD,
     HEARTBEAT_TYPE,
     RUNNING,
     SAFE_STATE,
@@ -106,6 +122,7 @@ from dispatcher.log.protocol import (
     T_CONFIG,
     T_DROPPED,
     T_KILL,
+    T_LIFECYCLE,
     T_RELOAD,
     T_RELOAD_RESULT,
     T_RUN,
@@ -115,8 +132,11 @@ from dispatcher.log.protocol import (
 )
 from dispatcher.log.replay import ReplayResult, record_effect, record_status
 from dispatcher.ros import convert
+from dispatcher.ros import diagnostics as ros_diag
 from dispatcher.ros import env as ros_env
+from dispatcher.ros import params as ros_params
 from dispatcher.ros import qos as ros_qos
+from dispatcher.ros.lifecycle import ManagedDispatcher
 from dispatcher.ros.qos import HEARTBEAT_QOS, LATCHED, RELIABLE, STATUS_QOS
 from dispatcher.ros.resume import RESUMED, ResumeOutcome
 from dispatcher.ros.resume import rebuild as rebuild_state
@@ -124,6 +144,16 @@ from dispatcher.ros.resume import rebuild as rebuild_state
 NODE_NAME = "rulelang_dispatcher"
 SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
 MAX_PENDING_RELOADS = 4  # reload requests waiting for the worker; more are refused at once
+LIFECYCLE_OWNER = "lifecycle"  # the owner of the kills a deactivation makes
+LIFECYCLE_PRIORITY = 2**31 - 1  # above any request: a deactivation kills every instance
+SAFE_ACK_TIMEOUT = 0.5  # s a deactivation waits for reliable subscribers to get the command
+SPIN_TIMEOUT = 0.25  # s: the executor wakes this often, so a signal is handled promptly
+
+
+def local_name(topic: str) -> str:
+    """The name a control-plane topic is made with: relative, so it resolves in the node's
+    namespace (`/rulelang/run` -> `rulelang/run`). Logs keep the canonical names."""
+    return topic.lstrip("/")
 # No QoS-event handlers on the dispatcher's own topics (rclpy's default adds one waitable per
 # endpoint to every executor wait, which costs more than the rest of a reaction); the car's
 # topics get the incompatible-QoS handler alone (dispatcher/ros/qos.py), because a mismatch
@@ -154,9 +184,13 @@ class Dispatcher:
     """The engine, its ports wired to topics and the log. Owns one rclpy node."""
 
     def __init__(self, node: Node) -> None:
+        """Configure: load and verify the bundle, make the publishers and the engine, open
+        the log. Nothing is heard and no net runs until `activate()`."""
         self.node = node
         self.log_ = node.get_logger()
-        p = self._params()
+        p = ros_params.declare(node)
+        self.active = False
+        self._entities: list[tuple[str, Any]] = []  # (kind, handle) made while active
         try:
             self.gate = Gatekeeper.from_params(p["nets"], p["trusted_keys"], p["bundle_root"],
                                                p["policy"], bool(p["insecure_dev_mode"]))
@@ -166,6 +200,10 @@ class Dispatcher:
             self.log_.warning("*** " + self.gate.describe() + ": never run a car like this ***")
         self.bundle = self._load_initial(p["nets"], p["params"])
         self.version = self.bundle.version
+        self._start_nets = self._start_list(ros_params.declare_start(
+            node, list(self.bundle.bundle.start)))
+        self._safe = self._safe_command(str(p["safe_command"]))
+        self._snapshot_period = float(p["snapshot_period"])
         self._t_ns = self._clock_ns()
         self._queue: list[Callable[[], None]] = []
         self._unlogged: tuple[str, str, bytes] | None = None
@@ -175,6 +213,8 @@ class Dispatcher:
         self._pubs: dict[str, tuple[str, Any]] = {}
         self._event_qos, self._command_qos = ros_qos.binding_qos(
             p.net for p in self.bundle.bundle.programs.values())
+        # Relative car topics of every bundle loaded (instances may outlive a reload).
+        self._relative = set(self.bundle.bundle.relative)
         self.qos_incompatible: dict[str, int] = {}  # topic -> incompatible-QoS reports
         self._deadline_timer: Any = None
         self._deadline: float | None = None
@@ -187,60 +227,164 @@ class Dispatcher:
         self._reload_signal = node.create_guard_condition(self._apply_reloads)
         self._status_cls = convert.message_class(TOPIC_TYPES[T_STATUS])
         self._time_cls = convert.message_class("builtin_interfaces/msg/Time")
-        self._own = {t: node.create_publisher(convert.message_class(ty), t,
+        # The control plane and the reports live in the node's namespace (relative names:
+        # `rulelang/status` is /rulelang/status at the root, /car1/rulelang/status in /car1).
+        self._own = {t: node.create_publisher(convert.message_class(ty), local_name(t),
                                               LATCHED if t == T_SNAPSHOT else STATUS_QOS,
                                               event_callbacks=PUB_EVENTS)
                      for t, ty in TOPIC_TYPES.items()
                      if t in (T_STATUS, T_SNAPSHOT, T_RELOAD_RESULT, T_DROPPED)}
+        self._diag_pub = node.create_publisher(convert.message_class(ros_diag.TYPE),
+                                               ros_diag.TOPIC, STATUS_QOS,
+                                               event_callbacks=PUB_EVENTS)
+        self._drops = 0
+        self._drops_reported = 0
+        self._log_failed = False
         self._make_command_publishers(self.bundle)
         try:
             self.engine = self._make_engine()
         except (ParamError, ProgramError) as exc:
             raise StartupError(f"cannot run the bundle: {exc}") from None
         self.log = self._open_log(p["log"])  # last of what can fail: no half-made log then
+        self._log_requested = self.log is not None
         self._restarted_after = self._crashed_predecessor()
-        self._bundle_topics: dict[str, str] = {}
-        self._subscribe_bundle(self.bundle)
+        self._bundle_topics: dict[str, str] = {}  # subscribed at activation
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # Diagnostics run from configure on: an inactive node reports that it is inactive.
+        self._diag_timer = node.create_timer(max(0.1, float(p["diagnostics_period"])),
+                                             self._publish_diagnostics, clock=self._steady)
+        self._start_heartbeat(float(p["heartbeat_period"]), self._steady)
         self.restoring: ReplayResult | None = None  # set while a crash resume drives the engine
         self.resume: ResumeOutcome | None = None
-        if self._restarted_after and p["resume"]:
+        self._resume_enabled = bool(p["resume"])
+        self._resume_tried = False
+        self._tick()
+        self._log_config()
+        self.log_.info(f"bundle {self.version} from {self.bundle.directory}: "
+                       f"{len(self.bundle.bundle.programs)} nets; log: "
+                       f"{self.log.dir if self.log else 'none'}")
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def activate(self) -> None:
+        """Subscribe the bundle's topics and the control plane, start the snapshot timers and
+        the start nets."""
+        node = self.node
+        self._subscribe_bundle(self.bundle)
+        # After a crash, the first activation rebuilds the dead dispatcher's state from its log.
+        if self._restarted_after and self._resume_enabled and not self._resume_tried:
+            self._resume_tried = True
             self.resume = self._resume(self._restarted_after)
         for topic, handler in ((T_RUN, self._on_run), (T_KILL, self._on_kill),
                                (T_RELOAD, self._on_reload)):
             # Requests are logged as authorised (owner and priority of the policy) by their
             # handler, refused ones as drops: a replay carries out exactly what this did.
-            node.create_subscription(convert.message_class(TOPIC_TYPES[topic]), topic,
-                                     partial(self._on_raw, topic, TOPIC_TYPES[topic], handler,
-                                             log_raw=False),
-                                     RELIABLE, raw=True, event_callbacks=SUB_EVENTS)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._start_heartbeat(float(p["heartbeat_period"]), steady)
-        node.create_timer(max(0.1, float(p["snapshot_period"])), self._periodic_snapshot,
-                          clock=steady)
+            self._entities.append(("subscription", node.create_subscription(
+                convert.message_class(TOPIC_TYPES[topic]), local_name(topic),
+                partial(self._on_raw, topic, TOPIC_TYPES[topic], handler, log_raw=False),
+                RELIABLE, raw=True, event_callbacks=SUB_EVENTS)))
+        self._entities.append(("timer", node.create_timer(
+            max(0.1, self._snapshot_period), self._periodic_snapshot, clock=self._steady)))
         # Snapshots on change, coalesced to at most SNAPSHOT_RATE a second (a burst of
         # firings is one snapshot, and the reaction path never waits for one).
-        node.create_timer(1.0 / SNAPSHOT_RATE, self._changed_snapshot, clock=steady)
+        self._entities.append(("timer", node.create_timer(
+            1.0 / SNAPSHOT_RATE, self._changed_snapshot, clock=self._steady)))
+        self.active = True
         self._tick()
-        self._log_config()
-        start = self._start_list(p["start"])
+        self._log_lifecycle("activate")
+        start = self._start_nets
         if self.resume is None:
             self._step(lambda: self._start(start))
-        else:
+        else:  # after a crash: the state rebuilt from the dead dispatcher's log carries on
             self._announce_resume(self.resume)
-        self.log_.info(f"bundle {self.version} from {self.bundle.directory}: "
-                       f"{len(self.bundle.bundle.programs)} nets; started {', '.join(start) or 'none'}"
-                       f"; log: {self.log.dir if self.log else 'none'}; {self.gate.describe()}")
+        self.log_.info(f"active: started {', '.join(start) or 'none'}; {self.gate.describe()}")
+
+    def deactivate(self) -> None:
+        """Kill every instance (their `finally` actions run), send the safe command, and stop
+        reacting: no input, request or timer reaches the engine until `activate()`."""
+        self._tick()
+        names = sorted({i["net"] for i in self.engine.instances()})
+        self._step(lambda: self._kill_all(names))
+        self._log_lifecycle("deactivate")  # after the kills' own commands, before the safe one
+        self._send_safe_command()
+        self.active = False
+        for kind, handle in self._entities:
+            if kind == "timer":
+                self.node.destroy_timer(handle)
+            else:
+                self.node.destroy_subscription(handle)
+        self._entities.clear()
+        for topic in list(self._subs):
+            self._unsubscribe(topic)
+        self._bundle_topics = {}
+        if self._deadline_timer is not None:
+            self.node.destroy_timer(self._deadline_timer)
+            self._deadline_timer, self._deadline = None, None
+        self._publish_snapshot()
+        self.log_.info(f"inactive: killed {', '.join(names) or 'nothing'}; safe command "
+                       f"{self._safe[0] if self._safe else 'none'} sent")
+
+    def _kill_all(self, names: list[str]) -> None:
+        for name in names:
+            # Logged as a kill request so that a replay kills the same nets at the same time.
+            self._log_message(T_KILL, {"net": name, "instance": 0, "owner": LIFECYCLE_OWNER,
+                                       "priority": LIFECYCLE_PRIORITY})
+            self.engine.request_kill(name, owner=LIFECYCLE_OWNER, priority=LIFECYCLE_PRIORITY)
+
+    def _safe_command(self, name: str) -> tuple[str, str, str] | None:
+        """(command, topic, type) of the `safe_command` parameter; None for ''."""
+        if not name:
+            self.log_.warning("safe_command is empty: deactivation sends no command")
+            return None
+        binding = self.bundle.bundle.commands.get(name)
+        if binding is None and name == ros_params.DEFAULT_SAFE_COMMAND:
+            self.log_.warning(f"the bundle has no command {name!r}: deactivation sends no "
+                              "command (set safe_command to one of its commands)")
+            return None
+        if binding is None:
+            raise StartupError(f"safe_command {name!r} is not a command of the bundle (known: "
+                               f"{', '.join(sorted(self.bundle.bundle.commands)) or 'none'})")
+        return name, binding[0], binding[1]
+
+    def _send_safe_command(self) -> None:
+        if self._safe is None:
+            return
+        name, topic, type_ = self._safe
+        try:
+            data = serialize_message(convert.dict_to_msg(type_, {}))
+            pub = self._publisher(topic, type_)
+        except convert.ConvertError as exc:
+            self.log_.error(f"safe command {name!r} not sent: {exc}")
+            return
+        pub.publish(data)
+        self._log(topic, type_, data)
+        # On shutdown the process ends next: give reliable subscribers the chance to get it.
+        pub.wait_for_all_acked(Duration(seconds=SAFE_ACK_TIMEOUT))
+
+    def _log_lifecycle(self, transition: str) -> None:
+        """A lifecycle record: replay then knows that the safe command after a deactivate
+        came from the node, not from a net."""
+        safe = {"command": self._safe[0], "topic": self._safe[1], "fields": {}} \
+            if self._safe and transition == "deactivate" else None
+        self._log_message(T_LIFECYCLE, {"data": json.dumps(
+            {"lifecycle": transition, "safe_command": safe}, sort_keys=True)})
+
+    def destroy(self) -> None:
+        """Cleanup: every endpoint and timer this object made (the node lives on)."""
+        if self.active:
+            self.deactivate()
+        for _, pub in self._pubs.values():
+            self.node.destroy_publisher(pub)
+        for pub in self._own.values():
+            self.node.destroy_publisher(pub)
+        self.node.destroy_publisher(self._diag_pub)
+        self.node.destroy_timer(self._diag_timer)
+        for sub in self._subs.values():
+            self.node.destroy_subscription(sub.handle)
+        self._pubs.clear()
+        self._subs.clear()
 
     # ------------------------------------------------------------------ set-up
-
-    def _params(self) -> dict[str, Any]:
-        n = self.node
-        defaults: dict[str, Any] = {"nets": "generated_nets", "start": "", "log": "",
-                                    "params": "", "snapshot_period": 5.0, "trusted_keys": "",
-                                    "bundle_root": "", "policy": "",
-                                    "insecure_dev_mode": False,
-                                    "heartbeat_period": HEARTBEAT_PERIOD, "resume": True}
-        return {k: n.declare_parameter(k, v).value for k, v in defaults.items()}
 
     def _load_initial(self, nets: str, params: str) -> LoadedBundle:
         loaded = load_for_dispatch(nets, params or None, trust=self.gate.trust)
@@ -277,11 +421,7 @@ class Dispatcher:
             raise StartupError(str(exc)) from None
         return log
 
-    def _start_list(self, value: str) -> list[str]:
-        if value.strip() == "none":
-            return []
-        names = [s.strip() for s in value.split(",") if s.strip()] if value.strip() \
-            else list(self.bundle.bundle.start)
+    def _start_list(self, names: list[str]) -> list[str]:
         unknown = [n for n in names if n not in self.bundle.bundle.programs]
         if unknown:
             raise StartupError(f"cannot start {', '.join(unknown)}: not in the bundle")
@@ -294,6 +434,11 @@ class Dispatcher:
         for topic, type_ in sorted(topics.items()):
             self._publisher(topic, type_)
 
+    def _endpoint_name(self, topic: str) -> str:
+        """The name an endpoint of a car topic is made with: as the rule wrote it (a relative
+        one resolves in the node's namespace). Engine and log use the root-resolved name."""
+        return local_name(topic) if topic in self._relative else topic
+
     def _publisher(self, topic: str, type_: str) -> Any:
         known = self._pubs.get(topic)
         if known is not None:
@@ -301,7 +446,8 @@ class Dispatcher:
                 raise records.ConvertError(f"{topic} is published as {known[0]}, not {type_}")
             return known[1]
         pub = self.node.create_publisher(
-            convert.message_class(type_), topic, ros_qos.profile(self._command_qos.get(topic)),
+            convert.message_class(type_), self._endpoint_name(topic),
+            ros_qos.profile(self._command_qos.get(topic)),
             event_callbacks=ros_qos.publisher_events(partial(self._on_incompatible, topic)))
         self._pubs[topic] = (type_, pub)
         return pub
@@ -314,7 +460,7 @@ class Dispatcher:
         self.heartbeat_state = RUNNING
         self._hb_cls = convert.message_class(HEARTBEAT_TYPE)
         self._hb_pub = self.node.create_publisher(
-            self._hb_cls, T_HEARTBEAT, HEARTBEAT_QOS, event_callbacks=PUB_EVENTS)
+            self._hb_cls, local_name(T_HEARTBEAT), HEARTBEAT_QOS, event_callbacks=PUB_EVENTS)
         self.node.create_timer(max(0.01, period), self._heartbeat, clock=steady)
         self._heartbeat()
 
@@ -371,6 +517,8 @@ class Dispatcher:
                                                       clock=self.node.get_clock())
 
     def _on_deadline(self) -> None:
+        if not self.active:
+            return
         if self._deadline_timer is not None:
             self.node.destroy_timer(self._deadline_timer)
             self._deadline_timer = None
@@ -385,6 +533,8 @@ class Dispatcher:
         """Every subscription: decode, hand on, log the bytes as received; never raise.
         The input's record is written right after the step's commands went out (not before:
         that is on the reaction path), and before anything else the step wrote."""
+        if not self.active:
+            return  # inactive (lifecycle): the node does not react
         self._tick()
         self._unlogged = (topic, type_, data) if log_raw else None
         try:
@@ -541,6 +691,7 @@ class Dispatcher:
             # New subscriptions follow the new bundle; endpoints that exist keep theirs.
             self._event_qos.update(events_qos)
             self._command_qos.update(commands_qos)
+            self._relative |= loaded.bundle.relative
             self._make_command_publishers(loaded)
             self._subscribe_bundle(loaded)
             self._log_config()
@@ -586,6 +737,7 @@ class Dispatcher:
         crash, which log the dead dispatcher left)."""
         config = {"bundle": str(self.bundle.directory.resolve()), "version": self.version,
                   "params": self.bundle.params, "node": NODE_NAME,
+                  "fully_qualified_name": self.node.get_fully_qualified_name(),
                   "restarted_after_crash": self._restarted_after,
                   "resumed_from": self._restarted_after if self.resume is not None
                   and self.resume.kind == RESUMED else "",
@@ -736,7 +888,7 @@ class Dispatcher:
             self._drop(topic, f"cannot subscribe: {exc}")
             return
         handle = self.node.create_subscription(
-            cls, topic, partial(self._on_raw, topic, type_, self._on_input),
+            cls, self._endpoint_name(topic), partial(self._on_raw, topic, type_, self._on_input),
             ros_qos.profile(self._event_qos.get(topic)), raw=True,
             event_callbacks=ros_qos.subscription_events(partial(self._on_incompatible, topic)))
         self._subs[topic] = _Sub(type_, handle)
@@ -785,10 +937,12 @@ class Dispatcher:
         except (LogError, OSError) as exc:
             self.log_.error(f"log write failed, logging stops: {exc}")
             self.log = None
+            self._log_failed = True
 
     def _drop(self, topic: str, reason: str) -> None:
         self._flush_input()  # the dropped message itself comes first in the log
         reason = records.clip(reason)
+        self._drops += 1
         self.log_.warning(f"dropped ({topic}): {reason}")
         self._publish_own(T_DROPPED, {"stamp": records.time_fields(self._t_ns / 1e9),
                                       "topic": topic, "reason": reason})
@@ -825,44 +979,99 @@ class Dispatcher:
         if self.log is not None:  # metadata.yaml at most one period stale after a crash
             self.log.refresh_metadata()
 
+    def _publish_diagnostics(self) -> None:
+        health = ros_diag.Health(
+            node=self.node.get_fully_qualified_name(),
+            state="active" if self.active else "inactive",
+            bundle_version=self.version, bundle_dir=str(self.bundle.directory),
+            running=[i["net"] for i in self.engine.instances()], drops=self._drops,
+            qos_incompatible=sum(self.qos_incompatible.values()),
+            log_dir=str(self.log.dir) if self.log else "", log_failed=self._log_failed,
+            stats=dict(self.engine.stats))
+        fields = ros_diag.status_fields(health, self._drops_reported,
+                                        records.time_fields(self._clock_ns() / 1e9))
+        self._drops_reported = self._drops
+        self._diag_pub.publish(convert.dict_to_msg(ros_diag.TYPE, fields))
+
     def close(self) -> None:
+        """Close the log (cleanup, shutdown); the node may be configured again."""
         self._reload_worker.shutdown(wait=False, cancel_futures=True)
         if self.log is not None:
             self.log.close()
+            self.log = None
 
 
 # --------------------------------------------------------------------------- entry points
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt  # SIGTERM as SIGINT: shut down through the safe command
+
+
+FLAGS = ("--managed", "--no-parameter-services")
+
+
+def _split_flags(args: list[str]) -> tuple[set[str], list[str]]:
+    """Our flags (before `--ros-args`) and the arguments left for rclpy."""
+    end = args.index("--ros-args") if "--ros-args" in args else len(args)
+    ours = {a for a in args[1:end] if a in FLAGS}
+    return ours, [a for k, a in enumerate(args) if not (a in FLAGS and 0 < k < end)]
+
+
 def main(argv: list[str] | None = None) -> int:
-    """`rulelang-dispatcher [--ros-args -p name:=value ...]`."""
+    """`rulelang-dispatcher [--managed] [--no-parameter-services] [--ros-args ...]`.
+
+    Plain (the default): the node configures and activates itself at start, for a car
+    without a lifecycle manager. `--managed`: a lifecycle node that waits, unconfigured, for
+    a manager (dispatcher/ros/lifecycle.py). SIGINT and SIGTERM shut it down as a lifecycle
+    shutdown: an active node kills its nets and sends the safe command before it exits."""
     try:
         ros_env.require_messages()
     except ros_env.MessagesMissing as exc:
         print(f"rulelang-dispatcher: {exc}", file=sys.stderr)
         return 2
-    args = sys.argv if argv is None else argv
-    rclpy.init(args=args)
-    # No parameter services: parameters are read once at start (a reload is a request on
-    # /rulelang/reload), and six services in every executor wait cost reaction time.
-    node = Node(NODE_NAME, start_parameter_services=False)
+    flags, args = _split_flags(sys.argv if argv is None else argv)
+    managed = "--managed" in flags
+    # rclpy's own signal handler would shut the context down first, and a safe command
+    # can no longer be published then: the signals become KeyboardInterrupt instead.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)  # also where a shell started us with it ignored
+    # Parameter services on: `ros2 param list/describe/get` work. Their cost in reaction
+    # time is measured (benchmarks/bench_ros_latency.py); `--no-parameter-services` saves it.
+    services = "--no-parameter-services" not in flags
+    node: Node = ManagedDispatcher(NODE_NAME, start_parameter_services=services) if managed \
+        else Node(NODE_NAME, start_parameter_services=services)
     dispatcher: Dispatcher | None = None
     code = 0
     try:
-        dispatcher = Dispatcher(node)
-        if dispatcher.gate.dev:
-            print("rulelang-dispatcher: WARNING: " + dispatcher.gate.describe(),
-                  file=sys.stderr, flush=True)
-        print(f"rulelang-dispatcher: running bundle {dispatcher.version}; log: "
-              f"{dispatcher.log.dir if dispatcher.log else 'none'}", flush=True)
-        rclpy.spin(node)
+        if managed:
+            print("rulelang-dispatcher: managed node "
+                  f"{node.get_fully_qualified_name()}, unconfigured", flush=True)
+        else:
+            dispatcher = Dispatcher(node)
+            if dispatcher.gate.dev:
+                print("rulelang-dispatcher: WARNING: " + dispatcher.gate.describe(),
+                      file=sys.stderr, flush=True)
+            dispatcher.activate()
+            print(f"rulelang-dispatcher: running bundle {dispatcher.version}; log: "
+                  f"{dispatcher.log.dir if dispatcher.log else 'none'}", flush=True)
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except StartupError as exc:
         print(f"rulelang-dispatcher: {exc}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if dispatcher is not None:
+        if isinstance(node, ManagedDispatcher):
+            if node.dispatcher is not None and rclpy.ok():
+                node.trigger_shutdown()
+        elif dispatcher is not None:
+            if dispatcher.active and rclpy.ok():
+                dispatcher.deactivate()
             dispatcher.close()
         node.destroy_node()
         if rclpy.ok():

@@ -318,7 +318,7 @@ def _check_binding(type_: ast.Ident, topic: ast.Ident, iface: Interface, sink: S
         sink.add(make("bad-message-type", type_.span, type=type_.name))
     elif not iface.schemas.knows(type_.name):
         sink.add(make("unknown-message-type", type_.span, type=type_.name))
-    problem = topic_problem(topic.name, absolute=True)
+    problem = topic_problem(topic.name, interface=True)
     if problem:
         sink.add(make("bad-topic", topic.span, topic=topic.name, hint=problem))
 

@@ -28,7 +28,7 @@ MAX_EXPR_DEPTH = 32  # also enforced by the compiler; net readers refuse deeper 
 _FRIENDLY = {
     "NAME": "a name",
     "TYPENAME": "a message type (pkg/msg/Type)",
-    "TOPIC": "a topic (/like/this)",
+    "TOPIC": "a topic (/like/this or like/this)",
     "NUMBER": "a number",
     "SIGNED_NUMBER_LIT": "a number",
     "SIGNED_INT": "an integer",

@@ -25,6 +25,7 @@ from typing import Any, Literal
 from dispatcher.engine.expr import EvalError, ExprError, Scope, compile_expr
 from dispatcher.engine.records import cause_of
 from dispatcher.log.protocol import INTERNAL_PREFIX, T_SNAPSHOT, T_STATUS, TOPIC_TYPES
+from rulecore.bindings import root_resolved
 from rulecore.car import SPEED_COMMANDS, STOP_COMMANDS, VELOCITY_EVENT
 from rulecore.netmodel import EventBinding, Net
 
@@ -130,9 +131,10 @@ class EventNamer:
                         fn = compile_expr(e.where, lambda name: name, set(), set())
                     except ExprError:
                         fn = None
-                self._by_topic.setdefault(e.topic, []).append((e, fn))
+                # The log spells topics as they resolve in the root namespace.
+                self._by_topic.setdefault(root_resolved(e.topic), []).append((e, fn))
             for c in net.commands:
-                self.commands.setdefault(c.topic, c.name)
+                self.commands.setdefault(root_resolved(c.topic), c.name)
 
     def name(self, topic: str, data: Any) -> tuple[tuple[str, ...], str]:
         names: list[str] = []
