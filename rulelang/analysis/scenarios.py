@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from rulecore.bindings import root_resolved
 from rulecore.netmodel import Expr, Net, NeverSendAfter, action_exprs, refs_in
 from rulelang.analysis.system import SystemResult, Violation, all_actions
 
@@ -83,7 +84,7 @@ def scenario_of(v: Violation, result: SystemResult) -> tuple[dict[str, Any] | No
         if cmd is None:
             return None, f"no binding of {prop.command!r}"
         steps.append({"expect_none": {"from": round(after_at, 6), "to": end,
-                                      "topic": cmd.topic}})
+                                      "topic": root_resolved(cmd.topic)}})
     elif v.prop == "one_behaviour_at_a_time":
         steps.append({"expect_marking": {"at": end, "net": v.behaviour, "running": False}})
     else:

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from itertools import combinations
 from typing import Any
 
+from rulecore.bindings import rooted
 from rulecore.netmodel import (
     Action,
     Binary,
@@ -202,6 +203,9 @@ class System:
     """The composed model of `nets` run from the `roots` (the manifest's start nets)."""
 
     def __init__(self, nets: list[Net], roots: list[str]) -> None:
+        # Topics as the executive spells them (relative ones resolved in the root namespace),
+        # so the model's messages are the engine's and a counterexample is a valid scenario.
+        nets = [rooted(n)[0] for n in nets]
         self.nets = {n.name: _prepare(n) for n in nets}
         self.roots = [r for r in roots if r in self.nets]
         topics: dict[str, list[str]] = {}
