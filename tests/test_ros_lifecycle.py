@@ -24,7 +24,7 @@ def launch(workdir: Path, *extra: str, managed: bool = False, log: Path | None =
            **params: Any) -> tuple[Proc, str]:
     """A dispatcher in a namespace of its own: (process, fully qualified node name)."""
     ns = f"/lc{next(_count)}"
-    argv = dispatcher_argv(NETS, log, **params)
+    argv = dispatcher_argv(NETS, log, insecure_dev_mode=True, **params)
     if managed:
         argv.insert(1, "--managed")
     proc = Proc(ns.strip("/"), [*argv, "-r", f"__ns:={ns}", *extra], workdir)
@@ -78,7 +78,8 @@ def test_parameters_are_listed_and_described_over_the_parameter_services(tmp_pat
 @pytest.mark.ros
 def test_start_is_a_string_array_and_an_empty_one_starts_nothing(tmp_path, probe, inbox):
     snapshots = inbox("/lc_empty/rulelang/snapshot", M + "Snapshot")
-    argv = [*dispatcher_argv(NETS, None), "-p", "start:=[]", "-r", "__ns:=/lc_empty"]
+    argv = [*dispatcher_argv(NETS, None, insecure_dev_mode=True), "-p", "start:=[]",
+            "-r", "__ns:=/lc_empty"]
     proc = Proc("empty", argv, tmp_path)
     try:
         assert wait_for(lambda: "running bundle" in proc.out or not proc.alive(), 60), proc.err
@@ -87,8 +88,8 @@ def test_start_is_a_string_array_and_an_empty_one_starts_nothing(tmp_path, probe
         assert all(not m["instances"] for m in snapshots.items)
     finally:
         proc.stop()
-    legacy = Proc("legacy", [*dispatcher_argv(NETS, None, start="none"), "-r",
-                             "__ns:=/lc_legacy"], tmp_path)
+    legacy = Proc("legacy", [*dispatcher_argv(NETS, None, start="none", insecure_dev_mode=True),
+                             "-r", "__ns:=/lc_legacy"], tmp_path)
     try:
         assert wait_for(lambda: "running bundle" in legacy.out or not legacy.alive(), 60)
         assert "started none" in legacy.err and "string array" in legacy.err
@@ -151,7 +152,7 @@ def test_the_managed_node_goes_through_its_lifecycle_and_stops_the_car_on_deacti
 
 @pytest.mark.ros
 def test_a_configure_that_fails_leaves_the_node_unconfigured_with_the_reason(tmp_path, probe):
-    argv = [*dispatcher_argv(tmp_path / "missing", None)]
+    argv = [*dispatcher_argv(tmp_path / "missing", None, insecure_dev_mode=True)]
     argv.insert(1, "--managed")
     proc = Proc("bad", [*argv, "-r", "__ns:=/lc_bad"], tmp_path)
     node = "/lc_bad/rulelang_dispatcher"

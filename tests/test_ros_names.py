@@ -19,8 +19,10 @@ ELEMENT = {"kind": "crosswalk", "id": 4, "distance": 20.0,
 
 def car(workdir: Path, ns: str, *remaps: str) -> Proc:
     (workdir / "params.yaml").write_text("crosswalk: {confirm_timeout: 600.0}\n")
+    # Unsigned requests from the probe (insecure_dev_mode): this is about names, not trust.
     argv = [*dispatcher_argv(NETS, workdir / f"log{ns.replace('/', '_')}", start="[]",
-                             params=workdir / "params.yaml"), "-r", f"__ns:={ns}"]
+                             params=workdir / "params.yaml", insecure_dev_mode=True),
+            "-r", f"__ns:={ns}"]
     for r in remaps:
         argv += ["-r", r]
     proc = Proc(ns.strip("/"), argv, workdir)

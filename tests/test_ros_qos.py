@@ -26,8 +26,9 @@ def crosswalk(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) 
     (work / "params.yaml").write_text("crosswalk: {confirm_timeout: 600.0}\n")
     status = inbox("/rulelang/status", M + "NetStatus")
     s0 = status.mark()
-    disp = start_dispatcher(work, NETS, work / "log", start="none", snapshot_period=0.5,
-                            params=work / "params.yaml")
+    # Unsigned requests from the probe: this is about QoS, not about who may ask.
+    disp = start_dispatcher(work, NETS, work / "log", start="[]", snapshot_period=0.5,
+                            params=work / "params.yaml", insecure_dev_mode=True)
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run", 60)
     run(sign("/rulelang/run", {"net": "crosswalk", "args_json": json.dumps({"element": ELEMENT})},

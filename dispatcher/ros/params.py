@@ -40,7 +40,7 @@ SPECS: tuple[Spec, ...] = (
          "compiled nets folder or its manifest.json", True,
          "changed at run time by a reload request, not by setting the parameter"),
     Spec("start", _ARR, None,
-         "nets started on activation; unset: the bundle's start list; [] : none", True),
+         "nets started on activation; unset: the bundle's start list; `[]`: none", True),
     Spec("log", _STR, "",
          "folder of the MCAP log (rosbag2 layout); empty: rulelang_logs/<time>-<pid>; "
          "none: no log", True),
@@ -128,7 +128,8 @@ def table() -> str:
     rows = ["| parameter | type | default | read-only | description |",
             "|---|---|---|---|---|"]
     for s in SPECS:
-        default = "the bundle's start list" if s.name == "start" else f"`{s.default}`" \
+        shown = str(s.default).lower() if isinstance(s.default, bool) else s.default
+        default = "the bundle's start list" if s.name == "start" else f"`{shown}`" \
             if s.default != "" else "empty"
         note = f" ({s.constraints})" if s.constraints else ""
         rows.append(f"| `{s.name}` | {TYPE_NAMES[s.type]} | {default} | "
