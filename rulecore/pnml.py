@@ -338,6 +338,27 @@ def validate(doc: etree._ElementTree) -> list[str]:
     return [f"line {e.line}: {e.message}" for e in schema.error_log]
 
 
+@functools.cache
+def _extension_schema() -> etree.RelaxNG:
+    grammar = resources.files("rulecore") / "pnml_grammar" / "rulelang.rng"
+    with resources.as_file(grammar) as path:
+        return etree.RelaxNG(etree.parse(str(path), _safe_parser()))
+
+
+def validate_extension(doc: etree._ElementTree) -> list[str]:
+    """Errors of the rulelang toolspecific payloads of `doc` against the RELAX NG grammar of
+    the rl: vocabulary (pnml_grammar/rulelang.rng, docs/pnml-extension.md); empty when valid."""
+    schema = _extension_schema()
+    errors: list[str] = []
+    for ts in doc.iter(_P + "toolspecific"):
+        if ts.get("tool") != TOOL:
+            continue
+        for payload in ts:
+            if isinstance(payload.tag, str) and not schema.validate(etree.ElementTree(payload)):
+                errors += [f"line {e.line}: {e.message}" for e in schema.error_log]
+    return errors
+
+
 def read_limited(path: Path, limit: int = MAX_BYTES) -> bytes:
     """A file's bytes, for every bounded reader of the project's files (nets, manifests,
     bundle records, keys, policies): refuses what is not a regular file and what is over

@@ -439,3 +439,40 @@ def test_a_net_file_with_a_bad_valid_range_is_refused_with_a_code(attrs: str) ->
     with pytest.raises(PnmlError) as err:
         read_pnml(data.replace(old, attrs.replace('"==', '"==').encode()))
     assert err.value.code == "pnml-ext"
+
+
+def test_the_manifest_records_which_net_runs_which(shipped: CompileResult) -> None:
+    import json
+
+    manifest = json.loads(build_output(shipped)["manifest.json"])
+    runs = {e["name"]: e["runs"] for e in manifest["nets"]}
+    assert runs["start"] == ["selector"]
+    assert set(runs["selector"]) == {"crosswalk", "overtaking", "roundabout", "stop",
+                                     "traffic_light", "yield"}
+    assert runs["stop"] == []
+
+
+def test_every_rulelang_payload_validates_against_the_extension_grammar(
+        shipped: CompileResult) -> None:
+    from rulecore.pnml import validate_extension
+
+    files = build_output(shipped)
+    nets = [name for name in files if name.endswith(".pnml")]
+    assert len(nets) == 8
+    for name in nets:
+        doc = parse_document(files[name])
+        assert validate(doc) == [] and validate_extension(doc) == [], name
+
+
+@pytest.mark.parametrize(("old", "new"), [
+    (b'<rl:qos profile="sensor_data"', b'<rl:qos colour="red" profile="sensor_data"'),
+    (b"<rl:source file=", b"<rl:source fyle="),
+    (b'<rl:place end="false">', b'<rl:place>'),
+])
+def test_the_extension_grammar_refuses_what_the_vocabulary_does_not_have(
+        shipped: CompileResult, old: bytes, new: bytes) -> None:
+    from rulecore.pnml import validate_extension
+
+    data = build_output(shipped)["crosswalk.pnml"]
+    assert old in data
+    assert validate_extension(parse_document(data.replace(old, new, 1))) != []

@@ -217,3 +217,16 @@ def test_the_shipped_nets_all_draw_with_every_element(tmp_path: Path) -> None:
         ids = diagram.svg_ids((tmp_path / f"{diagram.file_stem(net.name)}.svg").read_bytes())
         assert ids["place"] == {p.id for p in net.places}
         assert ids["transition"] == {t.id for t in net.transitions}
+
+
+def test_format_dot_writes_the_graphviz_source_that_lays_out_to_the_nets(tmp_path: Path) -> None:
+    out = tmp_path / "dot"
+    assert cli.main(["diagram", str(REPO / "generated_nets"), "-o", str(out), "--format", "dot"]) == 0
+    nets = {n.name: n for n in diagram.load_nets([(REPO / "generated_nets")]).nets}
+    assert {p.stem for p in out.glob("*.dot")} == set(nets) | {"hierarchy"}
+    assert not list(out.glob("*.svg"))
+    stop = (out / "stop.dot").read_text()
+    assert stop.startswith('digraph "stop"')
+    svg = diagram.render_dot(stop, "svg")  # another tool (here: dot itself) lays it out
+    for p in nets["stop"].places:
+        assert p.id.encode() in svg

@@ -1,5 +1,5 @@
-"""`rulelang diagram NETS_OR_RULES -o DIR`: one SVG (and PNG on request) per net, plus the
-hierarchy overview."""
+"""`rulelang diagram NETS_OR_RULES -o DIR [--format svg|png|dot]`: one SVG (PNG, or Graphviz
+DOT source) per net, plus the hierarchy overview."""
 
 from __future__ import annotations
 
@@ -19,6 +19,10 @@ def register(subparsers: Any) -> None:
                    help="compiled nets (.pnml files or a folder such as generated_nets/), or "
                         "rule files/folders, compiled in memory")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
+    p.add_argument("--format", action="append", choices=("svg", "png", "dot"), dest="formats",
+                   metavar="{svg,png,dot}",
+                   help="what to write (repeatable; default svg): svg, png, or dot, the "
+                        "Graphviz source for your own tools")
     p.add_argument("--png", action="store_true", help="also write PNG files")
     p.add_argument("--only-png", action="store_true", help="write PNG files only")
     p.set_defaults(func=run)
@@ -32,6 +36,8 @@ def run(args: argparse.Namespace) -> int:
         return 1
     formats: list[Format] = ["png"] if args.only_png else (["svg", "png"] if args.png
                                                            else ["svg"])
+    if args.formats:
+        formats = list(dict.fromkeys(args.formats + (["png"] if args.png else [])))
     try:
         written = write_diagrams(loaded.nets, args.output, formats, start=loaded.start)
     except DiagramError as exc:

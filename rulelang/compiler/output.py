@@ -32,7 +32,9 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
                  "sha256": _sha(files[f"{net.name}.pnml"]), "kind": net.kind,
                  "source": net.source_file or None,
                  "source_sha256": _sha(result.sources[net.source_file].encode("utf-8"))
-                 if net.source_file in result.sources else None}
+                 if net.source_file in result.sources else None,
+                 # Which nets this one starts (run actions): the hierarchy, for other tools.
+                 "runs": sorted({a.net for a in _actions(net) if isinstance(a, nm.RunNet)})}
         nets.append(entry)
     events = {(e.name, e.topic, e.type, e.qos) for n in result.nets for e in n.events}
     commands = {(c.name, c.topic, c.type, c.qos) for n in result.nets for c in n.commands}
@@ -46,6 +48,11 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
     }
     files[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=False) + "\n").encode("utf-8")
     return files
+
+
+def _actions(net: nm.Net) -> list[nm.Action]:
+    return [a for p in net.places for a in p.entry] + [a for t in net.transitions
+                                                       for a in t.actions]
 
 
 def _binding_entry(name: str, topic: str, type_: str, qos: nm.Qos | None) -> dict[str, Any]:

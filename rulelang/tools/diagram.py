@@ -46,7 +46,7 @@ from rulecore.netmodel import (
 from rulecore.pnml import read_pnml, render_pnml
 from rulelang.compiler.inputs import read_net_file, split_inputs
 
-Format = Literal["svg", "png"]
+Format = Literal["svg", "png", "dot"]  # dot: the Graphviz source, for other tools
 Linker = Callable[[str], str]
 SourceLinker = Callable[[SourceRef], str]
 
@@ -504,6 +504,6 @@ def write_diagrams(nets: Sequence[Net], out_dir: Path, formats: Sequence[Format]
         jobs.append(("hierarchy", hierarchy_dot(nets, link=link, start=start)))
         for name, dot in jobs:
             target = out_dir / f"{file_stem(name)}.{ext}"
-            target.write_bytes(render_dot(dot, fmt))
+            target.write_bytes(dot.encode("utf-8") if fmt == "dot" else render_dot(dot, fmt))
             written.append(target)
     return written
