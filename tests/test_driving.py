@@ -181,7 +181,7 @@ def test_every_reading_about_an_element_is_matched_to_the_own_one(shipped: Compi
 
 def test_a_bad_about_field_is_an_error(tmp_path: Path) -> None:
     car = (RULES / "car.rl").read_text().replace(
-        "/map_manager/next_element about id", "/map_manager/next_element about idd")
+        "map_manager/next_element about id", "map_manager/next_element about idd")
     (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
     rules = tmp_path / "rules"
     rules.mkdir()

@@ -26,9 +26,18 @@ def crosswalk(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) 
     (work / "params.yaml").write_text("crosswalk: {confirm_timeout: 600.0}\n")
     status = inbox("/rulelang/status", M + "NetStatus")
     s0 = status.mark()
-    # Unsigned requests from the probe: this is about QoS, not about who may ask.
     disp = start_dispatcher(work, NETS, work / "log", start="[]", snapshot_period=0.5,
-                            params=work / "params.yaml", insecure_dev_mode=True)
+                            params=work / "params.yaml")
+    try:
+        _bring_up(disp, probe, status, s0)
+    except BaseException:
+        disp.stop()  # a dispatcher left running would take the next module's requests
+        raise
+    yield disp
+    disp.stop()
+
+
+def _bring_up(disp: Any, probe: Any, status: Any, s0: int) -> None:
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run", 60)
     run(sign("/rulelang/run", {"net": "crosswalk", "args_json": json.dumps({"element": ELEMENT})},
@@ -41,8 +50,6 @@ def crosswalk(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) 
     assert status.wait(lambda m: m["instance"] == started["instance"]
                        and m["marking"] == ["follow_path"], 30, s0)
     disp.instance = started["instance"]
-    yield disp
-    disp.stop()
 
 
 @pytest.mark.ros
