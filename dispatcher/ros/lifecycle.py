@@ -25,7 +25,7 @@ from dispatcher.ros import params as ros_params
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-class ManagedDispatcher(LifecycleNode):
+class ManagedDispatcher(LifecycleNode):  # type: ignore[misc]  # rclpy has no type hints
     """A lifecycle node owning at most one `Dispatcher` (between configure and cleanup)."""
 
     def __init__(self, name: str, **kwargs: Any) -> None:

@@ -353,7 +353,7 @@ class Dispatcher:
         try:
             data = serialize_message(convert.dict_to_msg(type_, {}))
             pub = self._publisher(topic, type_)
-        except convert.ConvertError as exc:
+        except records.ConvertError as exc:
             self.log_.error(f"safe command {name!r} not sent: {exc}")
             return
         pub.publish(data)
