@@ -255,7 +255,7 @@ def _feed(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
             result.timeline.append(Row(rel(now), "dropped",
                                        f"{data['topic']}: {data['reason']}"))
         elif rec.topic == T_LIFECYCLE:
-            _replay_lifecycle(data, result, rel(clock[0]))
+            _replay_lifecycle(data, result, rel(now))
         elif rec.topic.startswith(INTERNAL_PREFIX):
             continue
         elif rec.topic in commands:
