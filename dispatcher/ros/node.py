@@ -256,8 +256,10 @@ class Dispatcher:
         self._start_heartbeat(float(p["heartbeat_period"]), self._steady)
         self.restoring: ReplayResult | None = None  # set while a crash resume drives the engine
         self.resume: ResumeOutcome | None = None
-        self._resume_enabled = bool(p["resume"])
-        self._resume_tried = False
+        # After a crash, the state is rebuilt from the dead dispatcher's log at configure (the
+        # config record says so); activation then carries on from it instead of starting.
+        if self._restarted_after and p["resume"]:
+            self.resume = self._resume(self._restarted_after)
         self._tick()
         self._log_config()
         self.log_.info(f"bundle {self.version} from {self.bundle.directory}: "
@@ -271,10 +273,6 @@ class Dispatcher:
         the start nets."""
         node = self.node
         self._subscribe_bundle(self.bundle)
-        # After a crash, the first activation rebuilds the dead dispatcher's state from its log.
-        if self._restarted_after and self._resume_enabled and not self._resume_tried:
-            self._resume_tried = True
-            self.resume = self._resume(self._restarted_after)
         for topic, handler in ((T_RUN, self._on_run), (T_KILL, self._on_kill),
                                (T_RELOAD, self._on_reload)):
             # Requests are logged as authorised (owner and priority of the policy) by their
