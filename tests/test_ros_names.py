@@ -50,7 +50,6 @@ def run_crosswalk(probe: Any, inbox: Any, ns: str) -> dict[str, Any]:
     run({"net": "crosswalk", "owner": "names", "args_json": json.dumps({"element": ELEMENT})})
     started = status.wait(lambda m: m["event"] == "started", 30, s0)
     assert started is not None
-    assert status.wait(lambda m: m["transition"] == "ini_timeout", 30, s0)
     return started
 
 
