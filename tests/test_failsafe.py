@@ -130,7 +130,11 @@ def test_a_sigkilled_dispatcher_resumes_to_the_same_marking_with_its_timers_at_t
                              params=params)
     try:
         run = probe.publisher("/rulelang/run", M + "RunRequest")
+        # This dispatcher's own subscription, not a match left from an earlier test's one.
+        assert probe.spin_until(lambda: "/rulelang/run" in probe.node_subscriptions(
+            first.node_name), 60)
         assert probe.wait_matched("/rulelang/run", 60)
+        probe.spin_until(lambda: False, 0.5)
         run(sign("/rulelang/run", {"net": "crosswalk", "args_json": json.dumps(
             {"element": {"kind": "crosswalk", "id": 4, "distance": 20.0,
                          "position": {"x": 50.0, "y": 1.0, "z": 0.0}}})}))
