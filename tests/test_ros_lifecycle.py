@@ -42,7 +42,8 @@ def lifecycle(probe: Any, node: str, label: str) -> bool:
 
 
 def state(probe: Any, node: str) -> str:
-    answer = probe.call(f"{node}/get_state", "lifecycle_msgs/srv/GetState", {}, 30)
+    answer = probe.call(f"{node}/get_state", "lifecycle_msgs/srv/GetState", {}, 30,
+                        idempotent=True)
     return answer["current_state"]["label"] if answer else "?"
 
 
@@ -51,19 +52,20 @@ def test_parameters_are_listed_and_described_over_the_parameter_services(tmp_pat
     proc, node = launch(tmp_path)
     try:
         listed = probe.call(f"{node}/list_parameters", "rcl_interfaces/srv/ListParameters",
-                            {}, 30)
+                            {}, 30, idempotent=True)
         assert listed is not None
         assert {s.name for s in ros_params.SPECS} <= set(listed["result"]["names"])
         described = probe.call(f"{node}/describe_parameters",
                                "rcl_interfaces/srv/DescribeParameters",
-                               {"names": ["start", "nets", "snapshot_period"]}, 30)
+                               {"names": ["start", "nets", "snapshot_period"]}, 30,
+                               idempotent=True)
         assert described is not None
         start, nets, period = described["descriptors"]
         assert start["type"] == STRING_ARRAY and start["read_only"]
         assert nets["type"] == STRING and nets["read_only"] and "bundle" in nets["description"]
         assert period["floating_point_range"][0]["from_value"] == 0.1
         got = probe.call(f"{node}/get_parameters", "rcl_interfaces/srv/GetParameters",
-                         {"names": ["start"]}, 30)
+                         {"names": ["start"]}, 30, idempotent=True)
         assert got is not None
         assert got["values"][0]["string_array_value"] == ["start"]  # the bundle's start list
         # Read-only means read-only: a set is refused with a reason.

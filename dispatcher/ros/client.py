@@ -98,10 +98,15 @@ class RosSession:
         return {topic: types[0] for topic, types in pairs}
 
     def call(self, service: str, type_name: str, fields: dict[str, Any],
-             timeout: float = 10.0) -> dict[str, Any] | None:
+             timeout: float = 10.0, *, idempotent: bool = False) -> dict[str, Any] | None:
         """Call `service` (type `pkg/srv/Type`) with a request built from `fields`; the
         response as a dict, or None when the service is not there or does not answer in
-        `timeout` s. What `ros2 param` and `ros2 lifecycle` do, without ros2cli."""
+        `timeout` s. What `ros2 param` and `ros2 lifecycle` do, without ros2cli.
+
+        `idempotent`: a query that may be asked again. Fast DDS can lose a response sent
+        before the server has matched the client's reply reader (wait_for_service only proves
+        the request path; ros2/rmw_fastrtps#390), so a query is re-sent every 2 s until an
+        answer comes or `timeout` runs out. A state change is never re-sent."""
         package, _, name = type_name.partition("/srv/")
         srv = getattr(importlib.import_module(f"{package}.srv"), name)
         client = self._clients.get(service)
@@ -110,8 +115,13 @@ class RosSession:
         if not client.wait_for_service(timeout_sec=timeout):
             return None
         request = convert.fill(srv.Request(), fields, type_name)
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout)
+        end = time.monotonic() + timeout
+        while True:
+            left = end - time.monotonic()
+            future = client.call_async(request)
+            self.spin_until(future.done, min(left, 2.0) if idempotent else left)
+            if future.done() or not idempotent or time.monotonic() >= end:
+                break
         result = future.result() if future.done() else None
         return None if result is None else convert.msg_to_dict(result)
 
