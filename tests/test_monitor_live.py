@@ -40,6 +40,9 @@ def test_the_live_monitor_follows_a_running_dispatcher_and_joins_late(
     monitor = None
     try:
         run = probe.publisher("/rulelang/run", M + "RunRequest")
+        # This dispatcher's own subscription, not a match left from an earlier test's one.
+        assert probe.spin_until(lambda: "/rulelang/run" in probe.node_subscriptions(
+            disp.node_name), 60)
         assert probe.wait_matched("/rulelang/run", 60)
         # The crosswalk starts before the monitor exists: the snapshot must tell it.
         run(sign("/rulelang/run", {"net": "crosswalk",

@@ -69,8 +69,13 @@ class RosSession:
         self._pubs[topic].publish(data)
 
     def wait_matched(self, topic: str, timeout: float = 30.0) -> bool:
-        """Wait until a subscriber of `topic` has matched our publisher (DDS discovery)."""
-        return self.spin_until(lambda: self.subscriber_count(topic) > 0, timeout)
+        """Wait until every subscriber of `topic` in the ROS graph (at least one) has matched
+        our publisher (DDS discovery): a new subscriber that the graph already lists but DDS
+        has not matched yet would otherwise miss what we publish next."""
+        def matched() -> bool:
+            count = self.subscriber_count(topic)
+            return count > 0 and count >= int(self.node.count_subscribers(topic))
+        return self.spin_until(matched, timeout)
 
     def subscribe(self, topic: str, type_: str, callback: Callable[[dict[str, Any]], None],
                   latched: bool = False) -> None:
