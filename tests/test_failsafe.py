@@ -223,3 +223,21 @@ def test_a_crash_log_of_another_bundle_is_a_declared_safe_state_not_a_fresh_star
     told = [e.data for e in read_dispatcher_log(logs / "b").entries(only=("/rulelang/status",))
             if e.data and e.data["event"] == "safe_state"]
     assert len(told) == 1 and "bundle" in told[0]["detail"]
+
+
+@pytest.mark.ros
+def test_a_running_neighbours_log_is_not_taken_for_a_crashed_predecessor(tmp_path: Path) -> None:
+    """Two dispatchers logging into one folder (the default rulelang_logs/): the second must
+    not resume from, or go to its safe state over, the first's log, which is open because
+    its writer is alive (the writer holds a lock the kernel drops only when it dies)."""
+    logs = tmp_path / "logs"
+    first = start_dispatcher(tmp_path, NETS, logs / "a", name="first")
+    try:
+        second = start_dispatcher(tmp_path, NETS, logs / "b", name="second")
+        try:
+            assert "restarting after a crash" not in second.err
+            assert "SAFE STATE" not in second.err and "started start" in second.err
+        finally:
+            second.stop()
+    finally:
+        first.kill9()

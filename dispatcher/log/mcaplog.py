@@ -18,6 +18,7 @@ The writer is used from one thread (the node's executor).
 
 from __future__ import annotations
 
+import fcntl
 import os
 import struct
 import sys
@@ -150,6 +151,20 @@ def bag_file(bag_dir: Path) -> Path:
 _MCAP_MAGIC = b"\x89MCAP0\r\n"  # opens a file, and closes one that was finished
 
 
+def in_use(bag_dir: Path) -> bool:
+    """Whether a live writer holds the log in `bag_dir` (another dispatcher running now)."""
+    try:
+        with bag_file(bag_dir).open("rb") as fh:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+            return False
+    except OSError:
+        return False
+
+
 def was_finished(bag_dir: Path) -> bool:
     """Whether the log in `bag_dir` was closed by its writer (a crashed or SIGKILLed writer
     leaves no closing magic). Reads 8 bytes, so any size of log is cheap to ask about."""
@@ -185,6 +200,9 @@ class LogWriter:
             self.dir.mkdir(parents=True, exist_ok=True)
             # Held open for the writer's life; closed in close().
             self._file: IO[bytes] = open(bag_file(self.dir), "wb")  # noqa: SIM115
+            # An advisory lock for the writer's life: the kernel drops it when the process
+            # dies, so a log that is unclosed *and* unlocked is a crashed writer's (`in_use`).
+            fcntl.flock(self._file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
             raise LogError(f"cannot write the log {str(self.dir)!r}: {exc.strerror}") from None
         self._defs = msgdefs or MsgDefs()

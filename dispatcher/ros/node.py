@@ -117,7 +117,7 @@ from dispatcher.engine.heartbeat import (
     T_HEARTBEAT,
 )
 from dispatcher.engine.heartbeat import RESUMED as HB_RESUMED
-from dispatcher.log.mcaplog import LogError, LogWriter, bag_file, was_finished
+from dispatcher.log.mcaplog import LogError, LogWriter, bag_file, in_use, was_finished
 from dispatcher.log.protocol import (
     T_CONFIG,
     T_DROPPED,
@@ -720,8 +720,10 @@ class Dispatcher:
         if self.log is None:
             return ""
         here = self.log.dir.resolve()
+        # A log another running dispatcher holds is not a predecessor (its writer is alive).
         others = [d for d in here.parent.iterdir()
-                  if d.is_dir() and d.resolve() != here and bag_file(d).is_file()]
+                  if d.is_dir() and d.resolve() != here and bag_file(d).is_file()
+                  and not in_use(d)]
         if not others:
             return ""
         newest = max(others, key=lambda d: bag_file(d).stat().st_mtime)
