@@ -421,3 +421,10 @@ def test_a_batch_on_a_dask_local_cluster_gives_the_local_results() -> None:
     on_dask = run_batch(tasks, dask="local")
     assert len(local) == 6 and on_dask == local
     assert {r["mode"] for r in local} == {"executive", "sumo", "no_executive"}
+
+
+def test_a_worlds_folder_stands_for_the_world_file_in_it() -> None:
+    assert load_world(WORLDS / "stop") == load_world(WORLDS / "stop" / "world.yaml")
+    with pytest.raises(WorldError) as caught:
+        load_world(WORLDS / "no_such_world")
+    assert caught.value.diagnostic.span is not None  # the file is named, never <unknown>

@@ -24,7 +24,7 @@ def register(sub: Any) -> None:
     p = sub.add_parser("drive", help="closed-loop driving in SUMO against two baselines",
                        description=__doc__.splitlines()[0])
     p.add_argument("nets_dir", type=Path, help="compiled nets (manifest.json + *.pnml)")
-    p.add_argument("worlds", type=Path, nargs="+", help="world files (worlds/*/world.yaml)")
+    p.add_argument("worlds", type=Path, nargs="+", help="world files (worlds/*/world.yaml) or their folders")
     p.add_argument("--seeds", default="1", help="seeds: 1-50, 1,2,7 or a count like 10 (1..10)")
     p.add_argument("-o", "--output", type=Path, default=Path("build/drive"),
                    help="folder for report.json and the logs (default build/drive)")

@@ -192,14 +192,17 @@ def build_network(world_file: Path, sources: dict[str, Path], options: dict[str,
 
 
 def load_world(path: Path | str) -> World:
-    """Read, check and build a world (see the module docstring); raises `WorldError`."""
+    """Read, check and build a world (see the module docstring); raises `WorldError`.
+    A world's folder stands for the `world.yaml` in it (`rulelang drive NETS worlds/town`)."""
     path = Path(path)
+    if path.is_dir():
+        path = path / "world.yaml"
     file = str(path)
     try:
         raw = path.read_bytes()
     except OSError as exc:
-        raise _fail("world-invalid", None, reason=f"cannot read {file!r}: {exc.strerror}") \
-            from None
+        raise _fail("world-invalid", Span.point(file, 1, 1),
+                    reason=f"cannot read {file!r}: {exc.strerror}") from None
     if len(raw) > MAX_WORLD_BYTES:
         raise _fail("world-invalid", Span.point(file, 1, 1),
                     reason=f"the world file is larger than {MAX_WORLD_BYTES} bytes")
