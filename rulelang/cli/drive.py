@@ -98,6 +98,10 @@ def _figures(rows: list[dict[str, Any]], folder: Path, which: str, nets: Path) -
     return count
 
 
+# The top-level modules the `.[sim]` extra installs (pyproject.toml).
+_SIM_EXTRA = frozenset({"libsumo", "sumolib", "traci", "sumo", "dask", "distributed"})
+
+
 def run(args: argparse.Namespace) -> int:
     from rulelang.cli.errors import fail, missing
 
@@ -109,8 +113,14 @@ def run(args: argparse.Namespace) -> int:
         from dispatcher.sim.sumo.report import build_report, render_table
         from dispatcher.sim.sumo.world import WorldError, load_world
     except ImportError as exc:
-        return fail(args, f"the simulation extra is needed ({exc.name} is missing): "
-                    "pip install -e '.[sim]'")
+        # Only SUMO's and Dask's modules come with the extra; anything else missing means the
+        # install itself is out of date (a venv set up before a dependency was added).
+        top = (exc.name or "").split(".")[0]
+        if top in _SIM_EXTRA:
+            return fail(args, f"the simulation extra is needed ({exc.name} is missing): "
+                        "pip install -e '.[sim]'")
+        return fail(args, f"the installation is incomplete ({exc.name} is missing): "
+                    "run `make setup` (or pip install -e '.[sim]') again")
     if args.ros:
         return fail(args, "the ROS 2 mode (--ros) is not implemented yet; run without --ros "
                     "for the in-process closed loop")
