@@ -183,6 +183,24 @@ def test_simulate_jsonl_is_one_json_record_per_line(tmp_path: Path,
     assert all(set(r) >= {"kind", "t"} for r in records)
 
 
+def test_simulate_jsonl_is_strict_json_with_non_finite_numbers_as_strings(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    trace = tmp_path / "trace.jsonl"
+    main(["simulate", str(NETS), str(ROOT / "scenarios" / "impossible_values.yaml"),
+          "--format", "jsonl", "-o", str(trace)])
+
+    def refuse(token: str) -> float:
+        raise AssertionError(f"bare {token} in the trace: not JSON")
+
+    records = [json.loads(line, parse_constant=refuse)
+               for line in trace.read_text().splitlines()]
+    sent = [r["data"] for r in records if r["kind"] == "message"]
+    assert {"distance": "NaN", "id": 7, "kind": "stop",
+            "position": {"x": 100.0, "y": 0.0, "z": 0.0}} in sent
+    assert any(d.get("distance") == "-Infinity" for d in sent)
+    assert any(d.get("distance") == "Infinity" for d in sent)
+
+
 def test_simulate_reports_failures_and_exits_1(tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     sc = tmp_path / "fails.yaml"

@@ -5,6 +5,7 @@ dispatcher log (decoded records and the bundle it ran) that replay, timeline and
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,6 +15,24 @@ from dispatcher.engine.heartbeat import HEARTBEAT_TYPE, T_HEARTBEAT
 
 if TYPE_CHECKING:
     from dispatcher.log.mcaplog import LogContents, LogRecord
+
+# JSON has no NaN or infinities; Python's json writes them as bare `NaN`/`Infinity`, which no
+# strict reader (a browser's JSON.parse, jq) takes. Records for other tools (the trace, the
+# monitor's API) carry them as these strings, so the value is still told apart; only a message
+# the car sent can hold one, and the engine always drops it (docs/trace-format.md).
+NON_FINITE = {"nan": "NaN", "inf": "Infinity", "-inf": "-Infinity"}
+
+
+def strict_json(value: Any) -> Any:
+    """`value` (nested dicts, lists, scalars) with every non-finite float as its string."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return NON_FINITE[repr(value)]
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    return value
+
 
 T_RUN, T_KILL, T_RELOAD = "/rulelang/run", "/rulelang/kill", "/rulelang/reload"
 T_STATUS, T_SNAPSHOT = "/rulelang/status", "/rulelang/snapshot"

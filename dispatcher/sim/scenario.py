@@ -28,6 +28,7 @@ messages after the steps of that instant), then marking expectations.
 from __future__ import annotations
 
 import heapq
+import json
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -38,6 +39,7 @@ import yaml
 
 from dispatcher.deploy.loader import Bundle
 from dispatcher.engine.executive import Drop, Effect, Engine, Receptivity, Status
+from dispatcher.log.protocol import strict_json
 
 MAX_SCENARIO_BYTES = 1024 * 1024
 MAX_REPEATS = 100_000  # messages one `every` step may expand to
@@ -290,6 +292,11 @@ def load_scenario(path: Path | str) -> Scenario:
 
 
 # =========================================================================== simulation
+
+def trace_line(rec: dict[str, Any]) -> str:
+    """One record of the JSON-lines trace (docs/trace-format.md): strict JSON, keys sorted."""
+    return json.dumps(strict_json(rec), sort_keys=True, allow_nan=False)
+
 
 
 @dataclass

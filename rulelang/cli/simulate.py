@@ -17,7 +17,7 @@ import yaml
 
 from dispatcher.deploy.loader import load_bundle
 from dispatcher.engine.executive import ParamError
-from dispatcher.sim.scenario import ScenarioError, Simulation, load_scenario
+from dispatcher.sim.scenario import ScenarioError, Simulation, load_scenario, trace_line
 from rulecore.diagnostics import render
 from rulecore.messages import make
 from rulelang.cli import errors
@@ -111,8 +111,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if not args.quiet:
             for rec in result.records:
-                line = json.dumps(rec, sort_keys=True) if args.format == "jsonl" \
-                    else format_record(rec)
+                line = trace_line(rec) if args.format == "jsonl" else format_record(rec)
                 if line is not None:
                     print(line, file=out)
     finally:

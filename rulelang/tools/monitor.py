@@ -35,6 +35,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import jinja2
 
+from dispatcher.log.protocol import strict_json
 from rulecore import __version__
 from rulecore.netmodel import Net
 from rulelang.tools.diagram import (
@@ -346,7 +347,7 @@ def make_handler(source: Source, page: str) -> type[BaseHTTPRequestHandler]:
             self.wfile.write(body)
 
         def _json(self, status: int, data: Any) -> None:
-            self._send(status, json.dumps(data, default=str).encode("utf-8"),
+            self._send(status, json.dumps(strict_json(data), default=str).encode("utf-8"),
                        "application/json; charset=utf-8")
 
         def do_GET(self) -> None:  # stdlib's name
