@@ -89,8 +89,8 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                             "split it: compute parts into parameters or variables"),
     # ---- compile driver / I/O
     "io-error": ("error", "{message}", None),
-    "no-rules": ("error", "no rule files (*.rl) in {path!r}", None),
-    "generated-stale": ("error", "{file} is not what the rules compile to ({why})",
+    "no-rules": ("error", "no rule files (*.rl) in this folder", None),
+    "generated-stale": ("error", "not what the rules compile to ({why})",
                         "run `rulelang compile {rules} -o {out}` and commit the result"),
     # ---- checker (rulelang check): the state space
     "not-1-safe": ("error", "firing {transition!r} puts a second token in place {place!r}",
@@ -121,7 +121,7 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "system-state-limit": ("error", "the composed system has more than {limit} states, or "
                            "more instances at once than the model follows; it was not fully "
                            "checked", None),
-    "scenario-written": ("note", "the counterexample of {name!r} is in {file}",
+    "scenario-written": ("note", "the counterexample of {name!r} is written here",
                          "`rulelang simulate NETS {file}` replays it to the violation"),
     "scenario-not-written": ("note", "no scenario for the counterexample of {name!r}: {why}",
                              None),
@@ -157,7 +157,7 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                           "its types are not checked", "check the rules with the nets (their "
                           "interface names its `messages from` folder), or run in the "
                           "project's environment (see the Makefile)"),
-    "unreadable-net": ("error", "{file} cannot be checked: {message}", None),
+    "unreadable-net": ("error", "cannot be checked: {message}", None),
     # ---- checker: driving semantics (rulelang/analysis/driving.py)
     "two-behaviours-commanding": ("error", "after {transition!r} both {first!r} and {second!r} "
                                   "are running: two behaviours command the car at once",
@@ -177,19 +177,19 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "manoeuvre-ignores-abort": ("error", "state {state!r} ignores {event!r}, which state "
                                 "{other!r} treats as an abort ({transition!r})",
                                 "handle it here too: `abort on {event} ... -> ...`"),
-    "no-input": ("error", "no rule files (*.rl) or nets (*.pnml) in {path!r}", None),
+    "no-input": ("error", "no rule files (*.rl) or nets (*.pnml) here", None),
     # ---- dispatcher: loading compiled nets, scenarios (dispatcher/deploy/loader.py, scenario.py)
-    "manifest-unreadable": ("error", "cannot load the nets in {dir!r}: {reason}",
+    "manifest-unreadable": ("error", "cannot load the nets here: {reason}",
                             "run `rulelang compile rules -o {dir}` to write them"),
-    "net-rejected": ("error", "net file {file!r} is rejected: {reason}",
+    "net-rejected": ("error", "the net file is rejected: {reason}",
                      "the other nets are loaded without it; recompile the rules"),
-    "net-hash-mismatch": ("error", "net file {file!r} is not the file the manifest lists "
+    "net-hash-mismatch": ("error", "the net file is not the one the manifest lists "
                           "(sha256 {actual}, expected {expected})",
                           "the file was changed after compiling; recompile the rules"),
     "net-not-loaded": ("warning", "{name!r} {what} {other!r}, which is not loaded",
                        "that run will fail while the rest keeps running"),
     "start-not-loaded": ("error", "start net {name!r} is not loaded", None),
-    "scenario-invalid": ("error", "scenario {file!r}: {reason}", None),
+    "scenario-invalid": ("error", "not a usable scenario: {reason}", None),
     # ---- closed-loop driving (dispatcher.sim.sumo)
     "world-invalid": ("error", "{reason}", "{hint}"),
     "world-network-rejected": ("error", "SUMO rejects the network {file!r}: {reason}", "{hint}"),
@@ -205,7 +205,8 @@ def make(code: str, span: Span | None = None, *, net: str | None = None,
          element: str | None = None, witness: tuple[str, ...] | None = None,
          notes: tuple[str, ...] = (), **values: Any) -> Diagnostic:
     """Build the diagnostic `code` with its message filled in from `values`. Without a span,
-    the file, path or folder the values name is where the diagnostic points."""
+    the file, path or folder the values name is where the diagnostic points (its location,
+    rendered first), so a text does not name it again: it would read twice."""
     severity, text, help_text = MESSAGES[code]
     where = next((v for k in ("file", "path", "dir") if isinstance(v := values.get(k), str)
                   and v), None) if span is None else None

@@ -92,7 +92,7 @@ def test_a_bundle_with_a_broken_net_is_refused_and_nothing_changes(tmp_path):
     target = tmp_path / "car"
     good = deploy(NETS, target)
     before = sorted(p.name for p in (target / BUNDLES).iterdir())
-    with pytest.raises(DeployError, match=r"crosswalk\.pnml.*(not the file the manifest|rejected)"):
+    with pytest.raises(DeployError, match=r"crosswalk\.pnml.*(not the one the manifest|rejected)"):
         deploy(broken_copy(NETS, tmp_path / "broken"), target)
     assert os.readlink(target / CURRENT) == f"{BUNDLES}/{good.version}"
     assert sorted(p.name for p in (target / BUNDLES).iterdir()) == before

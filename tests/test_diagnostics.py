@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -219,6 +220,43 @@ def test_every_command_names_a_missing_path_the_same_way_and_exits_2(
     err = captured.err + captured.out  # check prints its report on stdout
     assert f"{nope}: error[io-error] no such file or folder" in err, err
     assert "<unknown>" not in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("case", ["no-rules", "generated-stale", "unreadable-net",
+                                  "scenario-invalid", "net-hash-mismatch"])
+def test_a_diagnostic_about_a_file_names_it_once(
+        tmp_path: Path, case: str, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The file is the diagnostic's location, rendered first; its text does not repeat it."""
+    from rulelang.cli.main import main
+
+    monkeypatch.chdir(ROOT)
+    nets = tmp_path / "nets"
+    shutil.copytree(ROOT / "generated_nets", nets)
+    stop = nets / "stop.pnml"
+    if case == "no-rules":
+        named, argv = tmp_path / "empty", ["compile", str(tmp_path / "empty"), "-o", str(nets)]
+        named.mkdir()
+    elif case == "scenario-invalid":
+        named = tmp_path / "bad.yaml"
+        named.write_text("steps: 3\n")
+        argv = ["simulate", str(nets), str(named)]
+    else:
+        named = stop
+        stop.write_bytes(stop.read_bytes() + b"<!-- edited -->\n" if case != "unreadable-net"
+                         else b"<pnml")
+        argv = {"generated-stale": ["compile", "rules", "--check", str(nets)],
+                "unreadable-net": ["check", str(nets)],
+                "net-hash-mismatch": ["simulate", str(nets), "scenarios/stop_intersection.yaml"],
+                }[case]
+        if case == "net-hash-mismatch":
+            named = Path("stop.pnml")  # the manifest's name for it
+    main(argv)
+    captured = capsys.readouterr()
+    (head,) = [line for line in (captured.err + captured.out).splitlines()
+               if f"[{case}]" in line]
+    assert head.startswith(f"{named}"), head
+    assert head.count(named.name) == 1, head
 
 
 def test_a_broken_msg_file_is_reported_at_the_messages_from_line(tmp_path: Path) -> None:

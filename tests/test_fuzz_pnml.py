@@ -81,7 +81,7 @@ def loader_rejects(bundle: Bundle) -> str:
     assert VICTIM not in bundle.programs
     errors = [d for d in bundle.errors if d.code in ("net-rejected", "net-hash-mismatch")]
     assert len(errors) == 1, bundle.diagnostics
-    assert f"{VICTIM}.pnml" in errors[0].message
+    assert errors[0].file == f"{VICTIM}.pnml"
     return errors[0].message
 
 
@@ -89,7 +89,7 @@ def checker_rejects(path: Path) -> str:
     loaded = checker_load([path])
     assert not loaded.nets
     (diag,) = loaded.diagnostics
-    assert diag.code == "unreadable-net" and str(path) in diag.message, diag
+    assert diag.code == "unreadable-net" and diag.location.startswith(str(path)), diag
     return diag.message
 
 
@@ -399,8 +399,8 @@ checked = load([net_file])
 checker_s = time.perf_counter() - t
 print(json.dumps({
     "loaded": sorted(bundle.programs),
-    "loader": [[d.code, d.message] for d in bundle.diagnostics],
-    "checker": [[d.code, d.message] for d in checked.diagnostics],
+    "loader": [[d.code, f"{d.location}: {d.message}"] for d in bundle.diagnostics],
+    "checker": [[d.code, f"{d.location}: {d.message}"] for d in checked.diagnostics],
     "checker_nets": [n.name for n in checked.nets],
     "loader_s": loader_s, "checker_s": checker_s,
     "peak_mb": peak_mb()}))

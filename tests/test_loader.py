@@ -85,7 +85,7 @@ def test_a_hostile_or_malformed_file_is_rejected_and_the_others_load(
     assert {"start", "selector", "stop", "yield"} <= set(bundle.programs)
     rejected = [d for d in bundle.diagnostics if d.code == code]
     assert len(rejected) == 1 and fragment in rejected[0].message
-    assert "crosswalk.pnml" in rejected[0].message
+    assert rejected[0].file == "crosswalk.pnml"
     # the selector runs the crosswalk: that is a warning, not a refusal of the selector
     assert ("net-not-loaded", "selector") in codes(bundle)
 

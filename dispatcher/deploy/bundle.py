@@ -98,7 +98,8 @@ class LoadedBundle:
 
 
 def _diag_text(d: Diagnostic) -> str:
-    where = f"{d.net}: " if d.net else ""
+    # The location (file, net) is where a loader diagnostic names its file: not in the text.
+    where = f"{d.location}: " if d.file or d.net or d.span else ""
     return f"{where}{d.message} [{d.code}]"
 
 

@@ -393,7 +393,7 @@ class Dispatcher:
             self.log_.error(text)
         for d in loaded.bundle.diagnostics:
             if d.severity != "error":
-                self.log_.warning(f"{d.net or ''}: {d.message}")
+                self.log_.warning(f"{d.location}: {d.message}")
         # A bad net file is reported and the others run (the loader's promise); a bundle
         # without nets, or parameters that do not fit, cannot run at all.
         if loaded.problems or not loaded.bundle.programs:
