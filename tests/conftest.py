@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import reaper
 
 from dispatcher.ros import env as ros_env
 
@@ -95,9 +96,11 @@ class Proc:
         self.err_path = workdir / f"{name}.err"
         self._out = open(self.out_path, "w")  # noqa: SIM115 - closed in stop()
         self._err = open(self.err_path, "w")  # noqa: SIM115
-        self.popen = subprocess.Popen(argv, stdout=self._out, stderr=self._err,
-                                      env=ros_child_env(), cwd=workdir,
-                                      start_new_session=True)
+        # Tracked by the reaper and tied to our life (pdeathsig): a test that fails before
+        # its stop() cannot leave a dispatcher running past the session.
+        self.popen = reaper.track(subprocess.Popen(
+            [*reaper.pdeathsig_prefix(), *argv], stdout=self._out, stderr=self._err,
+            env=ros_child_env(), cwd=workdir, start_new_session=True))
 
     @property
     def out(self) -> str:
@@ -210,6 +213,10 @@ def security() -> Security:
 
 
 def pytest_sessionfinish() -> None:
+    ended = reaper.reap()  # no dispatcher or simcar outlives the session
+    if ended:
+        print(f"\nreaper: ended {len(ended)} child process(es) the tests left running: "
+              f"{', '.join(map(str, ended))}")
     for sec in _security:
         shutil.rmtree(sec.root, ignore_errors=True)
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import reaper
 from conftest import BIN, ROOT, ros_child_env, sign, start_dispatcher, wait_for
 
 M = "rulelang_msgs/msg/"
@@ -47,10 +48,11 @@ def test_the_live_monitor_follows_a_running_dispatcher_and_joins_late(
         # The crosswalk starts before the monitor exists: the snapshot must tell it.
         run(sign("/rulelang/run", {"net": "crosswalk",
                                    "args_json": json.dumps({"element": ELEMENT})}))
-        monitor = subprocess.Popen(
-            [str(BIN / "rulelang"), "monitor", "--live", "--port", "0",
-             "--nets", str(ROOT / "generated_nets")],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_child_env())
+        monitor = reaper.track(subprocess.Popen(
+            [*reaper.pdeathsig_prefix(), str(BIN / "rulelang"), "monitor", "--live", "--port",
+             "0", "--nets", str(ROOT / "generated_nets")],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_child_env(),
+            start_new_session=True))
         assert monitor.stdout is not None
         line = monitor.stdout.readline()
         found = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
