@@ -151,6 +151,34 @@ def test_forged_replayed_stale_and_ungranted_requests_are_refused(policy_file, k
     assert "reload bundles" in refused(reload, "", "reload", T_RELOAD)
 
 
+def test_the_replay_guard_is_rebuilt_from_a_predecessors_log(policy_file, keys, tmp_path):
+    from dispatcher.log.mcaplog import LogWriter, encoder
+    from dispatcher.log.protocol import accepted_stamps, read_dispatcher_log
+
+    now = time.time_ns()
+    protected = frozenset({"start", "selector"})
+    first = RequestGuard(load_policy(policy_file))
+    good = signing.sign_request(T_RUN, {"net": "stop"}, keys["good_priv"], now)
+    first.check("run", T_RUN, good, "stop", protected, now)
+    # The predecessor logs what it accepted (its own start run carries no key).
+    run = encoder(M + "RunRequest")
+    with LogWriter(tmp_path / "before") as log:
+        log.write(T_RUN, M + "RunRequest", run({"net": "start", "owner": "dispatcher"}), now)
+        older = signing.sign_request(T_RUN, {"net": "stop"}, keys["good_priv"], now - 10**9)
+        log.write(T_RUN, M + "RunRequest", run(older), now)
+        log.write(T_RUN, M + "RunRequest", run(good), now)
+    stamps = accepted_stamps(read_dispatcher_log(tmp_path / "before"))
+    assert stamps == {keys["good"].key_id: now}
+    restarted = RequestGuard(load_policy(policy_file))
+    restarted.check("run", T_RUN, good, "stop", protected, now)  # a fresh guard takes it again
+    rebuilt = RequestGuard(load_policy(policy_file))
+    assert rebuilt.remember({**stamps, "not-a-policy-key": now}) == 1
+    with pytest.raises(Refused, match="a replay"):
+        rebuilt.check("run", T_RUN, good, "stop", protected, now)
+    newer = signing.sign_request(T_RUN, {"net": "stop"}, keys["good_priv"], now + 1)
+    assert rebuilt.check("run", T_RUN, newer, "stop", protected, now).owner
+
+
 def test_a_policy_that_does_not_fit_is_a_clear_error(tmp_path, keys):
     for text, why in (("clients: [1]", "mapping"),
                       ("clients: {a: {priority: 1}}", "key"),
@@ -342,3 +370,67 @@ def test_without_keys_the_dispatcher_refuses_to_start_and_the_dev_mode_is_loud(t
     log = read_log(tmp_path / "log")
     config = [Decoder(log.schemas).decode(r.type, r.data) for r in log.on("/rulelang/config")]
     assert "INSECURE DEVELOPMENT MODE" in json.loads(config[0]["data"])["security"]
+
+
+def _namespaced(work: Path, ns: str, log: Path, name: str) -> Any:
+    """A secure dispatcher in its own namespace (so no other test's dispatcher hears what this
+    test publishes), ready."""
+    from conftest import Proc, wait_for
+
+    proc = Proc(name, [*dispatcher_argv(NETS, log, start="[]", snapshot_period=0.5),
+                       "-r", f"__ns:={ns}", "-r", f"__node:={name}_{os.getpid()}"], work)
+    proc.node_name = f"{name}_{os.getpid()}"
+    if not wait_for(lambda: "running bundle" in proc.out or not proc.alive(), 60):
+        proc.stop()
+        raise AssertionError(proc.err)
+    return proc
+
+
+@pytest.mark.ros
+def test_a_request_replayed_across_a_dispatcher_restart_is_refused(tmp_path, probe, inbox):
+    from dispatcher.log.protocol import read_dispatcher_log
+
+    ns = "/replay_guard"
+    status = inbox(ns + T_RUN.replace("run", "status"), M + "NetStatus")
+    dropped = inbox(ns + "/rulelang/dropped", M + "Dropped")
+    run = probe.publisher(ns + T_RUN, M + "RunRequest")
+    kill = probe.publisher(ns + T_KILL, M + "KillRequest")
+
+    def ready(proc: Any) -> None:
+        # This dispatcher's own endpoints (the killed one's stay in the graph for a while).
+        assert probe.spin_until(lambda: {ns + T_RUN, ns + T_KILL} <= set(
+            probe.node_subscriptions(proc.node_name, ns)), 60), proc.err
+        assert probe.spin_until(lambda: all(any(
+            i.node_name == proc.node_name for i in probe.node.get_publishers_info_by_topic(t))
+            for t in (ns + "/rulelang/status", ns + "/rulelang/dropped")), 60), proc.err
+        probe.spin_until(lambda: False, 1.0)  # both ends of each match see each other
+
+    logs = tmp_path / "logs"
+    first = _namespaced(tmp_path, ns, logs / "a", "replay_a")
+    second = None
+    try:
+        ready(first)
+        s0 = status.mark()
+        recorded = sign(T_RUN, _run_fields(), "gui")
+        run(recorded)
+        started = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk",
+                              30, s0)
+        assert started is not None and started["owner"] == "gui"
+        first.kill9()  # a crash, well within the request's 30 s window
+        second = _namespaced(tmp_path, ns, logs / "b", "replay_b")
+        ready(second)
+        s1, d1 = status.mark(), dropped.mark()
+        run(recorded)  # the recorded request, replayed to the restarted dispatcher
+        refused = dropped.wait(lambda m: m["topic"] == T_RUN, 30, d1)
+        assert refused is not None and "a replay" in refused["reason"], dropped.items[d1:]
+        assert not [m for m in status.items[s1:] if m["event"] == "started"]
+        # A fresh request of the same client is carried out: the resumed crosswalk is killed.
+        kill(sign(T_KILL, {"instance": started["instance"]}, "gui"))
+        assert status.wait(lambda m: m["event"] == "killed"
+                           and m["instance"] == started["instance"], 30, s1), second.err
+    finally:
+        first.stop()
+        if second is not None:
+            second.stop()
+    config = read_dispatcher_log(logs / "b").configs[0].raw
+    assert config["replay_guard_from"] == [str(logs / "a")]

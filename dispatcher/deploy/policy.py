@@ -20,7 +20,8 @@ Every request carries a key id, a stamp (nanoseconds of the requester's wall clo
 Ed25519 signature over all its fields (`signing.request_bytes`). `RequestGuard.check` refuses,
 with a reason: an unsigned request, an unknown key, a bad signature, a stamp outside the window
 or not newer than the last one accepted from that key (a replayed or reordered request), and
-whatever the policy does not grant.
+whatever the policy does not grant. The newest stamps outlive the process: a dispatcher starts
+with those its predecessors' logs recorded as accepted (`RequestGuard.remember`).
 """
 
 from __future__ import annotations
@@ -171,6 +172,17 @@ class RequestGuard:
             raise Refused(f"{action} refused: the policy does not let {client.name!r} {what}")
         self.last_stamp[key_id] = stamp
         return Grant(client.name, client.priority, key_id)
+
+    def remember(self, stamps: dict[str, int]) -> int:
+        """Take the newest stamps a predecessor accepted (rebuilt from its log at start-up),
+        so a request replayed across a restart is refused as a replay; returns how many of
+        this policy's keys it raised."""
+        raised = 0
+        for key_id, stamp in stamps.items():
+            if key_id in self.policy.clients and stamp > self.last_stamp.get(key_id, -1):
+                self.last_stamp[key_id] = stamp
+                raised += 1
+        return raised
 
 
 # --------------------------------------------------------------------------- the gatekeeper

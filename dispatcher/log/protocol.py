@@ -123,6 +123,24 @@ class DispatcherLog:
 
 
 
+REQUEST_TOPICS = (T_RUN, T_KILL, T_RELOAD)
+
+
+def accepted_stamps(log: DispatcherLog) -> dict[str, int]:
+    """Per key id, the newest request stamp a dispatcher accepted, as its log records it: the
+    node logs a request only once it is authorised (a refused one is a drop record), so these
+    are exactly the stamps its replay guard held. Its own start and lifecycle requests carry
+    no key and are left out."""
+    newest: dict[str, int] = {}
+    for e in log.entries(only=REQUEST_TOPICS):
+        data = e.data or {}
+        key_id = str(data.get("key_id") or "")
+        if key_id:
+            stamp = int(data.get("stamp_ns") or 0)
+            newest[key_id] = max(stamp, newest.get(key_id, stamp))
+    return newest
+
+
 def config_of(entry: Entry) -> Config | None:
     """The configuration a /rulelang/config entry records (None if it is not readable JSON)."""
     text = entry.data.get("data") if entry.data is not None else None

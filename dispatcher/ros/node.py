@@ -129,6 +129,8 @@ from dispatcher.log.protocol import (
     T_SNAPSHOT,
     T_STATUS,
     TOPIC_TYPES,
+    accepted_stamps,
+    read_dispatcher_log,
 )
 from dispatcher.log.replay import ReplayResult, record_effect, record_status
 from dispatcher.ros import convert
@@ -248,6 +250,7 @@ class Dispatcher:
         self.log = self._open_log(p["log"])  # last of what can fail: no half-made log then
         self._log_requested = self.log is not None
         self._restarted_after = self._crashed_predecessor()
+        self._guard_from = self._restore_replay_guard()
         self._bundle_topics: dict[str, str] = {}  # subscribed at activation
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Diagnostics run from configure on: an inactive node reports that it is inactive.
@@ -732,6 +735,33 @@ class Dispatcher:
         self.log_.warning(f"restarting after a crash: the previous log {newest} was not closed")
         return str(newest)
 
+    def _restore_replay_guard(self) -> list[str]:
+        """Seed the replay guard with the newest stamp per key that the logs beside ours
+        recorded as accepted, so a request replayed across a restart (a crash or not) is
+        still a replay. Only logs written to within two replay windows can matter: a stamp
+        is at most one window ahead of the dispatcher that accepted it, and a replay is
+        refused anyway once its stamp is one window behind now. Without a log
+        (`log:=none`) there is nothing to rebuild from (docs/security.md)."""
+        guard = self.gate.guard
+        if guard is None or self.log is None:
+            return []
+        since = time.time() - 2 * guard.policy.window_s
+        here = self.log.dir.resolve()
+        used: list[str] = []
+        for d in sorted(here.parent.iterdir()):
+            try:
+                if d.resolve() == here or bag_file(d).stat().st_mtime < since:
+                    continue
+                stamps = accepted_stamps(read_dispatcher_log(d))
+            except (OSError, LogError):
+                continue  # not a log (or not readable): it cannot have accepted anything
+            guard.remember(stamps)
+            used.append(str(d))
+        if used:
+            self.log_.info(f"replay guard: the newest accepted stamps of {len(guard.last_stamp)}"
+                           f" keys rebuilt from {', '.join(used)}")
+        return used
+
     def _log_config(self) -> None:
         """What a replay needs besides the inputs: the bundle and its parameters (and, after a
         crash, which log the dead dispatcher left)."""
@@ -742,7 +772,8 @@ class Dispatcher:
                   "resumed_from": self._restarted_after if self.resume is not None
                   and self.resume.kind == RESUMED else "",
                   "resume": self.resume.to_json() if self.resume is not None else None,
-                  "security": self.gate.describe(), "signed_by": self.bundle.signed_by}
+                  "security": self.gate.describe(), "signed_by": self.bundle.signed_by,
+                  "replay_guard_from": self._guard_from}
         self._log_message(T_CONFIG, {"data": json.dumps(config, sort_keys=True, default=str)})
 
     # ------------------------------------------------------------------ engine ports
