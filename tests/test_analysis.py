@@ -239,7 +239,8 @@ def test_a_timeout_of_a_timer_nobody_starts_cannot_fire() -> None:
 @pytest.mark.parametrize("seed", range(12))
 def test_the_numpy_explorer_finds_the_same_states_in_the_same_order(seed: int) -> None:
     """fastspace (layers on arrays) against the one-state-at-a-time explorer: same numbering,
-    parents, edges, unsafe firings, enabled transitions; also when the limit cuts it."""
+    parents, edges, unsafe firings, enabled transitions, deadlocks and backward reachability;
+    also when the limit cuts it."""
     import numpy as np
 
     nets = [block_net(random.Random(seed), size=3 + seed % 3)]
@@ -249,8 +250,19 @@ def test_the_numpy_explorer_finds_the_same_states_in_the_same_order(seed: int) -
         fast, slow = explore(net, max_markings=limit), explore(net, max_markings=limit,
                                                                 fast=False)
         assert [int(m) for m in fast.markings] == list(slow.markings)
-        for name in ("parent", "via", "first", "edge_dst", "edge_t"):
+        for name in ("parent", "via"):
             assert np.asarray(getattr(fast, name)).tolist() == list(getattr(slow, name)), name
+        # The numpy explorer keeps no edges: its recomputed successors are the stored ones.
+        assert fast.num_edges == slow.num_edges
+        for s in range(slow.num_states):
+            assert list(fast.successors(s)) == list(slow.successors(s)), s
+        first, dst, tr = fast.csr()
+        assert (first.tolist(), dst.tolist(), tr.tolist()) == (
+            list(slow.first), list(slow.edge_dst), list(slow.edge_t))
+        assert fast.stuck_states().tolist() == slow.stuck_states().tolist()
+        if fast.complete:
+            for target in ({0}, {slow.num_states - 1}, set(slow.stuck_states().tolist())):
+                assert fast.reach_mask(target).tolist() == slow.reach_mask(target).tolist()
         assert (fast.unsafe, fast.cut, fast.complete) == (slow.unsafe, slow.cut, slow.complete)
         assert (fast.enabled_somewhere, fast.ever_marked) == (slow.enabled_somewhere,
                                                               slow.ever_marked)

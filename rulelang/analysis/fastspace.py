@@ -1,13 +1,19 @@
 """The explorer for nets of up to 63 places: breadth-first, one layer at a time on numpy arrays.
 
-Markings are `uint64` bitsets; a layer's successors are computed per transition over the whole
-frontier, sorted into the order the one-state-at-a-time explorer would find them (by source
-state, then transition), deduplicated with `np.unique`, and looked up in a sorted array of
-the markings seen so far. So the state numbers, parents and witnesses are the same as those of
-`statespace._bfs` (tests/test_analysis.py compares them), at a fraction of the time and memory:
-per marking 8 bytes of marking, 4 of parent, 2 of firing, 12 in the sorted index, 8 of CSR
-offset, and 6 per edge. Edges are kept as compressed sparse rows (the edges leaving state s are
-`edge_dst[first[s]:first[s + 1]]`), ordered by source because layers are.
+Markings are `uint64` bitsets. A layer's successors are computed per transition over the whole
+frontier, each tagged with the key (source, transition) in the order the one-state-at-a-time
+explorer would meet it; they are sorted (numpy's vectorised sort), grouped, and each distinct
+successor takes the smallest key of its group — so new states are numbered in the one-at-a-time
+explorer's discovery order, and the state numbers, parents and witnesses are the same as
+`statespace._bfs`'s (tests/test_analysis.py compares them). The distinct successors, sorted,
+are looked up in a sorted array of the markings seen so far and merged into it.
+
+No edge is stored: a firing from a reachable marking leads to a marking found in the sorted
+index, so successors are recomputed on demand (`successors`), and "which states can reach
+these" is a backward search from them (`backward_reach`: the predecessor of a marking by a
+transition is unique in a net where no firing doubles a token). Per marking this keeps 8 bytes
+of marking, 4 of parent, 2 of firing and 12 of sorted index; the biggest layer's successors
+are the working memory.
 """
 
 from __future__ import annotations
@@ -20,14 +26,21 @@ if TYPE_CHECKING:
     from rulelang.analysis.statespace import StateSpace
 
 MAX_PLACES = 63  # a marking is one uint64 (the top bit kept free for the complement)
+_ALL = 2 ** 64 - 1
+
+
+def _firable(ss: StateSpace) -> list[tuple[int, np.uint64, np.uint64, np.uint64]]:
+    u64 = np.uint64
+    return [(t, u64(pre), u64(post), u64(~pre & _ALL))
+            for t, (pre, post, ok) in enumerate(zip(ss.pre, ss.post, ss.can_fire)) if ok]
 
 
 def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
     from rulelang.analysis.statespace import Unsafe
 
     u64 = np.uint64
-    firable = [(t, u64(pre), u64(post), u64(~pre & (2 ** 64 - 1)))
-               for t, (pre, post, ok) in enumerate(zip(ss.pre, ss.post, ss.can_fire)) if ok]
+    firable = _firable(ss)
+    n_t = max(len(ss.pre), 1)
     t_dtype = np.int16 if len(ss.pre) < 2 ** 15 else np.int32
     end = u64(ss.end_mask)
     marks = [np.array([initial], dtype=u64)]
@@ -35,31 +48,30 @@ def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
     vias = [np.array([-1], dtype=t_dtype)]
     seen = np.array([initial], dtype=u64)  # sorted
     seen_id = np.array([0], dtype=np.int32)
-    e_dst: list[np.ndarray] = []
-    e_t: list[np.ndarray] = []
-    e_src: list[np.ndarray] = []
-    frontier, f_ids = marks[0], np.array([0], dtype=np.int32)
+    # The frontier sorted by marking (with its state numbers): firing a transition without
+    # doubling a token shifts every marking by one constant, so each transition's successors
+    # come out sorted too, which the sort below is quick on.
+    frontier, f_ids = marks[0], np.array([0], dtype=np.int64)
     n = 1
+    edges = 0
     enabled = 0
     unsafe_mask = 0
     while len(frontier):
         live = (frontier & end) == 0  # END reached: the instance ends there
         F, Fid = frontier[live], f_ids[live]
-        srcs, ts, succs = [], [], []
+        keys, succs = [], []
         doubled: list[tuple[int, int, int]] = []
         for t, pre, post, notpre in firable:
-            sel = (F & pre) == pre
-            if not sel.any():
+            idx = np.flatnonzero((F & pre) == pre)
+            if not len(idx):
                 continue
             enabled |= 1 << t
-            rest = F[sel] & notpre
-            src = Fid[sel]
+            rest = F[idx] & notpre
             dbl = rest & post
             if dbl.any():
                 for k in np.flatnonzero(dbl != 0):
-                    doubled.append((int(src[k]), t, int(dbl[k])))
-            srcs.append(src)
-            ts.append(np.full(len(src), t, dtype=t_dtype))
+                    doubled.append((int(Fid[idx[k]]), t, int(dbl[k])))
+            keys.append(Fid[idx] * n_t + t)
             succs.append(rest | post)
         for state, t, bits in sorted(doubled):  # the first per place, in BFS order
             new = bits & ~unsafe_mask
@@ -67,68 +79,130 @@ def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
                 if new >> i & 1:
                     ss.unsafe.append(Unsafe(state, t, i))
             unsafe_mask |= new
-        if not srcs:
+        if not succs:
             break
-        src = np.concatenate(srcs)
-        tt = np.concatenate(ts)
         succ = np.concatenate(succs)
-        # Chunks are in transition order and ascending by source inside each: a stable sort by
-        # source gives (source, transition) order, the one-state-at-a-time explorer's.
-        order = np.argsort(src, kind="stable")
-        src, tt, succ = src[order], tt[order], succ[order]
-        pos = np.searchsorted(seen, succ)
-        pos_c = np.minimum(pos, len(seen) - 1)
-        found = seen[pos_c] == succ
-        dst = np.where(found, seen_id[pos_c], -1).astype(np.int32)
+        key = np.concatenate(keys)
+        del succs, keys
+        order = np.argsort(succ)
+        succ, key = succ[order], key[order]
+        del order
+        starts = np.flatnonzero(np.concatenate(([True], succ[1:] != succ[:-1])))
+        uniq = succ[starts]
+        min_key = np.minimum.reduceat(key, starts)  # a key fires one successor: distinct
+        pos = np.searchsorted(seen, uniq)
+        found = seen[np.minimum(pos, len(seen) - 1)] == uniq
         fresh = np.flatnonzero(~found)
-        uniq, first_idx, inverse = np.unique(succ[fresh], return_index=True,
-                                             return_inverse=True)
-        disc = np.argsort(first_idx, kind="stable")  # discovery order -> new state numbers
-        rank = np.empty(len(uniq), dtype=np.int64)
-        rank[disc] = np.arange(len(uniq))
-        room = max_markings - n
-        keep = min(room, len(uniq))
-        new_num = np.where(rank < keep, n + rank, -1).astype(np.int32)
-        dst[fresh] = new_num[inverse]
-        if keep < len(uniq):
+        disc = fresh[np.argsort(min_key[fresh])]  # discovery order -> new state numbers
+        keep = min(max_markings - n, len(disc))
+        kept_edges = len(succ)
+        if keep < len(disc):
             ss.complete = False
-            ss.cut.update(int(s) for s in np.unique(src[dst < 0]))
-        kept = dst >= 0
-        e_src.append(src[kept])
-        e_dst.append(dst[kept])
-        e_t.append(tt[kept])
-        order_new = disc[:keep]
-        layer = uniq[order_new]
-        hit = fresh[first_idx[order_new]]
+            dropped = np.zeros(len(uniq), dtype=bool)
+            dropped[disc[keep:]] = True
+            group = np.cumsum(np.concatenate(([False], succ[1:] != succ[:-1])))
+            cut_keys = key[dropped[group]]
+            kept_edges -= len(cut_keys)
+            ss.cut.update(int(s) for s in np.unique(cut_keys // n_t))
+            disc = disc[:keep]
+        del succ, key
+        edges += kept_edges
+        chosen_key = min_key[disc]
+        layer = uniq[disc]
         marks.append(layer)
-        parents.append(src[hit].astype(np.int32))
-        vias.append(tt[hit])
-        # Merge the new markings into the sorted index (both sorted: one insert pass).
-        s_order = np.argsort(layer)
-        ins = np.searchsorted(seen, layer[s_order])
-        seen = np.insert(seen, ins, layer[s_order])
-        seen_id = np.insert(seen_id, ins, (n + np.arange(keep, dtype=np.int32))[s_order])
-        frontier, f_ids = layer, n + np.arange(keep, dtype=np.int32)
+        parents.append((chosen_key // n_t).astype(np.int32))
+        vias.append((chosen_key % n_t).astype(t_dtype))
+        # Merge the new markings into the sorted index (they are sorted among themselves).
+        in_order = np.sort(disc)
+        ids = np.empty(len(uniq), dtype=np.int32)
+        ids[disc] = n + np.arange(keep, dtype=np.int32)
+        seen = np.insert(seen, pos[in_order], uniq[in_order])
+        seen_id = np.insert(seen_id, pos[in_order], ids[in_order])
+        frontier, f_ids = uniq[in_order], ids[in_order].astype(np.int64)
         n += keep
     ss.markings = np.concatenate(marks)  # type: ignore[assignment]
+    del marks
     ss.parent = np.concatenate(parents)  # type: ignore[assignment]
     ss.via = np.concatenate(vias)  # type: ignore[assignment]
-    src_all = np.concatenate(e_src) if e_src else np.zeros(0, dtype=np.int32)
-    ss.edge_dst = np.concatenate(e_dst) if e_dst else np.zeros(0, dtype=np.int32)  # type: ignore[assignment]
-    ss.edge_t = np.concatenate(e_t) if e_t else np.zeros(0, dtype=t_dtype)  # type: ignore[assignment]
-    first = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(src_all, minlength=n), out=first[1:])
-    ss.first = first  # type: ignore[assignment]
+    ss.seen, ss.seen_id = seen, seen_id
+    ss.edge_count = edges
     ss.enabled_somewhere = enabled
     ss.ever_marked = int(np.bitwise_or.reduce(ss.markings)) if n else 0
     ss.unsafe_mask = unsafe_mask
 
 
+def lookup(ss: StateSpace, markings: np.ndarray) -> np.ndarray:
+    """The state numbers of `markings` (uint64), -1 for those not reached."""
+    seen, seen_id = ss.seen, ss.seen_id
+    assert seen is not None and seen_id is not None
+    pos = np.minimum(np.searchsorted(seen, markings), len(seen) - 1)
+    return np.where(seen[pos] == markings, seen_id[pos], -1)
+
+
+def successors(ss: StateSpace, state: int) -> list[tuple[int, int]]:
+    """(transition, successor state) of every firing from `state`, in transition order."""
+    m = int(ss.markings[state])
+    if m & ss.end_mask:
+        return []
+    fired = [(t, (m & ~pre) | post) for t, (pre, post, ok)
+             in enumerate(zip(ss.pre, ss.post, ss.can_fire)) if ok and m & pre == pre]
+    if not fired:
+        return []
+    dst = lookup(ss, np.array([x for _, x in fired], dtype=np.uint64))
+    return [(t, int(d)) for (t, _), d in zip(fired, dst) if d >= 0]
+
+
+def has_firing(ss: StateSpace) -> np.ndarray:
+    """Per state: is some transition enabled (that the abstraction lets fire)?"""
+    m = np.asarray(ss.markings)
+    out = np.zeros(len(m), dtype=bool)
+    for _, pre, _, _ in _firable(ss):
+        out |= (m & pre) == pre
+    return out
+
+
+def backward_reach(ss: StateSpace, targets: np.ndarray) -> np.ndarray:
+    """Which states can reach one of `targets` (indices), in a net where no firing doubles a
+    token: then the marking before firing t into m is (m - post(t)) + pre(t), so a backward
+    breadth-first search needs no stored edges — each layer's predecessors are computed per
+    transition, sorted, looked up in the sorted index. A predecessor counts if it was
+    reached and is not an END marking (those fire nothing)."""
+    assert not ss.unsafe
+    m = np.asarray(ss.markings)
+    n = len(m)
+    ok = np.zeros(n, dtype=bool)
+    frontier = np.unique(np.asarray(targets, dtype=np.int64))
+    if not len(frontier):
+        return ok
+    ok[frontier] = True
+    end = np.uint64(ss.end_mask)
+    back = [(pre, post, np.uint64(ss.post[t] & ~ss.pre[t]), np.uint64(ss.pre[t] & ~ss.post[t]))
+            for t, pre, post, _ in _firable(ss)]
+    while len(frontier):
+        fm = m[frontier]
+        cands = []
+        for pre, post, post_only, pre_only in back:
+            sel = ((fm & post) == post) & ((fm & pre_only) == 0)
+            if sel.any():
+                cands.append((fm[sel] & ~post_only) | pre)
+        if not cands:
+            break
+        c = np.concatenate(cands)
+        c.sort()  # sorted needles, each once: the index search walks forward
+        ids = lookup(ss, c[np.concatenate(([True], c[1:] != c[:-1]))])
+        ids = ids[ids >= 0]
+        ids = ids[~ok[ids]]
+        ids = ids[(m[ids] & end) == 0]
+        ok[ids] = True
+        frontier = ids
+    return ok
+
+
 def reach_mask(first: np.ndarray, dst: np.ndarray, n: int, targets: np.ndarray) -> np.ndarray:
-    """Which states can reach one of `targets` (indices). A fixpoint over the forward CSR
-    edges — a state is in when one of its successors is — computed for all states at once
-    per round (`np.logical_or.reduceat` over each state's edges), so no reverse graph is
-    built: one byte per edge of working memory. Rounds: the longest distance to a target."""
+    """Which states can reach one of `targets` (indices), on stored CSR edges. A fixpoint over
+    the forward edges — a state is in when one of its successors is — computed for all states
+    at once per round (`np.logical_or.reduceat` over each state's edges), so no reverse graph
+    is built: one byte per edge of working memory. Rounds: the longest distance to a target."""
     ok = np.zeros(n, dtype=bool)
     if len(targets) == 0:
         return ok
@@ -142,3 +216,26 @@ def reach_mask(first: np.ndarray, dst: np.ndarray, n: int, targets: np.ndarray) 
         if np.array_equal(grown, ok):
             return ok
         ok = grown
+
+
+def csr_edges(ss: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The edges as compressed sparse rows (first, dst, transition), ordered by source then
+    transition, recomputed from the markings: for the nets where `backward_reach` does not
+    apply (a firing doubles a token)."""
+    m = np.asarray(ss.markings)
+    live = np.flatnonzero((m & np.uint64(ss.end_mask)) == 0)
+    srcs, dsts, ts = [], [], []
+    for t, pre, post, notpre in _firable(ss):
+        src = live[(m[live] & pre) == pre]
+        d = lookup(ss, (m[src] & notpre) | post)
+        keep = d >= 0
+        srcs.append(src[keep])
+        dsts.append(d[keep])
+        ts.append(np.full(int(keep.sum()), t, dtype=np.int32))
+    if not srcs:
+        return np.zeros(len(m) + 1, dtype=np.int64), np.zeros(0, np.int64), np.zeros(0, np.int32)
+    src = np.concatenate(srcs)
+    order = np.argsort(src, kind="stable")  # chunks are per transition: (source, t) order
+    first = np.zeros(len(m) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=len(m)), out=first[1:])
+    return first, np.concatenate(dsts)[order], np.concatenate(ts)[order]

@@ -2,9 +2,11 @@
 
 A marking of a binary (1-safe) net is an `int` whose bit *i* is place *i*. Exploration is a
 breadth-first search, so the parent pointers it keeps give *shortest* firing sequences for
-every witness. Edges are kept compactly (CSR: the edges leaving state *s* are
-``edges[first[s]:first[s + 1]]``) because BFS expands one state at a time; the networkx graph
-that the graph queries (reachability, home markings) run on is built from them on demand.
+every witness. Nets of up to 63 places are explored on numpy arrays (`fastspace`), which keeps
+no edges: successors are recomputed from a marking and the sorted index of markings, and
+"which states can reach these" is a backward search. Larger nets are explored one state at a
+time on Python ints, with the edges kept compactly (CSR: the edges leaving state *s* are
+``edges[first[s]:first[s + 1]]``).
 
 The abstraction (see `docs/checker.md`): every transition whose input places are marked may
 fire — message, timeout, ended and immediate triggers alike, guards assumed satisfiable — with
@@ -24,6 +26,7 @@ import networkx as nx
 import numpy as np
 
 from rulecore.netmodel import EndedTrigger, Net, StartTimer, TimeoutTrigger
+from rulelang.analysis import fastspace
 from rulelang.analysis.fastspace import MAX_PLACES, bfs, reach_mask
 
 DEFAULT_MAX_MARKINGS = 1_000_000
@@ -63,6 +66,10 @@ class StateSpace:
     # States with at least one firing to a marking over the limit (its edge is not kept):
     # they are not stuck, whatever their edge list says.
     cut: set[int] = field(default_factory=set)
+    # The numpy explorer's sorted index instead of edges (None: edges are stored).
+    seen: np.ndarray | None = None
+    seen_id: np.ndarray | None = None
+    edge_count: int = 0
     seconds: float = 0.0
     _graph: nx.DiGraph | None = None
 
@@ -74,7 +81,11 @@ class StateSpace:
 
     @property
     def num_edges(self) -> int:
-        return len(self.edge_dst)
+        return len(self.edge_dst) if self.seen is None else self.edge_count
+
+    @property
+    def edges_stored(self) -> bool:
+        return self.seen is None
 
     # ---- reading states
 
@@ -87,10 +98,12 @@ class StateSpace:
 
     def state_of(self, marking: int) -> int | None:
         """The state number of a reachable marking (None if not reached)."""
-        if self.index:
-            return self.index.get(marking)
-        hit = np.flatnonzero(self.marking_array() == marking)
-        return int(hit[0]) if len(hit) else None
+        if self.seen is not None:
+            if not 0 <= marking < 2 ** 64:
+                return None
+            hit = int(fastspace.lookup(self, np.array([marking], dtype=np.uint64))[0])
+            return hit if hit >= 0 else None
+        return self.index.get(marking)
 
     def is_end(self, state: int) -> bool:
         return bool(int(self.markings[state]) & self.end_mask)
@@ -105,32 +118,51 @@ class StateSpace:
 
     def stuck_states(self) -> np.ndarray:
         """Every deadlock (see `is_stuck`), in BFS order."""
-        first = np.asarray(self.first)
         m = self.marking_array()
-        stuck = (first[1:] == first[:-1]) & ((m & self.end_mask) == 0)
+        if self.seen is not None:
+            stuck = ~fastspace.has_firing(self) & ((m & np.uint64(self.end_mask)) == 0)
+        else:
+            first = np.asarray(self.first)
+            stuck = (first[1:] == first[:-1]) & ((m & self.end_mask) == 0)
         for s in self.cut:
             stuck[s] = False
         return np.flatnonzero(stuck)
 
     def reach_mask(self, targets: Iterable[int]) -> np.ndarray:
-        """Per state: can it reach a state of `targets`? (Backward search on the edges.)"""
-        return reach_mask(np.asarray(self.first), np.asarray(self.edge_dst), self.num_states,
-                          np.asarray(list(targets), dtype=np.int64))
+        """Per state: can it reach a state of `targets`? (A backward search.)"""
+        goal = np.asarray(list(targets), dtype=np.int64)
+        if self.seen is not None and not self.unsafe:
+            return fastspace.backward_reach(self, goal)
+        first, dst, _ = self.csr()
+        return reach_mask(first, dst, self.num_states, goal)
+
+    def csr(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The edges as compressed sparse rows (first, dst, transition); recomputed when the
+        explorer kept none."""
+        if self.seen is not None:
+            return fastspace.csr_edges(self)
+        return np.asarray(self.first), np.asarray(self.edge_dst), np.asarray(self.edge_t)
 
     def is_stuck(self, state: int) -> bool:
         """No transition enabled (so no firing at all) and END not marked: a deadlock. Decided
         from the state itself, so it holds on an incomplete exploration too."""
+        if self.seen is not None:
+            return not self.enabled(state) and not self.is_end(state)
         return (self.first[state] == self.first[state + 1] and state not in self.cut
                 and not self.is_end(state))
 
     def successors(self, state: int) -> Iterator[tuple[int, int]]:
-        """(transition index, successor state) of every firing from `state`."""
+        """(transition index, successor state) of every firing from `state` (to a marking
+        that was kept), in transition order."""
+        if self.seen is not None:
+            yield from fastspace.successors(self, state)
+            return
         for e in range(self.first[state], self.first[state + 1]):
             yield self.edge_t[e], self.edge_dst[e]
 
     def enabled(self, state: int) -> list[int]:
         """Transitions enabled in `state` (that the abstraction lets fire)."""
-        m = self.markings[state]
+        m = int(self.markings[state])
         return [t for t, pre in enumerate(self.pre) if self.can_fire[t] and m & pre == pre]
 
     def path_to(self, state: int) -> list[int]:
@@ -156,8 +188,8 @@ class StateSpace:
         if self._graph is None:
             g = nx.DiGraph()
             g.add_nodes_from(range(self.num_states))
-            first, dst = self.first, self.edge_dst
-            g.add_edges_from((s, dst[e]) for s in range(self.num_states)
+            first, dst, _ = self.csr()
+            g.add_edges_from((s, int(dst[e])) for s in range(self.num_states)
                              for e in range(first[s], first[s + 1]))
             self._graph = g
         return self._graph
