@@ -157,7 +157,7 @@ def measure_system() -> list[dict[str, Any]]:
             out.append({"behaviours_and_tasks": size, "nets": len(compiled.nets),
                         "system_states": res.states, "system_steps": res.edges,
                         "complete": res.complete, "seconds": round(seconds, 3),
-                        "properties": 2 + len(compiled.interface.properties),
+                        "properties": 3 + len(compiled.interface.properties),
                         "violations": [d.message for d in found]})
             print(json.dumps(out[-1]), file=sys.stderr)
     return out

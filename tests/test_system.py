@@ -5,18 +5,22 @@ the model checked against the real engine on every shipped scenario."""
 from __future__ import annotations
 
 import shutil
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 
 from dispatcher.deploy.loader import load_bundle
 from dispatcher.sim.scenario import Simulation, load_scenario
-from rulecore.netmodel import KillNet, Net, Transition
+from rulecore.netmodel import ImmediateTrigger, KillNet, Net, Place, Transition
 from rulelang.analysis.checker import check_whole_system, system_roots
+from rulelang.analysis.scenarios import scenario_of
 from rulelang.analysis.system import State, System, check_system
 from rulelang.cli.main import main
 from rulelang.compiler.compile import compile_paths
+from rulelang.compiler.output import build_output, write_output
 
 ROOT = Path(__file__).parent.parent
 RULES = ROOT / "rules"
@@ -112,6 +116,70 @@ def test_a_counterexample_written_as_a_scenario_replays_to_the_same_violation(
     assert "/local_nav/follow_path was published" in replay and "by selector" in replay
     # The same steps against the shipped (correct) nets pass: the scenario shows the flaw.
     assert main(["simulate", str(ROOT / "generated_nets"), str(scenario)]) == 0
+
+
+def _late_kill(n: Net) -> Net:
+    """A selector whose preemptions start the new behaviour first and kill the old one in a
+    follow-up immediate firing: the preempting behaviour commands before the old `finally`."""
+    if n.kind != "selector":
+        return n
+    places, ts = list(n.places), []
+    for t in n.transitions:
+        killed = [a for a in t.actions if isinstance(a, KillNet)]
+        if "_interrupts_" not in t.name or not killed:
+            ts.append(t)
+            continue
+        hand = f"{n.name}.p.handover_{t.name}"
+        places.append(Place(hand, f"handover_{t.name}"))
+        ts.append(replace(t, outputs=(*t.outputs, hand),
+                          actions=tuple(a for a in t.actions if not isinstance(a, KillNet))))
+        ts.append(Transition(f"{n.name}.t.hand_over_{t.name}", f"hand_over_{t.name}", (hand,),
+                             (), ImmediateTrigger(), tuple(killed)))
+    return replace(n, places=tuple(places), transitions=tuple(ts))
+
+
+def test_the_shipped_preemptions_run_the_old_finally_before_the_new_behaviour_commands(
+        shipped: Any) -> None:
+    res = check_system(shipped.nets, ["start"], [])
+    assert res.complete and not [v for v in res.violations
+                                 if v.prop == "preempted_finally_first"]
+    # ... and the property is not vacuous: the model does preempt overtaking.
+    assert any("_interrupts_overtaking" in str(e) for e in _model_firings(res))
+
+
+def _model_firings(res: Any) -> set[str]:
+    sysm = res.system
+    seen: set[str] = set()
+    first = sysm.initial()
+    todo, done = [first.state], {first.state}
+    while todo and len(done) < 5000:
+        state = todo.pop()
+        for ext in sysm.external(state):
+            for o in sysm.step(state, ext):
+                seen.update(f"{lab[1]}/{lab[2]}" for lab in o.labels if lab[0] == "fire")
+                if o.state not in done:
+                    done.add(o.state)
+                    todo.append(o.state)
+    return seen
+
+
+def test_a_preemption_that_kills_late_is_a_counterexample_that_replays_as_a_scenario(
+        tmp_path: Path, shipped: Any, capsys: pytest.CaptureFixture[str]) -> None:
+    planted = replace(shipped, nets=[_late_kill(n) for n in shipped.nets])
+    res = check_system(planted.nets, ["start"], [])
+    (v,) = [v for v in res.violations if v.prop == "preempted_finally_first"]
+    assert v.behaviour == "overtaking" and v.other != "overtaking"
+    assert "hand_over_" in v.witness()[-1] or any("hand_over_" in w for w in v.witness())
+    doc, why = scenario_of(v, res)
+    assert doc is not None, why
+    nets, bad = tmp_path / "planted", tmp_path / "cex.yaml"
+    write_output(build_output(planted), nets)
+    bad.write_text(yaml.safe_dump(doc))
+    assert main(["simulate", str(nets), str(bad)]) == 1
+    replay = capsys.readouterr().out
+    assert f"{v.other} commanded" in replay and "before overtaking ended" in replay
+    # The same steps against the shipped nets pass: the scenario shows the flaw.
+    assert main(["simulate", str(ROOT / "generated_nets"), str(bad)]) == 0
 
 
 # --------------------------------------------------------------------------- model vs engine

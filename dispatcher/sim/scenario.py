@@ -19,6 +19,8 @@ play the same file over ROS: it publishes the `steps` that carry a `topic` and a
       - expect: {at: 1.0, topic: /map_manager/plan_route, data: {...}, within: 0.0}
       - expect_none: {from: 2.0, to: 9.0, topic: /local_nav/follow_path}
       - expect_marking: {at: 5.0, net: stop, marked: [wait_safe_merge]}   # or running: false
+      - expect_order: {at: 7.0, first: overtaking, then: crosswalk}
+        # at that instant `first` ends (END or killed, its finally run) before `then` commands
 
 Message types come from the nets' bindings (give `type:` for a topic no net declares).
 At one instant the order is: engine timers due, then messages in file order (reaction
@@ -98,6 +100,14 @@ class ExpectMarking:
     line: str
 
 
+@dataclass(frozen=True)
+class ExpectOrder:
+    at: float
+    first: str
+    then: str
+    line: str
+
+
 @dataclass
 class Scenario:
     name: str
@@ -106,6 +116,7 @@ class Scenario:
     expect: list[ExpectCommand] = field(default_factory=list)
     expect_none: list[ExpectNone] = field(default_factory=list)
     expect_marking: list[ExpectMarking] = field(default_factory=list)
+    expect_order: list[ExpectOrder] = field(default_factory=list)
     nets: list[str] | None = None
     params: dict[str, dict[str, Any]] = field(default_factory=dict)
     until: float | None = None
@@ -117,6 +128,7 @@ class Scenario:
             return self.until
         times = [m.at for m in self.messages] + [e.at + e.within for e in self.expect]
         times += [e.at for e in self.expect_marking] + [e.end for e in self.expect_none]
+        times += [e.at for e in self.expect_order]
         return max(times, default=0.0) + 5.0
 
 
@@ -224,11 +236,16 @@ def _step(sc: Scenario, raw: Any, where: str) -> None:
             _num(e, "at", where), e["net"], _names(e, "marked", where),
             _names(e, "not_marked", where),
             _names(e, "marking", where) if "marking" in e else None, running, where))
+    elif "expect_order" in item:
+        e = _mapping(item["expect_order"], f"{where}.expect_order")
+        if not (isinstance(e.get("first"), str) and isinstance(e.get("then"), str)):
+            raise ScenarioError(f"{where}: expect_order needs 'first' and 'then' (net names)")
+        sc.expect_order.append(ExpectOrder(_num(e, "at", where), e["first"], e["then"], where))
     elif "topic" in item:
         sc.messages.extend(_messages(item, where))
     else:
         raise ScenarioError(f"{where}: a step is a message (at, topic, data) or one of "
-                            "expect, expect_none, expect_marking")
+                            "expect, expect_none, expect_marking, expect_order")
 
 
 def _reaction(raw: Any, where: str) -> Reaction:
@@ -342,6 +359,8 @@ class Simulation:
             self._push(c.at + c.within, 1, c)
         for n in scenario.expect_none:
             self._push(n.end, 1, n)
+        for o in scenario.expect_order:
+            self._push(o.at, 1, o)
 
     # ---- ports
 
@@ -437,9 +456,11 @@ class Simulation:
                       "net": e.net, "step": e.line, "detail": problem or ""})
         return [] if problem is None else [f"{e.line} at {e.at:g} s: {problem}"]
 
-    def _check(self, e: ExpectMarking | ExpectCommand | ExpectNone) -> list[str]:
+    def _check(self, e: ExpectMarking | ExpectCommand | ExpectNone | ExpectOrder) -> list[str]:
         if isinstance(e, ExpectMarking):
             return self._check_marking(e)
+        if isinstance(e, ExpectOrder):
+            return self._check_order(e)
         if isinstance(e, ExpectCommand):
             return self._check_command(e)
         return self._check_none(e)
@@ -454,6 +475,25 @@ class Simulation:
         if problem:
             self._late.append(e)  # reported at the end, when later commands are known too
         return []
+
+    def _check_order(self, e: ExpectOrder) -> list[str]:
+        # The records of that instant, in the engine's order: `first`'s END or kill status
+        # (after its finally's commands) must come before `then`'s first command.
+        now = [r for r in self.records if abs(float(r.get("t", -1.0)) - e.at) <= EPS]
+        gone = next((i for i, r in enumerate(now) if r["kind"] == "status"
+                     and r.get("net") == e.first and r.get("status") in ("ended", "killed")),
+                    None)
+        cmd = next((i for i, r in enumerate(now) if r["kind"] == "command"
+                    and r.get("net") == e.then), None)
+        problem = None
+        if cmd is not None and gone is not None and cmd < gone:
+            problem = (f"{e.then} commanded {now[cmd]['command']} at {e.at:g} s before "
+                       f"{e.first} ended")
+        elif cmd is not None and gone is None and self.engine.marking(e.first):
+            problem = f"{e.then} commanded at {e.at:g} s while {e.first} still runs"
+        self._record({"kind": "expect", "t": self.t, "ok": problem is None, "what": "order",
+                      "step": e.line, "detail": problem or ""})
+        return [f"{e.line}: {problem}"] if problem else []
 
     def _check_none(self, n: ExpectNone) -> list[str]:
         bad = [f for f in self.effects if f.topic == n.topic

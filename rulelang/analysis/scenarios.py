@@ -85,6 +85,10 @@ def scenario_of(v: Violation, result: SystemResult) -> tuple[dict[str, Any] | No
             return None, f"no binding of {prop.command!r}"
         steps.append({"expect_none": {"from": round(after_at, 6), "to": end,
                                       "topic": root_resolved(cmd.topic)}})
+    elif v.prop == "preempted_finally_first":
+        # The last step kills one and starts the other at one instant: the order there.
+        steps.append({"expect_order": {"at": round(t, 6), "first": v.behaviour,
+                                       "then": v.other}})
     elif v.prop == "one_behaviour_at_a_time":
         steps.append({"expect_marking": {"at": end, "net": v.behaviour, "running": False}})
     else:

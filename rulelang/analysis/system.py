@@ -602,6 +602,7 @@ class Violation:
     steps: tuple[tuple[tuple[Any, ...], Outcome], ...]  # (external step, its outcome)
     source: Property | None = None  # a declared property
     behaviour: str = ""  # the behaviour a built-in property speaks of
+    other: str = ""  # the preempting behaviour (preempted_finally_first)
 
     def witness(self) -> tuple[str, ...]:
         return tuple(f"{lab[1]}/{lab[2]}" for _, o in self.steps for lab in o.labels
@@ -654,11 +655,32 @@ def _deadline_kill(sysm: System, parent: tuple[Any, ...], child: str) -> bool:
     return False
 
 
+def preemption_out_of_order(labels: tuple[Label, ...], behaviours: set[str]
+                            ) -> tuple[str, str] | None:
+    """(preempted, preempting) when, in one step, a behaviour that started in it commands
+    before another behaviour killed in it has finished dying (its `finally` runs before the
+    `killed` label): the car would get the new behaviour's command and then the old one's
+    clean-up, which may undo it."""
+    started: set[str] = set()
+    commanded: list[str] = []
+    for lab in labels:
+        if lab[0] == "started" and lab[1] in behaviours:
+            started.add(lab[1])
+        elif lab[0] == "publish" and lab[1] in started and lab[1] not in commanded:
+            commanded.append(lab[1])
+        elif lab[0] == "killed" and lab[1] in behaviours:
+            early = [a for a in commanded if a != lab[1]]
+            if early:
+                return lab[1], early[0]
+    return None
+
+
 def check_system(nets: list[Net], roots: list[str], properties: list[Property],
                  max_states: int = DEFAULT_MAX_STATES) -> SystemResult:
     """Explore the composed system breadth-first (shortest counterexamples) and check the
     built-in properties (one behaviour at a time; every running behaviour has a deadline that
-    kills it and tells the user) and the declared `never send ... after ... until ...`."""
+    kills it and tells the user; a preempted behaviour's `finally` runs before the preempting
+    one commands) and the declared `never send ... after ... until ...`."""
     started = time.perf_counter()
     sysm = System(nets, roots)
     behaviours = {n.name for n in nets if n.kind == "behaviour"}
@@ -731,6 +753,13 @@ def check_system(nets: list[Net], roots: list[str], properties: list[Property],
                 if double:
                     res.pruned = True  # not followed further
                     continue
+                late = preemption_out_of_order(o.labels, behaviours)
+                if late and "preempted_finally_first" not in seen_props:
+                    seen_props.add("preempted_finally_first")
+                    res.violations.append(Violation(
+                        "preempted_finally_first", f"{late[1]!r} commands before the "
+                        f"preempted {late[0]!r} has run its finally", path(node, (ext, o)),
+                        behaviour=late[0], other=late[1]))
                 for lab in o.labels:
                     if lab[0] == "unsafe":
                         res.unsafe.add((lab[1], lab[2]))
