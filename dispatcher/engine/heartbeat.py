@@ -18,11 +18,15 @@ HEARTBEAT_TYPE = "std_msgs/msg/Header"
 HEARTBEAT_PERIOD = 0.1  # s, steady time, between two heartbeats
 HEARTBEAT_TIMEOUT = 0.5  # s without one -> controlled stop
 RUNNING, RESUMED, SAFE_STATE = "running", "resumed", "safe_state"
+# Where the car's local navigator says that (and why) it made a controlled stop.
+SAFE_STOP_TOPIC, SAFE_STOP_TYPE = "/local_nav/safe_stop", "std_msgs/msg/String"
 
 __all__ = [
     "HEARTBEAT_PERIOD",
     "HEARTBEAT_TIMEOUT",
     "HEARTBEAT_TYPE",
+    "SAFE_STOP_TOPIC",
+    "SAFE_STOP_TYPE",
     "T_HEARTBEAT",
     "HeartbeatWatch",
 ]

@@ -41,6 +41,7 @@ T_RELOAD_RESULT, T_DROPPED, T_CONFIG = ("/rulelang/reload_result", "/rulelang/dr
 # Lifecycle transitions (JSON: {"lifecycle": "activate"|"deactivate", "safe_command": ...}):
 # a log record only, so that replay knows which command the node itself sent.
 T_LIFECYCLE = "/rulelang/lifecycle"
+LIFECYCLE_OWNER = "lifecycle"  # the owner of the kills a deactivation makes (logged requests)
 M = "rulelang_msgs/msg/"
 TOPIC_TYPES = {T_RUN: M + "RunRequest", T_KILL: M + "KillRequest", T_RELOAD: M + "ReloadRequest",
                T_STATUS: M + "NetStatus", T_SNAPSHOT: M + "Snapshot",

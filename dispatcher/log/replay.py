@@ -13,10 +13,11 @@ Pure Python: the log is decoded with the schemas it stores; no rclpy.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
 from dispatcher.engine import records
@@ -24,6 +25,7 @@ from dispatcher.engine.executive import Effect, Engine, ParamError, ProgramError
 from dispatcher.log.mcaplog import LogError
 from dispatcher.log.protocol import (
     INTERNAL_PREFIX,
+    LIFECYCLE_OWNER,
     T_CONFIG,
     T_DROPPED,
     T_KILL,
@@ -268,6 +270,50 @@ def _feed(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
             decide(engine.on_message, rec.topic, data)
     if log.truncated:
         _trim_cut_step(result, last_step[0])
+
+
+class Decisions(NamedTuple):
+    """What the executive decided in a run, each list in its order, each item first with the
+    time it was taken: `status` (event, net, instance, transition, marking) for every status
+    record of the engine, `commands` (topic, fields as JSON) for every command of the nets."""
+
+    status: list[tuple[Any, ...]]
+    commands: list[tuple[Any, ...]]
+
+
+def logged_decisions(log_path: str | Path, step: float | None = None) -> Decisions:
+    """The decisions a dispatcher log records, with times rounded up to the next `step` of a
+    simulation clock when given (an engine fires a timer at its deadline, a node in the
+    callback that saw the deadline pass). Ends where the node ends the run (its
+    deactivation's kills and safe command are not decisions of the nets)."""
+    try:
+        log = read_dispatcher_log(log_path)
+    except LogError as exc:
+        raise ReplayError(str(exc)) from None
+    if not log.configs:
+        raise ReplayError(f"{str(log_path)!r} has no {T_CONFIG} record: not a dispatcher log?")
+    commands = _command_topics(_load(log.configs[0], None))
+    out = Decisions([], [])
+
+    def when(ns: int) -> float:
+        t = ns / 1e9
+        return t if step is None else round(math.ceil(t / step - 1e-6) * step, 6)
+
+    for rec in log.entries():
+        data = rec.data
+        if data is None:
+            continue
+        if rec.topic == T_LIFECYCLE or (rec.topic == T_KILL
+                                        and data.get("owner") == LIFECYCLE_OWNER):
+            if '"activate"' not in str(data.get("data", "")):
+                break
+        elif rec.topic == T_STATUS and data["event"] not in NODE_EVENTS:
+            out.status.append((when(rec.log_time_ns), data["event"], data["net"],
+                               data["instance"], data["transition"], tuple(data["marking"])))
+        elif rec.topic in commands:
+            out.commands.append((when(rec.log_time_ns), rec.topic,
+                                 json.dumps(data, sort_keys=True)))
+    return out
 
 
 def _trim_cut_step(result: ReplayResult, step_start: tuple[int, int]) -> None:

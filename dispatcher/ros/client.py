@@ -78,11 +78,12 @@ class RosSession:
         return self.spin_until(matched, timeout)
 
     def subscribe(self, topic: str, type_: str, callback: Callable[[dict[str, Any]], None],
-                  latched: bool = False) -> None:
-        """`latched`: also receive what a transient-local publisher (the snapshot) last sent."""
+                  latched: bool = False, qos: Qos | None = None) -> None:
+        """`latched`: also receive what a transient-local publisher (the snapshot) last sent;
+        `qos` as a binding declares it (a sensor_data topic needs a best-effort reader)."""
         self._subs.setdefault(topic, []).append(self.node.create_subscription(
             convert.message_class(type_), topic, lambda m: callback(convert.msg_to_dict(m)),
-            LATCHED if latched else RELIABLE))
+            LATCHED if latched else RELIABLE if qos is None else profile(qos)))
 
     def publisher_count(self, topic: str) -> int:
         """Publishers our subscriptions of `topic` have matched (QoS-compatible, discovered

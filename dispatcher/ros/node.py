@@ -119,6 +119,7 @@ from dispatcher.engine.heartbeat import (
 from dispatcher.engine.heartbeat import RESUMED as HB_RESUMED
 from dispatcher.log.mcaplog import LogError, LogWriter, bag_file, in_use, was_finished
 from dispatcher.log.protocol import (
+    LIFECYCLE_OWNER,
     T_CONFIG,
     T_DROPPED,
     T_KILL,
@@ -146,7 +147,6 @@ from dispatcher.ros.resume import rebuild as rebuild_state
 NODE_NAME = "rulelang_dispatcher"
 SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
 MAX_PENDING_RELOADS = 4  # reload requests waiting for the worker; more are refused at once
-LIFECYCLE_OWNER = "lifecycle"  # the owner of the kills a deactivation makes
 LIFECYCLE_PRIORITY = 2**31 - 1  # above any request: a deactivation kills every instance
 SAFE_ACK_TIMEOUT = 0.5  # s a deactivation waits for reliable subscribers to get the command
 SPIN_TIMEOUT = 0.25  # s: the executor wakes this often, so a signal is handled promptly

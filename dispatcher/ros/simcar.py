@@ -33,11 +33,16 @@ from pathlib import Path
 from typing import Any
 
 from dispatcher.deploy.loader import Bundle, load_bundle
-from dispatcher.engine.heartbeat import HEARTBEAT_TYPE, T_HEARTBEAT, HeartbeatWatch
+from dispatcher.engine.heartbeat import (
+    HEARTBEAT_TYPE,
+    SAFE_STOP_TOPIC,
+    SAFE_STOP_TYPE,
+    T_HEARTBEAT,
+    HeartbeatWatch,
+)
 from dispatcher.sim.scenario import Message, Scenario, ScenarioError, load_scenario
 from rulecore.car import topic_modules
 
-SAFE_STOP_TOPIC = "/local_nav/safe_stop"
 VELOCITY_TOPIC = "/local_nav/velocity"
 MOTION_TOPICS = ("/local_nav/follow_path", "/local_nav/max_speed")
 TICK = 0.005  # s of real time between clock steps / publication checks
@@ -90,8 +95,7 @@ class SimCar:
         self.watch: HeartbeatWatch | None = None
         if self._plays(VELOCITY_TOPIC):  # we are the local navigator: the contract is ours
             self.watch = HeartbeatWatch()
-            self._safe_pubs = {SAFE_STOP_TOPIC: ros.publisher(SAFE_STOP_TOPIC,
-                                                              "std_msgs/msg/String"),
+            self._safe_pubs = {SAFE_STOP_TOPIC: ros.publisher(SAFE_STOP_TOPIC, SAFE_STOP_TYPE),
                                VELOCITY_TOPIC: ros.publisher(VELOCITY_TOPIC,
                                                              "std_msgs/msg/Float64")}
             ros.subscribe(T_HEARTBEAT, HEARTBEAT_TYPE, self._on_heartbeat)

@@ -12,7 +12,7 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 from dispatcher.deploy.bundle import load_for_dispatch
 from dispatcher.engine.executive import Effect, Engine, Status
@@ -130,8 +130,10 @@ class _Log:
 
 def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
         log_dir: Path | None = None, samples: bool = True,
-        params: dict[str, dict[str, Any]] | None = None) -> RunResult:
-    """One run of `world` with the ego driven by `mode`; raises RunError if SUMO refuses."""
+        params: dict[str, dict[str, Any]] | None = None,
+        executive: Executive | None = None) -> RunResult:
+    """One run of `world` with the ego driven by `mode`; raises RunError if SUMO refuses.
+    The executive runs in this process unless `executive` says where else."""
     import libsumo as ts
 
     net = read_network(world.network)
@@ -143,48 +145,131 @@ def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
         raise RunError(make(what, file=str(path), reason=str(exc).strip() or "SUMO failed",
                             hint="")) from None
     try:
-        return _Run(ts, world, net, mode, seed, nets, log_dir, samples, params).go()
+        return _Run(ts, world, net, mode, seed, nets, log_dir, samples, params,
+                    executive).go()
     finally:
         ts.close()
 
 
-class _Run:
-    def __init__(self, ts: Any, world: World, net: Any, mode: Mode, seed: int,
-                 nets: str | Path | None, log_dir: Path | None, samples: bool,
-                 params: dict[str, dict[str, Any]] | None) -> None:
-        self.ts, self.world, self.net, self.mode, self.seed = ts, world, net, mode, seed
+class Executive(Protocol):
+    """Where the executive runs for a closed-loop run: in this process (`InProcess`) or a
+    dispatcher over ROS 2 (dispatcher/ros/sumo_bridge.py). The loop hands it the step's time,
+    each car message and the end of the step; it answers with the commands the nets sent, in
+    the order they sent them, which the loop gives the bridge."""
+
+    running: dict[int, str]  # instance -> net, of the nets running now (for the samples)
+    log: str  # the run's log folder ("" for none)
+
+    def begin(self, bridge: Bridge, t: float) -> list[tuple[str, dict[str, Any]]]: ...
+
+    def tick(self, t: float) -> list[tuple[str, dict[str, Any]]]: ...
+
+    def deliver(self, topic: str, fields: dict[str, Any],
+                t: float) -> list[tuple[str, dict[str, Any]]]: ...
+
+    def advance(self, t: float) -> list[tuple[str, dict[str, Any]]]: ...
+
+    def close(self) -> None: ...
+
+
+class InProcess:
+    """The engine in this process, in lock-step with SUMO on its clock, logging as the
+    dispatcher node does."""
+
+    def __init__(self, nets: str | Path, params: dict[str, dict[str, Any]] | None,
+                 log_dir: Path | None) -> None:
+        loaded = load_for_dispatch(nets, params_given=params)
+        if loaded.errors:
+            raise RunError(make("world-invalid", reason="the nets do not load: "
+                                + "; ".join(loaded.errors), hint=""))
+        self.loaded = loaded
         self.t = 0.0
-        self.keep_samples = samples
-        self.result = RunResult(world.name, world.situation, mode, seed, False, None, 0.0,
-                                [], [])
         self.effects: list[Effect] = []
-        self.engine: Engine | None = None
-        self.log: _Log | None = None
         self.running: dict[int, str] = {}
-        if mode == "executive":
-            if nets is None:
-                raise ValueError("the executive needs compiled nets")
-            loaded = load_for_dispatch(nets, params_given=params)
-            if loaded.errors:
-                raise RunError(make("world-invalid", reason="the nets do not load: "
-                                    + "; ".join(loaded.errors), hint=""))
-            self.loaded = loaded
-            self.engine = Engine(loaded.bundle.programs.values(), clock=lambda: self.t,
-                                 on_effect=self.effects.append, on_status=self._status,
-                                 params=loaded.params)
-            if log_dir is not None:
-                self.log = _Log(log_dir, str(loaded.directory.resolve()),
-                                loaded.version, loaded.params)
-                self.result.log = str(log_dir)
+        self.engine = Engine(loaded.bundle.programs.values(), clock=lambda: self.t,
+                             on_effect=self.effects.append, on_status=self._status,
+                             params=loaded.params)
+        self._log: _Log | None = None
+        self.log = ""
+        if log_dir is not None:
+            self._log = _Log(log_dir, str(loaded.directory.resolve()), loaded.version,
+                             loaded.params)
+            self.log = str(log_dir)
 
     def _status(self, s: Status) -> None:
         if s.kind == "started" and s.instance is not None:
             self.running[s.instance] = s.net
         elif s.kind in ("ended", "killed", "error") and s.instance is not None:
             self.running.pop(s.instance, None)
-        if self.log is not None:
-            self.log.write(T_STATUS, TOPIC_TYPES[T_STATUS], status_fields(s, self.log.version),
-                           s.time)
+        if self._log is not None:
+            self._log.write(T_STATUS, TOPIC_TYPES[T_STATUS],
+                            status_fields(s, self._log.version), s.time)
+
+    def begin(self, bridge: Bridge, t: float) -> list[tuple[str, dict[str, Any]]]:
+        self.t = t
+        for name in self.loaded.bundle.start:
+            if self._log is not None:
+                self._log.write(T_RUN, TOPIC_TYPES[T_RUN], {
+                    "net": name, "owner": "dispatcher", "priority": 0, "mode": "parallel",
+                    "args_json": "{}"}, t)
+            self.engine.request_run(name, owner="dispatcher")
+        return self._sent()
+
+    def tick(self, t: float) -> list[tuple[str, dict[str, Any]]]:
+        self.t = t
+        return []
+
+    def deliver(self, topic: str, fields: dict[str, Any],
+                t: float) -> list[tuple[str, dict[str, Any]]]:
+        """A car message to the engine, if some running net listens to its topic (what a
+        host subscribed to `subscriptions()` receives)."""
+        subs = self.engine.subscriptions()
+        if topic not in subs:
+            return []
+        if self._log is not None:
+            self._log.write(topic, subs[topic], fields, t)
+        self.engine.on_message(topic, fields)
+        return self._sent()
+
+    def advance(self, t: float) -> list[tuple[str, dict[str, Any]]]:
+        self.engine.advance(t)
+        return self._sent()
+
+    def _sent(self) -> list[tuple[str, dict[str, Any]]]:
+        out: list[tuple[str, dict[str, Any]]] = []
+        for e in self.effects:
+            if self._log is not None:
+                self._log.write(e.topic, e.type, e.fields, e.time)
+            out.append((e.topic, e.fields))
+        self.effects.clear()  # the engine holds this list's append
+        return out
+
+    def close(self) -> None:
+        if self._log is not None:
+            self._log.close()
+
+
+class _Run:
+    def __init__(self, ts: Any, world: World, net: Any, mode: Mode, seed: int,
+                 nets: str | Path | None, log_dir: Path | None, samples: bool,
+                 params: dict[str, dict[str, Any]] | None,
+                 executive: Executive | None = None) -> None:
+        self.ts, self.world, self.net, self.mode, self.seed = ts, world, net, mode, seed
+        self.t = 0.0
+        self.keep_samples = samples
+        self.result = RunResult(world.name, world.situation, mode, seed, False, None, 0.0,
+                                [], [])
+        self.exe: Executive | None = None
+        if mode == "executive":
+            if executive is None and nets is None:
+                raise ValueError("the executive needs compiled nets")
+            self.exe = executive if executive is not None else InProcess(
+                nets, params, log_dir)  # type: ignore[arg-type]
+            self.result.log = self.exe.log
+
+    @property
+    def running(self) -> dict[int, str]:
+        return self.exe.running if self.exe is not None else {}
 
     # ---- the loop
 
@@ -199,9 +284,9 @@ class _Run:
         route = self.net.route(world.ego_from, world.ego_to)
         bridge = Bridge(ts, world, self.net)
         self.bridge = bridge
-        if self.mode == "executive":
+        if self.exe is not None:
             bridge.begin()
-            self._start_nets()
+            self._apply(self.exe.begin(bridge, self.t))
         else:
             ts.vehicle.setRoute(EGO, route)
             if self.mode == "no_executive":
@@ -215,7 +300,8 @@ class _Run:
         started = False
         next_report = ts.simulation.getTime()
         while True:
-            self.t = float(ts.simulation.getTime())
+            # To the nanosecond, as /clock carries it: both modes see the same times.
+            self.t = round(float(ts.simulation.getTime()), 9)
             if self.t > world.until:
                 self.detectors.violations.append(Violation(
                     "not_arrived", round(self.t, 3), world.ego_to,
@@ -225,14 +311,13 @@ class _Run:
             if not started and self.t + 1e-6 >= world.start + 0.5:
                 started = True
                 self._go_baseline()
-            if self.mode == "executive":
+            if self.exe is not None:
+                self._apply(self.exe.tick(self.t))
                 if self.t + 1e-9 >= next_report:
                     next_report += REPORT_PERIOD
                     for topic, fields in bridge.reports(self.t):
                         self._deliver(topic, fields)
-                assert self.engine is not None
-                self.engine.advance(self.t)
-                self._apply()
+                self._apply(self.exe.advance(self.t))
             elif self.mode == "no_executive":
                 bridge.reports(self.t)  # keeps the map's passed elements current
             for topic, fields in bridge.control(STEP) if self.mode != "sumo" else ():
@@ -254,8 +339,8 @@ class _Run:
         for t, text in bridge.user_errors:
             self.result.violations.append(Violation("user_error", round(t, 3), "", text,
                                                     round(self.detectors.odometer, 2)))
-        if self.log is not None:
-            self.log.close()
+        if self.exe is not None:
+            self.exe.close()
         return self.result
 
     def _go_baseline(self) -> None:
@@ -266,39 +351,16 @@ class _Run:
         elif self.mode == "no_executive":
             self.bridge.command("/local_nav/follow_path", {"data": CRUISE})
 
-    def _start_nets(self) -> None:
-        assert self.engine is not None
-        for name in self.loaded.bundle.start:
-            if self.log is not None:
-                self.log.write(T_RUN, TOPIC_TYPES[T_RUN], {
-                    "net": name, "owner": "dispatcher", "priority": 0, "mode": "parallel",
-                    "args_json": "{}"}, self.t)
-            self.engine.request_run(name, owner="dispatcher")
-        self._apply()
-
     def _deliver(self, topic: str, fields: dict[str, Any]) -> None:
-        """A car message to the executive, if some running net listens to its topic (what
-        a host subscribed to `subscriptions()` receives)."""
-        if self.engine is None:
-            return
-        subs = self.engine.subscriptions()
-        if topic not in subs:
-            return
-        if self.log is not None:
-            self.log.write(topic, subs[topic], fields, self.t)
-        self.engine.on_message(topic, fields)
-        self._apply()
+        if self.exe is not None:
+            self._apply(self.exe.deliver(topic, fields, self.t))
 
-    def _apply(self) -> None:
-        while self.effects:
-            batch = list(self.effects)
-            self.effects.clear()  # the engine holds this list's append
-            for e in batch:
-                if self.log is not None:
-                    self.log.write(e.topic, e.type, e.fields, e.time)
-                self.result.decisions.append((round(e.time, 3), e.topic,
-                                              json.dumps(e.fields, sort_keys=True)))
-                self.bridge.command(e.topic, e.fields)
+    def _apply(self, commands: list[tuple[str, dict[str, Any]]]) -> None:
+        """The nets' commands to the car's modules, in the order the nets sent them."""
+        for topic, fields in commands:
+            self.result.decisions.append((round(self.t, 3), topic,
+                                          json.dumps(fields, sort_keys=True)))
+            self.bridge.command(topic, fields)
 
     def _sample(self) -> None:
         if not self.keep_samples:

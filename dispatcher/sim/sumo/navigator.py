@@ -45,6 +45,9 @@ class Navigator:
         self.stop: StopTarget | None = None
         self.emergency = False
         self.manual = False
+        # The heartbeat contract's controlled stop (set by the ROS bridge): brake at the
+        # comfortable deceleration and stay stopped, whatever was commanded.
+        self.halt = False
         self.lane_target: tuple[str, int] | None = None  # (direction, lane index)
         self.events: list[tuple[str, dict[str, Any]]] = []
 
@@ -103,6 +106,8 @@ class Navigator:
         v = float(self.ts.vehicle.getSpeed(self.ego))
         if self.emergency:
             return max(0.0, v - EMERGENCY_DECEL * dt)
+        if self.halt:
+            return max(0.0, v - COMFORT_DECEL * dt)
         target = self.speed if self.cap is None else min(self.speed, self.cap)
         d = self.stop_distance()
         if d is not None:

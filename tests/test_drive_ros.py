@@ -1,0 +1,92 @@
+"""The closed loop over ROS 2: the SUMO bridge node against the real rulelang-dispatcher on sim
+time takes the in-process loop's decisions, and stops the ego when the dispatcher dies."""
+
+from __future__ import annotations
+
+import itertools
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.conftest import ROOT, wait_for
+
+pytestmark = pytest.mark.ros
+
+pytest.importorskip("libsumo", reason="needs the sim extra (make setup installs it)")
+
+from dispatcher.log.replay import logged_decisions, replay
+from dispatcher.ros.sumo_run import RosDrive
+from dispatcher.sim.sumo.loop import STEP, run
+from dispatcher.sim.sumo.world import load_world
+from rulecore.netmodel import Qos
+
+NETS = ROOT / "generated_nets"
+
+
+@pytest.fixture(scope="module")
+def ros_drive(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosDrive]:
+    """The shipped nets deployed as a signed bundle; runs on this session's domain."""
+    with RosDrive(NETS, tmp_path_factory.mktemp("drive") / "car",
+                  domain=int(os.environ["ROS_DOMAIN_ID"])) as drive:
+        yield drive
+
+
+def test_over_ros_the_stop_world_takes_the_same_decisions_as_in_process(
+        ros_drive: RosDrive, tmp_path: Path) -> None:
+    world = ROOT / "worlds" / "stop" / "world.yaml"
+    local = run(load_world(world), "executive", 2, nets=NETS, log_dir=tmp_path / "local",
+                samples=False)
+    row = ros_drive.run(world, 2, tmp_path / "ros", log=tmp_path / "ros-log", samples=False)
+    assert "error" not in row, row.get("error")
+    here = logged_decisions(tmp_path / "local", STEP)
+    there = logged_decisions(tmp_path / "ros-log", STEP)
+    # The stop sign's behaviour ran: started, stopped at the line, went on.
+    assert any(s[1] == "started" and s[2] == "stop" for s in here.status)
+    assert any(c[1] == "/local_nav/stop_at" for c in here.commands)
+    assert there.status == here.status
+    assert there.commands == here.commands
+    # Measured on the road: the same outcome, and no violation over ROS.
+    assert row["arrived"] and local.arrived
+    assert row["travel_time"] == local.travel_time
+    assert row["violations"] == []
+    assert row["log"] == str(tmp_path / "ros-log")
+    assert replay(tmp_path / "ros-log").same  # the dispatcher's own log is the run's
+
+
+def test_the_bridge_brings_the_ego_to_a_controlled_stop_when_the_dispatcher_is_killed(
+        ros_drive: RosDrive, tmp_path: Path, probe: Any, inbox: Any) -> None:
+    speeds: list[float] = []
+    probe.subscribe("/local_nav/velocity", "std_msgs/msg/Float64",
+                    lambda m: speeds.append(float(m["data"])), qos=Qos("sensor_data"))
+    stops = inbox("/local_nav/safe_stop", "std_msgs/msg/String")
+    since = stops.mark()
+    name = f"rulelang_dispatcher_hb_{os.getpid()}"
+    dispatcher = ros_drive.start_dispatcher(None, tmp_path, name)
+    bridge, report = ros_drive.start_bridge(ROOT / "worlds" / "plain_road" / "world.yaml", 1,
+                                            tmp_path, name, None, samples=False)
+    try:
+        assert probe.spin_until(lambda: bool(speeds) and speeds[-1] > 6.0, 60), \
+            f"the ego never drove:\n{bridge.err[-2000:]}"
+        dispatcher.popen.kill()  # SIGKILL: no safe command, no goodbye
+        dispatcher.popen.wait()
+        killed_at = len(speeds)
+        stop = stops.wait(lambda m: "heartbeat" in m["data"], timeout=20, since=since)
+        assert stop is not None, f"no controlled stop:\n{bridge.err[-2000:]}"
+        assert probe.spin_until(lambda: speeds[-1] == 0.0, 30), "the ego did not stop"
+        stopped_at = len(speeds)
+        probe.spin_until(lambda: False, 1.5)  # and it stays stopped
+        assert bridge.alive()
+        after = speeds[killed_at:]
+        assert max(after) > 1.0  # it was moving when the dispatcher died ...
+        assert all(v == 0.0 for v in speeds[stopped_at:])  # ... and is stopped now
+        # Controlled: at most the comfortable deceleration (2.5 m/s^2) per 0.1 s step.
+        drops = [a - b for a, b in itertools.pairwise(after)]
+        assert max(drops) <= 0.26, max(drops)
+    finally:
+        bridge.stop()
+        dispatcher.stop()
+    assert wait_for(report.is_file, 10)
+    assert "heartbeat" in report.read_text()
