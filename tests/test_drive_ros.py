@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import itertools
 import os
+import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
-
-from tests.conftest import ROOT, wait_for
+import reaper
+from conftest import ROOT, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -26,11 +27,16 @@ from rulecore.netmodel import Qos
 NETS = ROOT / "generated_nets"
 
 
+def _tracked(argv: list[str], kwargs: dict[str, Any]) -> subprocess.Popen[Any]:
+    """Tied to this session's life, as every process a test starts (tests/reaper.py)."""
+    return reaper.track(subprocess.Popen([*reaper.pdeathsig_prefix(), *argv], **kwargs))
+
+
 @pytest.fixture(scope="module")
 def ros_drive(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosDrive]:
     """The shipped nets deployed as a signed bundle; runs on this session's domain."""
     with RosDrive(NETS, tmp_path_factory.mktemp("drive") / "car",
-                  domain=int(os.environ["ROS_DOMAIN_ID"])) as drive:
+                  domain=int(os.environ["ROS_DOMAIN_ID"]), launch=_tracked) as drive:
         yield drive
 
 

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any, Self
@@ -40,16 +41,24 @@ def ros_environment(domain: int) -> dict[str, str]:
     return env
 
 
+Launcher = Callable[[list[str], dict[str, Any]], "subprocess.Popen[Any]"]
+
+
+def _launch(argv: list[str], kwargs: dict[str, Any]) -> subprocess.Popen[Any]:
+    return subprocess.Popen(argv, **kwargs)
+
+
 class Proc:
     """A child process with its output in files (no pipe to fill up)."""
 
-    def __init__(self, name: str, argv: list[str], folder: Path, env: dict[str, str]) -> None:
+    def __init__(self, name: str, argv: list[str], folder: Path, env: dict[str, str],
+                 launch: Launcher = _launch) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         self.name = name
         self.out_path, self.err_path = folder / f"{name}.out", folder / f"{name}.err"
         self._files: list[IO[str]] = [open(self.out_path, "w"), open(self.err_path, "w")]  # noqa: SIM115
-        self.popen = subprocess.Popen(argv, stdout=self._files[0], stderr=self._files[1],
-                                      env=env, start_new_session=True)
+        self.popen = launch(argv, {"stdout": self._files[0], "stderr": self._files[1],
+                                   "env": env, "start_new_session": True})
 
     @property
     def out(self) -> str:
@@ -85,7 +94,10 @@ class RosDrive:
     temporary; the bundle target stays, since the logs name it for `rulelang replay`)."""
 
     def __init__(self, nets: str | Path, target: str | Path,
-                 params_file: str | Path | None = None, domain: int | None = None) -> None:
+                 params_file: str | Path | None = None, domain: int | None = None,
+                 launch: Launcher = _launch) -> None:
+        """`launch` starts each process (tests tie them to their own life with it)."""
+        self.launch = launch
         self._keys = tempfile.TemporaryDirectory(prefix="rulelang-drive-keys-")
         keys = Path(self._keys.name)
         signing.generate(keys / "drive.key", keys / "drive.pub")
@@ -120,7 +132,7 @@ class RosDrive:
                 "-p", "use_sim_time:=true", "-p", f"trusted_keys:={self.public_key}",
                 # Each run starts fresh: a log beside it is another run's, not a crash.
                 "-p", "resume:=false", "-r", f"__node:={name}"]
-        proc = Proc("dispatcher", argv, folder, self.env)
+        proc = Proc("dispatcher", argv, folder, self.env, self.launch)
         end = time.monotonic() + START_TIMEOUT
         while "running bundle" not in proc.out:
             if not proc.alive() or time.monotonic() > end:
@@ -136,7 +148,7 @@ class RosDrive:
                 "--seed", str(seed), "--report", str(report), "--dispatcher", f"/{dispatcher}",
                 "--log", str(log) if log is not None else "",
                 "--name", f"{dispatcher}_bridge", *(["--samples"] if samples else [])]
-        return Proc("bridge", argv, folder, self.env), report
+        return Proc("bridge", argv, folder, self.env, self.launch), report
 
     def run(self, world: str | Path, seed: int, folder: Path, log: Path | None = None,
             samples: bool = True, timeout: float = 1800.0) -> dict[str, Any]:
