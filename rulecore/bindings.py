@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -40,6 +40,14 @@ def root_resolved(topic: str) -> str:
     The executive's one spelling of a topic (engine, log, scenarios, tools); only the ROS
     node makes the endpoint with the relative name, so it resolves in the node's namespace."""
     return topic if topic.startswith(("/", "~")) else "/" + topic
+
+
+def endpoint_name(topic: str, relative: Collection[str]) -> str:
+    """The name a ROS endpoint of a root-resolved car topic is made with: relative again when
+    the rule wrote it relative (`relative`: the bundle's set), so it resolves in the node's
+    namespace and remaps as written; an absolute one as it is. The dispatcher and the
+    simulated car make theirs alike, so a pair in one namespace meets there."""
+    return topic.lstrip("/") if topic in relative else topic
 
 
 def rooted(net: Net) -> tuple[Net, frozenset[str]]:

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import ROOT, Proc, dispatcher_argv, wait_for
+from conftest import ROOT, Proc, dispatcher_argv, simcar_argv, wait_for
 
 NETS = ROOT / "generated_nets"
 M = "rulelang_msgs/msg/"
@@ -102,3 +102,72 @@ def test_a_remapped_relative_car_topic_is_heard_where_it_was_remapped(two_cars, 
     assert probe.wait_matched("/shared/pedestrian", 30)
     shared({"data": False})
     assert status.wait(lambda m: m["marking"] == ["follow_path"], 30, s0), car2.err
+
+
+# --------------------------------------------------------------------------- with the simulated car
+
+PAIR_SCENARIO = ROOT / "scenarios" / "crosswalk_pedestrians.yaml"
+PAIR_RATE = 4.0
+
+
+def simulated(scenario_path: Path) -> dict[str, list[dict[str, Any]]]:
+    """What the engine commands on virtual time for the scenario, per topic (no ROS)."""
+    from dispatcher.deploy.loader import load_bundle
+    from dispatcher.sim.scenario import Simulation, load_scenario
+
+    sim = Simulation(load_bundle(NETS), load_scenario(scenario_path))
+    assert sim.run().passed
+    out: dict[str, list[dict[str, Any]]] = {}
+    for e in sim.effects:
+        out.setdefault(e.topic, []).append(e.fields)
+    return out
+
+
+def pair(workdir: Path, ns: str) -> tuple[Proc, Proc]:
+    """A dispatcher and a simulated car in namespace `ns`, the car's /clock remapped into it
+    (two clock masters on one /clock would drive each other's time)."""
+    ros = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
+    disp = Proc(f"dispatcher_{ns.strip('/')}", [*dispatcher_argv(NETS, workdir / "log", use_sim_time=True,
+                                                     insecure_dev_mode=True), *ros], workdir)
+    if not wait_for(lambda: "running bundle" in disp.out or not disp.alive(), 60):
+        disp.stop()
+        raise AssertionError(disp.err)
+    car = Proc(f"simcar_{ns.strip('/')}", simcar_argv(PAIR_SCENARIO, "--rate", str(PAIR_RATE), "--report",
+                                          str(workdir / "report.json"), "--ros-args", *ros),
+               workdir)
+    return disp, car
+
+
+@pytest.mark.ros
+def test_two_dispatcher_and_simulated_car_pairs_in_two_namespaces_drive_apart(
+        tmp_path: Path, probe: Any, inbox: Any) -> None:
+    """Each pair plays the crosswalk scenario in its own namespace at once: each car gets
+    exactly the commands of the virtual-time run (one dispatcher's worth: no cross-talk), and
+    nothing reaches the root namespace's car topics."""
+    leaked = inbox("/local_nav/follow_path", "std_msgs/msg/Float64")
+    l0 = leaked.mark()
+    procs: list[Proc] = []
+    try:
+        for ns in ("/pair1", "/pair2"):
+            (tmp_path / ns.strip("/")).mkdir()
+            procs += pair(tmp_path / ns.strip("/"), ns)
+        cars = procs[1::2]
+        for car_proc in cars:
+            car_proc.wait(26 / PAIR_RATE + 90)
+        rcs = [c.stop() for c in cars]
+    finally:
+        for p in procs:
+            p.stop()
+    want = simulated(PAIR_SCENARIO)
+    assert want, "the scenario commands something"
+    for ns, rc in zip(("pair1", "pair2"), rcs, strict=True):
+        report = json.loads((tmp_path / ns / "report.json").read_text())
+        assert rc == 0 and report["finished"], (ns, report["errors"])
+        got: dict[str, list[dict[str, Any]]] = {}
+        for r in report["received"]:
+            got.setdefault(r["topic"], []).append(r["data"])
+        assert sorted(got) == sorted(want), ns
+        for topic, sent in want.items():
+            assert len(got[topic]) == len(sent), (ns, topic, got[topic])
+    probe.spin_until(lambda: False, 0.5)
+    assert leaked.items[l0:] == []

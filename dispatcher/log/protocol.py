@@ -43,6 +43,14 @@ T_RELOAD_RESULT, T_DROPPED, T_CONFIG = ("/rulelang/reload_result", "/rulelang/dr
 T_LIFECYCLE = "/rulelang/lifecycle"
 LIFECYCLE_OWNER = "lifecycle"  # the owner of the kills a deactivation makes (logged requests)
 M = "rulelang_msgs/msg/"
+
+
+def local_name(topic: str) -> str:
+    """The name a control-plane topic is made with (by the node, and by the simulated car for
+    the heartbeat): relative, so it resolves in the node's namespace (`/rulelang/run` ->
+    `rulelang/run`). Logs keep the canonical names."""
+    return topic.lstrip("/")
+
 TOPIC_TYPES = {T_RUN: M + "RunRequest", T_KILL: M + "KillRequest", T_RELOAD: M + "ReloadRequest",
                T_STATUS: M + "NetStatus", T_SNAPSHOT: M + "Snapshot",
                T_RELOAD_RESULT: M + "ReloadResult", T_DROPPED: M + "Dropped",

@@ -131,6 +131,7 @@ from dispatcher.log.protocol import (
     T_STATUS,
     TOPIC_TYPES,
     accepted_stamps,
+    local_name,
     read_dispatcher_log,
 )
 from dispatcher.log.replay import ReplayResult, record_effect, record_status
@@ -143,6 +144,7 @@ from dispatcher.ros.lifecycle import ManagedDispatcher
 from dispatcher.ros.qos import HEARTBEAT_QOS, LATCHED, RELIABLE, STATUS_QOS
 from dispatcher.ros.resume import RESUMED, ResumeOutcome
 from dispatcher.ros.resume import rebuild as rebuild_state
+from rulecore.bindings import endpoint_name
 
 NODE_NAME = "rulelang_dispatcher"
 SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
@@ -152,10 +154,6 @@ SAFE_ACK_TIMEOUT = 0.5  # s a deactivation waits for reliable subscribers to get
 SPIN_TIMEOUT = 0.25  # s: the executor wakes this often, so a signal is handled promptly
 
 
-def local_name(topic: str) -> str:
-    """The name a control-plane topic is made with: relative, so it resolves in the node's
-    namespace (`/rulelang/run` -> `rulelang/run`). Logs keep the canonical names."""
-    return topic.lstrip("/")
 # No QoS-event handlers on the dispatcher's own topics (rclpy's default adds one waitable per
 # endpoint to every executor wait, which costs more than the rest of a reaction); the car's
 # topics get the incompatible-QoS handler alone (dispatcher/ros/qos.py), because a mismatch
@@ -438,7 +436,7 @@ class Dispatcher:
     def _endpoint_name(self, topic: str) -> str:
         """The name an endpoint of a car topic is made with: as the rule wrote it (a relative
         one resolves in the node's namespace). Engine and log use the root-resolved name."""
-        return local_name(topic) if topic in self._relative else topic
+        return endpoint_name(topic, self._relative)
 
     def _publisher(self, topic: str, type_: str) -> Any:
         known = self._pubs.get(topic)

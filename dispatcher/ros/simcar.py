@@ -18,6 +18,13 @@ watches /rulelang/heartbeat; no heartbeat for HEARTBEAT_TIMEOUT s of real time (
 reason), in force until the heartbeat is back and a motion command arrives (in the report
 as `safe_stops`).
 
+Names (docs/ros2.md): the car topics are made as the nets' bindings wrote them, like the
+dispatcher does, so relative ones (`local_nav/follow_path` in rules/car.rl) resolve in this
+node's namespace and a dispatcher and a simulated car started with the same `-r __ns:=/car1`
+meet there; the heartbeat is the dispatcher's `rulelang/heartbeat` in that namespace. /clock
+stays absolute, as ROS has it: two simulated cars on one domain remap it apart
+(`-r /clock:=/car1/clock`, for the dispatcher too). The report names topics root-resolved.
+
 Talks ROS only through `dispatcher.ros.client.RosSession` (the one rclpy module).
 """
 
@@ -28,6 +35,7 @@ import heapq
 import json
 import sys
 import time
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,7 +48,9 @@ from dispatcher.engine.heartbeat import (
     T_HEARTBEAT,
     HeartbeatWatch,
 )
+from dispatcher.log.protocol import local_name
 from dispatcher.sim.scenario import Message, Scenario, ScenarioError, load_scenario
+from rulecore.bindings import endpoint_name
 from rulecore.car import topic_modules
 
 VELOCITY_TOPIC = "/local_nav/velocity"
@@ -76,8 +86,13 @@ class SimCar:
 
     def __init__(self, scenario: Scenario, types: dict[str, str], commands: dict[str, str],
                  ros: Any, modules: set[str] | None = None, rate: float = 1.0,
-                 clock: str = "master", topic_modules: dict[str, str] | None = None) -> None:
+                 clock: str = "master", topic_modules: dict[str, str] | None = None,
+                 relative: Collection[str] = ()) -> None:
         self.sc, self.types, self.ros = scenario, types, ros
+        # The topics the nets wrote relative (Bundle.relative); the navigator's own safe-stop
+        # report sits beside its velocity.
+        self.relative = set(relative) | ({SAFE_STOP_TOPIC} if VELOCITY_TOPIC in relative
+                                         else set())
         self.modules = modules
         self.topic_modules = topic_modules or {}
         self.rate, self.clock = rate, clock
@@ -89,16 +104,21 @@ class SimCar:
         for m in scenario.messages:
             self._push(m)
         for topic in sorted({m.topic for _, _, m in self._queue} | self._reaction_topics()):
-            self._pubs[topic] = ros.publisher(topic, self._type(topic))
+            self._pubs[topic] = ros.publisher(self._name(topic), self._type(topic))
         for topic, type_ in sorted(commands.items()):
-            ros.subscribe(topic, type_, lambda d, t=topic: self._on_command(t, d))
+            ros.subscribe(self._name(topic), type_, lambda d, t=topic: self._on_command(t, d))
         self.watch: HeartbeatWatch | None = None
         if self._plays(VELOCITY_TOPIC):  # we are the local navigator: the contract is ours
             self.watch = HeartbeatWatch()
-            self._safe_pubs = {SAFE_STOP_TOPIC: ros.publisher(SAFE_STOP_TOPIC, SAFE_STOP_TYPE),
-                               VELOCITY_TOPIC: ros.publisher(VELOCITY_TOPIC,
+            self._safe_pubs = {SAFE_STOP_TOPIC: ros.publisher(self._name(SAFE_STOP_TOPIC),
+                                                              SAFE_STOP_TYPE),
+                               VELOCITY_TOPIC: ros.publisher(self._name(VELOCITY_TOPIC),
                                                              "std_msgs/msg/Float64")}
-            ros.subscribe(T_HEARTBEAT, HEARTBEAT_TYPE, self._on_heartbeat)
+            ros.subscribe(local_name(T_HEARTBEAT), HEARTBEAT_TYPE, self._on_heartbeat)
+
+    def _name(self, topic: str) -> str:
+        """The name this node makes a car topic's endpoint with (as the dispatcher does)."""
+        return endpoint_name(topic, self.relative)
 
     # ---- the heartbeat contract
 
@@ -158,7 +178,7 @@ class SimCar:
         def ready() -> bool:
             if self.clock == "master":
                 self.ros.publish_clock(0.0)
-            return first is None or self.ros.subscriber_count(first) > 0
+            return first is None or self.ros.subscriber_count(self._name(first)) > 0
 
         ok = bool(self.ros.spin_until(ready, timeout))
         settle = time.monotonic() + 0.3  # both sides of the match see each other
@@ -256,7 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     car: SimCar | None = None
     try:
         car = SimCar(scenario, bundle.topic_types(), command_topics(bundle), ros, modules,
-                     max(args.rate, 0.01), args.clock, topic_modules=known)
+                     max(args.rate, 0.01), args.clock, topic_modules=known,
+                     relative=bundle.relative)
         if not car.wait_ready(args.wait):
             print("rulelang-simcar: no dispatcher listened within "
                   f"{args.wait:g} s; is it running on this ROS_DOMAIN_ID?", file=sys.stderr)
