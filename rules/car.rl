@@ -19,6 +19,10 @@ interface car {
     # Remaining distance, in metres, in which overtaking is allowed (0 outside a legal zone).
     event overtaking_zone : std_msgs/msg/Float64 on map_manager/overtaking_allowed_distance
       valid data >= 0
+    # The legal speed limit, m/s, of the road the car is on (the map's, for cars). The default
+    # behaviour (the selector's) follows the path at it once reported; a limit of 0 or less,
+    # NaN or infinite is a fault of the map manager, dropped and reported.
+    event speed_limit : std_msgs/msg/Float64 on map_manager/speed_limit valid data > 0
     command plan_route : geometry_msgs/msg/PoseStamped on map_manager/plan_route
   }
 

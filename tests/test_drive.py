@@ -116,6 +116,33 @@ def test_an_element_is_passed_when_the_front_crosses_its_line(sim: Any) -> None:
     assert passed_at is not None and passed_at == entered_at
 
 
+def test_the_speed_limit_is_the_roads_and_the_navigator_keeps_it(sim: Any) -> None:
+    # Told to go much faster than any road allows, the car drives at each road's limit: the
+    # 50 km/h approach, the roundabout's 30 km/h ring; inside a junction (whose internal
+    # lanes carry SUMO's curve speed) the limit reported is the road's it came from.
+    s = sim("roundabout")
+    s.nav.command("/local_nav/follow_path", {"data": 30.0})
+    seen: dict[str, set[float]] = {}
+    fastest: dict[str, float] = {}
+    last_road_limit = 0.0
+    for _ in range(600):
+        t = s.step()
+        if EGO not in s.ts.vehicle.getIDList():
+            break
+        road = str(s.ts.vehicle.getRoadID(EGO))
+        limit = dict(s.map.update(s.ts, EGO, t))["/map_manager/speed_limit"]["data"]
+        kind = "junction" if road.startswith(":") else road
+        seen.setdefault(kind, set()).add(limit)
+        fastest[kind] = max(fastest.get(kind, 0.0), float(s.ts.vehicle.getSpeed(EGO)))
+        if road.startswith(":"):
+            assert limit == last_road_limit
+        else:
+            last_road_limit = limit
+    assert seen["w_in"] == {13.89} and seen["ring_ws"] == {8.33}
+    assert fastest["w_in"] == pytest.approx(13.89, abs=0.01)
+    assert fastest["ring_ws"] <= 8.33 + 1e-6
+
+
 # --------------------------------------------------------------------------- monitors
 
 
@@ -306,9 +333,11 @@ def test_the_executive_overtakes_the_tractor_and_comes_back() -> None:
 
 
 def test_a_run_is_deterministic_for_its_seed() -> None:
-    a = run(world("yield"), "executive", 3, nets=NETS, samples=False)
-    b = run(world("yield"), "executive", 3, nets=NETS, samples=False)
-    c = run(world("yield"), "executive", 4, nets=NETS, samples=False)
+    # The town: its traffic is random enough that another seed changes the run (in a small
+    # world most seeds meet the same timed foe; the ego itself is the same car every seed).
+    a = run(world("town"), "executive", 3, nets=NETS, samples=False)
+    b = run(world("town"), "executive", 3, nets=NETS, samples=False)
+    c = run(world("town"), "executive", 4, nets=NETS, samples=False)
     assert a.decisions == b.decisions and a.to_json() == b.to_json()
     assert a.decisions != c.decisions  # the seed changes SUMO's traffic, and so the run
 

@@ -167,6 +167,7 @@ def impossible_copies(m: Message) -> list[dict[str, Any]]:
 
 
 RANGED = {"/map_manager/next_element", "/map_manager/overtaking_allowed_distance",
+          "/map_manager/speed_limit",
           "/event_monitor/traffic_light", "/event_monitor/left_lane",
           "/event_monitor/front_car_speed", "/local_nav/velocity"}
 

@@ -7,8 +7,11 @@
              only when B is interruptible by A: by priority (A's is higher) or by name, and
              B is in none of its uninterruptible states (a `state` reference to B's marking)
 
-`select` restores the default behaviour (follow the path at the default speed) each time it
-is marked. Adding a rule file with an `activate` adds it here with no other change.
+`select` restores the default behaviour (follow the path) each time it is marked: at the road's
+speed limit once the map manager has reported one (the interface's `speed_limit` event, if it
+declares one), else at `default_speed`. While the default behaviour drives, a new limit is
+followed at once (`select --speed_limit, another limit--> select`). Adding a rule file with an
+`activate` adds it here with no other change.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ ERROR_COMMAND = "user_error"
 DEFAULT_SPEED = 9.0  # m/s, overridable: {selector: {default_speed: ...}}
 CURRENT = "current"  # the paper's mainBhvr
 DEFAULT_BEHAVIOUR = "follow_path"
+LIMIT_EVENT = "speed_limit"  # the map's speed limit where the car is (m/s in `data`), optional
+ROAD_LIMIT, LIMIT_KNOWN = "road_limit", "limit_known"  # the limit in force; 1.0 once reported
 
 
 def _prefixed(expr: nm.Expr, net: str) -> nm.Expr:
@@ -98,17 +103,37 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
     follow = iface.commands[DEFAULT_COMMAND]
     error = iface.commands[ERROR_COMMAND]
     pid = {n: nm.place_id(NAME, n) for n in ("select",)}
+    limit = iface.events.get(LIMIT_EVENT)
+    speed: nm.Expr = nm.Ref("param", "default_speed")
+    variables = [nm.Variable(CURRENT, "string", DEFAULT_BEHAVIOUR)]
+    if limit is not None:
+        # The road's limit once known, else default_speed: limit_known is 0.0 or 1.0 (the
+        # expression language has no conditional, and a limit not yet reported must not
+        # leave the command without a speed).
+        known = nm.Ref("global", LIMIT_KNOWN)
+        speed = nm.Binary("+", nm.Binary("*", known, nm.Ref("global", ROAD_LIMIT)),
+                          nm.Binary("*", nm.Binary("-", nm.Const(1.0), known), speed))
+        variables += [nm.Variable(ROAD_LIMIT, "float", 0.0),
+                      nm.Variable(LIMIT_KNOWN, "float", 0.0)]
     places = [
         # Initially marked: the default behaviour is commanded in the step that starts it.
         nm.Place(pid["select"], "select", initial=True, entry=(
             nm.SetGlobal(CURRENT, nm.Const(DEFAULT_BEHAVIOUR)),
-            nm.Publish(follow.name, follow.topic, follow.type,
-                       ((("data",), nm.Ref("param", "default_speed")),)),
+            nm.Publish(follow.name, follow.topic, follow.type, ((("data",), speed),)),
         )),
     ]
     transitions: list[nm.Transition] = []
     params = [nm.Param("default_speed", "float", DEFAULT_SPEED)]
     events: dict[str, nm.EventBinding] = {}
+    if limit is not None:
+        reported = nm.Ref("event", LIMIT_EVENT, ("data",))
+        transitions.append(nm.Transition(
+            nm.transition_id(NAME, "new_speed_limit"), "new_speed_limit", (pid["select"],),
+            (pid["select"],), nm.MessageTrigger(LIMIT_EVENT, nm.Binary(
+                "or", nm.Binary("!=", reported, nm.Ref("global", ROAD_LIMIT)),
+                nm.Binary("==", nm.Ref("global", LIMIT_KNOWN), nm.Const(0.0)))),
+            (nm.SetGlobal(ROAD_LIMIT, reported), nm.SetGlobal(LIMIT_KNOWN, nm.Const(1.0)))))
+        events[LIMIT_EVENT] = limit
     # Highest priority first, so the selector reads in the order it decides.
     ordered = sorted(behaviours, key=lambda n: (-n.activation.priority, n.name))  # type: ignore[union-attr]
     for b in ordered:
@@ -158,6 +183,6 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
         events=tuple(events[e] for e in sorted(events)),
         commands=tuple(sorted((follow, error), key=lambda c: c.name)),
         params=tuple(params),
-        variables=(nm.Variable(CURRENT, "string", DEFAULT_BEHAVIOUR),),
+        variables=tuple(variables),
         source_file="",
     )

@@ -1,7 +1,6 @@
-# Deployment parameters for driving the town (rulelang drive --params): cruise at the
-# streets' 40 km/h limit instead of the rules' default 9 m/s, and pass at the country
-# road's 50 km/h. Only speeds change; every distance and time of the rules stays as shipped.
-start: {cruise_speed: 11.1}
-selector: {default_speed: 11.1}
+# Deployment parameters for driving the town (rulelang drive --params). The shipped rules
+# already drive at each road's speed limit; these raise the speeds the behaviours set on
+# their own: through a green light at the streets' 40 km/h, and passing at the country
+# road's 50 km/h. Every distance and time of the rules stays as shipped.
 traffic_light: {proceed_speed: 11.1}
 overtaking: {desired_speed: 11.1, overtaking_speed: 13.8}

@@ -37,7 +37,10 @@ def add_ego(ts: Any, world: World, route_id: str = "ego_route",
         ts.vehicletype.setDecel(EGO_TYPE, 4.5)
         ts.vehicletype.setEmergencyDecel(EGO_TYPE, 9.0)
         ts.vehicletype.setImperfection(EGO_TYPE, 0.0)
+        # The speed factor exactly 1 (no per-vehicle draw around it): at the lane's limit
+        # means at the limit, for the executive and for SUMO's driver in the ego's place.
         ts.vehicletype.setSpeedFactor(EGO_TYPE, 1.0)
+        ts.vehicletype.setSpeedDeviation(EGO_TYPE, 0.0)
         ts.vehicletype.setColor(EGO_TYPE, (255, 0, 0, 255))
     ts.route.add(route_id, edges or [world.ego_from])
     ts.vehicle.add(EGO, route_id, typeID=EGO_TYPE, depart="now", departLane="best",

@@ -20,7 +20,7 @@ from dispatcher.engine.records import status_fields
 from dispatcher.log.mcaplog import LogWriter, MsgDefs, encoder
 from dispatcher.log.protocol import T_CONFIG, T_RUN, T_STATUS, TOPIC_TYPES
 from dispatcher.sim.sumo.bridge import EGO, REPORT_PERIOD, Bridge, add_ego
-from dispatcher.sim.sumo.detectors import Detectors, Violation
+from dispatcher.sim.sumo.detectors import STOP_SPEED, Detectors, Violation
 from dispatcher.sim.sumo.mapmanager import MapManager
 from dispatcher.sim.sumo.navigator import LANE_CHANGE_MODE_SUMO, SPEED_MODE_SUMO
 from dispatcher.sim.sumo.network import read_network
@@ -30,7 +30,9 @@ from rulecore.messages import make
 Mode = Literal["executive", "sumo", "no_executive"]
 MODES: tuple[Mode, ...] = ("executive", "sumo", "no_executive")
 STEP = 0.1  # s of simulated time per SUMO step
-CRUISE = 9.0  # m/s the car without the executive drives (the rules' cruise speed)
+# m/s the car without the executive drives: the rules' default speed where the map gives no
+# limit (the small worlds time their foes for a car at this speed).
+CRUISE = 9.0
 
 
 class RunError(Exception):
@@ -65,6 +67,10 @@ class RunResult:
     decisions: list[tuple[float, str, str]] = field(default_factory=list)  # t, topic, data
     log: str = ""
     passed: list[tuple[float, float, str]] = field(default_factory=list)  # t, odometer, key
+    # Where the time went: per leg of the route (from the start button or the element
+    # before, up to an element's line or the destination), its seconds and the seconds of
+    # it spent standing (<= 0.1 m/s).
+    legs: list[tuple[str, float, float]] = field(default_factory=list)
 
     @property
     def collisions(self) -> int:
@@ -76,7 +82,8 @@ class RunResult:
                 "distance": round(self.distance, 2), "collisions": self.collisions,
                 "violations": [v.to_json() for v in self.violations],
                 "elements": self.elements, "log": self.log,
-                "passed": [list(p) for p in self.passed]}
+                "passed": [list(p) for p in self.passed],
+                "legs": [{"to": k, "time": t, "standing": st} for k, t, st in self.legs]}
 
     def samples_json(self, every: float = 0.5) -> list[list[Any]]:
         """The samples thinned to one per `every` seconds (for figures): t, speed, odometer,
@@ -260,6 +267,9 @@ class _Run:
         self.result = RunResult(world.name, world.situation, mode, seed, False, None, 0.0,
                                 [], [])
         self.exe: Executive | None = None
+        self._leg_start: float | None = None
+        self._standing = 0.0
+        self._passed_seen = 0
         if mode == "executive":
             if executive is None and nets is None:
                 raise ValueError("the executive needs compiled nets")
@@ -328,11 +338,14 @@ class _Run:
             if EGO in ts.simulation.getStartingTeleportIDList():
                 self.detectors.teleported(self.t)
             if arrived:
+                self._leg(float(ts.simulation.getTime()), "destination")
                 self.result.arrived = True
                 self.result.travel_time = round(float(ts.simulation.getTime())
                                                 - (world.start + 0.5), 3)
                 break
             self.detectors.step(ts, float(ts.simulation.getTime()))
+            if started:
+                self._leg(float(ts.simulation.getTime()))
         self.result.distance = self.detectors.odometer
         self.result.violations = list(self.detectors.violations)
         self.result.passed = list(self.detectors.passed)
@@ -342,6 +355,21 @@ class _Run:
         if self.exe is not None:
             self.exe.close()
         return self.result
+
+    def _leg(self, t: float, end: str = "") -> None:
+        """Account the step just simulated to the current leg; close it at an element's
+        line (or at the destination)."""
+        if self._leg_start is None:
+            self._leg_start, self._standing, self._passed_seen = t - STEP, 0.0, 0
+        if not end and float(self.ts.vehicle.getSpeed(EGO)) <= STOP_SPEED:
+            self._standing += STEP
+        passed = self.detectors.passed
+        keys = [p[2] for p in passed[self._passed_seen:]] + ([end] if end else [])
+        for key in keys:
+            self.result.legs.append((key, round(t - self._leg_start, 2),
+                                     round(min(self._standing, t - self._leg_start), 2)))
+            self._leg_start, self._standing = t, 0.0
+        self._passed_seen = len(passed)
 
     def _go_baseline(self) -> None:
         if self.mode == "sumo":

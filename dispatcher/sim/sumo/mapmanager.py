@@ -152,7 +152,21 @@ class MapManager:
 
     def __init__(self, net: Network, route: list[str]) -> None:
         self.net = net
+        self.limit = 0.0  # the last legal limit seen (m/s)
         self.set_route(route)
+
+    def speed_limit(self, ts: Any, ego: str) -> float:
+        """The legal limit (m/s) of the road the ego is on: its lane's; inside a junction
+        (whose internal lanes carry SUMO's curve speed, not a legal limit) the limit of the
+        road it came from."""
+        lane = str(ts.vehicle.getLaneID(ego))
+        if lane and not lane.startswith(":"):
+            self.limit = float(ts.lane.getMaxSpeed(lane))
+        elif self.limit <= 0:
+            idx = int(ts.vehicle.getRouteIndex(ego))
+            if 0 <= idx < len(self.route):
+                self.limit = float(self.net.sumo.getEdge(self.route[idx]).getSpeed())
+        return self.limit
 
     def set_route(self, route: list[str]) -> None:
         self.route = list(route)
@@ -202,7 +216,8 @@ class MapManager:
 
     def update(self, ts: Any, ego: str, t: float) -> list[tuple[str, dict[str, Any]]]:
         """next_element (the nearest element ahead), element_passed (each element passed
-        since the last call) and the overtaking distance, as (topic, fields)."""
+        since the last call), the overtaking distance and the speed limit, as (topic,
+        fields)."""
         out: list[tuple[str, dict[str, Any]]] = []
         stamp = stamp_of(t)
         idx, road = int(ts.vehicle.getRouteIndex(ego)), str(ts.vehicle.getRoadID(ego))
@@ -216,6 +231,9 @@ class MapManager:
             out.append(("/map_manager/next_element", e.fields(max(d, 0.0), stamp)))
         out.append(("/map_manager/overtaking_allowed_distance",
                     {"data": self.zone_remaining(ts, ego)}))
+        limit = self.speed_limit(ts, ego)
+        if limit > 0:
+            out.append(("/map_manager/speed_limit", {"data": limit}))
         return out
 
     # ---- the route planner

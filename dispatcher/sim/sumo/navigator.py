@@ -109,6 +109,9 @@ class Navigator:
         if self.halt:
             return max(0.0, v - COMFORT_DECEL * dt)
         target = self.speed if self.cap is None else min(self.speed, self.cap)
+        # The path follower keeps the map's legal limit whatever it is told, as a real
+        # planner does with the map's speed limits.
+        target = min(target, self.map.speed_limit(self.ts, self.ego) or target)
         d = self.stop_distance()
         if d is not None:
             room = max(0.0, d - STOP_MARGIN)

@@ -27,6 +27,7 @@ def build_report(rows: list[dict[str, Any]]) -> dict[str, Any]:
         ratio = (ex["travel_time"] / peer["travel_time"]
                  if ex["travel_time"] and peer["travel_time"] else None)
         situations[name]["time_ratio"] = None if ratio is None else round(ratio, 3)
+        situations[name]["legs"] = {m: _legs(groups[name].get(m, [])) for m in MODES}
     ex_rows = [r for r in rows if r.get("mode") == "executive" and "error" not in r]
     total = _summary(ex_rows)
     peer_total = _summary([r for r in rows if r.get("mode") == "sumo" and "error" not in r])
@@ -57,6 +58,40 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "travel_time": round(sum(times) / len(times), 2) if times else None}
 
 
+def _legs(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Mean seconds per leg of the route (up to each element's line, then the destination)
+    and of them standing, over the runs that arrived; legs in route order."""
+    order: list[str] = []
+    sums: dict[str, list[float]] = {}
+    arrived = [r for r in runs if r["arrived"]]
+    for r in arrived:
+        for leg in r.get("legs", []):
+            if leg["to"] not in sums:
+                order.append(leg["to"])
+                sums[leg["to"]] = [0.0, 0.0]
+            sums[leg["to"]][0] += leg["time"]
+            sums[leg["to"]][1] += leg["standing"]
+    n = max(len(arrived), 1)
+    return [{"to": k, "time": round(sums[k][0] / n, 2), "standing": round(sums[k][1] / n, 2)}
+            for k in order]
+
+
+def render_legs(report: dict[str, Any]) -> str:
+    """Where the time goes: per situation and leg, the executive's mean seconds (standing)
+    beside SUMO's driver's."""
+    lines = [f"{'where the time goes':<34}| {'executive s (standing)':<24}| "
+             f"{'SUMO driver s (standing)':<24}"]
+    for name, row in report["situations"].items():
+        legs = row.get("legs", {})
+        peer = {leg["to"]: leg for leg in legs.get("sumo", [])}
+        for leg in legs.get("executive", []):
+            p = peer.get(leg["to"])
+            other = f"{p['time']:7.1f} ({p['standing']:5.1f})" if p else "-"
+            lines.append(f"{name + ' to ' + leg['to']:<34}| {leg['time']:7.1f} "
+                         f"({leg['standing']:5.1f}){'':<9}| {other}")
+    return "\n".join(lines)
+
+
 def render_table(report: dict[str, Any]) -> str:
     """The report as a fixed-width table: a row per situation, three column groups."""
     head = f"{'situation':<16}" + "".join(f"| {COLUMNS[m]:<27}" for m in MODES) + "| time"
@@ -70,6 +105,7 @@ def render_table(report: dict[str, Any]) -> str:
     for name, row in report["situations"].items():
         ratio = "-" if row["time_ratio"] is None else f"{row['time_ratio']:.2f}x"
         lines.append(f"{name:<16}" + "".join(cells(row[m]) for m in MODES) + f"| {ratio}")
+    lines += ["", render_legs(report)]
     ex = report["executive"]
     kinds = ", ".join(f"{k} {n}" for k, n in ex["by_kind"].items()) or "none"
     ratio = "-" if report["time_ratio"] is None else f"{report['time_ratio']:.2f}x"
