@@ -3,6 +3,7 @@ the detectors on both baselines, the in-process loop, `rulelang drive` and bad i
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -227,30 +228,84 @@ def test_stop_at_line_stops_within_half_a_metre_of_the_line(sim: Any, name: str)
 # --------------------------------------------------------------------------- detectors
 
 
+SMALL_WORLDS = ("traffic_light", "amber_light", "stop", "allway_stop", "yield", "crosswalk",
+                "roundabout", "overtaking", "broken_down", "plain_road")
+
+# Where the car without the executive does the wrong thing on its own (it follows its path at
+# 9 m/s and nothing else): each detector that can catch it there is shown to.
+NO_EXECUTIVE_EVIDENCE = [
+    ("traffic_light", "red_light"), ("amber_light", "amber_light"), ("stop", "stop_sign"),
+    ("stop", "failure_to_yield"), ("yield", "failure_to_yield"), ("yield", "collision"),
+    ("crosswalk", "crosswalk"), ("roundabout", "failure_to_yield"), ("broken_down", "stuck")]
+# Shown on a car commanded into it, because the car without the executive cannot by
+# construction (docs/drive.md, "What each detector measures"): it never brakes beyond the
+# comfortable deceleration (its speed mode keeps SUMO's limit; only emergency_stop lifts it),
+# never changes lane (lane-change mode 0, and it commands none), and has no executive to
+# report an error to the user.
+COMMANDED_EVIDENCE = {
+    "hard_braking": "test_the_hard_braking_detector_catches_an_emergency_stop",
+    "illegal_overtaking": "test_the_overtaking_detector_catches_a_car_still_left_where_the_zone_ends",
+    "user_error": "test_the_user_error_detector_catches_a_behaviour_killed_at_its_deadline",
+    "not_arrived": "test_the_not_arrived_detector_catches_the_car_held_up_for_good",
+}
+
+
 @pytest.fixture(scope="module")
 def baselines() -> dict[tuple[str, str], Any]:
     out = {}
-    for name in ("traffic_light", "stop", "yield", "crosswalk", "roundabout"):
+    for name in SMALL_WORLDS:
         for mode in ("sumo", "no_executive"):
             out[(name, mode)] = run(world(name), mode, 1, samples=False)  # type: ignore[arg-type]
     return out
 
 
-@pytest.mark.parametrize(("name", "kind"), [
-    ("traffic_light", "red_light"), ("stop", "stop_sign"), ("stop", "failure_to_yield"),
-    ("yield", "failure_to_yield"), ("yield", "collision"), ("crosswalk", "crosswalk"),
-    ("roundabout", "failure_to_yield")])
+def test_every_detector_is_shown_to_fire() -> None:
+    from dispatcher.sim.sumo.detectors import VIOLATIONS
+
+    shown = {kind for _, kind in NO_EXECUTIVE_EVIDENCE} | set(COMMANDED_EVIDENCE)
+    assert shown == set(VIOLATIONS)
+    assert all(name in globals() for name in COMMANDED_EVIDENCE.values())
+
+
+@pytest.mark.parametrize(("name", "kind"), NO_EXECUTIVE_EVIDENCE)
 def test_each_detector_catches_the_car_without_the_executive(
         baselines: dict[tuple[str, str], Any], name: str, kind: str) -> None:
     kinds = [v.kind for v in baselines[(name, "no_executive")].violations]
     assert kind in kinds
 
 
-@pytest.mark.parametrize("name", ["traffic_light", "stop", "yield", "crosswalk", "roundabout"])
+def test_the_amber_detector_judges_the_room_to_stop_not_the_colour(
+        baselines: dict[tuple[str, str], Any]) -> None:
+    # In amber_light the car without the executive crosses on amber with room to stop; it
+    # is not a red-light violation, and in traffic_light (red) it is not an amber one.
+    assert [v.kind for v in baselines[("amber_light", "no_executive")].violations] == [
+        "amber_light"]
+    assert "amber_light" not in [v.kind for v in
+                                 baselines[("traffic_light", "no_executive")].violations]
+
+
+@pytest.mark.parametrize("name", SMALL_WORLDS)
 def test_no_detector_fires_on_sumos_own_driver(baselines: dict[tuple[str, str], Any],
                                                name: str) -> None:
     r = baselines[(name, "sumo")]
     assert r.arrived and r.violations == []
+
+
+def test_the_not_arrived_detector_catches_the_car_held_up_for_good() -> None:
+    # Behind the broken-down car, before SUMO gives up on the jam and teleports it.
+    w = dataclasses.replace(world("broken_down"), until=300.0)
+    r = run(w, "no_executive", 1, samples=False)
+    assert not r.arrived and [v.kind for v in r.violations] == ["not_arrived"]
+    assert run(w, "sumo", 1, samples=False).violations == []
+
+
+def test_the_user_error_detector_catches_a_behaviour_killed_at_its_deadline() -> None:
+    # A deployment whose stop behaviour has 3 s to reach END: the selector kills it at the
+    # line and tells the user.
+    r = run(world("stop"), "executive", 1, nets=NETS, samples=False,
+            params={"stop": {"end_timeout": 3.0}})
+    errors = [v for v in r.violations if v.kind == "user_error"]
+    assert errors and "stop did not reach END" in errors[0].detail
 
 
 def _drive(s: Any, steps: int) -> Any:
@@ -297,8 +352,7 @@ def test_the_overtaking_detector_catches_a_car_still_left_where_the_zone_ends(si
 # --------------------------------------------------------------------------- the loop
 
 
-@pytest.mark.parametrize("name", ["traffic_light", "stop", "allway_stop", "yield",
-                                  "crosswalk", "roundabout", "overtaking", "plain_road"])
+@pytest.mark.parametrize("name", SMALL_WORLDS)
 def test_the_executive_drives_each_small_world_without_violation(name: str) -> None:
     r = run(world(name), "executive", 1, nets=NETS, samples=False)
     assert r.arrived and r.violations == [], r.violations

@@ -107,8 +107,4 @@ def _on_dask(tasks: list[Task], address: str,
             cluster.close()
 
 
-def results_of(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    return [r for r in rows if "error" not in r]
-
-
 __all__ = ["RunResult", "Task", "run_batch", "run_task", "tasks_for"]

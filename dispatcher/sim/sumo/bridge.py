@@ -58,7 +58,6 @@ class Bridge:
         self.nav = Navigator(ts, EGO, self.map)
         self.user_errors: list[tuple[float, str]] = []
         self.user_info: list[tuple[float, str]] = []
-        self.route_failures = 0
         self._pending: list[tuple[str, dict[str, Any]]] = []
         self._user_done = 0
         self.t = 0.0
@@ -84,7 +83,8 @@ class Bridge:
         pos = (fields.get("pose") or {}).get("position") or {}
         route = self.map.plan(self.ts, EGO, float(pos.get("x", 0.0)), float(pos.get("y", 0.0)))
         if not route:
-            self.route_failures += 1
+            # No car route to there: the route stays as it was and the run ends not arrived
+            # (a world's destination is checked to be reachable before it runs).
             return
         self.ts.vehicle.setRoute(EGO, route)
         self.map.set_route(route)

@@ -24,7 +24,7 @@ from dispatcher.sim.sumo.detectors import STOP_SPEED, Detectors, Violation
 from dispatcher.sim.sumo.mapmanager import MapManager
 from dispatcher.sim.sumo.navigator import LANE_CHANGE_MODE_SUMO, SPEED_MODE_SUMO
 from dispatcher.sim.sumo.network import read_network
-from dispatcher.sim.sumo.world import World, WorldError, sumo_binary
+from dispatcher.sim.sumo.world import World, sumo_binary
 from rulecore.messages import make
 
 Mode = Literal["executive", "sumo", "no_executive"]
@@ -401,9 +401,3 @@ class _Run:
             tuple(sorted(set(self.running.values()))),
             ahead[0][0].kind if ahead else ""))
 
-
-def check_world(world: World) -> None:
-    """Fail early, with the world file's line, on what SUMO would only find at run time."""
-    if not world.network.is_file():
-        raise WorldError(make("world-invalid", reason=f"no network {str(world.network)!r}",
-                              hint=""))

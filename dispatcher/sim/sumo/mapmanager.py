@@ -10,7 +10,6 @@ zone from a stretch of route with a second car lane to the left.
 
 from __future__ import annotations
 
-import math
 import zlib
 from dataclasses import dataclass
 from typing import Any
@@ -272,7 +271,3 @@ def edge_end(net: Network, edge: str) -> tuple[float, float]:
     x, y = positionAtShapeOffset(lane.getShape(), max(0.0, lane.getLength() - min(
         10.0, lane.getLength() / 2)))
     return float(x), float(y)
-
-
-def dist2(a: tuple[float, float], b: tuple[float, float]) -> float:
-    return math.hypot(a[0] - b[0], a[1] - b[1])

@@ -25,7 +25,6 @@ LANE_LOOKAHEAD = 300.0  # m: free distance reported when the left lane is empty
 LEFT_REAR_GAP = 2.0  # s of the left lane's follower behind the ego for the lane to be clear
 LEFT_MIN_GAP = 10.0  # m to the left lane's leader and follower at least
 RIGHT_GAP = 10.0  # m ahead of the overtaken car before returning right
-APPROACH = 2.5  # m/s: pedestrian walking toward a crossing within this time counts
 SIGNAL = {"r": "red", "u": "red", "y": "amber", "Y": "amber", "g": "green", "G": "green",
           "o": "unknown", "O": "unknown", "s": "red"}
 
