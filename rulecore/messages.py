@@ -83,6 +83,9 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "guard-not-bool": ("error", "a condition must be true or false, this is {got}", None),
     "bad-arity": ("error", "{name}() takes {expected} arguments, got {got}", None),
     "bad-param-value": ("error", "parameter {name!r}: {problem}", None),
+    "bad-param-range": ("error", "invalid range `{range}` of parameter {name!r}: {problem}",
+                        "write `param NAME = DEFAULT in LOW..HIGH`: numbers, LOW <= DEFAULT "
+                        "<= HIGH (both included)"),
     "field-on-scalar": ("error", "{name!r} is a {type}, it has no fields", None),
     "assign-type": ("error", "{target} is {expected}, cannot take {got}", None),
     "expression-too-deep": ("error", "expression nested more than {limit} levels deep",

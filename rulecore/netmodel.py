@@ -289,10 +289,28 @@ class CommandBinding:
 
 @dataclass(frozen=True, slots=True)
 class Param:
+    """A parameter: its default, and the closed range `low..high` a deployment may set it in
+    (`param stop_distance = 30.0 in 5..60`; None: any value of its type)."""
+
     name: str
     type: ValueType
     default: Scalar
     source: SourceRef | None = None
+    range: tuple[float, float] | None = None
+
+    def outside(self, value: Scalar) -> str | None:
+        """Why `value` is not in the declared range (None: it is, or there is none)."""
+        if self.range is None or isinstance(value, (bool, str)):
+            return None
+        low, high = self.range
+        if low <= value <= high:
+            return None
+        return f"{value!r} is outside its range {range_text(self.range)}"
+
+
+def range_text(r: tuple[float, float]) -> str:
+    """`5..60`: a parameter range as the language writes it."""
+    return "..".join(str(int(x)) if float(x).is_integer() else repr(float(x)) for x in r)
 
 
 @dataclass(frozen=True, slots=True)

@@ -249,8 +249,9 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
         _write_qos(node, c.qos)
         _write_source(node, c.source)
     for p in net.params:
+        bounds = {} if p.range is None else {"low": repr(p.range[0]), "high": repr(p.range[1])}
         _write_source(_el(info, "param", name=p.name, type=p.type,
-                          default=_scalar_text(p.default)), p.source)
+                          default=_scalar_text(p.default), **bounds), p.source)
     for v in net.variables:
         attrs = {"name": v.name, "type": v.type, "kind": v.kind}
         if v.initial is not None:
@@ -777,8 +778,19 @@ def _read_range(el: etree._Element) -> FieldRange:
 
 def _read_param(p: etree._Element) -> Param:
     type_ = _req(p, "type")
+    bounds = p.get("low"), p.get("high")
+    range_: tuple[float, float] | None = None
+    if bounds != (None, None):
+        if None in bounds or type_ not in ("int", "float"):
+            raise PnmlError("pnml-ext", f"parameter {p.get('name')!r}: a range needs low and "
+                            "high, on an int or float parameter", line=_line(p))
+        low, high = (float(_parse_scalar(b or "", "float", p)) for b in bounds)
+        if not low <= high:
+            raise PnmlError("pnml-ext", f"parameter {p.get('name')!r}: range {low}..{high} is "
+                            "empty", line=_line(p))
+        range_ = (low, high)
     return Param(_req(p, "name"), type_,  # type: ignore[arg-type]
-                 _parse_scalar(_req(p, "default"), type_, p), _read_source(p))
+                 _parse_scalar(_req(p, "default"), type_, p), _read_source(p), range_)
 
 
 def _read_variable(v: etree._Element) -> Variable:

@@ -10,11 +10,11 @@ behaviour crosswalk {
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0   # m: the selector starts this behaviour within it (30 m included)
-  param close_distance = 15.0        # m: slow down from here on (at 15 m already)
-  param slow_speed = 3.0             # m/s near the crosswalk
-  param confirm_timeout = 2.0        # s to wait for the monitors' first report
-  param end_timeout = 90.0           # s the selector waits for END before killing it
+  param activation_distance = 30.0 in 5..100  # m: the selector starts this behaviour within it (30 m included)
+  param close_distance = 15.0 in 1..50        # m: slow down from here on (at 15 m already)
+  param slow_speed = 3.0 in 0.5..10           # m/s near the crosswalk
+  param confirm_timeout = 2.0 in 0.1..600     # s to wait for the monitors' first report
+  param end_timeout = 90.0 in 1..900          # s the selector waits for END before killing it
 
   # However the behaviour ends, the pedestrian monitor is not needed any more.
   finally { send watch(monitor = "pedestrians", enable = false, element_id = element.id, position = element.position) }

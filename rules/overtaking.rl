@@ -12,16 +12,16 @@ behaviour overtaking {
   interruptible by priority
   uninterruptible in switch_left, overtaking, return_right
 
-  param desired_speed = 9.0          # m/s the car would drive
-  param min_speed_gain = 2.0         # m/s: slower than desired by more than this is worth passing
-                                     # (exactly this much is not: a risky manoeuvre starts only past the bound)
-  param min_free_distance = 150.0    # m of clear left lane needed (150 m is enough)
-  param min_zone_distance = 250.0    # m of legal zone needed to start (250 m is enough)
-  param return_margin = 80.0         # m of legal zone left when the car must head back (at 80 m already)
-  param element_margin = 60.0        # m: no passing this close to a regulatory element (at 60 m already)
-  param overtaking_speed = 11.0      # m/s while passing
-  param wait_timeout = 20.0          # s to wait for the conditions
-  param end_timeout = 90.0           # s
+  param desired_speed = 9.0 in 1..40           # m/s the car would drive
+  param min_speed_gain = 2.0 in 0.5..10        # m/s: slower than desired by more than this is worth passing
+                                               # (exactly this much is not: a risky manoeuvre starts only past the bound)
+  param min_free_distance = 150.0 in 50..500   # m of clear left lane needed (150 m is enough)
+  param min_zone_distance = 250.0 in 50..1000  # m of legal zone needed to start (250 m is enough)
+  param return_margin = 80.0 in 20..300        # m of legal zone left when the car must head back (at 80 m already)
+  param element_margin = 60.0 in 10..200       # m: no passing this close to a regulatory element (at 60 m already)
+  param overtaking_speed = 11.0 in 1..40       # m/s while passing
+  param wait_timeout = 20.0 in 0.1..600        # s to wait for the conditions
+  param end_timeout = 90.0 in 1..900           # s
 
   finally {
     send watch(monitor = "left_lane", enable = false)

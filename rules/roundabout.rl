@@ -10,12 +10,12 @@ behaviour roundabout {
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0   # m: within it, 30 m included
-  param approach_speed = 4.0         # m/s on the approach
-  param entry_distance = 8.0         # m before the line the gap must be known (at 8 m already)
-  param entry_speed = 3.0            # m/s entering and inside
-  param confirm_timeout = 2.0        # s for a report at the line
-  param end_timeout = 120.0          # s
+  param activation_distance = 30.0 in 5..100  # m: within it, 30 m included
+  param approach_speed = 4.0 in 0.5..15       # m/s on the approach
+  param entry_distance = 8.0 in 1..30         # m before the line the gap must be known (at 8 m already)
+  param entry_speed = 3.0 in 0.5..10          # m/s entering and inside
+  param confirm_timeout = 2.0 in 0.1..600     # s for a report at the line
+  param end_timeout = 120.0 in 1..900         # s
 
   finally { send watch(monitor = "roundabout", enable = false, element_id = element.id, position = element.position) }
 

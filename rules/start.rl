@@ -7,7 +7,7 @@ task start {
   autostart
   forever
 
-  param cruise_speed = 9.0   # m/s: the default behaviour, follow the path
+  param cruise_speed = 9.0 in 1..40  # m/s: the default behaviour, follow the path
 
   initial state wait {
     on go_to_point -> wait_start {

@@ -10,11 +10,11 @@ behaviour stop {
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0   # m: "a stop sign at 30 m" starts it (inclusive)
-  param stopped_speed = 0.05         # m/s: at or below this the car has stopped (above: rolling)
-  param hold_time = 1.0              # s of full stop before the intersection is checked
-  param crossing_speed = 3.0         # m/s through the intersection
-  param end_timeout = 120.0          # s the selector waits for END
+  param activation_distance = 30.0 in 5..100  # m: "a stop sign at 30 m" starts it (inclusive)
+  param stopped_speed = 0.05 in 0..0.5        # m/s: at or below this the car has stopped (above: rolling)
+  param hold_time = 1.0 in 0.1..60            # s of full stop before the intersection is checked
+  param crossing_speed = 3.0 in 0.5..10       # m/s through the intersection
+  param end_timeout = 120.0 in 1..900         # s the selector waits for END
 
   finally { send watch(monitor = "merge", enable = false, element_id = element.id, position = element.position) }
 

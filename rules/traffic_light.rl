@@ -10,12 +10,12 @@ behaviour traffic_light {
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 40.0   # m: within it, 40 m included
-  param reading_timeout = 2.0        # s without a reading means stop
-  param comfortable_decel = 3.0      # m/s^2 the car may brake with on amber
-  param decide_timeout = 0.5         # s to learn the speed on amber; none: stop
-  param proceed_speed = 9.0          # m/s through the intersection
-  param end_timeout = 180.0          # s (a long red)
+  param activation_distance = 40.0 in 5..150  # m: within it, 40 m included
+  param reading_timeout = 2.0 in 0.1..600     # s without a reading means stop
+  param comfortable_decel = 3.0 in 0.5..8     # m/s^2 the car may brake with on amber
+  param decide_timeout = 0.5 in 0.05..60      # s to learn the speed on amber; none: stop
+  param proceed_speed = 9.0 in 1..40          # m/s through the intersection
+  param end_timeout = 180.0 in 1..900         # s (a long red)
 
   finally { send watch(monitor = "traffic_light", enable = false, element_id = element.id, position = element.position) }
 

@@ -10,11 +10,11 @@ behaviour yield {
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0   # m: within it, 30 m included
-  param close_distance = 10.0        # m: "yieldClose", slow down from here (10 m included)
-  param slow_speed = 3.0             # m/s near the line
-  param confirm_timeout = 3.0        # s for the monitors' first report
-  param end_timeout = 120.0          # s
+  param activation_distance = 30.0 in 5..100  # m: within it, 30 m included
+  param close_distance = 10.0 in 1..50        # m: "yieldClose", slow down from here (10 m included)
+  param slow_speed = 3.0 in 0.5..10           # m/s near the line
+  param confirm_timeout = 3.0 in 0.1..600     # s for the monitors' first report
+  param end_timeout = 120.0 in 1..900         # s
 
   finally { send watch(monitor = "merge", enable = false, element_id = element.id, position = element.position) }
 

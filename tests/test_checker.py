@@ -3,6 +3,7 @@ bindings, guards, the command line and its output formats."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -416,6 +417,68 @@ def test_a_conflict_names_values_for_which_both_guards_hold() -> None:
     (d,) = only(check_nets([net]), "conflict")
     assert any(n.startswith("both guards hold for: ") and "velocity.data = " in n
                for n in d.notes)
+
+
+def test_a_guard_a_parameter_range_makes_impossible_is_never_true() -> None:
+    speed = Ref("event", "velocity", ("data",))
+    vel = EventBinding("velocity", "/local_nav/velocity", "std_msgs/msg/Float64")
+    guard = Binary("and", Binary("<", speed, Ref("param", "lim")), Binary(">", speed,
+                                                                         Const(20.0)))
+    places = (Place("a", "a", initial=True), Place("END", "END", end=True))
+    ts = (Transition("go", "go", ("a",), ("END",), MessageTrigger("velocity", guard)),
+          Transition("out", "out", ("a",), ("END",), TimeoutTrigger("t")))
+    free = Net("n", "behaviour", places, ts, events=(vel,),
+               params=(Param("lim", "float", 10.0),))
+    ranged = dataclasses.replace(free, params=(Param("lim", "float", 10.0, range=(0.0, 15.0)),))
+    assert not only(check_nets([free]), "guard-never-true")  # a deployment may set lim = 30
+    (d,) = only(check_nets([ranged]), "guard-never-true")
+    assert d.element == "go"
+
+
+def _with_band(tmp_path: Path, band: str) -> Path:
+    """The shipped rules plus a copy of overtaking whose activation also needs `band`."""
+    rules = tmp_path / "rules"
+    shutil.copytree(ROOT / "rules", rules)
+    (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
+    text = (rules / "overtaking.rl").read_text()
+    old = "activate on front_car when front_car.data < desired_speed - min_speed_gain"
+    assert old in text, "overtaking.rl changed shape; update this test"
+    text = text.replace("behaviour overtaking {", "behaviour overtaking_fast {").replace(
+        old, old.replace("when ", f"when {band} and "))
+    (rules / "overtaking_fast.rl").write_text(text)
+    return rules
+
+
+def _unranged(net: Net) -> Net:
+    return dataclasses.replace(net, params=tuple(dataclasses.replace(p, range=None)
+                                                 for p in net.params))
+
+
+def test_parameter_ranges_decide_activations_that_read_parameters(tmp_path: Path) -> None:
+    from rulelang.compiler.compile import compile_paths
+
+    nets = compile_paths([_with_band(tmp_path, "front_car.data >= 1000.0")]).nets
+    # desired_speed in 1..40, min_speed_gain in 0.5..10: overtaking starts below 39.5 m/s,
+    # the copy at 1000 m/s or more: disjoint, proven over the ranges.
+    assert not only(check_nets(nets), "conflict")
+    # Without the ranges a deployment could set desired_speed above 1000: both may fire.
+    (d,) = only(check_nets([_unranged(n) for n in nets]), "conflict")
+    assert "overtaking.desired_speed = " in " ".join(d.notes)
+
+
+def test_an_overlap_that_remains_within_the_ranges_is_reported_with_values_inside_them(
+        tmp_path: Path) -> None:
+    from rulelang.compiler.compile import compile_paths
+
+    nets = compile_paths([_with_band(tmp_path, "front_car.data >= 30.0")]).nets
+    (d,) = only(check_nets(nets), "conflict")
+    (note,) = [n for n in d.notes if n.startswith("both guards hold for: ")]
+    values = {k: float(v.split(" (")[0])
+              for k, v in (w.split(" = ") for w in note.removeprefix(
+                  "both guards hold for: ").split(", "))}
+    desired, gain = values["overtaking.desired_speed"], values["overtaking.min_speed_gain"]
+    assert 1.0 <= desired <= 40.0 and 0.5 <= gain <= 10.0
+    assert 30.0 <= values["front_car.data"] < desired - gain
 
 
 # --------------------------------------------------------------------------- command line

@@ -476,3 +476,21 @@ def test_the_extension_grammar_refuses_what_the_vocabulary_does_not_have(
     data = build_output(shipped)["crosswalk.pnml"]
     assert old in data
     assert validate_extension(parse_document(data.replace(old, new, 1))) != []
+
+
+def test_a_parameter_range_reaches_the_net_the_selector_copy_and_the_pnml(
+        tmp_path: Path) -> None:
+    result = compile_paths([RULES])
+    overtaking = {p.name: p for p in _net(result, "overtaking").params}
+    assert overtaking["desired_speed"].range == (1.0, 40.0)
+    # The selector's copy of an activation parameter keeps the range: the checker proves
+    # the activations disjoint over it, the dispatcher enforces it on the copy too.
+    selector = {p.name: p for p in _net(result, "selector").params}
+    assert selector["overtaking.desired_speed"].range == (1.0, 40.0)
+    assert selector["default_speed"].range is None
+    write_output(build_output(result), tmp_path / "nets")
+    for name in ("overtaking", "selector"):
+        data = (tmp_path / "nets" / f"{name}.pnml").read_bytes()
+        validate(parse_document(data))  # the ISO grammar and the rl: extension grammar
+        (net,) = read_pnml(data)
+        assert net.params == _net(result, name).params

@@ -106,6 +106,21 @@ def test_parameters_that_do_not_fit_the_nets_are_refused(tmp_path):
     assert not (tmp_path / "car" / CURRENT).exists()
 
 
+def test_a_parameter_outside_its_declared_range_is_refused_at_deploy(tmp_path):
+    params = tmp_path / "p.yaml"
+    params.write_text("overtaking: {desired_speed: 45.0}\n")  # rules/overtaking.rl: 1..40
+    with pytest.raises(DeployError, match=r"overtaking\.desired_speed \(set by the deployment"
+                                          r"\): 45\.0 is outside its range 1\.\.40"):
+        deploy(NETS, tmp_path / "car", params)
+    assert not (tmp_path / "car" / CURRENT).exists()
+    # ... and a bundle whose parameters were edited after deploy does not load either.
+    params.write_text("overtaking: {desired_speed: 40.0}\n")
+    deploy(NETS, tmp_path / "car", params)
+    loaded = load_for_dispatch(tmp_path / "car", params_given={"stop": {"hold_time": 99}})
+    assert any("stop.hold_time (set by the deployment): 99.0 is outside its range 0.1..60"
+               in e for e in loaded.errors)
+
+
 @pytest.mark.parametrize(("yaml_text", "named"), [
     ("stop: {hold_time: 0}\n", "timer 'safety' waits 0 s (parameter hold_time = 0.0"),
     ("crosswalk: {end_timeout: -1}\n", "timer 'crosswalk_deadline' waits -1 s"),
@@ -154,7 +169,7 @@ def test_a_dispatcher_reading_while_bundles_are_deployed_never_sees_a_half_writt
     try:
         for i in range(12):  # alternate: every deploy rewrites current, new versions each time
             params = tmp_path / f"p{i}.yaml"
-            params.write_text(yaml.safe_dump({"crosswalk": {"slow_speed": 1.0 + i}}))
+            params.write_text(yaml.safe_dump({"crosswalk": {"slow_speed": 1.0 + i / 2}}))
             reads = len(seen)
             deployed.append(deploy(changed_nets if i % 2 else NETS, target, params).version)
             # the reader reads on while deploys follow each other: wait for one more read

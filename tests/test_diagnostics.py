@@ -305,6 +305,23 @@ def test_valid_range_mistakes_are_reported_where_they_are_written(rules: Path) -
     assert "not a number" in ds[0].message and "finite" in ds[3].message
 
 
+def test_parameter_range_mistakes_are_reported_where_they_are_written(rules: Path) -> None:
+    ds = diagnose(rules, "b", BASE.format(body="""  param name = "x" in 1..2
+  param upside = 5.0 in 10..1
+  param outside = 70.0 in 5..60
+  param word = 1.0 in 0..true
+  initial state a {
+    entry { send reduce_speed(data = upside + outside + word) }
+    on element_passed -> END
+  }"""))
+    assert [where(d) for d in ds] == [("bad-param-range", 6, 20), ("bad-param-range", 7, 22),
+                                      ("bad-param-range", 8, 19), ("bad-param-range", 9, 26)]
+    assert "only a number has a range" in ds[0].message
+    assert "above the high one" in ds[1].message
+    assert "the default 70.0 is outside its range 5..60" in ds[2].message
+    assert "finite number" in ds[3].message and "LOW..HIGH" in (ds[0].help or "")
+
+
 def test_a_duration_of_zero_or_less_is_an_error_naming_the_value_and_its_origin(
         rules: Path) -> None:
     ds = diagnose(rules, "b", BASE.format(body="""  param hold = 0.0

@@ -618,6 +618,22 @@ def test_a_behaviour_param_override_also_reaches_the_selectors_copy() -> None:
     assert h2.commands()[0][2] == {"data": 40.0}
 
 
+def test_a_parameter_outside_its_declared_range_is_refused_naming_where_it_was_set() -> None:
+    ranged = dataclasses.replace(param_net(), params=(Param("speed", "float", 3.0,
+                                                           range=(0.5, 10.0)),))
+    assert Harness([ranged], params={"crosswalk": {"speed": 10.0}}).engine  # bounds included
+    with pytest.raises(ParamError, match=r"crosswalk\.speed \(set by the deployment\): "
+                                         r"12\.0 is outside its range 0\.5\.\.10"):
+        Harness([ranged], params={"crosswalk": {"speed": 12}})
+    with pytest.raises(ParamError, match="nan is outside"):
+        Harness([ranged], params={"crosswalk": {"speed": float("nan")}})
+    # A net whose own default is outside (a hand-written file) does not start either.
+    odd = dataclasses.replace(param_net(), params=(Param("speed", "float", 30.0,
+                                                        range=(0.5, 10.0)),))
+    with pytest.raises(ParamError, match=r"the net's default"):
+        Harness([odd])
+
+
 @pytest.mark.parametrize("bad, fragment", [
     ({"crosswalk": {"sped": 1.0}}, "no parameter 'sped'"),
     ({"crosswalk": {"speed": "fast"}}, "is a float"),

@@ -109,3 +109,19 @@ def test_an_empty_file_parses_to_nothing() -> None:
     result = parse("# only a comment\n", "x.rl")
     assert result.diagnostics == [] and result.file is not None
     assert result.file.units == ()
+
+
+def test_a_parameter_may_declare_its_range_after_the_default() -> None:
+    text = """behaviour b {
+  param stop_distance = 30.0 in 5..60
+  param gain = 0.5 in -1.5..2.5
+  param tries = 3
+}"""
+    result = parse(text, "b.rl")
+    assert result.file is not None and not result.diagnostics
+    first, second, plain = result.file.units[0].params  # type: ignore[union-attr]
+    assert first.range is not None and (first.range.low.value, first.range.high.value) == (5, 60)
+    assert second.range is not None
+    assert (second.range.low.value, second.range.high.value) == (-1.5, 2.5)
+    assert plain.range is None
+    assert (first.range.span.line, first.range.span.col) == (2, 30)

@@ -336,13 +336,17 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
 
 
 class ParamError(ValueError):
-    """Deployment parameters that do not fit the nets (unknown name, wrong type)."""
+    """Deployment parameters that do not fit the nets (unknown name, wrong type, outside the
+    parameter's declared range)."""
 
 
 def resolve_params(progs: Mapping[str, Program],
                    overrides: Mapping[str, Mapping[str, Any]] | None) -> dict[str, dict[str, Value]]:
     """Each net's parameter values: defaults, then `{net: {param: value}}`. A selector's
-    `<behaviour>.<param>` also takes `{behaviour: {param: value}}`. Raises `ParamError`."""
+    `<behaviour>.<param>` also takes `{behaviour: {param: value}}`. Every value must be of
+    the parameter's type and inside its declared range (`in LOW..HIGH`), which the checker
+    assumes when it proves guards disjoint. Raises `ParamError`. The one validator of
+    parameter values: deploy, bundle loading, the dispatcher's start-up and reloads."""
     overrides = overrides or {}
     errors: list[str] = []
     known = {(n, p) for n, prog in progs.items() for p in prog.defaults}
@@ -371,6 +375,12 @@ def resolve_params(progs: Mapping[str, Program],
                 if isinstance(given, Mapping) and key in given:
                     vals[name] = _typed(given[key], type_, f"{src}.{key}", errors)
                     set_by[name] = f"{src}.{key}"
+        for p in prog.net.params:
+            why = p.outside(vals.get(p.name, p.default))
+            if why is not None:
+                where = (f"{set_by[p.name]} (set by the deployment)" if p.name in set_by
+                         else f"{net}.{p.name} (the net's default)")
+                errors.append(f"parameter {where}: {why}")
         errors += _bad_durations(prog.net, vals, set_by)
         out[net] = vals
     if errors:

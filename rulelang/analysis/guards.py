@@ -410,7 +410,18 @@ def context_for(net: Net) -> Context:
     return Context(topics={e.name: e.topic for e in net.events},
                    wheres={e.name: e.where for e in net.events if e.where is not None},
                    types=types, defaults={p.name: p.default for p in net.params},
-                   field_ranges=ranges)
+                   field_ranges=ranges, param_ranges=param_ranges(net))
+
+
+def param_ranges(net: Net) -> tuple[Expr, ...]:
+    """The declared ranges of the net's parameters as conditions (`low <= p <= high`): a
+    deployment can set a parameter only inside its range (the dispatcher refuses others)."""
+    out: list[Expr] = []
+    for p in net.params:
+        if p.range is not None:
+            out += [Binary(">=", Ref("param", p.name), Const(p.range[0])),
+                    Binary("<=", Ref("param", p.name), Const(p.range[1]))]
+    return tuple(out)
 
 
 def conditions(net: Net, t: Transition) -> list[Cond]:

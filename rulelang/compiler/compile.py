@@ -290,6 +290,45 @@ def _ranges(ev: ast.EventDecl, iface: Interface, sink: Sink) -> tuple[nm.FieldRa
     return tuple(out)
 
 
+def param_of(p: ast.ParamDecl, sink: Sink) -> nm.Param:
+    """A declared parameter with its range (`in LOW..HIGH`): numbers, LOW <= HIGH, the default
+    inside. A wrong range is reported and left out (the parameter then takes any value)."""
+    kind = literal_type(p.value.value).kind
+    param = nm.Param(p.name.name, kind, p.value.value, _ref(p.span))
+    r = p.range
+    if r is None:
+        return param
+    text = f"{_literal_text(r.low)}..{_literal_text(r.high)}"
+
+    def bad(span: Span, problem: str) -> nm.Param:
+        sink.add(make("bad-param-range", span, range=text, name=p.name.name, problem=problem))
+        return param
+
+    if kind not in ("int", "float"):
+        return bad(r.span, f"{p.name.name!r} is a {kind}: only a number has a range")
+    bounds = []
+    for b in (r.low, r.high):
+        if not isinstance(b, ast.Number) or not math.isfinite(b.value):
+            return bad(b.span, "a bound must be a finite number")
+        bounds.append(float(b.value))
+    low, high = bounds
+    if low > high:
+        return bad(r.span, f"the low bound {_literal_text(r.low)} is above the high one")
+    ranged = dataclasses.replace(param, range=(low, high))
+    why = ranged.outside(p.value.value)
+    if why is not None:
+        return bad(p.value.span, f"the default {why}")
+    return ranged
+
+
+def _literal_text(lit: ast.Literal) -> str:
+    if isinstance(lit, ast.String):
+        return repr(lit.value)
+    if isinstance(lit, ast.Bool):
+        return str(lit.value).lower()
+    return str(lit.value)
+
+
 def _about(ev: ast.EventDecl, iface: Interface, sink: Sink) -> tuple[str, ...]:
     """The `about FIELD` path of an event, checked against its message type."""
     path = tuple(p.name for p in ev.about)
@@ -477,8 +516,7 @@ class _NetBuilder:
             doc=b.doc,
             events=events,
             commands=commands,
-            params=tuple(nm.Param(p.name.name, literal_type(p.value.value).kind,
-                                  p.value.value, _ref(p.span)) for p in b.params),
+            params=tuple(param_of(p, self.sink) for p in b.params),
             variables=tuple(
                 [nm.Variable(v.name.name, literal_type(v.value.value).kind, v.value.value,
                              source=_ref(v.span)) for v in b.variables]

@@ -166,7 +166,7 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
         ]
         transitions += _preemptions(b, ordered)
         read = _params_read([act.trigger.guard, act.timeout, *(v for _, v in act.args)])
-        params += [nm.Param(f"{b.name}.{p.name}", p.type, p.default, p.source)
+        params += [nm.Param(f"{b.name}.{p.name}", p.type, p.default, p.source, p.range)
                    for p in b.params if p.name in read]
         for r in nm.refs_in(act.trigger.guard) + [r for _, v in act.args for r in nm.refs_in(v)]:
             if r.kind == "event":

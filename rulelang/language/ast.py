@@ -224,10 +224,20 @@ class Interruptible:
 
 
 @dataclass(frozen=True, slots=True)
+class ParamRange:
+    """`in LOW..HIGH` after a parameter's default: the values a deployment may give it."""
+
+    low: Literal
+    high: Literal
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
 class ParamDecl:
     name: Ident
     value: Literal
     span: Span
+    range: ParamRange | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -369,8 +369,12 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
     def forever(self, meta: Meta) -> _Single:
         return _Single("forever", True, self._span(meta))
 
-    def param(self, meta: Meta, name: Token, value: ast.Literal) -> ast.ParamDecl:
-        return ast.ParamDecl(self._ident(name), value, self._span(meta))
+    def param(self, meta: Meta, name: Token, value: ast.Literal,
+              range_: ast.ParamRange | None) -> ast.ParamDecl:
+        return ast.ParamDecl(self._ident(name), value, self._span(meta), range_)
+
+    def param_range(self, meta: Meta, low: ast.Literal, high: ast.Literal) -> ast.ParamRange:
+        return ast.ParamRange(low, high, self._span(meta))
 
     def var_decl(self, meta: Meta, name: Token, value: ast.Literal) -> ast.VarDecl:
         return ast.VarDecl(self._ident(name), value, self._span(meta))
