@@ -5,7 +5,8 @@
 #     driving /clock at DEMO_RATE x real time (the dispatcher runs on that sim time);
 #  4. print the timeline (events, behaviour changes, commanded speed) from the dispatcher's
 #     log, replayed through the engine as a determinism check, and where the log is;
-#  5. drive the town in Eclipse SUMO (in-process closed loop) against both baselines.
+#  5. the closed loop in Eclipse SUMO over ROS 2: the dispatcher (sim time) and the SUMO bridge
+#     node drive the town (one seed), then the report against both baselines and the figure.
 # Run through make (it sets up .venv and the message package first); `bash scripts/demo.sh`
 # works too once set up. Environment: DEMO_RATE (default 2), DEMO_OUT (default out/demo).
 set -euo pipefail
@@ -86,13 +87,16 @@ for r in rows:
     print(f"{r.t:8.2f} s  {r.kind:<6} {r.text}")
 PY
 
-# The closed loop in SUMO's traffic (docs/drive.md), in-process on SUMO's clock: the ROS 2
-# mode of the SUMO bridge is not there yet.
-step "closed loop in Eclipse SUMO (in-process): the town, 3 seeds, beside SUMO's driver and a car without the executive"
-"$BIN/rulelang" drive "$RUN/nets" worlds/town/world.yaml --seeds 1-3 -o "$RUN/drive"
+# The closed loop in SUMO's traffic (docs/drive.md): the nets deployed as a signed bundle,
+# the real dispatcher on sim time and the SUMO bridge node (rulelang-sumo-bridge, /clock from
+# SUMO) over ROS 2 on a loopback domain of their own; SUMO's driver and the car without the
+# executive run in-process on the same world and seed.
+step "closed loop in Eclipse SUMO over ROS 2: the dispatcher and the SUMO bridge through the town (seed 1), beside SUMO's driver and a car without the executive"
+"$BIN/rulelang" drive "$RUN/nets" worlds/town/world.yaml --seeds 1 --ros -o "$RUN/drive"
 
 step "done"
 echo "log (MCAP, rosbag2 layout; opens in Foxglove, PlotJuggler, ros2 bag): $LOG"
 echo "replay it:   $BIN/rulelang replay $LOG"
 echo "other files: $RUN (dispatcher output, simulated car report)"
-echo "closed loop: $RUN/drive (report.json, figures/, logs/ for rulelang replay/timeline/monitor)"
+echo "closed loop: $RUN/drive (report.json, figures/, logs/: the dispatcher's log of the run, for"
+echo "             rulelang replay/timeline/monitor; ros/: the dispatcher's and the bridge's output)"

@@ -4,6 +4,7 @@ time takes the in-process loop's decisions, and stops the ego when the dispatche
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import subprocess
 from collections.abc import Iterator
@@ -96,3 +97,30 @@ def test_the_bridge_brings_the_ego_to_a_controlled_stop_when_the_dispatcher_is_k
         dispatcher.stop()
     assert wait_for(report.is_file, 10)
     assert "heartbeat" in report.read_text()
+
+
+def test_rulelang_drive_ros_reports_the_run_with_its_figure_and_the_dispatchers_log(
+        tmp_path: Path) -> None:
+    from conftest import BIN, ros_child_env
+
+    out = tmp_path / "drive"
+    proc = subprocess.run(
+        [str(BIN / "rulelang"), "drive", str(NETS), str(ROOT / "worlds" / "traffic_light"),
+         "--ros", "-o", str(out)], env=ros_child_env(), capture_output=True, text=True,
+        timeout=600, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "PASSED" in proc.stdout
+    report = json.loads((out / "report.json").read_text())
+    modes = sorted(r["mode"] for r in report["runs"])
+    assert modes == ["executive", "no_executive", "sumo"]
+    ex = next(r for r in report["runs"] if r["mode"] == "executive")
+    assert ex["arrived"] and ex["violations"] == [] and ex["safe_stops"] == []
+    # The baseline without the executive runs the red light, measured the same way.
+    nx = next(r for r in report["runs"] if r["mode"] == "no_executive")
+    assert any(v["kind"] == "red_light" for v in nx["violations"])
+    assert Path(ex["figure"]).is_file()
+    # The run's log is the dispatcher's own (its config names the node), and it replays.
+    config = (out / "ros").glob("*/dispatcher.out")
+    assert any("running bundle" in p.read_text() for p in config)
+    result = replay(ex["log"])
+    assert result.same and result.recorded_commands

@@ -4,7 +4,9 @@ what happened on the road, beside SUMO's own driver and a car without the execut
 Prints the report table (a progress bar for batches), writes the report as JSON and each
 executive run's MCAP log (opens in `rulelang replay`, `timeline`, `monitor`). Exit 0 when the
 executive neither violated a rule nor collided, 1 when it did (or a world was rejected),
-2 for usage or I/O errors.
+2 for usage or I/O errors. `--ros`: the executive's runs go over ROS 2 — the nets deployed as a
+signed bundle (OUT/car), then per run the real `rulelang-dispatcher` on sim time (its log is
+the run's log) and `rulelang-sumo-bridge` on a claimed loopback domain.
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ def register(sub: Any) -> None:
     p.add_argument("--dask", default="", metavar="ADDRESS|local",
                    help="run the batch on a Dask cluster (a scheduler address, or local)")
     p.add_argument("--ros", action="store_true",
-                   help="over ROS 2 against rulelang-dispatcher (not available yet)")
+                   help="the executive over ROS 2: rulelang-dispatcher on sim time and the "
+                   "SUMO bridge node, one run at a time (the baselines in-process)")
     p.add_argument("--params", type=Path, help="deployment YAML {net: {param: value}} for the "
                    "executive (as `rulelang deploy` and `simulate` take it)")
     p.add_argument("--no-log", action="store_true", help="do not write MCAP logs")
@@ -98,6 +101,38 @@ def _figures(rows: list[dict[str, Any]], folder: Path, which: str, nets: Path) -
     return count
 
 
+def _over_ros(tasks: list[Any], args: argparse.Namespace, out: Path,
+              progress: Any) -> list[dict[str, Any]]:
+    """The executive's runs over ROS 2 (dispatcher and bridge processes, one run at a time,
+    on a claimed loopback domain), the baselines in-process; rows in the order of `tasks`."""
+    from dispatcher.ros.sumo_run import RosDrive
+    from dispatcher.sim.sumo.batch import run_batch
+
+    local = [i for i, t in enumerate(tasks) if t.mode != "executive"]
+    rows: list[dict[str, Any] | None] = [None] * len(tasks)
+    done = 0
+
+    def finished(i: int, row: dict[str, Any]) -> None:
+        nonlocal done
+        rows[i] = row
+        done += 1
+        if progress is not None:
+            progress(done, len(tasks))
+
+    base = run_batch([tasks[i] for i in local], jobs=args.jobs)
+    for i, row in zip(local, base, strict=True):
+        finished(i, row)
+    # The bundle the car would get: signed, with the deployment parameters.
+    with RosDrive(args.nets_dir, out / "car", params_file=args.params) as drive:
+        for i, t in enumerate(tasks):
+            if t.mode == "executive":
+                name = f"{Path(t.world).parent.name}-{Path(t.world).stem}-seed{t.seed}"
+                finished(i, drive.run(t.world, t.seed, out / "ros" / name,
+                                      log=Path(t.log_dir) if t.log_dir else None,
+                                      samples=t.samples))
+    return [r for r in rows if r is not None]
+
+
 # The top-level modules the `.[sim]` extra installs (pyproject.toml).
 _SIM_EXTRA = frozenset({"libsumo", "sumolib", "traci", "sumo", "dask", "distributed"})
 
@@ -121,9 +156,9 @@ def run(args: argparse.Namespace) -> int:
                         "pip install -e '.[sim]'")
         return fail(args, f"the installation is incomplete ({exc.name} is missing): "
                     "run `make setup` (or pip install -e '.[sim]') again")
-    if args.ros:
-        return fail(args, "the ROS 2 mode (--ros) is not implemented yet; run without --ros "
-                    "for the in-process closed loop")
+    if args.ros and args.dask:
+        return fail(args, "--ros runs the executive's runs one at a time on this machine; "
+                    "it does not take --dask")
     try:
         seeds = parse_seeds(args.seeds)
     except ValueError:
@@ -165,8 +200,11 @@ def run(args: argparse.Namespace) -> int:
             return fail(args, str(exc))
     tasks = tasks_for([str(w) for w in args.worlds], seeds, str(args.nets_dir), log_root,
                       samples=args.figures != "none", params=params)
-    rows = run_batch(tasks, jobs=args.jobs, dask=args.dask,
-                     progress=_bar if len(tasks) > 3 else None)
+    progress = _bar if len(tasks) > 3 else None
+    if args.ros:
+        rows = _over_ros(tasks, args, out, progress)
+    else:
+        rows = run_batch(tasks, jobs=args.jobs, dask=args.dask, progress=progress)
     figures = _figures(rows, out / "figures", args.figures, args.nets_dir)
     report = build_report(rows)
     try:
