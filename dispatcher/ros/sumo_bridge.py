@@ -61,6 +61,7 @@ from typing import Any
 
 import rclpy
 import rclpy.executors
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -85,6 +86,10 @@ from dispatcher.sim.sumo.loop import STEP
 from rulecore.car import SPEED_COMMANDS
 
 Commands = list[tuple[str, dict[str, Any]]]
+# No QoS-event handlers: each is one more waitable in every executor wait (the dispatcher's
+# choice too, dispatcher/ros/node.py), and a wait per car message is the bridge's hot path.
+PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclpy reads it
 
 
@@ -120,22 +125,26 @@ class RosExecutive:
                 if b.topic not in self.pubs:
                     self.pubs[b.topic] = (b.type, node.create_publisher(
                         convert.message_class(b.type), b.topic,
-                        ros_qos.profile(events_qos.get(b.topic))))
+                        ros_qos.profile(events_qos.get(b.topic)), event_callbacks=PUB_EVENTS))
         self.commands = command_topics(bundle)
         self.motion = {c.topic for p in bundle.programs.values() for c in p.net.commands
                        if c.name in SPEED_COMMANDS}
         self.subs = [node.create_subscription(
             convert.message_class(type_), topic, self._receiver(topic),
-            ros_qos.profile(commands_qos.get(topic))) for topic, type_ in sorted(
+            ros_qos.profile(commands_qos.get(topic)), event_callbacks=SUB_EVENTS)
+            for topic, type_ in sorted(
                 self.commands.items())]
         node.create_subscription(convert.message_class(TOPIC_TYPES[T_STATUS]), T_STATUS,
-                                 self._on_status, ros_qos.STATUS_QOS)
+                                 self._on_status, ros_qos.STATUS_QOS,
+                                 event_callbacks=SUB_EVENTS)
         node.create_subscription(convert.message_class(HEARTBEAT_TYPE), T_HEARTBEAT,
-                                 self._on_heartbeat, ros_qos.HEARTBEAT_QOS)
+                                 self._on_heartbeat, ros_qos.HEARTBEAT_QOS,
+                                 event_callbacks=SUB_EVENTS)
         self._clock = node.create_publisher(convert.message_class("rosgraph_msgs/msg/Clock"),
-                                            "/clock", CLOCK_QOS)
+                                            "/clock", CLOCK_QOS, event_callbacks=PUB_EVENTS)
         self._safe_pub = node.create_publisher(convert.message_class(SAFE_STOP_TYPE),
-                                               SAFE_STOP_TOPIC, ros_qos.RELIABLE)
+                                               SAFE_STOP_TOPIC, ros_qos.RELIABLE,
+                                               event_callbacks=PUB_EVENTS)
         self._srv = GetParameters
         self._barrier = node.create_client(GetParameters,
                                            dispatcher.rstrip("/") + "/get_parameters")
