@@ -9,7 +9,11 @@ Measured in one run on the same machine:
     executive's overhead as a ratio to SUMO's driver alone (the same simulation, no engine);
   - `batch` (with --batch N): the wall time of an N-seed batch of the town (3 runs per seed)
     on the local process pool, and per run.
-Over ROS 2 is not measured: the ROS mode of the bridge is not implemented yet.
+  - `over_ros` (unless --ros-seeds 0): the same for the executive over ROS 2 — the real
+    rulelang-dispatcher on sim time and the SUMO bridge node in lock-step, on a claimed
+    loopback domain: simulated seconds per wall second of the bridge's loop (the processes'
+    start-up, measured apart, is not in it), and its ratio to the in-process executive of
+    this run (the baseline).
 """
 
 from __future__ import annotations
@@ -32,10 +36,40 @@ from dispatcher.sim.sumo.world import load_world
 GOAL = 100.0
 
 
+def _over_ros(world_file: Path, nets: Path, seeds: int, until: float, offset: float,
+              in_process: float) -> dict[str, object]:
+    """The executive over ROS 2: simulated seconds per wall second of the bridge's loop."""
+    import tempfile
+
+    from dispatcher.ros.sumo_run import RosDrive
+
+    sim = wall = start_up = 0.0
+    errors = []
+    with tempfile.TemporaryDirectory(prefix="bench-drive-ros-") as tmp, \
+            RosDrive(nets, Path(tmp) / "car") as drive:
+        for seed in range(1, seeds + 1):
+            t0 = time.perf_counter()
+            row = drive.run(world_file, seed, Path(tmp) / f"seed{seed}", samples=False)
+            total = time.perf_counter() - t0
+            if "error" in row:
+                errors.append(row["error"][-300:])
+                continue
+            sim += (row["travel_time"] or until) + offset  # as in-process below
+            wall += row["wall_seconds"]
+            start_up += total - row["wall_seconds"]
+    rate = round(sim / wall, 1) if wall else None
+    return {"executive": {"sim_seconds": round(sim, 1), "wall_seconds": round(wall, 3),
+                          "sim_per_wall": rate,
+                          "start_up_seconds_per_run": round(start_up / max(seeds, 1), 2)},
+            "ratio_to_in_process": round(in_process / rate, 1) if rate else None,
+            "seeds": seeds, "errors": errors}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3, help="seeds per mode for the rates")
     ap.add_argument("--batch", type=int, default=0, help="also time an N-seed batch")
+    ap.add_argument("--ros-seeds", type=int, default=1, help="seeds over ROS 2 (0: none)")
     args = ap.parse_args()
     world_file = ROOT / "worlds" / "town" / "world.yaml"
     world = load_world(world_file)
@@ -58,7 +92,9 @@ def main() -> int:
                                     / rates["executive"]["sim_per_wall"], 2),
         "goal_sim_per_wall": GOAL,
         "goal_met": rates["executive"]["sim_per_wall"] >= GOAL,
-        "over_ros": None,
+        "over_ros": _over_ros(world_file, nets, args.ros_seeds, world.until,
+                              world.start + 0.5, rates["executive"]["sim_per_wall"])
+        if args.ros_seeds else None,
     }
     if args.batch:
         tasks = tasks_for([str(world_file)], range(1, args.batch + 1), str(nets))

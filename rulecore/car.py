@@ -13,10 +13,17 @@ from rulecore.netmodel import Net
 # The request the executive sends to the event monitors (rulelang_msgs, the project's own
 # message package): the module that obeys it is the event-monitor module.
 MONITOR_REQUEST_TYPE = "rulelang_msgs/msg/MonitorRequest"
+# The commands of car.rl the car's modules obey, by name (a simulated car dispatches on them).
+FOLLOW_PATH, REDUCE_SPEED, STOP_AT_LINE = "follow_path", "reduce_speed", "stop_at_line"
+SWITCH_LANE, EMERGENCY_STOP, MANUAL_MODE = "switch_lane", "emergency_stop", "manual_mode"
+NAVIGATOR_COMMANDS = (FOLLOW_PATH, REDUCE_SPEED, STOP_AT_LINE, SWITCH_LANE, EMERGENCY_STOP,
+                      MANUAL_MODE)  # the local navigator's
+PLAN_ROUTE, WATCH = "plan_route", "watch"  # the route planner's, the event monitors'
+USER_ERROR, USER_INFO = "user_error", "user_info"  # what the user is told
 # Commands of car.rl whose `data` field is the speed the car may go (m/s), and those that
 # stop it; the event the local navigator reports the speed with.
-SPEED_COMMANDS = ("follow_path", "reduce_speed")
-STOP_COMMANDS = ("stop_at_line", "emergency_stop")
+SPEED_COMMANDS = (FOLLOW_PATH, REDUCE_SPEED)
+STOP_COMMANDS = (STOP_AT_LINE, EMERGENCY_STOP)
 VELOCITY_EVENT = "velocity"
 
 

@@ -103,7 +103,7 @@ def test_next_element_is_reported_at_the_distance_to_its_stop_line(sim: Any, nam
 
 def test_an_element_is_passed_when_the_front_crosses_its_line(sim: Any) -> None:
     s = sim("traffic_light")
-    s.nav.command("/local_nav/follow_path", {"data": 9.0})
+    s.nav.command("follow_path", {"data": 9.0})
     passed_at = entered_at = None
     for _ in range(600):
         t = s.step()
@@ -188,9 +188,9 @@ def test_the_merge_monitor_is_not_safe_while_a_car_with_priority_comes(sim: Any)
     mon = Monitors(s.map)
     e = s.map.elements[0]
     mon.request({"monitor": "merge", "enable": True, "element_id": e.id})
-    s.nav.command("/local_nav/stop_at", {"element_id": e.id, "distance": 0.0})
-    s.nav.command("/local_nav/follow_path", {"data": 9.0})
-    s.nav.command("/local_nav/stop_at", {"element_id": e.id, "distance": 0.0})
+    s.nav.command("stop_at_line", {"element_id": e.id, "distance": 0.0})
+    s.nav.command("follow_path", {"data": 9.0})
+    s.nav.command("stop_at_line", {"element_id": e.id, "distance": 0.0})
     unsafe_with_foe = safe_without = 0
     for _ in range(450):
         t = s.step()
@@ -213,10 +213,10 @@ def test_the_merge_monitor_is_not_safe_while_a_car_with_priority_comes(sim: Any)
 def test_stop_at_line_stops_within_half_a_metre_of_the_line(sim: Any, name: str) -> None:
     s = sim(name)
     e = s.map.elements[0]
-    s.nav.command("/local_nav/follow_path", {"data": 9.0})
+    s.nav.command("follow_path", {"data": 9.0})
     for _ in range(150):  # up to cruise speed first
         s.step()
-    s.nav.command("/local_nav/stop_at", {"element_id": e.id, "distance": 99.0})
+    s.nav.command("stop_at_line", {"element_id": e.id, "distance": 99.0})
     for _ in range(600):
         s.step()
         if s.ts.vehicle.getSpeed(EGO) == 0.0:
@@ -324,25 +324,25 @@ def _drive(s: Any, steps: int) -> Any:
 
 def test_the_hard_braking_detector_catches_an_emergency_stop(sim: Any) -> None:
     s = sim("plain_road")
-    s.nav.command("/local_nav/follow_path", {"data": 9.0})
+    s.nav.command("follow_path", {"data": 9.0})
     assert [v.kind for v in _drive(s, 100).violations] == []
-    s.nav.command("/local_nav/emergency_stop", {})
+    s.nav.command("emergency_stop", {})
     assert [v.kind for v in _drive(s, 30).violations] == ["hard_braking"]
 
 
 def test_the_stuck_detector_catches_a_car_that_never_moves_with_nothing_in_front(
         sim: Any) -> None:
     s = sim("plain_road")
-    s.nav.command("/local_nav/follow_path", {"data": 0.0})
+    s.nav.command("follow_path", {"data": 0.0})
     assert [v.kind for v in _drive(s, 550).violations] == []
     assert [v.kind for v in _drive(s, 100).violations] == ["stuck"]
 
 
 def test_the_overtaking_detector_catches_a_car_still_left_where_the_zone_ends(sim: Any) -> None:
     s = sim("overtaking")
-    s.nav.command("/local_nav/follow_path", {"data": 9.0})
+    s.nav.command("follow_path", {"data": 9.0})
     _drive(s, 150)  # onto the stretch with the passing lane
-    s.nav.command("/local_nav/switch_lane", {"direction": "left", "max_distance": 500.0})
+    s.nav.command("switch_lane", {"direction": "left", "max_distance": 500.0})
     det = _drive(s, 40)
     assert s.ts.vehicle.getLaneIndex(EGO) == 1 and det.violations == []  # legal in the zone
     det = _drive(s, 1200)
@@ -378,7 +378,7 @@ def test_the_executive_drives_through_the_town(seed: int) -> None:
 def test_the_executive_overtakes_the_tractor_and_comes_back() -> None:
     r = run(world("overtaking"), "executive", 1, nets=NETS)
     switches = [json.loads(d[2])["direction"] for d in r.decisions
-                if d[1] == "/local_nav/switch_lane"]
+                if d[1] == "switch_lane"]
     assert switches == ["left", "right"]
     peer = run(world("overtaking"), "no_executive", 1, samples=False)
     assert r.travel_time is not None and peer.travel_time is not None

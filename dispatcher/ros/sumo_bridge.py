@@ -127,8 +127,10 @@ class RosExecutive:
                         convert.message_class(b.type), b.topic,
                         ros_qos.profile(events_qos.get(b.topic)), event_callbacks=PUB_EVENTS))
         self.commands = command_topics(bundle)
-        self.motion = {c.topic for p in bundle.programs.values() for c in p.net.commands
-                       if c.name in SPEED_COMMANDS}
+        # The bridge takes commands by their car.rl name; the interface gives the topics.
+        self.names = {topic: name for name, (topic, _) in bundle.commands.items()}
+        self.names.update({c.topic: c.name for p in bundle.programs.values()
+                           for c in p.net.commands})
         self.subs = [node.create_subscription(
             convert.message_class(type_), topic, self._receiver(topic),
             ros_qos.profile(commands_qos.get(topic)), event_callbacks=SUB_EVENTS)
@@ -266,8 +268,9 @@ class RosExecutive:
         """The commands received, in the order the dispatcher sent them."""
         self.executor.spin_once(timeout_sec=0)
         inbox, self._inbox = sorted(self._inbox), []
-        out = [(topic, fields) for _, _, topic, fields in inbox]
-        if any(topic in self.motion for topic, _ in out):
+        out = [(self.names[topic], fields) for _, _, topic, fields in inbox
+               if topic in self.names]
+        if any(name in SPEED_COMMANDS for name, _ in out):
             self.watch.motion_commanded()
             if self.bridge is not None and not self.watch.stopped:
                 self.bridge.nav.halt = False
@@ -345,8 +348,10 @@ def main(argv: list[str] | None = None) -> int:
                   "use_sim_time?", file=sys.stderr)
             return 3
         print(f"rulelang-sumo-bridge: driving {world.name} (seed {args.seed})", flush=True)
+        started = time.perf_counter()
         result = run(world, "executive", args.seed, samples=args.samples, executive=exe)
         row = result.to_json()
+        row["wall_seconds"] = round(time.perf_counter() - started, 3)  # the loop's, for speed
         if args.samples:
             row["samples"] = result.samples_json()
         code = 0 if not result.violations else 1

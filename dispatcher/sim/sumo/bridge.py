@@ -1,7 +1,8 @@
 """The bridge: every module of rules/car.rl played from a running SUMO simulation — map
 manager and route planner, event monitors, localization, local navigator, and the user (a
-destination and the start button from the world file). Commands in, car messages out, as
-(topic, fields) pairs; the in-process loop and the ROS node both drive it.
+destination and the start button from the world file). Commands in, by their car.rl name
+(the executive resolves the topics from the interface), car messages out as (topic, fields)
+pairs; the in-process loop and the ROS node both drive it.
 """
 
 from __future__ import annotations
@@ -13,17 +14,13 @@ from dispatcher.sim.sumo.monitors import Monitors
 from dispatcher.sim.sumo.navigator import Navigator
 from dispatcher.sim.sumo.network import Network
 from dispatcher.sim.sumo.world import World
+from rulecore.car import NAVIGATOR_COMMANDS, PLAN_ROUTE, USER_ERROR, USER_INFO, WATCH
 
 EGO = "ego"
 EGO_TYPE = "ego_type"
 REPORT_PERIOD = 0.1  # s between reports of every module (10 Hz, like the car's modules)
 START_DELAY = 0.5  # s between the destination and the start button
 
-# Which module executes a command topic.
-NAV_TOPICS = ("/local_nav/follow_path", "/local_nav/max_speed", "/local_nav/stop_at",
-              "/local_nav/switch_lane", "/local_nav/emergency_stop", "/local_nav/manual_mode")
-T_PLAN, T_WATCH = "/map_manager/plan_route", "/event_monitor/request"
-T_USER_ERROR, T_USER_INFO = "/user_gui/error", "/user_gui/info"
 
 
 def add_ego(ts: Any, world: World, route_id: str = "ego_route",
@@ -67,16 +64,17 @@ class Bridge:
 
     # ---- commands from the executive
 
-    def command(self, topic: str, fields: dict[str, Any]) -> None:
-        if topic in NAV_TOPICS:
-            self.nav.command(topic, fields)
-        elif topic == T_WATCH:
+    def command(self, name: str, fields: dict[str, Any]) -> None:
+        """A command of the executive, by its car.rl name (the executive knows the topics)."""
+        if name in NAVIGATOR_COMMANDS:
+            self.nav.command(name, fields)
+        elif name == WATCH:
             self.monitors.request(fields)
-        elif topic == T_PLAN:
+        elif name == PLAN_ROUTE:
             self._plan(fields)
-        elif topic == T_USER_ERROR:
+        elif name == USER_ERROR:
             self.user_errors.append((self.t, str(fields.get("data", ""))))
-        elif topic == T_USER_INFO:
+        elif name == USER_INFO:
             self.user_info.append((self.t, str(fields.get("data", ""))))
 
     def _plan(self, fields: dict[str, Any]) -> None:

@@ -25,6 +25,7 @@ from dispatcher.sim.sumo.mapmanager import MapManager
 from dispatcher.sim.sumo.navigator import LANE_CHANGE_MODE_SUMO, SPEED_MODE_SUMO
 from dispatcher.sim.sumo.network import read_network
 from dispatcher.sim.sumo.world import World, sumo_binary
+from rulecore.car import FOLLOW_PATH
 from rulecore.messages import make
 
 Mode = Literal["executive", "sumo", "no_executive"]
@@ -64,7 +65,7 @@ class RunResult:
     violations: list[Violation]
     elements: list[str]  # keys of the elements the route passes
     samples: list[Sample] = field(default_factory=list)
-    decisions: list[tuple[float, str, str]] = field(default_factory=list)  # t, topic, data
+    decisions: list[tuple[float, str, str]] = field(default_factory=list)  # t, command, data
     log: str = ""
     passed: list[tuple[float, float, str]] = field(default_factory=list)  # t, odometer, key
     # Where the time went: per leg of the route (from the start button or the element
@@ -161,8 +162,8 @@ def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
 class Executive(Protocol):
     """Where the executive runs for a closed-loop run: in this process (`InProcess`) or a
     dispatcher over ROS 2 (dispatcher/ros/sumo_bridge.py). The loop hands it the step's time,
-    each car message and the end of the step; it answers with the commands the nets sent, in
-    the order they sent them, which the loop gives the bridge."""
+    each car message and the end of the step; it answers with the commands the nets sent
+    (car.rl name, fields), in the order they sent them, which the loop gives the bridge."""
 
     running: dict[int, str]  # instance -> net, of the nets running now (for the samples)
     log: str  # the run's log folder ("" for none)
@@ -247,7 +248,7 @@ class InProcess:
         for e in self.effects:
             if self._log is not None:
                 self._log.write(e.topic, e.type, e.fields, e.time)
-            out.append((e.topic, e.fields))
+            out.append((e.command, e.fields))
         self.effects.clear()  # the engine holds this list's append
         return out
 
@@ -377,18 +378,19 @@ class _Run:
             self.ts.vehicle.setLaneChangeMode(EGO, LANE_CHANGE_MODE_SUMO)
             self.ts.vehicle.setSpeed(EGO, -1.0)  # SUMO's driver from now on
         elif self.mode == "no_executive":
-            self.bridge.command("/local_nav/follow_path", {"data": CRUISE})
+            self.bridge.command(FOLLOW_PATH, {"data": CRUISE})
 
     def _deliver(self, topic: str, fields: dict[str, Any]) -> None:
         if self.exe is not None:
             self._apply(self.exe.deliver(topic, fields, self.t))
 
     def _apply(self, commands: list[tuple[str, dict[str, Any]]]) -> None:
-        """The nets' commands to the car's modules, in the order the nets sent them."""
-        for topic, fields in commands:
-            self.result.decisions.append((round(self.t, 3), topic,
+        """The nets' commands (car.rl name, fields) to the car's modules, in the order the
+        nets sent them."""
+        for name, fields in commands:
+            self.result.decisions.append((round(self.t, 3), name,
                                           json.dumps(fields, sort_keys=True)))
-            self.bridge.command(topic, fields)
+            self.bridge.command(name, fields)
 
     def _sample(self) -> None:
         if not self.keep_samples:

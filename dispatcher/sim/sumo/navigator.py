@@ -11,6 +11,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from dispatcher.sim.sumo.mapmanager import MapManager
+from rulecore.car import (
+    EMERGENCY_STOP,
+    FOLLOW_PATH,
+    MANUAL_MODE,
+    REDUCE_SPEED,
+    STOP_AT_LINE,
+    SWITCH_LANE,
+)
 
 # SUMO speed-mode bits: 1 safe speed to the leader, 2 max accel, 4 max decel, 32 disregard
 # right of way inside junctions; without 8 (right of way) and 16 (red lights) SUMO does not
@@ -58,22 +66,22 @@ class Navigator:
 
     # ---- commands
 
-    def command(self, topic: str, fields: dict[str, Any]) -> None:
-        """One command of the local_nav module (unknown topics are not the navigator's)."""
-        if topic == "/local_nav/follow_path":
+    def command(self, name: str, fields: dict[str, Any]) -> None:
+        """One command of the local navigator, by its car.rl name (others are not its)."""
+        if name == FOLLOW_PATH:
             self.speed, self.cap, self.stop, self.emergency = _speed(fields), None, None, False
-        elif topic == "/local_nav/max_speed":
+        elif name == REDUCE_SPEED:
             self.cap, self.stop, self.emergency = _speed(fields), None, False
-        elif topic == "/local_nav/stop_at":
+        elif name == STOP_AT_LINE:
             odo = float(self.ts.vehicle.getDistance(self.ego))
             self.stop = StopTarget(int(fields.get("element_id", 0) or 0),
                                    odo + _finite(fields.get("distance", 0.0)))
-        elif topic == "/local_nav/emergency_stop":
+        elif name == EMERGENCY_STOP:
             self.emergency = True
             self.ts.vehicle.setSpeedMode(self.ego, SPEED_MODE_EMERGENCY)
-        elif topic == "/local_nav/switch_lane":
+        elif name == SWITCH_LANE:
             self._switch(str(fields.get("direction", "")))
-        elif topic == "/local_nav/manual_mode":
+        elif name == MANUAL_MODE:
             self.manual = bool(fields.get("data"))
             # A person drives: SUMO's own driver stands in for them.
             self.ts.vehicle.setSpeedMode(self.ego, SPEED_MODE_SUMO if self.manual
