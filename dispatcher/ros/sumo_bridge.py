@@ -32,6 +32,9 @@ Topics:
               /rulelang/status (which behaviours run, for the figure);
               /rulelang/heartbeat (the heartbeat contract)
   client      DISPATCHER/get_parameters (rcl_interfaces/GetParameters), the barrier
+Names as the dispatcher makes them (docs/ros2.md): car topics as the bindings wrote them
+(relative ones resolve in this node's namespace), rulelang/status and rulelang/heartbeat
+relative; /clock absolute.
 
 Lock-step: SUMO waits for the dispatcher. Each step the bridge publishes /clock, then each car
 message followed by a barrier — a parameter-service request, which the dispatcher's
@@ -76,14 +79,15 @@ from dispatcher.engine.heartbeat import (
     HeartbeatWatch,
 )
 from dispatcher.engine.records import time_fields
-from dispatcher.log.protocol import T_STATUS, TOPIC_TYPES
+from dispatcher.log.protocol import T_STATUS, TOPIC_TYPES, local_name
 from dispatcher.ros import convert
 from dispatcher.ros import env as ros_env
 from dispatcher.ros import qos as ros_qos
 from dispatcher.ros.simcar import command_topics
 from dispatcher.sim.sumo.bridge import Bridge
 from dispatcher.sim.sumo.loop import STEP
-from rulecore.car import SPEED_COMMANDS
+from rulecore.bindings import endpoint_name
+from rulecore.car import SPEED_COMMANDS, VELOCITY_EVENT
 
 Commands = list[tuple[str, dict[str, Any]]]
 # No QoS-event handlers: each is one more waitable in every executor wait (the dispatcher's
@@ -118,13 +122,18 @@ class RosExecutive:
         self._received = 0
         self._paced_at: float | None = None
         events_qos, commands_qos = ros_qos.binding_qos(p.net for p in bundle.programs.values())
+        # Car topics as the bindings wrote them (relative ones resolve in our namespace, as
+        # the dispatcher's do); the control plane is the dispatcher's, relative too.
+        relative = set(bundle.relative)
+        if bundle.events.get(VELOCITY_EVENT, ("", ""))[0] in relative:
+            relative.add(SAFE_STOP_TOPIC)  # the navigator's report, beside its velocity
         # What the dispatcher subscribes: every topic its nets bind (node.py).
         self.pubs: dict[str, tuple[str, Any]] = {}
         for prog in bundle.programs.values():
             for b in prog.bindings.values():
                 if b.topic not in self.pubs:
                     self.pubs[b.topic] = (b.type, node.create_publisher(
-                        convert.message_class(b.type), b.topic,
+                        convert.message_class(b.type), endpoint_name(b.topic, relative),
                         ros_qos.profile(events_qos.get(b.topic)), event_callbacks=PUB_EVENTS))
         self.commands = command_topics(bundle)
         # The bridge takes commands by their car.rl name; the interface gives the topics.
@@ -132,20 +141,22 @@ class RosExecutive:
         self.names.update({c.topic: c.name for p in bundle.programs.values()
                            for c in p.net.commands})
         self.subs = [node.create_subscription(
-            convert.message_class(type_), topic, self._receiver(topic),
+            convert.message_class(type_), endpoint_name(topic, relative), self._receiver(topic),
             ros_qos.profile(commands_qos.get(topic)), event_callbacks=SUB_EVENTS)
             for topic, type_ in sorted(
                 self.commands.items())]
-        node.create_subscription(convert.message_class(TOPIC_TYPES[T_STATUS]), T_STATUS,
+        node.create_subscription(convert.message_class(TOPIC_TYPES[T_STATUS]),
+                                 local_name(T_STATUS),
                                  self._on_status, ros_qos.STATUS_QOS,
                                  event_callbacks=SUB_EVENTS)
-        node.create_subscription(convert.message_class(HEARTBEAT_TYPE), T_HEARTBEAT,
+        node.create_subscription(convert.message_class(HEARTBEAT_TYPE), local_name(T_HEARTBEAT),
                                  self._on_heartbeat, ros_qos.HEARTBEAT_QOS,
                                  event_callbacks=SUB_EVENTS)
         self._clock = node.create_publisher(convert.message_class("rosgraph_msgs/msg/Clock"),
                                             "/clock", CLOCK_QOS, event_callbacks=PUB_EVENTS)
         self._safe_pub = node.create_publisher(convert.message_class(SAFE_STOP_TYPE),
-                                               SAFE_STOP_TOPIC, ros_qos.RELIABLE,
+                                               endpoint_name(SAFE_STOP_TOPIC, relative),
+                                               ros_qos.RELIABLE,
                                                event_callbacks=PUB_EVENTS)
         self._srv = GetParameters
         self._barrier = node.create_client(GetParameters,
