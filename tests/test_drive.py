@@ -122,7 +122,7 @@ def test_the_speed_limit_is_the_roads_and_the_navigator_keeps_it(sim: Any) -> No
     # 50 km/h approach, the roundabout's 30 km/h ring; inside a junction (whose internal
     # lanes carry SUMO's curve speed) the limit reported is the road's it came from.
     s = sim("roundabout")
-    s.nav.command("/local_nav/follow_path", {"data": 30.0})
+    s.nav.command("follow_path", {"data": 30.0})
     seen: dict[str, set[float]] = {}
     fastest: dict[str, float] = {}
     last_road_limit = 0.0
