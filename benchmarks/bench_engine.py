@@ -117,10 +117,11 @@ def crosswalks(nets: int, events: int) -> float:
         engine.request_run("crosswalk", args={"element": element})
     clock.t = 1.0
     engine.advance()
-    engine.on_message("/event_monitor/pedestrian", {"data": True})
+    engine.on_message("/event_monitor/pedestrian", {"element_id": 1, "present": True})
     assert all(m == ("stop",) for m in engine.marking("crosswalk")), engine.marking("crosswalk")
     return rate(engine, clock, "/event_monitor/pedestrian",
-                [{"data": False}, {"data": True}], events)
+                [{"element_id": 1, "present": False}, {"element_id": 1, "present": True}],
+                events)
 
 
 def reaction_us(samples: int) -> dict[str, float]:

@@ -55,12 +55,12 @@ os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 import rclpy  # a benchmark, not part of the package: plain rclpy on purpose
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Bool, Float64
+from std_msgs.msg import Float64
 
 from dispatcher.ros import env as ros_env
 
 ros_env.activate(str(ros_env.default_prefix()))  # the project's messages, as the node does
-from rulelang_msgs.msg import MonitorRequest, RegulatoryElement, StopAt
+from rulelang_msgs.msg import MergeReading, MonitorRequest, RegulatoryElement, StopAt
 
 from rulecore.netmodel import (
     CommandBinding,
@@ -165,7 +165,7 @@ class Behaviour:
         self.passed = node.create_publisher(RegulatoryElement, "/map_manager/element_passed",
                                             QOS)
         self.velocity = node.create_publisher(Float64, "/local_nav/velocity", QOS)
-        self.merge = node.create_publisher(Bool, "/event_monitor/merge", QOS)
+        self.merge = node.create_publisher(MergeReading, "/event_monitor/merge", QOS)
         self.watch: dict[int, int] = {}
         self.stop_at: dict[int, int] = {}
         self.follow: list[float] = []
@@ -215,7 +215,8 @@ class Behaviour:
             self.stops.append((self.stop_at[eid] - sent) / 1e6)
         # To END: stopped, held, a safe merge (repeated: the monitor reports on), the line.
         self.velocity.publish(Float64(data=0.0))
-        self._until_follow(node, 3.0, 2.0, also=lambda: self.merge.publish(Bool(data=True)))
+        self._until_follow(node, 3.0, 2.0, also=lambda: self.merge.publish(
+            MergeReading(element_id=eid, safe=True)))
         self.passed.publish(self._msg(eid, 0.0))
         self._until_follow(node, 9.0, 2.0)  # the selector's default behaviour again
 

@@ -62,7 +62,7 @@ def main() -> int:
     status = Inbox(ros, "/rulelang/status", M + "NetStatus")
     snapshots = Inbox(ros, "/rulelang/snapshot", M + "Snapshot", latched=True)
     run = ros.publisher("/rulelang/run", M + "RunRequest")
-    pedestrian = ros.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool")
+    pedestrian = ros.publisher("/event_monitor/pedestrian", M + "PedestrianReading")
     out: dict[str, Any] = {"benchmark": "rulelang crash-resume soak", "rounds": args.rounds,
                            "seed": args.seed, "workdir": str(work), "kills": 0,
                            "resumed_right": 0, "wrong": [], "safe_states": 0,
@@ -105,7 +105,7 @@ def main() -> int:
                 if choice != "watch":
                     ros.spin_until(lambda: ros.subscriber_count(
                         "/event_monitor/pedestrian") > 0, 10)
-                    pedestrian({"data": choice == "pedestrian"})
+                    pedestrian({"element_id": 100 + k, "present": choice == "pedestrian"})
                     status.wait(lambda m: m["instance"] == started["instance"]
                                 and m["marking"] != ["watch_for_pedestrians"], 10, s0)
             ros.spin_until(lambda: False, rng.uniform(0.6, 2.0))  # two snapshot periods at least

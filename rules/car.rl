@@ -27,10 +27,14 @@ interface car {
   }
 
   module event_monitor {
-    event pedestrian : std_msgs/msg/Bool on event_monitor/pedestrian where data == true
-    event no_pedestrian : std_msgs/msg/Bool on event_monitor/pedestrian where data == false
-    event safe_merge : std_msgs/msg/Bool on event_monitor/merge where data == true
-    event not_safe_merge : std_msgs/msg/Bool on event_monitor/merge where data == false
+    # Each reading is about the element its monitor was switched on for (`watch(element_id =
+    # ...)`, `about element_id`): a behaviour hears only its own crossing's pedestrians and its
+    # own junction's merge state, never those of the next element the monitors already see.
+    event pedestrian : rulelang_msgs/msg/PedestrianReading on event_monitor/pedestrian about element_id where present == true
+    event no_pedestrian : rulelang_msgs/msg/PedestrianReading on event_monitor/pedestrian about element_id where present == false
+    # The overtaking's right-gap monitor reports on this topic too, about no element (0).
+    event safe_merge : rulelang_msgs/msg/MergeReading on event_monitor/merge about element_id where safe == true
+    event not_safe_merge : rulelang_msgs/msg/MergeReading on event_monitor/merge about element_id where safe == false
     # Traffic-light readings, split by colour (one topic), each about one light.
     event red_light : rulelang_msgs/msg/TrafficLight on event_monitor/traffic_light about element_id where color == "red"
       valid distance >= 0

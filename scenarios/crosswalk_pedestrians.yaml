@@ -12,29 +12,29 @@ steps:
   - {at: 12.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 5, distance: 28.0, position: {x: 120.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 12.0, net: selector, marking: [run_crosswalk]}
   - expect: {at: 12.0, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 5}}
-  - {at: 12.8, topic: /event_monitor/pedestrian, data: {data: false}}
+  - {at: 12.8, topic: /event_monitor/pedestrian, data: {element_id: 5, present: false}}
   - expect_marking: {at: 12.8, net: crosswalk, marking: [follow_path]}
-  - {at: 14.0, topic: /event_monitor/pedestrian, data: {data: true}}
+  - {at: 14.0, topic: /event_monitor/pedestrian, data: {element_id: 5, present: true}}
   - expect: {at: 14.0, topic: /local_nav/stop_at, data: {element_id: 5, distance: 28.0}}
   - expect_marking: {at: 14.0, net: crosswalk, marking: [stop]}
   # repeated reports of the same pedestrian change nothing
-  - {at: 14.5, every: 0.5, until: 16.0, topic: /event_monitor/pedestrian, data: {data: true}}
+  - {at: 14.5, every: 0.5, until: 16.0, topic: /event_monitor/pedestrian, data: {element_id: 5, present: true}}
   - expect_none: {from: 14.1, to: 16.4, topic: /local_nav/stop_at}
   # the flicker
-  - {at: 16.5, topic: /event_monitor/pedestrian, data: {data: false}}
+  - {at: 16.5, topic: /event_monitor/pedestrian, data: {element_id: 5, present: false}}
   - expect: {at: 16.5, topic: /local_nav/max_speed, data: {data: 3.0}}
   - expect_marking: {at: 16.5, net: crosswalk, marking: [reduce_speed]}
-  - {at: 16.9, topic: /event_monitor/pedestrian, data: {data: true}}
+  - {at: 16.9, topic: /event_monitor/pedestrian, data: {element_id: 5, present: true}}
   - expect: {at: 16.9, topic: /local_nav/stop_at, data: {element_id: 5}}
   - expect_marking: {at: 16.9, net: crosswalk, marking: [stop]}
-  - {at: 17.3, topic: /event_monitor/pedestrian, data: {data: false}}
+  - {at: 17.3, topic: /event_monitor/pedestrian, data: {element_id: 5, present: false}}
   - expect: {at: 17.3, topic: /local_nav/max_speed, data: {data: 3.0}}
-  - {at: 17.7, topic: /event_monitor/pedestrian, data: {data: true}}
+  - {at: 17.7, topic: /event_monitor/pedestrian, data: {element_id: 5, present: true}}
   - expect: {at: 17.7, topic: /local_nav/stop_at, data: {element_id: 5}}
   - expect_marking: {at: 17.7, net: crosswalk, marking: [stop]}
   - expect_none: {from: 16.6, to: 17.2, topic: /local_nav/max_speed}
   # the final (false) no-pedestrian report: proceed slowly
-  - {at: 18.18, topic: /event_monitor/pedestrian, data: {data: false}}
+  - {at: 18.18, topic: /event_monitor/pedestrian, data: {element_id: 5, present: false}}
   - expect: {at: 18.18, topic: /local_nav/max_speed, data: {data: 3.0}}
   - expect_marking: {at: 18.18, net: crosswalk, marking: [reduce_speed]}
   - expect_none: {from: 12.0, to: 23.9, topic: /local_nav/follow_path}

@@ -15,7 +15,7 @@ steps:
   - {at: 5.0, topic: /map_manager/next_element, data: {kind: stop, id: 41, distance: 20.0, position: {x: 100.0, y: 0.0, z: 0.0}}}
   # 7.0: stopped; the hold lasts 1 s; the monitor reports "safe" once, during the hold
   - expect_marking: {at: 7.4, net: stop, marking: [wait_for_safety]}
-  - {at: 7.8, topic: /event_monitor/merge, data: {data: true}}
+  - {at: 7.8, topic: /event_monitor/merge, data: {element_id: 41, safe: true}}
   - expect_marking: {at: 7.9, net: stop, marking: [wait_for_safety]}
   - expect: {at: 8.0, topic: /local_nav/follow_path, data: {data: 3.0}}
   - expect_marking: {at: 8.0, net: stop, marking: [follow_path]}
@@ -23,11 +23,11 @@ steps:
   - expect_marking: {at: 12.0, net: selector, marking: [select]}
   # the roundabout: one "not safe" on the approach, nothing more until a gap
   - {at: 15.0, topic: /map_manager/next_element, data: {kind: roundabout, id: 42, distance: 25.0, position: {x: 300.0, y: 0.0, z: 0.0}}}
-  - {at: 16.0, topic: /event_monitor/merge, data: {data: false}}
+  - {at: 16.0, topic: /event_monitor/merge, data: {element_id: 42, safe: false}}
   - {at: 18.0, topic: /map_manager/next_element, data: {kind: roundabout, id: 42, distance: 7.0, position: {x: 300.0, y: 0.0, z: 0.0}}}
   - expect: {at: 18.0, topic: /local_nav/stop_at, data: {element_id: 42, distance: 7.0}}
   - expect_marking: {at: 18.0, net: roundabout, marking: [wait_gap]}
-  - {at: 21.0, topic: /event_monitor/merge, data: {data: true}}
+  - {at: 21.0, topic: /event_monitor/merge, data: {element_id: 42, safe: true}}
   - expect: {at: 21.0, topic: /local_nav/follow_path, data: {data: 3.0}}
   - {at: 24.0, topic: /map_manager/element_passed, data: {kind: roundabout, id: 42, distance: 0.0}}
   - expect_marking: {at: 24.0, net: roundabout, running: false}

@@ -44,7 +44,7 @@ steps:
   - {at: 20.0, every: 2.0, until: 26.0, topic: /map_manager/overtaking_allowed_distance, data: {data: 300.0}}
   - expect_marking: {at: 26.0, net: overtaking, marking: [overtaking]}
   # passed: a gap on the right
-  - {at: 27.0, topic: /event_monitor/merge, data: {data: true}}
+  - {at: 27.0, topic: /event_monitor/merge, data: {element_id: 0, safe: true}}
   - expect: {at: 27.0, topic: /local_nav/switch_lane, data: {direction: right}}
   - expect_marking: {at: 27.0, net: overtaking, marking: [return_right]}
   - {at: 30.0, topic: /local_nav/lane_switched, data: {data: right}}

@@ -29,13 +29,13 @@ steps:
   - expect_marking: {at: 12.0, net: selector, marking: [select]}
   # the crosswalk: started at 28 m, reported again at 20 m, then a pedestrian
   - {at: 15.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 33, distance: 28.0, position: {x: 200.0, y: 0.0, z: 0.0}}}
-  - {at: 15.5, topic: /event_monitor/pedestrian, data: {data: false}}
+  - {at: 15.5, topic: /event_monitor/pedestrian, data: {element_id: 33, present: false}}
   - expect_marking: {at: 15.5, net: crosswalk, marking: [follow_path]}
   - {at: 16.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 33, distance: 20.0, position: {x: 200.0, y: 0.0, z: 0.0}}}
   # a report about another element does not move this one
   - {at: 16.5, topic: /map_manager/next_element, data: {kind: stop, id: 34, distance: 60.0, position: {x: 300.0, y: 0.0, z: 0.0}}}
-  - {at: 17.0, topic: /event_monitor/pedestrian, data: {data: true}}
+  - {at: 17.0, topic: /event_monitor/pedestrian, data: {element_id: 33, present: true}}
   - expect: {at: 17.0, topic: /local_nav/stop_at, data: {element_id: 33, distance: 20.0}}
-  - {at: 19.0, topic: /event_monitor/pedestrian, data: {data: false}}
+  - {at: 19.0, topic: /event_monitor/pedestrian, data: {element_id: 33, present: false}}
   - {at: 21.0, topic: /map_manager/element_passed, data: {kind: crosswalk, id: 33, distance: 0.0}}
   - expect_marking: {at: 21.0, net: crosswalk, running: false}

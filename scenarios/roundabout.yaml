@@ -12,7 +12,7 @@ steps:
   - {at: 6.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 3, distance: 28.0, position: {x: 60.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 6.0, net: selector, marking: [run_crosswalk]}
   - expect: {at: 6.0, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 3}}
-  - {at: 7.0, topic: /event_monitor/pedestrian, data: {data: false}}
+  - {at: 7.0, topic: /event_monitor/pedestrian, data: {element_id: 3, present: false}}
   - expect_marking: {at: 7.0, net: crosswalk, marking: [follow_path]}
   - {at: 8.0, every: 1.0, until: 11.0, topic: /localization/pose, data: {header: {frame_id: map}, pose: {position: {x: 40.0, y: 0.0, z: 0.0}}}}
   - {at: 11.5, topic: /localization/pose, data: {header: {frame_id: map}, pose: {position: {x: 47.0, y: 0.0, z: 0.0}}}}
@@ -27,27 +27,27 @@ steps:
   - {at: 16.0, topic: /map_manager/next_element, data: {kind: yield, id: 4, distance: 29.0, position: {x: 90.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 16.0, net: selector, marking: [run_yield]}
   - expect: {at: 16.0, topic: /event_monitor/request, data: {monitor: merge, enable: true, element_id: 4}}
-  - {at: 17.0, topic: /event_monitor/merge, data: {data: true}}
+  - {at: 17.0, topic: /event_monitor/merge, data: {element_id: 4, safe: true}}
   - expect_marking: {at: 17.0, net: yield, marking: [follow_path]}
   - {at: 19.0, topic: /map_manager/next_element, data: {kind: yield, id: 4, distance: 15.0, position: {x: 90.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 19.0, net: yield, marking: [follow_path]}
   - {at: 20.0, topic: /map_manager/next_element, data: {kind: yield, id: 4, distance: 9.0, position: {x: 90.0, y: 0.0, z: 0.0}}}
   - expect: {at: 20.0, topic: /local_nav/max_speed, data: {data: 3.0}}
   - expect_marking: {at: 20.0, net: yield, marking: [slow]}
-  - {at: 21.0, topic: /event_monitor/merge, data: {data: false}}
+  - {at: 21.0, topic: /event_monitor/merge, data: {element_id: 4, safe: false}}
   - expect: {at: 21.0, topic: /local_nav/stop_at, data: {element_id: 4}}
   - expect_marking: {at: 21.0, net: yield, marking: [stop]}
   # the monitors lose the circulating car for a moment
-  - {at: 23.0, topic: /event_monitor/merge, data: {data: true}}
+  - {at: 23.0, topic: /event_monitor/merge, data: {element_id: 4, safe: true}}
   - expect: {at: 23.0, topic: /local_nav/max_speed, data: {data: 3.0}}
   - expect_marking: {at: 23.0, net: yield, marking: [slow]}
-  - {at: 24.0, topic: /event_monitor/merge, data: {data: false}}
+  - {at: 24.0, topic: /event_monitor/merge, data: {element_id: 4, safe: false}}
   - expect: {at: 24.0, topic: /local_nav/stop_at, data: {element_id: 4}}
-  - {at: 25.0, every: 1.0, until: 27.0, topic: /event_monitor/merge, data: {data: false}}
+  - {at: 25.0, every: 1.0, until: 27.0, topic: /event_monitor/merge, data: {element_id: 4, safe: false}}
   - expect_marking: {at: 27.0, net: yield, marking: [stop]}
   - expect_none: {from: 24.1, to: 27.9, topic: /local_nav/max_speed}
   # the circulating car moves away: enter
-  - {at: 28.0, topic: /event_monitor/merge, data: {data: true}}
+  - {at: 28.0, topic: /event_monitor/merge, data: {element_id: 4, safe: true}}
   - expect: {at: 28.0, topic: /local_nav/max_speed, data: {data: 3.0}}
   - expect_marking: {at: 28.0, net: yield, marking: [slow]}
   - {at: 31.0, topic: /map_manager/element_passed, data: {kind: yield, id: 4, distance: 0.0, position: {x: 90.0, y: 0.0, z: 0.0}}}

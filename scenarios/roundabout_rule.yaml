@@ -12,12 +12,12 @@ steps:
   - expect_marking: {at: 7.0, net: roundabout, marking: [approach]}
   - {at: 8.0, topic: /map_manager/next_element, data: {kind: roundabout, id: 20, distance: 7.5, position: {x: 80.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 8.0, net: roundabout, marking: [yield_entry]}
-  - {at: 9.0, topic: /event_monitor/merge, data: {data: false}}
+  - {at: 9.0, topic: /event_monitor/merge, data: {element_id: 20, safe: false}}
   - expect: {at: 9.0, topic: /local_nav/stop_at, data: {element_id: 20}}
   - expect_marking: {at: 9.0, net: roundabout, marking: [wait_gap]}
-  - {at: 10.0, every: 1.0, until: 13.0, topic: /event_monitor/merge, data: {data: false}}
+  - {at: 10.0, every: 1.0, until: 13.0, topic: /event_monitor/merge, data: {element_id: 20, safe: false}}
   - expect_none: {from: 5.0, to: 13.9, topic: /local_nav/follow_path}
-  - {at: 14.0, topic: /event_monitor/merge, data: {data: true}}
+  - {at: 14.0, topic: /event_monitor/merge, data: {element_id: 20, safe: true}}
   - expect: {at: 14.0, topic: /local_nav/follow_path, data: {data: 3.0}}
   - expect_marking: {at: 14.0, net: roundabout, marking: [enter]}
   - {at: 18.0, topic: /map_manager/element_passed, data: {kind: roundabout, id: 20, distance: 0.0}}

@@ -8,7 +8,7 @@ steps:
   - {at: 0.5, topic: /user_gui/go_to_point, data: {header: {frame_id: map}, pose: {position: {x: 300.0, y: 0.0, z: 0.0}}}}
   - {at: 1.0, topic: /user_gui/start}
   - {at: 4.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 9, distance: 20.0, position: {x: 50.0, y: 0.0, z: 0.0}}}
-  - {at: 5.0, topic: /event_monitor/pedestrian, data: {data: true}}
+  - {at: 5.0, topic: /event_monitor/pedestrian, data: {element_id: 9, present: true}}
   - expect_marking: {at: 8.9, net: crosswalk, marking: [stop]}
   # the pedestrian never leaves, the crosswalk never ends: at 4 + 5 s the selector kills it
   - expect: {at: 9.0, topic: /user_gui/error}
@@ -18,5 +18,5 @@ steps:
   - expect_marking: {at: 9.0, net: selector, marking: [select]}
   - expect: {at: 9.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   # a later END of the killed behaviour cannot reach the selector
-  - {at: 12.0, topic: /event_monitor/pedestrian, data: {data: false}}
+  - {at: 12.0, topic: /event_monitor/pedestrian, data: {element_id: 9, present: false}}
   - expect_marking: {at: 12.0, net: selector, marking: [select]}

@@ -30,10 +30,10 @@ steps:
   - expect_marking: {at: 22.5, net: stop, marking: [wait_for_safety]}
   - expect_marking: {at: 23.4, net: stop, marking: [wait_safe_merge]}
   # a car comes along the other lane: not safe for about 8 s
-  - {at: 23.5, every: 1.0, until: 31.5, topic: /event_monitor/merge, data: {data: false}}
+  - {at: 23.5, every: 1.0, until: 31.5, topic: /event_monitor/merge, data: {element_id: 7, safe: false}}
   - expect_marking: {at: 31.5, net: stop, marking: [wait_safe_merge]}
   - expect_none: {from: 10.0, to: 31.9, topic: /local_nav/follow_path}
-  - {at: 32.0, topic: /event_monitor/merge, data: {data: true}}
+  - {at: 32.0, topic: /event_monitor/merge, data: {element_id: 7, safe: true}}
   - expect: {at: 32.0, topic: /local_nav/follow_path, data: {data: 3.0}}
   - expect_marking: {at: 32.0, net: stop, marking: [follow_path]}
   # in the middle of the intersection: the stop behaviour ends, the default behaviour resumes
@@ -45,7 +45,7 @@ steps:
   - {at: 37.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 8, distance: 25.0, position: {x: 100.0, y: 40.0, z: 0.0}}}
   - expect_marking: {at: 37.0, net: selector, marking: [run_crosswalk]}
   - expect: {at: 37.0, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 8}}
-  - {at: 38.0, topic: /event_monitor/pedestrian, data: {data: false}}
+  - {at: 38.0, topic: /event_monitor/pedestrian, data: {element_id: 8, present: false}}
   - expect_marking: {at: 38.0, net: crosswalk, marking: [follow_path]}
   - {at: 39.0, topic: /localization/pose, data: {header: {frame_id: map}, pose: {position: {x: 100.0, y: 20.0, z: 0.0}}}}
   - expect_marking: {at: 39.0, net: crosswalk, marking: [follow_path]}

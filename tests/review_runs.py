@@ -29,9 +29,9 @@ SHORT_STOP: dict[str, Any] = {
         {"at": 2.0, "topic": "/user_gui/start"},
         {"at": 4.0, "topic": "/map_manager/next_element", "data": {**ELEMENT, "distance": 20.0}},
         {"at": 6.0, "topic": "/local_nav/velocity", "data": {"data": 0.0}},
-        {"at": 8.0, "topic": "/event_monitor/merge", "data": {"data": False}},
-        {"at": 9.0, "topic": "/event_monitor/merge", "data": {"data": False}},
-        {"at": 10.0, "topic": "/event_monitor/merge", "data": {"data": True}},
+        {"at": 8.0, "topic": "/event_monitor/merge", "data": {"element_id": 7, "safe": False}},
+        {"at": 9.0, "topic": "/event_monitor/merge", "data": {"element_id": 7, "safe": False}},
+        {"at": 10.0, "topic": "/event_monitor/merge", "data": {"element_id": 7, "safe": True}},
         {"at": 14.0, "topic": "/map_manager/element_passed", "data": {**ELEMENT, "distance": 0.0}},
     ],
 }

@@ -75,19 +75,20 @@ def test_every_net_starts_in_its_initial_states_with_no_start_delay(
 
 def test_the_crosswalk_net_is_the_papers_figure_6(shipped: CompileResult) -> None:
     net = _net(shipped, "crosswalk")
+    # every pedestrian reading is matched to this crosswalk (`about element_id`): all guarded
     assert structure(net) == {
         "watch_for_pedestrians_no_pedestrian": (["watch_for_pedestrians"], ["follow_path"],
-                                                "on no_pedestrian"),
+                                                "on no_pedestrian when"),
         "watch_for_pedestrians_pedestrian": (["watch_for_pedestrians"], ["stop"],
-                                             "on pedestrian"),
+                                             "on pedestrian when"),
         "watch_for_pedestrians_timeout_confirm": (["watch_for_pedestrians"], ["stop"],
                                                   "timeout confirm"),
-        "follow_path_pedestrian": (["follow_path"], ["stop"], "on pedestrian"),
+        "follow_path_pedestrian": (["follow_path"], ["stop"], "on pedestrian when"),
         "follow_path_pose": (["follow_path"], ["reduce_speed"], "on pose when"),
         "follow_path_element_passed": (["follow_path"], ["END"], "on element_passed when"),
-        "reduce_speed_pedestrian": (["reduce_speed"], ["stop"], "on pedestrian"),
+        "reduce_speed_pedestrian": (["reduce_speed"], ["stop"], "on pedestrian when"),
         "reduce_speed_element_passed": (["reduce_speed"], ["END"], "on element_passed when"),
-        "stop_no_pedestrian": (["stop"], ["reduce_speed"], "on no_pedestrian"),
+        "stop_no_pedestrian": (["stop"], ["reduce_speed"], "on no_pedestrian when"),
     }
     assert entry_commands(net) == {"watch_for_pedestrians": ["watch"],
                                    "reduce_speed": ["reduce_speed"], "stop": ["stop_at_line"],
@@ -111,10 +112,10 @@ def test_the_stop_net_holds_a_full_stop_before_checking_the_merge(
         "rolled": (["wait_for_safety"], ["stop"], "on velocity when"),
         "wait_for_safety_timeout_safety": (["wait_for_safety"], ["wait_safe_merge"],
                                            "timeout safety"),
-        "wait_safe_merge_safe_merge": (["wait_safe_merge"], ["follow_path"], "on safe_merge"),
-        "follow_path_not_safe_merge": (["follow_path"], ["stop_again"], "on not_safe_merge"),
+        "wait_safe_merge_safe_merge": (["wait_safe_merge"], ["follow_path"], "on safe_merge when"),
+        "follow_path_not_safe_merge": (["follow_path"], ["stop_again"], "on not_safe_merge when"),
         "crossed": (["follow_path"], ["END"], "on element_passed when"),
-        "stop_again_safe_merge": (["stop_again"], ["follow_path"], "on safe_merge"),
+        "stop_again_safe_merge": (["stop_again"], ["follow_path"], "on safe_merge when"),
         "crossed_while_stopping": (["stop_again"], ["END"], "on element_passed when"),
     }
     assert entry_commands(net) == {"stop": ["watch", "stop_at_line"],
@@ -128,15 +129,15 @@ def test_the_stop_net_holds_a_full_stop_before_checking_the_merge(
 def test_the_yield_net_stops_only_while_merging_is_unsafe(shipped: CompileResult) -> None:
     net = _net(shipped, "yield")
     assert structure(net) == {
-        "check_merge_safe_merge": (["check_merge"], ["follow_path"], "on safe_merge"),
-        "check_merge_not_safe_merge": (["check_merge"], ["stop"], "on not_safe_merge"),
+        "check_merge_safe_merge": (["check_merge"], ["follow_path"], "on safe_merge when"),
+        "check_merge_not_safe_merge": (["check_merge"], ["stop"], "on not_safe_merge when"),
         "check_merge_timeout_confirm": (["check_merge"], ["stop"], "timeout confirm"),
-        "follow_path_not_safe_merge": (["follow_path"], ["stop"], "on not_safe_merge"),
+        "follow_path_not_safe_merge": (["follow_path"], ["stop"], "on not_safe_merge when"),
         "yield_close": (["follow_path"], ["slow"], "on next_element when"),
         "passed": (["follow_path"], ["END"], "on element_passed when"),
-        "slow_not_safe_merge": (["slow"], ["stop"], "on not_safe_merge"),
+        "slow_not_safe_merge": (["slow"], ["stop"], "on not_safe_merge when"),
         "passed_slowly": (["slow"], ["END"], "on element_passed when"),
-        "stop_safe_merge": (["stop"], ["slow"], "on safe_merge"),
+        "stop_safe_merge": (["stop"], ["slow"], "on safe_merge when"),
         "passed_while_stopping": (["stop"], ["END"], "on element_passed when"),
     }
     assert entry_commands(net) == {"check_merge": ["watch"], "slow": ["reduce_speed"],
@@ -186,12 +187,12 @@ def test_the_roundabout_net_yields_to_circulating_traffic(shipped: CompileResult
     net = _net(shipped, "roundabout")
     assert structure(net) == {
         "near_line": (["approach"], ["yield_entry"], "on next_element when"),
-        "yield_entry_safe_merge": (["yield_entry"], ["enter"], "on safe_merge"),
-        "yield_entry_not_safe_merge": (["yield_entry"], ["wait_gap"], "on not_safe_merge"),
+        "yield_entry_safe_merge": (["yield_entry"], ["enter"], "on safe_merge when"),
+        "yield_entry_not_safe_merge": (["yield_entry"], ["wait_gap"], "on not_safe_merge when"),
         "yield_entry_timeout_confirm": (["yield_entry"], ["wait_gap"], "timeout confirm"),
-        "wait_gap_safe_merge": (["wait_gap"], ["enter"], "on safe_merge"),
+        "wait_gap_safe_merge": (["wait_gap"], ["enter"], "on safe_merge when"),
         "inside_while_waiting": (["wait_gap"], ["END"], "on element_passed when"),
-        "gap_closed": (["enter"], ["wait_gap"], "on not_safe_merge"),
+        "gap_closed": (["enter"], ["wait_gap"], "on not_safe_merge when"),
         "inside": (["enter"], ["END"], "on element_passed when"),
     }
     assert entry_commands(net) == {"approach": ["reduce_speed", "watch"],

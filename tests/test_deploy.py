@@ -220,7 +220,7 @@ def test_a_deploy_reaches_a_running_dispatcher_and_a_broken_one_is_refused(
         ("/user_gui/start", "std_msgs/msg/Empty"),
         ("/map_manager/next_element", M + "RegulatoryElement"),
         ("/map_manager/element_passed", M + "RegulatoryElement"),
-        ("/event_monitor/pedestrian", "std_msgs/msg/Bool"),
+        ("/event_monitor/pedestrian", M + "PedestrianReading"),
         ("/localization/pose", "geometry_msgs/msg/PoseStamped"))}
 
     def send(topic: str, data: dict[str, Any]) -> None:
@@ -234,7 +234,7 @@ def test_a_deploy_reaches_a_running_dispatcher_and_a_broken_one_is_refused(
         started = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk",
                               60, since)
         assert started is not None, disp.err
-        send("/event_monitor/pedestrian", {"data": False})
+        send("/event_monitor/pedestrian", {"element_id": element_id, "present": False})
         assert status.wait(lambda m: m["instance"] == started["instance"] and
                            m["marking"] == ["follow_path"], 60, since)
         return started

@@ -7,7 +7,7 @@ import dataclasses
 import json
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pytest
 
@@ -175,7 +175,9 @@ def test_the_pedestrian_monitor_answers_as_the_crossing_is(sim: Any) -> None:
     answers = []
     for _ in range(600):
         t = s.step()
-        answer = dict(mon.update(s.ts, EGO, t))["/event_monitor/pedestrian"]["data"]
+        reading = dict(mon.update(s.ts, EGO, t))["/event_monitor/pedestrian"]
+        assert reading["element_id"] == e.id
+        answer = reading["present"]
         on = bool(s.ts.edge.getLastStepPersonIDs(e.crossing))
         if on:
             assert answer is True
@@ -194,7 +196,9 @@ def test_the_merge_monitor_is_not_safe_while_a_car_with_priority_comes(sim: Any)
     unsafe_with_foe = safe_without = 0
     for _ in range(450):
         t = s.step()
-        safe = dict(mon.update(s.ts, EGO, t))["/event_monitor/merge"]["data"]
+        reading = dict(mon.update(s.ts, EGO, t))["/event_monitor/merge"]
+        assert reading["element_id"] == e.id
+        safe = reading["safe"]
         foes = [f for f in s.ts.vehicle.getJunctionFoes(EGO, 200.0) if f[7]]
         near = [f for f in foes if 0 < f[2] / max(s.ts.vehicle.getSpeed(f[0]), 0.1) < 2.0]
         if near:
@@ -207,6 +211,16 @@ def test_the_merge_monitor_is_not_safe_while_a_car_with_priority_comes(sim: Any)
 
 
 # --------------------------------------------------------------------------- navigator
+
+def test_switching_a_monitor_off_for_one_element_leaves_its_watch_of_another() -> None:
+    """Readings name their element, so a monitor may watch the next junction too; the end of
+    one behaviour (its `finally`) must not blind the monitor to the element the next watches."""
+    mon = Monitors(cast(Any, None))
+    mon.request({"monitor": "merge", "enable": True, "element_id": 7})
+    mon.request({"monitor": "merge", "enable": True, "element_id": 8})
+    mon.request({"monitor": "merge", "enable": False, "element_id": 7})
+    assert [(w.monitor, w.element_id) for w in mon.watching.values()] == [("merge", 8)]
+
 
 
 @pytest.mark.parametrize("name", ["traffic_light", "stop"])

@@ -172,9 +172,19 @@ def test_every_reading_about_an_element_is_matched_to_the_own_one(shipped: Compi
     crossed = stop.transition(nm.transition_id("stop", "crossed")).trigger
     assert crossed.guard == nm.Binary("==", nm.Ref("event", "element_passed", ("id",)),
                                       nm.Ref("input", "element", ("id",)))
-    # the merge monitor's Bool reports name no element: no match is added
+    # the merge monitor's readings name their junction: matched as well, the current one too
     safe = stop.transition(nm.transition_id("stop", "wait_safe_merge_safe_merge")).trigger
-    assert isinstance(safe, nm.MessageTrigger) and safe.current and safe.guard is None
+    assert isinstance(safe, nm.MessageTrigger) and safe.current
+    assert safe.guard == nm.Binary("==", nm.Ref("event", "safe_merge", ("element_id",)),
+                                   nm.Ref("input", "element", ("id",)))
+    crosswalk = net_of(shipped, "crosswalk")
+    ped = crosswalk.transition(nm.transition_id("crosswalk", "follow_path_pedestrian")).trigger
+    assert ped.guard == nm.Binary("==", nm.Ref("event", "pedestrian", ("element_id",)),
+                                  nm.Ref("input", "element", ("id",)))
+    # overtaking is activated for no element: its right-gap "safe" is not matched
+    overtaking = net_of(shipped, "overtaking")
+    passed = overtaking.transition(nm.transition_id("overtaking", "passed")).trigger
+    assert passed.guard is None
     (element,) = [v for v in stop.variables if v.name == "element"]
     assert element.follows == "next_element"
 

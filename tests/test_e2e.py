@@ -210,7 +210,7 @@ def test_the_dispatcher_hears_every_topic_of_its_bundle_from_the_start(stop_run)
     # ...and still after every behaviour ended (the last samples: the selector waiting).
     assert samples[-1]["/local_nav/velocity"] == "std_msgs/msg/Float64"
     assert samples[-1]["/map_manager/next_element"] == M + "RegulatoryElement"
-    assert samples[-1]["/event_monitor/pedestrian"] == "std_msgs/msg/Bool"
+    assert samples[-1]["/event_monitor/pedestrian"] == M + "PedestrianReading"
 
 
 # --------------------------------------------------------------------------- bad input

@@ -285,6 +285,52 @@ def test_an_input_that_follows_its_element_reads_the_latest_report_about_it() ->
     assert [c[2]["data"] for c in h.commands()] == [28.0, 20.0]
 
 
+def own_merge_net(current: bool) -> Net:
+    """Activated for `element`: waits (after a velocity report) for a safe merge of its own
+    junction, matched as the compiler matches every reading `about` an element."""
+    elem = Variable("element", "message", message_type="rulelang_msgs/msg/RegulatoryElement",
+                    kind="input", follows="next_element")
+    merge_t = "rulelang_msgs/msg/MergeReading"
+
+    def about(e: EventBinding) -> EventBinding:
+        if e.name == "next_element":
+            return dataclasses.replace(e, about=("id",))
+        if e.topic == MERGE:
+            return dataclasses.replace(e, type=merge_t, about=("element_id",), where=Binary(
+                "==", Ref("event", e.name, ("safe",)), Const(e.name == "safe_merge")))
+        return e
+    mine = Binary("==", Ref("event", "safe_merge", ("element_id",)),
+                  Ref("input", "element", ("id",)))
+    net = make_net("own", ini("hold"), place("hold"), place("wait"),
+                   place("go", publish("follow_path", data=3.0)),
+                   trans("held", "hold", "wait", MessageTrigger("velocity")),
+                   trans("safe", "wait", "go", MessageTrigger("safe_merge", mine, current)),
+                   variables=(elem,), forever=True)
+    return dataclasses.replace(net, events=tuple(about(e) for e in EVENTS.values()))
+
+
+@pytest.mark.parametrize("current", [False, True], ids=["edge", "current"])
+def test_a_reading_about_another_element_neither_decides_nor_changes_this_ones_state(
+        current: bool) -> None:
+    """The guard of a trigger reads the message that arrived (a "safe" of junction 9 is not
+    junction 7's even though 7's latest was "safe"), and the current state is kept per
+    element (a "not safe" of junction 9 leaves junction 7's "safe" current)."""
+    h = Harness([own_merge_net(current)])
+    h.engine.request_run("own", args={"element": {"id": 7, "distance": 28.0}})
+    h.send(0.5, MERGE, element_id=7, safe=True)     # 7 is safe, reported while holding
+    h.send(0.6, MERGE, element_id=9, safe=False)    # the next junction is not
+    h.send(1.0, "/local_nav/velocity", data=0.0)    # the hold is over
+    if current:  # 7's "safe" is still its current state: go at once
+        assert h.engine.marking("own") == [("go",)]
+        return
+    assert h.engine.marking("own") == [("wait",)]
+    h.send(1.5, MERGE, element_id=9, safe=True)     # 9's safe: not ours
+    assert h.engine.marking("own") == [("wait",)] and h.commands() == []
+    h.send(2.0, MERGE, element_id=7, safe=True)
+    assert h.engine.marking("own") == [("go",)]
+    assert h.commands() == [(2.0, "follow_path", {"data": 3.0})]
+
+
 def test_a_state_reference_reads_the_marking_of_the_running_sub_net() -> None:
     child = make_net("child", ini("busy"), place("busy"), place("free"),
                      place("END", end=True),

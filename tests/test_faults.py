@@ -149,7 +149,8 @@ def monitors(workdir: Path, name: str, value: bool) -> list[str]:
     scenario.write_text(yaml.safe_dump({
         "name": name, "until": 600,
         "steps": [{"at": 0.0, "every": 0.5, "until": 600.0,
-                   "topic": "/event_monitor/pedestrian", "data": {"data": value}}]}))
+                   "topic": "/event_monitor/pedestrian",
+                   "data": {"element_id": CROSSWALK["id"], "present": value}}]}))
     return simcar_argv(scenario, "--clock", "wall", "--modules", "event_monitor",
                        "--name", f"simcar_{name}", "--wait", "120")
 
@@ -212,7 +213,8 @@ def test_a_module_killed_and_restarted_mid_behaviour_resumes_it_where_it_stood(
     assert crosswalk[-1][0] == "ended"
     reports = [json.dumps(Decoder(contents.schemas).decode(r.type, r.data))
                for r in contents.on("/event_monitor/pedestrian")]
-    assert any('"data": true' in r for r in reports) and any('"data": false' in r for r in reports)
+    assert any('"present": true' in r for r in reports)
+    assert any('"present": false' in r for r in reports)
 
 
 # --------------------------------------------------------------------------- the dispatcher dies
@@ -300,7 +302,8 @@ def test_a_behaviour_that_never_ends_is_killed_on_its_deadline_and_driving_goes_
     car.drive_to_a_crosswalk()
     started = car.status("started", "crosswalk")
     assert started is not None
-    assert car.send_until("/event_monitor/pedestrian", "std_msgs/msg/Bool", {"data": True},
+    assert car.send_until("/event_monitor/pedestrian", M + "PedestrianReading",
+                          {"element_id": CROSSWALK["id"], "present": True},
                           lambda: car.marking("crosswalk") == ["stop"])
     assert car.wait("/local_nav/stop_at", lambda m: m["element_id"] == 8) is not None
     follow_before = len(car.got("/local_nav/follow_path"))
@@ -337,7 +340,8 @@ def test_a_behaviour_that_never_ends_is_killed_on_its_deadline_and_driving_goes_
                for m in since_start), since_start
     # The pedestrian leaves after all: too late, the crosswalk is gone, nothing restarts it.
     statuses_before = len(car.got("/rulelang/status"))
-    car.probe.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool")({"data": False})
+    car.probe.publisher("/event_monitor/pedestrian", M + "PedestrianReading")(
+        {"element_id": CROSSWALK["id"], "present": False})
     car.probe.spin_until(lambda: False, 1.0)
     assert not [m for m in car.got("/rulelang/status")[statuses_before:]
                 if m["net"] == "crosswalk"]

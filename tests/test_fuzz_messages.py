@@ -33,7 +33,7 @@ NOT_A_MESSAGE: list[Any] = [None, [], [{"data": True}], "data: true", 7, 2.5, Tr
                             ("data", True)]
 # Topics where every binding has a `where` filter on a field (docs/contracts.md): a message
 # whose filter field is missing or has the wrong type matches no event.
-FILTERED = {"/event_monitor/pedestrian": "data", "/event_monitor/merge": "data",
+FILTERED = {"/event_monitor/pedestrian": "present", "/event_monitor/merge": "safe",
             "/user_gui/manual_drive": "data", "/event_monitor/traffic_light": "color"}
 WRONG_VALUES: list[Any] = [None, "true", "false", 1, 0, 1.0, [True], {"data": True}, ""]
 UNHEARD = ["/nobody/listens", "/rulelang/status", "/local_nav/follow_path", "/", "",
@@ -68,13 +68,20 @@ def decisions(result: Result) -> list[tuple[Any, ...]]:
     return out
 
 
+# Filter fields of readings that name their element: the junk names one too, so that it is
+# the filter field that is wrong, not the element id that is missing.
+ABOUT = {"present", "safe", "color"}
+
+
 def bad_filter_fields(field: str) -> list[dict[str, Any]]:
-    """Missing, misspelt or of the wrong type: a Bool's `data` as anything but a bool, a
-    traffic light's `color` as anything but a string."""
+    """Missing, misspelt or of the wrong type: a reading's `present`/`safe` or a Bool's
+    `data` as anything but a bool, a traffic light's `color` as anything but a string."""
     right = str if field == "color" else bool
     wrong = [v for v in WRONG_VALUES if not isinstance(v, right)]
-    return [{}, {"other": True}] + [{field: v} for v in wrong] + [
-        {field: {"nested": "red"}}, {field.upper(): "red" if field == "color" else True}]
+    named = {"element_id": 5} if field in ABOUT else {}
+    return [{}, {**named, "other": True}] + [{**named, field: v} for v in wrong] + [
+        {**named, field: {"nested": "red"}},
+        {**named, field.upper(): "red" if field == "color" else True}]
 
 
 def with_junk(sc: Scenario, junk: list[Message]) -> Scenario:
@@ -197,7 +204,7 @@ def test_a_flood_on_one_topic_changes_no_decision_and_every_message_is_counted(
     name = "crosswalk_pedestrians"
     sc = load_scenario(SCENARIOS[name])
     start = min(m.at for m in sc.messages if m.topic == "/event_monitor/pedestrian")
-    junk = bad_filter_fields("data")
+    junk = bad_filter_fields("present")
     flood = [Message(start + 0.01 + i * 2e-5, "/event_monitor/pedestrian",
                      junk[i % len(junk)]) for i in range(100_000)]
     flood += [Message(start + 0.01 + i * 1e-4, "/localization/pose", None)  # type: ignore[arg-type]

@@ -66,7 +66,7 @@ def test_the_compiled_rules_load_without_a_diagnostic() -> None:
     assert set(bundle.programs) >= {"start", "selector", "crosswalk", "stop", "yield",
                                     "traffic_light", "overtaking"}
     assert bundle.start == ["start"]
-    assert bundle.topic_types()["/event_monitor/merge"] == "std_msgs/msg/Bool"
+    assert bundle.topic_types()["/event_monitor/merge"] == "rulelang_msgs/msg/MergeReading"
 
 
 @pytest.mark.parametrize("data, code, fragment", [

@@ -64,9 +64,9 @@ def test_the_live_monitor_follows_a_running_dispatcher_and_joins_late(
             ["watch_for_pedestrians"], ["stop"]), 60), json.dumps(_state(port))[:2000]
         # A change after joining arrives as a status record: no pedestrian moves it on
         # (to follow_path from watching, to reduce_speed from stop).
-        ped = probe.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool")
+        ped = probe.publisher("/event_monitor/pedestrian", M + "PedestrianReading")
         assert probe.wait_matched("/event_monitor/pedestrian", 60)
-        ped({"data": False})
+        ped({"element_id": ELEMENT["id"], "present": False})
         assert wait_for(lambda: _running(_state(port)).get("crosswalk") in (
             ["follow_path"], ["reduce_speed"]), 60), json.dumps(_state(port))[:2000]
         probe.publisher("/rulelang/kill", M + "KillRequest")(

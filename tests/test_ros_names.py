@@ -71,9 +71,9 @@ def test_two_dispatchers_in_two_namespaces_never_hear_each_other(two_cars, probe
     # A pedestrian report for car1 moves car1's net, not car2's.
     c1 = car1_status.mark()
     c2 = car2_status.mark()
-    ped1 = probe.publisher("/car1/event_monitor/pedestrian", "std_msgs/msg/Bool")
+    ped1 = probe.publisher("/car1/event_monitor/pedestrian", M + "PedestrianReading")
     assert probe.wait_matched("/car1/event_monitor/pedestrian", 30)
-    ped1({"data": False})
+    ped1({"element_id": ELEMENT["id"], "present": False})
     assert car1_status.wait(lambda m: m["marking"] == ["follow_path"], 30, c1)
     probe.spin_until(lambda: False, 1.0)
     assert not [m for m in car2_status.items[c2:] if m["event"] == "evolved"]
@@ -98,9 +98,9 @@ def test_a_remapped_relative_car_topic_is_heard_where_it_was_remapped(two_cars, 
     run_crosswalk(probe, inbox, "/car2")
     status = inbox("/car2/rulelang/status", M + "NetStatus")
     s0 = status.mark()
-    shared = probe.publisher("/shared/pedestrian", "std_msgs/msg/Bool")
+    shared = probe.publisher("/shared/pedestrian", M + "PedestrianReading")
     assert probe.wait_matched("/shared/pedestrian", 30)
-    shared({"data": False})
+    shared({"element_id": ELEMENT["id"], "present": False})
     assert status.wait(lambda m: m["marking"] == ["follow_path"], 30, s0), car2.err
 
 

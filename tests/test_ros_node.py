@@ -29,6 +29,8 @@ SAMPLES: dict[str, dict[str, Any]] = {
                               **ELEMENT},
     M + "TrafficLight": {"element_id": 2, "color": "amber", "distance": 12.5},
     M + "LaneInfo": {"clear": True, "free_distance": 80.0},
+    M + "PedestrianReading": {"header": {"frame_id": "map"}, "element_id": 4, "present": True},
+    M + "MergeReading": {"element_id": 7, "safe": False},
     M + "MonitorRequest": {"monitor": "merge", "enable": True, "element_id": 7,
                            "position": {"x": 1.0, "y": 2.0, "z": 3.0}},
     M + "StopAt": {"element_id": 7, "distance": 29.5, "position": {"x": 100.0, "y": 0.0,
@@ -253,7 +255,7 @@ def test_a_report_right_after_a_behaviour_starts_is_acted_on_in_its_first_state(
     status = inbox("/rulelang/status", M + "NetStatus")
     stops = inbox("/local_nav/stop_at", M + "StopAt")
     s0, c0 = status.mark(), stops.mark()
-    pedestrian = probe.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool")
+    pedestrian = probe.publisher("/event_monitor/pedestrian", M + "PedestrianReading")
     assert probe.wait_matched("/event_monitor/pedestrian", 30)  # no net runs yet
     run = probe.publisher("/rulelang/run", M + "RunRequest")
     assert probe.wait_matched("/rulelang/run")
@@ -261,7 +263,7 @@ def test_a_report_right_after_a_behaviour_starts_is_acted_on_in_its_first_state(
              "early"))
     started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "early", 30, s0)
     assert started is not None and started["marking"] == ["watch_for_pedestrians"]
-    pedestrian({"data": True})  # at once: no wait for anything
+    pedestrian({"element_id": ELEMENT["id"], "present": True})  # at once: no wait for anything
     fired = status.wait(lambda m: m["instance"] == started["instance"]
                         and m["transition"] == "watch_for_pedestrians_pedestrian", 30, s0)
     assert fired is not None and fired["marking"] == ["stop"]

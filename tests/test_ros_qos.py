@@ -44,9 +44,9 @@ def _bring_up(disp: Any, probe: Any, status: Any, s0: int) -> None:
              "qos"))
     started = status.wait(lambda m: m["event"] == "started" and m["owner"] == "qos", 30, s0)
     assert started is not None
-    pedestrian = probe.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool")
+    pedestrian = probe.publisher("/event_monitor/pedestrian", M + "PedestrianReading")
     assert probe.wait_matched("/event_monitor/pedestrian", 30)
-    pedestrian({"data": False})
+    pedestrian({"element_id": ELEMENT["id"], "present": False})
     assert status.wait(lambda m: m["instance"] == started["instance"]
                        and m["marking"] == ["follow_path"], 30, s0)
     disp.instance = started["instance"]
@@ -76,7 +76,7 @@ def test_a_reliable_event_reports_a_best_effort_publisher_as_incompatible_qos(
     d0 = dropped.mark()
     # /event_monitor/pedestrian is declared without qos: the dispatcher subscribes reliably,
     # which a best-effort publisher cannot serve. DDS never matches them; the node says so.
-    probe.publisher("/event_monitor/pedestrian", "std_msgs/msg/Bool", SENSOR_DATA)
+    probe.publisher("/event_monitor/pedestrian", M + "PedestrianReading", SENSOR_DATA)
     report = dropped.wait(lambda m: m["topic"] == "/event_monitor/pedestrian"
                           and "incompatible QoS" in m["reason"], 30, d0)
     assert report is not None and "reliability" in report["reason"]

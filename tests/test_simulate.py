@@ -308,7 +308,8 @@ def test_the_crosswalk_slows_down_from_exactly_its_close_distance(
     bound = default(bundle, "crosswalk", "close_distance")
     x = AT_50["x"] - bound - (EPS_M if past else 0.0)
     result = drive(bundle, element("crosswalk", 25.0),
-                   {"at": 4.0, "topic": "/event_monitor/pedestrian", "data": {"data": False}},
+                   {"at": 4.0, "topic": "/event_monitor/pedestrian",
+                    "data": {"element_id": 9, "present": False}},
                    {"at": 5.0, "topic": "/localization/pose", "data": {
                        "header": {"frame_id": "map"},
                        "pose": {"position": {"x": x, "y": 0.0, "z": 0.0}}}},
@@ -318,7 +319,7 @@ def test_the_crosswalk_slows_down_from_exactly_its_close_distance(
 
 @pytest.mark.parametrize(("kind", "param", "before", "after", "setup"), [
     ("yield", "close_distance", "follow_path", "slow",
-     [{"at": 4.0, "topic": "/event_monitor/merge", "data": {"data": True}}]),
+     [{"at": 4.0, "topic": "/event_monitor/merge", "data": {"element_id": 9, "safe": True}}]),
     ("roundabout", "entry_distance", "approach", "yield_entry", []),
 ])
 @pytest.mark.parametrize("past", [False, True], ids=["at", "past"])

@@ -59,7 +59,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from dispatcher.engine.expr import EvalError, Scope, Value
+from dispatcher.engine.expr import ElementLatest, EvalError, Scope, Value
 from dispatcher.engine.program import (
     BindingKey,
     ParamError,
@@ -221,6 +221,10 @@ class Engine:
             "missing_field", "type_error", "field_errors", "unsafe_markings", "livelocks",
             "run_errors", "topic_type_conflicts", "guards_evaluated", "invalid_values"), 0)
         self._latest: dict[BindingKey, Value] = {}
+        # Events that name an element (`about`): binding -> element -> its latest report, the
+        # current state per element that a behaviour activated for that element reads.
+        self._latest_about: dict[BindingKey, dict[Any, Value]] = {}
+        self._abouts: dict[BindingKey, tuple[str, ...]] = {}
         self._where_scope = Scope(self._latest)
         self._instances: dict[int, _Instance] = {}
         self._next_id = 1
@@ -341,14 +345,20 @@ class Engine:
         for key, ok in verdicts.items():
             if ok is False:
                 # The monitor's state is now another one: this event is no longer current
-                # (a `safe_merge` followed by a `not_safe_merge` leaves no current safe one).
+                # (a `safe_merge` followed by a `not_safe_merge` leaves no current safe one)
+                # — for the element the report is about, and as the latest about any element.
                 self._latest.pop(key, None)
+                if key in self._abouts:
+                    self._latest_about.get(key, {}).pop(
+                        _element_of(data, self._abouts[key]), None)
         if not matched:
             return
         self.stats["matched_messages"] += 1
         candidates: set[tuple[int, int]] = set()
         for key in matched:
             self._latest[key] = data
+            if key in self._abouts:
+                self._latest_about.setdefault(key, {})[_element_of(data, self._abouts[key])] = data
             for iid, name, about in self._follow.get(key, ()):
                 self._follow_element(iid, name, about, data)
             candidates.update(self._listen.get(key, ()))
@@ -359,13 +369,33 @@ class Engine:
             if inst is None or not inst.alive or ti not in inst.enabled:
                 continue
             t = inst.prog.transitions[ti]
-            if self._guard(inst, t):
-                self._fire(inst, t, {"kind": "message", "event": t.event, "topic": topic,
-                                     "data": data})
+            # The trigger reads the message itself (an instance activated for an element
+            # otherwise reads its own element's latest report: the guard's match must see
+            # the element this message is about).
+            inst.scope.override_key, inst.scope.override_value = t.key, data
+            try:
+                if self._guard(inst, t):
+                    self._fire(inst, t, {"kind": "message", "event": t.event, "topic": topic,
+                                         "data": data})
+            finally:
+                inst.scope.override_key, inst.scope.override_value = None, None
 
     def _refuse(self, topic: str, reason: str, keys: list[BindingKey]) -> None:
         self.stats["invalid_values"] += 1
         self._emit_drop(Drop(topic, reason, tuple(sorted({k[0] for k in keys})), self.now))
+
+    def _own_latest(self, prog: Program, args: dict[str, Any]) -> dict[BindingKey, Value] | \
+            ElementLatest:
+        """What an instance's guards read as latest values: an instance whose input follows
+        its element reads, for every event about an element, the reports about its own."""
+        if not prog.follows:
+            return self._latest
+        name, _, about = prog.follows[0]
+        element = _at_path(args.get(name), about)
+        if element is _FAILED or not isinstance(element, (int, str)):
+            return self._latest
+        keys = frozenset(b.key for b in prog.bindings.values() if b.about)
+        return ElementLatest(self._latest, self._latest_about, keys, element)
 
     def _follow_element(self, iid: int, name: str, about: tuple[str, ...],
                         data: dict[str, Any]) -> None:
@@ -445,8 +475,9 @@ class Engine:
             return RunTicket(None, error=error)
         iid = self._next_id
         self._next_id += 1
-        scope = Scope(self._latest, self._params.get(prog.name, dict(prog.defaults)),
-                      dict(prog.globals), run.args)
+        scope = Scope(self._own_latest(prog, run.args),
+                      self._params.get(prog.name, dict(prog.defaults)), dict(prog.globals),
+                      run.args)
         inst = _Instance(iid, prog, run.owner, run.parent, run.priority,
                          0 if run.parent is None else run.parent.depth + 1, scope)
         scope.child_marked = _child_marked(inst)
@@ -746,6 +777,8 @@ class Engine:
             if n > 0:
                 keys[b.key] = n
                 self._wheres[b.key] = b.where
+                if b.about:
+                    self._abouts[b.key] = b.about
                 known = self._topic_type.setdefault(b.topic, b.type)
                 if known != b.type and delta > 0:
                     self.stats["topic_type_conflicts"] += 1
@@ -756,6 +789,8 @@ class Engine:
                 keys.pop(b.key, None)
                 self._wheres.pop(b.key, None)
                 self._latest.pop(b.key, None)
+                self._latest_about.pop(b.key, None)
+                self._abouts.pop(b.key, None)
             if not keys:
                 self._recept_changed = True
                 del self._topic_keys[b.topic]
@@ -840,7 +875,7 @@ class Engine:
             # it arrived now (a "safe" reported before the behaviour started waiting).
             inst.fresh.discard(ti)
             t = inst.prog.transitions[ti]
-            value = self._latest.get(t.key) if t.key is not None else None
+            value = inst.scope.latest.get(t.key) if t.key is not None else None
             if ti in inst.enabled and value is not None and self._guard(inst, t):
                 self._fire(inst, t, {"kind": "message", "event": t.event, "topic": t.key[1]
                                      if t.key else "", "data": value, "current": True})
@@ -942,6 +977,12 @@ def _in_range(r: FieldRange, data: dict[str, Any]) -> bool:
 
 def _path_text(path: tuple[str, ...]) -> str:
     return ".".join(path) or "the message"
+
+
+def _element_of(data: Any, about: tuple[str, ...]) -> Any:
+    """The element a report is about (its `about` field), hashable; None when it has none."""
+    value = _at_path(data, about)
+    return value if isinstance(value, (int, str)) else None
 
 
 def _at_path(data: Any, path: tuple[str, ...]) -> Any:

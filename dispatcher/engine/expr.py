@@ -47,7 +47,7 @@ class Scope:
     message); `override_key`/`override_value` let a `where` filter see a candidate message
     before it becomes the latest value."""
 
-    latest: dict[Any, Value]  # BindingKey -> message
+    latest: dict[Any, Value] | ElementLatest  # BindingKey -> message
     params: dict[str, Value] = field(default_factory=dict)
     globals: dict[str, Value] = field(default_factory=dict)
     inputs: dict[str, Value] = field(default_factory=dict)
@@ -56,6 +56,25 @@ class Scope:
     # (sub-net, place name) -> is that place marked in the running sub-net this instance
     # started? The engine sets it per instance (a `state` reference reads it).
     child_marked: Callable[[str, str], bool] = field(default=lambda net, place: False)
+
+
+class ElementLatest:
+    """The latest values as an instance activated for one regulatory element reads them: for
+    an event that names an element (`about`), the latest report about *its* element — a
+    "not safe" for the next junction neither clears nor replaces this junction's current
+    state; for every other event, the engine's shared latest value. Only `.get` is used."""
+
+    __slots__ = ("about_keys", "by_element", "element", "shared")
+
+    def __init__(self, shared: dict[Any, Value], by_element: dict[Any, dict[Any, Value]],
+                 about_keys: frozenset[Any], element: Hashable) -> None:
+        self.shared, self.by_element = shared, by_element
+        self.about_keys, self.element = about_keys, element
+
+    def get(self, key: Any, default: Value = None) -> Value:
+        if key in self.about_keys:
+            return self.by_element.get(key, {}).get(self.element, default)
+        return self.shared.get(key, default)
 
 
 # A resolver maps an event name of the net to its binding key, or None when undeclared.

@@ -61,6 +61,8 @@ class Binding:
     reads: frozenset[tuple[str, ...]] = frozenset()
     # The interface's valid ranges of the event's fields: a message outside one is refused.
     ranges: tuple[FieldRange, ...] = ()
+    # The field naming the regulatory element a message is about (`about`), or ().
+    about: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -257,7 +259,7 @@ def prepare(net: Net) -> Program:
                                     origin=f"the number in {d.element}", also="").message)
     reads = _event_reads(net)
     bindings = {e.name: Binding(binding_key(e), e.name, e.topic, e.type, c.where(e),
-                                frozenset(reads.get(e.name, ())), e.ranges)
+                                frozenset(reads.get(e.name, ())), e.ranges, e.about)
                 for e in net.events}
     transitions = tuple(_transition(c, i, t, index) for i, t in enumerate(net.transitions))
     consumers: list[list[int]] = [[] for _ in places]

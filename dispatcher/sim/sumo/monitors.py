@@ -167,26 +167,35 @@ class Monitors:
 
     def __init__(self, mapman: MapManager) -> None:
         self.map = mapman
-        self.watching: dict[str, Watch] = {}
+        # (monitor, element) -> watch: a monitor watches each element it is asked for, and
+        # switching one element off leaves another's watch alone (its readings name it).
+        self.watching: dict[tuple[str, int], Watch] = {}
 
     def request(self, fields: dict[str, Any]) -> None:
         """A rulelang_msgs/msg/MonitorRequest."""
         name = str(fields.get("monitor", ""))
+        key = (name, int(fields.get("element_id", 0) or 0))
         if fields.get("enable"):
-            self.watching[name] = Watch(name, int(fields.get("element_id", 0) or 0))
+            self.watching.setdefault(key, Watch(*key))
         else:
-            self.watching.pop(name, None)
+            self.watching.pop(key, None)
 
     def update(self, ts: Any, ego: str, t: float) -> list[tuple[str, dict[str, Any]]]:
         out: list[tuple[str, dict[str, Any]]] = []
         stamp = stamp_of(t)
         for w in list(self.watching.values()):
             e = self.map.by_id.get(w.element_id)
+            # Each reading names the element it is about (rulelang_msgs PedestrianReading,
+            # MergeReading): the behaviour hears only its own crossing's and junction's.
             if w.monitor == "pedestrians" and e is not None:
-                out.append((T_PED, {"data": pedestrian_at(ts, e.crossing)}))
+                out.append((T_PED, {"header": {"stamp": stamp, "frame_id": "map"},
+                                    "element_id": e.id,
+                                    "present": pedestrian_at(ts, e.crossing)}))
             elif w.monitor in ("merge", "roundabout") and e is not None:
                 if e.id not in self.map.passed:
-                    out.append((T_MERGE, {"data": merge_safe(ts, ego, e)}))
+                    out.append((T_MERGE, {"header": {"stamp": stamp, "frame_id": "map"},
+                                          "element_id": e.id,
+                                          "safe": merge_safe(ts, ego, e)}))
             elif w.monitor == "traffic_light" and e is not None:
                 reading = signal(ts, ego, e)
                 if reading is not None:
@@ -203,7 +212,10 @@ class Monitors:
                 if w.passing is None:  # the car being passed: the nearest ahead on the right
                     ahead = sorted(ts.vehicle.getRightLeaders(ego), key=lambda x: x[1])
                     w.passing = str(ahead[0][0]) if ahead else ""
-                out.append((T_MERGE, {"data": right_gap(ts, ego, w.passing)}))
+                # The right-lane gap belongs to no regulatory element (element_id 0).
+                out.append((T_MERGE, {"header": {"stamp": stamp, "frame_id": "map"},
+                                      "element_id": 0,
+                                      "safe": right_gap(ts, ego, w.passing)}))
         # getLeader's distance is a minimum look-ahead: farther leaders come back too.
         leader = ts.vehicle.getLeader(ego, FRONT_RANGE)
         if leader and leader[0] and float(leader[1]) <= FRONT_RANGE:
