@@ -33,6 +33,24 @@ task start {
     }
     on manual_drive -> manual { kill selector }
     on stop_button -> stopped { kill selector }
+    # The selector killed from outside (an authorised kill request) or unable to run: nothing
+    # chooses the behaviours any more. Restarting it would overrule whoever killed it, and
+    # driving on with the last command leaves the car to a behaviour no one watches: stop.
+    on end of selector -> selector_lost
+  }
+
+  # The executive's safe state: the car stopped (as by the stop button), the user told why;
+  # the start button drives again with a fresh selector.
+  state selector_lost {
+    entry {
+      send emergency_stop()
+      send user_error(data = "the selector was stopped from outside: the car is stopped; press start to drive again")
+    }
+    on start_button -> run_start
+    on go_to_point -> wait_start {
+      send plan_route(header = go_to_point.header, pose = go_to_point.pose)
+    }
+    on manual_drive -> manual
   }
 
   state manual {
@@ -52,5 +70,5 @@ task start {
     on manual_drive -> manual
   }
 
-  property one_mode_at_a_time: never (run_start and manual) or (run_start and stopped)
+  property one_mode_at_a_time: never (run_start and manual) or (run_start and stopped) or (run_start and selector_lost)
 }

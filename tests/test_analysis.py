@@ -12,7 +12,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rulecore.netmodel import (
-    EndedTrigger,
     ImmediateTrigger,
     Net,
     Place,
@@ -30,8 +29,7 @@ ROOT = Path(__file__).parent.parent
 # --------------------------------------------------------------------------- the reference
 
 
-def reference_explore(net: Net, forever_nets: frozenset[str] = frozenset()
-                      ) -> tuple[set[frozenset[str]], bool]:
+def reference_explore(net: Net) -> tuple[set[frozenset[str]], bool]:
     """Reachable markings as frozensets of place ids, and whether some firing puts a second
     token into a place. Written independently of `rulelang.analysis.statespace` (no bitsets, no
     indices): the same semantics, a different code path."""
@@ -42,8 +40,6 @@ def reference_explore(net: Net, forever_nets: frozenset[str] = frozenset()
     def may_fire(t: Transition) -> bool:
         if isinstance(t.trigger, TimeoutTrigger):
             return t.trigger.timer in started
-        if isinstance(t.trigger, EndedTrigger):
-            return t.trigger.net not in forever_nets
         return True
 
     start = frozenset(p.id for p in net.places if p.initial)
@@ -178,10 +174,9 @@ def compiled_nets() -> list[Net]:
 def test_shipped_nets_agree_with_the_reference() -> None:
     nets = compiled_nets()
     assert nets, "the shipped rules compile to nets"
-    forever = frozenset(n.name for n in nets if n.forever)
     for net in nets:
-        ss = explore(net, forever_nets=forever)
-        reference, unsafe = reference_explore(net, forever)
+        ss = explore(net)
+        reference, unsafe = reference_explore(net)
         assert as_sets(net, ss.markings) == reference, net.name
         assert not unsafe and not ss.unsafe, net.name
 

@@ -984,3 +984,42 @@ def test_receptivity_is_announced_after_a_timer_that_expired_before_an_ignored_m
     cw.t = 0.5
     cw.engine.on_message("/nobody/listens", {})  # expires the ini timer first
     assert cw.recept[-1].listen_on == (PED,)
+
+
+def test_the_selector_killed_from_outside_leaves_the_car_stopped_and_the_user_told(
+        shipped: Bundle) -> None:
+    """An authorised kill request for the selector, mid-behaviour: the behaviour is killed
+    first (its `finally` switches its monitor off), the start task hears the selector's END
+    and goes to its safe state — an emergency stop and an error for the user, not the last
+    command of a behaviour nobody runs any more — and the start button drives again."""
+    h = Harness(shipped.programs.values())
+    h.engine.request_run("start", owner="dispatcher")
+    h.send(1.0, "/user_gui/go_to_point", header={"frame_id": "map"},
+           pose={"position": {"x": 900.0, "y": 0.0, "z": 0.0}})
+    h.send(2.0, "/user_gui/start")
+    h.send(3.0, ELEMENT, kind="stop", id=7, distance=20.0, position=AT_100)
+    assert h.engine.marking("stop") == [("stop",)]
+    before = len(h.commands())
+    assert h.at(4.0).request_kill("selector", owner="operator", priority=100)
+    assert h.engine.marking("selector") == [] and h.engine.marking("stop") == []
+    assert h.engine.marking("start") == [("selector_lost",)]
+    after = [(c, f) for _, c, f in h.commands()[before:]]
+    assert [c for c, _ in after] == ["watch", "emergency_stop", "user_error"]
+    assert after[0][1]["enable"] is False and after[0][1]["element_id"] == 7
+    assert "selector" in after[2][1]["data"]
+    h.send(5.0, "/user_gui/start")
+    assert h.engine.marking("start") == [("run_start",)]
+    assert h.engine.marking("selector") == [("select",)]
+    assert (5.0, "follow_path", {"data": 9.0}) in h.commands()
+
+
+def test_a_selector_that_cannot_start_leaves_the_car_stopped() -> None:
+    """The same safe state when the start task's run of the selector fails (no such net)."""
+    bundle = load_bundle(ROOT / "generated_nets")
+    h = Harness([p for n, p in bundle.programs.items() if n != "selector"])
+    h.engine.request_run("start")
+    h.send(1.0, "/user_gui/go_to_point", header={"frame_id": "map"},
+           pose={"position": {"x": 900.0, "y": 0.0, "z": 0.0}})
+    h.send(2.0, "/user_gui/start")
+    assert h.engine.marking("start") == [("selector_lost",)]
+    assert [c for _, c, _ in h.commands()][-2:] == ["emergency_stop", "user_error"]

@@ -115,9 +115,8 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
                types: MessageTypes | None = None,
                max_conflict_states: int = MAX_CONFLICT_STATES,
                reduction: bool = True) -> CheckResult:
-    """Check every net; nets see each other only to know which sub-nets run forever."""
+    """Check every net, one at a time."""
     types = types or MessageTypes()
-    forever = frozenset(n.name for n in nets if n.forever)
     result = CheckResult()
     for net in nets:
         started = time.perf_counter()
@@ -128,9 +127,9 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
         ctx = context_for(net)
         never, found = unsatisfiable_guards(net, ctx, at)
         result.diagnostics += found
-        red = decide(net, forever_nets=forever, never_fire=never,
+        red = decide(net, never_fire=never,
                      max_markings=min(max_markings, MAX_REDUCED)) if reduction else None
-        ss = explore(net, max_markings=max_markings, forever_nets=forever, never_fire=never)
+        ss = explore(net, max_markings=max_markings, never_fire=never)
         result.diagnostics += behavioural(ss, at, max_markings, max_conflict_states, ctx,
                                           never, red)
         result.stats.append(NetStats(net.name, len(net.places), len(net.transitions),

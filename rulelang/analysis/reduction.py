@@ -44,11 +44,10 @@ class Reduced:
     markings: list[int] = field(default_factory=list, repr=False)
 
 
-def decide(net: Net, *, forever_nets: frozenset[str] = frozenset(),
-           never_fire: frozenset[int] = frozenset(), max_markings: int = 1_000_000) -> Reduced:
+def decide(net: Net, *, never_fire: frozenset[int] = frozenset(), max_markings: int = 1_000_000) -> Reduced:
     started = time.perf_counter()
     bit = {p.id: 1 << i for i, p in enumerate(net.places)}
-    allowed = firing_allowed(net, forever_nets)
+    allowed = firing_allowed(net)
     ts = [i for i, ok in enumerate(allowed) if ok and i not in never_fire]
     pre = {t: sum(bit[p] for p in set(net.transitions[t].inputs)) for t in ts}
     post = {t: sum(bit[p] for p in set(net.transitions[t].outputs)) for t in ts}

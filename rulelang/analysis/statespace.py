@@ -10,8 +10,9 @@ time on Python ints, with the edges kept compactly (CSR: the edges leaving state
 
 The abstraction (see `docs/checker.md`): every transition whose input places are marked may
 fire — message, timeout, ended and immediate triggers alike, guards assumed satisfiable — with
-two refinements that only remove firings that cannot happen: a timeout of a timer that no
-action of the net ever starts, and the END of a sub-net that is declared `forever`. A marking
+one refinement that only removes firings that cannot happen: a timeout of a timer that no
+action of the net ever starts. (The END of a sub-net declared `forever` can happen: the
+engine reports a sub-net killed from outside, or unable to start, as ended to its parent.) A marking
 with an END place marked is a proper end: the instance stops there, so it has no successors.
 """
 
@@ -25,7 +26,7 @@ from dataclasses import dataclass, field
 import networkx as nx
 import numpy as np
 
-from rulecore.netmodel import EndedTrigger, Net, StartTimer, TimeoutTrigger
+from rulecore.netmodel import Net, StartTimer, TimeoutTrigger
 from rulelang.analysis import fastspace
 from rulelang.analysis.fastspace import MAX_PLACES, bfs, reach_mask
 
@@ -209,23 +210,14 @@ def _timers_started(net: Net) -> set[str]:
     return {a.timer for a in actions if isinstance(a, StartTimer)}
 
 
-def firing_allowed(net: Net, forever_nets: frozenset[str] = frozenset()) -> tuple[bool, ...]:
-    """Per transition: can its trigger happen at all? (The two refinements of the module doc.)"""
+def firing_allowed(net: Net) -> tuple[bool, ...]:
+    """Per transition: can its trigger happen at all? (The refinement of the module doc.)"""
     started = _timers_started(net)
-    out: list[bool] = []
-    for t in net.transitions:
-        trig = t.trigger
-        if isinstance(trig, TimeoutTrigger):
-            out.append(trig.timer in started)
-        elif isinstance(trig, EndedTrigger):
-            out.append(trig.net not in forever_nets)
-        else:
-            out.append(True)
-    return tuple(out)
+    return tuple(not isinstance(t.trigger, TimeoutTrigger) or t.trigger.timer in started
+                 for t in net.transitions)
 
 
 def explore(net: Net, *, max_markings: int = DEFAULT_MAX_MARKINGS,
-            forever_nets: frozenset[str] = frozenset(),
             never_fire: frozenset[int] = frozenset(), fast: bool = True) -> StateSpace:
     """Breadth-first exploration of the reachable markings of `net`; `never_fire` are
     transitions known never to fire (a guard that cannot be true). Nets of up to 63 places
@@ -237,7 +229,7 @@ def explore(net: Net, *, max_markings: int = DEFAULT_MAX_MARKINGS,
     post = tuple(_mask(bit, t.outputs) for t in net.transitions)
     ss = StateSpace(net=net, place_ids=tuple(p.id for p in net.places), pre=pre, post=post,
                     can_fire=tuple(ok and t not in never_fire for t, ok
-                                   in enumerate(firing_allowed(net, forever_nets))),
+                                   in enumerate(firing_allowed(net))),
                     end_mask=_mask(bit, [p.id for p in net.end_places]))
     initial = _mask(bit, [p.id for p in net.initial_places])
     if fast and len(net.places) <= MAX_PLACES:
