@@ -302,7 +302,11 @@ class Dispatcher:
         """Kill every instance (their `finally` actions run), send the safe command, and stop
         reacting: no input, request or timer reaches the engine until `activate()`."""
         self._tick()
-        names = sorted({i["net"] for i in self.engine.instances()})
+        # The nets nothing started first (the start task): their sub-nets go with them, as
+        # killed by their parent. Killing the selector on its own first would be a kill from
+        # outside, which the start task answers with its own safe state and a user error.
+        running = sorted(self.engine.instances(), key=lambda i: i["parent"] is not None)
+        names = list(dict.fromkeys(i["net"] for i in running))
         self._step(lambda: self._kill_all(names))
         self._log_lifecycle("deactivate")  # after the kills' own commands, before the safe one
         self._send_safe_command()
