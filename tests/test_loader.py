@@ -241,7 +241,9 @@ def test_swapping_in_a_bundle_with_a_bad_file_keeps_running_instances(nets_dir: 
     assert new.errors and "crosswalk" not in new.programs
     engine.swap(new.programs.values())
     # the running crosswalk finishes on its own version
-    rec.send(engine, 5.0, "/event_monitor/pedestrian", {"data": True})
+    # (before the 2 s confirmation would stop it anyway)
+    rec.send(engine, 4.5, "/event_monitor/pedestrian",
+             {"element_id": STOP_SIGN["id"], "present": True})
     assert engine.marking("crosswalk") == [("stop",)]
     assert engine.marking("selector") == [("run_crosswalk",)]
 

@@ -8,7 +8,7 @@ Host API (what the ROS node and the simulator build on)::
     engine.start_default(["start"])           # the manifest's start nets, owner "dispatcher"
     ticket = engine.request_run("stop", owner="gui", priority=5, mode="serial", args={...})
     engine.request_kill(ticket.instance or "stop", owner="gui", priority=5)
-    engine.on_message("/event_monitor/merge", {"data": True})   # plain nested dict
+    engine.on_message("/event_monitor/merge", {"element_id": 7, "safe": True})  # a plain dict
     engine.advance()                          # expire due timers (clock() or an explicit time)
     engine.next_deadline()                    # when to call advance() next, or None
     engine.subscriptions()                    # {topic: type} the host must subscribe to
