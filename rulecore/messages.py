@@ -93,6 +93,9 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     # ---- compile driver / I/O
     "io-error": ("error", "{message}", None),
     "no-rules": ("error", "no rule files (*.rl) in this folder", None),
+    "layout-failed": ("error", "the nets cannot be laid out: {reason}",
+                      "their PNML <graphics> come from the Graphviz layout of their diagrams: "
+                      "install the project (it brings graphviz-pure) or set RULELANG_DOT"),
     "generated-stale": ("error", "not what the rules compile to ({why})",
                         "run `rulelang compile {rules} -o {out}` and commit the result"),
     # ---- checker (rulelang check): the state space

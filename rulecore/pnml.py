@@ -12,7 +12,7 @@ import functools
 import math
 import os
 import stat
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -77,6 +77,21 @@ MAX_ELEMENTS = 20_000  # the largest shipped net has a few hundred
 
 _P = f"{{{PNML_NS}}}"
 _R = f"{{{NS}}}"
+
+
+@dataclass(frozen=True, slots=True)
+class Box:
+    """A node's PNML `<graphics>`: its centre (`<position>`) and size (`<dimension>`), in
+    points, x to the right and y downwards as ISO/IEC 15909-2 has it."""
+
+    x: float
+    y: float
+    width: float
+    height: float
+
+
+# The ISO grammar's dimension is a positive decimal of at most 4 digits, one after the point.
+_MIN_DIMENSION, _MAX_DIMENSION = 0.1, 999.9
 
 
 @dataclass
@@ -226,6 +241,26 @@ def _write_qos(parent: etree._Element, qos: Qos | None) -> None:
     _el(parent, "qos", **attrs)
 
 
+def _write_graphics(parent: etree._Element, box: Box | None) -> None:
+    if box is None:
+        return
+    graphics = etree.SubElement(parent, _P + "graphics")
+    etree.SubElement(graphics, _P + "position", x=f"{box.x:.2f}", y=f"{box.y:.2f}")
+    size = [min(max(v, _MIN_DIMENSION), _MAX_DIMENSION) for v in (box.width, box.height)]
+    etree.SubElement(graphics, _P + "dimension", x=f"{size[0]:.1f}", y=f"{size[1]:.1f}")
+
+
+def _write_final_marking(info: etree._Element, net: Net) -> None:
+    """END as the net's final marking (docs/pnml-extension.md): an instance ends as soon as
+    END is marked. ISO PNML has no final marking, so it is ours; `rulelang export --format
+    pm4py` writes it as PM4Py's `<finalmarkings>` too. A `forever` net has none."""
+    ends = [p.id for p in net.places if p.end]
+    if ends and not net.forever:
+        box = _el(info, "final-marking")
+        for pid in ends:
+            _el(box, "marked", place=pid)
+
+
 def _write_net_info(parent: etree._Element, net: Net) -> None:
     info = _el(_toolspecific(parent), "net", kind=net.kind, forever=_scalar_text(net.forever),
                source_file=net.source_file)
@@ -277,10 +312,13 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
         _write_source(node, act.source)
     for prop in net.properties:
         _write_property(info, prop)
+    _write_final_marking(info, net)
 
 
-def build_pnml(net: Net) -> etree._ElementTree:
-    """The PNML document of one net (a builder: no I/O)."""
+def build_pnml(net: Net, layout: Mapping[str, Box] | None = None) -> etree._ElementTree:
+    """The PNML document of one net (a builder: no I/O); `layout` gives the `<graphics>` of
+    its places and transitions by id (rulelang.compiler.layout.positions)."""
+    layout = layout or {}
     root = etree.Element(_P + "pnml", nsmap={None: PNML_NS, "rl": NS})  # type: ignore[dict-item]
     net_el = etree.SubElement(root, _P + "net", id=net.name, type=PTNET_TYPE)
     _name(net_el, net.name)
@@ -289,6 +327,7 @@ def build_pnml(net: Net) -> etree._ElementTree:
     for p in net.places:
         el = etree.SubElement(page, _P + "place", id=p.id)
         _name(el, p.name)
+        _write_graphics(el, layout.get(p.id))
         if p.initial:
             etree.SubElement(etree.SubElement(el, _P + "initialMarking"), _P + "text").text = "1"
         info = _el(_toolspecific(el), "place", end=_scalar_text(p.end))
@@ -297,6 +336,7 @@ def build_pnml(net: Net) -> etree._ElementTree:
     for t in net.transitions:
         el = etree.SubElement(page, _P + "transition", id=t.id)
         _name(el, t.name)
+        _write_graphics(el, layout.get(t.id))
         info = _el(_toolspecific(el), "transition", priority=str(t.priority))
         if t.abort:
             info.set("abort", "true")
@@ -311,8 +351,8 @@ def build_pnml(net: Net) -> etree._ElementTree:
     return etree.ElementTree(root)
 
 
-def render_pnml(net: Net) -> bytes:
-    return etree.tostring(build_pnml(net), xml_declaration=True, encoding="UTF-8",
+def render_pnml(net: Net, layout: Mapping[str, Box] | None = None) -> bytes:
+    return etree.tostring(build_pnml(net, layout), xml_declaration=True, encoding="UTF-8",
                           pretty_print=True)
 
 
@@ -824,6 +864,28 @@ def _read_activation(el: etree._Element | None) -> Activation | None:
                             for a in _children(el, "arg")),
                       _read_source(el), interruptible,  # type: ignore[arg-type]
                       tuple(el.get("by", "").split()), tuple(el.get("atomic", "").split()))
+
+
+def read_graphics(data: bytes, max_bytes: int = MAX_BYTES) -> dict[str, Box]:
+    """Node id -> the `<graphics>` box of every place and transition that has a position (a
+    missing dimension reads as 0 x 0). The net model carries no layout: it does not change
+    what a net does, so only the tools that draw or export read it."""
+    out: dict[str, Box] = {}
+    for el in parse_document(data, max_bytes).iter(_P + "place", _P + "transition"):
+        pos = el.find(f"{_P}graphics/{_P}position")
+        if pos is None:
+            continue
+        dim = el.find(f"{_P}graphics/{_P}dimension")
+        try:
+            values = [float(e.get(k, "")) for e in (pos, dim) if e is not None for k in "xy"]
+        except ValueError:
+            raise PnmlError("pnml-graphics", "a position or dimension is not a number",
+                            where=el.get("id", ""), line=_line(el)) from None
+        if not all(math.isfinite(v) for v in values):
+            raise PnmlError("pnml-graphics", "a position or dimension is not finite",
+                            where=el.get("id", ""), line=_line(el))
+        out[el.get("id", "")] = Box(*values, *([0.0, 0.0] if dim is None else []))
+    return out
 
 
 def read_pnml(data: bytes, *, check_grammar: bool = True,

@@ -25,8 +25,9 @@ from rulecore.netmodel import (
     Transition,
     Unary,
 )
-from rulecore.pnml import read_pnml, render_pnml
+from rulecore.pnml import Box, read_graphics, read_pnml, render_pnml
 from rulelang import cli
+from rulelang.compiler import layout
 from rulelang.tools import diagram
 
 REPO = Path(__file__).resolve().parent.parent
@@ -204,7 +205,7 @@ def test_a_missing_input_is_a_clear_io_error(tmp_path: Path,
 
 def test_no_layout_engine_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("RULELANG_DOT", "/nonexistent/dot")
-    with pytest.raises(diagram.DiagramError, match="failed"):
+    with pytest.raises(layout.DiagramError, match="failed"):
         diagram.render_dot(diagram.net_dot(crosswalk_net()))
 
 
@@ -230,3 +231,77 @@ def test_format_dot_writes_the_graphviz_source_that_lays_out_to_the_nets(tmp_pat
     svg = diagram.render_dot(stop, "svg")  # another tool (here: dot itself) lays it out
     for p in nets["stop"].places:
         assert p.id.encode() in svg
+
+
+# --------------------------------------------------------------------------- the layout in the PNML
+
+# The engine's JSON gives a node's width in inches to 1/10000, so a bar's centre computed from
+# it may be off the SVG's by that much (0.0072 pt per half width); 0.1 pt is far below a pixel.
+AGREE_PT = 0.1
+
+
+def svg_boxes(svg: bytes) -> dict[str, Box]:
+    """Node id -> the box the SVG draws: a place's (outer) circle, a transition's black bar,
+    in the PNML's axes (the SVG's y is drawn upwards from its bottom margin)."""
+    root = diagram.parse_svg(svg)
+    graph = root.find(f"{{{diagram.SVG_NS}}}g")
+    assert graph is not None
+    tx, ty = (float(v) for v in graph.get("transform", "").split("translate(")[1]
+              .rstrip(")").replace(",", " ").split())
+    assert tx == 4  # the SVG's margin, the same on every side
+    out: dict[str, Box] = {}
+    for group in root.iter(f"{{{diagram.SVG_NS}}}g"):
+        classes = (group.get("class") or "").split()
+        if "place" in classes:
+            circle = max(group.iter(f"{{{diagram.SVG_NS}}}ellipse"),
+                         key=lambda e: float(e.get("rx", "0")))
+            x, y = float(circle.get("cx", "")), float(circle.get("cy", ""))
+            w, h = 2 * float(circle.get("rx", "")), 2 * float(circle.get("ry", ""))
+        elif "transition" in classes:
+            (bar,) = [p for p in group.iter(f"{{{diagram.SVG_NS}}}polygon")
+                      if p.get("fill") == "black"]
+            xs, ys = zip(*(map(float, pt.split(",")) for pt in bar.get("points", "").split()),
+                         strict=True)
+            x, y = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
+            w, h = max(xs) - min(xs), max(ys) - min(ys)
+        else:
+            continue
+        out[group.get("id", "")] = Box(x, y + ty - tx, w, h)
+    return out
+
+
+def test_every_net_file_carries_its_diagram_layout_and_the_positions_round_trip() -> None:
+    files = sorted((REPO / "generated_nets").glob("*.pnml"))
+    nets = [read_pnml(f.read_bytes())[0] for f in files]
+    fresh = layout.positions(nets)  # the layout of the nets as read back from the files
+    for f, net in zip(files, nets, strict=True):
+        boxes = read_graphics(f.read_bytes())
+        assert set(boxes) == {p.id for p in net.places} | {t.id for t in net.transitions}
+        assert boxes == fresh[net.name], f.name  # written, read back, laid out again: equal
+        spots = {(b.x, b.y) for b in boxes.values()}
+        assert len(spots) == len(boxes), f"{f.name}: two nodes at one spot"
+        assert all(b.x > 0 and b.y > 0 for b in boxes.values())
+
+
+def test_the_diagram_draws_every_node_where_the_pnml_puts_it(tmp_path: Path) -> None:
+    assert cli.main(["diagram", str(REPO / "generated_nets"), "-o", str(tmp_path)]) == 0
+    for f in sorted((REPO / "generated_nets").glob("*.pnml")):
+        pnml = read_graphics(f.read_bytes())
+        drawn = svg_boxes((tmp_path / f"{f.stem}.svg").read_bytes())
+        assert set(drawn) == set(pnml), f.name
+        for node, box in pnml.items():
+            got = drawn[node]
+            assert abs(got.x - box.x) <= AGREE_PT, (node, got, box)
+            assert abs(got.y - box.y) <= AGREE_PT, (node, got, box)
+            assert abs(got.width - box.width) <= AGREE_PT, (node, got, box)
+            assert abs(got.height - box.height) <= AGREE_PT, (node, got, box)
+
+
+def test_a_compile_without_the_layout_engine_is_a_diagnostic_not_a_traceback(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setenv("RULELANG_DOT", str(tmp_path / "no-dot"))
+    assert cli.main(["compile", str(REPO / "rules"), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "error[layout-failed]" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()

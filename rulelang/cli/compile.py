@@ -10,6 +10,7 @@ from rulecore.diagnostics import SourceCache, render_all, render_json
 from rulecore.messages import make
 from rulelang.cli import errors
 from rulelang.compiler.compile import compile_paths
+from rulelang.compiler.layout import DiagramError
 from rulelang.compiler.output import build_output, compare_output, write_output
 
 
@@ -43,7 +44,11 @@ def run(args: argparse.Namespace) -> int:
     if not result.ok:
         return 2 if all(d.code in ("io-error", "no-rules") for d in result.diagnostics
                         if d.severity == "error") else 1
-    files = build_output(result)
+    try:
+        files = build_output(result)
+    except DiagramError as exc:
+        print(render_all([make("layout-failed", None, reason=str(exc))]), file=sys.stderr)
+        return 2
     if args.check is not None:
         diffs = compare_output(files, args.check)
         rules = " ".join(str(r) for r in args.rules)

@@ -8,7 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from rulelang.cli import errors
-from rulelang.tools.diagram import DiagramError, Format, load_or_report, write_diagrams
+from rulelang.compiler.layout import DiagramError
+from rulelang.tools.diagram import Format, load_or_report, write_diagrams
 
 
 def register(subparsers: Any) -> None:

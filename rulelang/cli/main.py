@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "compile": "rulelang.cli.compile",
     "check": "rulelang.cli.check",
     "diagram": "rulelang.cli.diagram",
+    "export": "rulelang.cli.export",
     "review": "rulelang.cli.review",
     "timeline": "rulelang.cli.timeline",
     "monitor": "rulelang.cli.monitor",

@@ -13,7 +13,7 @@ from typing import Any
 
 from rulelang.cli import errors
 from rulelang.cli.timeline import find_nets
-from rulelang.tools.diagram import DiagramError
+from rulelang.compiler.layout import DiagramError
 from rulelang.tools.monitor import LiveFeed, Playback, Source, make_server, net_views
 from rulelang.tools.timeline import RunError, read_run
 

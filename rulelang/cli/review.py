@@ -7,7 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from rulelang.cli import errors
-from rulelang.tools.diagram import DiagramError, load_or_report
+from rulelang.compiler.layout import DiagramError
+from rulelang.tools.diagram import load_or_report
 from rulelang.tools.review import build_site, write_site
 
 

@@ -17,6 +17,7 @@ from rulecore import netmodel as nm
 from rulecore.manifest import MANIFEST, MANIFEST_FORMAT
 from rulecore.pnml import render_pnml
 from rulelang.compiler.compile import CompileResult
+from rulelang.compiler.layout import positions
 
 
 def _sha(data: bytes) -> str:
@@ -24,8 +25,11 @@ def _sha(data: bytes) -> str:
 
 
 def build_output(result: CompileResult) -> dict[str, bytes]:
-    """File name -> bytes for every file of the output folder."""
-    files: dict[str, bytes] = {f"{net.name}.pnml": render_pnml(net) for net in result.nets}
+    """File name -> bytes for every file of the output folder. The nets carry their diagram's
+    layout as PNML `<graphics>` (one engine run; raises `layout.DiagramError` without one)."""
+    layout = positions(result.nets)
+    files: dict[str, bytes] = {f"{net.name}.pnml": render_pnml(net, layout[net.name])
+                               for net in result.nets}
     nets = []
     for net in result.nets:
         entry = {"name": net.name, "file": f"{net.name}.pnml",

@@ -38,13 +38,8 @@ import jinja2
 from dispatcher.log.protocol import strict_json
 from rulecore import __version__
 from rulecore.netmodel import Net
-from rulelang.tools.diagram import (
-    inline_svg,
-    net_dot,
-    render_dot,
-    timer_durations,
-    transition_label_lines,
-)
+from rulelang.compiler.layout import net_dot, timer_durations, transition_label_lines
+from rulelang.tools.diagram import inline_svg, render_dot
 from rulelang.tools.timeline import Change, Command, Message, Run, status_change
 
 LAST_ITEMS = 30  # messages/commands and history entries shown

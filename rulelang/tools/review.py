@@ -45,15 +45,14 @@ from rulecore.netmodel import (
     TimeoutTrigger,
 )
 from rulelang.analysis import checker
-from rulelang.tools.diagram import (
+from rulelang.compiler.layout import (
     file_stem,
     hierarchy_dot,
     hierarchy_edges,
-    inline_svg,
     net_dot,
-    render_dot,
     timer_durations,
 )
+from rulelang.tools.diagram import inline_svg, render_dot
 
 # =========================================================================== data
 
