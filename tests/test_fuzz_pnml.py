@@ -29,7 +29,7 @@ from lxml import etree
 
 from dispatcher.deploy.bundle import load_for_dispatch
 from dispatcher.deploy.loader import Bundle, load_bundle
-from dispatcher.engine.executive import Engine
+from dispatcher.engine.executive import Engine, ParamError
 from dispatcher.engine.program import ProgramError, prepare
 from dispatcher.sim.scenario import Simulation, load_scenario
 from rulecore.netmodel import Net
@@ -120,7 +120,12 @@ def exercise(nets: list[Net]) -> None:
         except ProgramError:
             continue
         t = [0.0]
-        engine = Engine([prog], clock=lambda t=t: t[0])  # type: ignore[misc]
+        try:
+            engine = Engine([prog], clock=lambda t=t: t[0])  # type: ignore[misc]
+        except ParamError:
+            # The engine's other typed refusal (Engine.swap): a parameter default that makes
+            # a duration zero or less. The dispatcher reports such a bundle as not runnable.
+            continue
         engine.request_run(net.name, args={"element": {"id": 1, "kind": "stop", "distance": 1.0,
                                                        "position": {"x": 0.0, "y": 0.0}}})
         for step in range(1, 6):
