@@ -44,8 +44,16 @@ def ros_environment(domain: int) -> dict[str, str]:
 Launcher = Callable[[list[str], dict[str, Any]], "subprocess.Popen[Any]"]
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: the kernel SIGKILLs it when the process that started it dies
+    (prctl PR_SET_PDEATHSIG), so no dispatcher or bridge outlives a killed `rulelang drive`."""
+    import ctypes
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+
+
 def _launch(argv: list[str], kwargs: dict[str, Any]) -> subprocess.Popen[Any]:
-    return subprocess.Popen(argv, **kwargs)
+    return subprocess.Popen(argv, preexec_fn=_die_with_parent, **kwargs)  # noqa: PLW1509
 
 
 class Proc:
