@@ -58,7 +58,7 @@ def test_over_ros_the_stop_world_takes_the_same_decisions_as_in_process(
     # Measured on the road: the same outcome, and no violation over ROS.
     assert row["arrived"] and local.arrived
     assert row["travel_time"] == local.travel_time
-    assert row["violations"] == []
+    assert row["violations"] == [] and row["late_barriers"] == 0
     assert row["log"] == str(tmp_path / "ros-log")
     assert replay(tmp_path / "ros-log").same  # the dispatcher's own log is the run's
 

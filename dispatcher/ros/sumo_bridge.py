@@ -19,7 +19,8 @@ Options:
                                                                    [/rulelang_dispatcher]
   --wait        seconds to wait for the dispatcher before giving up                 [60]
   --samples     keep the run's samples in the report (for its figure)
-  --step-timeout seconds one barrier waits for a live dispatcher before going on    [5]
+  --step-timeout seconds one barrier waits for a live dispatcher before going on (the
+                report counts them: `late_barriers`; lock-step is lost there)       [5]
 
 Topics:
   published   /clock (rosgraph_msgs/Clock): SUMO's time, one step (0.1 s) at a time;
@@ -114,6 +115,7 @@ class RosExecutive:
         self.executor.add_node(node)
         self.running: dict[int, str] = {}
         self.safe_stops: list[dict[str, Any]] = []
+        self.late_barriers = 0  # barriers a live dispatcher did not answer in step_timeout
         self.watch = HeartbeatWatch()
         self.bridge: Bridge | None = None
         self.t = 0.0
@@ -274,6 +276,8 @@ class RosExecutive:
         self._spin_until(done, self.step_timeout + 1.0)
         if not future.done():
             self._barrier.remove_pending_request(future)
+            if not self.watch.stopped:  # alive but not answering: lock-step is lost here
+                self.late_barriers += 1
 
     def _collect(self) -> Commands:
         """The commands received, in the order the dispatcher sent them."""
@@ -376,6 +380,7 @@ def main(argv: list[str] | None = None) -> int:
             doc = row if row is not None else {"error": "the run did not finish", "world": str(args.world),
                                                 "mode": "executive", "seed": args.seed}
             doc["safe_stops"] = exe.safe_stops
+            doc["late_barriers"] = exe.late_barriers
             args.report.write_text(json.dumps(doc, indent=1))
         exe.close()
         node.destroy_node()
