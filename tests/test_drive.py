@@ -15,8 +15,8 @@ pytest.importorskip("libsumo", reason="the simulation extra (.[sim]) is not inst
 
 from dispatcher.sim.sumo.bridge import EGO, add_ego
 from dispatcher.sim.sumo.loop import run, sumo_args
-from dispatcher.sim.sumo.mapmanager import MapManager, element_id, route_elements
-from dispatcher.sim.sumo.monitors import SIGNAL, Monitors
+from dispatcher.sim.sumo.mapmanager import MapManager, element_id, route_elements, zone_edges
+from dispatcher.sim.sumo.monitors import SIGNAL, Monitors, oncoming_lane
 from dispatcher.sim.sumo.navigator import Navigator
 from dispatcher.sim.sumo.network import read_network
 from dispatcher.sim.sumo.world import World, WorldError, load_world
@@ -210,6 +210,49 @@ def test_the_merge_monitor_is_not_safe_while_a_car_with_priority_comes(sim: Any)
     assert unsafe_with_foe and safe_without
 
 
+def test_an_opposite_lane_is_an_overtaking_zone_only_where_the_network_allows_it() -> None:
+    # worlds/opposite_lane: only B-C declares its lanes neighbours; the town's two-way
+    # streets declare none, so passing there on the opposite lane is no zone.
+    w = world("opposite_lane")
+    net = read_network(w.network)
+    route = net.route(w.ego_from, w.ego_to)
+    assert route == ["ab", "bc", "cd"] and zone_edges(net, route) == [False, True, False]
+    town = world("town")
+    tnet = read_network(town.network)
+    troute = tnet.route(town.ego_from, town.ego_to)
+    assert [e for e, z in zip(troute, zone_edges(tnet, troute)) if z] == ["country"]
+
+
+def test_the_oncoming_lane_monitor_gives_the_road_before_meeting_the_oncoming_car(
+        sim: Any) -> None:
+    s = sim("opposite_lane")
+    ts = s.ts
+    s.nav.command("follow_path", {"data": 13.89})
+    seen_close = seen_by = False
+    for _ in range(400):
+        t = s.step()
+        s.map.update(ts, EGO, t)
+        if ts.vehicle.getRoadID(EGO) != "bc" or "oncoming_timed" not in ts.vehicle.getIDList():
+            continue
+        clear, free = oncoming_lane(ts, EGO, s.map)
+        ego_front = ts.vehicle.getLanePosition(EGO)
+        # the oncoming car's front along the ego's edge (the opposite lane runs the other way)
+        its_front = ts.lane.getLength("cb_0") - ts.vehicle.getLanePosition("oncoming_timed")
+        gap = its_front - ego_front
+        closing = 13.89 + ts.vehicle.getSpeed("oncoming_timed")
+        if gap > 0:
+            assert free == pytest.approx(gap * 13.89 / closing, rel=1e-6)
+            assert clear == (gap / closing >= 6.0)  # it meets the ego in 6 s or later
+            seen_close |= not clear
+        elif its_front + ts.vehicle.getLength("oncoming_timed") > \
+                ego_front - ts.vehicle.getLength(EGO):
+            assert (clear, free) == (False, 0.0)  # beside the ego
+        else:
+            assert (clear, free) == (True, 300.0)  # by, and nobody else coming
+            seen_by = True
+    assert seen_close and seen_by
+
+
 # --------------------------------------------------------------------------- navigator
 
 def test_switching_a_monitor_off_for_one_element_leaves_its_watch_of_another() -> None:
@@ -243,7 +286,7 @@ def test_stop_at_line_stops_within_half_a_metre_of_the_line(sim: Any, name: str)
 
 
 SMALL_WORLDS = ("traffic_light", "amber_light", "stop", "allway_stop", "yield", "crosswalk",
-                "roundabout", "overtaking", "broken_down", "plain_road")
+                "roundabout", "overtaking", "opposite_lane", "broken_down", "plain_road")
 
 # Where the car without the executive does the wrong thing on its own (it follows its path at
 # 9 m/s and nothing else): each detector that can catch it there is shown to.
@@ -363,6 +406,24 @@ def test_the_overtaking_detector_catches_a_car_still_left_where_the_zone_ends(si
     assert "illegal_overtaking" in [v.kind for v in det.violations]
 
 
+def test_pulling_out_in_front_of_an_oncoming_car_collides_and_staying_out_is_illegal(
+        sim: Any) -> None:
+    # A car commanded onto the opposite lane as soon as it is in the zone, with the
+    # oncoming car 200 m ahead, and never back: a head-on collision, and still on the
+    # opposite lane where the zone ends.
+    s = sim("opposite_lane")
+    s.nav.command("follow_path", {"data": 9.0})
+    while s.ts.vehicle.getRoadID(EGO) != "bc":
+        _drive(s, 1)
+    s.nav.command("switch_lane", {"direction": "left", "max_distance": 600.0})
+    det = _drive(s, 5)
+    assert s.ts.vehicle.getRoadID(EGO) == "cb" and det.violations == []  # legal so far
+    det = _drive(s, 1000)
+    kinds = {v.kind: v.detail for v in det.violations}
+    assert kinds["collision"].startswith("frontal with oncoming_timed")
+    assert "opposite lane" in kinds["illegal_overtaking"]
+
+
 # --------------------------------------------------------------------------- the loop
 
 
@@ -398,6 +459,18 @@ def test_the_executive_overtakes_the_tractor_and_comes_back() -> None:
     assert r.travel_time is not None and peer.travel_time is not None
     assert r.travel_time < peer.travel_time - 30  # it passed the tractor
     assert r.violations == []
+
+
+def test_the_executive_passes_on_the_opposite_lane_once_the_oncoming_car_is_by() -> None:
+    r = run(world("opposite_lane"), "executive", 1, nets=NETS, samples=False)
+    switches = [(d[0], json.loads(d[2])["direction"]) for d in r.decisions
+                if d[1] == "switch_lane"]
+    assert [d for _, d in switches] == ["left", "right"]
+    assert switches[0][0] > 28.0  # the timed oncoming car meets the ego's path at about 28.5 s
+    peer = run(world("opposite_lane"), "no_executive", 1, samples=False)
+    assert r.arrived and r.violations == [], r.violations
+    assert r.travel_time is not None and peer.travel_time is not None
+    assert r.travel_time < peer.travel_time - 30  # it passed the tractor
 
 
 def test_a_run_is_deterministic_for_its_seed() -> None:

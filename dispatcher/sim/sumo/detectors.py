@@ -24,6 +24,7 @@ PATH_MARGIN = 1.0  # m beside the ego's lane a person on the crossing is still i
 HARD_BRAKE = 4.5  # m/s^2: braking beyond the car's comfortable maximum (SUMO's `decel`)
 STUCK_TIME = 60.0  # s without moving, with nothing in front, is stuck
 FRONT_FREE = 30.0  # m: nothing in front within this
+OPPOSITE_LANE = -1  # the ego's lane while it passes on the opposite lane
 VIOLATIONS = ("collision", "red_light", "amber_light", "stop_sign", "failure_to_yield",
               "crosswalk", "illegal_overtaking", "hard_braking", "stuck", "not_arrived",
               "user_error")
@@ -69,6 +70,7 @@ class Detectors:
         self._still_since: float | None = None
         self._stuck = False
         self._braking = False
+        self._opposite_end = False  # reported being on the opposite lane at the zone's end
         self._route_index = 0
         self._lane = 0
         self._edge = ""
@@ -90,7 +92,9 @@ class Detectors:
     def step(self, ts: Any, t: float) -> None:
         ego = self.ego
         self.collisions(ts, t)
-        self.odometer = float(ts.vehicle.getDistance(ego))
+        opposite = self.map.opposite(ts, ego)
+        if not opposite:  # SUMO counts the opposite lane's positions (backwards) there
+            self.odometer = float(ts.vehicle.getDistance(ego))
         speed = float(ts.vehicle.getSpeed(ego))
         road = str(ts.vehicle.getRoadID(ego))
         idx = int(ts.vehicle.getRouteIndex(ego))
@@ -118,7 +122,15 @@ class Detectors:
         self._route_index = idx
         self._edge = road
         if not road.startswith(":"):
-            self._lane = int(ts.vehicle.getLaneIndex(ego))
+            self._lane = OPPOSITE_LANE if opposite else int(ts.vehicle.getLaneIndex(ego))
+        if opposite and not self._opposite_end and self.map.zone_remaining(ts, ego) < 1.0:
+            # At the end of the zone on the opposite lane (SUMO does not let it on past a
+            # junction there): not back in time.
+            self._opposite_end = True
+            self._add("illegal_overtaking", t, self.map.route[idx],
+                      "still on the opposite lane where the overtaking zone ends")
+        elif not opposite:
+            self._opposite_end = False
 
     # ---- per element
 
@@ -208,8 +220,10 @@ class Detectors:
         at_line = any(e.route_index == i for e in self.map.elements)
         if nxt < len(self.map.zone) and self.map.zone[nxt] and not at_line:
             return
+        where = "on the opposite lane" if self._lane == OPPOSITE_LANE else \
+            f"in lane {self._lane}"
         self._add("illegal_overtaking", t, self.map.route[i],
-                  f"still in lane {self._lane} where the overtaking zone ends")
+                  f"still {where} where the overtaking zone ends")
 
     def _braking_check(self, ts: Any, t: float) -> None:
         hard = float(ts.vehicle.getAcceleration(self.ego)) < -HARD_BRAKE - 1e-6

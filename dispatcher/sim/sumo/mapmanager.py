@@ -136,9 +136,19 @@ def _vehicle_foe(edge: Any, conn: Any) -> bool:
 
 
 def zone_edges(net: Network, route: list[str]) -> list[bool]:
-    """Per route edge: part of an overtaking zone (a second car lane on the left, so a car
-    may pass and come back within the edge)."""
-    return [len(net.car_lanes(e)) >= 2 for e in route]
+    """Per route edge: part of an overtaking zone — a second car lane on the left, or the
+    opposite lane beside it where the network says passing there is allowed — so a car may
+    pass and come back within the edge."""
+    return [len(net.car_lanes(e)) >= 2 or bool(net.opposite_lane(e)) for e in route]
+
+
+def on_opposite(net: Network, route: list[str], ts: Any, ego: str) -> bool:
+    """The ego is passing on the opposite lane: on the opposite edge of its route edge.
+    SUMO then gives its lane position (and odometer, driving distances) in that edge's
+    direction, not in the ego's."""
+    idx = int(ts.vehicle.getRouteIndex(ego))
+    road = str(ts.vehicle.getRoadID(ego))
+    return 0 <= idx < len(route) and road != route[idx] and net.opposite.get(route[idx]) == road
 
 
 def stamp_of(t: float) -> dict[str, int]:
@@ -182,8 +192,19 @@ class MapManager:
 
     def distance_to(self, ts: Any, ego: str, e: Element) -> float:
         """Along the route from the ego's front to the stop line (negative once past)."""
-        d = float(ts.vehicle.getDrivingDistance(ego, e.edge, e.length))
+        if self.opposite(ts, ego):
+            # SUMO has no driving distance from the opposite lane: from the same place on
+            # the ego's own edge (opposite edges have the same length).
+            edge = self.route[int(ts.vehicle.getRouteIndex(ego))]
+            here = float(ts.lane.getLength(ts.vehicle.getLaneID(ego))
+                         - ts.vehicle.getLanePosition(ego))
+            d = float(ts.simulation.getDistanceRoad(edge, here, e.edge, e.length, True))
+        else:
+            d = float(ts.vehicle.getDrivingDistance(ego, e.edge, e.length))
         return d if d > INVALID else -1.0
+
+    def opposite(self, ts: Any, ego: str) -> bool:
+        return on_opposite(self.net, self.route, ts, ego)
 
     def upcoming(self, ts: Any, ego: str) -> list[tuple[Element, float]]:
         """Not yet passed elements with their distances, nearest first."""
@@ -201,8 +222,10 @@ class MapManager:
         idx = int(ts.vehicle.getRouteIndex(ego))
         if road.startswith(":") or not (0 <= idx < len(self.route)) or not self.zone[idx]:
             return 0.0
-        remaining = float(ts.lane.getLength(ts.vehicle.getLaneID(ego))
-                          - ts.vehicle.getLanePosition(ego))
+        pos = float(ts.vehicle.getLanePosition(ego))
+        # On the opposite lane the ego drives toward that lane's start.
+        remaining = pos if self.opposite(ts, ego) else float(
+            ts.lane.getLength(ts.vehicle.getLaneID(ego))) - pos
         # The zone goes on through a junction with no element into the next zone edge.
         at_line = {e.route_index for e in self.elements}
         j = idx

@@ -25,6 +25,7 @@ LANE_LOOKAHEAD = 300.0  # m: free distance reported when the left lane is empty
 LEFT_REAR_GAP = 2.0  # s of the left lane's follower behind the ego for the lane to be clear
 LEFT_MIN_GAP = 10.0  # m to the left lane's leader and follower at least
 RIGHT_GAP = 10.0  # m ahead of the overtaken car before returning right
+ONCOMING_MEET = 6.0  # s: an oncoming car meeting the ego sooner closes the opposite lane
 SIGNAL = {"r": "red", "u": "red", "y": "amber", "Y": "amber", "g": "green", "G": "green",
           "o": "unknown", "O": "unknown", "s": "red"}
 
@@ -148,6 +149,82 @@ def left_lane(ts: Any, ego: str, net_lanes: list[int]) -> tuple[bool, float]:
     return clear, max(0.0, free)
 
 
+def _own_edge(ts: Any, ego: str, mapman: MapManager) -> tuple[str, float]:
+    """The ego's route edge and its front's position along it, also while it passes on
+    the opposite lane (whose lane positions run the other way)."""
+    edge = mapman.route[int(ts.vehicle.getRouteIndex(ego))]
+    pos = float(ts.vehicle.getLanePosition(ego))
+    if mapman.opposite(ts, ego):
+        pos = float(ts.lane.getLength(ts.vehicle.getLaneID(ego))) - pos
+    return edge, pos
+
+
+def oncoming_lane(ts: Any, ego: str, mapman: MapManager) -> tuple[bool, float]:
+    """(clear to be in it now, free distance ahead in it) for passing on the opposite lane.
+    Each oncoming car on it (or on the road feeding it) counts with the distance the ego
+    covers before they meet, both at their speeds (the ego at the road's limit, at least):
+    the road the pass has. Clear while the nearest meets the ego no sooner than
+    ONCOMING_MEET seconds from now. Computed from the positions, not from SUMO's neighbour
+    calls, whose frame turns round on the opposite lane."""
+    edge, here = _own_edge(ts, ego, mapman)
+    net = mapman.net
+    opp = net.opposite.get(edge, "")
+    if not opp:
+        return False, 0.0
+    length = float(net.sumo.getEdge(edge).getLength())
+    cars: list[tuple[str, float]] = []  # oncoming car, gap front to front (<= 0: beside)
+    back = here - float(ts.vehicle.getLength(ego))
+    for v in ts.edge.getLastStepVehicleIDs(opp):
+        front = length - float(ts.vehicle.getLanePosition(v))  # along the ego's edge
+        if v != ego and front + float(ts.vehicle.getLength(v)) > back:  # not yet past us
+            cars.append((v, front - here))
+    for inc in net.sumo.getEdge(opp).getIncoming():
+        for v in ts.edge.getLastStepVehicleIDs(inc.getID()):
+            cars.append((v, length - here + float(inc.getLength())
+                         - float(ts.vehicle.getLanePosition(v))))
+    v_ego = max(float(ts.vehicle.getSpeed(ego)), mapman.speed_limit(ts, ego))
+    free, meet = LANE_LOOKAHEAD, math.inf
+    for v, gap in cars:
+        closing = v_ego + max(0.0, float(ts.vehicle.getSpeed(v)))
+        if gap <= 0:
+            free, meet = 0.0, 0.0
+        elif closing > 0:
+            free = min(free, gap * v_ego / closing)
+            meet = min(meet, gap / closing)
+    return meet >= ONCOMING_MEET and free >= LEFT_MIN_GAP, max(0.0, free)
+
+
+def right_gap_from_opposite(ts: Any, ego: str, mapman: MapManager, passing: str) -> bool:
+    """Room to come back from the opposite lane: the car being passed is behind, and every
+    car in the ego's own lane is clear of it by the same gaps as `right_gap`."""
+    edge, here = _own_edge(ts, ego, mapman)
+    back = here - float(ts.vehicle.getLength(ego))
+    for v in ts.edge.getLastStepVehicleIDs(edge):
+        front = float(ts.vehicle.getLanePosition(v))
+        if v == passing and front > back:
+            return False
+        if front > here and front - float(ts.vehicle.getLength(v)) - here < RIGHT_GAP:
+            return False
+        need = max(RIGHT_GAP, LEFT_REAR_GAP * float(ts.vehicle.getSpeed(v)))
+        if back - need < front <= here:
+            return False
+    return True
+
+
+def passed_car(ts: Any, ego: str, mapman: MapManager) -> str:
+    """The car being passed: the nearest ahead in the lane to the right (the ego's own
+    lane when it passes on the opposite lane)."""
+    if not mapman.opposite(ts, ego):
+        ahead = sorted(ts.vehicle.getRightLeaders(ego), key=lambda x: x[1])
+        return str(ahead[0][0]) if ahead else ""
+    edge, here = _own_edge(ts, ego, mapman)
+    back = here - float(ts.vehicle.getLength(ego))
+    ahead = sorted((float(ts.vehicle.getLanePosition(v)), str(v))
+                   for v in ts.edge.getLastStepVehicleIDs(edge) if v != ego)
+    ahead = [c for c in ahead if c[0] > back]  # not yet passed: its front beyond our back
+    return ahead[0][1] if ahead else ""
+
+
 def right_gap(ts: Any, ego: str, passing: str) -> bool:
     """Room to return to the right lane: the car being passed (`passing`) is no longer
     ahead in it, and the right lane is clear of its leader and follower."""
@@ -205,17 +282,23 @@ class Monitors:
             elif w.monitor == "left_lane":
                 road = str(ts.vehicle.getRoadID(ego))
                 lanes = [] if road.startswith(":") else self.map.net.car_lanes(road)
-                clear, free = left_lane(ts, ego, lanes)
+                if road.startswith(":"):
+                    clear, free = False, 0.0
+                elif self.map.opposite(ts, ego) or (
+                        len(lanes) == 1 and self.map.net.opposite_lane(road)):
+                    clear, free = oncoming_lane(ts, ego, self.map)
+                else:
+                    clear, free = left_lane(ts, ego, lanes)
                 out.append((T_LEFT, {"header": {"stamp": stamp, "frame_id": "map"},
                                      "clear": clear, "free_distance": free}))
             elif w.monitor == "right_gap":
-                if w.passing is None:  # the car being passed: the nearest ahead on the right
-                    ahead = sorted(ts.vehicle.getRightLeaders(ego), key=lambda x: x[1])
-                    w.passing = str(ahead[0][0]) if ahead else ""
+                if w.passing is None:
+                    w.passing = passed_car(ts, ego, self.map)
+                safe = (right_gap_from_opposite(ts, ego, self.map, w.passing)
+                        if self.map.opposite(ts, ego) else right_gap(ts, ego, w.passing))
                 # The right-lane gap belongs to no regulatory element (element_id 0).
                 out.append((T_MERGE, {"header": {"stamp": stamp, "frame_id": "map"},
-                                      "element_id": 0,
-                                      "safe": right_gap(ts, ego, w.passing)}))
+                                      "element_id": 0, "safe": safe}))
         # getLeader's distance is a minimum look-ahead: farther leaders come back too.
         leader = ts.vehicle.getLeader(ego, FRONT_RANGE)
         if leader and leader[0] and float(leader[1]) <= FRONT_RANGE:

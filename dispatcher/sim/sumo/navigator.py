@@ -34,6 +34,7 @@ HEADWAY = 1.5  # s to the car in front
 STANDSTILL_GAP = 2.5  # m to a stopped car in front
 STOP_MARGIN = 0.3  # m before the line the front bumper aims at
 LANE_CHANGE_TIME = 3.0  # s a commanded lane change takes at most in SUMO
+OPPOSITE_SIDE, OWN_SIDE = -1, -2  # lane targets: onto the opposite lane, back from it
 
 
 @dataclass
@@ -93,7 +94,20 @@ class Navigator:
         road = str(self.ts.vehicle.getRoadID(self.ego))
         lanes = [] if road.startswith(":") else self.map.net.car_lanes(road)
         target = lane + 1 if direction == "left" else lane - 1
-        if direction not in ("left", "right") or target not in lanes:
+        opposite = self.map.opposite(self.ts, self.ego)
+        if direction == "right" and opposite:
+            # Back from the opposite lane: SUMO's relative change, one lane to the right.
+            self.lane_target = (direction, OWN_SIDE)
+            self.ts.vehicle.changeLaneRelative(self.ego, -1, LANE_CHANGE_TIME)
+            return
+        if direction == "left" and not opposite and lanes and lane == lanes[-1] \
+                and self.map.net.opposite_lane(road):
+            # Onto the opposite lane where the network allows passing there (SUMO:
+            # opposite-direction driving, the lane left of the leftmost one).
+            self.lane_target = (direction, OPPOSITE_SIDE)
+            self.ts.vehicle.changeLaneRelative(self.ego, 1, LANE_CHANGE_TIME)
+            return
+        if direction not in ("left", "right") or target not in lanes or opposite:
             return  # no such lane here: the command cannot be carried out
         self.lane_target = (direction, target)
         self.ts.vehicle.changeLane(self.ego, target, LANE_CHANGE_TIME)
@@ -145,7 +159,13 @@ class Navigator:
         self.ts.vehicle.setSpeed(self.ego, self.desired_speed(dt))
         if self.lane_target is not None:
             direction, target = self.lane_target
-            if int(self.ts.vehicle.getLaneIndex(self.ego)) == target:
+            if target in (OPPOSITE_SIDE, OWN_SIDE):
+                road = str(self.ts.vehicle.getRoadID(self.ego))
+                done = not road.startswith(":") and self.map.opposite(self.ts, self.ego) == (
+                    target == OPPOSITE_SIDE)
+            else:
+                done = int(self.ts.vehicle.getLaneIndex(self.ego)) == target
+            if done:
                 self.lane_target = None
                 out.append(("/local_nav/lane_switched", {"data": direction}))
         return out

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import functools
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,10 @@ class Network:
     crossing_node: dict[str, str]  # crossing edge id -> its junction
     roundabout_nodes: frozenset[str]
     roundabout_edges: frozenset[str]
+    # edge id -> the edge in the opposite direction beside it, where the network says its
+    # leftmost car lane has that neighbour (netconvert --opposites.guess, or <neigh> in the
+    # edge sources): where a car may pass on the opposite lane.
+    opposite: dict[str, str] = field(default_factory=dict)
 
     def route(self, start: str, dest: str) -> list[str]:
         """The fastest car route as edge ids (empty: unreachable)."""
@@ -39,6 +43,11 @@ class Network:
     def crossings_over(self, edge: str, node: str) -> list[str]:
         return sorted(c for c, crossed in self.crossings.items()
                       if edge in crossed and self.crossing_node[c] == node)
+
+    def opposite_lane(self, edge: str) -> str:
+        """The lane of the opposite edge beside `edge`'s leftmost car lane ("" for none)."""
+        other = self.opposite.get(edge)
+        return f"{other}_{self.car_lanes(other)[-1]}" if other and self.car_lanes(other) else ""
 
     def car_lanes(self, edge: str) -> list[int]:
         """Indices of the lanes of `edge` a car may use, right to left."""
@@ -76,4 +85,12 @@ def read_network(path: Path) -> Network:
     for r in net.getRoundabouts():
         r_nodes |= set(r.getNodes())
         r_edges |= set(r.getEdges())
-    return Network(path, net, crossings, nodes, frozenset(r_nodes), frozenset(r_edges))
+    opposite: dict[str, str] = {}
+    for edge in net.getEdges():
+        lanes = [ln for ln in edge.getLanes() if ln.allows(CAR)]
+        neigh = lanes[-1].getNeigh() if lanes else None
+        if neigh:  # sumolib 1.28 keeps the neighbour's lane id
+            lane = net.getLane(neigh) if isinstance(neigh, str) else neigh
+            opposite[edge.getID()] = lane.getEdge().getID()
+    return Network(path, net, crossings, nodes, frozenset(r_nodes), frozenset(r_edges),
+                   opposite)
