@@ -1,5 +1,6 @@
-"""QoS per binding on the wire: a sensor-data event hears a best-effort publisher, a reliable
-event reports the one it can never hear (log, /rulelang/dropped, the snapshot's counters)."""
+"""QoS and types per binding on the wire: a sensor-data event hears a best-effort publisher, a
+reliable event reports the one it can never hear, and a publisher of another type on a bound
+topic is reported (log, /rulelang/dropped, the snapshot's counters)."""
 
 from __future__ import annotations
 
@@ -33,6 +34,7 @@ def crosswalk(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) 
     except BaseException:
         disp.stop()  # a dispatcher left running would take the next module's requests
         raise
+    disp.log_dir = work / "log"
     yield disp
     disp.stop()
 
@@ -87,3 +89,55 @@ def test_a_reliable_event_reports_a_best_effort_publisher_as_incompatible_qos(
         return int(stats[-1].get("qos_incompatible", 0)) if stats else 0
 
     assert probe.spin_until(lambda: counted() >= 1, 30), snapshots.items[-1:]
+
+
+# A module of another process that publishes the wrong type on a topic the bundle binds
+# (the crosswalk hears /event_monitor/pedestrian as std_msgs/Bool).
+WRONG_TYPE_MODULE = """
+import time, rclpy
+from rclpy.node import Node
+from std_msgs.msg import String
+rclpy.init()
+node = Node("wrong_type_module")
+pub = node.create_publisher(String, "/event_monitor/pedestrian", 10)
+while True:
+    pub.publish(String(data="pedestrian!"))
+    rclpy.spin_once(node, timeout_sec=0.2)
+"""
+
+
+@pytest.mark.ros
+def test_a_publisher_of_another_type_on_a_bound_topic_is_reported(crosswalk, probe, inbox,
+                                                                  tmp_path):
+    import sys
+
+    from conftest import Proc
+    from dispatcher.log.mcaplog import Decoder, read_log
+
+    dropped = inbox("/rulelang/dropped", M + "Dropped")
+    snapshots = inbox("/rulelang/snapshot", M + "Snapshot")
+    d0 = dropped.mark()
+    module = Proc("wrong_type", [sys.executable, "-c", WRONG_TYPE_MODULE], tmp_path)
+    try:
+        report = dropped.wait(lambda m: m["topic"] == "/event_monitor/pedestrian"
+                              and "incompatible type" in m["reason"], 30, d0)
+        assert report is not None, (dropped.items[d0:], module.err)
+        assert "/wrong_type_module publishes std_msgs/msg/String" in report["reason"]
+        assert "std_msgs/msg/Bool" in report["reason"]
+
+        def counted() -> int:
+            stats = [json.loads(m["stats_json"]) for m in snapshots.items if m["stats_json"]]
+            return int(stats[-1].get("type_incompatible", 0)) if stats else 0
+
+        assert probe.spin_until(lambda: counted() >= 1, 30), snapshots.items[-1:]
+        # Once per endpoint: the next periodic looks at the graph do not repeat it.
+        probe.spin_until(lambda: False, 2.5)
+        assert [m["reason"] for m in dropped.items[d0:]
+                if "incompatible type" in m["reason"]] == [report["reason"]]
+    finally:
+        module.stop()
+    assert "incompatible type" in crosswalk.err  # the dispatcher's log on stderr
+    contents = read_log(crosswalk.log_dir)  # and in its MCAP log
+    dec = Decoder(contents.schemas)
+    assert any("incompatible type" in dec.decode(r.type, r.data)["reason"]
+               for r in contents.on("/rulelang/dropped"))

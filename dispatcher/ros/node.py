@@ -46,7 +46,8 @@ Topics (car topics as the bundle binds them: relative names resolve in the node'
                change at most 10 Hz, and every snapshot_period; transient-local for late
                joiners), rulelang/reload_result (ReloadResult), rulelang/dropped (Dropped:
                malformed messages, impossible values (NaN, infinities, outside a `valid`
-               range), unknown nets, bad requests, incompatible QoS);
+               range), unknown nets, bad requests, incompatible QoS, endpoints of another
+               type on a bound topic — the ROS graph, every TYPE_CHECK_PERIOD);
                rulelang/heartbeat (std_msgs/Header, every heartbeat_period from the
                executor thread; frame_id: the state); /diagnostics
                (diagnostic_msgs/DiagnosticArray: bundle, drops, running nets, log health,
@@ -138,6 +139,7 @@ from dispatcher.log.replay import ReplayResult, record_effect, record_status
 from dispatcher.ros import convert
 from dispatcher.ros import diagnostics as ros_diag
 from dispatcher.ros import env as ros_env
+from dispatcher.ros import graph as ros_graph
 from dispatcher.ros import params as ros_params
 from dispatcher.ros import qos as ros_qos
 from dispatcher.ros.lifecycle import ManagedDispatcher
@@ -152,6 +154,7 @@ MAX_PENDING_RELOADS = 4  # reload requests waiting for the worker; more are refu
 LIFECYCLE_PRIORITY = 2**31 - 1  # above any request: a deactivation kills every instance
 SAFE_ACK_TIMEOUT = 0.5  # s a deactivation waits for reliable subscribers to get the command
 SPIN_TIMEOUT = 0.25  # s: the executor wakes this often, so a signal is handled promptly
+TYPE_CHECK_PERIOD = 1.0  # s (steady) between looks at the ROS graph for endpoints of another type
 
 
 # No QoS-event handlers on the dispatcher's own topics (rclpy's default adds one waitable per
@@ -216,6 +219,8 @@ class Dispatcher:
         # Relative car topics of every bundle loaded (instances may outlive a reload).
         self._relative = set(self.bundle.bundle.relative)
         self.qos_incompatible: dict[str, int] = {}  # topic -> incompatible-QoS reports
+        self.type_incompatible: dict[str, int] = {}  # topic -> endpoints of another type
+        self._types = ros_graph.TypeWatch()
         self._deadline_timer: Any = None
         self._deadline: float | None = None
         self.log: LogWriter | None = None
@@ -288,6 +293,8 @@ class Dispatcher:
         # firings is one snapshot, and the reaction path never waits for one).
         self._entities.append(("timer", node.create_timer(
             1.0 / SNAPSHOT_RATE, self._changed_snapshot, clock=self._steady)))
+        self._entities.append(("timer", node.create_timer(
+            TYPE_CHECK_PERIOD, self._check_types, clock=self._steady)))
         self.active = True
         self._tick()
         self._log_lifecycle("activate")
@@ -988,9 +995,24 @@ class Dispatcher:
         self._drop(topic, text)
         self._snapshot_due = True
 
+    def _check_types(self) -> None:
+        """Endpoints of another type on a bound topic (the ROS graph; DDS never matches
+        them and this rmw sends no event for it): reported like a drop, counted for the
+        snapshot, once per endpoint."""
+        bound = [(t, self._endpoint_name(t), s.type, "publisher") for t, s in self._subs.items()]
+        bound += [(t, self._endpoint_name(t), ty, "subscriber")
+                  for t, (ty, _) in self._pubs.items()]
+        for foreign in self._types.check(self.node, bound):
+            self._tick()
+            self.type_incompatible[foreign.topic] = self.type_incompatible.get(
+                foreign.topic, 0) + 1
+            self._drop(foreign.topic, foreign.reason())
+            self._snapshot_due = True
+
     def _publish_snapshot(self) -> None:
         stats = dict(self.engine.stats)
         stats["qos_incompatible"] = sum(self.qos_incompatible.values())
+        stats["type_incompatible"] = sum(self.type_incompatible.values())
         if self.gate.dev:  # loud: every monitor sees it
             stats["insecure_dev_mode"] = 1
         if self.heartbeat_state == SAFE_STATE:  # the latched snapshot tells a late joiner too
