@@ -91,6 +91,56 @@ def test_a_reliable_event_reports_a_best_effort_publisher_as_incompatible_qos(
     assert probe.spin_until(lambda: counted() >= 1, 30), snapshots.items[-1:]
 
 
+# A sensor that outruns the dispatcher: large best-effort poses (a 60 kB frame id), as fast as
+# it can, once the dispatcher's subscription is in the graph.
+FLOOD = """
+import sys, time, rclpy
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from geometry_msgs.msg import PoseStamped
+rclpy.init()
+node = Node("flooding_sensor")
+pub = node.create_publisher(PoseStamped, "/localization/pose", qos_profile_sensor_data)
+while not node.get_subscriptions_info_by_topic("/localization/pose"):
+    rclpy.spin_once(node, timeout_sec=0.1)
+time.sleep(1.0)
+msg = PoseStamped()
+msg.header.frame_id = "x" * 60000
+msg.pose.position.x = -1000.0  # far from every element: no net reacts
+for _ in range(int(sys.argv[1])):
+    pub.publish(msg)
+print("flooded", flush=True)
+time.sleep(600)
+"""
+
+
+@pytest.mark.ros
+def test_messages_dds_lost_in_a_flood_are_counted_and_reported(crosswalk, probe, inbox,
+                                                                tmp_path):
+    import sys
+
+    from conftest import Proc
+
+    dropped = inbox("/rulelang/dropped", M + "Dropped")
+    snapshots = inbox("/rulelang/snapshot", M + "Snapshot")
+    d0 = dropped.mark()
+    flood = Proc("flood", [sys.executable, "-c", FLOOD, "3000"], tmp_path)
+    try:
+        report = dropped.wait(lambda m: m["topic"] == "/localization/pose"
+                              and "DDS lost" in m["reason"], 60, d0)
+        assert report is not None, (dropped.items[d0:], flood.err, flood.out)
+
+        def lost() -> int:
+            stats = [json.loads(m["stats_json"]) for m in snapshots.items if m["stats_json"]]
+            return int(stats[-1].get("dds_lost", 0)) if stats else 0
+
+        assert probe.spin_until(lambda: lost() >= 1, 30), snapshots.items[-1:]
+        assert lost() <= 3000
+    finally:
+        flood.stop()
+    assert "DDS lost" in crosswalk.err
+
+
 # A module of another process that publishes the wrong type on a topic the bundle binds
 # (the crosswalk hears /event_monitor/pedestrian as std_msgs/Bool).
 WRONG_TYPE_MODULE = """
@@ -112,6 +162,7 @@ def test_a_publisher_of_another_type_on_a_bound_topic_is_reported(crosswalk, pro
     import sys
 
     from conftest import Proc
+
     from dispatcher.log.mcaplog import Decoder, read_log
 
     dropped = inbox("/rulelang/dropped", M + "Dropped")

@@ -47,7 +47,7 @@ Topics (car topics as the bundle binds them: relative names resolve in the node'
                joiners), rulelang/reload_result (ReloadResult), rulelang/dropped (Dropped:
                malformed messages, impossible values (NaN, infinities, outside a `valid`
                range), unknown nets, bad requests, incompatible QoS, endpoints of another
-               type on a bound topic — the ROS graph, every TYPE_CHECK_PERIOD);
+               type on a bound topic — the ROS graph —, messages DDS lost; every WIRE_CHECK_PERIOD);
                rulelang/heartbeat (std_msgs/Header, every heartbeat_period from the
                executor thread; frame_id: the state); /diagnostics
                (diagnostic_msgs/DiagnosticArray: bundle, drops, running nets, log health,
@@ -154,13 +154,13 @@ MAX_PENDING_RELOADS = 4  # reload requests waiting for the worker; more are refu
 LIFECYCLE_PRIORITY = 2**31 - 1  # above any request: a deactivation kills every instance
 SAFE_ACK_TIMEOUT = 0.5  # s a deactivation waits for reliable subscribers to get the command
 SPIN_TIMEOUT = 0.25  # s: the executor wakes this often, so a signal is handled promptly
-TYPE_CHECK_PERIOD = 1.0  # s (steady) between looks at the ROS graph for endpoints of another type
+WIRE_CHECK_PERIOD = 1.0  # s (steady) between looks at the QoS events and the ROS graph
 
 
-# No QoS-event handlers on the dispatcher's own topics (rclpy's default adds one waitable per
-# endpoint to every executor wait, which costs more than the rest of a reaction); the car's
-# topics get the incompatible-QoS handler alone (dispatcher/ros/qos.py), because a mismatch
-# there silently stops a net.
+# No QoS-event callbacks at all (rclpy's default adds one waitable per endpoint to every
+# executor wait, which costs more than the rest of a reaction); the car's endpoints have their
+# incompatible-QoS and message-lost events polled instead (dispatcher/ros/qos.PolledEvents),
+# because a mismatch or a loss there silently starves a net.
 PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 
@@ -220,7 +220,9 @@ class Dispatcher:
         self._relative = set(self.bundle.bundle.relative)
         self.qos_incompatible: dict[str, int] = {}  # topic -> incompatible-QoS reports
         self.type_incompatible: dict[str, int] = {}  # topic -> endpoints of another type
+        self.dds_lost: dict[str, int] = {}  # topic -> messages DDS reported lost
         self._types = ros_graph.TypeWatch()
+        self._wire = ros_qos.PolledEvents()
         self._deadline_timer: Any = None
         self._deadline: float | None = None
         self.log: LogWriter | None = None
@@ -294,7 +296,7 @@ class Dispatcher:
         self._entities.append(("timer", node.create_timer(
             1.0 / SNAPSHOT_RATE, self._changed_snapshot, clock=self._steady)))
         self._entities.append(("timer", node.create_timer(
-            TYPE_CHECK_PERIOD, self._check_types, clock=self._steady)))
+            WIRE_CHECK_PERIOD, self._check_wire, clock=self._steady)))
         self.active = True
         self._tick()
         self._log_lifecycle("activate")
@@ -383,6 +385,7 @@ class Dispatcher:
         """Cleanup: every endpoint and timer this object made (the node lives on)."""
         if self.active:
             self.deactivate()
+        self._wire.forget_all()
         for _, pub in self._pubs.values():
             self.node.destroy_publisher(pub)
         for pub in self._own.values():
@@ -458,7 +461,8 @@ class Dispatcher:
         pub = self.node.create_publisher(
             convert.message_class(type_), self._endpoint_name(topic),
             ros_qos.profile(self._command_qos.get(topic)),
-            event_callbacks=ros_qos.publisher_events(partial(self._on_incompatible, topic)))
+            event_callbacks=PUB_EVENTS)
+        self._wire.watch(topic, ros_qos.PUBLISHER, pub)
         self._pubs[topic] = (type_, pub)
         return pub
 
@@ -930,7 +934,8 @@ class Dispatcher:
         handle = self.node.create_subscription(
             cls, self._endpoint_name(topic), partial(self._on_raw, topic, type_, self._on_input),
             ros_qos.profile(self._event_qos.get(topic)), raw=True,
-            event_callbacks=ros_qos.subscription_events(partial(self._on_incompatible, topic)))
+            event_callbacks=SUB_EVENTS)
+        self._wire.watch(topic, ros_qos.SUBSCRIBER, handle)
         self._subs[topic] = _Sub(type_, handle)
         if self.log is not None:
             try:
@@ -941,6 +946,7 @@ class Dispatcher:
     def _unsubscribe(self, topic: str) -> None:
         sub = self._subs.pop(topic, None)
         if sub is not None:
+            self._wire.forget(topic, ros_qos.SUBSCRIBER)
             self.node.destroy_subscription(sub.handle)
 
     # ------------------------------------------------------------------ output helpers
@@ -987,18 +993,17 @@ class Dispatcher:
         self._publish_own(T_DROPPED, {"stamp": records.time_fields(self._t_ns / 1e9),
                                       "topic": topic, "reason": reason})
 
-    def _on_incompatible(self, topic: str, text: str) -> None:
-        """A QoS event: the endpoint of `topic` and a peer can never talk. Counted for the
-        snapshot, and reported like a drop (stderr, log, /rulelang/dropped)."""
-        self._tick()
-        self.qos_incompatible[topic] = self.qos_incompatible.get(topic, 0) + 1
-        self._drop(topic, text)
-        self._snapshot_due = True
-
-    def _check_types(self) -> None:
-        """Endpoints of another type on a bound topic (the ROS graph; DDS never matches
-        them and this rmw sends no event for it): reported like a drop, counted for the
-        snapshot, once per endpoint."""
+    def _check_wire(self) -> None:
+        """What DDS never delivers, reported like a drop (stderr, log, /rulelang/dropped)
+        and counted for the snapshot: incompatible QoS and messages DDS lost (the polled
+        events), endpoints of another type on a bound topic (the ROS graph: DDS never
+        matches them and this rmw sends no event for it; once per endpoint)."""
+        for event in self._wire.poll():
+            self._tick()
+            counter = self.qos_incompatible if event.kind == ros_qos.QOS else self.dds_lost
+            counter[event.topic] = counter.get(event.topic, 0) + event.count
+            self._drop(event.topic, event.text)
+            self._snapshot_due = True
         bound = [(t, self._endpoint_name(t), s.type, "publisher") for t, s in self._subs.items()]
         bound += [(t, self._endpoint_name(t), ty, "subscriber")
                   for t, (ty, _) in self._pubs.items()]
@@ -1013,6 +1018,7 @@ class Dispatcher:
         stats = dict(self.engine.stats)
         stats["qos_incompatible"] = sum(self.qos_incompatible.values())
         stats["type_incompatible"] = sum(self.type_incompatible.values())
+        stats["dds_lost"] = sum(self.dds_lost.values())
         if self.gate.dev:  # loud: every monitor sees it
             stats["insecure_dev_mode"] = 1
         if self.heartbeat_state == SAFE_STATE:  # the latched snapshot tells a late joiner too
