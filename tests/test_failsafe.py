@@ -126,8 +126,9 @@ def test_a_sigkilled_dispatcher_resumes_to_the_same_marking_with_its_timers_at_t
     params = tmp_path / "params.yaml"
     params.write_text("crosswalk: {confirm_timeout: 6.0}\n")
     logs = tmp_path / "logs"
+    # No periodic refresh of its metadata.yaml (snapshot_period): it is stale at the kill.
     first = start_dispatcher(tmp_path, NETS, logs / "a", name="first", start="none",
-                             params=params)
+                             params=params, snapshot_period=600.0)
     try:
         run = probe.publisher("/rulelang/run", M + "RunRequest")
         # This dispatcher's own subscription, not a match left from an earlier test's one.
@@ -142,9 +143,16 @@ def test_a_sigkilled_dispatcher_resumes_to_the_same_marking_with_its_timers_at_t
                                and m["marking"] == ["watch_for_pedestrians"], 30, s0)
         assert watching is not None, first.err
         armed = watching["stamp"]["sec"] + watching["stamp"]["nanosec"] / 1e9
+        # Inputs that change no state (another element passed): logged, but no snapshot
+        # refreshes the metadata after them.
+        passed = probe.publisher("/map_manager/element_passed", M + "RegulatoryElement")
+        assert probe.wait_matched("/map_manager/element_passed", 30)
+        for _ in range(3):
+            passed({"kind": "stop", "id": 999, "distance": 0.0})
         probe.spin_until(lambda: False, 1.0)
     finally:
         first.kill9()
+    assert _metadata_counts(logs / "a") != _mcap_counts(logs / "a")  # stale after the kill
     s1, n1 = status.mark(), snapshots.mark()
     second = start_dispatcher(tmp_path, NETS, logs / "b", name="second", start="none",
                               params=params)
@@ -179,6 +187,26 @@ def test_a_sigkilled_dispatcher_resumes_to_the_same_marking_with_its_timers_at_t
     assert [(d["net"], d["instance"]) for d in told] == [("crosswalk", watching["instance"])]
     again = replay(logs / "b")
     assert again.same, again.mismatches
+    # The dead dispatcher's metadata.yaml is current: the second one rewrote it from the MCAP.
+    assert _metadata_counts(logs / "a") == _mcap_counts(logs / "a")
+
+
+def _metadata_counts(bag: Path) -> dict[str, int]:
+    import yaml
+
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in info["topics_with_message_count"] if t["message_count"]}
+    assert info["message_count"] == sum(counts.values())
+    return counts
+
+
+def _mcap_counts(bag: Path) -> dict[str, int]:
+    from collections import Counter
+
+    from dispatcher.log.mcaplog import read_log
+
+    return dict(Counter(r.topic for r in read_log(bag).records))
 
 
 @pytest.mark.ros

@@ -170,6 +170,38 @@ def test_a_writer_killed_with_sigkill_leaves_every_acknowledged_record_readable(
     assert values == list(range(len(values)))
 
 
+def test_the_metadata_of_a_sigkilled_writer_is_made_current_from_its_mcap(tmp_path, msgdefs):
+    import yaml
+
+    from dispatcher.log.mcaplog import regenerate_metadata
+
+    bag = tmp_path / "killed"
+    child = subprocess.Popen([sys.executable, "-c", WRITER_CHILD, str(bag)],
+                             stdout=subprocess.PIPE, text=True, cwd=Path(__file__).parent.parent)
+    assert child.stdout is not None
+    try:
+        for line in child.stdout:
+            if int(line) >= 500:  # 500 records acknowledged
+                break
+    finally:
+        os.kill(child.pid, signal.SIGKILL)
+        child.wait()
+
+    def counted() -> int:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())
+        return int(info["rosbag2_bagfile_information"]["message_count"])
+
+    records = read_log(bag).records
+    assert counted() < len(records)  # stale: written when the topic was added
+    meta = regenerate_metadata(bag)["rosbag2_bagfile_information"]
+    assert counted() == meta["message_count"] == len(records)
+    assert meta["duration"]["nanoseconds"] == records[-1].log_time_ns - records[0].log_time_ns
+    # A closed log: the same metadata as its writer wrote.
+    write_sample(tmp_path / "closed", msgdefs, n=30)
+    written = yaml.safe_load((tmp_path / "closed" / "metadata.yaml").read_text())
+    assert regenerate_metadata(tmp_path / "closed") == written
+
+
 def _open_with_standard_readers(bag: Path) -> tuple[int, int]:
     """Messages mcap's indexed reader and rosbags' reader find in a bag folder."""
     from mcap.reader import make_reader

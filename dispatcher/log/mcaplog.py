@@ -7,8 +7,10 @@ made by the rosbags typestore, which also learns the project's own .msg files).
 
 Crash safety: the writer is *unchunked* and flushes after every record, so a SIGKILL loses at
 most the record being written (a chunked writer loses the open chunk; ROS2_NOTES has the
-measurement). `metadata.yaml` is rewritten when a topic is added and on close; after a crash its
-counts are stale, which `ros2 bag reindex` repairs and our reader ignores (it reads the MCAP).
+measurement). `metadata.yaml` is rewritten when a topic is added, periodically (the node) and
+on close; after a crash its counts are up to one period stale until `regenerate_metadata`
+rewrites it from the MCAP (the next dispatcher does at start-up; `ros2 bag reindex` would too),
+and our reader ignores it (it reads the MCAP).
 Reading tolerates a cut file: the stream reader stops at the cut (`EndOfFile`) and reports
 `truncated` instead of failing.
 
@@ -304,13 +306,39 @@ class LogWriter:
             self._write_metadata()
 
     def _write_metadata(self) -> None:
-        # Written beside the MCAP via a temp file + rename, so it is never half-written.
-        tmp = self.dir / ".metadata.yaml.tmp"
-        try:
-            tmp.write_text(yaml.safe_dump(self.metadata(), sort_keys=False), encoding="utf-8")
-            os.replace(tmp, self.dir / "metadata.yaml")
-        except OSError:
-            pass  # the MCAP is the log; the metadata is a convenience for ros2 bag
+        _write_metadata_file(self.dir, self.metadata())
+
+
+# libyaml's dumper where PyYAML has it: the metadata of a dispatcher's ~40 topics takes ~30 ms
+# with the pure-Python one and ~5 ms with it, on the executor thread (measured on this machine).
+_DUMPER: Any = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
+def _write_metadata_file(bag_dir: Path, meta: dict[str, Any]) -> None:
+    # Written beside the MCAP via a temp file + rename, so it is never half-written.
+    tmp = bag_dir / ".metadata.yaml.tmp"
+    try:
+        tmp.write_text(yaml.dump(meta, Dumper=_DUMPER, sort_keys=False), encoding="utf-8")
+        os.replace(tmp, bag_dir / "metadata.yaml")
+    except OSError:
+        pass  # the MCAP is the log; the metadata is a convenience for ros2 bag
+
+
+def regenerate_metadata(bag_dir: str | Path) -> dict[str, Any]:
+    """Rewrite the metadata.yaml of a log from its MCAP: every record the file holds, per
+    topic (a crashed writer's is up to one refresh stale; the dispatcher that finds such a
+    log beside its own calls this). Returns the metadata; raises LogError without a log."""
+    d = Path(bag_dir)
+    contents = read_log(d)
+    defs = MsgDefs()
+    topics = {t: _Topic(0, ty, qos=contents.qos.get(t, _QOS), type_hash=defs.type_hash(ty))
+              for t, ty in contents.topics.items()}
+    for r in contents.records:
+        topics[r.topic].count += 1
+    times = [r.log_time_ns for r in contents.records]
+    meta = _bag_metadata(bag_file(d).name, topics, min(times, default=0), max(times, default=0))
+    _write_metadata_file(d, meta)
+    return meta
 
 
 def _bag_metadata(name: str, topics: dict[str, _Topic], start: int, last: int) -> dict[str, Any]:

@@ -118,7 +118,14 @@ from dispatcher.engine.heartbeat import (
     T_HEARTBEAT,
 )
 from dispatcher.engine.heartbeat import RESUMED as HB_RESUMED
-from dispatcher.log.mcaplog import LogError, LogWriter, bag_file, in_use, was_finished
+from dispatcher.log.mcaplog import (
+    LogError,
+    LogWriter,
+    bag_file,
+    in_use,
+    regenerate_metadata,
+    was_finished,
+)
 from dispatcher.log.protocol import (
     LIFECYCLE_OWNER,
     T_CONFIG,
@@ -746,6 +753,10 @@ class Dispatcher:
         if was_finished(newest):
             return ""
         self.log_.warning(f"restarting after a crash: the previous log {newest} was not closed")
+        try:  # its metadata.yaml was as stale as its last refresh: current from the MCAP now
+            regenerate_metadata(newest)
+        except LogError as exc:
+            self.log_.warning(f"cannot bring {newest}/metadata.yaml up to date: {exc}")
         return str(newest)
 
     def _restore_replay_guard(self) -> list[str]:
