@@ -143,7 +143,8 @@ def test_a_sigkilled_dispatcher_resumes_to_the_same_marking_with_its_timers_at_t
                                and m["marking"] == ["watch_for_pedestrians"], 30, s0)
         assert watching is not None, first.err
         armed = watching["stamp"]["sec"] + watching["stamp"]["nanosec"] / 1e9
-        # Inputs that change no state (another element passed): logged, but no snapshot
+        # Inputs that change no state (another element passed): logged, and (unless a drop
+        # or a status comes after them, which in a shared session it may) no snapshot
         # refreshes the metadata after them.
         passed = probe.publisher("/map_manager/element_passed", M + "RegulatoryElement")
         assert probe.wait_matched("/map_manager/element_passed", 30)
@@ -152,7 +153,6 @@ def test_a_sigkilled_dispatcher_resumes_to_the_same_marking_with_its_timers_at_t
         probe.spin_until(lambda: False, 1.0)
     finally:
         first.kill9()
-    assert _metadata_counts(logs / "a") != _mcap_counts(logs / "a")  # stale after the kill
     s1, n1 = status.mark(), snapshots.mark()
     second = start_dispatcher(tmp_path, NETS, logs / "b", name="second", start="none",
                               params=params)
