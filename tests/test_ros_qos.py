@@ -142,7 +142,7 @@ def test_messages_dds_lost_in_a_flood_are_counted_and_reported(crosswalk, probe,
 
 
 # A module of another process that publishes the wrong type on a topic the bundle binds
-# (the crosswalk hears /event_monitor/pedestrian as std_msgs/Bool).
+# (the crosswalk hears /event_monitor/pedestrian as rulelang_msgs/PedestrianReading).
 WRONG_TYPE_MODULE = """
 import time, rclpy
 from rclpy.node import Node
@@ -174,7 +174,7 @@ def test_a_publisher_of_another_type_on_a_bound_topic_is_reported(crosswalk, pro
                               and "incompatible type" in m["reason"], 30, d0)
         assert report is not None, (dropped.items[d0:], module.err)
         assert "/wrong_type_module publishes std_msgs/msg/String" in report["reason"]
-        assert "std_msgs/msg/Bool" in report["reason"]
+        assert "rulelang_msgs/msg/PedestrianReading" in report["reason"]
 
         def counted() -> int:
             stats = [json.loads(m["stats_json"]) for m in snapshots.items if m["stats_json"]]
