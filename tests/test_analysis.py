@@ -231,13 +231,19 @@ def test_a_timeout_of_a_timer_nobody_starts_cannot_fire() -> None:
     assert ss.num_states == 1 and ss.enabled(0) == []
 
 
+@pytest.mark.parametrize("packed", [True, False])
 @pytest.mark.parametrize("seed", range(12))
-def test_the_numpy_explorer_finds_the_same_states_in_the_same_order(seed: int) -> None:
+def test_the_numpy_explorer_finds_the_same_states_in_the_same_order(
+        seed: int, packed: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     """fastspace (layers on arrays) against the one-state-at-a-time explorer: same numbering,
     parents, edges, unsafe firings, enabled transitions, deadlocks and backward reachability;
     also when the limit cuts it."""
     import numpy as np
 
+    from rulelang.analysis import fastspace
+
+    if not packed:  # the path of nets whose markings and keys do not fit in one uint64
+        monkeypatch.setattr(fastspace, "PACK_BITS", 0)
     nets = [block_net(random.Random(seed), size=3 + seed % 3)]
     if seed == 0:  # the hand-written fixtures too: a second token, a deadlock, a loop
         nets += [n for p in sorted(NETS.glob("*.pnml")) for n in read_pnml(p.read_bytes())]

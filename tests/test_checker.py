@@ -368,16 +368,15 @@ def test_an_overlap_comes_with_a_witness_assignment() -> None:
 
 
 def test_declared_parameter_ranges_narrow_what_the_solver_considers() -> None:
-    ranged = Context(**{**ctx(limit=10.0).__dict__,
-                        "param_ranges": (Binary("<=", LIMIT, Const(15.0)),)})
+    ranged = dataclasses.replace(ctx(limit=10.0), param_ranges=(Binary("<=", LIMIT,
+                                                                      Const(15.0)),))
     assert not may_both_hold([Cond(Binary("<", X, LIMIT), "e"),
                               Cond(Binary(">", X, Const(20.0)), "e")], ranged)
 
 
 def test_declared_field_ranges_narrow_what_the_solver_considers() -> None:
     dist = Ref("event", "e", ("distance",))
-    ranged = Context(**{**ctx().__dict__,
-                        "field_ranges": {"e": (Binary(">=", dist, Const(0.0)),)}})
+    ranged = dataclasses.replace(ctx(), field_ranges={"e": (Binary(">=", dist, Const(0.0)),)})
     guard = [Cond(Binary("<", dist, Const(-1.0)), "e")]
     assert may_both_hold(guard, ctx()) and not may_both_hold(guard, ranged)
 

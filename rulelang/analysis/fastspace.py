@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from rulelang.analysis.statespace import StateSpace
 
 MAX_PLACES = 63  # a marking is one uint64 (the top bit kept free for the complement)
+PACK_BITS = 64  # (successor, key) pairs are sorted packed when they fit in this many bits
 _ALL = 2 ** 64 - 1
 
 
@@ -54,25 +55,40 @@ def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
     frontier, f_ids = marks[0], np.array([0], dtype=np.int64)
     n = 1
     edges = 0
+    stuck: list[np.ndarray] = []
     enabled = 0
     unsafe_mask = 0
     while len(frontier):
         live = (frontier & end) == 0  # END reached: the instance ends there
         F, Fid = frontier[live], f_ids[live]
+        # The frontier's states are numbered base..base+len-1 (one BFS layer): a key
+        # (source - base, transition) fits in `kb` bits, and where the marking's bits and
+        # those fit in 64, (successor, key) pairs sort as one packed uint64 (numpy's sort,
+        # several times quicker than an argsort and its gathers).
+        base = int(f_ids.min()) if len(f_ids) else 0
+        kb = (len(frontier) * n_t).bit_length()
+        packed = len(ss.place_ids) + kb <= PACK_BITS
         keys, succs = [], []
         doubled: list[tuple[int, int, int]] = []
+        fires = np.zeros(len(F), dtype=bool)
         for t, pre, post, notpre in firable:
             idx = np.flatnonzero((F & pre) == pre)
             if not len(idx):
                 continue
+            fires[idx] = True
             enabled |= 1 << t
             rest = F[idx] & notpre
             dbl = rest & post
             if dbl.any():
                 for k in np.flatnonzero(dbl != 0):
                     doubled.append((int(Fid[idx[k]]), t, int(dbl[k])))
-            keys.append(Fid[idx] * n_t + t)
-            succs.append(rest | post)
+            local = (Fid[idx] - base) * n_t + t
+            if packed:
+                succs.append(((rest | post) << u64(kb)) | local.astype(u64))
+            else:
+                keys.append(local)
+                succs.append(rest | post)
+        stuck.append(Fid[~fires])  # no firing, END not marked: a deadlock
         for state, t, bits in sorted(doubled):  # the first per place, in BFS order
             new = bits & ~unsafe_mask
             for i in range(new.bit_length()):
@@ -81,15 +97,26 @@ def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
             unsafe_mask |= new
         if not succs:
             break
-        succ = np.concatenate(succs)
-        key = np.concatenate(keys)
-        del succs, keys
-        order = np.argsort(succ)
-        succ, key = succ[order], key[order]
-        del order
-        starts = np.flatnonzero(np.concatenate(([True], succ[1:] != succ[:-1])))
+        if packed:
+            pairs = np.concatenate(succs)
+            del succs
+            pairs.sort()  # by successor, then key: a group's first key is its smallest
+            succ = pairs >> u64(kb)
+            key = (pairs & u64((1 << kb) - 1)).astype(np.int64)
+            del pairs
+            starts = np.flatnonzero(np.concatenate(([True], succ[1:] != succ[:-1])))
+            min_key = key[starts]
+        else:
+            succ = np.concatenate(succs)
+            key = np.concatenate(keys)
+            del succs, keys
+            order = np.argsort(succ)
+            succ, key = succ[order], key[order]
+            del order
+            starts = np.flatnonzero(np.concatenate(([True], succ[1:] != succ[:-1])))
+            min_key = np.minimum.reduceat(key, starts)  # a key fires one successor: distinct
+        min_key += base * n_t
         uniq = succ[starts]
-        min_key = np.minimum.reduceat(key, starts)  # a key fires one successor: distinct
         pos = np.searchsorted(seen, uniq)
         found = seen[np.minimum(pos, len(seen) - 1)] == uniq
         fresh = np.flatnonzero(~found)
@@ -101,7 +128,7 @@ def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
             dropped = np.zeros(len(uniq), dtype=bool)
             dropped[disc[keep:]] = True
             group = np.cumsum(np.concatenate(([False], succ[1:] != succ[:-1])))
-            cut_keys = key[dropped[group]]
+            cut_keys = key[dropped[group]] + base * n_t
             kept_edges -= len(cut_keys)
             ss.cut.update(int(s) for s in np.unique(cut_keys // n_t))
             disc = disc[:keep]
@@ -125,6 +152,7 @@ def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
     ss.parent = np.concatenate(parents)  # type: ignore[assignment]
     ss.via = np.concatenate(vias)  # type: ignore[assignment]
     ss.seen, ss.seen_id = seen, seen_id
+    ss.stuck = np.sort(np.concatenate(stuck)) if stuck else np.zeros(0, dtype=np.int64)
     ss.edge_count = edges
     ss.enabled_somewhere = enabled
     ss.ever_marked = int(np.bitwise_or.reduce(ss.markings)) if n else 0
@@ -150,15 +178,6 @@ def successors(ss: StateSpace, state: int) -> list[tuple[int, int]]:
         return []
     dst = lookup(ss, np.array([x for _, x in fired], dtype=np.uint64))
     return [(t, int(d)) for (t, _), d in zip(fired, dst) if d >= 0]
-
-
-def has_firing(ss: StateSpace) -> np.ndarray:
-    """Per state: is some transition enabled (that the abstraction lets fire)?"""
-    m = np.asarray(ss.markings)
-    out = np.zeros(len(m), dtype=bool)
-    for _, pre, _, _ in _firable(ss):
-        out |= (m & pre) == pre
-    return out
 
 
 def backward_reach(ss: StateSpace, targets: np.ndarray) -> np.ndarray:

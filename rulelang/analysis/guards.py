@@ -75,6 +75,27 @@ class Context:
     defaults: dict[str, Scalar] = field(default_factory=dict)
     field_ranges: dict[str, tuple[Expr, ...]] = field(default_factory=dict)
     param_ranges: tuple[Expr, ...] = ()
+    # param_ranges indexed by the parameters each reads (a selector of hundreds of
+    # behaviours has hundreds of ranges; a query takes only those of the parameters it reads)
+    _ranges_of: dict[str, tuple[tuple[frozenset[str], Expr], ...]] = field(
+        default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        index: dict[str, list[tuple[frozenset[str], Expr]]] = {}
+        for r in self.param_ranges:
+            names = frozenset(x.name for x in refs_in(r) if x.kind == "param")
+            for n in names:
+                index.setdefault(n, []).append((names, r))
+        object.__setattr__(self, "_ranges_of", {k: tuple(v) for k, v in index.items()})
+
+    def ranges_for(self, read: set[str]) -> list[Expr]:
+        """The declared ranges over parameters all of which are in `read`, in order."""
+        seen: dict[int, Expr] = {}
+        for n in sorted(read):
+            for names, r in self._ranges_of.get(n, ()):
+                if names <= read:
+                    seen.setdefault(id(r), r)
+        return list(seen.values())
 
 
 @dataclass(frozen=True)
@@ -366,9 +387,8 @@ def solve(conds: list[Cond], ctx: Context, *, fast: bool = True) -> Answer:
         where = ctx.wheres.get(ev)
         extra = ((where,) if where is not None else ()) + ctx.field_ranges.get(ev, ())
         formulas += [tr.boolean(x, None) for x in extra]
-    read = {k[1] for k in tr.vars if k[0] == "param"}
-    formulas += [tr.boolean(r, None) for r in ctx.param_ranges
-                 if {x.name for x in refs_in(r) if x.kind == "param"} <= read]
+    read = {str(k[1]) for k in tr.vars if k[0] == "param"}
+    formulas += [tr.boolean(r, None) for r in ctx.ranges_for(read)]
     solver = z3.Solver()
     solver.set("timeout", SOLVER_TIMEOUT_MS)
     solver.add(*formulas, *tr.side)

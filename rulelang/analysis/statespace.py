@@ -70,6 +70,7 @@ class StateSpace:
     # The numpy explorer's sorted index instead of edges (None: edges are stored).
     seen: np.ndarray | None = None
     seen_id: np.ndarray | None = None
+    stuck: np.ndarray | None = None  # the deadlocks it met, in BFS order
     edge_count: int = 0
     seconds: float = 0.0
     _graph: nx.DiGraph | None = None
@@ -119,12 +120,11 @@ class StateSpace:
 
     def stuck_states(self) -> np.ndarray:
         """Every deadlock (see `is_stuck`), in BFS order."""
+        if self.stuck is not None:
+            return self.stuck
         m = self.marking_array()
-        if self.seen is not None:
-            stuck = ~fastspace.has_firing(self) & ((m & np.uint64(self.end_mask)) == 0)
-        else:
-            first = np.asarray(self.first)
-            stuck = (first[1:] == first[:-1]) & ((m & self.end_mask) == 0)
+        first = np.asarray(self.first)
+        stuck = (first[1:] == first[:-1]) & ((m & self.end_mask) == 0)
         for s in self.cut:
             stuck[s] = False
         return np.flatnonzero(stuck)
