@@ -141,6 +141,17 @@ def test_parameter_overrides_that_do_not_fit_stop_the_start(tmp_path):
 
 
 @pytest.mark.ros
+def test_an_override_outside_a_parameters_declared_range_stops_the_start_naming_it(tmp_path):
+    (tmp_path / "p.yaml").write_text("overtaking: {desired_speed: 45.0}\n")  # range 1..40
+    out = subprocess.run(dispatcher_argv(NETS, None, params=tmp_path / "p.yaml"), check=False,
+                         capture_output=True, text=True, timeout=120,
+                         env=ros_child_env())
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "overtaking.desired_speed (set by the deployment): 45.0 is outside its range " \
+        "1..40" in out.stderr
+
+
+@pytest.mark.ros
 def test_a_duration_overridden_to_zero_stops_the_start_naming_it(tmp_path):
     (tmp_path / "p.yaml").write_text("stop: {hold_time: 0}\n")
     out = subprocess.run(dispatcher_argv(NETS, None, params=tmp_path / "p.yaml"), check=False,
