@@ -147,7 +147,8 @@ class Path_:
 
 
 NETS = ROOT / "generated_nets"
-HOLD = 0.02  # s: the stop behaviour's full-stop hold in this run (a deployment parameter)
+HOLD = 0.1  # s: the stop behaviour's full-stop hold in this run (a deployment parameter; the
+# shortest its declared range allows). Not on the measured path: it only makes a cycle short.
 # s of quiet before each activation (and before its relay sample): a stop sign is not
 # reported within a millisecond of the previous element's END, whose status and log records
 # the dispatcher writes after its commands went out.
