@@ -1041,9 +1041,12 @@ class Dispatcher:
         self._publish_own(T_SNAPSHOT, fields)
 
     def _changed_snapshot(self) -> None:
+        # Only the snapshot: metadata.yaml is rewritten on the periodic timer alone (it may be
+        # one period stale after a crash, as it says), not after every step the car makes.
         if self._snapshot_due:
             self._snapshot_due = False
-            self._periodic_snapshot()
+            self._tick()
+            self._publish_snapshot()
 
     def _periodic_snapshot(self) -> None:
         self._tick()
