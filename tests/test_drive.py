@@ -292,6 +292,7 @@ SMALL_WORLDS = ("traffic_light", "amber_light", "stop", "allway_stop", "yield", 
 # 9 m/s and nothing else): each detector that can catch it there is shown to.
 NO_EXECUTIVE_EVIDENCE = [
     ("traffic_light", "red_light"), ("amber_light", "amber_light"), ("stop", "stop_sign"),
+    ("allway_stop", "stop_sign"),
     ("stop", "failure_to_yield"), ("yield", "failure_to_yield"), ("yield", "collision"),
     ("crosswalk", "crosswalk"), ("roundabout", "failure_to_yield"), ("broken_down", "stuck")]
 # Shown on a car commanded into it, because the car without the executive cannot by
