@@ -27,6 +27,9 @@ RATE = 4.0  # virtual seconds per real second
 NETS = ROOT / "generated_nets"
 SCENARIOS = ROOT / "scenarios"
 PAPER = ("stop_intersection", "roundabout", "crosswalk_pedestrians")
+# Played over ROS too: readings about another crosswalk or junction (the real
+# PedestrianReading / MergeReading types over DDS) are ignored as on virtual time.
+OVER_ROS = (*PAPER, "other_element_readings")
 M = "rulelang_msgs/msg/"
 
 
@@ -154,7 +157,7 @@ def stop_run(tmp_path_factory: pytest.TempPathFactory, probe: Any, inbox: Any) -
 @pytest.fixture(scope="module")
 def paper_runs(stop_run: Run, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Run]:
     runs = {"stop_intersection": stop_run}
-    for name in PAPER[1:]:
+    for name in OVER_ROS[1:]:
         runs[name] = run_scenario(tmp_path_factory.mktemp(name), name)
     return runs
 
@@ -162,8 +165,8 @@ def paper_runs(stop_run: Run, tmp_path_factory: pytest.TempPathFactory) -> dict[
 # --------------------------------------------------------------------------- the paper's scenarios
 
 
-@pytest.mark.parametrize("name", PAPER)
-def test_a_paper_scenario_over_ros_produces_the_expected_commands_in_order(paper_runs, name):
+@pytest.mark.parametrize("name", OVER_ROS)
+def test_a_scenario_over_ros_produces_the_expected_commands_in_order(paper_runs, name):
     run = paper_runs[name]
     assert run.simcar_rc == 0 and run.report["finished"], run.report["errors"]
     expected = [(e.topic, e.data) for e in sorted(run.scenario.expect, key=lambda e: e.at)]
@@ -173,7 +176,7 @@ def test_a_paper_scenario_over_ros_produces_the_expected_commands_in_order(paper
     assert per_topic(run.commands) == per_topic(run.issued)
 
 
-@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("name", OVER_ROS)
 def test_over_ros_the_commands_are_exactly_those_of_the_virtual_time_simulation(paper_runs,
                                                                                  name):
     run = paper_runs[name]
@@ -183,7 +186,7 @@ def test_over_ros_the_commands_are_exactly_those_of_the_virtual_time_simulation(
     assert all(subset(want, data) for (_, want), (_, data) in zip(sim, got, strict=True))
 
 
-@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("name", OVER_ROS)
 def test_no_forbidden_command_arrives_inside_the_scenarios_quiet_windows(paper_runs, name):
     run = paper_runs[name]
     assert run.scenario.expect_none, "the scenario states quiet windows"
