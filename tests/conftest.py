@@ -36,6 +36,19 @@ def pytest_report_header() -> str:
     return f"ROS_DOMAIN_ID={_DOMAIN} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
 
 
+# What the suite measures but never asserts (a timed assertion fails on a loaded machine and
+# says nothing on an idle one): one line each, printed at the end of the run, so a CI log
+# shows it beside the results.
+MEASURED: list[str] = []
+
+
+def pytest_terminal_summary(terminalreporter: Any) -> None:
+    if MEASURED:
+        terminalreporter.section("measured (reported, not asserted)")
+        for line in MEASURED:
+            terminalreporter.write_line(line)
+
+
 # `make test` sets up everything the suite needs (Chromium, SUMO, the message package), so
 # there a skip can only hide a test that did not run: RULELANG_NO_SKIPS=1 turns every skip
 # (in a test, a fixture or at import) into a failure that names its reason.

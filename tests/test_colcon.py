@@ -9,19 +9,23 @@ from __future__ import annotations
 
 import ast
 import os
+import re
+import resource
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import ROOT, ros_child_env, wait_for
+from conftest import MEASURED, ROOT, ros_child_env, wait_for
 
 from dispatcher.ros import params as ros_params
 
 VENV = Path(sys.prefix)
-# The workspace build takes about half a minute on an idle machine; several minutes when the
-# machine is shared, which the default per-test timeout would cut.
+# The workspace build costs ~48 s of CPU (nearly all of it compiling rulelang_msgs'
+# typesupports); several minutes of wall time when the machine is shared, which the default
+# per-test timeout would cut. It reports its time at the end of the run (conftest MEASURED).
 pytestmark = pytest.mark.timeout(1200)
 LAUNCH = ROOT / "ros" / "rulelang" / "launch"
 
@@ -44,9 +48,19 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     ws = tmp_path_factory.mktemp("ws")
     (ws / "src").mkdir()
     (ws / "src" / "rulelang").symlink_to(ROOT)  # as a clone into src/ would be
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    wall0 = time.monotonic()
     out = subprocess.run([str(VENV / "bin" / "colcon"), "build"], cwd=ws, env=workspace_env(),
                          capture_output=True, text=True, timeout=900, check=False)
+    wall = time.monotonic() - wall0
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    cpu = cpu1.ru_utime - cpu0.ru_utime + cpu1.ru_stime - cpu0.ru_stime
+    packages = ", ".join(f"{name} {took}" for name, took in
+                         re.findall(r"Finished <<< (\S+) \[([^\]]+)\]", out.stdout))
+    load = os.getloadavg()[0]
+    MEASURED.append(f"colcon build of the workspace: {wall:.1f} s wall, {cpu:.1f} s CPU on "
+                    f"{os.cpu_count()} cores at load {load:.1f} ({packages})")
     return ws
 
 
