@@ -36,6 +36,7 @@ TOPICS = {"/rulelang/status": M + "NetStatus", "/rulelang/snapshot": M + "Snapsh
           "/local_nav/follow_path": "std_msgs/msg/Float64",
           "/local_nav/max_speed": "std_msgs/msg/Float64",
           "/local_nav/stop_at": M + "StopAt", "/user_gui/error": "std_msgs/msg/String",
+          "/local_nav/emergency_stop": "std_msgs/msg/Empty",
           "/map_manager/plan_route": "geometry_msgs/msg/PoseStamped"}
 
 
@@ -351,3 +352,36 @@ def test_a_behaviour_that_never_ends_is_killed_on_its_deadline_and_driving_goes_
                           lambda: car.seen("started", "crosswalk",
                                            lambda m: m["instance"] != started["instance"]))
     assert disp.stop() == 0 and "Traceback" not in disp.err
+
+
+# --------------------------------------------------------------------------- the selector is killed
+
+
+def test_an_authorised_kill_of_the_selector_stops_the_car_and_tells_the_user(
+        tmp_path: Path, car: Car, procs: list[Proc]) -> None:
+    """An operator's signed kill request for the selector while the crosswalk runs: the
+    crosswalk's `finally` runs, the start task hears the selector's END and goes to its safe
+    state (an emergency stop, an error saying why) instead of leaving the car with the last
+    command of a behaviour nobody runs; the start button drives again with a new selector."""
+    disp = start_dispatcher(tmp_path, NETS, tmp_path / "log")
+    procs.append(disp)
+    car.drive_to_a_crosswalk()
+    first = car.status("started", "selector")
+    assert first is not None
+    kill = car.probe.publisher("/rulelang/kill", M + "KillRequest")
+    assert car.probe.wait_matched("/rulelang/kill", 30)
+    kill(sign("/rulelang/kill", {"net": "selector"}, "admin"))
+    assert car.status("killed", "selector", timeout=30) is not None, disp.err
+    assert car.status("killed", "crosswalk", timeout=30) is not None
+    assert car.status("evolved", "start", pred=lambda m: m["marking"] == ["selector_lost"],
+                      timeout=30) is not None, disp.err
+    assert car.wait("/local_nav/emergency_stop", timeout=30) is not None
+    error = car.wait("/user_gui/error", lambda m: "selector" in m["data"], timeout=30)
+    assert error is not None
+    assert car.running(pred=lambda nets: nets == ["start"], timeout=30) == ["start"]
+    follow_before = len(car.got("/local_nav/follow_path"))
+    assert car.send_until("/user_gui/start", "std_msgs/msg/Empty", {},
+                          lambda: len(car.got("/local_nav/follow_path")) > follow_before)
+    again = car.status("started", "selector", pred=lambda m: m["instance"] != first["instance"])
+    assert again is not None
+    assert disp.alive()
