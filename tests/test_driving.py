@@ -250,6 +250,29 @@ def test_a_reading_not_matched_to_the_own_element_is_an_error(shipped: CompileRe
     assert (finding.code, finding.element) == ("element-not-matched", "traffic_light.t.green")
 
 
+@pytest.mark.parametrize(("net", "transition", "event"), [
+    ("crosswalk", "follow_path_pedestrian", "pedestrian"),
+    ("crosswalk", "stop_no_pedestrian", "no_pedestrian"),
+    ("stop", "wait_safe_merge_safe_merge", "safe_merge"),
+    ("yield", "follow_path_not_safe_merge", "not_safe_merge"),
+    ("roundabout", "gap_closed", "not_safe_merge"),
+])
+def test_a_pedestrian_or_merge_reading_not_matched_to_the_own_element_is_an_error(
+        shipped: CompileResult, net: str, transition: str, event: str) -> None:
+    """The monitors' readings name their crosswalk or junction (`about element_id`): a net
+    deciding on one without matching it to its element is the checker's error, as for a
+    light's colour."""
+    behaviour = net_of(shipped, net)
+    assert element_matching(behaviour) == []
+    tid = nm.transition_id(net, transition)
+    unmatched = dataclasses.replace(behaviour, transitions=tuple(
+        dataclasses.replace(t, trigger=nm.MessageTrigger(event, None, t.trigger.current))
+        if t.id == tid and isinstance(t.trigger, nm.MessageTrigger) else t
+        for t in behaviour.transitions))
+    (finding,) = element_matching(unmatched)
+    assert (finding.code, finding.element) == ("element-not-matched", tid)
+
+
 def test_a_manoeuvre_state_that_ignores_an_abort_is_flagged(shipped: CompileResult) -> None:
     overtaking = net_of(shipped, "overtaking")
     assert manoeuvre_aborts(overtaking) == []
