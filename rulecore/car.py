@@ -20,6 +20,15 @@ NAVIGATOR_COMMANDS = (FOLLOW_PATH, REDUCE_SPEED, STOP_AT_LINE, SWITCH_LANE, EMER
                       MANUAL_MODE)  # the local navigator's
 PLAN_ROUTE, WATCH = "plan_route", "watch"  # the route planner's, the event monitors'
 USER_ERROR, USER_INFO = "user_error", "user_info"  # what the user is told
+# The reports of the car's modules, each by the name of a car.rl event on the topic that
+# carries it (one reading of the pedestrian monitor goes where `pedestrian` and
+# `no_pedestrian` are told apart, one of the light where the four colours are).
+POSE, GO_TO_POINT, START_BUTTON, LANE_SWITCHED = "pose", "go_to_point", "start_button", \
+    "lane_switched"
+NEXT_ELEMENT, ELEMENT_PASSED = "next_element", "element_passed"
+OVERTAKING_ZONE, SPEED_LIMIT = "overtaking_zone", "speed_limit"
+PEDESTRIAN_READING, MERGE_READING, LIGHT_READING = "pedestrian", "safe_merge", "red_light"
+LEFT_LANE, FRONT_CAR = "left_lane", "front_car"
 # Commands of car.rl whose `data` field is the speed the car may go (m/s), and those that
 # stop it; the event the local navigator reports the speed with.
 SPEED_COMMANDS = (FOLLOW_PATH, REDUCE_SPEED)

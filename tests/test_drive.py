@@ -20,6 +20,14 @@ from dispatcher.sim.sumo.monitors import SIGNAL, Monitors, oncoming_lane
 from dispatcher.sim.sumo.navigator import Navigator
 from dispatcher.sim.sumo.network import read_network
 from dispatcher.sim.sumo.world import World, WorldError, load_world
+from rulecore.car import (
+    ELEMENT_PASSED,
+    LIGHT_READING,
+    MERGE_READING,
+    NEXT_ELEMENT,
+    PEDESTRIAN_READING,
+    SPEED_LIMIT,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 WORLDS = ROOT / "worlds"
@@ -94,7 +102,7 @@ def test_next_element_is_reported_at_the_distance_to_its_stop_line(sim: Any, nam
     ts = s.ts
     lane_end = ts.lane.getLength(ts.vehicle.getLaneID(EGO))
     reports = dict(s.map.update(ts, EGO, 0.1))
-    nxt = reports["/map_manager/next_element"]
+    nxt = reports[NEXT_ELEMENT]
     assert nxt["kind"] == s.map.elements[0].kind and nxt["id"] == s.map.elements[0].id
     assert nxt["distance"] == pytest.approx(lane_end - ts.vehicle.getLanePosition(EGO), abs=0.2)
     x, y = ts.lane.getShape(ts.vehicle.getLaneID(EGO))[-1]
@@ -108,7 +116,7 @@ def test_an_element_is_passed_when_the_front_crosses_its_line(sim: Any) -> None:
     for _ in range(600):
         t = s.step()
         topics = [topic for topic, _ in s.map.update(s.ts, EGO, t)]
-        if "/map_manager/element_passed" in topics and passed_at is None:
+        if ELEMENT_PASSED in topics and passed_at is None:
             passed_at = t
         if str(s.ts.vehicle.getRoadID(EGO)).startswith(":") and entered_at is None:
             entered_at = t
@@ -131,7 +139,7 @@ def test_the_speed_limit_is_the_roads_and_the_navigator_keeps_it(sim: Any) -> No
         if EGO not in s.ts.vehicle.getIDList():
             break
         road = str(s.ts.vehicle.getRoadID(EGO))
-        limit = dict(s.map.update(s.ts, EGO, t))["/map_manager/speed_limit"]["data"]
+        limit = dict(s.map.update(s.ts, EGO, t))[SPEED_LIMIT]["data"]
         kind = "junction" if road.startswith(":") else road
         seen.setdefault(kind, set()).add(limit)
         fastest[kind] = max(fastest.get(kind, 0.0), float(s.ts.vehicle.getSpeed(EGO)))
@@ -156,7 +164,7 @@ def test_the_traffic_light_monitor_reports_the_colour_of_the_egos_link(sim: Any)
     for _ in range(900):
         t = s.step()
         readings = [f for topic, f in mon.update(s.ts, EGO, t)
-                    if topic == "/event_monitor/traffic_light"]
+                    if topic == LIGHT_READING]
         tls, link, _dist, _ = s.ts.vehicle.getNextTLS(EGO)[0]
         truth = SIGNAL[s.ts.trafficlight.getRedYellowGreenState(tls)[link]]
         assert readings and readings[0]["color"] == truth and readings[0]["element_id"] == e.id
@@ -164,7 +172,7 @@ def test_the_traffic_light_monitor_reports_the_colour_of_the_egos_link(sim: Any)
     assert {"red", "green", "amber"} <= seen
     mon.request({"monitor": "traffic_light", "enable": False, "element_id": e.id})
     assert not [f for topic, f in mon.update(s.ts, EGO, 0.0)
-                if topic == "/event_monitor/traffic_light"]
+                if topic == LIGHT_READING]
 
 
 def test_the_pedestrian_monitor_answers_as_the_crossing_is(sim: Any) -> None:
@@ -175,7 +183,7 @@ def test_the_pedestrian_monitor_answers_as_the_crossing_is(sim: Any) -> None:
     answers = []
     for _ in range(600):
         t = s.step()
-        reading = dict(mon.update(s.ts, EGO, t))["/event_monitor/pedestrian"]
+        reading = dict(mon.update(s.ts, EGO, t))[PEDESTRIAN_READING]
         assert reading["element_id"] == e.id
         answer = reading["present"]
         on = bool(s.ts.edge.getLastStepPersonIDs(e.crossing))
@@ -196,7 +204,7 @@ def test_the_merge_monitor_is_not_safe_while_a_car_with_priority_comes(sim: Any)
     unsafe_with_foe = safe_without = 0
     for _ in range(450):
         t = s.step()
-        reading = dict(mon.update(s.ts, EGO, t))["/event_monitor/merge"]
+        reading = dict(mon.update(s.ts, EGO, t))[MERGE_READING]
         assert reading["element_id"] == e.id
         safe = reading["safe"]
         foes = [f for f in s.ts.vehicle.getJunctionFoes(EGO, 200.0) if f[7]]

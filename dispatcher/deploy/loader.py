@@ -56,6 +56,15 @@ class Bundle:
     def errors(self) -> list[Diagnostic]:
         return [d for d in self.diagnostics if d.severity == "error"]
 
+    def event_topics(self) -> dict[str, str]:
+        """Event name (rules/car.rl) -> the topic it is heard on: the interface's, then the
+        nets' own bindings."""
+        out = {name: topic for name, (topic, _) in self.events.items()}
+        for prog in self.programs.values():
+            for e in prog.net.events:
+                out.setdefault(e.name, e.topic)
+        return out
+
     def topic_types(self) -> dict[str, str]:
         """Every topic the nets hear or send, with its type (for a simulator or a host)."""
         out = {topic: type_ for topic, type_ in self.events.values()}

@@ -137,6 +137,7 @@ class RosExecutive:
                     self.pubs[b.topic] = (b.type, node.create_publisher(
                         convert.message_class(b.type), endpoint_name(b.topic, relative),
                         ros_qos.profile(events_qos.get(b.topic)), event_callbacks=PUB_EVENTS))
+        self.topics = bundle.event_topics()  # the interface: event name -> topic
         self.commands = command_topics(bundle)
         # The bridge takes commands by their car.rl name; the interface gives the topics.
         self.names = {topic: name for name, (topic, _) in bundle.commands.items()}
@@ -240,8 +241,8 @@ class RosExecutive:
         self.publish_clock(t)
         return []
 
-    def deliver(self, topic: str, fields: dict[str, Any], t: float) -> Commands:
-        pub = self.pubs.get(topic)
+    def deliver(self, name: str, fields: dict[str, Any], t: float) -> Commands:
+        pub = self.pubs.get(self.topics.get(name, ""))
         if pub is None:
             return []  # no net binds it: the dispatcher does not subscribe to it
         pub[1].publish(convert.dict_to_msg(pub[0], fields))

@@ -1,8 +1,8 @@
 """The bridge: every module of rules/car.rl played from a running SUMO simulation — map
 manager and route planner, event monitors, localization, local navigator, and the user (a
-destination and the start button from the world file). Commands in, by their car.rl name
-(the executive resolves the topics from the interface), car messages out as (topic, fields)
-pairs; the in-process loop and the ROS node both drive it.
+destination and the start button from the world file). Commands in and reports out as
+(car.rl name, fields) pairs — the executive resolves the topics from the interface the nets
+carry, so no car topic is spelt here; the in-process loop and the ROS node both drive it.
 """
 
 from __future__ import annotations
@@ -14,7 +14,17 @@ from dispatcher.sim.sumo.monitors import Monitors
 from dispatcher.sim.sumo.navigator import Navigator
 from dispatcher.sim.sumo.network import Network
 from dispatcher.sim.sumo.world import World
-from rulecore.car import NAVIGATOR_COMMANDS, PLAN_ROUTE, USER_ERROR, USER_INFO, WATCH
+from rulecore.car import (
+    GO_TO_POINT,
+    NAVIGATOR_COMMANDS,
+    PLAN_ROUTE,
+    POSE,
+    START_BUTTON,
+    USER_ERROR,
+    USER_INFO,
+    VELOCITY_EVENT,
+    WATCH,
+)
 
 EGO = "ego"
 EGO_TYPE = "ego_type"
@@ -94,10 +104,10 @@ class Bridge:
         out: list[tuple[str, dict[str, Any]]] = []
         if self._user_done == 0 and t + 1e-6 >= self.world.start:
             x, y = edge_end(self.net, self.world.ego_to)
-            out.append(("/user_gui/go_to_point", pose_fields(x, y, t)))
+            out.append((GO_TO_POINT, pose_fields(x, y, t)))
             self._user_done = 1
         elif self._user_done == 1 and t + 1e-6 >= self.world.start + START_DELAY:
-            out.append(("/user_gui/start", {}))
+            out.append((START_BUTTON, {}))
             self._user_done = 2
         return out
 
@@ -106,8 +116,8 @@ class Bridge:
         self.t = t
         ts = self.ts
         x, y = ts.vehicle.getPosition(EGO)
-        out = [("/localization/pose", pose_fields(float(x), float(y), t)),
-               ("/local_nav/velocity", {"data": float(ts.vehicle.getSpeed(EGO))})]
+        out = [(POSE, pose_fields(float(x), float(y), t)),
+               (VELOCITY_EVENT, {"data": float(ts.vehicle.getSpeed(EGO))})]
         out += self.map.update(ts, EGO, t)
         out += self.monitors.update(ts, EGO, t)
         out += self.user(t)

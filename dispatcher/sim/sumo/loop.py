@@ -162,7 +162,8 @@ def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
 class Executive(Protocol):
     """Where the executive runs for a closed-loop run: in this process (`InProcess`) or a
     dispatcher over ROS 2 (dispatcher/ros/sumo_bridge.py). The loop hands it the step's time,
-    each car message and the end of the step; it answers with the commands the nets sent
+    each car message (car.rl event name, fields) and the end of the step; it answers with
+    the commands the nets sent
     (car.rl name, fields), in the order they sent them, which the loop gives the bridge."""
 
     running: dict[int, str]  # instance -> net, of the nets running now (for the samples)
@@ -172,7 +173,7 @@ class Executive(Protocol):
 
     def tick(self, t: float) -> list[tuple[str, dict[str, Any]]]: ...
 
-    def deliver(self, topic: str, fields: dict[str, Any],
+    def deliver(self, name: str, fields: dict[str, Any],
                 t: float) -> list[tuple[str, dict[str, Any]]]: ...
 
     def advance(self, t: float) -> list[tuple[str, dict[str, Any]]]: ...
@@ -191,6 +192,7 @@ class InProcess:
             raise RunError(make("world-invalid", reason="the nets do not load: "
                                 + "; ".join(loaded.errors), hint=""))
         self.loaded = loaded
+        self.topics = loaded.bundle.event_topics()  # the interface: event name -> topic
         self.t = 0.0
         self.effects: list[Effect] = []
         self.running: dict[int, str] = {}
@@ -227,10 +229,11 @@ class InProcess:
         self.t = t
         return []
 
-    def deliver(self, topic: str, fields: dict[str, Any],
+    def deliver(self, name: str, fields: dict[str, Any],
                 t: float) -> list[tuple[str, dict[str, Any]]]:
         """A car message to the engine, if some running net listens to its topic (what a
         host subscribed to `subscriptions()` receives)."""
+        topic = self.topics.get(name, "")
         subs = self.engine.subscriptions()
         if topic not in subs:
             return []
@@ -326,13 +329,13 @@ class _Run:
                 self._apply(self.exe.tick(self.t))
                 if self.t + 1e-9 >= next_report:
                     next_report += REPORT_PERIOD
-                    for topic, fields in bridge.reports(self.t):
-                        self._deliver(topic, fields)
+                    for name, fields in bridge.reports(self.t):
+                        self._deliver(name, fields)
                 self._apply(self.exe.advance(self.t))
             elif self.mode == "no_executive":
                 bridge.reports(self.t)  # keeps the map's passed elements current
-            for topic, fields in bridge.control(STEP) if self.mode != "sumo" else ():
-                self._deliver(topic, fields)
+            for name, fields in bridge.control(STEP) if self.mode != "sumo" else ():
+                self._deliver(name, fields)
             self._sample()
             ts.simulationStep()
             arrived = EGO in ts.simulation.getArrivedIDList()
@@ -380,9 +383,9 @@ class _Run:
         elif self.mode == "no_executive":
             self.bridge.command(FOLLOW_PATH, {"data": CRUISE})
 
-    def _deliver(self, topic: str, fields: dict[str, Any]) -> None:
+    def _deliver(self, name: str, fields: dict[str, Any]) -> None:
         if self.exe is not None:
-            self._apply(self.exe.deliver(topic, fields, self.t))
+            self._apply(self.exe.deliver(name, fields, self.t))
 
     def _apply(self, commands: list[tuple[str, dict[str, Any]]]) -> None:
         """The nets' commands (car.rl name, fields) to the car's modules, in the order the

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from dispatcher.sim.sumo.network import Network
+from rulecore.car import ELEMENT_PASSED, NEXT_ELEMENT, OVERTAKING_ZONE, SPEED_LIMIT
 
 # A link state at the ego's junction -> the element (SUMO "link state" letters:
 # s stop sign, w all-way stop, m minor road, = right before left; M major: no element).
@@ -246,16 +247,16 @@ class MapManager:
         for e in self.elements:
             if e.id not in self.passed and self.is_passed(e, idx, road):
                 self.passed.add(e.id)
-                out.append(("/map_manager/element_passed", e.fields(0.0, stamp)))
+                out.append((ELEMENT_PASSED, e.fields(0.0, stamp)))
         ahead = self.upcoming(ts, ego)
         if ahead:
             e, d = ahead[0]
-            out.append(("/map_manager/next_element", e.fields(max(d, 0.0), stamp)))
-        out.append(("/map_manager/overtaking_allowed_distance",
+            out.append((NEXT_ELEMENT, e.fields(max(d, 0.0), stamp)))
+        out.append((OVERTAKING_ZONE,
                     {"data": self.zone_remaining(ts, ego)}))
         limit = self.speed_limit(ts, ego)
         if limit > 0:
-            out.append(("/map_manager/speed_limit", {"data": limit}))
+            out.append((SPEED_LIMIT, {"data": limit}))
         return out
 
     # ---- the route planner

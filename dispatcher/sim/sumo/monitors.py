@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from dispatcher.sim.sumo.mapmanager import Element, MapManager, stamp_of
+from rulecore.car import FRONT_CAR, LEFT_LANE, LIGHT_READING, MERGE_READING, PEDESTRIAN_READING
 
 MERGE_GAP = 4.0  # s: a foe with priority arriving sooner makes the merge not safe
 MERGE_MARGIN = 1.5  # s the ego must have cleared the conflict area before the foe arrives
@@ -29,9 +30,9 @@ ONCOMING_MEET = 6.0  # s: an oncoming car meeting the ego sooner closes the oppo
 SIGNAL = {"r": "red", "u": "red", "y": "amber", "Y": "amber", "g": "green", "G": "green",
           "o": "unknown", "O": "unknown", "s": "red"}
 
-T_PED, T_MERGE, T_LIGHT = ("/event_monitor/pedestrian", "/event_monitor/merge",
-                           "/event_monitor/traffic_light")
-T_LEFT, T_FRONT = "/event_monitor/left_lane", "/event_monitor/front_car_speed"
+# The readings, by the car.rl events they are heard as (rulecore/car.py).
+T_PED, T_MERGE, T_LIGHT = PEDESTRIAN_READING, MERGE_READING, LIGHT_READING
+T_LEFT, T_FRONT = LEFT_LANE, FRONT_CAR
 
 
 @dataclass

@@ -14,6 +14,7 @@ from dispatcher.sim.sumo.mapmanager import MapManager
 from rulecore.car import (
     EMERGENCY_STOP,
     FOLLOW_PATH,
+    LANE_SWITCHED,
     MANUAL_MODE,
     REDUCE_SPEED,
     STOP_AT_LINE,
@@ -167,7 +168,7 @@ class Navigator:
                 done = int(self.ts.vehicle.getLaneIndex(self.ego)) == target
             if done:
                 self.lane_target = None
-                out.append(("/local_nav/lane_switched", {"data": direction}))
+                out.append((LANE_SWITCHED, {"data": direction}))
         return out
 
 
