@@ -3,7 +3,7 @@
 <package format="3">
   <name>rulelang</name>
   <version>0.1.0</version>
-  <description>The rulelang executive on ROS 2: the dispatcher (rulelang-dispatcher), the simulated car (rulelang-simcar) and the rule tools (rulelang), built from the Python packages at the repository root.</description>
+  <description>The rulelang executive on ROS 2: the dispatcher (rulelang-dispatcher), the simulated car (rulelang-simcar), the SUMO bridge (rulelang-sumo-bridge) and the rule tools (rulelang), built from the Python packages at the repository root.</description>
   <maintainer email="rulelang@users.noreply.github.com">rulelang maintainers</maintainer>
   <license>Apache-2.0</license>
 
