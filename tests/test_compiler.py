@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -495,3 +496,7 @@ def test_a_parameter_range_reaches_the_net_the_selector_copy_and_the_pnml(
         validate(parse_document(data))  # the ISO grammar and the rl: extension grammar
         (net,) = read_pnml(data)
         assert net.params == _net(result, name).params
+    manifest = json.loads((tmp_path / "nets" / "manifest.json").read_text())
+    entry = next(n for n in manifest["nets"] if n["name"] == "overtaking")
+    assert {"name": "desired_speed", "type": "float", "default": 9.0,
+            "range": [1.0, 40.0]} in entry["params"]

@@ -38,7 +38,9 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
                  "source_sha256": _sha(result.sources[net.source_file].encode("utf-8"))
                  if net.source_file in result.sources else None,
                  # Which nets this one starts (run actions): the hierarchy, for other tools.
-                 "runs": sorted({a.net for a in _actions(net) if isinstance(a, nm.RunNet)})}
+                 "runs": sorted({a.net for a in _actions(net) if isinstance(a, nm.RunNet)}),
+                 # What a deployment may override, and within which range.
+                 "params": [_param_entry(p) for p in net.params]}
         nets.append(entry)
     events = {(e.name, e.topic, e.type, e.qos) for n in result.nets for e in n.events}
     commands = {(c.name, c.topic, c.type, c.qos) for n in result.nets for c in n.commands}
@@ -57,6 +59,13 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
 def _actions(net: nm.Net) -> list[nm.Action]:
     return [a for p in net.places for a in p.entry] + [a for t in net.transitions
                                                        for a in t.actions]
+
+
+def _param_entry(p: nm.Param) -> dict[str, Any]:
+    entry: dict[str, Any] = {"name": p.name, "type": p.type, "default": p.default}
+    if p.range is not None:
+        entry["range"] = list(p.range)
+    return entry
 
 
 def _binding_entry(name: str, topic: str, type_: str, qos: nm.Qos | None) -> dict[str, Any]:
