@@ -403,11 +403,13 @@ def immediate_livelock(ss: StateSpace, at: _At) -> list[Diagnostic]:
             for t in net.transitions]
     if net.kind == "plain" or not any(auto):
         return []
+    # Only the immediate firings go into the graph, taken from the edges as arrays.
+    first, dst, tr = ss.csr()
+    src = np.repeat(np.arange(ss.num_states), np.diff(first))
+    keep = np.asarray(auto, dtype=bool)[tr] if len(tr) else np.zeros(0, dtype=bool)
     g = nx.DiGraph()
-    for s in range(ss.num_states):
-        for t, d in ss.successors(s):
-            if auto[t]:
-                g.add_edge(s, d, t=t)
+    g.add_edges_from((int(a), int(b), {"t": int(t)})
+                     for a, b, t in zip(src[keep], dst[keep], tr[keep]))
     for comp in sorted(nx.strongly_connected_components(g), key=min):
         s = min(comp)
         if len(comp) == 1 and not g.has_edge(s, s):
