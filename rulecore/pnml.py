@@ -252,8 +252,9 @@ def _write_graphics(parent: etree._Element, box: Box | None) -> None:
 
 def _write_final_marking(info: etree._Element, net: Net) -> None:
     """END as the net's final marking (docs/pnml-extension.md): an instance ends as soon as
-    END is marked. ISO PNML has no final marking, so it is ours; `rulelang export --format
-    pm4py` writes it as PM4Py's `<finalmarkings>` too. A `forever` net has none."""
+    END is marked, whatever else is. ISO PNML has no final marking, so it is ours; `rulelang
+    export --format pm4py` writes it as PM4Py's `<finalmarkings>` too. A `forever` net has
+    none."""
     ends = [p.id for p in net.places if p.end]
     if ends and not net.forever:
         box = _el(info, "final-marking")

@@ -52,8 +52,8 @@ def test_end_is_the_final_marking_declared_in_every_iso_file_of_a_net_that_ends(
     ends = [p.id for p in net.places if p.end]
     assert final_marking(net_el) == ([] if net.forever else ends)
     if not net.forever:
-        # The declaration is exact: every reachable marking where the instance ends is END
-        # alone (the compiler's nets are state machines).
+        # For the shipped nets (no parallel branches) the declaration is exact: every
+        # reachable marking where the instance ends is END alone (docs/pnml-extension.md).
         space = explore(net)
         finished = [space.places_of(space.marking(s)) for s in range(space.num_states)
                     if space.is_end(s)]
