@@ -6,7 +6,9 @@ Fast DDS 2.14) does not deliver rclpy's incompatible-type event for it (tried: t
 fires, benchmarks/bench_qos_events.py `--experiment`), so without this such messages leave no
 trace. The ROS graph still lists the foreign endpoint with its type; `TypeWatch.check` compares
 it with the bundle's, periodically (the graph is a local cache of discovery: no traffic).
-Each foreign endpoint (by its gid) is reported once while it exists.
+Each foreign endpoint (by its gid) is reported once while it exists. Discovery tells an
+endpoint's node a little after the endpoint itself; a report waits up to `NAME_GRACE` checks for
+the name, so that it says who to look at, and goes out without one after that.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
+
+NAME_GRACE = 3  # checks (about a second each) a report waits for discovery to name the node
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,6 +52,7 @@ class TypeWatch:
     """Remembers which foreign endpoints were reported, so each is reported once."""
 
     reported: set[tuple[str, bytes]] = field(default_factory=set)
+    _unnamed: dict[tuple[str, bytes], int] = field(default_factory=dict)  # checks seen nameless
     _resolved: dict[str, str] = field(default_factory=dict)
 
     def check(self, node: Any, bound: Iterable[tuple[str, str, str, str]]) -> list[Foreign]:
@@ -69,9 +74,15 @@ class TypeWatch:
                     continue
                 key = (resolved, bytes(info.endpoint_gid))
                 alive.add(key)
-                if key not in self.reported:
-                    self.reported.add(key)
-                    new.append(Foreign(topic, resolved, kind, _node(info),
-                                       str(info.topic_type), type_))
+                if key in self.reported:
+                    continue
+                who = _node(info)
+                if not who and self._unnamed.get(key, 0) < NAME_GRACE:
+                    self._unnamed[key] = self._unnamed.get(key, 0) + 1
+                    continue
+                self.reported.add(key)
+                self._unnamed.pop(key, None)
+                new.append(Foreign(topic, resolved, kind, who, str(info.topic_type), type_))
         self.reported &= alive  # one that went away and comes back is reported again
+        self._unnamed = {k: n for k, n in self._unnamed.items() if k in alive}
         return new

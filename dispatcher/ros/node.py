@@ -375,10 +375,17 @@ class Dispatcher:
         except records.ConvertError as exc:
             self.log_.error(f"safe command {name!r} not sent: {exc}")
             return
+        # On shutdown the process ends next: a subscriber the graph lists but DDS has not
+        # matched yet (discovery is not symmetric) would never get it, nor would one whose
+        # acknowledgement is still out. Both waits share SAFE_ACK_TIMEOUT.
+        until = time.monotonic() + SAFE_ACK_TIMEOUT
+        resolved = pub.topic_name
+        while (pub.get_subscription_count() < self.node.count_subscribers(resolved)
+               and time.monotonic() < until):
+            time.sleep(0.01)
         pub.publish(data)
         self._log(topic, type_, data)
-        # On shutdown the process ends next: give reliable subscribers the chance to get it.
-        pub.wait_for_all_acked(Duration(seconds=SAFE_ACK_TIMEOUT))
+        pub.wait_for_all_acked(Duration(seconds=max(0.05, until - time.monotonic())))
 
     def _log_lifecycle(self, transition: str) -> None:
         """A lifecycle record: replay then knows that the safe command after a deactivate
