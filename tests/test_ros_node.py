@@ -431,3 +431,27 @@ def test_a_stop_sign_at_minus_infinity_is_dropped_and_reported_not_sent_to_the_c
     probe.publisher("/rulelang/kill", M + "KillRequest")(
         sign("/rulelang/kill", {"net": "selector"}, "admin"))
     assert status.wait(lambda m: m["event"] == "killed" and m["owner"] == "admin", 30, s0)
+
+
+def test_a_signal_during_a_step_lets_the_step_finish_and_then_stops_the_node() -> None:
+    """SIGINT arriving while a callback drains its queued log writes (a state's entry command
+    went out, its log record is queued): every queued write still happens, and the spin loop
+    stops afterwards. A handler that raised would lose the rest of the queue: the log would
+    lack a command the car got, and its replay would differ."""
+    from dispatcher.ros.node import StopRequest
+
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    stop = StopRequest()
+    written: list[str] = []
+    try:
+        stop.install()
+        queued = [lambda: written.append("status"),
+                  lambda: os.kill(os.getpid(), signal.SIGINT),  # the test's stop(), now
+                  lambda: written.append("stop_at"), lambda: written.append("snapshot")]
+        for q in queued:
+            q()
+        assert written == ["status", "stop_at", "snapshot"]
+        assert stop.requested and stop.signal == signal.SIGINT
+    finally:
+        signal.signal(signal.SIGINT, before[0])
+        signal.signal(signal.SIGTERM, before[1])

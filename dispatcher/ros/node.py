@@ -1086,8 +1086,30 @@ class Dispatcher:
 # --------------------------------------------------------------------------- entry points
 
 
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt  # SIGTERM as SIGINT: shut down through the safe command
+class StopRequest:
+    """SIGINT and SIGTERM as a request that the spin loop honours between two callbacks.
+
+    Not an exception raised from the handler (KeyboardInterrupt): Python runs a handler
+    between any two bytecodes, so the exception would end whatever callback runs at that
+    moment — a step whose commands went out but whose queued log writes (`_step`) did not,
+    an engine firing between a state's entry and its command, a half-written log record.
+    The log of such a run lacks a command the car got, and its replay differs (seen as an
+    entry command missing right before a stop). A callback always finishes; the loop wakes at
+    least every SPIN_TIMEOUT, so the shutdown is still prompt."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        self.signal = signum
+
+    @property
+    def requested(self) -> bool:
+        return self.signal is not None
+
+    def install(self) -> None:
+        signal.signal(signal.SIGTERM, self)
+        signal.signal(signal.SIGINT, self)  # also where a shell started us with it ignored
 
 
 FLAGS = ("--managed", "--no-parameter-services")
@@ -1115,10 +1137,10 @@ def main(argv: list[str] | None = None) -> int:
     flags, args = _split_flags(sys.argv if argv is None else argv)
     managed = "--managed" in flags
     # rclpy's own signal handler would shut the context down first, and a safe command
-    # can no longer be published then: the signals become KeyboardInterrupt instead.
+    # can no longer be published then: the signals become a stop request instead.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _interrupt)
-    signal.signal(signal.SIGINT, _interrupt)  # also where a shell started us with it ignored
+    stop = StopRequest()
+    stop.install()
     # Parameter services on: `ros2 param list/describe/get` work. Their cost in reaction
     # time is measured (benchmarks/bench_ros_latency.py); `--no-parameter-services` saves it.
     services = "--no-parameter-services" not in flags
@@ -1140,7 +1162,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{dispatcher.log.dir if dispatcher.log else 'none'}", flush=True)
         executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except StartupError as exc:
         print(f"rulelang-dispatcher: {exc}", file=sys.stderr)
