@@ -8,12 +8,12 @@
 #  5. the closed loop in Eclipse SUMO over ROS 2: the dispatcher (sim time) and the SUMO bridge
 #     node drive the town (one seed), then the report against both baselines and the figure.
 # Run through make (it sets up .venv and the message package first); `bash scripts/demo.sh`
-# works too once set up. Environment: DEMO_RATE (default 2), DEMO_OUT (default out/demo).
+# works too once set up. Environment: DEMO_RATE (default 4, as the end-to-end tests run), DEMO_OUT (default out/demo).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 BIN=.venv/bin
-RATE=${DEMO_RATE:-2}
+RATE=${DEMO_RATE:-4}
 OUT=${DEMO_OUT:-out/demo}
 SCENARIO=scenarios/stop_intersection.yaml
 # Never beyond 127.0.0.1; a domain of our own unless make chose one.
