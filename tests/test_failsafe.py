@@ -269,3 +269,23 @@ def test_a_running_neighbours_log_is_not_taken_for_a_crashed_predecessor(tmp_pat
             second.stop()
     finally:
         first.kill9()
+
+
+def test_a_chain_of_resumes_longer_than_replay_follows_is_refused_not_cut(tmp_path: Path) -> None:
+    """Fed from the middle of a chain of crash resumes, an engine is not in the state the
+    chain left: replay (and so a resume, which then declares its safe state) refuses it."""
+    from dispatcher.log.mcaplog import LogWriter, encoder
+    from dispatcher.log.replay import MAX_RESUME_CHAIN, ReplayError, replay
+
+    config = encoder("std_msgs/msg/String")
+    prior = ""
+    for k in range(MAX_RESUME_CHAIN + 2):
+        bag = tmp_path / f"{k:03d}"
+        with LogWriter(bag) as log:
+            log.write("/rulelang/config", "std_msgs/msg/String", config({"data": json.dumps(
+                {"bundle": str(NETS), "version": "", "params": {}, "resumed_from": prior})}),
+                k * 10**9 + 1)
+        prior = str(bag)
+    assert replay(tmp_path / f"{MAX_RESUME_CHAIN:03d}", nets=NETS).same  # the longest followed
+    with pytest.raises(ReplayError, match="chain of more than"):
+        replay(tmp_path / f"{MAX_RESUME_CHAIN + 1:03d}", nets=NETS)

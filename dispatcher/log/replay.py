@@ -186,11 +186,17 @@ def drive(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
     (`resumed_from` in its first config) continues its predecessor: that one is fed first,
     into the same engine and the same result, so the chain is compared as one run."""
     chain = [log]
-    for _ in range(MAX_RESUME_CHAIN):
+    for _ in range(MAX_RESUME_CHAIN + 1):
         prior = str(chain[0].configs[0].raw.get("resumed_from") or "") if chain[0].configs \
             else ""
         if not prior:
             break
+        if len(chain) > MAX_RESUME_CHAIN:
+            # Fed from the middle, the engine would not be in the state the chain left:
+            # refuse (a resume then declares its safe state) instead of comparing wrongly.
+            raise ReplayError(f"the log continues a chain of more than {MAX_RESUME_CHAIN} "
+                              "crash resumes; it is not followed further back than "
+                              f"{str(chain[0].path)!r}")
         try:
             chain.insert(0, read_dispatcher_log(prior))
         except LogError as exc:
