@@ -28,8 +28,9 @@ sample. Exit status 1 if anything was lost or duplicated, or a restart did not r
 With kills, every input published is exactly one of: in a dispatcher's log (it reached an
 engine), in the drop records, not heard (no dispatcher subscribed, as without kills), or
 published in a kill window — from KILL_INFLIGHT_S before the SIGKILL (in flight, or received
-but not yet logged) until the new dispatcher's subscription to its topic is in the ROS graph;
-anything else is lost. The same for commands: logged and received, or received but not logged
+but not yet logged; or up to KILL_TAIL_S before it when the dead dispatcher logged nothing of
+that topic published later: it lagged behind) until our publisher matched the new
+dispatcher's subscription; anything else is lost. The same for commands: logged and received, or received but not logged
 (sent in the kill's last step before its log write), or logged just before the kill and never
 received. Per kill: the instances the new dispatcher's config record says it resumed must be
 those the dead one's status records leave running, and `rulelang replay` of the last log
@@ -105,6 +106,7 @@ RESET = [Message(0.0, "/user_gui/manual_drive", {"data": False}),
 RESET_SPAN = 1.0  # virtual seconds from the reset to the scenario's time 0
 TICK = 0.002  # s of real time between clock steps
 KILL_INFLIGHT_S = 0.5  # s of real time before a SIGKILL whose inputs may be lost with it
+KILL_TAIL_S = 2.0  # s: at most this far behind its inputs a killed dispatcher is believed to be
 # How long after its publication (virtual seconds) a logged record can be the input: the
 # dispatcher's clock follows /clock, a reaction takes ms; generous for a loaded machine.
 MATCH_LAG_S = 8.0
@@ -136,12 +138,15 @@ class Kill:
     ready: dict[str, float] = field(default_factory=dict)  # topic -> when the new one matched
     running_at: float | None = None  # when the new one said "running bundle"
     watch_end: float | None = None  # when the restart was watched to its end
+    delivering: float = 0.0  # when the first ping the new one logged was published
 
     def window_end(self, topic: str) -> float:
         """The end of the kill window for `topic`: when our publisher matched the new
         dispatcher's subscription (one never matched: the end of the watch, so later losses
-        are losses)."""
-        return self.ready.get(topic, self.watch_end or float("inf"))
+        are losses) and the new one had received its first ping. Both, because DDS matches
+        each side on its own: our writer's count rose up to 40 ms before the new reader
+        took what we published (seen: two pings lost in between)."""
+        return max(self.ready.get(topic, self.watch_end or float("inf")), self.delivering)
 
 
 class Chain:
@@ -428,7 +433,8 @@ class Soak:
 # --------------------------------------------------------------------------- accounting
 
 
-Logged = tuple[dict[str, Any], float]  # a decoded record and its log time (virtual s)
+# A decoded record, its log time (virtual s) and which log of the chain holds it.
+Logged = tuple[dict[str, Any], float, int]
 
 
 def _nan_safe(value: Any) -> Any:
@@ -458,14 +464,28 @@ def account_events(sent: list[Sent], logged: list[Logged],
                    kills: list[Kill] = ()) -> dict[str, int]:  # type: ignore[assignment]
     """Walk what was published and what the dispatchers logged as received (the chain's logs
     one after another), in order: each input is logged, in a kill window, unheard, or lost."""
+    def pairs(s: Sent, rec: Logged) -> bool:
+        return same(s.data, rec[0]) and s.at - 1.0 <= rec[1] <= s.at + MATCH_LAG_S
+
     i = lost = window = inflight = 0
-    for s in sent:
-        if (i < len(logged) and same(s.data, logged[i][0])
-                and s.at - 1.0 <= logged[i][1] <= s.at + MATCH_LAG_S):
+    for n, s in enumerate(sent):
+        # A message in a kill window leaves the record to the next message when that one is
+        # identical and closer in time (a repeated reading whose first copy the kill lost).
+        if (i < len(logged) and pairs(s, logged[i]) and not (
+                n + 1 < len(sent) and pairs(sent[n + 1], logged[i])
+                and abs(logged[i][1] - sent[n + 1].at) < abs(logged[i][1] - s.at)
+                and in_kill_window(kills, s.topic, s.real) is not None)):
             i += 1
         elif (k := in_kill_window(kills, s.topic, s.real)) is not None:
             window += 1
             inflight += s.real < k.real
+        elif (k := next((k for k in kills if k.real > s.real), None)) is not None and (
+                k.real - s.real <= KILL_TAIL_S
+                and (i >= len(logged) or logged[i][2] >= k.index)):
+            # In the dead dispatcher's tail: it logged nothing of this topic published
+            # after this one (it lagged more than KILL_INFLIGHT_S behind when it was killed).
+            window += 1
+            inflight += 1
         elif s.heard:
             lost += 1
     return {"published": len(sent), "heard": sum(s.heard for s in sent), "logged": i,
@@ -499,7 +519,7 @@ def account_commands(logged: list[Logged], received: list[tuple[dict[str, Any], 
             unlogged += 1
         else:
             dup += 1
-    for data, at in logged[j:]:
+    for data, at, _ in logged[j:]:
         if near_kill_virtual(at):
             killed += 1
         else:
@@ -550,13 +570,13 @@ def report(soak: Soak, logs: list[Path], memory: list[tuple[float, float]], wind
     drops: dict[str, int] = {}
     dds_lost: dict[str, int] = {}
     truncated = []
-    for log in logs:
+    for index, log in enumerate(logs):
         contents = read_log(log)
         truncated.append(contents.truncated)
         dec = Decoder(contents.schemas)
         for r in contents.records:
             data = dec.decode(r.type, r.data)
-            by_topic.setdefault(r.topic, []).append((data, r.log_time_ns / 1e9))
+            by_topic.setdefault(r.topic, []).append((data, r.log_time_ns / 1e9, index))
             if r.topic == "/rulelang/dropped":
                 drops[data["topic"]] = drops.get(data["topic"], 0) + 1
                 lost_by_dds = re.match(r"DDS lost (\d+) message", data["reason"])
@@ -566,6 +586,12 @@ def report(soak: Soak, logs: list[Path], memory: list[tuple[float, float]], wind
 
     def virtual(real: float) -> float:
         return (real - (soak.t0 or 0.0)) * soak.rate
+
+    ping_real = {x.data["data"]: x.real for x in soak.sent.get(PING, [])}
+    for k in kills:  # the first ping each new dispatcher logged: its delivery had begun
+        firsts = [ping_real.get(d["data"], 0.0) for d, _, index in by_topic.get(PING, [])
+                  if index == k.index]
+        k.delivering = min(firsts, default=0.0)
 
     events = {t: account_events(s, by_topic.get(t, []), kills)
               for t, s in sorted(soak.sent.items())}
@@ -577,9 +603,9 @@ def report(soak: Soak, logs: list[Path], memory: list[tuple[float, float]], wind
     ping_sent = {int(x.data["data"]): x for x in soak.sent.get(PING, [])}
     excused = {n for n, x in ping_sent.items() if in_kill_window(kills, PING, x.real)}
     windows = []
-    for k in range(int(max((x for x, _ in soak.latency), default=0) // window) + 1):
-        ms = [v for x, v in soak.latency if k * window <= x < (k + 1) * window]
-        windows.append({"from_s": k * window, **percentiles(ms)})
+    for n in range(int(max((x for x, _ in soak.latency), default=0) // window) + 1):
+        ms = [v for x, v in soak.latency if n * window <= x < (n + 1) * window]
+        windows.append({"from_s": n * window, **percentiles(ms)})
     base = windows[0] if windows else {}
     for w in windows:
         if base.get("p50"):
