@@ -198,8 +198,8 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "scenario-invalid": ("error", "not a usable scenario: {reason}", None),
     # ---- closed-loop driving (dispatcher.sim.sumo)
     "world-invalid": ("error", "{reason}", "{hint}"),
-    "world-network-rejected": ("error", "SUMO rejects the network {file!r}: {reason}", "{hint}"),
-    "world-traffic-rejected": ("error", "SUMO rejects the traffic {file!r}: {reason}", "{hint}"),
+    "world-network-rejected": ("error", "SUMO rejects the network: {reason}", "{hint}"),
+    "world-traffic-rejected": ("error", "SUMO rejects the traffic: {reason}", "{hint}"),
     "world-unreachable": ("error", "destination edge {to!r} cannot be reached from {frm!r} "
                           "by car", "{hint}"),
     "world-no-elements": ("note", "the route passes no regulatory element: the car only "

@@ -55,3 +55,17 @@ def test_compile_check_and_deploy_write_the_same_bytes_from_any_working_folder(
     assert repo["version"] == other["version"]
     sarif = json.loads(str(repo["sarif"]))
     assert sarif["runs"][0]["originalUriBaseIds"]["SRCROOT"]["uri"] == REPO.as_uri() + "/"
+
+
+def test_check_refuses_a_compiled_folder_whose_manifest_the_dispatcher_could_not_read(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+    nets = tmp_path / "nets"
+    shutil.copytree(REPO / "generated_nets", nets)
+    assert main(["check", str(nets)]) == 0
+    capsys.readouterr()
+    (nets / "manifest.json").write_text("{not json")
+    assert main(["check", str(nets)]) == 1
+    out = capsys.readouterr().out
+    assert f"{nets / 'manifest.json'}:1:1: error[manifest-unreadable]" in out
+    assert "Traceback" not in out

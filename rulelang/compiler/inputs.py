@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from rulecore.diagnostics import Diagnostic, Span
+from rulecore.manifest import MANIFEST, ManifestError, read_manifest
 from rulecore.messages import make
 from rulecore.netmodel import Net
 from rulecore.pnml import PnmlError, read_limited, read_pnml
@@ -29,6 +30,8 @@ def split_inputs(paths: list[Path], diagnostics: list[Diagnostic], *,
             if found_rules and not (prefer_nets and found_nets):
                 rules.append(p)
             nets += found_nets
+            if found_nets and (p / MANIFEST).exists():
+                _check_manifest(p, diagnostics)
             if not found_rules and not found_nets:
                 diagnostics.append(make("no-input", None, path=str(p)))
         elif p.exists():  # a file; a FIFO or device is refused when read, not waited on
@@ -37,6 +40,16 @@ def split_inputs(paths: list[Path], diagnostics: list[Diagnostic], *,
             diagnostics.append(make("io-error", None, path=str(p),
                                     message="no such file or folder"))
     return rules, nets
+
+
+def _check_manifest(folder: Path, diagnostics: list[Diagnostic]) -> None:
+    """A compiled folder's manifest must be readable: the dispatcher loads nothing from a
+    folder whose manifest it cannot read, so a check that passed it would be a false pass."""
+    try:
+        read_manifest(folder)
+    except ManifestError as exc:
+        diagnostics.append(make("manifest-unreadable", Span.point(str(folder / MANIFEST), 1, 1),
+                                dir=str(folder), reason=str(exc)))
 
 
 def read_net_file(path: Path, diagnostics: list[Diagnostic]) -> list[Net]:

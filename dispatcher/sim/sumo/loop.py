@@ -26,6 +26,7 @@ from dispatcher.sim.sumo.navigator import LANE_CHANGE_MODE_SUMO, SPEED_MODE_SUMO
 from dispatcher.sim.sumo.network import read_network
 from dispatcher.sim.sumo.world import World, sumo_binary
 from rulecore.car import FOLLOW_PATH
+from rulecore.diagnostics import Span
 from rulecore.messages import make
 
 Mode = Literal["executive", "sumo", "no_executive"]
@@ -150,7 +151,7 @@ def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
     except Exception as exc:  # noqa: BLE001 - libsumo raises its own error types
         what = "world-traffic-rejected" if world.traffic else "world-network-rejected"
         path = world.traffic if world.traffic else world.network
-        raise RunError(make(what, file=str(path), reason=str(exc).strip() or "SUMO failed",
+        raise RunError(make(what, Span.point(str(path), 1, 1), reason=str(exc).strip() or "SUMO failed",
                             hint="")) from None
     try:
         return _Run(ts, world, net, mode, seed, nets, log_dir, samples, params,

@@ -68,8 +68,8 @@ def read_network(path: Path) -> Network:
             net = sumolib.net.readNet(str(path), withInternal=True,
                                       withPedestrianConnections=True)
     except Exception as exc:  # noqa: BLE001 - sumolib raises anything from SAX/ValueError
-        raise NetworkError(make("world-network-rejected", file=str(path), reason=str(exc),
-                                hint="build it with SUMO's netconvert").message) from None
+        raise NetworkError(f"{path}: " + make("world-network-rejected", reason=str(exc),
+                                              hint="build it with SUMO's netconvert").message) from None
     crossings: dict[str, tuple[str, ...]] = {}
     nodes: dict[str, str] = {}
     # sumolib reads crossingEdges but does not link them (1.28): read the attribute here.

@@ -178,7 +178,7 @@ def build_network(world_file: Path, sources: dict[str, Path], options: dict[str,
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
         if proc.returncode != 0:
-            raise _fail("world-network-rejected", span, file=str(world_file),
+            raise _fail("world-network-rejected", span,
                         reason=_netconvert_error(proc.stderr + proc.stdout),
                         hint="netconvert names the source file and element")
         os.replace(tmp, out)
@@ -287,7 +287,7 @@ def _check_xml(path: Path, code: str) -> None:
             pass
     except etree.XMLSyntaxError as exc:
         line, col = exc.position if exc.position else (1, 1)
-        raise _fail(code, Span.point(str(path), line, max(col, 1)), file=str(path),
+        raise _fail(code, Span.point(str(path), line, max(col, 1)),
                     reason=exc.msg or "not well-formed XML") from None
 
 
