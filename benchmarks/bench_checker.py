@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from rulecore.netmodel import ImmediateTrigger, Net, Place, Transition
-from rulecore.pnml import render_pnml
+from rulecore.pnml_write import render_pnml
 from rulelang.analysis.checker import check_nets, check_whole_system
 from rulelang.analysis.reduction import decide
 from rulelang.analysis.statespace import explore

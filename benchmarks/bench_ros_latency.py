@@ -72,7 +72,7 @@ from rulecore.netmodel import (
     Ref,
     Transition,
 )
-from rulecore.pnml import render_pnml
+from rulecore.pnml_write import render_pnml
 
 F64 = "std_msgs/msg/Float64"
 QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)

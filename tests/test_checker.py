@@ -661,7 +661,7 @@ def test_a_capped_exploration_still_reports_a_deadlock_it_reached() -> None:
 
 def test_the_cli_marking_limit_on_parallel_branches_is_no_false_deadlock(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    from rulecore.pnml import render_pnml
+    from rulecore.pnml_write import render_pnml
 
     path = tmp_path / "branches.pnml"
     path.write_bytes(render_pnml(three_state_branches(5)))
@@ -831,7 +831,7 @@ def test_a_net_file_whose_duration_is_zero_is_an_error_of_the_checker(tmp_path: 
 
 def test_deadlock_and_termination_beyond_the_marking_limit_are_decided_by_the_reduction(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    from rulecore.pnml import render_pnml
+    from rulecore.pnml_write import render_pnml
 
     net = three_state_branches(13)  # 3^13 + 2 = 1,594,325 markings
     result = check_nets([net], max_markings=1000)

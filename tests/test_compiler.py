@@ -399,7 +399,8 @@ def test_a_bindings_qos_is_carried_into_the_net_and_reads_back(tmp_path: Path) -
 @pytest.mark.parametrize("attrs", ['profile="fast"', 'reliability="sometimes"',
                                    'depth="0"', 'depth="99999999"', 'depth="x"'])
 def test_a_net_file_with_a_bad_qos_is_refused_with_a_code(attrs: str) -> None:
-    from rulecore.pnml import PnmlError, render_pnml
+    from rulecore.pnml import PnmlError
+    from rulecore.pnml_write import render_pnml
 
     net = nm.Net("n", "task", (nm.Place("n.p.a", "a", initial=True),), (),
                  events=(nm.EventBinding("e", "/e", "std_msgs/msg/Bool",
@@ -429,7 +430,8 @@ def test_the_interfaces_valid_ranges_are_carried_into_the_nets_and_read_back(
 @pytest.mark.parametrize("attrs", ['op="=="', 'bound="inf"', 'bound="nan"', 'path=""',
                                    'bound="x"'])
 def test_a_net_file_with_a_bad_valid_range_is_refused_with_a_code(attrs: str) -> None:
-    from rulecore.pnml import PnmlError, render_pnml
+    from rulecore.pnml import PnmlError
+    from rulecore.pnml_write import render_pnml
 
     net = nm.Net("n", "task", (nm.Place("n.p.a", "a", initial=True),), (),
                  events=(nm.EventBinding("e", "/e", "std_msgs/msg/Float64",

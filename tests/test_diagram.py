@@ -25,7 +25,8 @@ from rulecore.netmodel import (
     Transition,
     Unary,
 )
-from rulecore.pnml import Box, read_graphics, read_pnml, render_pnml
+from rulecore.pnml import Box, read_graphics, read_pnml
+from rulecore.pnml_write import render_pnml
 from rulelang import cli
 from rulelang.compiler import layout
 from rulelang.tools import diagram

@@ -10,7 +10,8 @@ from review_nets import all_nets
 
 from rulecore.diagnostics import Diagnostic, Span
 from rulecore.netmodel import Net
-from rulecore.pnml import read_pnml, render_pnml
+from rulecore.pnml import read_pnml
+from rulecore.pnml_write import render_pnml
 from rulelang import cli
 from rulelang.tools import review
 

@@ -15,7 +15,7 @@ from typing import Any
 from rulecore import __version__
 from rulecore import netmodel as nm
 from rulecore.manifest import MANIFEST, MANIFEST_FORMAT
-from rulecore.pnml import render_pnml
+from rulecore.pnml_write import render_pnml
 from rulelang.compiler.compile import CompileResult
 from rulelang.compiler.layout import positions
 

@@ -23,7 +23,8 @@ from rulecore.manifest import MANIFEST, ManifestError, read_manifest
 from rulecore.netmodel import (
     Net,
 )
-from rulecore.pnml import read_pnml, render_pnml
+from rulecore.pnml import read_pnml
+from rulecore.pnml_write import render_pnml
 from rulelang.compiler.inputs import read_net_file, split_inputs
 from rulelang.compiler.layout import file_stem, hierarchy_dot, net_dot, run_engine
 
