@@ -16,11 +16,11 @@ from rulecore.diagnostics import Diagnostic, Sink, Span, source_name, source_roo
 from rulecore.messages import make
 from rulelang.compiler.behaviour import NetBuilder, NetSignature
 from rulelang.compiler.declarations import build_interface, input_type, report_duplicate
+from rulelang.compiler.inputs import RULE_SUFFIX
 from rulelang.compiler.lower import Interface
 from rulelang.language import ast
 from rulelang.language.parser import parse
 
-RULE_SUFFIX = ".rl"
 SELECTOR = "selector"
 
 
