@@ -17,11 +17,7 @@ Host API (what the ROS node and the simulator build on)::
     engine.swap(new_nets)                     # new runs use these; running ones keep theirs
     engine.instances(); engine.stats
 
-Ports: `on_effect(Effect)` for every command (topic, type, fields dict); `on_status(Status)` for
-every change (started, evolved = a firing, ended, killed, queued, refused, error) with the time,
-the fired transition, the trigger and the new marking; `on_receptivity(Receptivity)` after any
-call that changed the subscriptions, the receptive topics or the monitors; `on_drop(Drop)` for
-every incoming message refused as impossible (below). Callbacks must not
+Ports: the callbacks get the records of dispatcher/engine/outputs.py. Callbacks must not
 call back into the engine (they run in the middle of a step); a host queues instead.
 
 Semantics: docs/contracts.md, "Execution semantics". Choices the contract leaves open:
@@ -56,10 +52,13 @@ import heapq
 import math
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from dispatcher.engine.expr import ElementLatest, EvalError, Scope, Value
+from dispatcher.engine.expr import EvalError, Scope, Value
+from dispatcher.engine.instance import Instance, Run, TimerEntry, TimerQueue, child_marked
+from dispatcher.engine.latest import LatestValues
+from dispatcher.engine.outputs import Drop, Effect, Mode, Receptivity, RunTicket, Status, StatusKind
+from dispatcher.engine.payload import FAILED, at_path, data_at, in_range, non_finite, path_text
 from dispatcher.engine.program import (
     BindingKey,
     ParamError,
@@ -77,127 +76,10 @@ from dispatcher.engine.program import (
     resolve_params,
 )
 from rulecore.car import monitor_topics
-from rulecore.netmodel import FieldRange, Net
+from rulecore.netmodel import Net
 
 MAX_FOLLOWUPS = 1000  # immediate firings of one instance in one step before it is a livelock
 MAX_DEPTH = 16  # nesting of sub-net runs (a hostile net could otherwise recurse forever)
-
-StatusKind = Literal["started", "evolved", "ended", "killed", "queued", "refused", "error"]
-Mode = Literal["serial", "parallel"]
-
-
-@dataclass(frozen=True, slots=True)
-class Effect:
-    """A command to publish."""
-
-    topic: str
-    type: str
-    fields: dict[str, Any]
-    command: str
-    net: str
-    instance: int
-    time: float
-
-    def to_json(self) -> dict[str, Any]:
-        return {"topic": self.topic, "type": self.type, "data": self.fields,
-                "command": self.command, "net": self.net, "instance": self.instance,
-                "t": self.time}
-
-
-@dataclass(frozen=True, slots=True)
-class Status:
-    """One change of one instance."""
-
-    kind: StatusKind
-    time: float
-    net: str
-    instance: int | None
-    owner: str = ""
-    parent: int | None = None
-    transition: str = ""
-    trigger: dict[str, Any] | None = None
-    marking: tuple[str, ...] = ()
-    detail: str = ""
-
-    def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"status": self.kind, "t": self.time, "net": self.net,
-                               "instance": self.instance, "owner": self.owner,
-                               "parent": self.parent, "marking": list(self.marking)}
-        if self.transition:
-            out["transition"] = self.transition
-        if self.trigger is not None:
-            out["trigger"] = self.trigger
-        if self.detail:
-            out["detail"] = self.detail
-        return out
-
-
-@dataclass(frozen=True, slots=True)
-class Drop:
-    """An incoming message refused because it holds an impossible value; `events` are the
-    events it was refused for (all that bind its topic, for a non-finite number)."""
-
-    topic: str
-    reason: str
-    events: tuple[str, ...]
-    time: float
-
-    def to_json(self) -> dict[str, Any]:
-        return {"topic": self.topic, "reason": self.reason, "events": list(self.events),
-                "t": self.time}
-
-
-@dataclass(frozen=True, slots=True)
-class Receptivity:
-    """What changed in what the host must listen to."""
-
-    subscribe: dict[str, str]  # topic -> type
-    unsubscribe: tuple[str, ...]
-    listen_on: tuple[str, ...]  # topics that some enabled transition now waits on
-    listen_off: tuple[str, ...]
-    monitors_on: tuple[str, ...]  # event monitors to enable (MonitorRequest.monitor)
-    monitors_off: tuple[str, ...]
-
-
-@dataclass(frozen=True, slots=True)
-class RunTicket:
-    instance: int | None  # None when queued or refused
-    queued: bool = False
-    error: str = ""
-
-
-@dataclass(slots=True)
-class _Instance:
-    id: int
-    prog: Program
-    owner: str
-    parent: _Instance | None
-    priority: int
-    depth: int
-    scope: Scope
-    marking: set[int] = field(default_factory=set)
-    enabled: set[int] = field(default_factory=set)
-    timers: dict[str, tuple[float, int]] = field(default_factory=dict)
-    timer_place: dict[str, int] = field(default_factory=dict)
-    children: list[_Instance] = field(default_factory=list)
-    ended_pending: list[str] = field(default_factory=list)
-    # `current` message transitions just enabled: they fire at once on the latest value.
-    fresh: set[int] = field(default_factory=set)
-    alive: bool = True
-
-    @property
-    def label(self) -> str:
-        return f"{self.prog.name}#{self.id}"
-
-
-@dataclass(slots=True)
-class _Run:
-    net: str
-    owner: str
-    priority: int
-    args: dict[str, Value]
-    parent: _Instance | None
-    mode: Mode
 
 
 class Engine:
@@ -220,34 +102,24 @@ class Engine:
             "fired", "effects", "timer_expiries", "dropped_expiries", "no_value",
             "missing_field", "type_error", "field_errors", "unsafe_markings", "livelocks",
             "run_errors", "topic_type_conflicts", "guards_evaluated", "invalid_values"), 0)
-        self._latest: dict[BindingKey, Value] = {}
-        # Events that name an element (`about`): binding -> element -> its latest report, the
-        # current state per element that a behaviour activated for that element reads.
-        self._latest_about: dict[BindingKey, dict[Any, Value]] = {}
-        self._abouts: dict[BindingKey, tuple[str, ...]] = {}
-        self._where_scope = Scope(self._latest)
-        self._instances: dict[int, _Instance] = {}
+        self._values = LatestValues(self.stats)
+        self._instances: dict[int, Instance] = {}
         self._next_id = 1
-        self._timers: list[tuple[float, int, int, str, int]] = []
-        self._seq = 0
+        self._timers = TimerQueue()
         self._listen: dict[BindingKey, set[tuple[int, int]]] = {}
         self._imm_watch: dict[BindingKey, dict[int, int]] = {}
         self._imm: dict[int, set[int]] = {}  # instance -> enabled immediate transitions
         # binding -> (instance, input, element field): inputs that follow their element
         self._follow: dict[BindingKey, set[tuple[int, str, tuple[str, ...]]]] = {}
-        self._topic_keys: dict[str, dict[BindingKey, int]] = {}  # topic -> binding -> refs
-        self._wheres: dict[BindingKey, Any] = {}
-        self._reads: dict[BindingKey, dict[tuple[str, ...], int]] = {}  # paths nets read
         self._names: dict[BindingKey, str] = {}
-        self._topic_type: dict[str, str] = {}
         self._receptive: dict[str, int] = {}
         self._announced_subs: dict[str, str] = {}
         self._announced_listen: set[str] = set()
         self._dirty: list[int] = []
         self._dirty_set: set[int] = set()
-        self._pending: deque[tuple[_Run, bool]] = deque()  # (run, already past its queue)
+        self._pending: deque[tuple[Run, bool]] = deque()  # (run, already past its queue)
         self._recept_changed = False
-        self._serial: dict[tuple[str, str], deque[_Run]] = {}
+        self._serial: dict[tuple[str, str], deque[Run]] = {}
         self._running: dict[tuple[str, str], int] = {}  # (owner, net) -> alive count
         self._progs: dict[str, Program] = {}
         self._params: dict[str, dict[str, Value]] = {}
@@ -278,7 +150,7 @@ class Engine:
                     mode: Mode = "parallel", args: Mapping[str, Value] | None = None) -> RunTicket:
         """Start `net` now (parallel) or after the owner's previous run of it (serial)."""
         self._advance_to(self.clock())
-        ticket = self._request(_Run(net, owner, priority, dict(args or {}), None, mode))
+        ticket = self._request(Run(net, owner, priority, dict(args or {}), None, mode))
         self._settle()
         self._flush()
         return ticket
@@ -318,47 +190,39 @@ class Engine:
         self._flush()  # also after timers that expired just before the message
 
     def _deliver(self, topic: str, data: Any) -> None:
-        keys = self._topic_keys.get(topic)
+        keys = self._values.topic_keys.get(topic)
         if not keys:
             self.stats["ignored_messages"] += 1
             return
         if not isinstance(data, dict):
             self.stats["malformed_messages"] += 1
             return
-        bad = _non_finite(data)
+        bad = non_finite(data)
         if bad is not None:
-            self._refuse(topic, f"{_path_text(bad)} is {_data_at(data, bad)!r}, not a finite "
+            self._refuse(topic, f"{path_text(bad)} is {data_at(data, bad)!r}, not a finite "
                          "number", list(keys))
             return
         # A message missing a field the nets decide on is refused for that event: it never
         # becomes its latest value (counted like any missing field).
-        complete = [k for k in keys if self._complete(k, data)]
+        complete = [k for k in keys if self._values.complete(k, data)]
         self.stats["missing_field"] += len(keys) - len(complete)
-        broken = [(k, r) for k in complete if k[4] for r in k[4] if not _in_range(r, data)]
+        broken = [(k, r) for k in complete if k[4] for r in k[4] if not in_range(r, data)]
         if broken:
             self._refuse(topic, "; ".join(dict.fromkeys(
-                f"{_path_text(r.path)} = {_data_at(data, r.path)!r} is outside `valid {r}` of "
+                f"{path_text(r.path)} = {data_at(data, r.path)!r} is outside `valid {r}` of "
                 f"{k[0]}" for k, r in broken)), [k for k, _ in broken])
             complete = [k for k in complete if k not in {k for k, _ in broken}]
-        verdicts = {k: self._matches(k, data) for k in complete}
+        verdicts = {k: self._values.matches(k, data) for k in complete}
         matched = [k for k, ok in verdicts.items() if ok]
         for key, ok in verdicts.items():
             if ok is False:
-                # The monitor's state is now another one: this event is no longer current
-                # (a `safe_merge` followed by a `not_safe_merge` leaves no current safe one)
-                # — for the element the report is about, and as the latest about any element.
-                self._latest.pop(key, None)
-                if key in self._abouts:
-                    self._latest_about.get(key, {}).pop(
-                        _element_of(data, self._abouts[key]), None)
+                self._values.forget(key, data)
         if not matched:
             return
         self.stats["matched_messages"] += 1
         candidates: set[tuple[int, int]] = set()
         for key in matched:
-            self._latest[key] = data
-            if key in self._abouts:
-                self._latest_about.setdefault(key, {})[_element_of(data, self._abouts[key])] = data
+            self._values.keep(key, data)
             for iid, name, about in self._follow.get(key, ()):
                 self._follow_element(iid, name, about, data)
             candidates.update(self._listen.get(key, ()))
@@ -384,19 +248,6 @@ class Engine:
         self.stats["invalid_values"] += 1
         self._emit_drop(Drop(topic, reason, tuple(sorted({k[0] for k in keys})), self.now))
 
-    def _own_latest(self, prog: Program, args: dict[str, Any]) -> dict[BindingKey, Value] | \
-            ElementLatest:
-        """What an instance's guards read as latest values: an instance whose input follows
-        its element reads, for every event about an element, the reports about its own."""
-        if not prog.follows:
-            return self._latest
-        name, _, about = prog.follows[0]
-        element = _at_path(args.get(name), about)
-        if element is _FAILED or not isinstance(element, (int, str)):
-            return self._latest
-        keys = frozenset(b.key for b in prog.bindings.values() if b.about)
-        return ElementLatest(self._latest, self._latest_about, keys, element)
-
     def _follow_element(self, iid: int, name: str, about: tuple[str, ...],
                         data: dict[str, Any]) -> None:
         """A report about the element an input follows replaces it (live distance)."""
@@ -404,8 +255,8 @@ class Engine:
         if inst is None:
             return
         old = inst.scope.inputs.get(name)
-        if isinstance(old, dict) and _at_path(old, about) == _at_path(data, about) \
-                and _at_path(data, about) is not _FAILED:
+        if isinstance(old, dict) and at_path(old, about) == at_path(data, about) \
+                and at_path(data, about) is not FAILED:
             inst.scope.inputs[name] = data
             self._mark_dirty(iid)
 
@@ -415,12 +266,10 @@ class Engine:
         self._flush()
 
     def next_deadline(self) -> float | None:
-        while self._timers and not self._timer_live(self._timers[0]):
-            heapq.heappop(self._timers)
-        return self._timers[0][0] if self._timers else None
+        return self._timers.next_deadline(self._instances)
 
     def subscriptions(self) -> dict[str, str]:
-        return {t: self._topic_type[t] for t in self._topic_keys}
+        return self._values.subscriptions()
 
     def receptive_topics(self) -> set[str]:
         return {t for t, n in self._receptive.items() if n > 0}
@@ -430,12 +279,7 @@ class Engine:
 
     def instances(self) -> list[dict[str, Any]]:
         """A snapshot of every running instance, in start order."""
-        return [{"instance": i.id, "net": i.prog.name, "owner": i.owner,
-                 "priority": i.priority, "parent": i.parent.id if i.parent else None,
-                 "marking": list(i.prog.marking_names(i.marking)),
-                 "timers": {k: v[0] for k, v in sorted(i.timers.items())},
-                 "globals": dict(i.scope.globals)}
-                for i in self._instances.values()]
+        return [i.snapshot() for i in self._instances.values()]
 
     def marking(self, net: str) -> list[tuple[str, ...]]:
         """The markings of the running instances of `net` (place names)."""
@@ -444,7 +288,7 @@ class Engine:
 
     # ------------------------------------------------------------------ runs
 
-    def _request(self, run: _Run) -> RunTicket:
+    def _request(self, run: Run) -> RunTicket:
         key = (run.owner, run.net)
         if run.parent is not None and run.net in run.parent.ended_pending:
             run.parent.ended_pending.remove(run.net)  # a new run: an old END is stale
@@ -454,7 +298,7 @@ class Engine:
             return RunTicket(None, queued=True)
         return self._start(run)
 
-    def _start(self, run: _Run) -> RunTicket:
+    def _start(self, run: Run) -> RunTicket:
         prog = self._progs.get(run.net)
         error = ""
         if prog is None:
@@ -475,19 +319,20 @@ class Engine:
             return RunTicket(None, error=error)
         iid = self._next_id
         self._next_id += 1
-        scope = Scope(self._own_latest(prog, run.args),
+        scope = Scope(self._values.own_latest(prog, run.args),
                       self._params.get(prog.name, dict(prog.defaults)), dict(prog.globals),
                       run.args)
-        inst = _Instance(iid, prog, run.owner, run.parent, run.priority,
+        inst = Instance(iid, prog, run.owner, run.parent, run.priority,
                          0 if run.parent is None else run.parent.depth + 1, scope)
-        scope.child_marked = _child_marked(inst)
+        scope.child_marked = child_marked(inst)
         self._instances[iid] = inst
         for name, key, about in prog.follows:
             self._follow.setdefault(key, set()).add((iid, name, about))
         self._running[(run.owner, run.net)] = self._running.get((run.owner, run.net), 0) + 1
         if run.parent is not None:
             run.parent.children.append(inst)
-        self._subscribe(prog, +1)
+        if self._values.subscribe(prog, +1):
+            self._recept_changed = True
         inst.marking.update(prog.initial)
         for ti in range(len(prog.transitions)):
             self._update(inst, ti)
@@ -499,7 +344,7 @@ class Engine:
         self._mark_dirty(iid)
         return RunTicket(iid)
 
-    def _retire(self, inst: _Instance, kind: Literal["ended", "killed"], detail: str = "",
+    def _retire(self, inst: Instance, kind: Literal["ended", "killed"], detail: str = "",
                 notify_parent: bool = False) -> None:
         """End or kill `inst`. A kill runs the net's `finally` (its END place's entry
         actions) after its children's, so however a behaviour ends its monitors are switched
@@ -524,7 +369,8 @@ class Engine:
                 followers.discard((inst.id, name, about))
                 if not followers:
                     del self._follow[followed]
-        self._subscribe(inst.prog, -1)
+        if self._values.subscribe(inst.prog, -1):
+            self._recept_changed = True
         del self._instances[inst.id]
         key = (inst.owner, inst.prog.name)
         self._running[key] -= 1
@@ -546,7 +392,7 @@ class Engine:
             if not queue:
                 del self._serial[key]
 
-    def _run_finally(self, inst: _Instance) -> None:
+    def _run_finally(self, inst: Instance) -> None:
         """The `finally` of a killed instance: the publishes and assignments of its END
         place(s). Runs, timers and kills are skipped: a dying instance owns none of them."""
         for p in sorted(inst.prog.end_places):
@@ -558,13 +404,13 @@ class Engine:
 
     # ------------------------------------------------------------------ firing
 
-    def _fire(self, inst: _Instance, t: XTransition, trigger: dict[str, Any]) -> None:
+    def _fire(self, inst: Instance, t: XTransition, trigger: dict[str, Any]) -> None:
         self.stats["fired"] += 1
         before = set(inst.marking)
         for p in t.inputs:
             inst.marking.discard(p)
             for timer in [k for k, v in inst.timer_place.items() if v == p]:
-                self._cancel(inst, timer)
+                inst.cancel(timer)
         for p in t.outputs:
             if p in inst.marking:
                 self.stats["unsafe_markings"] += 1
@@ -583,17 +429,17 @@ class Engine:
         elif inst.alive:
             self._mark_dirty(inst.id)
 
-    def _entry(self, inst: _Instance, p: int) -> None:
+    def _entry(self, inst: Instance, p: int) -> None:
         for a in inst.prog.places[p].entry:
             if inst.alive:
                 self._act(inst, a, p)
 
-    def _act(self, inst: _Instance, a: XAction, place: int | None) -> None:
+    def _act(self, inst: Instance, a: XAction, place: int | None) -> None:
         if isinstance(a, XPublish):
             self._publish(inst, a)
         elif isinstance(a, XSet):
             value = self._eval(inst, a.value)
-            if value is not _FAILED:
+            if value is not FAILED:
                 inst.scope.globals[a.name] = value
                 self._mark_dirty(inst.id)
         elif isinstance(a, XStartTimer):
@@ -607,23 +453,20 @@ class Engine:
                 self._status("error", inst, detail=f"timer {a.timer!r}: {seconds!r} s is not a "
                              "positive duration; it expires at once")
                 seconds = 0.0
-            self._seq += 1
-            deadline = self.now + max(0.0, float(seconds))
-            inst.timers[a.timer] = (deadline, self._seq)
-            heapq.heappush(self._timers, (deadline, self._seq, inst.id, a.timer, self._seq))
+            self._timers.start(inst, a.timer, self.now + max(0.0, float(seconds)))
             if place is None:
                 inst.timer_place.pop(a.timer, None)
             else:
                 inst.timer_place[a.timer] = place
         elif isinstance(a, XCancelTimer):
-            self._cancel(inst, a.timer)
+            inst.cancel(a.timer)
         elif isinstance(a, XRun):
             args = {}
             for name, fn in a.args:
                 value = self._eval(inst, fn)
-                if value is not _FAILED:
+                if value is not FAILED:
                     args[name] = value
-            self._pending.append((_Run(a.net, inst.label, inst.priority, args, inst, a.mode),
+            self._pending.append((Run(a.net, inst.label, inst.priority, args, inst, a.mode),
                                   False))
         elif isinstance(a, XKill):
             self._serial.pop((inst.label, a.net), None)
@@ -633,13 +476,13 @@ class Engine:
             for child in [c for c in inst.children if c.prog.name == a.net]:
                 self._retire(child, "killed", f"killed by {inst.label}")
 
-    def _publish(self, inst: _Instance, a: XPublish) -> None:
+    def _publish(self, inst: Instance, a: XPublish) -> None:
         fields: dict[str, Any] = {}
         for path, fn in a.fields:
             value = self._eval(inst, fn)
-            if value is not _FAILED and _non_finite(value) is not None:
-                value = _FAILED  # an overflow or a bad parameter: never sent to the car
-            if value is _FAILED:
+            if value is not FAILED and non_finite(value) is not None:
+                value = FAILED  # an overflow or a bad parameter: never sent to the car
+            if value is FAILED:
                 self.stats["field_errors"] += 1
                 self._status("error", inst, detail=f"command {a.command!r}: field "
                              f"{'.'.join(path)!r} could not be computed and is left out")
@@ -655,50 +498,24 @@ class Engine:
         self._emit_effect(Effect(a.topic, a.type, fields, a.command, inst.prog.name, inst.id,
                                  self.now))
 
-    def _eval(self, inst: _Instance, fn: Callable[[Scope], Value]) -> Value:
+    def _eval(self, inst: Instance, fn: Callable[[Scope], Value]) -> Value:
         try:
             return fn(inst.scope)
         except EvalError as exc:
             self.stats[exc.reason] += 1
-            return _FAILED
+            return FAILED
 
-    def _guard(self, inst: _Instance, t: XTransition) -> bool:
+    def _guard(self, inst: Instance, t: XTransition) -> bool:
         if t.guard is None:
             return True
         self.stats["guards_evaluated"] += 1
         value = self._eval(inst, t.guard)
-        if value is _FAILED:
+        if value is FAILED:
             return False
         if not isinstance(value, bool):
             self.stats["type_error"] += 1
             return False
         return value
-
-    def _complete(self, key: BindingKey, data: dict[str, Any]) -> bool:
-        for path in self._reads.get(key, {}):
-            node: Any = data
-            for part in path:
-                if not isinstance(node, dict) or part not in node:
-                    return False
-                node = node[part]
-        return True
-
-    def _matches(self, key: BindingKey, data: dict[str, Any]) -> bool | None:
-        """Whether `data` is a message of that event; None when its filter cannot be
-        decided on it (a wrongly typed field): such a message says nothing either way."""
-        where = self._wheres.get(key)
-        if where is None:
-            return True
-        s = self._where_scope
-        s.override_key, s.override_value = key, data
-        try:
-            value = where(s)
-        except EvalError as exc:
-            self.stats[exc.reason] += 1
-            return None
-        finally:
-            s.override_key, s.override_value = None, None
-        return value if isinstance(value, bool) else None
 
     def _ordered(self, cands: Iterable[tuple[int, int]]) -> list[tuple[int, int]]:
         def key(c: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -711,7 +528,7 @@ class Engine:
 
     # ------------------------------------------------------------------ enabled index
 
-    def _update(self, inst: _Instance, ti: int) -> None:
+    def _update(self, inst: Instance, ti: int) -> None:
         t = inst.prog.transitions[ti]
         now = all(p in inst.marking for p in t.inputs)
         if now and ti not in inst.enabled:
@@ -730,7 +547,7 @@ class Engine:
         elif not now and ti in inst.enabled:
             self._disable(inst, t)
 
-    def _disable(self, inst: _Instance, t: XTransition) -> None:
+    def _disable(self, inst: Instance, t: XTransition) -> None:
         inst.enabled.discard(t.index)
         inst.fresh.discard(t.index)
         if t.kind == "message" and t.key is not None:
@@ -761,50 +578,7 @@ class Engine:
         else:
             self._receptive.pop(topic, None)
 
-    def _subscribe(self, prog: Program, delta: int) -> None:
-        for b in prog.bindings.values():
-            keys = self._topic_keys.setdefault(b.topic, {})
-            n = keys.get(b.key, 0) + delta
-            if not keys:
-                self._recept_changed = True  # a new topic
-            reads = self._reads.setdefault(b.key, {})
-            for path in b.reads:
-                reads[path] = reads.get(path, 0) + delta
-                if reads[path] <= 0:
-                    del reads[path]
-            if not reads:
-                del self._reads[b.key]
-            if n > 0:
-                keys[b.key] = n
-                self._wheres[b.key] = b.where
-                if b.about:
-                    self._abouts[b.key] = b.about
-                known = self._topic_type.setdefault(b.topic, b.type)
-                if known != b.type and delta > 0:
-                    self.stats["topic_type_conflicts"] += 1
-            else:
-                # Nobody listens any more: its latest value would go stale unseen, so a
-                # later run must wait for a fresh message (a left lane "clear" from minutes
-                # ago must not start an overtaking).
-                keys.pop(b.key, None)
-                self._wheres.pop(b.key, None)
-                self._latest.pop(b.key, None)
-                self._latest_about.pop(b.key, None)
-                self._abouts.pop(b.key, None)
-            if not keys:
-                self._recept_changed = True
-                del self._topic_keys[b.topic]
-                self._topic_type.pop(b.topic, None)
-
     # ------------------------------------------------------------------ time and follow-ups
-
-    def _cancel(self, inst: _Instance, timer: str) -> None:
-        inst.timers.pop(timer, None)  # the heap entry goes stale; `_timer_live` skips it
-        inst.timer_place.pop(timer, None)
-
-    def _timer_live(self, entry: tuple[float, int, int, str, int]) -> bool:
-        inst = self._instances.get(entry[2])
-        return inst is not None and inst.timers.get(entry[3]) == (entry[0], entry[4])
 
     def _advance_to(self, now: float) -> None:
         while True:
@@ -812,14 +586,14 @@ class Engine:
             if deadline is None or deadline > now:
                 break
             self.now = max(self.now, deadline)
-            self._expire(heapq.heappop(self._timers))
+            self._expire(self._timers.pop())
             self._settle()
         self.now = max(self.now, float(now))
 
-    def _expire(self, entry: tuple[float, int, int, str, int]) -> None:
+    def _expire(self, entry: TimerEntry) -> None:
         inst = self._instances[entry[2]]
         timer = entry[3]
-        self._cancel(inst, timer)
+        inst.cancel(timer)
         self.stats["timer_expiries"] += 1
         ready = [ti for ti in inst.prog.timeouts.get(timer, ()) if ti in inst.enabled]
         if not ready:
@@ -855,11 +629,11 @@ class Engine:
                 continue
             deadline = self.next_deadline()
             if deadline is not None and deadline <= self.now:
-                self._expire(heapq.heappop(self._timers))
+                self._expire(self._timers.pop())
                 continue
             return
 
-    def _follow_up(self, inst: _Instance, fired: dict[int, int]) -> bool:
+    def _follow_up(self, inst: Instance, fired: dict[int, int]) -> bool:
         """Fire one ready immediate or END transition of `inst`; True when one fired."""
         if fired.get(inst.id, 0) >= MAX_FOLLOWUPS:
             return False
@@ -896,14 +670,14 @@ class Engine:
 
     # ------------------------------------------------------------------ reporting
 
-    def _status(self, kind: StatusKind, inst: _Instance, transition: str = "",
+    def _status(self, kind: StatusKind, inst: Instance, transition: str = "",
                 trigger: dict[str, Any] | None = None, detail: str = "") -> None:
         self._emit_status(Status(kind, self.now, inst.prog.name, inst.id, inst.owner,
                                  inst.parent.id if inst.parent else None, transition, trigger,
                                  inst.prog.marking_names(inst.marking), detail))
 
     def _status_net(self, kind: StatusKind, net: str, owner: str, detail: str,
-                    parent: _Instance | None = None) -> None:
+                    parent: Instance | None = None) -> None:
         self._emit_status(Status(kind, self.now, net, None, owner,
                                  parent.id if parent else None, detail=detail))
 
@@ -917,92 +691,7 @@ class Engine:
             return
         old_subs, old_listen = self._announced_subs, self._announced_listen
         self._announced_subs, self._announced_listen = subs, listen
-        on = sorted(listen - old_listen)
-        off = sorted(old_listen - listen)
-        mon_now = {self._monitors[t] for t in listen if t in self._monitors}
-        mon_old = {self._monitors[t] for t in old_listen if t in self._monitors}
-        self._emit_recept(Receptivity(
-            subscribe={t: ty for t, ty in sorted(subs.items()) if old_subs.get(t) != ty},
-            unsubscribe=tuple(sorted(t for t in old_subs if t not in subs)),
-            listen_on=tuple(on), listen_off=tuple(off),
-            monitors_on=tuple(sorted(mon_now - mon_old)),
-            monitors_off=tuple(sorted(mon_old - mon_now))))
-
-
-_FAILED: Any = object()
-
-
-def _non_finite(value: Any, path: tuple[str, ...] = ()) -> tuple[str, ...] | None:
-    """The path of the first NaN or infinity in a message (plain nested dicts and lists), or
-    None. Every number is looked at, not only those a net reads: a whole sub-message may flow
-    into a command (`position = element.position`)."""
-    if isinstance(value, float):
-        return None if math.isfinite(value) else path
-    if isinstance(value, dict):
-        for k, v in value.items():
-            found = _non_finite(v, (*path, str(k)))
-            if found is not None:
-                return found
-    elif isinstance(value, list):
-        for i, v in enumerate(value):
-            found = _non_finite(v, (*path, str(i)))
-            if found is not None:
-                return found
-    return None
-
-
-def _data_at(data: Any, path: tuple[str, ...]) -> Any:
-    """The value at `path` of a message (list items by index), or None when it is missing."""
-    node = data
-    for part in path:
-        if isinstance(node, dict):
-            node = node.get(part)
-        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
-            node = node[int(part)]
-        else:
-            return None
-    return node
-
-
-def _in_range(r: FieldRange, data: dict[str, Any]) -> bool:
-    """A missing field is not checked here (a decision that reads it is refused as
-    incomplete); a value that is not a number cannot be in a numeric range."""
-    value = _data_at(data, r.path)
-    if value is None:
-        return True
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return False
-    return r.holds(float(value))
-
-
-def _path_text(path: tuple[str, ...]) -> str:
-    return ".".join(path) or "the message"
-
-
-def _element_of(data: Any, about: tuple[str, ...]) -> Any:
-    """The element a report is about (its `about` field), hashable; None when it has none."""
-    value = _at_path(data, about)
-    return value if isinstance(value, (int, str)) else None
-
-
-def _at_path(data: Any, path: tuple[str, ...]) -> Any:
-    for part in path:
-        if not isinstance(data, dict) or part not in data:
-            return _FAILED
-        data = data[part]
-    return data
-
-
-def _child_marked(inst: _Instance) -> Callable[[str, str], bool]:
-    """What a `state` reference of `inst` reads: is `place` marked in its running `net`?"""
-    def marked(net: str, place: str) -> bool:
-        for child in inst.children:
-            if child.alive and child.prog.name == net:
-                index = child.prog.place_index(place)
-                return index is not None and index in child.marking
-        return False
-    return marked
-
+        self._emit_recept(Receptivity.between(old_subs, subs, old_listen, listen, self._monitors))
 
 
 __all__ = ["Drop", "Effect", "Engine", "ParamError", "ProgramError", "Receptivity", "RunTicket",

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
-    from dispatcher.engine.executive import Status
+    from dispatcher.engine.outputs import Status
 
 MAX_ARGS_JSON = 64 * 1024
 MAX_REASON = 300  # characters of a drop reason or a refusal (a 1 MB input is not repeated)
