@@ -387,7 +387,7 @@ def _namespaced(work: Path, ns: str, log: Path, name: str) -> Any:
 
 
 @pytest.mark.ros
-def test_a_request_replayed_across_a_dispatcher_restart_is_refused(tmp_path, probe, inbox):
+def test_a_request_replayed_across_a_dispatcher_restart_or_to_another_car_is_refused(tmp_path, probe, inbox):
     from dispatcher.log.protocol import read_dispatcher_log
 
     ns = "/replay_guard"
@@ -410,8 +410,13 @@ def test_a_request_replayed_across_a_dispatcher_restart_is_refused(tmp_path, pro
     second = None
     try:
         ready(first)
-        s0 = status.mark()
-        recorded = sign(T_RUN, _run_fields(), "gui")
+        s0, d0 = status.mark(), dropped.mark()
+        # Signed for the car in the root namespace: it does not verify at this one.
+        run(sign(T_RUN, _run_fields(), "gui"))
+        other_car = dropped.wait(lambda m: m["topic"] == T_RUN, 30, d0)
+        assert other_car is not None and "does not verify" in other_car["reason"], \
+            dropped.items[d0:]
+        recorded = sign(ns + T_RUN, _run_fields(), "gui")
         run(recorded)
         started = status.wait(lambda m: m["event"] == "started" and m["net"] == "crosswalk",
                               30, s0)
@@ -425,7 +430,7 @@ def test_a_request_replayed_across_a_dispatcher_restart_is_refused(tmp_path, pro
         assert refused is not None and "a replay" in refused["reason"], dropped.items[d1:]
         assert not [m for m in status.items[s1:] if m["event"] == "started"]
         # A fresh request of the same client is carried out: the resumed crosswalk is killed.
-        kill(sign(T_KILL, {"instance": started["instance"]}, "gui"))
+        kill(sign(ns + T_KILL, {"instance": started["instance"]}, "gui"))
         assert status.wait(lambda m: m["event"] == "killed"
                            and m["instance"] == started["instance"], 30, s1), second.err
     finally:

@@ -269,6 +269,7 @@ class Dispatcher:
         self._diag_timer = node.create_timer(max(0.1, float(p["diagnostics_period"])),
                                              self._publish_diagnostics, clock=self._steady)
         self._start_heartbeat(float(p["heartbeat_period"]), self._steady)
+        self._wire_names: dict[str, str] = {}  # control topic -> its resolved name
         self.restoring: ReplayResult | None = None  # set while a crash resume drives the engine
         self.resume: ResumeOutcome | None = None
         # After a crash, the state is rebuilt from the dead dispatcher's log at configure (the
@@ -592,7 +593,12 @@ class Dispatcher:
         """The owner and priority of a request the policy grants; None (dropped) if not.
         The authorised request is logged (with that owner and priority)."""
         try:
-            who = self.gate.authorise(action, topic, fields, net, self._protected())
+            # The signature covers the topic as this node hears it (its namespace included):
+            # a request signed for one car does not verify at another car on the domain.
+            wire = self._wire_names.get(topic)
+            if wire is None:
+                wire = self._wire_names[topic] = self.node.resolve_topic_name(local_name(topic))
+            who = self.gate.authorise(action, wire, fields, net, self._protected())
         except Refused as exc:
             key = records.name_of(fields.get("key_id", ""))
             self._drop(topic, f"{exc} (key {key}, net {records.name_of(net)})")
