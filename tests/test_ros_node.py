@@ -438,7 +438,7 @@ def test_a_signal_during_a_step_lets_the_step_finish_and_then_stops_the_node() -
     went out, its log record is queued): every queued write still happens, and the spin loop
     stops afterwards. A handler that raised would lose the rest of the queue: the log would
     lack a command the car got, and its replay would differ."""
-    from dispatcher.ros.node import StopRequest
+    from dispatcher.ros.process import StopRequest
 
     before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     stop = StopRequest()

@@ -34,7 +34,8 @@ class ManagedDispatcher(LifecycleNode):  # type: ignore[misc]  # rclpy has no ty
         self.dispatcher: Any = None  # node.Dispatcher; imported late (node imports us)
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        from dispatcher.ros.node import Dispatcher, StartupError
+        from dispatcher.ros.node import Dispatcher
+        from dispatcher.ros.startup import StartupError
 
         try:
             self.dispatcher = Dispatcher(self)

@@ -76,15 +76,12 @@ from __future__ import annotations
 
 import concurrent.futures
 import json
-import os
 import queue
-import signal
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
-from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -99,8 +96,8 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.signals import SignalHandlerOptions
 
-from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
-from dispatcher.deploy.policy import Action, Gatekeeper, PolicyError, Refused
+from dispatcher.deploy.bundle import LoadedBundle
+from dispatcher.deploy.policy import Gatekeeper, PolicyError
 from dispatcher.engine import records
 from dispatcher.engine.executive import (
     Drop,
@@ -114,17 +111,11 @@ from dispatcher.engine.executive import (
 from dispatcher.engine.heartbeat import (
     HEARTBEAT_TYPE,
     RUNNING,
-    SAFE_STATE,
     T_HEARTBEAT,
 )
-from dispatcher.engine.heartbeat import RESUMED as HB_RESUMED
 from dispatcher.log.mcaplog import (
     LogError,
     LogWriter,
-    bag_file,
-    in_use,
-    regenerate_metadata,
-    was_finished,
 )
 from dispatcher.log.protocol import (
     LIFECYCLE_OWNER,
@@ -138,26 +129,25 @@ from dispatcher.log.protocol import (
     T_SNAPSHOT,
     T_STATUS,
     TOPIC_TYPES,
-    accepted_stamps,
     local_name,
-    read_dispatcher_log,
 )
 from dispatcher.log.replay import ReplayResult, record_effect, record_status
-from dispatcher.ros import convert
+from dispatcher.ros import convert, reload, reports, requests, startup
 from dispatcher.ros import diagnostics as ros_diag
 from dispatcher.ros import env as ros_env
 from dispatcher.ros import graph as ros_graph
 from dispatcher.ros import params as ros_params
 from dispatcher.ros import qos as ros_qos
+from dispatcher.ros import resume as ros_resume
 from dispatcher.ros.lifecycle import ManagedDispatcher
+from dispatcher.ros.process import StopRequest, split_flags
 from dispatcher.ros.qos import HEARTBEAT_QOS, LATCHED, RELIABLE, STATUS_QOS
 from dispatcher.ros.resume import RESUMED, ResumeOutcome
-from dispatcher.ros.resume import rebuild as rebuild_state
+from dispatcher.ros.startup import StartupError
 from rulecore.bindings import endpoint_name
 
 NODE_NAME = "rulelang_dispatcher"
 SNAPSHOT_RATE = 10.0  # Hz, at most, for snapshots on change
-MAX_PENDING_RELOADS = 4  # reload requests waiting for the worker; more are refused at once
 LIFECYCLE_PRIORITY = 2**31 - 1  # above any request: a deactivation kills every instance
 SAFE_ACK_TIMEOUT = 0.5  # s a deactivation waits for reliable subscribers to get the command
 SPIN_TIMEOUT = 0.25  # s: the executor wakes this often, so a signal is handled promptly
@@ -170,18 +160,6 @@ WIRE_CHECK_PERIOD = 1.0  # s (steady) between looks at the QoS events and the RO
 # because a mismatch or a loss there silently starves a net.
 PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
-
-
-def _log_qos(qos: Any) -> tuple[str, str, int] | None:
-    """A binding's declared QoS (rulecore.netmodel.Qos) as the log records it."""
-    if qos is None:
-        return None
-    reliability, durability, depth = qos.resolved()
-    return str(reliability), str(durability), int(depth)
-
-
-class StartupError(Exception):
-    """The node cannot start (bad parameters, no nets); the text is for the user."""
 
 
 @dataclass(slots=True)
@@ -208,11 +186,11 @@ class Dispatcher:
             raise StartupError(str(exc)) from None
         if self.gate.dev:
             self.log_.warning("*** " + self.gate.describe() + ": never run a car like this ***")
-        self.bundle = self._load_initial(p["nets"], p["params"])
+        self.bundle = startup.load_initial(self, p["nets"], p["params"])
         self.version = self.bundle.version
-        self._start_nets = self._start_list(ros_params.declare_start(
+        self._start_nets = startup.start_list(self, ros_params.declare_start(
             node, list(self.bundle.bundle.start)))
-        self._safe = self._safe_command(str(p["safe_command"]))
+        self._safe = startup.safe_command(self, str(p["safe_command"]))
         self._snapshot_period = float(p["snapshot_period"])
         self._t_ns = self._clock_ns()
         self._queue: list[Callable[[], None]] = []
@@ -238,7 +216,7 @@ class Dispatcher:
             max_workers=1, thread_name_prefix="rulelang-reload")
         self._reload_done: queue.SimpleQueue[tuple[str, str, Any]] = queue.SimpleQueue()
         self._reloads_pending = 0
-        self._reload_signal = node.create_guard_condition(self._apply_reloads)
+        self._reload_signal = node.create_guard_condition(partial(reload.apply_reloads, self))
         self._status_cls = convert.message_class(TOPIC_TYPES[T_STATUS])
         self._time_cls = convert.message_class("builtin_interfaces/msg/Time")
         # The control plane and the reports live in the node's namespace (relative names:
@@ -259,15 +237,16 @@ class Dispatcher:
             self.engine = self._make_engine()
         except (ParamError, ProgramError) as exc:
             raise StartupError(f"cannot run the bundle: {exc}") from None
-        self.log = self._open_log(p["log"])  # last of what can fail: no half-made log then
+        self.log = startup.open_log(self, p["log"])  # last of what can fail: no half-made log then
         self._log_requested = self.log is not None
-        self._restarted_after = self._crashed_predecessor()
-        self._guard_from = self._restore_replay_guard()
+        self._restarted_after = ros_resume.crashed_predecessor(self)
+        self._guard_from = ros_resume.restore_replay_guard(self)
         self._bundle_topics: dict[str, str] = {}  # subscribed at activation
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Diagnostics run from configure on: an inactive node reports that it is inactive.
         self._diag_timer = node.create_timer(max(0.1, float(p["diagnostics_period"])),
-                                             self._publish_diagnostics, clock=self._steady)
+                                             partial(reports.publish_diagnostics, self),
+                                             clock=self._steady)
         self._start_heartbeat(float(p["heartbeat_period"]), self._steady)
         self._wire_names: dict[str, str] = {}  # control topic -> its resolved name
         self.restoring: ReplayResult | None = None  # set while a crash resume drives the engine
@@ -275,7 +254,7 @@ class Dispatcher:
         # After a crash, the state is rebuilt from the dead dispatcher's log at configure (the
         # config record says so); activation then carries on from it instead of starting.
         if self._restarted_after and p["resume"]:
-            self.resume = self._resume(self._restarted_after)
+            self.resume = ros_resume.resume(self, self._restarted_after)
         self._tick()
         self._log_config()
         self.log_.info(f"bundle {self.version} from {self.bundle.directory}: "
@@ -289,8 +268,9 @@ class Dispatcher:
         the start nets."""
         node = self.node
         self._subscribe_bundle(self.bundle)
-        for topic, handler in ((T_RUN, self._on_run), (T_KILL, self._on_kill),
-                               (T_RELOAD, self._on_reload)):
+        for topic, handler in ((T_RUN, partial(requests.on_run, self)),
+                               (T_KILL, partial(requests.on_kill, self)),
+                               (T_RELOAD, partial(reload.on_reload, self))):
             # Requests are logged as authorised (owner and priority of the policy) by their
             # handler, refused ones as drops: a replay carries out exactly what this did.
             self._entities.append(("subscription", node.create_subscription(
@@ -298,21 +278,22 @@ class Dispatcher:
                 partial(self._on_raw, topic, TOPIC_TYPES[topic], handler, log_raw=False),
                 RELIABLE, raw=True, event_callbacks=SUB_EVENTS)))
         self._entities.append(("timer", node.create_timer(
-            max(0.1, self._snapshot_period), self._periodic_snapshot, clock=self._steady)))
+            max(0.1, self._snapshot_period), partial(reports.periodic_snapshot, self),
+            clock=self._steady)))
         # Snapshots on change, coalesced to at most SNAPSHOT_RATE a second (a burst of
         # firings is one snapshot, and the reaction path never waits for one).
         self._entities.append(("timer", node.create_timer(
-            1.0 / SNAPSHOT_RATE, self._changed_snapshot, clock=self._steady)))
+            1.0 / SNAPSHOT_RATE, partial(reports.changed_snapshot, self), clock=self._steady)))
         self._entities.append(("timer", node.create_timer(
-            WIRE_CHECK_PERIOD, self._check_wire, clock=self._steady)))
+            WIRE_CHECK_PERIOD, partial(reports.check_wire, self), clock=self._steady)))
         self.active = True
         self._tick()
         self._log_lifecycle("activate")
         start = self._start_nets
         if self.resume is None:
-            self._step(lambda: self._start(start))
+            self._step(lambda: requests.start(self, start))
         else:  # after a crash: the state rebuilt from the dead dispatcher's log carries on
-            self._announce_resume(self.resume)
+            ros_resume.announce_resume(self, self.resume)
         self.log_.info(f"active: started {', '.join(start) or 'none'}; {self.gate.describe()}")
 
     def deactivate(self) -> None:
@@ -340,7 +321,7 @@ class Dispatcher:
         if self._deadline_timer is not None:
             self.node.destroy_timer(self._deadline_timer)
             self._deadline_timer, self._deadline = None, None
-        self._publish_snapshot()
+        reports.publish_snapshot(self)
         self.log_.info(f"inactive: killed {', '.join(names) or 'nothing'}; safe command "
                        f"{self._safe[0] if self._safe else 'none'} sent")
 
@@ -350,21 +331,6 @@ class Dispatcher:
             self._log_message(T_KILL, {"net": name, "instance": 0, "owner": LIFECYCLE_OWNER,
                                        "priority": LIFECYCLE_PRIORITY})
             self.engine.request_kill(name, owner=LIFECYCLE_OWNER, priority=LIFECYCLE_PRIORITY)
-
-    def _safe_command(self, name: str) -> tuple[str, str, str] | None:
-        """(command, topic, type) of the `safe_command` parameter; None for ''."""
-        if not name:
-            self.log_.warning("safe_command is empty: deactivation sends no command")
-            return None
-        binding = self.bundle.bundle.commands.get(name)
-        if binding is None and name == ros_params.DEFAULT_SAFE_COMMAND:
-            self.log_.warning(f"the bundle has no command {name!r}: deactivation sends no "
-                              "command (set safe_command to one of its commands)")
-            return None
-        if binding is None:
-            raise StartupError(f"safe_command {name!r} is not a command of the bundle (known: "
-                               f"{', '.join(sorted(self.bundle.bundle.commands)) or 'none'})")
-        return name, binding[0], binding[1]
 
     def _send_safe_command(self) -> None:
         if self._safe is None:
@@ -413,47 +379,6 @@ class Dispatcher:
         self._subs.clear()
 
     # ------------------------------------------------------------------ set-up
-
-    def _load_initial(self, nets: str, params: str) -> LoadedBundle:
-        loaded = load_for_dispatch(nets, params or None, trust=self.gate.trust)
-        if self.gate.trust is not None and loaded.problems and not loaded.bundle.programs:
-            raise StartupError(f"cannot load the nets from {nets!r}: "
-                               + "; ".join(loaded.problems))
-        for text in loaded.errors:
-            self.log_.error(text)
-        for d in loaded.bundle.diagnostics:
-            if d.severity != "error":
-                self.log_.warning(f"{d.location}: {d.message}")
-        # A bad net file is reported and the others run (the loader's promise); a bundle
-        # without nets, or parameters that do not fit, cannot run at all.
-        if loaded.problems or not loaded.bundle.programs:
-            raise StartupError("; ".join(loaded.problems)
-                               or f"no net could be loaded from {nets!r}")
-        return loaded
-
-    def _open_log(self, value: str) -> LogWriter | None:
-        if value == "none":
-            return None
-        path = Path(value) if value else Path("rulelang_logs") / (
-            time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid()}")
-        try:
-            log = LogWriter(path)
-            # Recorded with the QoS they are offered with (the snapshot is latched), so
-            # `ros2 bag play` offers the same; commands with their binding's QoS.
-            for topic, type_ in TOPIC_TYPES.items():
-                log.add_topic(topic, type_, ("reliable", "transient_local", 1)
-                              if topic == T_SNAPSHOT else None)
-            for topic, (type_, _) in sorted(self._pubs.items()):
-                log.add_topic(topic, type_, _log_qos(self._command_qos.get(topic)))
-        except LogError as exc:
-            raise StartupError(str(exc)) from None
-        return log
-
-    def _start_list(self, names: list[str]) -> list[str]:
-        unknown = [n for n in names if n not in self.bundle.bundle.programs]
-        if unknown:
-            raise StartupError(f"cannot start {', '.join(unknown)}: not in the bundle")
-        return names
 
     def _make_command_publishers(self, loaded: LoadedBundle) -> None:
         topics = dict(loaded.bundle.commands.values())
@@ -583,221 +508,7 @@ class Dispatcher:
     def _on_input(self, topic: str, fields: dict[str, Any]) -> None:
         self._step(lambda: self.engine.on_message(topic, fields))
 
-    def _protected(self) -> frozenset[str]:
-        """The nets that keep the executive alive: the start tasks and the selector."""
-        return frozenset(self.bundle.bundle.start) | {
-            n for n, prog in self.bundle.bundle.programs.items() if prog.net.kind == "selector"}
-
-    def _authorise(self, action: Action, topic: str, fields: dict[str, Any],
-                   net: str) -> tuple[str, int] | None:
-        """The owner and priority of a request the policy grants; None (dropped) if not.
-        The authorised request is logged (with that owner and priority)."""
-        try:
-            # The signature covers the topic as this node hears it (its namespace included):
-            # a request signed for one car does not verify at another car on the domain.
-            wire = self._wire_names.get(topic)
-            if wire is None:
-                wire = self._wire_names[topic] = self.node.resolve_topic_name(local_name(topic))
-            who = self.gate.authorise(action, wire, fields, net, self._protected())
-        except Refused as exc:
-            key = records.name_of(fields.get("key_id", ""))
-            self._drop(topic, f"{exc} (key {key}, net {records.name_of(net)})")
-            return None
-        if topic != T_RELOAD:
-            logged = dict(fields, owner=who.owner, priority=who.priority)
-            self._log_message(topic, logged)
-        else:
-            self._log_message(topic, fields)
-        return who.owner, who.priority
-
-    def _on_run(self, topic: str, fields: dict[str, Any]) -> None:
-        try:
-            order = records.run_order(fields)
-        except records.ConvertError as exc:
-            self._drop(topic, str(exc))
-            return
-        if order.net not in self.engine.nets:
-            self._drop(topic, f"run request for unknown net {records.name_of(order.net)} "
-                       f"(known: {records.clip(', '.join(sorted(self.engine.nets)))})")
-            return
-        who = self._authorise("run", topic, fields, order.net)
-        if who is None:
-            return
-        order = records.RunOrder(order.net, who[0], who[1], order.mode, order.args)
-        self._step(lambda: self._run(order))
-
-    def _run(self, order: records.RunOrder) -> None:
-        if self.heartbeat_state == SAFE_STATE:  # the operator takes over
-            self.log_.warning(f"safe state ended by a run of {order.net} ({order.owner})")
-            self.heartbeat_state = RUNNING
-        self.engine.request_run(order.net, owner=order.owner, priority=order.priority,
-                                mode=order.mode, args=order.args)
-
-    def _on_kill(self, topic: str, fields: dict[str, Any]) -> None:
-        try:
-            order = records.kill_order(fields)
-        except records.ConvertError as exc:
-            self._drop(topic, str(exc))
-            return
-        if isinstance(order.target, str) and order.target not in self.engine.nets:
-            self._drop(topic, f"kill request for unknown net {records.name_of(order.target)}")
-            return
-        running = {i["instance"]: i["net"] for i in self.engine.instances()}
-        if isinstance(order.target, int) and order.target not in running:
-            self._drop(topic, f"kill request for instance {order.target}, which is not running")
-            return
-        net = order.target if isinstance(order.target, str) else str(running[order.target])
-        who = self._authorise("kill", topic, fields, net)
-        if who is None:
-            return
-        order = records.KillOrder(order.target, who[0], who[1])
-        self._step(lambda: self._kill(order))
-
-    def _kill(self, order: records.KillOrder) -> None:
-        self.engine.request_kill(order.target, owner=order.owner, priority=order.priority)
-
-    def _start(self, names: list[str]) -> None:
-        for name in names:
-            # Logged as a run request so that a replay starts the same nets at the same time.
-            self._log_message(T_RUN, {"net": name, "owner": "dispatcher", "priority": 0,
-                                      "mode": "parallel", "args_json": ""})
-            self.engine.request_run(name, owner="dispatcher")
-
-    # ------------------------------------------------------------------ reload
-
-    def _on_reload(self, topic: str, fields: dict[str, Any]) -> None:
-        """Authorise on the executor thread; read and verify on the worker; answer always."""
-        path = str(fields.get("path", "")) or str(self._nets_param())
-        request_id = records.clip(str(fields.get("request_id", "")), records.MAX_NAME)
-        if self._authorise("reload", topic, fields, "") is None:
-            self._answer_reload(request_id, [f"reload of {records.name_of(path)} refused: "
-                                             "the request is not authorised (see /rulelang/"
-                                             "dropped)"])
-            return
-        if self._reloads_pending >= MAX_PENDING_RELOADS:
-            self._answer_reload(request_id, [f"reload refused: {self._reloads_pending} "
-                                             "reloads are being read already"])
-            return
-        self._reloads_pending += 1
-        params, trust = self._params_param() or None, self.gate.trust
-
-        def read() -> Any:
-            return load_for_dispatch(path, params, trust=trust)
-
-        def finished(future: concurrent.futures.Future[Any]) -> None:
-            self._reload_done.put((request_id, path, future))
-            self._reload_signal.trigger()
-
-        self._reload_worker.submit(read).add_done_callback(finished)
-
-    def _apply_reloads(self) -> None:
-        """On the executor thread: swap in every bundle the worker has read."""
-        self._tick()
-        while True:
-            try:
-                request_id, path, future = self._reload_done.get_nowait()
-            except queue.Empty:
-                return
-            self._reloads_pending -= 1
-            try:
-                loaded: LoadedBundle = future.result()
-                errors = [records.clip(e) for e in loaded.errors]
-            except Exception as exc:  # noqa: BLE001 - every request gets an answer
-                errors = [records.clip(f"cannot read the bundle: {exc!r}")]
-            self._finish_reload(request_id, path, loaded if not errors else None, errors)
-
-    def _finish_reload(self, request_id: str, path: str, loaded: LoadedBundle | None,
-                       errors: list[str]) -> None:
-        previous = self.version
-        if loaded is not None:
-            try:
-                self._step(lambda: self.engine.swap(loaded.bundle.programs.values(),
-                                                    loaded.params))
-            except (ProgramError, ParamError) as exc:
-                errors = [records.clip(str(exc))]
-        if errors or loaded is None:
-            self.log_.error(f"reload of {records.name_of(path)} refused; bundle {previous} "
-                            "stays active: " + records.clip("; ".join(errors)))
-        else:
-            self.bundle, self.version = loaded, loaded.version
-            events_qos, commands_qos = ros_qos.binding_qos(
-                p.net for p in loaded.bundle.programs.values())
-            # New subscriptions follow the new bundle; endpoints that exist keep theirs.
-            self._event_qos.update(events_qos)
-            self._command_qos.update(commands_qos)
-            self._relative |= loaded.bundle.relative
-            self._make_command_publishers(loaded)
-            self._subscribe_bundle(loaded)
-            self._log_config()
-            self.log_.info(f"reloaded: bundle {self.version} from {loaded.directory} is active "
-                           "for new runs")
-            self._snapshot_due = True
-        self._answer_reload(request_id, errors, previous)
-        if self._snapshot_due:
-            self._snapshot_due = False
-            self._publish_snapshot()
-
-    def _answer_reload(self, request_id: str, errors: list[str],
-                       previous: str | None = None) -> None:
-        result = {"stamp": records.time_fields(self._t_ns / 1e9), "request_id": request_id,
-                  "accepted": not errors, "bundle_version": self.version,
-                  "previous_version": previous or self.version, "errors": errors[:20]}
-        self._publish_own(T_RELOAD_RESULT, result)
-
-    def _nets_param(self) -> str:
-        return str(self.node.get_parameter("nets").value)
-
-    def _params_param(self) -> str:
-        return str(self.node.get_parameter("params").value)
-
-    def _crashed_predecessor(self) -> str:
-        """The newest other log beside ours, if its dispatcher died without closing it: this
-        start is then a restart after a crash, and the log says so."""
-        if self.log is None:
-            return ""
-        here = self.log.dir.resolve()
-        # A log another running dispatcher holds is not a predecessor (its writer is alive).
-        others = [d for d in here.parent.iterdir()
-                  if d.is_dir() and d.resolve() != here and bag_file(d).is_file()
-                  and not in_use(d)]
-        if not others:
-            return ""
-        newest = max(others, key=lambda d: bag_file(d).stat().st_mtime)
-        if was_finished(newest):
-            return ""
-        self.log_.warning(f"restarting after a crash: the previous log {newest} was not closed")
-        try:  # its metadata.yaml was as stale as its last refresh: current from the MCAP now
-            regenerate_metadata(newest)
-        except LogError as exc:
-            self.log_.warning(f"cannot bring {newest}/metadata.yaml up to date: {exc}")
-        return str(newest)
-
-    def _restore_replay_guard(self) -> list[str]:
-        """Seed the replay guard with the newest stamp per key that the logs beside ours
-        recorded as accepted, so a request replayed across a restart (a crash or not) is
-        still a replay. Only logs written to within two replay windows can matter: a stamp
-        is at most one window ahead of the dispatcher that accepted it, and a replay is
-        refused anyway once its stamp is one window behind now. Without a log
-        (`log:=none`) there is nothing to rebuild from (docs/security.md)."""
-        guard = self.gate.guard
-        if guard is None or self.log is None:
-            return []
-        since = time.time() - 2 * guard.policy.window_s
-        here = self.log.dir.resolve()
-        used: list[str] = []
-        for d in sorted(here.parent.iterdir()):
-            try:
-                if d.resolve() == here or bag_file(d).stat().st_mtime < since:
-                    continue
-                stamps = accepted_stamps(read_dispatcher_log(d))
-            except (OSError, LogError):
-                continue  # not a log (or not readable): it cannot have accepted anything
-            guard.remember(stamps)
-            used.append(str(d))
-        if used:
-            self.log_.info(f"replay guard: the newest accepted stamps of {len(guard.last_stamp)}"
-                           f" keys rebuilt from {', '.join(used)}")
-        return used
+    # ------------------------------------------------------------------ config record
 
     def _log_config(self) -> None:
         """What a replay needs besides the inputs: the bundle and its parameters (and, after a
@@ -813,9 +524,7 @@ class Dispatcher:
                   "replay_guard_from": self._guard_from}
         self._log_message(T_CONFIG, {"data": json.dumps(config, sort_keys=True, default=str)})
 
-    # ------------------------------------------------------------------ engine ports
-
-    # ------------------------------------------------------------------ crash resume
+    # ------------------------------------------------------------------ engine and its ports
 
     def _make_engine(self) -> Engine:
         return Engine(self.bundle.bundle.programs.values(), clock=self._engine_clock,
@@ -831,46 +540,6 @@ class Dispatcher:
         """A new, empty engine whose clock starts at `seconds` (a resume replays from there)."""
         self.set_engine_time(seconds)
         self.engine = self._make_engine()
-
-    def _resume(self, predecessor: str) -> ResumeOutcome:
-        outcome = rebuild_state(self, predecessor)
-        self._tick()  # back to the node clock
-        if outcome.kind != RESUMED:
-            # Nothing of a half-rebuilt state survives: a fresh engine, no subscriptions.
-            self._queue.clear()
-            self._versions.clear()
-            self.engine = self._make_engine()
-        return outcome
-
-    def _announce_resume(self, outcome: ResumeOutcome) -> None:
-        """Say what the resume did (log, status, heartbeat), then carry on."""
-        self._tick()
-        if outcome.kind == RESUMED:
-            self.heartbeat_state = HB_RESUMED
-            running = ", ".join(f"{i['net']}#{i['instance']} {i['marking']}"
-                                for i in outcome.instances) or "no net"
-            self.log_.warning(f"resumed after a crash from {outcome.source}: {running}")
-            for i in outcome.instances:
-                self._publish_own(T_STATUS, self._node_status(
-                    "resumed", i["net"], i["instance"], i["marking"],
-                    f"rebuilt from {outcome.source}", i.get("owner", "")))
-            # Subscriptions of the rebuilt nets, then timers that expired meanwhile fire.
-            self._step(self.engine.advance)
-        else:
-            self.heartbeat_state = SAFE_STATE
-            self.log_.error(f"SAFE STATE after a crash: {outcome.reason}; no net runs until "
-                            "an authorised run request")
-            self._publish_own(T_STATUS, self._node_status(
-                "safe_state", "dispatcher", 0, [], records.clip(outcome.reason)))
-        self._heartbeat()
-        self._publish_snapshot()
-
-    def _node_status(self, event: str, net: str, instance: int, marking: list[str],
-                     detail: str, owner: str = "") -> dict[str, Any]:
-        return {"stamp": records.time_fields(self._t_ns / 1e9), "event": event,
-                "instance": instance, "net": net, "owner": owner, "parent": 0,
-                "marking": list(marking), "transition": "", "cause": "resume",
-                "detail": detail, "bundle_version": self.version}
 
     def _on_effect(self, effect: Effect) -> None:
         if self.restoring is not None:  # a resume: decided again, not sent again
@@ -963,7 +632,7 @@ class Dispatcher:
         self._subs[topic] = _Sub(type_, handle)
         if self.log is not None:
             try:
-                self.log.add_topic(topic, type_, _log_qos(self._event_qos.get(topic)))
+                self.log.add_topic(topic, type_, startup.log_qos(self._event_qos.get(topic)))
             except LogError as exc:
                 self.log_.warning(str(exc))
 
@@ -1017,70 +686,6 @@ class Dispatcher:
         self._publish_own(T_DROPPED, {"stamp": records.time_fields(self._t_ns / 1e9),
                                       "topic": topic, "reason": reason})
 
-    def _check_wire(self) -> None:
-        """What DDS never delivers, reported like a drop (stderr, log, /rulelang/dropped)
-        and counted for the snapshot: incompatible QoS and messages DDS lost (the polled
-        events), endpoints of another type on a bound topic (the ROS graph: DDS never
-        matches them and this rmw sends no event for it; once per endpoint)."""
-        for event in self._wire.poll():
-            self._tick()
-            counter = self.qos_incompatible if event.kind == ros_qos.QOS else self.dds_lost
-            counter[event.topic] = counter.get(event.topic, 0) + event.count
-            self._drop(event.topic, event.text)
-            self._snapshot_due = True
-        bound = [(t, self._endpoint_name(t), s.type, "publisher") for t, s in self._subs.items()]
-        bound += [(t, self._endpoint_name(t), ty, "subscriber")
-                  for t, (ty, _) in self._pubs.items()]
-        for foreign in self._types.check(self.node, bound):
-            self._tick()
-            self.type_incompatible[foreign.topic] = self.type_incompatible.get(
-                foreign.topic, 0) + 1
-            self._drop(foreign.topic, foreign.reason())
-            self._snapshot_due = True
-
-    def _publish_snapshot(self) -> None:
-        stats = dict(self.engine.stats)
-        stats["qos_incompatible"] = sum(self.qos_incompatible.values())
-        stats["type_incompatible"] = sum(self.type_incompatible.values())
-        stats["dds_lost"] = sum(self.dds_lost.values())
-        if self.gate.dev:  # loud: every monitor sees it
-            stats["insecure_dev_mode"] = 1
-        if self.heartbeat_state == SAFE_STATE:  # the latched snapshot tells a late joiner too
-            stats["safe_state"] = 1
-        if self.resume is not None and self.resume.kind == RESUMED:
-            stats["resumed_instances"] = len(self.resume.instances)
-        fields = records.snapshot_fields(self.engine.instances(), self._versions, self.version,
-                                         self._t_ns / 1e9, stats)
-        self._publish_own(T_SNAPSHOT, fields)
-
-    def _changed_snapshot(self) -> None:
-        # Only the snapshot: metadata.yaml is rewritten on the periodic timer alone (it may be
-        # one period stale after a crash, as it says), not after every step the car makes.
-        if self._snapshot_due:
-            self._snapshot_due = False
-            self._tick()
-            self._publish_snapshot()
-
-    def _periodic_snapshot(self) -> None:
-        self._tick()
-        self._publish_snapshot()
-        if self.log is not None:  # metadata.yaml at most one period stale after a crash
-            self.log.refresh_metadata()
-
-    def _publish_diagnostics(self) -> None:
-        health = ros_diag.Health(
-            node=self.node.get_fully_qualified_name(),
-            state="active" if self.active else "inactive",
-            bundle_version=self.version, bundle_dir=str(self.bundle.directory),
-            running=[i["net"] for i in self.engine.instances()], drops=self._drops,
-            qos_incompatible=sum(self.qos_incompatible.values()),
-            log_dir=str(self.log.dir) if self.log else "", log_failed=self._log_failed,
-            stats=dict(self.engine.stats))
-        fields = ros_diag.status_fields(health, self._drops_reported,
-                                        records.time_fields(self._clock_ns() / 1e9))
-        self._drops_reported = self._drops
-        self._diag_pub.publish(convert.dict_to_msg(ros_diag.TYPE, fields))
-
     def close(self) -> None:
         """Close the log (cleanup, shutdown); the node may be configured again."""
         self._reload_worker.shutdown(wait=False, cancel_futures=True)
@@ -1090,42 +695,6 @@ class Dispatcher:
 
 
 # --------------------------------------------------------------------------- entry points
-
-
-class StopRequest:
-    """SIGINT and SIGTERM as a request that the spin loop honours between two callbacks.
-
-    Not an exception raised from the handler (KeyboardInterrupt): Python runs a handler
-    between any two bytecodes, so the exception would end whatever callback runs at that
-    moment — a step whose commands went out but whose queued log writes (`_step`) did not,
-    an engine firing between a state's entry and its command, a half-written log record.
-    The log of such a run lacks a command the car got, and its replay differs (seen as an
-    entry command missing right before a stop). A callback always finishes; the loop wakes at
-    least every SPIN_TIMEOUT, so the shutdown is still prompt."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-
-    def __call__(self, signum: int, frame: Any) -> None:
-        self.signal = signum
-
-    @property
-    def requested(self) -> bool:
-        return self.signal is not None
-
-    def install(self) -> None:
-        signal.signal(signal.SIGTERM, self)
-        signal.signal(signal.SIGINT, self)  # also where a shell started us with it ignored
-
-
-FLAGS = ("--managed", "--no-parameter-services")
-
-
-def _split_flags(args: list[str]) -> tuple[set[str], list[str]]:
-    """Our flags (before `--ros-args`) and the arguments left for rclpy."""
-    end = args.index("--ros-args") if "--ros-args" in args else len(args)
-    ours = {a for a in args[1:end] if a in FLAGS}
-    return ours, [a for k, a in enumerate(args) if not (a in FLAGS and 0 < k < end)]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1140,7 +709,7 @@ def main(argv: list[str] | None = None) -> int:
     except ros_env.MessagesMissing as exc:
         print(f"rulelang-dispatcher: {exc}", file=sys.stderr)
         return 2
-    flags, args = _split_flags(sys.argv if argv is None else argv)
+    flags, args = split_flags(sys.argv if argv is None else argv)
     managed = "--managed" in flags
     # rclpy's own signal handler would shut the context down first, and a safe command
     # can no longer be published then: the signals become a stop request instead.

@@ -9,17 +9,28 @@ runs. Otherwise — another bundle, an unreadable or inconsistent log — the di
 its declared safe state instead of starting fresh: no net runs, the heartbeat says
 `safe_state` (the car-side contract: a controlled stop), a `safe_state` status record and the
 log tell the user why; an authorised run request (the operator's) ends it.
+
+Also here, as part of the node's start: finding the crashed predecessor (the newest log beside
+ours left unclosed) and seeding the replay guard from the logs beside ours.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from dispatcher.log.mcaplog import LogError
-from dispatcher.log.protocol import read_dispatcher_log
+from dispatcher.engine import records
+from dispatcher.engine.heartbeat import RESUMED as HB_RESUMED
+from dispatcher.engine.heartbeat import SAFE_STATE
+from dispatcher.log.mcaplog import LogError, bag_file, in_use, regenerate_metadata, was_finished
+from dispatcher.log.protocol import T_STATUS, accepted_stamps, read_dispatcher_log
 from dispatcher.log.replay import ReplayError, ReplayResult, chain_start_ns, restore
+from dispatcher.ros import reports
+
+if TYPE_CHECKING:
+    from dispatcher.ros.node import Dispatcher
 
 RESUMED, SAFE = "resumed", "safe_state"
 
@@ -66,3 +77,97 @@ def rebuild(dispatcher: Any, predecessor: str) -> ResumeOutcome:
                              "decisions are not made again (" + "; ".join(result.mismatches[:2])
                              + ")")
     return ResumeOutcome(RESUMED, predecessor, "", dispatcher.engine.instances(), result.inputs)
+
+
+def crashed_predecessor(disp: Dispatcher) -> str:
+    """The newest other log beside ours, if its dispatcher died without closing it: this
+    start is then a restart after a crash, and the log says so."""
+    if disp.log is None:
+        return ""
+    here = disp.log.dir.resolve()
+    # A log another running dispatcher holds is not a predecessor (its writer is alive).
+    others = [d for d in here.parent.iterdir()
+              if d.is_dir() and d.resolve() != here and bag_file(d).is_file()
+              and not in_use(d)]
+    if not others:
+        return ""
+    newest = max(others, key=lambda d: bag_file(d).stat().st_mtime)
+    if was_finished(newest):
+        return ""
+    disp.log_.warning(f"restarting after a crash: the previous log {newest} was not closed")
+    try:  # its metadata.yaml was as stale as its last refresh: current from the MCAP now
+        regenerate_metadata(newest)
+    except LogError as exc:
+        disp.log_.warning(f"cannot bring {newest}/metadata.yaml up to date: {exc}")
+    return str(newest)
+
+
+def restore_replay_guard(disp: Dispatcher) -> list[str]:
+    """Seed the replay guard with the newest stamp per key that the logs beside ours
+    recorded as accepted, so a request replayed across a restart (a crash or not) is
+    still a replay. Only logs written to within two replay windows can matter: a stamp
+    is at most one window ahead of the dispatcher that accepted it, and a replay is
+    refused anyway once its stamp is one window behind now. Without a log
+    (`log:=none`) there is nothing to rebuild from (docs/security.md)."""
+    guard = disp.gate.guard
+    if guard is None or disp.log is None:
+        return []
+    since = time.time() - 2 * guard.policy.window_s
+    here = disp.log.dir.resolve()
+    used: list[str] = []
+    for d in sorted(here.parent.iterdir()):
+        try:
+            if d.resolve() == here or bag_file(d).stat().st_mtime < since:
+                continue
+            stamps = accepted_stamps(read_dispatcher_log(d))
+        except (OSError, LogError):
+            continue  # not a log (or not readable): it cannot have accepted anything
+        guard.remember(stamps)
+        used.append(str(d))
+    if used:
+        disp.log_.info(f"replay guard: the newest accepted stamps of {len(guard.last_stamp)}"
+                       f" keys rebuilt from {', '.join(used)}")
+    return used
+
+
+def resume(disp: Dispatcher, predecessor: str) -> ResumeOutcome:
+    outcome = rebuild(disp, predecessor)
+    disp._tick()  # back to the node clock
+    if outcome.kind != RESUMED:
+        # Nothing of a half-rebuilt state survives: a fresh engine, no subscriptions.
+        disp._queue.clear()
+        disp._versions.clear()
+        disp.engine = disp._make_engine()
+    return outcome
+
+
+def announce_resume(disp: Dispatcher, outcome: ResumeOutcome) -> None:
+    """Say what the resume did (log, status, heartbeat), then carry on."""
+    disp._tick()
+    if outcome.kind == RESUMED:
+        disp.heartbeat_state = HB_RESUMED
+        running = ", ".join(f"{i['net']}#{i['instance']} {i['marking']}"
+                            for i in outcome.instances) or "no net"
+        disp.log_.warning(f"resumed after a crash from {outcome.source}: {running}")
+        for i in outcome.instances:
+            disp._publish_own(T_STATUS, node_status(disp, 
+                "resumed", i["net"], i["instance"], i["marking"],
+                f"rebuilt from {outcome.source}", i.get("owner", "")))
+        # Subscriptions of the rebuilt nets, then timers that expired meanwhile fire.
+        disp._step(disp.engine.advance)
+    else:
+        disp.heartbeat_state = SAFE_STATE
+        disp.log_.error(f"SAFE STATE after a crash: {outcome.reason}; no net runs until "
+                        "an authorised run request")
+        disp._publish_own(T_STATUS, node_status(disp, 
+            "safe_state", "dispatcher", 0, [], records.clip(outcome.reason)))
+    disp._heartbeat()
+    reports.publish_snapshot(disp)
+
+
+def node_status(disp: Dispatcher, event: str, net: str, instance: int, marking: list[str],
+                 detail: str, owner: str = "") -> dict[str, Any]:
+    return {"stamp": records.time_fields(disp._t_ns / 1e9), "event": event,
+            "instance": instance, "net": net, "owner": owner, "parent": 0,
+            "marking": list(marking), "transition": "", "cause": "resume",
+            "detail": detail, "bundle_version": disp.version}
