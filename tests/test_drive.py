@@ -515,6 +515,23 @@ def test_drive_writes_the_report_and_a_log_that_replay_accepts(tmp_path: Path,
     assert replay(logs[0]).same
 
 
+def test_drive_run_again_without_an_output_folder_keeps_both_runs(
+        tmp_path: Path, capsys: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rulelang.cli.main import main
+
+    monkeypatch.chdir(tmp_path)
+    argv = ["drive", str(NETS), str(WORLDS / "plain_road" / "world.yaml"), "--seeds", "1",
+            "--jobs", "1", "--figures", "none"]
+    assert main(argv) == 0, capsys.readouterr()
+    assert main(argv) == 0, capsys.readouterr()  # an earlier run's logs are not in the way
+    runs = sorted((tmp_path / "build" / "drive").iterdir())
+    assert len(runs) == 2 and all((r / "report.json").is_file() for r in runs)
+    assert all(len(list((r / "logs").iterdir())) == 1 for r in runs)
+    # A folder given with -o is never written over.
+    assert main([*argv, "-o", str(runs[0])]) == 2
+    assert "holds logs of an earlier run" in capsys.readouterr().err
+
+
 def test_drive_exits_1_when_the_executive_violates(tmp_path: Path) -> None:
     from dispatcher.sim.sumo.report import build_report
 

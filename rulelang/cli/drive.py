@@ -22,14 +22,28 @@ from typing import Any
 from rulecore.diagnostics import render
 
 
+def _fresh_output(root: Path) -> Path:
+    """A folder of its own for this run under `root`: named by the time, suffixed if taken."""
+    import time
+
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for n in range(1000):
+        candidate = root / (stamp if n == 0 else f"{stamp}-{n}")
+        if not candidate.exists():
+            return candidate
+    return root / f"{stamp}-{time.time_ns()}"
+
+
 def register(sub: Any) -> None:
     p = sub.add_parser("drive", help="closed-loop driving in SUMO against two baselines",
                        description=__doc__.splitlines()[0])
     p.add_argument("nets_dir", type=Path, help="compiled nets (manifest.json + *.pnml)")
     p.add_argument("worlds", type=Path, nargs="+", help="world files (worlds/*/world.yaml) or their folders")
     p.add_argument("--seeds", default="1", help="seeds: 1-50, 1,2,7 or a count like 10 (1..10)")
-    p.add_argument("-o", "--output", type=Path, default=Path("build/drive"),
-                   help="folder for report.json and the logs (default build/drive)")
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="folder for report.json, the figures and the logs (default: a new "
+                        "build/drive/YYYYmmdd-HHMMSS per run, so a run never meets an earlier "
+                        "one's logs; a given folder must not hold logs already)")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (default: cores)")
     p.add_argument("--dask", default="", metavar="ADDRESS|local",
                    help="run the batch on a Dask cluster (a scheduler address, or local)")
@@ -183,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
             notes.append(render(make("world-no-elements", world.spans.get("ego.to"))))
     for n in notes:
         print(n, file=sys.stderr)
-    out = args.output
+    out = args.output if args.output is not None else _fresh_output(Path("build/drive"))
     log_root = None if args.no_log else out / "logs"
     if log_root is not None:
         taken = [p for p in log_root.glob("*") if p.is_dir()] if log_root.is_dir() else []
