@@ -107,14 +107,20 @@ def _load(config: Config, nets: str | Path | None) -> LoadedBundle:
     return loaded
 
 
-def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult:
-    """Re-run a log through the engine and compare its decisions with the logged ones."""
+def _read(log_path: str | Path) -> DispatcherLog:
+    """A dispatcher log to drive an engine through (replay, crash resume); ReplayError if not."""
     try:
         log = read_dispatcher_log(log_path)
     except LogError as exc:
         raise ReplayError(str(exc)) from None
     if not log.configs:
         raise ReplayError(f"{str(log_path)!r} has no {T_CONFIG} record: not a dispatcher log?")
+    return log
+
+
+def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult:
+    """Re-run a log through the engine and compare its decisions with the logged ones."""
+    log = _read(log_path)
     loaded = _load(log.configs[0], nets)
     params = log.configs[0].params
     result = ReplayResult(Path(log_path), loaded.version, truncated=log.truncated)
@@ -163,12 +169,7 @@ def restore(log_path: str | Path, engine: Engine, loaded: LoadedBundle,
     hand the decisions to `record_effect` / `record_status` with `result` (and publish
     nothing); `result.same` says whether every logged decision was made again — only then is
     the state trusted. Raises ReplayError for a log that cannot be used."""
-    try:
-        log = read_dispatcher_log(log_path)
-    except LogError as exc:
-        raise ReplayError(str(exc)) from None
-    if not log.configs:
-        raise ReplayError(f"{str(log_path)!r} has no {T_CONFIG} record")
+    log = _read(log_path)
     versions = {c.version for c in log.configs}
     if versions != {loaded.version}:
         raise ReplayError(f"the log ran bundle(s) {', '.join(sorted(versions))}, this "

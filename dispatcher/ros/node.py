@@ -248,7 +248,6 @@ class Dispatcher:
                                              partial(reports.publish_diagnostics, self),
                                              clock=self._steady)
         self._start_heartbeat(float(p["heartbeat_period"]), self._steady)
-        self._wire_names: dict[str, str] = {}  # control topic -> its resolved name
         self.restoring: ReplayResult | None = None  # set while a crash resume drives the engine
         self.resume: ResumeOutcome | None = None
         # After a crash, the state is rebuilt from the dead dispatcher's log at configure (the

@@ -26,9 +26,7 @@ def authorise(disp: Dispatcher, action: Action, topic: str, fields: dict[str, An
     try:
         # The signature covers the topic as this node hears it (its namespace included):
         # a request signed for one car does not verify at another car on the domain.
-        wire = disp._wire_names.get(topic)
-        if wire is None:
-            wire = disp._wire_names[topic] = disp.node.resolve_topic_name(local_name(topic))
+        wire = disp.node.resolve_topic_name(local_name(topic))
         who = disp.gate.authorise(action, wire, fields, net, protected(disp))
     except Refused as exc:
         key = records.name_of(fields.get("key_id", ""))
