@@ -6,3 +6,6 @@ int32 id
 # Distance along the path from the car to the element, metres.
 float64 distance
 geometry_msgs/Point position
+# The junction (or joined junction cluster) the element belongs to, by the map's id: elements
+# that share a stop line or a junction share it ("" for an element of no junction).
+string junction
