@@ -96,6 +96,10 @@ FUNCTIONS: dict[str, tuple[tuple[ValueType, ...], ValueType]] = {
     "min": (("float", "float"), "float"),
     "max": (("float", "float"), "float"),
     "sqrt": (("float",), "float"),
+    # A sub-net of this instance is running: any run of the net / the run for one key
+    # (`RunNet.key`): the generated selector starts one behaviour instance per element.
+    "running": (("string",), "bool"),
+    "running_for": (("string", "any"), "bool"),
 }
 
 # --------------------------------------------------------------------------- actions
@@ -141,13 +145,22 @@ class RunNet:
     net: str
     args: tuple[tuple[str, Expr], ...] = ()
     mode: Literal["serial", "parallel"] = "parallel"
+    # Keyed runs (the selector's: one behaviour instance per regulatory element): at most one
+    # live run of `net` per value of `key` for this instance; `running_for(net, key)` asks.
+    key: Expr | None = None
+    # Seconds the run may take: then the engine kills it (its `finally` runs) and tells this
+    # instance through an `EndedTrigger(net, deadline=True)` transition.
+    deadline: Expr | None = None
 
 
 @dataclass(frozen=True, slots=True)
 class KillNet:
-    """Kill the instance of `net` this instance started (and its sub-nets)."""
+    """Kill the instances of `net` this instance started (and their sub-nets); with
+    `unless`, only those for which it is false (read in the killed instance's marking:
+    `Ref("state", net, (place,))` — the states it may not be interrupted in)."""
 
     net: str
+    unless: Expr | None = None
 
 
 Action = Publish | SetGlobal | StartTimer | CancelTimer | RunNet | KillNet
@@ -176,10 +189,12 @@ class TimeoutTrigger:
 
 @dataclass(frozen=True, slots=True)
 class EndedTrigger:
-    """Fires when the sub-net `net` that this instance started reaches END."""
+    """Fires when the sub-net `net` that this instance started reaches END (or, with
+    `deadline`, when the engine killed it at the deadline of its run)."""
 
     net: str
     guard: Expr | None = None
+    deadline: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -277,6 +292,14 @@ class EventBinding:
     about: tuple[str, ...] = ()
 
 
+# How a motion command is arbitrated among the behaviours running at once (the most
+# restrictive wins, docs/language.md "Concurrent behaviours"): ``halt`` (an emergency stop),
+# ``stop`` (at a line: the nearest wins, by `motion_field`, a distance), ``cap`` (a speed
+# limit: the lowest wins, by `motion_field`) and ``go`` (follow the path at up to a speed).
+MotionRole = Literal["", "halt", "stop", "cap", "go"]
+MOTION_ROLES: tuple[MotionRole, ...] = ("halt", "stop", "cap", "go")
+
+
 @dataclass(frozen=True, slots=True)
 class CommandBinding:
     name: str
@@ -285,6 +308,8 @@ class CommandBinding:
     module: str = ""
     source: SourceRef | None = None
     qos: Qos | None = None
+    motion: MotionRole = ""
+    motion_field: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -540,7 +565,10 @@ def action_exprs(action: Action) -> list[Expr]:
     if isinstance(action, StartTimer):
         return [action.seconds]
     if isinstance(action, RunNet):
-        return [v for _, v in action.args]
+        return [v for _, v in action.args] + [e for e in (action.key, action.deadline)
+                                               if e is not None]
+    if isinstance(action, KillNet):
+        return [] if action.unless is None else [action.unless]
     return []
 
 
@@ -565,6 +593,8 @@ def durations(net: Net) -> list[Duration]:
     for actions, element, source in owners:
         out += [Duration(f"timer {a.timer!r}", a.seconds, element, source)
                 for a in actions if isinstance(a, StartTimer)]
+        out += [Duration(f"the deadline of {a.net!r}", a.deadline, element, source)
+                for a in actions if isinstance(a, RunNet) and a.deadline is not None]
     if net.activation is not None:
         out.append(Duration("the deadline", net.activation.timeout, net.name,
                             net.activation.source))

@@ -38,6 +38,7 @@ from rulecore.netmodel import (
     Expr,
     FieldRange,
     ImmediateTrigger,
+    MOTION_ROLES,
     KillNet,
     LeadsTo,
     Marked,
@@ -326,12 +327,24 @@ def _read_actions(box: etree._Element | None) -> tuple[Action, ...]:
                 raise PnmlError("pnml-ext", f"unknown run mode {mode!r}", line=_line(a))
             args = tuple((_req(g, "name"), _need(_read_single_expr(g), g))
                          for g in _children(a, "arg"))
-            out.append(RunNet(_req(a, "net"), args, mode))  # type: ignore[arg-type]
+            out.append(RunNet(_req(a, "net"), args, mode,  # type: ignore[arg-type]
+                              _read_single_expr(_one(a, "key")),
+                              _read_single_expr(_one(a, "deadline"))))
         elif tag == "kill":
-            out.append(KillNet(_req(a, "net")))
+            out.append(KillNet(_req(a, "net"), _read_single_expr(_one(a, "unless"))))
         else:
             raise PnmlError("pnml-ext", f"unknown action <{tag}>", line=_line(a))
     return tuple(out)
+
+
+def _read_command(c: etree._Element) -> CommandBinding:
+    motion = c.get("motion", "")
+    if motion and motion not in MOTION_ROLES:
+        raise PnmlError("pnml-ext", f"unknown motion role {motion!r}", line=_line(c))
+    path = c.get("motion-field", "")
+    return CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
+                          c.get("module", ""), _read_source(c), _read_qos(c),
+                          motion, tuple(path.split(".")) if path else ())  # type: ignore[arg-type]
 
 
 def _need(expr: Expr | None, el: etree._Element) -> Expr:
@@ -350,7 +363,7 @@ def _read_trigger(el: etree._Element | None) -> Trigger:
     if kind == "timeout":
         return TimeoutTrigger(_req(el, "timer"), guard)
     if kind == "ended":
-        return EndedTrigger(_req(el, "net"), guard)
+        return EndedTrigger(_req(el, "net"), guard, el.get("deadline") == "true")
     if kind == "immediate":
         return ImmediateTrigger(guard)
     raise PnmlError("pnml-ext", f"unknown trigger kind {kind!r}", line=_line(el))
@@ -446,9 +459,7 @@ def _read_net(net_el: etree._Element) -> Net:
         autostart=info.get("autostart") == "true",
         doc=(_one(info, "doc").text or "") if _one(info, "doc") is not None else "",  # type: ignore[union-attr]
         events=tuple(_read_event(e) for e in _children(info, "event")),
-        commands=tuple(CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
-                                      c.get("module", ""), _read_source(c), _read_qos(c))
-                       for c in _children(info, "command")),
+        commands=tuple(_read_command(c) for c in _children(info, "command")),
         params=tuple(_read_param(p) for p in _children(info, "param")),
         variables=tuple(_read_variable(v) for v in _children(info, "variable")),
         activation=_read_activation(_one(info, "activation")),

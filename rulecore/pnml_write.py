@@ -115,8 +115,14 @@ def _write_actions(parent: etree._Element, tag: str, actions: Iterable[Action]) 
             node = _el(box, "run", net=a.net, mode=a.mode)
             for name, value in a.args:
                 _write_expr(_el(node, "arg", name=name), value)
+            if a.key is not None:
+                _write_expr(_el(node, "key"), a.key)
+            if a.deadline is not None:
+                _write_expr(_el(node, "deadline"), a.deadline)
         else:
-            _el(box, "kill", net=a.net)
+            node = _el(box, "kill", net=a.net)
+            if a.unless is not None:
+                _write_expr(_el(node, "unless"), a.unless)
 
 
 def _write_trigger(parent: etree._Element, trigger: Trigger) -> None:
@@ -128,6 +134,8 @@ def _write_trigger(parent: etree._Element, trigger: Trigger) -> None:
         node = _el(parent, "trigger", kind="timeout", timer=trigger.timer)
     elif isinstance(trigger, EndedTrigger):
         node = _el(parent, "trigger", kind="ended", net=trigger.net)
+        if trigger.deadline:
+            node.set("deadline", "true")
     else:
         node = _el(parent, "trigger", kind="immediate")
     if trigger.guard is not None:
@@ -221,6 +229,9 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
         _write_source(node, e.source)
     for c in net.commands:
         node = _el(info, "command", name=c.name, topic=c.topic, type=c.type, module=c.module)
+        if c.motion:
+            node.set("motion", c.motion)
+            node.set("motion-field", ".".join(c.motion_field))
         _write_qos(node, c.qos)
         _write_source(node, c.source)
     for p in net.params:

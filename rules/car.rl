@@ -57,12 +57,17 @@ interface car {
     event velocity : std_msgs/msg/Float64 on local_nav/velocity qos sensor_data valid data >= 0
     # "left" or "right" once a lane change is complete.
     event lane_switched : std_msgs/msg/String on local_nav/lane_switched
+    # The motion commands. Behaviours run concurrently (one per element ahead), and what each
+    # asks for is arbitrated by its `motion` role: an emergency stop (`halt`) first, else the
+    # stop at the nearest line (by `distance`), else the lowest speed (`data`) any of them
+    # allows — a cap on top of the lowest speed to follow the path at (docs/language.md).
     # Follow the planned path at up to `data` m/s.
-    command follow_path : std_msgs/msg/Float64 on local_nav/follow_path
-    command reduce_speed : std_msgs/msg/Float64 on local_nav/max_speed
-    command stop_at_line : rulelang_msgs/msg/StopAt on local_nav/stop_at
+    command follow_path : std_msgs/msg/Float64 on local_nav/follow_path motion go(data)
+    # No faster than `data` m/s.
+    command reduce_speed : std_msgs/msg/Float64 on local_nav/max_speed motion cap(data)
+    command stop_at_line : rulelang_msgs/msg/StopAt on local_nav/stop_at motion stop(distance)
     command switch_lane : rulelang_msgs/msg/LaneChange on local_nav/switch_lane
-    command emergency_stop : std_msgs/msg/Empty on local_nav/emergency_stop
+    command emergency_stop : std_msgs/msg/Empty on local_nav/emergency_stop motion halt
     command manual_mode : std_msgs/msg/Bool on local_nav/manual_mode
   }
 
@@ -81,9 +86,9 @@ interface car {
   }
 
   # Properties of the whole executive (start task, selector and behaviours composed; checked
-  # by `rulelang check`, docs/checker.md). Besides these, the checker always proves that at
-  # most one behaviour runs at a time and that each runs under a deadline that kills it and
-  # tells the user.
+  # by `rulelang check`, docs/checker.md). Besides these, the checker always proves that no
+  # motion command overrides a behaviour's stop from outside the arbitration and that each
+  # behaviour runs under a deadline that kills it and tells the user.
   property stop_means_stop: never send follow_path after stop_button until start_button
   property manual_means_manual: never send follow_path after manual_drive until start_button
 }

@@ -4,13 +4,16 @@ import car
 
 behaviour roundabout {
   doc "Approach slowly, yield to circulating traffic at the entry line, enter on a gap."
-  activate on next_element when next_element.kind == "roundabout" and next_element.distance <= activation_distance
+  activate on next_element when next_element.kind == "roundabout" and (next_element.distance <= activation_distance or next_element.distance <= reaction_time * velocity.data + velocity.data * velocity.data / (2.0 * comfortable_decel) + stop_margin)
   priority 55
   deadline end_timeout
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0 in 5..100  # m: within it, 30 m included
+  param activation_distance = 30.0 in 5..100  # m: within it at least, 30 m included
+  param reaction_time = 1.0 in 0.2..3         # s before the car brakes (perception, decision)
+  param comfortable_decel = 2.5 in 0.5..8     # m/s^2 a comfortable stop brakes with
+  param stop_margin = 10.0 in 0..100          # m added to the stopping distance
   param approach_speed = 4.0 in 0.5..15       # m/s on the approach
   param entry_distance = 8.0 in 1..30         # m before the line the gap must be known (at 8 m already)
   param entry_speed = 3.0 in 0.5..10          # m/s entering and inside

@@ -7,8 +7,6 @@ task start {
   autostart
   forever
 
-  param cruise_speed = 9.0 in 1..40  # m/s: the default behaviour, follow the path
-
   initial state wait {
     on go_to_point -> wait_start {
       send plan_route(header = go_to_point.header, pose = go_to_point.pose)
@@ -24,11 +22,11 @@ task start {
     on manual_drive -> manual
   }
 
-  # RUN_start in the paper: run the selector and start the default behaviour.
+  # RUN_start in the paper: run the selector, which starts the default behaviour (follow the
+  # path at the road's limit) and arbitrates the behaviours' motion commands with it.
   state run_start {
     entry {
       run selector()
-      send follow_path(data = cruise_speed)
       send user_info(data = "autonomous driving")
     }
     on manual_drive -> manual { kill selector }

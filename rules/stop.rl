@@ -4,13 +4,16 @@ import car
 
 behaviour stop {
   doc "Full stop at the line, held at least one second, then cross when the intersection is clear."
-  activate on next_element when next_element.kind == "stop" and next_element.distance <= activation_distance
+  activate on next_element when (next_element.kind == "stop" or next_element.kind == "allway_stop") and (next_element.distance <= activation_distance or next_element.distance <= reaction_time * velocity.data + velocity.data * velocity.data / (2.0 * comfortable_decel) + stop_margin)
   priority 60
   deadline end_timeout
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0 in 5..100  # m: "a stop sign at 30 m" starts it (inclusive)
+  param activation_distance = 30.0 in 5..100  # m: "a stop sign at 30 m" starts it (inclusive), farther when the stopping distance at the current speed is longer
+  param reaction_time = 1.0 in 0.2..3         # s before the car brakes (perception, decision)
+  param comfortable_decel = 2.5 in 0.5..8     # m/s^2 a comfortable stop brakes with
+  param stop_margin = 10.0 in 0..100          # m added to the stopping distance
   param stopped_speed = 0.05 in 0..0.5        # m/s: at or below this the car has stopped (above: rolling)
   param hold_time = 1.0 in 0.1..60            # s of full stop before the intersection is checked
   param crossing_speed = 3.0 in 0.5..10       # m/s through the intersection

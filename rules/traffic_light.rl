@@ -4,13 +4,15 @@ import car
 
 behaviour traffic_light {
   doc "Stop for red, unknown or missing readings; go on green; on amber stop only if there is room to."
-  activate on next_element when next_element.kind == "traffic_light" and next_element.distance <= activation_distance
+  activate on next_element when next_element.kind == "traffic_light" and (next_element.distance <= activation_distance or next_element.distance <= reaction_time * velocity.data + velocity.data * velocity.data / (2.0 * comfortable_decel) + stop_margin)
   priority 70
   deadline end_timeout
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 40.0 in 5..150  # m: within it, 40 m included
+  param activation_distance = 40.0 in 5..150  # m: within it at least, 40 m included
+  param reaction_time = 1.0 in 0.2..3         # s before the car brakes (perception, decision)
+  param stop_margin = 10.0 in 0..100          # m added to the stopping distance
   param reading_timeout = 2.0 in 0.1..600     # s without a reading means stop
   param comfortable_decel = 3.0 in 0.5..8     # m/s^2 the car may brake with on amber
   param decide_timeout = 0.5 in 0.05..60      # s to learn the speed on amber; none: stop

@@ -4,13 +4,16 @@ import car
 
 behaviour yield {
   doc "Give way: slow near the line, stop only while merging is not safe."
-  activate on next_element when next_element.kind == "yield" and next_element.distance <= activation_distance
+  activate on next_element when (next_element.kind == "yield" or next_element.kind == "right_before_left") and (next_element.distance <= activation_distance or next_element.distance <= reaction_time * velocity.data + velocity.data * velocity.data / (2.0 * comfortable_decel) + stop_margin)
   priority 40
   deadline end_timeout
 
   input element : rulelang_msgs/msg/RegulatoryElement
 
-  param activation_distance = 30.0 in 5..100  # m: within it, 30 m included
+  param activation_distance = 30.0 in 5..100  # m: within it at least, 30 m included
+  param reaction_time = 1.0 in 0.2..3         # s before the car brakes (perception, decision)
+  param comfortable_decel = 2.5 in 0.5..8     # m/s^2 a comfortable stop brakes with
+  param stop_margin = 10.0 in 0..100          # m added to the stopping distance
   param close_distance = 10.0 in 1..50        # m: "yieldClose", slow down from here (10 m included)
   param slow_speed = 3.0 in 0.5..10           # m/s near the line
   param confirm_timeout = 3.0 in 0.1..600     # s for the monitors' first report

@@ -10,7 +10,7 @@ steps:
   - expect_marking: {at: 3.0, net: selector, marking: [select]}
   - expect_marking: {at: 3.0, net: stop, running: false}
   - {at: 4.0, topic: /map_manager/next_element, data: {kind: stop, id: 7, distance: 30.0, position: {x: 100.0, y: 0.0, z: 0.0}}}
-  - expect_marking: {at: 4.0, net: selector, marking: [run_stop]}
+  - expect_marking: {at: 4.0, net: stop, running: true}
   - expect: {at: 4.0, topic: /local_nav/stop_at, data: {element_id: 7, distance: 30.0}}
   - expect_none: {from: 1.5, to: 3.9, topic: /local_nav/stop_at}
   # 0.05 m/s is the full-stop speed: at it the car has stopped

@@ -10,7 +10,7 @@ steps:
   - {at: 1.0, topic: /user_gui/start}
   - expect_marking: {at: 2.0, net: selector, marking: [select]}
   - {at: 12.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 5, distance: 28.0, position: {x: 120.0, y: 0.0, z: 0.0}}}
-  - expect_marking: {at: 12.0, net: selector, marking: [run_crosswalk]}
+  - expect_marking: {at: 12.0, net: crosswalk, running: true}
   - expect: {at: 12.0, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 5}}
   - {at: 12.8, topic: /event_monitor/pedestrian, data: {element_id: 5, present: false}}
   - expect_marking: {at: 12.8, net: crosswalk, marking: [follow_path]}

@@ -18,7 +18,7 @@ steps:
   - expect_none: {from: 2.0, to: 4.9, topic: /local_nav/stop_at}
   # a sound report: the stop behaviour starts and stops at 20 m
   - {at: 5.0, topic: /map_manager/next_element, data: {kind: stop, id: 7, distance: 20.0, position: {x: 100.0, y: 0.0, z: 0.0}}}
-  - expect_marking: {at: 5.0, net: selector, marking: [run_stop]}
+  - expect_marking: {at: 5.0, net: stop, running: true}
   - expect: {at: 5.0, topic: /local_nav/stop_at, data: {element_id: 7, distance: 20.0}}
   # a negative or NaN speed is a fault, not a full stop
   - {at: 6.0, topic: /local_nav/velocity, data: {data: -0.5}}

@@ -7,9 +7,12 @@ until: 45
 steps:
   - {at: 0.5, topic: /user_gui/go_to_point, data: {header: {frame_id: map}, pose: {position: {x: 2000.0, y: 0.0, z: 0.0}}}}
   - {at: 1.0, topic: /user_gui/start}
+  # the road's limit (50 km/h): the default behaviour follows the path at it
+  - {at: 1.5, topic: /map_manager/speed_limit, data: {data: 13.89}}
+  - expect: {at: 1.5, topic: /local_nav/follow_path, data: {data: 13.89}}
   # a car ahead at 5 m/s (desired 9, gain 2): the selector starts overtaking
   - {at: 5.0, topic: /event_monitor/front_car_speed, data: {data: 5.0}}
-  - expect_marking: {at: 5.0, net: selector, marking: [run_overtaking]}
+  - expect_marking: {at: 5.0, net: overtaking, running: true}
   - expect: {at: 5.0, topic: /event_monitor/request, data: {monitor: left_lane, enable: true}}
   - expect_marking: {at: 5.0, net: overtaking, marking: [evaluate]}
   # conditions arrive one by one: the left lane too short first, then long enough
@@ -29,10 +32,11 @@ steps:
   - expect: {at: 11.0, topic: /event_monitor/request, data: {monitor: left_lane, enable: false}}
   - expect: {at: 11.0, topic: /event_monitor/request, data: {monitor: right_gap, enable: false}}
   - expect_marking: {at: 11.0, net: overtaking, running: false}
-  - expect: {at: 11.0, topic: /local_nav/follow_path, data: {data: 9.0}}
+  # the aborted attempt never asked for another speed: the car keeps the road's
+  - expect_none: {from: 1.6, to: 18.9, topic: /local_nav/follow_path}
   # second attempt: the earlier lane and zone reports are not reused, fresh ones are needed
   - {at: 15.0, topic: /event_monitor/front_car_speed, data: {data: 4.0}}
-  - expect_marking: {at: 15.0, net: selector, marking: [run_overtaking]}
+  - expect_marking: {at: 15.0, net: overtaking, running: true}
   - {at: 15.5, topic: /event_monitor/left_lane, data: {clear: true, free_distance: 300.0}}
   - expect_marking: {at: 15.5, net: overtaking, marking: [evaluate]}
   - {at: 16.0, topic: /map_manager/overtaking_allowed_distance, data: {data: 500.0}}
@@ -50,7 +54,7 @@ steps:
   - {at: 30.0, topic: /local_nav/lane_switched, data: {data: right}}
   - expect_marking: {at: 30.0, net: overtaking, running: false}
   - expect_marking: {at: 30.0, net: selector, marking: [select]}
-  - expect: {at: 30.0, topic: /local_nav/follow_path, data: {data: 9.0}}
+  - expect: {at: 30.0, topic: /local_nav/follow_path, data: {data: 13.89}}
   # a third car, but the legal zone is ending: return before it ends
   - {at: 33.0, topic: /event_monitor/front_car_speed, data: {data: 5.0}}
   - {at: 33.5, topic: /map_manager/overtaking_allowed_distance, data: {data: 260.0}}

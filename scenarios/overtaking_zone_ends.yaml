@@ -17,7 +17,7 @@ steps:
   - {at: 8.0, topic: /map_manager/overtaking_allowed_distance, data: {data: 70.0}}
   - expect: {at: 8.0, topic: /local_nav/switch_lane, data: {direction: right}}
   - expect_marking: {at: 8.0, net: overtaking, marking: [return_right]}
-  - expect_none: {from: 5.0, to: 9.9, topic: /local_nav/follow_path}
   - {at: 10.0, topic: /local_nav/lane_switched, data: {data: right}}
   - expect_marking: {at: 10.0, net: overtaking, running: false}
-  - expect: {at: 10.0, topic: /local_nav/follow_path, data: {data: 9.0}}
+  # it never asked for another speed: the default behaviour's stays in force, nothing is re-sent
+  - expect_none: {from: 1.1, to: 20.0, topic: /local_nav/follow_path}

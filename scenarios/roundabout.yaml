@@ -10,7 +10,7 @@ steps:
   - expect: {at: 1.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   # the crosswalk before the roundabout, nobody crossing
   - {at: 6.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 3, distance: 28.0, position: {x: 60.0, y: 0.0, z: 0.0}}}
-  - expect_marking: {at: 6.0, net: selector, marking: [run_crosswalk]}
+  - expect_marking: {at: 6.0, net: crosswalk, running: true}
   - expect: {at: 6.0, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 3}}
   - {at: 7.0, topic: /event_monitor/pedestrian, data: {element_id: 3, present: false}}
   - expect_marking: {at: 7.0, net: crosswalk, marking: [follow_path]}
@@ -25,7 +25,7 @@ steps:
   - expect: {at: 14.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   # the yield sign at the roundabout entry
   - {at: 16.0, topic: /map_manager/next_element, data: {kind: yield, id: 4, distance: 29.0, position: {x: 90.0, y: 0.0, z: 0.0}}}
-  - expect_marking: {at: 16.0, net: selector, marking: [run_yield]}
+  - expect_marking: {at: 16.0, net: yield, running: true}
   - expect: {at: 16.0, topic: /event_monitor/request, data: {monitor: merge, enable: true, element_id: 4}}
   - {at: 17.0, topic: /event_monitor/merge, data: {element_id: 4, safe: true}}
   - expect_marking: {at: 17.0, net: yield, marking: [follow_path]}

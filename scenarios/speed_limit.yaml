@@ -19,8 +19,10 @@ steps:
   - expect: {at: 6.0, topic: /local_nav/follow_path, data: {data: 13.89}}
   # a crosswalk behaviour runs and ends: back at the limit in force
   - {at: 10.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 5, distance: 28.0, position: {x: 120.0, y: 0.0, z: 0.0}}}
-  - expect_marking: {at: 10.0, net: selector, marking: [run_crosswalk]}
+  - expect_marking: {at: 10.0, net: crosswalk, running: true}
   - {at: 10.5, topic: /event_monitor/pedestrian, data: {element_id: 5, present: false}}
+  - {at: 12.0, topic: /localization/pose, data: {header: {frame_id: map}, pose: {position: {x: 110.0, y: 0.0, z: 0.0}}}}
+  - expect: {at: 12.0, topic: /local_nav/max_speed, data: {data: 3.0}}
   - {at: 18.0, topic: /map_manager/element_passed, data: {kind: crosswalk, id: 5, distance: 0.0, position: {x: 120.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 18.0, net: selector, marking: [select]}
   - expect: {at: 18.0, topic: /local_nav/follow_path, data: {data: 13.89}}

@@ -20,7 +20,7 @@ steps:
   - {at: 8.0, topic: /map_manager/next_element, data: {kind: stop, id: 7, distance: 45.0, position: {x: 100.0, y: 0.0, z: 0.0}}}
   - expect_marking: {at: 8.0, net: stop, running: false}
   - {at: 10.0, topic: /map_manager/next_element, data: {kind: stop, id: 7, distance: 29.5, position: {x: 100.0, y: 0.0, z: 0.0}}}
-  - expect_marking: {at: 10.0, net: selector, marking: [run_stop]}
+  - expect_marking: {at: 10.0, net: stop, running: true}
   - expect: {at: 10.0, topic: /event_monitor/request, data: {monitor: merge, enable: true, element_id: 7}}
   - expect: {at: 10.0, topic: /local_nav/stop_at, data: {element_id: 7, distance: 29.5}}
   # approaching: the car still moves
@@ -43,7 +43,7 @@ steps:
   - expect: {at: 36.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   # the crosswalk at the beginning of the new lane
   - {at: 37.0, topic: /map_manager/next_element, data: {kind: crosswalk, id: 8, distance: 25.0, position: {x: 100.0, y: 40.0, z: 0.0}}}
-  - expect_marking: {at: 37.0, net: selector, marking: [run_crosswalk]}
+  - expect_marking: {at: 37.0, net: crosswalk, running: true}
   - expect: {at: 37.0, topic: /event_monitor/request, data: {monitor: pedestrians, enable: true, element_id: 8}}
   - {at: 38.0, topic: /event_monitor/pedestrian, data: {element_id: 8, present: false}}
   - expect_marking: {at: 38.0, net: crosswalk, marking: [follow_path]}

@@ -48,7 +48,8 @@ steps:
   - {at: 35.5, topic: /local_nav/velocity, data: {data: 10.0}}
   - {at: 36.0, topic: /event_monitor/traffic_light, data: {element_id: 14, color: amber, distance: 10.0}}
   - expect_marking: {at: 36.0, net: traffic_light, marking: [follow_path]}
-  - expect: {at: 36.0, topic: /local_nav/follow_path, data: {data: 9.0}}
+  # committed: it asks to follow the path at 9 m/s, which the car already does (nothing re-sent)
+  - expect_none: {from: 35.0, to: 36.5, topic: /local_nav/stop_at}
   - expect_none: {from: 35.0, to: 38.0, topic: /local_nav/stop_at}
   - {at: 37.0, topic: /map_manager/element_passed, data: {kind: traffic_light, id: 14, distance: 0.0}}
   - expect_marking: {at: 37.0, net: traffic_light, running: false}
@@ -61,12 +62,12 @@ steps:
   - expect: {at: 45.0, topic: /local_nav/follow_path, data: {data: 9.0}}
   - {at: 47.0, topic: /map_manager/element_passed, data: {kind: traffic_light, id: 15, distance: 0.0}}
   - expect_marking: {at: 47.0, net: traffic_light, running: false}
-  # 16: amber, and the speed of the earlier lights is not reused: no speed -> stop after 0.5 s
+  # 16: amber; the car's last speed (10 m/s) is known — the selector hears the speed for its
+  # speed-aware activations — and 20 m is room to stop from it (10^2 / (2 * 3) = 16.7 m)
   - {at: 50.0, topic: /map_manager/next_element, data: {kind: traffic_light, id: 16, distance: 30.0, position: {x: 600.0, y: 0.0, z: 0.0}}}
   - {at: 51.0, topic: /event_monitor/traffic_light, data: {element_id: 16, color: amber, distance: 20.0}}
-  - expect_marking: {at: 51.0, net: traffic_light, marking: [amber]}
-  - expect: {at: 51.5, topic: /local_nav/stop_at, data: {element_id: 16}}
-  - expect_marking: {at: 51.5, net: traffic_light, marking: [stop]}
+  - expect: {at: 51.0, topic: /local_nav/stop_at, data: {element_id: 16}}
+  - expect_marking: {at: 51.0, net: traffic_light, marking: [stop]}
   # green, then it turns red while the car goes on: stop again
   - {at: 53.0, topic: /event_monitor/traffic_light, data: {element_id: 16, color: green, distance: 15.0}}
   - expect_marking: {at: 53.0, net: traffic_light, marking: [follow_path]}

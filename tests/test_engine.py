@@ -830,7 +830,7 @@ def test_a_duration_a_parameter_makes_zero_or_less_is_refused_naming_value_and_o
         Engine(shipped.programs.values(), clock=lambda: 0.0,
                params={"stop": {"end_timeout": -5}})
     text = str(err.value)
-    assert "net 'selector': timer 'stop_deadline' waits -5 s (parameter stop.end_timeout = " \
+    assert "net 'selector': the deadline of 'stop' waits -5 s (parameter stop.end_timeout = " \
         "-5.0, set by the deployment as stop.end_timeout)" in text
     assert "net 'stop': the deadline waits -5 s" in text
     zero_default = make_net("z", ini("a"), place("a", StartTimer("t", Ref("param", "wait"))),

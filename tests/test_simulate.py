@@ -280,8 +280,7 @@ def test_an_element_exactly_at_the_activation_distance_activates_just_past_it_do
         bundle: Bundle, kind: str, past: bool) -> None:
     bound = default(bundle, kind, "activation_distance")
     result = drive(bundle, element(kind, bound + (EPS_M if past else 0.0)),
-                   {"expect_marking": {"at": 3.0, "net": "selector",
-                                       "marking": ["select" if past else f"run_{kind}"]}})
+                   {"expect_marking": {"at": 3.0, "net": kind, "running": not past}})
     assert result.passed, result.failures
 
 
@@ -293,8 +292,7 @@ def test_a_car_ahead_exactly_min_speed_gain_slower_is_not_overtaken(
         bundle, "overtaking", "min_speed_gain")
     result = drive(bundle, {"at": 3.0, "topic": "/event_monitor/front_car_speed",
                             "data": {"data": bound - (EPS_M if past else 0.0)}},
-                   {"expect_marking": {"at": 3.0, "net": "selector",
-                                       "marking": ["run_overtaking" if past else "select"]}})
+                   {"expect_marking": {"at": 3.0, "net": "overtaking", "running": past}})
     assert result.passed, result.failures
 
 

@@ -168,7 +168,7 @@ def _cross_check(bundle: Bundle) -> None:
         for child in sorted(prog.children - bundle.programs.keys()):
             bundle.diagnostics.append(make("net-not-loaded", net=prog.name, name=prog.name, what="runs",
                                            other=child))
-        for child in sorted(set(prog.ended) - prog.children - bundle.programs.keys()):
+        for child in sorted({c for c, _ in prog.ended} - prog.children - bundle.programs.keys()):
             bundle.diagnostics.append(make("net-not-loaded", net=prog.name, name=prog.name,
                                            what="waits for",
                                            other=child))

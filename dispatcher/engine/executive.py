@@ -54,8 +54,16 @@ from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any, Literal
 
+from dispatcher.engine.arbiter import Arbiter, Request
 from dispatcher.engine.expr import EvalError, Scope, Value
-from dispatcher.engine.instance import Instance, Run, TimerEntry, TimerQueue, child_marked
+from dispatcher.engine.instance import (
+    Instance,
+    Run,
+    TimerEntry,
+    TimerQueue,
+    child_marked,
+    child_running,
+)
 from dispatcher.engine.latest import LatestValues
 from dispatcher.engine.outputs import Drop, Effect, Mode, Receptivity, RunTicket, Status, StatusKind
 from dispatcher.engine.payload import FAILED, at_path, data_at, in_range, non_finite, path_text
@@ -80,6 +88,8 @@ from rulecore.netmodel import Net
 
 MAX_FOLLOWUPS = 1000  # immediate firings of one instance in one step before it is a livelock
 MAX_DEPTH = 16  # nesting of sub-net runs (a hostile net could otherwise recurse forever)
+# The engine's own timer of a run with a deadline (`RunNet.deadline`); not a rule identifier.
+DEADLINE_TIMER = "<deadline>"
 
 
 class Engine:
@@ -126,6 +136,9 @@ class Engine:
         # Event-monitor topics -> monitor names, of every bundle this engine ran (instances
         # of an older one may still listen): from the nets' bindings (rules/car.rl).
         self._monitors: dict[str, str] = {}
+        # Selector instance -> the arbitration of the motion requests under it (arbiter.py).
+        self._arbiters: dict[int, Arbiter] = {}
+        self._requested: dict[int, XPublish] = {}  # instance -> its motion request's command
         self.swap(nets, params)
 
     # ------------------------------------------------------------------ host API
@@ -290,8 +303,9 @@ class Engine:
 
     def _request(self, run: Run) -> RunTicket:
         key = (run.owner, run.net)
-        if run.parent is not None and run.net in run.parent.ended_pending:
-            run.parent.ended_pending.remove(run.net)  # a new run: an old END is stale
+        if run.parent is not None and not run.keyed:
+            # A new run: an old END is stale (a keyed run is one of several at once).
+            run.parent.ended_pending = [e for e in run.parent.ended_pending if e[0] != run.net]
         if run.mode == "serial" and (self._running.get(key) or self._serial.get(key)):
             self._serial.setdefault(key, deque()).append(run)
             self._status_net("queued", run.net, run.owner, detail="waits for the previous run")
@@ -307,6 +321,9 @@ class Engine:
             error = f"sub-nets nested deeper than {MAX_DEPTH}"
         elif run.parent is not None and not run.parent.alive:
             error = "its parent is no longer running"
+        elif run.keyed and run.parent is not None and \
+                child_running(run.parent)(run.net, run.key):
+            error = f"it is already running for {run.key!r}"
         if prog is None or error:
             self.stats["run_errors"] += 1
             self._status_net("error", run.net, run.owner, detail=f"cannot run: {error}",
@@ -314,7 +331,7 @@ class Engine:
             if run.parent is not None and run.parent.alive:
                 # A run that cannot start counts as over at once: the selector goes back to
                 # `select` (the default behaviour) instead of waiting out the deadline.
-                run.parent.ended_pending.append(run.net)
+                run.parent.ended_pending.append((run.net, False))
                 self._mark_dirty(run.parent.id)
             return RunTicket(None, error=error)
         iid = self._next_id
@@ -325,6 +342,12 @@ class Engine:
         inst = Instance(iid, prog, run.owner, run.parent, run.priority,
                          0 if run.parent is None else run.parent.depth + 1, scope)
         scope.child_marked = child_marked(inst)
+        scope.child_running = child_running(inst)
+        inst.key, inst.keyed = run.key, run.keyed
+        inst.group = iid if prog.net.kind == "selector" else (
+            run.parent.group if run.parent is not None else None)
+        if prog.net.kind == "selector":
+            self._arbiters[iid] = Arbiter()
         self._instances[iid] = inst
         for name, key, about in prog.follows:
             self._follow.setdefault(key, set()).add((iid, name, about))
@@ -337,6 +360,8 @@ class Engine:
         for ti in range(len(prog.transitions)):
             self._update(inst, ti)
         self._status("started", inst)
+        if run.deadline is not None:
+            self._timers.start(inst, DEADLINE_TIMER, self.now + max(0.0, run.deadline))
         for p in prog.initial:
             self._entry(inst, p)
         if inst.alive and inst.marking & prog.end_places:
@@ -345,7 +370,7 @@ class Engine:
         return RunTicket(iid)
 
     def _retire(self, inst: Instance, kind: Literal["ended", "killed"], detail: str = "",
-                notify_parent: bool = False) -> None:
+                notify_parent: bool = False, deadline: bool = False) -> None:
         """End or kill `inst`. A kill runs the net's `finally` (its END place's entry
         actions) after its children's, so however a behaviour ends its monitors are switched
         off; `notify_parent` (a kill the parent did not ask for) tells the parent it is over."""
@@ -354,8 +379,15 @@ class Engine:
         if kind == "killed":
             for child in list(inst.children):
                 self._retire(child, "killed", f"its parent {inst.label} was killed")
+            inst.dying = True
             self._run_finally(inst)
         inst.alive = False
+        arbiter = self._arbiters.get(inst.group) if inst.group is not None else None
+        if arbiter is not None:
+            arbiter.withdraw(inst.id)
+        self._requested.pop(inst.id, None)
+        if inst.group == inst.id:
+            del self._arbiters[inst.id]  # the selector is gone: nothing left to arbitrate
         for child in list(inst.children):
             self._retire(child, "killed", f"its parent {inst.label} {kind}")
         for ti in list(inst.enabled):
@@ -384,7 +416,7 @@ class Engine:
             if inst in parent.children:
                 parent.children.remove(inst)
             if (kind == "ended" or notify_parent) and parent.alive:
-                parent.ended_pending.append(inst.prog.name)
+                parent.ended_pending.append((inst.prog.name, deadline))
                 self._mark_dirty(parent.id)
         queue = self._serial.get(key)
         if queue:
@@ -461,28 +493,115 @@ class Engine:
         elif isinstance(a, XCancelTimer):
             inst.cancel(a.timer)
         elif isinstance(a, XRun):
-            args = {}
-            for name, fn in a.args:
-                value = self._eval(inst, fn)
-                if value is not FAILED:
-                    args[name] = value
-            self._pending.append((Run(a.net, inst.label, inst.priority, args, inst, a.mode),
-                                  False))
+            self._run_action(inst, a)
         elif isinstance(a, XKill):
+            self._kill_action(inst, a)
+
+    def _run_action(self, inst: Instance, a: XRun) -> None:
+        args = {}
+        for name, fn in a.args:
+            value = self._eval(inst, fn)
+            if value is not FAILED:
+                args[name] = value
+        run = Run(a.net, inst.label, inst.priority, args, inst, a.mode)
+        if a.key is not None:
+            key = self._eval(inst, a.key)
+            if key is FAILED:
+                self._status("error", inst, detail=f"run {a.net!r}: its key cannot be "
+                             "computed; not started")
+                return
+            run.key, run.keyed = key, True
+        if a.deadline is not None:
+            seconds = self._eval(inst, a.deadline)
+            if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) \
+                    or not math.isfinite(seconds):
+                self._status("error", inst, detail=f"run {a.net!r}: its deadline is not a "
+                             "number; it runs under a deadline of 0 s")
+                seconds = 0.0
+            run.deadline = float(seconds)
+        self._pending.append((run, False))
+
+    def _kill_action(self, inst: Instance, a: XKill) -> None:
+        targets = [c for c in inst.children if c.prog.name == a.net]
+        if a.unless is not None:
+            spared = []
+            for child in targets:
+                # `unless` reads the marking of the instance it may spare.
+                inst.scope.child_marked = child_marked(inst, child)
+                try:
+                    value = self._eval(inst, a.unless)
+                finally:
+                    inst.scope.child_marked = child_marked(inst)
+                if value is True:
+                    spared.append(child)
+            targets = [c for c in targets if c not in spared]
+            if not targets:
+                return
+        else:
             self._serial.pop((inst.label, a.net), None)
-            inst.ended_pending = [n for n in inst.ended_pending if n != a.net]
+            inst.ended_pending = [n for n in inst.ended_pending if n[0] != a.net]
             self._pending = deque(r for r in self._pending
                                   if not (r[0].parent is inst and r[0].net == a.net))
-            for child in [c for c in inst.children if c.prog.name == a.net]:
-                self._retire(child, "killed", f"killed by {inst.label}")
+        for child in targets:
+            self._retire(child, "killed", f"killed by {inst.label}")
 
     def _publish(self, inst: Instance, a: XPublish) -> None:
+        fields = self._fields(inst, a)
+        motion = inst.prog.motion.get(a.command)
+        arbiter = self._arbiters.get(inst.group) if inst.group is not None else None
+        if motion is not None and arbiter is not None:
+            if inst.dying:
+                self._status("error", inst, detail=f"command {a.command!r} from its finally "
+                             "is not sent: a behaviour's motion request ends with it")
+                return
+            role, path = motion
+            value = at_path(fields, path) if path else 0.0
+            if value is FAILED or isinstance(value, bool) or \
+                    not isinstance(value, (int, float)):
+                self._status("error", inst, detail=f"command {a.command!r} has no "
+                             f"{'.'.join(path)}: not a motion request")
+                return
+            arbiter.request(inst.id, role, a.command, a.topic, a.type, fields, float(value))
+            self._requested[inst.id] = a
+            return
+        self.stats["effects"] += 1
+        self._emit_effect(Effect(a.topic, a.type, fields, a.command, inst.prog.name, inst.id,
+                                 self.now))
+
+    def _arbitrate(self) -> None:
+        """Send what the arbitration of each selector's requests decided in this step."""
+        for arbiter in list(self._arbiters.values()):
+            for d in arbiter.decide(self._live):
+                r = d.request
+                owner = self._instances.get(r.instance)
+                self.stats["effects"] += 1
+                self._emit_effect(Effect(r.topic, r.type, d.fields, r.command,
+                                         owner.prog.name if owner else "", r.instance,
+                                         self.now))
+
+    def _live(self, r: Request) -> tuple[float, dict[str, Any]]:
+        """A stop request's distance and fields now: its fields recomputed in its instance
+        (`element.distance` follows the element's reports)."""
+        inst = self._instances.get(r.instance)
+        cmd = self._requested.get(r.instance)
+        motion = None if inst is None else inst.prog.motion.get(r.command)
+        if inst is None or cmd is None or motion is None:
+            return r.value, r.fields
+        fields = self._fields(inst, cmd, quiet=True)
+        value = at_path(fields, motion[1])
+        if value is FAILED or isinstance(value, bool) or not isinstance(value, (int, float)):
+            return r.value, r.fields
+        return float(value), fields
+
+    def _fields(self, inst: Instance, a: XPublish, quiet: bool = False) -> dict[str, Any]:
         fields: dict[str, Any] = {}
         for path, fn in a.fields:
             value = self._eval(inst, fn)
             if value is not FAILED and non_finite(value) is not None:
                 value = FAILED  # an overflow or a bad parameter: never sent to the car
             if value is FAILED:
+                if quiet:
+                    continue
                 self.stats["field_errors"] += 1
                 self._status("error", inst, detail=f"command {a.command!r}: field "
                              f"{'.'.join(path)!r} could not be computed and is left out")
@@ -494,9 +613,7 @@ class Engine:
                 nxt = box.setdefault(part, {})
                 box = nxt if isinstance(nxt, dict) else {}
             box[path[-1]] = value
-        self.stats["effects"] += 1
-        self._emit_effect(Effect(a.topic, a.type, fields, a.command, inst.prog.name, inst.id,
-                                 self.now))
+        return fields
 
     def _eval(self, inst: Instance, fn: Callable[[Scope], Value]) -> Value:
         try:
@@ -595,6 +712,10 @@ class Engine:
         timer = entry[3]
         inst.cancel(timer)
         self.stats["timer_expiries"] += 1
+        if timer == DEADLINE_TIMER:
+            self._retire(inst, "killed", "its deadline passed", notify_parent=True,
+                         deadline=True)
+            return
         ready = [ti for ti in inst.prog.timeouts.get(timer, ()) if ti in inst.enabled]
         if not ready:
             self.stats["dropped_expiries"] += 1
@@ -631,18 +752,23 @@ class Engine:
             if deadline is not None and deadline <= self.now:
                 self._expire(self._timers.pop())
                 continue
+            self._arbitrate()
             return
 
     def _follow_up(self, inst: Instance, fired: dict[int, int]) -> bool:
         """Fire one ready immediate or END transition of `inst`; True when one fired."""
         if fired.get(inst.id, 0) >= MAX_FOLLOWUPS:
             return False
-        for child in list(inst.ended_pending):
-            for ti in inst.prog.ended.get(child, ()):
+        for child, deadline in list(inst.ended_pending):
+            # A run killed at its deadline goes to a deadline transition, else to its END's.
+            taking = inst.prog.ended.get((child, deadline)) or inst.prog.ended.get(
+                (child, False), ())
+            for ti in taking:
                 t = inst.prog.transitions[ti]
                 if ti in inst.enabled and self._guard(inst, t):
-                    inst.ended_pending.remove(child)
-                    self._fire(inst, t, {"kind": "ended", "net": child})
+                    inst.ended_pending.remove((child, deadline))
+                    self._fire(inst, t, {"kind": "ended", "net": child,
+                                         **({"deadline": True} if deadline else {})})
                     return True
         for ti in sorted(inst.fresh, key=lambda i: inst.prog.transitions[i].order):
             # A `current` transition just enabled: the monitor's latest report counts as if

@@ -56,6 +56,12 @@ class Scope:
     # (sub-net, place name) -> is that place marked in the running sub-net this instance
     # started? The engine sets it per instance (a `state` reference reads it).
     child_marked: Callable[[str, str], bool] = field(default=lambda net, place: False)
+    # (sub-net, key or ANY_KEY) -> is a run of it that this instance started alive? What
+    # `running(net)` and `running_for(net, key)` read (the selector's one run per element).
+    child_running: Callable[[str, Any], bool] = field(default=lambda net, key: False)
+
+
+ANY_KEY: Any = object()  # `running(net)`: a run for any key, or one without a key
 
 
 class ElementLatest:
@@ -260,7 +266,23 @@ _FUNCS: dict[str, Callable[..., Value]] = {
 }
 
 
+def _compile_running(e: Call, sub: Callable[[Expr], Fn]) -> Fn:
+    """`running(net)` / `running_for(net, key)`: the net is named by a constant."""
+    want = len(FUNCTIONS[e.fn][0])
+    if len(e.args) != want or not isinstance(e.args[0], Const) \
+            or not isinstance(e.args[0].value, str):
+        raise ExprError(f"{e.fn}() takes a net name (a string constant)"
+                        + (" and a key" if want == 2 else ""))
+    net = e.args[0].value
+    if want == 1:
+        return lambda s: s.child_running(net, ANY_KEY)
+    key = sub(e.args[1])
+    return lambda s: s.child_running(net, key(s))
+
+
 def _compile_call(e: Call, sub: Callable[[Expr], Fn]) -> Fn:
+    if e.fn in ("running", "running_for"):
+        return _compile_running(e, sub)
     if e.fn not in FUNCTIONS or e.fn not in _FUNCS:
         raise ExprError(f"unknown function {e.fn!r}")
     want = len(FUNCTIONS[e.fn][0])

@@ -7,7 +7,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from dispatcher.engine.expr import Scope, Value
+from dispatcher.engine.expr import ANY_KEY, Scope, Value
 from dispatcher.engine.outputs import Mode
 from dispatcher.engine.program import Program
 
@@ -29,10 +29,18 @@ class Instance:
     timers: dict[str, tuple[float, int]] = field(default_factory=dict)
     timer_place: dict[str, int] = field(default_factory=dict)
     children: list[Instance] = field(default_factory=list)
-    ended_pending: list[str] = field(default_factory=list)
+    # (sub-net, killed at its deadline): ENDs of children waiting for this instance to take
+    ended_pending: list[tuple[str, bool]] = field(default_factory=list)
     # `current` message transitions just enabled: they fire at once on the latest value.
     fresh: set[int] = field(default_factory=set)
     alive: bool = True
+    # The key its parent ran it for (`RunNet.key`: the selector's element), NO_KEY if none.
+    key: Any = None
+    keyed: bool = False
+    # The selector instance whose arbitration its motion commands go to (itself, for a
+    # selector), or None: its motion commands go to the car as they are.
+    group: int | None = None
+    dying: bool = False  # running its `finally`
 
     @property
     def label(self) -> str:
@@ -59,17 +67,29 @@ class Run:
     args: dict[str, Value]
     parent: Instance | None
     mode: Mode
+    key: Any = None
+    keyed: bool = False
+    deadline: float | None = None  # seconds the run may take
 
 
-def child_marked(inst: Instance) -> Callable[[str, str], bool]:
-    """What a `state` reference of `inst` reads: is `place` marked in its running `net`?"""
+def child_marked(inst: Instance, only: Instance | None = None) -> Callable[[str, str], bool]:
+    """What a `state` reference of `inst` reads: is `place` marked in its running `net` (in
+    the child `only`, when a kill asks about each instance it may spare)?"""
     def marked(net: str, place: str) -> bool:
-        for child in inst.children:
+        for child in inst.children if only is None else [only]:
             if child.alive and child.prog.name == net:
                 index = child.prog.place_index(place)
                 return index is not None and index in child.marking
         return False
     return marked
+
+
+def child_running(inst: Instance) -> Callable[[str, Any], bool]:
+    """What `running(net)` / `running_for(net, key)` of `inst` read."""
+    def running(net: str, key: Any) -> bool:
+        return any(c.alive and c.prog.name == net and (key is ANY_KEY or (c.keyed and c.key == key))
+                   for c in inst.children)
+    return running
 
 
 class TimerQueue:

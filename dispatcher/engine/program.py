@@ -95,11 +95,14 @@ class XRun:
     net: str
     args: tuple[tuple[str, Fn], ...]
     mode: Literal["serial", "parallel"]
+    key: Fn | None = None  # one live run per key value (the selector's per element)
+    deadline: Fn | None = None  # seconds: then the engine kills the run
 
 
 @dataclass(frozen=True, slots=True)
 class XKill:
     net: str
+    unless: Fn | None = None  # read per instance of `net`: true spares it
 
 
 XAction = XPublish | XSet | XStartTimer | XCancelTimer | XRun | XKill
@@ -127,6 +130,7 @@ class XTransition:
     key: BindingKey | None  # message trigger: its binding
     timer: str  # timeout trigger
     child: str  # ended trigger: the sub-net
+    deadline: bool  # ended trigger: the sub-net was killed at its run's deadline
     guard: Fn | None
     actions: tuple[XAction, ...]
     order: tuple[int, int]  # sort key: priority descending, then declaration order
@@ -149,7 +153,8 @@ class Program:
     sources: tuple[int, ...]  # transitions without input places (always enabled)
     bindings: dict[str, Binding]
     timeouts: dict[str, tuple[int, ...]]
-    ended: dict[str, tuple[int, ...]]
+    # (sub-net, killed at its deadline) -> the transitions that take that END
+    ended: dict[tuple[str, bool], tuple[int, ...]]
     defaults: dict[str, Scalar]
     param_types: dict[str, str]
     globals: dict[str, Scalar]
@@ -157,6 +162,9 @@ class Program:
     # Inputs that follow their element: (input name, binding of the followed event, the
     # field path naming the element in both the input and the event's messages).
     follows: tuple[tuple[str, BindingKey, tuple[str, ...]], ...] = ()
+    # Motion commands (car.rl `motion ROLE(field)`): command -> (role, field path). The
+    # engine arbitrates them among the instances under one selector (arbiter.py).
+    motion: dict[str, tuple[str, tuple[str, ...]]] = field(default_factory=dict)
 
     def marking_names(self, marking: set[int]) -> tuple[str, ...]:
         return tuple(p.name for p in self.places if p.index in marking)
@@ -220,9 +228,11 @@ class _Compiler:
         if isinstance(a, RunNet):
             if a.net == self.net.name:
                 raise ProgramError(f"{where}: the net runs itself")
-            return XRun(a.net, tuple((n, self.expr(v, where)) for n, v in a.args), a.mode)
+            return XRun(a.net, tuple((n, self.expr(v, where)) for n, v in a.args), a.mode,
+                        None if a.key is None else self.expr(a.key, where),
+                        None if a.deadline is None else self.expr(a.deadline, where))
         if isinstance(a, KillNet):
-            return XKill(a.net)
+            return XKill(a.net, None if a.unless is None else self.expr(a.unless, where))
         raise ProgramError(f"{where}: unknown action {type(a).__name__}")
 
 
@@ -267,12 +277,12 @@ def prepare(net: Net) -> Program:
         for p in t.inputs:
             consumers[p].append(t.index)
     timeouts: dict[str, list[int]] = {}
-    ended: dict[str, list[int]] = {}
+    ended: dict[tuple[str, bool], list[int]] = {}
     for t in sorted(transitions, key=lambda t: t.order):
         if t.kind == "timeout":
             timeouts.setdefault(t.timer, []).append(t.index)
         elif t.kind == "ended":
-            ended.setdefault(t.child, []).append(t.index)
+            ended.setdefault((t.child, t.deadline), []).append(t.index)
     follows = []
     for v in net.variables:
         if v.kind == "input" and v.follows:
@@ -298,6 +308,7 @@ def prepare(net: Net) -> Program:
                  if v.kind == "global" and v.initial is not None},
         children=frozenset(runs),
         follows=tuple(follows),
+        motion={c.name: (c.motion, c.motion_field) for c in net.commands if c.motion},
     )
 
 
@@ -308,7 +319,7 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
             raise ProgramError(f"{where}: arc to unknown place {p!r}")
     trig = t.trigger
     kind: TriggerKind
-    event, timer, child, key = "", "", "", None
+    event, timer, child, key, deadline = "", "", "", None, False
     if isinstance(trig, MessageTrigger):
         kind, event = "message", trig.event
         key = c.resolve(trig.event)
@@ -318,7 +329,7 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
     elif isinstance(trig, TimeoutTrigger):
         kind, timer = "timeout", trig.timer
     elif isinstance(trig, EndedTrigger):
-        kind, child = "ended", trig.net
+        kind, child, deadline = "ended", trig.net, trig.deadline
     elif isinstance(trig, ImmediateTrigger):
         kind = "immediate"
     else:
@@ -328,7 +339,8 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
     return XTransition(
         index=i, id=t.id, name=t.name,
         inputs=tuple(index[p] for p in t.inputs), outputs=tuple(index[p] for p in t.outputs),
-        kind=kind, event=event, key=key, timer=timer, child=child, guard=guard,
+        kind=kind, event=event, key=key, timer=timer, child=child, deadline=deadline,
+        guard=guard,
         actions=tuple(c.action(a, where) for a in t.actions),
         order=(-t.priority, i), reads=tuple(dict.fromkeys(reads)), source=t.source,
         current=isinstance(trig, MessageTrigger) and trig.current)

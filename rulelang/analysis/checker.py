@@ -457,7 +457,7 @@ def _trigger_key(net: Net, t: Transition) -> tuple[str, str]:
     if isinstance(trig, TimeoutTrigger):
         return ("timeout", trig.timer)
     if isinstance(trig, EndedTrigger):
-        return ("ended", trig.net)
+        return ("deadline" if trig.deadline else "ended", trig.net)
     assert isinstance(trig, ImmediateTrigger)
     return ("immediate", "")
 
@@ -466,6 +466,7 @@ def _trigger_text(key: tuple[str, str]) -> str:
     kind, name = key
     return {"topic": f"a message on {name}", "event": f"event {name!r}",
             "timeout": f"the timeout of {name!r}", "ended": f"the END of {name!r}",
+            "deadline": f"the deadline kill of {name!r}",
             "immediate": "nothing (immediate)"}[kind]
 
 

@@ -1,5 +1,6 @@
 """Driving-semantics analyses over a set of nets: one behaviour commanding at a time through
-every interruption, no net that nothing starts, readings matched to the behaviour's own
+every interruption where nothing arbitrates (nets other than the selector), motion commands
+the arbiter sees, no net that nothing starts, readings matched to the behaviour's own
 element, and manoeuvres that handle their aborts in every state.
 
 Each is a function of the nets returning diagnostics; `driving_findings` runs them all (the
@@ -43,10 +44,36 @@ def driving_findings(nets: list[Net]) -> list[Diagnostic]:
     behaviours = frozenset(n.name for n in nets if n.kind == "behaviour")
     out: list[Diagnostic] = []
     for net in nets:
-        out += one_commanding(net, behaviours)
+        if net.kind != "selector":  # the selector's behaviours run at once, arbitrated
+            out += one_commanding(net, behaviours)
         out += element_matching(net)
         out += manoeuvre_aborts(net)
+        out += motion_arbitrated(net)
     out += never_started(nets)
+    return out
+
+
+# --------------------------------------------------------------------------- arbitration
+
+
+def motion_arbitrated(net: Net) -> list[Diagnostic]:
+    """Every command a net sends on the topic of an arbitrated motion command is that
+    command (so the arbiter sees it), and no behaviour's `finally` sends motion (its request
+    ends with it: the command would have no effect)."""
+    motion = {c.topic: c for c in net.commands if c.motion}
+    out: list[Diagnostic] = []
+    for c in net.commands:
+        m = motion.get(c.topic)
+        if m is not None and not c.motion:
+            out.append(messages.make("motion-not-arbitrated", _span(c.source), net=net.name,
+                                     command=c.name, topic=c.topic, motion=m.name))
+    roles = {c.name for c in net.commands if c.motion}
+    if net.kind == "behaviour":
+        for p in net.end_places:
+            for a in p.entry:
+                if isinstance(a, Publish) and a.command in roles:
+                    out.append(messages.make("finally-sends-motion", _span(p.source),
+                                             net=net.name, command=a.command))
     return out
 
 

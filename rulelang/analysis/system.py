@@ -44,6 +44,7 @@ from rulecore.bindings import rooted
 from rulecore.netmodel import (
     Action,
     Binary,
+    Call,
     CancelTimer,
     Const,
     EndedTrigger,
@@ -69,6 +70,12 @@ MAX_DEPTH = 16  # the engine's nesting bound of sub-net runs
 # Two instances of one net started by one parent at once is already a flaw the properties
 # show; more than this many instances alive at once are not explored further (incomplete).
 MAX_INSTANCES = 8
+# Behaviours run at once under the selector (one per element ahead); the model follows every
+# pair of them running together, not triples: what the properties speak of — the arbiter's
+# fold of requests, a kill's `finally`, a preemption — is decided between two instances (a
+# stop held by one against a command of another), and pairs keep the model small enough to
+# prove on every `rulelang check` (docs/checker.md, "Concurrent behaviours").
+MAX_CONCURRENT = 2
 DEFAULT_MAX_STATES = 1_000_000
 
 # --------------------------------------------------------------------------- prepared nets
@@ -86,6 +93,7 @@ class _T:
     event: str
     timer: str
     child: str
+    deadline: bool  # ended: the child was killed at its run's deadline
     guard: Expr | None
     actions: tuple[Action, ...]
     order: tuple[int, int]
@@ -101,8 +109,9 @@ class _Net:
     end: int
     by_event: dict[str, list[int]] = field(default_factory=dict)
     by_timer: dict[str, list[int]] = field(default_factory=dict)
-    by_child: dict[str, list[int]] = field(default_factory=dict)
+    by_child: dict[tuple[str, bool], list[int]] = field(default_factory=dict)
     immediate: list[int] = field(default_factory=list)
+    motion: dict[str, str] = field(default_factory=dict)  # command -> its motion role
 
 
 def _qualify(expr: Expr | None, net: str) -> Expr | None:
@@ -136,6 +145,7 @@ def _prepare(net: Net) -> _Net:
             trig.event if isinstance(trig, MessageTrigger) else "",
             trig.timer if isinstance(trig, TimeoutTrigger) else "",
             trig.net if isinstance(trig, EndedTrigger) else "",
+            isinstance(trig, EndedTrigger) and trig.deadline,
             _qualify(trig.guard, net.name), t.actions, (-t.priority, i),
             isinstance(trig, MessageTrigger) and trig.current))
     sn = _Net(net, trans, [p.entry for p in net.places],
@@ -146,33 +156,51 @@ def _prepare(net: Net) -> _Net:
         elif xt.kind == "timeout":
             sn.by_timer.setdefault(xt.timer, []).append(xt.index)
         elif xt.kind == "ended":
-            sn.by_child.setdefault(xt.child, []).append(xt.index)
+            sn.by_child.setdefault((xt.child, xt.deadline), []).append(xt.index)
         else:
             sn.immediate.append(xt.index)
+    sn.motion = {c.name: c.motion for c in net.commands if c.motion}
     return sn
 
 
 # --------------------------------------------------------------------------- states
 
 # One instance: (net, parent position or -1, marking, running timers (timer, place or -1,
-# due now), END notifications waiting). A state: the instances in start order.
-Inst = tuple[str, int, int, tuple[tuple[str, int, bool], ...], tuple[str, ...]]
+# due now), END notifications waiting (net, killed at its deadline), its motion request's
+# role ("" none; under a selector, arbitrated)). A state: the instances in start order.
+Inst = tuple[str, int, int, tuple[tuple[str, int, bool], ...], tuple[tuple[str, bool], ...],
+             str]
 State = tuple[Inst, ...]
+# The engine's timer of a run with a deadline (dispatcher/engine/executive.py DEADLINE_TIMER).
+DEADLINE_TIMER = "<deadline>"
+# The arbiter's order of motion roles, most restrictive first (dispatcher/engine/arbiter.py).
+ROLE_ORDER = ("halt", "stop", "cap", "go")
 
 
 class _I:
     """A mutable instance while a step is computed."""
 
-    __slots__ = ("alive", "children", "fresh", "marking", "net", "parent", "pending", "timers")
+    __slots__ = ("alive", "children", "fresh", "marking", "net", "parent", "pending", "role",
+                 "timers")
 
     def __init__(self, net: str, parent: _I | None, marking: int = 0) -> None:
         self.net, self.parent, self.marking = net, parent, marking
         self.timers: dict[str, tuple[int, bool]] = {}
-        self.pending: list[str] = []
+        self.pending: list[tuple[str, bool]] = []
         self.children: list[_I] = []
         self.alive = True
+        self.role = ""
         # `current` transitions enabled in this step: they may fire on the latest value
         self.fresh: list[int] = []
+
+    def group(self, sysm: System) -> _I | None:
+        """The selector instance whose arbiter hears its motion commands, if any."""
+        inst: _I | None = self
+        while inst is not None:
+            if sysm.nets[inst.net].net.kind == "selector":
+                return inst
+            inst = inst.parent
+        return None
 
 
 Label = tuple[str, ...]  # ("fire", net, transition) | ("publish", net, command) | ...
@@ -227,16 +255,24 @@ class System:
                           for e in self.events.values() if e.ranges},
             param_ranges=params)
         self._cache: dict[tuple[Any, ...], Answer] = {}
+        self._run_calls: dict[int, bool] = {}
+        self._run_subst: dict[tuple[int, frozenset[str]], Expr] = {}
         self._free: dict[tuple[str, int, bool], bool] = {}
         self.durations = {(n.name, a.timer): _duration(a.seconds, n) for n in nets
                           for a in all_actions(n) if isinstance(a, StartTimer)}
+        # The command each motion role is told to the car with (car.rl `motion ...`).
+        self.role_commands: dict[str, str] = {}
+        for n in nets:
+            for c in n.commands:
+                if c.motion:
+                    self.role_commands.setdefault(c.motion, c.name)
 
     # ---- the initial state and the steps
 
     def initial(self) -> Outcome:
         w = _Work(self, [], _Choices([]))
         for r in self.roots:
-            w.runs.append((r, None))
+            w.runs.append((r, None, False))
         w.settle()
         return Outcome(w.freeze(), tuple(w.labels), None)
 
@@ -245,7 +281,7 @@ class System:
         """Every external step possible in `state`: (kind, ...). Messages of events nobody
         waits for change nothing, and are stepped only for `observed` events (a property's)."""
         listening: set[str] = set()
-        for net, _, m, timers, _ in state:
+        for net, _, m, timers, _, _ in state:
             sn = self.nets[net]
             for ev, ts in sn.by_event.items():
                 if any(m & sn.trans[t].pre == sn.trans[t].pre for t in ts):
@@ -255,7 +291,7 @@ class System:
                 for subset in combinations(events, k):
                     if set(subset) & (listening | observed):
                         yield ("message", topic, subset)
-        for pos, (net, _, m, timers, _) in enumerate(state):
+        for pos, (net, _, m, timers, _, _) in enumerate(state):
             for timer, _, _ in timers:
                 yield ("timeout", pos, timer)
             sn = self.nets[net]
@@ -278,12 +314,12 @@ class System:
             for i in range(len(prefix), len(choices.taken)):
                 todo.append(choices.taken[:i] + [True])
             answer = None
+            if not w.feasible:
+                continue
             if ext[0] == "message":
                 answer = self._message_answer(ext, choices.message)
                 if not answer.sat:
                     continue
-            elif not w.feasible:
-                continue
             out.append(Outcome(w.freeze(), tuple(w.labels), answer))
         return out
 
@@ -303,6 +339,20 @@ class System:
             self._cache[key] = solve([c if v else Cond(Unary("not", c.expr), c.trigger)
                                       for c, v in conds if c.expr is not None], self.ctx)
         return self._cache[key]
+
+    def runs_known(self, expr: Expr, inst: _I) -> Expr:
+        """`_runs_known`, cached per guard and set of running children (guards without a
+        `running` call are returned as they are)."""
+        calls = self._run_calls.get(id(expr))
+        if calls is None:
+            calls = self._run_calls[id(expr)] = _has_running(expr)
+        if not calls:
+            return expr
+        key = (id(expr), frozenset(c.net for c in inst.children if c.alive))
+        out = self._run_subst.get(key)
+        if out is None:
+            out = self._run_subst[key] = _runs_known(expr, inst)
+        return out
 
     def guard_can(self, net: str, ti: int, value: bool) -> bool:
         """Can the guard of a non-message transition be `value` (free values)?"""
@@ -336,14 +386,54 @@ def _duration(expr: Expr, net: Net) -> float | None:
 
 def _thaw(state: State) -> list[_I]:
     out: list[_I] = []
-    for net, parent, m, timers, pending in state:
+    for net, parent, m, timers, pending, role in state:
         inst = _I(net, out[parent] if parent >= 0 else None, m)
         inst.timers = {t: (p, due) for t, p, due in timers}
         inst.pending = list(pending)
+        inst.role = role
         if inst.parent is not None:
             inst.parent.children.append(inst)
         out.append(inst)
     return out
+
+
+def _runs_known(expr: Expr, inst: _I) -> Expr:
+    """`expr` with `running(B)` / `running_for(B, key)` decided on `inst`'s children: the model
+    keeps one instance per behaviour (a second element's run of the same behaviour is the
+    first's twin), so a run for any key is the run."""
+    if isinstance(expr, Call) and expr.fn in ("running", "running_for") and expr.args \
+            and isinstance(expr.args[0], Const):
+        name = expr.args[0].value
+        return Const(any(c.alive and c.net == name for c in inst.children))
+    if isinstance(expr, Unary):
+        return Unary(expr.op, _runs_known(expr.operand, inst))
+    if isinstance(expr, Binary):
+        return Binary(expr.op, _runs_known(expr.left, inst), _runs_known(expr.right, inst))
+    return expr
+
+
+def _has_running(expr: Expr) -> bool:
+    if isinstance(expr, Call):
+        return expr.fn in ("running", "running_for") or any(_has_running(a) for a in expr.args)
+    if isinstance(expr, Unary):
+        return _has_running(expr.operand)
+    if isinstance(expr, Binary):
+        return _has_running(expr.left) or _has_running(expr.right)
+    return False
+
+
+def _held(expr: Expr, child: _I, sysm: System) -> bool:
+    """A kill's `unless` (state references to the child's places, and/or/not) on `child`."""
+    if isinstance(expr, Ref) and expr.kind == "state":
+        place = expr.path[0] if expr.path else ""
+        names = [p.name for p in sysm.nets[child.net].net.places]
+        return place in names and bool(child.marking >> names.index(place) & 1)
+    if isinstance(expr, Unary) and expr.op == "not":
+        return not _held(expr.operand, child, sysm)
+    if isinstance(expr, Binary) and expr.op in ("and", "or"):
+        left, right = _held(expr.left, child, sysm), _held(expr.right, child, sysm)
+        return (left and right) if expr.op == "and" else (left or right)
+    return isinstance(expr, Const) and expr.value is True
 
 
 class _Work:
@@ -353,17 +443,20 @@ class _Work:
     def __init__(self, sysm: System, insts: list[_I], choices: _Choices) -> None:
         self.s, self.insts, self.ch = sysm, insts, choices
         self.labels: list[Label] = []
-        self.runs: deque[tuple[str, _I | None]] = deque()
+        self.runs: deque[tuple[str, _I | None, bool]] = deque()
         self.dirty: set[int] = set()
         self.feasible = True
         self.fired: dict[int, int] = {}
+        # selector instance -> the role it told the car last (not part of the state: the
+        # arbiter re-tells on every change, which is what the labels follow)
+        self.composite: dict[int, str] = {}
 
     def freeze(self) -> State:
         alive = [i for i in self.insts if i.alive]
         pos = {id(i): k for k, i in enumerate(alive)}
         return tuple((i.net, pos[id(i.parent)] if i.parent is not None else -1, i.marking,
                       tuple(sorted((t, p, d) for t, (p, d) in i.timers.items())),
-                      tuple(i.pending)) for i in alive)
+                      tuple(i.pending), i.role) for i in alive)
 
     # ---- guards
 
@@ -372,7 +465,7 @@ class _Work:
             return True
         if message:  # decided jointly over the message after the step
             value = self.ch.choose()
-            self.ch.message.append((Cond(t.guard, t.event), value))
+            self.ch.message.append((Cond(self.s.runs_known(t.guard, inst), t.event), value))
             return value
         can_true = self.s.guard_can(inst.net, t.index, True)
         can_false = self.s.guard_can(inst.net, t.index, False)
@@ -417,6 +510,10 @@ class _Work:
 
     def expire(self, inst: _I, timer: str) -> None:
         inst.timers.pop(timer, None)
+        if timer == DEADLINE_TIMER:
+            self.labels.append(("deadline", inst.net))
+            self.retire(inst, "killed", deadline=True)
+            return
         sn = self.s.nets[inst.net]
         ready = [sn.trans[ti] for ti in sn.by_timer.get(timer, ())
                  if inst.marking & sn.trans[ti].pre == sn.trans[ti].pre]
@@ -459,8 +556,16 @@ class _Work:
             if inst.alive:
                 self.act(inst, a, p)
 
-    def act(self, inst: _I, a: Action, place: int) -> None:
+    def act(self, inst: _I, a: Action, place: int, dying: bool = False) -> None:
         if isinstance(a, Publish):
+            role = self.s.nets[inst.net].motion.get(a.command, "")
+            if role and inst.group(self.s) is not None:
+                # Arbitrated: a request (the arbiter decides what the car is told after the
+                # step); one from a finally ends with its instance.
+                if not dying:
+                    inst.role = role
+                    self.labels.append(("request", inst.net, a.command))
+                return
             self.labels.append(("publish", inst.net, a.command))
         elif isinstance(a, StartTimer):
             d = self.s.durations.get((inst.net, a.timer))
@@ -469,16 +574,21 @@ class _Work:
         elif isinstance(a, CancelTimer):
             inst.timers.pop(a.timer, None)
         elif isinstance(a, RunNet):
-            self.runs.append((a.net, inst))
+            self.runs.append((a.net, inst, a.deadline is not None))
         elif isinstance(a, KillNet):
-            inst.pending = [n for n in inst.pending if n != a.net]
-            self.runs = deque(r for r in self.runs if not (r[1] is inst and r[0] == a.net))
-            for child in [c for c in inst.children if c.net == a.net]:
+            targets = [c for c in inst.children if c.net == a.net]
+            if a.unless is not None:
+                targets = [c for c in targets if not _held(a.unless, c, self.s)]
+            else:
+                inst.pending = [n for n in inst.pending if n[0] != a.net]
+                self.runs = deque(r for r in self.runs
+                                  if not (r[1] is inst and r[0] == a.net))
+            for child in targets:
                 self.retire(child, "killed")
         else:  # SetGlobal: the guards that read it are free
             self.dirty.add(id(inst))
 
-    def retire(self, inst: _I, kind: str) -> None:
+    def retire(self, inst: _I, kind: str, deadline: bool = False) -> None:
         if not inst.alive:
             return
         if kind == "killed":
@@ -489,8 +599,9 @@ class _Work:
                 if sn.end >> p_i & 1 and not inst.marking >> p_i & 1:
                     for a in actions:  # its `finally`: publishes and assignments only
                         if isinstance(a, (Publish, SetGlobal)):
-                            self.act(inst, a, -1)
+                            self.act(inst, a, -1, dying=True)
         inst.alive = False
+        inst.role = ""
         for child in list(inst.children):
             self.retire(child, "killed")
         inst.timers.clear()
@@ -499,13 +610,13 @@ class _Work:
         if parent is not None:
             if inst in parent.children:
                 parent.children.remove(inst)
-            if kind == "ended" and parent.alive:
-                parent.pending.append(inst.net)
+            if (kind == "ended" or deadline) and parent.alive:
+                parent.pending.append((inst.net, deadline))
                 self.dirty.add(id(parent))
 
-    def start(self, net: str, parent: _I | None) -> None:
-        if parent is not None and net in parent.pending:
-            parent.pending.remove(net)  # a new run: an old END is stale
+    def start(self, net: str, parent: _I | None, deadline: bool = False) -> None:
+        if parent is not None:
+            parent.pending = [p for p in parent.pending if p[0] != net]  # an old END is stale
         sn = self.s.nets.get(net)
         depth = 0
         p = parent
@@ -514,14 +625,21 @@ class _Work:
         if sn is None or depth > MAX_DEPTH or (parent is not None and not parent.alive):
             self.labels.append(("run-error", net))
             if parent is not None and parent.alive:
-                parent.pending.append(net)  # counts as over at once, as in the engine
+                parent.pending.append((net, False))  # counts as over at once, as in the engine
                 self.dirty.add(id(parent))
             return
         if any(c.alive and c.net == net for c in (parent.children if parent else ())):
             # The engine would run a second one beside the first; the model reports it and
             # does not follow it (a run per parent and net is what every property assumes).
             self.labels.append(("double-run", parent.net if parent else "", net))
+        if sn.net.kind == "behaviour" and sum(
+                1 for i in self.insts if i.alive and self.s.nets[i.net].net.kind ==
+                "behaviour") >= MAX_CONCURRENT:
+            self.feasible = False  # beyond the pairs the model follows
+            return
         inst = _I(net, parent, sn.initial)
+        if deadline:  # the engine kills the run at its deadline: any step may be that one
+            inst.timers[DEADLINE_TIMER] = (-1, False)
         self.insts.append(inst)
         if parent is not None:
             parent.children.append(inst)
@@ -543,8 +661,8 @@ class _Work:
     def settle(self) -> None:
         while True:
             if self.runs:
-                net, parent = self.runs.popleft()
-                self.start(net, parent)
+                net, parent, deadline = self.runs.popleft()
+                self.start(net, parent, deadline)
                 continue
             ready = [i for i in self.insts if id(i) in self.dirty]
             if ready:
@@ -558,14 +676,30 @@ class _Work:
             if due:
                 self.expire(*due[0])
                 continue
+            self.arbitrate()
             return
+
+    def arbitrate(self) -> None:
+        """What the arbiter tells the car after the step: the most restrictive role any
+        instance under a selector requests, when it changed or was requested again."""
+        for sel in [i for i in self.insts if i.alive and self.s.nets[i.net].net.kind == "selector"]:
+            members = [i for i in self.insts if i.alive and i.group(self.s) is sel]
+            roles = {i.role for i in members if i.role}
+            top = next((r for r in ROLE_ORDER if r in roles), "")
+            before = self.composite.get(id(sel), "")
+            asked = any(lab[0] == "request" for lab in self.labels)
+            if top and (top != before or asked):
+                command = self.s.role_commands.get(top, top)
+                self.labels.append(("publish", "arbiter", command))
+            self.composite[id(sel)] = top
 
     def follow_up(self, inst: _I) -> bool:
         if self.fired.get(id(inst), 0) >= MAX_FOLLOWUPS:
             return False
         sn = self.s.nets[inst.net]
         for child in list(inst.pending):
-            for ti in sn.by_child.get(child, ()):
+            taking = sn.by_child.get(child) or sn.by_child.get((child[0], False), ())
+            for ti in taking:
                 t = sn.trans[ti]
                 if inst.marking & t.pre == t.pre and self.guard(inst, t, False):
                     inst.pending.remove(child)
@@ -639,20 +773,41 @@ class SystemResult:
                 "seconds": round(self.seconds, 6)}
 
 
-def _deadline_kill(sysm: System, parent: tuple[Any, ...], child: str) -> bool:
-    """Does `parent` have a running timer whose enabled timeout kills `child` and tells the
-    user (publishes a command)?"""
-    net, _, m, timers, _ = parent
+def _deadline_kill(sysm: System, parent: tuple[Any, ...], child: tuple[Any, ...]) -> bool:
+    """Does `child` run under a deadline whose kill `parent` takes and tells the user about
+    (a transition on the deadline END that publishes), or does `parent` have a running timer
+    whose enabled timeout kills it and tells the user?"""
+    net, _, m, timers, _, _ = parent
     sn = sysm.nets[net]
+    if any(t == DEADLINE_TIMER for t, _, _ in child[3]):
+        taking = sn.by_child.get((child[0], True), ())
+        if any(m & sn.trans[ti].pre == sn.trans[ti].pre and any(
+                isinstance(a, Publish) for a in sn.trans[ti].actions) for ti in taking):
+            return True
+    child_name = child[0]
     running = {t for t, _, _ in timers}
     for timer in running:
         for ti in sn.by_timer.get(timer, ()):
             t = sn.trans[ti]
-            if m & t.pre == t.pre and any(isinstance(a, KillNet) and a.net == child
+            if m & t.pre == t.pre and any(isinstance(a, KillNet) and a.net == child_name
                                           for a in t.actions) \
                     and any(isinstance(a, Publish) for a in t.actions):
                 return True
     return False
+
+
+def stop_overridden(o: Outcome, sysm: System) -> tuple[str, str, str] | None:
+    """(net, command, holder) when, in a step, a net outside every selector's arbitration
+    sends a motion command while an arbitrated instance holds a stop (or a halt) after it:
+    the car would get that command beside the stop, which the arbiter cannot see."""
+    holders = [i[0] for i in o.state if i[5] in ("halt", "stop")]
+    if not holders:
+        return None
+    motion = {c for sn in sysm.nets.values() for c in sn.motion}
+    for lab in o.labels:
+        if lab[0] == "publish" and lab[1] != "arbiter" and lab[2] in motion:
+            return lab[1], lab[2], holders[0]
+    return None
 
 
 def preemption_out_of_order(labels: tuple[Label, ...], behaviours: set[str]
@@ -709,17 +864,9 @@ def check_system(nets: list[Net], roots: list[str], properties: list[Property],
         state = node[0]
         broken = False
         alive = [i for i in state if i[0] in behaviours]
-        if len(alive) > 1:
-            broken = True
-            if "one_behaviour_at_a_time" not in seen_props:
-                seen_props.add("one_behaviour_at_a_time")
-                res.violations.append(Violation(
-                    "one_behaviour_at_a_time",
-                    f"{alive[0][0]!r} and {alive[1][0]!r} run at once", path(node, last),
-                    behaviour=alive[1][0]))
         for inst in alive:
             par = state[inst[1]] if inst[1] >= 0 else None
-            if par is None or not _deadline_kill(sysm, par, inst[0]):
+            if par is None or not _deadline_kill(sysm, par, inst):
                 broken = True
                 key = f"deadline:{inst[0]}"
                 if key not in seen_props:
@@ -753,6 +900,13 @@ def check_system(nets: list[Net], roots: list[str], properties: list[Property],
                 if double:
                     res.pruned = True  # not followed further
                     continue
+                over = stop_overridden(o, sysm)
+                if over and "no_stop_overridden" not in seen_props:
+                    seen_props.add("no_stop_overridden")
+                    res.violations.append(Violation(
+                        "no_stop_overridden", f"{over[0]!r} sends {over[1]!r} to the car "
+                        f"outside the arbitration while {over[2]!r} holds a stop",
+                        path(node, (ext, o)), behaviour=over[2], other=over[0]))
                 late = preemption_out_of_order(o.labels, behaviours)
                 if late and "preempted_finally_first" not in seen_props:
                     seen_props.add("preempted_finally_first")

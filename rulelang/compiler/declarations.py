@@ -56,9 +56,10 @@ def build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Inte
             if report_duplicate(("command", cmd.name.name), cmd.name.span, first, sink):
                 continue
             _check_binding(cmd.type, cmd.topic, iface, sink)
+            role, path = _motion(cmd, iface, sink)
             iface.commands[cmd.name.name] = nm.CommandBinding(
                 cmd.name.name, cmd.topic.name, cmd.type.name, cmd.module, source_ref(cmd.span),
-                _qos(cmd.qos, sink))
+                _qos(cmd.qos, sink), role, path)
     _check_topic_qos(iface, sink)
     # `where` filters are lowered once every event is known (they may read other events).
     for unit, _ in decls:
@@ -115,6 +116,37 @@ def _check_topic_qos(iface: Interface, sink: Sink) -> None:
                               "with different QoS",
                               hint="the dispatcher has one endpoint per topic: give both the "
                               "same qos"))
+
+
+def _motion(cmd: ast.CommandDecl, iface: Interface, sink: Sink
+            ) -> tuple[nm.MotionRole, tuple[str, ...]]:
+    """A command's `motion ROLE(field)`: a known role; `stop`, `cap` and `go` name the
+    numeric field they are compared by (a distance, a speed), `halt` none."""
+    m = cmd.motion
+    if m is None:
+        return "", ()
+    role = m.role.name
+    if role not in nm.MOTION_ROLES:
+        sink.add(make("bad-motion", m.role.span, command=cmd.name.name,
+                      problem=f"{role!r} is not a motion role",
+                      hint=hint_for(role, list(nm.MOTION_ROLES), "roles")
+                      or "roles: " + ", ".join(nm.MOTION_ROLES)))
+        return "", ()
+    path = tuple(p.name for p in m.field)
+    if (role == "halt") != (not path):
+        sink.add(make("bad-motion", m.span, command=cmd.name.name,
+                      problem="`halt` takes no field" if path else
+                      f"`{role}` names the field it is compared by",
+                      hint="motion halt" if path else f"motion {role}(data)"))
+        return "", ()
+    if path and iface.schemas.knows(cmd.type.name):
+        t = iface.schemas.resolve(cmd.type.name, path)
+        if isinstance(t, str) or t.kind not in ("int", "float") or t.array:
+            sink.add(make("bad-motion", m.field[0].span, command=cmd.name.name,
+                          problem=f"{'.'.join(path)} is not a numeric field of "
+                          f"{cmd.type.name}", hint=None))
+            return "", ()
+    return role, path  # type: ignore[return-value]
 
 
 def _qos(decl: ast.QosDecl | None, sink: Sink) -> nm.Qos | None:

@@ -1,17 +1,25 @@
-"""The generated selector net (paper, Figs. 4-5), built from the behaviours' activations.
+"""The generated selector net (paper, Figs. 4-5), built from the behaviours' activations, with
+behaviours running concurrently: one instance per regulatory element in range.
 
-    select --(activation of B, priority of B)--> run_B      [run B, start B's deadline]
-    run_B  --(end of B)------------------------> select     [back to the default behaviour]
-    run_B  --(timeout of B's deadline)---------> select     [kill B, tell the user]
-    run_B  --(activation of A, priority of A)--> run_A      [kill B (its finally runs), run A]
-             only when B is interruptible by A: by priority (A's is higher) or by name, and
-             B is in none of its uninterruptible states (a `state` reference to B's marking)
+    select --(activation of B, no run of B for this element)--> select
+             [kill what B may interrupt (unless in its uninterruptible states),
+              run B for the element (keyed by the report's `about` field), under B's deadline]
+    select --(end of B)----------------------------------------> select
+    select --(B killed at its deadline)------------------------> select   [tell the user]
 
-`select` restores the default behaviour (follow the path) each time it is marked: at the road's
-speed limit once the map manager has reported one (the interface's `speed_limit` event, if it
-declares one), else at `default_speed`. While the default behaviour drives, a new limit is
-followed at once (`select --speed_limit, another limit--> select`). Adding a rule file with an
-`activate` adds it here with no other change.
+Three transitions per behaviour (plus the road's speed limit): the selector grows linearly.
+`select` stays marked: every behaviour whose activation holds runs, one instance per element
+(a signal, its crosswalks and a give-way at one stop line each get theirs), and the motion
+commands of everything running are arbitrated by the engine — the nearest stop, else the
+lowest speed cap, else the lowest speed to follow the path at (docs/language.md, "Concurrent
+behaviours"). The selector's own request is the default behaviour: follow the path at the
+road's speed limit once the map manager has reported one (the interface's `speed_limit`
+event, if it declares one), else at `default_speed`; a new limit is followed at once.
+
+A behaviour `interruptible by priority` (or by name) does not start while a behaviour that
+may interrupt it runs, and is killed (its `finally` runs) when such a behaviour starts, unless
+it is in one of its `uninterruptible` states (then it finishes its manoeuvre beside it).
+Adding a rule file with an `activate` adds it here with no other change.
 """
 
 from __future__ import annotations
@@ -25,8 +33,7 @@ NAME = "selector"
 DEFAULT_COMMAND = "follow_path"
 ERROR_COMMAND = "user_error"
 DEFAULT_SPEED = 9.0  # m/s, overridable: {selector: {default_speed: ...}}
-CURRENT = "current"  # the paper's mainBhvr
-DEFAULT_BEHAVIOUR = "follow_path"
+DEFAULT_SPEED_RANGE = (0.5, 40.0)  # m/s a deployment may set it to (a car's sensible speeds)
 LIMIT_EVENT = "speed_limit"  # the map's speed limit where the car is (m/s in `data`), optional
 ROAD_LIMIT, LIMIT_KNOWN = "road_limit", "limit_known"  # the limit in force; 1.0 once reported
 
@@ -65,29 +72,52 @@ def interrupters(b: nm.Net, behaviours: list[nm.Net]) -> list[nm.Net]:
     return out
 
 
-def _preemptions(b: nm.Net, behaviours: list[nm.Net]) -> list[nm.Transition]:
-    """run_B -> run_A for every A that may interrupt B: one firing kills B (its `finally`
-    runs, its deadline timer is cancelled with run_B's token) and starts A."""
+def _held(b: nm.Net) -> nm.Expr | None:
+    """`b` is in a state it may not be interrupted in (a `state` reference to its marking)."""
     act = b.activation
     assert act is not None
-    held: nm.Expr | None = None  # B is in a state it may not be interrupted in
+    held: nm.Expr | None = None
     for state in act.atomic:
         marked = nm.Ref("state", b.name, (state,))
         held = marked if held is None else nm.Binary("or", held, marked)
-    out = []
-    for a in interrupters(b, behaviours):
-        other = a.activation
-        assert other is not None
-        guard = None if other.trigger.guard is None else _prefixed(other.trigger.guard, a.name)
-        if held is not None:
-            free = nm.Unary("not", held)
-            guard = free if guard is None else nm.Binary("and", free, guard)
-        name = f"{a.name}_interrupts_{b.name}"
-        out.append(nm.Transition(
-            nm.transition_id(NAME, name), name, (nm.place_id(NAME, f"run_{b.name}"),),
-            (nm.place_id(NAME, f"run_{a.name}"),), nm.MessageTrigger(other.trigger.event, guard),
-            (nm.KillNet(b.name),), other.priority, other.source))
-    return out
+    return held
+
+
+def _and(left: nm.Expr | None, right: nm.Expr) -> nm.Expr:
+    return right if left is None else nm.Binary("and", left, right)
+
+
+def run_key(b: nm.Net, iface: Interface) -> nm.Expr | None:
+    """What one instance of `b` is for: the activating report's element (its `about` field),
+    or None for a behaviour activated for no element (one instance at most)."""
+    act = b.activation
+    assert act is not None
+    event = iface.events.get(act.trigger.event)
+    if event is None or not event.about:
+        return None
+    return nm.Ref("event", act.trigger.event, event.about)
+
+
+def _activation(b: nm.Net, behaviours: list[nm.Net], iface: Interface,
+                select: str) -> nm.Transition:
+    """select -> select on B's activation: B is not running for this element and nothing
+    that may interrupt B runs; kills what B interrupts, then runs B."""
+    act = b.activation
+    assert act is not None
+    guard = None if act.trigger.guard is None else _prefixed(act.trigger.guard, b.name)
+    key = run_key(b, iface)
+    running = nm.Call("running", (nm.Const(b.name),)) if key is None else \
+        nm.Call("running_for", (nm.Const(b.name), key))
+    guard = _and(guard, nm.Unary("not", running))
+    for other in interrupters(b, behaviours):
+        guard = _and(guard, nm.Unary("not", nm.Call("running", (nm.Const(other.name),))))
+    kills: list[nm.Action] = [nm.KillNet(a.name, _held(a)) for a in behaviours
+                              if b in interrupters(a, behaviours)]
+    run = nm.RunNet(b.name, tuple((n, _prefixed(v, b.name)) for n, v in act.args),
+                    key=key, deadline=_prefixed(act.timeout, b.name))
+    return nm.Transition(nm.transition_id(NAME, f"activate_{b.name}"), f"activate_{b.name}",
+                         (select,), (select,), nm.MessageTrigger(act.trigger.event, guard),
+                         (*kills, run), act.priority, act.source)
 
 
 def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm.Net | None:
@@ -102,10 +132,10 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
         return None
     follow = iface.commands[DEFAULT_COMMAND]
     error = iface.commands[ERROR_COMMAND]
-    pid = {n: nm.place_id(NAME, n) for n in ("select",)}
+    select = nm.place_id(NAME, "select")
     limit = iface.events.get(LIMIT_EVENT)
     speed: nm.Expr = nm.Ref("param", "default_speed")
-    variables = [nm.Variable(CURRENT, "string", DEFAULT_BEHAVIOUR)]
+    variables: list[nm.Variable] = []
     if limit is not None:
         # The road's limit once known, else default_speed: limit_known is 0.0 or 1.0 (the
         # expression language has no conditional, and a limit not yet reported must not
@@ -115,21 +145,18 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
                           nm.Binary("*", nm.Binary("-", nm.Const(1.0), known), speed))
         variables += [nm.Variable(ROAD_LIMIT, "float", 0.0),
                       nm.Variable(LIMIT_KNOWN, "float", 0.0)]
-    places = [
-        # Initially marked: the default behaviour is commanded in the step that starts it.
-        nm.Place(pid["select"], "select", initial=True, entry=(
-            nm.SetGlobal(CURRENT, nm.Const(DEFAULT_BEHAVIOUR)),
-            nm.Publish(follow.name, follow.topic, follow.type, ((("data",), speed),)),
-        )),
-    ]
+    default = nm.Publish(follow.name, follow.topic, follow.type, ((("data",), speed),))
+    # Always marked: its entry is the default behaviour's request, made in the step that
+    # starts the selector and renewed whenever it is re-entered.
+    places = [nm.Place(select, "select", initial=True, entry=(default,))]
     transitions: list[nm.Transition] = []
-    params = [nm.Param("default_speed", "float", DEFAULT_SPEED)]
+    params = [nm.Param("default_speed", "float", DEFAULT_SPEED, None, DEFAULT_SPEED_RANGE)]
     events: dict[str, nm.EventBinding] = {}
     if limit is not None:
         reported = nm.Ref("event", LIMIT_EVENT, ("data",))
         transitions.append(nm.Transition(
-            nm.transition_id(NAME, "new_speed_limit"), "new_speed_limit", (pid["select"],),
-            (pid["select"],), nm.MessageTrigger(LIMIT_EVENT, nm.Binary(
+            nm.transition_id(NAME, "new_speed_limit"), "new_speed_limit", (select,),
+            (select,), nm.MessageTrigger(LIMIT_EVENT, nm.Binary(
                 "or", nm.Binary("!=", reported, nm.Ref("global", ROAD_LIMIT)),
                 nm.Binary("==", nm.Ref("global", LIMIT_KNOWN), nm.Const(0.0)))),
             (nm.SetGlobal(ROAD_LIMIT, reported), nm.SetGlobal(LIMIT_KNOWN, nm.Const(1.0)))))
@@ -139,32 +166,18 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
     for b in ordered:
         act = b.activation
         assert act is not None
-        run_place = nm.place_id(NAME, f"run_{b.name}")
-        deadline_timer = f"{b.name}_deadline"
-        guard = None if act.trigger.guard is None else _prefixed(act.trigger.guard, b.name)
-        places.append(nm.Place(run_place, f"run_{b.name}", entry=(
-            nm.SetGlobal(CURRENT, nm.Const(b.name)),
-            nm.RunNet(b.name, tuple((n, _prefixed(v, b.name)) for n, v in act.args)),
-            nm.StartTimer(deadline_timer, _prefixed(act.timeout, b.name)),
-        ), source=act.source))
         transitions += [
-            nm.Transition(nm.transition_id(NAME, f"activate_{b.name}"), f"activate_{b.name}",
-                          (pid["select"],), (run_place,),
-                          nm.MessageTrigger(act.trigger.event, guard), (), act.priority,
-                          act.source),
+            _activation(b, ordered, iface, select),
             nm.Transition(nm.transition_id(NAME, f"{b.name}_ended"), f"{b.name}_ended",
-                          (run_place,), (pid["select"],), nm.EndedTrigger(b.name),
-                          source=act.source),
+                          (select,), (select,), nm.EndedTrigger(b.name), source=act.source),
             nm.Transition(nm.transition_id(NAME, f"{b.name}_timeout"), f"{b.name}_timeout",
-                          (run_place,), (pid["select"],), nm.TimeoutTrigger(deadline_timer),
-                          (nm.KillNet(b.name),
-                           nm.Publish(error.name, error.topic, error.type, (
-                               (("data",), nm.Const(
-                                   f"behaviour {b.name} did not reach END before its "
-                                   "deadline; it was killed and the car follows the path")),
-                           ))), source=act.source),
+                          (select,), (select,), nm.EndedTrigger(b.name, deadline=True),
+                          (nm.Publish(error.name, error.topic, error.type, (
+                              (("data",), nm.Const(
+                                  f"behaviour {b.name} did not reach END before its "
+                                  "deadline; it was killed and the others go on")),
+                          )),), source=act.source),
         ]
-        transitions += _preemptions(b, ordered)
         read = _params_read([act.trigger.guard, act.timeout, *(v for _, v in act.args)])
         params += [nm.Param(f"{b.name}.{p.name}", p.type, p.default, p.source, p.range)
                    for p in b.params if p.name in read]
@@ -178,8 +191,9 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
         places=tuple(places),
         transitions=tuple(transitions),
         forever=True,
-        doc="Generated: starts the behaviour the traffic situation calls for, waits for its "
-            "END, kills it on its deadline and falls back to following the path.",
+        doc="Generated: runs every behaviour the traffic situation calls for, one instance per "
+            "element, kills each at its deadline; the engine arbitrates their motion commands "
+            "with the default behaviour's (follow the path).",
         events=tuple(events[e] for e in sorted(events)),
         commands=tuple(sorted((follow, error), key=lambda c: c.name)),
         params=tuple(params),

@@ -378,6 +378,15 @@ class EventDecl:
 
 
 @dataclass(frozen=True, slots=True)
+class MotionDecl:
+    """`motion ROLE(field)`: how a motion command is arbitrated among running behaviours."""
+
+    role: Ident
+    field: tuple[Ident, ...]
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
 class CommandDecl:
     name: Ident
     type: Ident
@@ -385,6 +394,7 @@ class CommandDecl:
     module: str
     span: Span
     qos: QosDecl | None = None
+    motion: MotionDecl | None = None
 
 
 @dataclass(frozen=True, slots=True)

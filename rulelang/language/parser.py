@@ -273,9 +273,13 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
         return ast.ValidDecl(path, str(op), bound, self._span(meta))
 
     def command_decl(self, meta: Meta, name: Token, type_: Token, topic: Token,
-                     qos: ast.QosDecl | None) -> ast.CommandDecl:
+                     qos: ast.QosDecl | None, motion: ast.MotionDecl | None) -> ast.CommandDecl:
         return ast.CommandDecl(self._ident(name), self._ident(type_), self._ident(topic), "",
-                               self._span(meta), qos)
+                               self._span(meta), qos, motion)
+
+    def motion(self, meta: Meta, role: Token,
+               path: tuple[ast.Ident, ...] | None) -> ast.MotionDecl:
+        return ast.MotionDecl(self._ident(role), path or (), self._span(meta))
 
     def qos(self, meta: Meta, *items: Any) -> ast.QosDecl:
         # `qos NAME [settings]` or `qos settings`: the profile token, if any, comes first.
