@@ -39,18 +39,14 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "bad-qos": ("error", "{what}", "{hint}"),
     # ---- concurrent behaviours: motion arbitration (docs/language.md)
     "bad-motion": ("error", "command {command!r}: {problem}", "{hint}"),
-    "motion-not-arbitrated": ("error", "{net!r} sends {command!r} on {topic}, the topic of the "
+    "motion-not-arbitrated": ("error", "{owner!r} sends {command!r} on {topic}, the topic of the "
                               "arbitrated motion command {motion!r}, without its `motion` role: "
                               "it could override another behaviour's stop",
                               "send {motion!r} instead, or declare the command `motion ...`"),
-    "finally-sends-motion": ("warning", "the finally of {net!r} sends the motion command "
+    "finally-sends-motion": ("warning", "the finally of {owner!r} sends the motion command "
                              "{command!r}: a behaviour's motion request ends with it, so it "
                              "has no effect", "leave motion to the behaviours still running; "
                              "the arbiter restores the default when this one ends"),
-    "stop-overridden": ("error", "{net!r} sends the motion command {command!r} outside the "
-                        "arbitration while behaviour {behaviour!r} may hold a stop",
-                        "send motion commands from behaviours (the selector arbitrates them) "
-                        "or only while no behaviour runs"),
     "one-behaviour-per-file": ("error", "a file holds one behaviour or task; {name!r} is the "
                                "second one here", "move it to a file of its own"),
     "file-name-mismatch": ("error", "behaviour {name!r} is in file {file!r}",

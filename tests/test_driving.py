@@ -18,9 +18,10 @@ from rulelang.analysis.checker import check_nets
 from rulelang.analysis.driving import (
     element_matching,
     manoeuvre_aborts,
+    motion_arbitrated,
     never_started,
-    one_commanding,
 )
+from rulelang.analysis.system import check_system
 from rulelang.compiler.compile import CompileResult, compile_paths
 from rulelang.compiler.output import build_output
 from rulelang.language import ast
@@ -135,21 +136,38 @@ behaviour bad {
     assert {"autostart-on-behaviour", "interrupt-by-unknown", "unknown-state"} <= set(codes(result))
 
 
-def test_an_interruptible_behaviour_gets_kill_and_run_in_one_selector_firing(
+def test_a_more_urgent_activation_kills_an_interruptible_behaviour_and_runs_in_one_firing(
         shipped: CompileResult) -> None:
     selector = net_of(shipped, "selector")
-    preempt = selector.transition(nm.transition_id("selector",
-                                                   "traffic_light_interrupts_overtaking"))
-    assert [selector.place(p).name for p in preempt.inputs] == ["run_overtaking"]
-    assert [selector.place(p).name for p in preempt.outputs] == ["run_traffic_light"]
-    assert preempt.actions == (nm.KillNet("overtaking"),)
-    assert preempt.priority == 70
-    held = {r.path[0] for r in nm.refs_in(preempt.trigger.guard) if r.kind == "state"}
-    assert held == {"switch_left", "overtaking", "return_right"}
+    light = selector.transition(nm.transition_id("selector", "activate_traffic_light"))
+    assert [selector.place(p).name for p in light.inputs + light.outputs] == ["select"] * 2
+    kill, run = light.actions
+    assert isinstance(kill, nm.KillNet) and kill.net == "overtaking"
+    # ... unless overtaking is mid-manoeuvre: then it finishes (or aborts back) beside it
+    assert {r.path[0] for r in nm.refs_in(kill.unless) if r.kind == "state"} == {
+        "switch_left", "overtaking", "return_right"}
+    assert isinstance(run, nm.RunNet) and run.net == "traffic_light"
+    assert run.key == nm.Ref("event", "next_element", ("id",)) and run.deadline is not None
+    assert light.priority == 70
     # every behaviour of higher priority interrupts overtaking; nothing interrupts the others
-    names = {t.name for t in selector.transitions if "_interrupts_" in t.name}
-    assert names == {f"{b}_interrupts_overtaking" for b in
-                     ("traffic_light", "stop", "roundabout", "crosswalk", "yield")}
+    killers = {t.name for t in selector.transitions
+               if any(isinstance(a, nm.KillNet) for a in t.actions)}
+    assert killers == {f"activate_{b}" for b in
+                       ("traffic_light", "stop", "roundabout", "crosswalk", "yield")}
+    # and overtaking does not start while one of them runs
+    overtaking = selector.transition(nm.transition_id("selector", "activate_overtaking"))
+    waits = {c.args[0].value for c in _calls(overtaking.trigger.guard) if c.fn == "running"}
+    assert waits == {"traffic_light", "stop", "roundabout", "crosswalk", "yield", "overtaking"}
+
+
+def _calls(expr: nm.Expr | None) -> list[nm.Call]:
+    if isinstance(expr, nm.Call):
+        return [expr] + [c for a in expr.args for c in _calls(a)]
+    if isinstance(expr, nm.Unary):
+        return _calls(expr.operand)
+    if isinstance(expr, nm.Binary):
+        return _calls(expr.left) + _calls(expr.right)
+    return []
 
 
 def test_interruptible_by_name_only_lets_the_named_behaviours_in(tmp_path: Path) -> None:
@@ -163,8 +181,9 @@ behaviour school_zone {
 }
 ''')
     assert result.ok, [str(d) for d in result.diagnostics]
-    names = {t.name for t in net_of(result, "selector").transitions if "_interrupts_" in t.name}
-    assert {n for n in names if n.endswith("school_zone")} == {"crosswalk_interrupts_school_zone"}
+    killers = {t.name for t in net_of(result, "selector").transitions
+               if any(isinstance(a, nm.KillNet) and a.net == "school_zone" for a in t.actions)}
+    assert killers == {"activate_crosswalk"}
 
 
 def test_every_reading_about_an_element_is_matched_to_the_own_one(shipped: CompileResult) -> None:
@@ -203,32 +222,40 @@ def test_a_bad_about_field_is_an_error(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- the checker
 
 
-def test_the_shipped_selector_never_has_two_behaviours_commanding(shipped: CompileResult) -> None:
-    behaviours = frozenset(n.name for n in shipped.nets if n.kind == "behaviour")
-    assert one_commanding(net_of(shipped, "selector"), behaviours) == []
-
-
-def test_an_interruption_that_does_not_kill_leaves_two_behaviours_commanding(
+def test_the_shipped_nets_send_motion_only_through_the_arbitration(
         shipped: CompileResult) -> None:
+    assert [d for n in shipped.nets for d in motion_arbitrated(n)] == []
     selector = net_of(shipped, "selector")
-    broken = dataclasses.replace(selector, transitions=tuple(
-        dataclasses.replace(t, actions=()) if t.name == "stop_interrupts_overtaking" else t
-        for t in selector.transitions))
-    behaviours = frozenset(n.name for n in shipped.nets if n.kind == "behaviour")
-    (finding,) = one_commanding(broken, behaviours)
-    assert finding.code == "two-behaviours-commanding"
-    assert finding.witness is not None and finding.witness[-1] == "stop_interrupts_overtaking"
-    assert "activate_overtaking" in finding.witness
-    assert {"overtaking", "stop"} <= set(finding.message.split("'"))
+    assert {c.name: c.motion for c in selector.commands}["follow_path"] == "go"
 
 
-def test_a_deadline_that_does_not_kill_is_found_too(shipped: CompileResult) -> None:
-    selector = net_of(shipped, "selector")
-    broken = dataclasses.replace(selector, transitions=tuple(
-        dataclasses.replace(t, actions=t.actions[1:]) if t.name == "yield_timeout" else t
-        for t in selector.transitions))
-    (finding,) = one_commanding(broken, frozenset({"yield", "stop", "crosswalk"}))
-    assert finding.witness is not None and "yield_timeout" in finding.witness
+def test_a_command_on_a_motion_topic_without_its_role_is_an_error(
+        shipped: CompileResult) -> None:
+    crosswalk = net_of(shipped, "crosswalk")
+    stop = next(c for c in crosswalk.commands if c.name == "stop_at_line")
+    sneaky = nm.CommandBinding("halt_here", stop.topic, stop.type, stop.module)
+    (finding,) = motion_arbitrated(dataclasses.replace(
+        crosswalk, commands=(*crosswalk.commands, sneaky)))
+    assert finding.code == "motion-not-arbitrated" and "halt_here" in finding.message
+
+
+def test_a_finally_that_sends_motion_is_warned_about(shipped: CompileResult) -> None:
+    crosswalk = net_of(shipped, "crosswalk")
+    follow = next(c for c in crosswalk.commands if c.name == "reduce_speed")
+    places = tuple(dataclasses.replace(p, entry=(*p.entry, nm.Publish(
+        follow.name, follow.topic, follow.type, ((("data",), nm.Const(9.0)),))))
+        if p.end else p for p in crosswalk.places)
+    (finding,) = motion_arbitrated(dataclasses.replace(crosswalk, places=places))
+    assert finding.code == "finally-sends-motion" and finding.severity == "warning"
+
+
+def test_a_deadline_that_does_not_tell_the_user_is_found_too(shipped: CompileResult) -> None:
+    broken = [dataclasses.replace(n, transitions=tuple(
+        dataclasses.replace(t, actions=()) if t.name == "yield_timeout" else t
+        for t in n.transitions)) if n.kind == "selector" else n for n in shipped.nets]
+    res = check_system(broken, ["start"], [])
+    (finding,) = [v for v in res.violations if v.prop == "every_activation_ends_or_is_killed"]
+    assert finding.behaviour == "yield" and "activate_yield" in finding.witness()[-1]
 
 
 def test_a_net_that_nothing_starts_is_reported_on_a_bundle(shipped: CompileResult) -> None:

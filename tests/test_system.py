@@ -14,7 +14,7 @@ import yaml
 
 from dispatcher.deploy.loader import load_bundle
 from dispatcher.sim.scenario import Simulation, load_scenario
-from rulecore.netmodel import ImmediateTrigger, KillNet, Net, Place, Transition
+from rulecore.netmodel import ImmediateTrigger, KillNet, Net, Place, RunNet, Transition
 from rulelang.analysis.checker import check_whole_system, system_roots
 from rulelang.analysis.scenarios import scenario_of
 from rulelang.analysis.system import State, System, check_system
@@ -75,19 +75,17 @@ def test_a_stop_button_that_leaves_the_selector_running_is_a_counterexample_acro
     assert "one_run_at_a_time" in by_name
 
 
-def test_a_deadline_that_does_not_kill_is_found(shipped: Any) -> None:
-    def no_kill(n: Net) -> Net:
+def test_a_run_without_a_deadline_is_found(shipped: Any) -> None:
+    def no_deadline(n: Net) -> Net:
         if n.kind != "selector":
             return n
-        ts = tuple(Transition(t.id, t.name, t.inputs, t.outputs, t.trigger,
-                              tuple(a for a in t.actions if not isinstance(a, KillNet)),
-                              t.priority, t.source) for t in n.transitions)
-        return Net(n.name, n.kind, n.places, ts, n.forever, n.doc, n.events, n.commands,
-                   n.params, n.variables, n.activation, n.properties, n.source_file, n.source)
+        return replace(n, transitions=tuple(replace(t, actions=tuple(
+            replace(a, deadline=None) if isinstance(a, RunNet) else a for a in t.actions))
+            for t in n.transitions))
 
-    res = check_system([no_kill(n) for n in shipped.nets], ["start"], [])
+    res = check_system([no_deadline(n) for n in shipped.nets], ["start"], [])
     (v, *_) = [v for v in res.violations if v.prop == "every_activation_ends_or_is_killed"]
-    # Found as soon as a behaviour runs: its deadline's timeout no longer kills it.
+    # Found as soon as a behaviour runs: nothing kills it at a deadline any more.
     assert v.witness()[-1].startswith("selector/activate_")
     assert res.pruned  # not explored past it
 
@@ -126,7 +124,7 @@ def _late_kill(n: Net) -> Net:
     places, ts = list(n.places), []
     for t in n.transitions:
         killed = [a for a in t.actions if isinstance(a, KillNet)]
-        if "_interrupts_" not in t.name or not killed:
+        if not t.name.startswith("activate_") or not killed:
             ts.append(t)
             continue
         hand = f"{n.name}.p.handover_{t.name}"
@@ -144,10 +142,10 @@ def test_the_shipped_preemptions_run_the_old_finally_before_the_new_behaviour_co
     assert res.complete and not [v for v in res.violations
                                  if v.prop == "preempted_finally_first"]
     # ... and the property is not vacuous: the model does preempt overtaking.
-    assert any("_interrupts_overtaking" in str(e) for e in _model_firings(res))
+    assert "killed/overtaking" in _model_labels(res)
 
 
-def _model_firings(res: Any) -> set[str]:
+def _model_labels(res: Any) -> set[str]:
     sysm = res.system
     seen: set[str] = set()
     first = sysm.initial()
@@ -156,7 +154,7 @@ def _model_firings(res: Any) -> set[str]:
         state = todo.pop()
         for ext in sysm.external(state):
             for o in sysm.step(state, ext):
-                seen.update(f"{lab[1]}/{lab[2]}" for lab in o.labels if lab[0] == "fire")
+                seen.update("/".join(lab) for lab in o.labels)
                 if o.state not in done:
                     done.add(o.state)
                     todo.append(o.state)
@@ -187,7 +185,7 @@ def test_a_preemption_that_kills_late_is_a_counterexample_that_replays_as_a_scen
 
 def _model_view(state: State, sysm: System) -> list[tuple[Any, ...]]:
     out = []
-    for net, parent, m, timers, _ in state:
+    for net, parent, m, timers, _, _ in state:
         places = sysm.nets[net].net.places
         out.append((net, state[parent][0] if parent >= 0 else None,
                     tuple(sorted(p.name for i, p in enumerate(places) if m >> i & 1)),

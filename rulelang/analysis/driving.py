@@ -66,14 +66,16 @@ def motion_arbitrated(net: Net) -> list[Diagnostic]:
         m = motion.get(c.topic)
         if m is not None and not c.motion:
             out.append(messages.make("motion-not-arbitrated", _span(c.source), net=net.name,
-                                     command=c.name, topic=c.topic, motion=m.name))
+                                     owner=net.name, command=c.name, topic=c.topic,
+                                     motion=m.name))
     roles = {c.name for c in net.commands if c.motion}
     if net.kind == "behaviour":
         for p in net.end_places:
             for a in p.entry:
                 if isinstance(a, Publish) and a.command in roles:
                     out.append(messages.make("finally-sends-motion", _span(p.source),
-                                             net=net.name, command=a.command))
+                                             net=net.name, owner=net.name,
+                                             command=a.command))
     return out
 
 

@@ -256,6 +256,8 @@ class System:
             param_ranges=params)
         self._cache: dict[tuple[Any, ...], Answer] = {}
         self._run_calls: dict[int, bool] = {}
+        self._by_id: dict[int, int] = {}
+        self._by_tree: dict[Expr | None, int] = {}
         self._run_subst: dict[tuple[int, frozenset[str]], Expr] = {}
         self._free: dict[tuple[str, int, bool], bool] = {}
         self.durations = {(n.name, a.timer): _duration(a.seconds, n) for n in nets
@@ -309,8 +311,11 @@ class System:
             prefix = todo.pop()
             choices = _Choices(prefix)
             w = _Work(self, _thaw(state), choices)
-            w.external(ext)
-            w.settle()
+            try:
+                w.external(ext)
+                w.settle()
+            except _Unsat:
+                continue  # every way on from this choice is infeasible too
             for i in range(len(prefix), len(choices.taken)):
                 todo.append(choices.taken[:i] + [True])
             answer = None
@@ -333,12 +338,21 @@ class System:
             elif ev not in subset:
                 return Answer(False, True)  # an event without a filter hears every message
         conds += chosen
-        key = (topic, tuple(sorted(subset)), tuple((repr(c.expr), c.trigger, v)
+        # Conditions by a canonical number: equal trees share one (computed once per object;
+        # every condition is an expression the model holds for its lifetime — a guard, a
+        # filter, a cached substitution), as repr() of the trees cost more than the solver.
+        key = (topic, tuple(sorted(subset)), tuple((self._canon(c.expr), c.trigger, v)
                                                    for c, v in conds))
         if key not in self._cache:
             self._cache[key] = solve([c if v else Cond(Unary("not", c.expr), c.trigger)
                                       for c, v in conds if c.expr is not None], self.ctx)
         return self._cache[key]
+
+    def _canon(self, expr: Expr | None) -> int:
+        known = self._by_id.get(id(expr))
+        if known is None:
+            known = self._by_id[id(expr)] = self._by_tree.setdefault(expr, len(self._by_tree))
+        return known
 
     def runs_known(self, expr: Expr, inst: _I) -> Expr:
         """`_runs_known`, cached per guard and set of running children (guards without a
@@ -436,6 +450,10 @@ def _held(expr: Expr, child: _I, sysm: System) -> bool:
     return isinstance(expr, Const) and expr.value is True
 
 
+class _Unsat(Exception):
+    """The guard outcomes chosen so far cannot hold together on one message."""
+
+
 class _Work:
     """One step of the engine on mutable instances (the engine's `_fire`, `_retire`,
     `_settle`, `_follow_up`, read from the nets)."""
@@ -447,9 +465,11 @@ class _Work:
         self.dirty: set[int] = set()
         self.feasible = True
         self.fired: dict[int, int] = {}
-        # selector instance -> the role it told the car last (not part of the state: the
-        # arbiter re-tells on every change, which is what the labels follow)
-        self.composite: dict[int, str] = {}
+        # selector instance -> the role the arbiter told the car last: what the requests of
+        # the state the step starts from decide (a function of the state, so not stored)
+        self.composite: dict[int, str] = {id(sel): self._top(sel) for sel in insts
+                                          if sysm.nets[sel.net].net.kind == "selector"}
+        self.ext: tuple[Any, ...] | None = None
 
     def freeze(self) -> State:
         alive = [i for i in self.insts if i.alive]
@@ -466,6 +486,10 @@ class _Work:
         if message:  # decided jointly over the message after the step
             value = self.ch.choose()
             self.ch.message.append((Cond(self.s.runs_known(t.guard, inst), t.event), value))
+            if value and self.ext is not None and not self.s._message_answer(
+                    self.ext, self.ch.message).sat:
+                # Guards only add conditions: no outcome of this step extends these choices.
+                raise _Unsat
             return value
         can_true = self.s.guard_can(inst.net, t.index, True)
         can_false = self.s.guard_can(inst.net, t.index, False)
@@ -477,6 +501,7 @@ class _Work:
 
     def external(self, ext: tuple[Any, ...]) -> None:
         kind = ext[0]
+        self.ext = ext if kind == "message" else None
         if kind == "message":
             _, topic, subset = ext
             self.labels.append(("message", topic, ",".join(subset)))
@@ -679,18 +704,25 @@ class _Work:
             self.arbitrate()
             return
 
+    def _top(self, sel: _I) -> str:
+        roles = {i.role for i in self.insts if i.alive and i.role and i.group(self.s) is sel}
+        return next((r for r in ROLE_ORDER if r in roles), "")
+
     def arbitrate(self) -> None:
         """What the arbiter tells the car after the step: the most restrictive role any
-        instance under a selector requests, when it changed or was requested again."""
+        instance under a selector requests, when it changed or was requested again; told on
+        behalf of a net requesting it (the label's fourth part says it is the arbiter's)."""
         for sel in [i for i in self.insts if i.alive and self.s.nets[i.net].net.kind == "selector"]:
-            members = [i for i in self.insts if i.alive and i.group(self.s) is sel]
-            roles = {i.role for i in members if i.role}
-            top = next((r for r in ROLE_ORDER if r in roles), "")
+            top = self._top(sel)
             before = self.composite.get(id(sel), "")
-            asked = any(lab[0] == "request" for lab in self.labels)
+            asked = [lab[1] for lab in self.labels if lab[0] == "request"
+                     and self.s.nets[lab[1]].motion.get(lab[2]) == top]
             if top and (top != before or asked):
-                command = self.s.role_commands.get(top, top)
-                self.labels.append(("publish", "arbiter", command))
+                holder = asked[-1] if asked else next(
+                    i.net for i in self.insts if i.alive and i.role == top
+                    and i.group(self.s) is sel)
+                self.labels.append(("publish", holder, self.s.role_commands.get(top, top),
+                                    "arbiter"))
             self.composite[id(sel)] = top
 
     def follow_up(self, inst: _I) -> bool:
@@ -805,7 +837,7 @@ def stop_overridden(o: Outcome, sysm: System) -> tuple[str, str, str] | None:
         return None
     motion = {c for sn in sysm.nets.values() for c in sn.motion}
     for lab in o.labels:
-        if lab[0] == "publish" and lab[1] != "arbiter" and lab[2] in motion:
+        if lab[0] == "publish" and len(lab) < 4 and lab[2] in motion:
             return lab[1], lab[2], holders[0]
     return None
 
