@@ -36,6 +36,22 @@ class Manifest:
         return nets
 
     @property
+    def element_kinds(self) -> list[str]:
+        """The element kinds the rules' interface declares (empty: it declares none)."""
+        kinds = self.content.get("element_kinds", [])
+        return [k for k in kinds if isinstance(k, str)] if isinstance(kinds, list) else []
+
+    @property
+    def monitors(self) -> dict[str, list[str]]:
+        """Declared monitor -> the events it answers with (empty: none declared)."""
+        raw = self.content.get("monitors", [])
+        if not isinstance(raw, list):
+            return {}
+        return {m["name"]: [a for a in m.get("answers", []) if isinstance(a, str)]
+                for m in raw if isinstance(m, dict) and isinstance(m.get("name"), str)
+                and isinstance(m.get("answers", []), list)}
+
+    @property
     def files(self) -> list[str]:
         """The file names the entries give (not yet checked to be plain names)."""
         return [e["file"] for e in self.nets

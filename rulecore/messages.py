@@ -184,6 +184,16 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                                 "{other!r} treats as an abort ({transition!r})",
                                 "handle it here too: `abort on {event} ... -> ...`"),
     "no-input": ("error", "no rule files (*.rl) or nets (*.pnml) here", None),
+    # ---- declared element kinds and monitors, element identity (issue 21)
+    "unknown-element-kind": ("error", "element kind {name!r} is not declared in the interface "
+                             "(`element kind {name}`)", "{hint}"),
+    "unknown-monitor": ("error", "{command!r} names monitor {name!r}, which is not declared in "
+                        "the interface (`monitor {name} answers EVENT, ...`)", "{hint}"),
+    "selects-not-a-field": ("error", "`selects {field}`: {type} has no such string field",
+                            "{hint}"),
+    "monitor-without-command": ("error", "monitor {name!r} is declared but no command "
+                                "`selects` a monitor", "declare the request command with "
+                                "`selects FIELD`, the field naming the monitor"),
     # ---- dispatcher: loading compiled nets, scenarios (dispatcher/deploy/loader.py, scenario.py)
     "manifest-unreadable": ("error", "cannot load the nets here: {reason}",
                             "run `rulelang compile rules -o {dir}` to write them"),

@@ -285,6 +285,33 @@ class CommandBinding:
     module: str = ""
     source: SourceRef | None = None
     qos: Qos | None = None
+    # `selects monitor`: the field path naming one of `choices`, the monitors the interface
+    # declares (empty: the command selects nothing). The compiler checks a literal value;
+    # `unknown_choice` is for whoever publishes a computed one.
+    selects: tuple[str, ...] = ()
+    choices: tuple[str, ...] = ()
+
+
+def unknown_choice(binding: CommandBinding,
+                   fields: dict[tuple[str, ...], Scalar]) -> str | None:
+    """Why a command about to be published names no declared monitor (None: it does, or the
+    command selects nothing). `fields` are the values by field path, as the engine has them."""
+    if not binding.selects or binding.selects not in fields:
+        return None
+    value = fields[binding.selects]
+    if value in binding.choices:
+        return None
+    return (f"{binding.name}.{'.'.join(binding.selects)} = {value!r} names no declared "
+            f"monitor (declared: {', '.join(binding.choices) or 'none'})")
+
+
+@dataclass(frozen=True, slots=True)
+class Monitor:
+    """A declared monitor: the events (readings) it answers a `selects` command with."""
+
+    name: str
+    answers: tuple[str, ...]
+    source: SourceRef | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -446,9 +446,7 @@ def _read_net(net_el: etree._Element) -> Net:
         autostart=info.get("autostart") == "true",
         doc=(_one(info, "doc").text or "") if _one(info, "doc") is not None else "",  # type: ignore[union-attr]
         events=tuple(_read_event(e) for e in _children(info, "event")),
-        commands=tuple(CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
-                                      c.get("module", ""), _read_source(c), _read_qos(c))
-                       for c in _children(info, "command")),
+        commands=tuple(_read_command(c) for c in _children(info, "command")),
         params=tuple(_read_param(p) for p in _children(info, "param")),
         variables=tuple(_read_variable(v) for v in _children(info, "variable")),
         activation=_read_activation(_one(info, "activation")),
@@ -456,6 +454,14 @@ def _read_net(net_el: etree._Element) -> Net:
         source_file=info.get("source-file", ""),
         source=_read_source(info),
     )
+
+
+def _read_command(c: etree._Element) -> CommandBinding:
+    selects = c.get("selects", "")
+    return CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
+                          c.get("module", ""), _read_source(c), _read_qos(c),
+                          tuple(selects.split(".")) if selects else (),
+                          tuple(c.get("choices", "").split()))
 
 
 def _read_place(el: etree._Element, plain: bool) -> Place:

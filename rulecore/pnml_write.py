@@ -221,6 +221,9 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
         _write_source(node, e.source)
     for c in net.commands:
         node = _el(info, "command", name=c.name, topic=c.topic, type=c.type, module=c.module)
+        if c.selects:
+            node.set("selects", ".".join(c.selects))
+            node.set("choices", " ".join(c.choices))
         _write_qos(node, c.qos)
         _write_source(node, c.source)
     for p in net.params:

@@ -24,6 +24,10 @@ interface car {
     # NaN or infinite is a fault of the map manager, dropped and reported.
     event speed_limit : std_msgs/msg/Float64 on map_manager/speed_limit valid data > 0
     command plan_route : geometry_msgs/msg/PoseStamped on map_manager/plan_route
+    # The kinds of regulatory element the map reports (`next_element.kind`): a rule may
+    # compare a kind only with one declared here; the SUMO bridge maps network features to them.
+    element kind traffic_light, stop, allway_stop, yield, right_before_left
+    element kind crosswalk, roundabout, level_crossing, school_zone
   }
 
   module event_monitor {
@@ -48,7 +52,17 @@ interface car {
     # Speed of the car in front, m/s.
     event front_car : std_msgs/msg/Float64 on event_monitor/front_car_speed qos sensor_data
       valid data >= 0
-    command watch : rulelang_msgs/msg/MonitorRequest on event_monitor/request
+    # Switches one monitor on or off for one element; `monitor` names it (`selects`).
+    command watch : rulelang_msgs/msg/MonitorRequest on event_monitor/request selects monitor
+    # The monitors `watch` may name, and the readings each answers with.
+    monitor pedestrians answers pedestrian, no_pedestrian
+    monitor merge answers safe_merge, not_safe_merge
+    monitor roundabout answers safe_merge, not_safe_merge
+    monitor right_gap answers safe_merge, not_safe_merge
+    monitor traffic_light answers red_light, amber_light, green_light, unknown_light
+    monitor left_lane answers left_lane
+    # A railway level crossing: clear (safe) or closed (not safe) for this crossing.
+    monitor level_crossing answers safe_merge, not_safe_merge
   }
 
   module local_nav {

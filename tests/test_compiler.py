@@ -502,3 +502,28 @@ def test_a_parameter_range_reaches_the_net_the_selector_copy_and_the_pnml(
     entry = next(n for n in manifest["nets"] if n["name"] == "overtaking")
     assert {"name": "desired_speed", "type": "float", "default": 9.0,
             "range": [1.0, 40.0]} in entry["params"]
+
+
+def test_the_declared_kinds_and_monitors_reach_the_manifest_and_the_nets(
+        shipped: CompileResult) -> None:
+    files = build_output(shipped)
+    manifest = json.loads(files["manifest.json"])
+    assert {"traffic_light", "level_crossing", "allway_stop"} <= set(manifest["element_kinds"])
+    monitors = {m["name"]: m["answers"] for m in manifest["monitors"]}
+    assert monitors["pedestrians"] == ["pedestrian", "no_pedestrian"]
+    watch = _net(shipped, "crosswalk").command("watch")
+    assert watch is not None and watch.selects == ("monitor",)
+    assert set(watch.choices) == set(monitors)
+    # The PNML keeps them, so the dispatcher has them without the rules.
+    (back,) = read_pnml(files["crosswalk.pnml"])
+    assert back.command("watch") == watch
+
+
+def test_a_computed_monitor_name_can_be_judged_at_run_time(shipped: CompileResult) -> None:
+    watch = _net(shipped, "crosswalk").command("watch")
+    assert watch is not None
+    assert nm.unknown_choice(watch, {("monitor",): "pedestrians"}) is None
+    why = nm.unknown_choice(watch, {("monitor",): "level_crosing"})
+    assert why is not None and "level_crosing" in why
+    assert nm.unknown_choice(_net(shipped, "stop").command("stop_at_line"),  # type: ignore[arg-type]
+                             {("distance",): 3.0}) is None

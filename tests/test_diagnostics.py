@@ -37,7 +37,7 @@ def where(d: Diagnostic) -> tuple[str, int, int]:
 
 BASE = """import car
 behaviour b {{
-  activate on next_element when next_element.kind == "b"
+  activate on next_element when next_element.kind == "school_zone"
   input element : rulelang_msgs/msg/RegulatoryElement
   param slow_speed = 3.0
 {body}
@@ -380,3 +380,48 @@ def test_a_timer_started_by_the_transition_or_in_a_parallel_branch_may_be_awaite
   state right_done
   from left_done, right_done on immediately -> END"""))
     assert [d.code for d in ds if d.severity == "error"] == []
+
+
+# ---------------------------------------------------------------- declared kinds and monitors
+
+
+def test_a_misspelt_element_kind_is_an_error_with_a_did_you_mean(rules: Path) -> None:
+    text = BASE.replace('"school_zone"', '"level_crosing"').format(
+        body="  state s {\n    on element_passed -> END\n  }")
+    (d,) = diagnose(rules, "b", text)
+    assert where(d) == ("unknown-element-kind", 3, 54)
+    assert d.help == "did you mean 'level_crossing'?"
+
+
+def test_a_kind_compared_on_the_element_input_is_checked_too(rules: Path) -> None:
+    (d,) = diagnose(rules, "b", BASE.format(
+        body='  state s {\n    on element_passed when element.kind != "stp" -> END\n  }'))
+    assert d.code == "unknown-element-kind" and d.help == "did you mean 'stop'?"
+
+
+def test_a_watch_naming_an_undeclared_monitor_is_an_error(rules: Path) -> None:
+    (d,) = diagnose(rules, "b", BASE.format(body='''  state s {
+    entry { send watch(monitor = "pedestrain", enable = true, element_id = element.id) }
+    on element_passed -> END
+  }'''))
+    assert d.code == "unknown-monitor" and d.help == "did you mean 'pedestrians'?"
+
+
+def test_a_new_kind_and_monitor_are_one_line_each_in_the_interface(rules: Path) -> None:
+    car = rules / "car.rl"
+    car.write_text(car.read_text().replace(
+        "    monitor left_lane answers left_lane",
+        "    monitor left_lane answers left_lane\n    monitor gates answers safe_merge\n"
+        "    element kind bus_lane"))
+    assert diagnose(rules, "b", BASE.replace('"school_zone"', '"bus_lane"').format(body='''  state s {
+    entry { send watch(monitor = "gates", enable = true, element_id = element.id) }
+    on element_passed -> END
+  }''')) == []
+
+
+def test_a_monitor_answering_an_unknown_event_is_reported_in_the_interface(rules: Path) -> None:
+    car = rules / "car.rl"
+    car.write_text(car.read_text().replace("monitor left_lane answers left_lane",
+                                           "monitor left_lane answers left_lan"))
+    found = diagnose(rules, "b", BASE.format(body="  state s {\n    on element_passed -> END\n  }"))
+    assert [(d.code, d.help) for d in found] == [("unknown-event", "did you mean 'left_lane'?")]

@@ -303,7 +303,7 @@ def test_an_immediate_guard_reading_another_lights_reading_is_not_matched(
 def test_a_command_sending_the_latest_report_of_any_element_is_flagged(tmp_path: Path) -> None:
     result = with_rule(tmp_path, "stale", '''import car
 behaviour stale {
-  activate on next_element when next_element.kind == "stale" and next_element.distance <= 30.0
+  activate on next_element when next_element.kind == "school_zone" and next_element.distance <= 30.0
   input element : rulelang_msgs/msg/RegulatoryElement
   initial state stop {
     entry { send stop_at_line(element_id = element.id, distance = next_element.distance) }

@@ -58,7 +58,8 @@ def build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Inte
             _check_binding(cmd.type, cmd.topic, iface, sink)
             iface.commands[cmd.name.name] = nm.CommandBinding(
                 cmd.name.name, cmd.topic.name, cmd.type.name, cmd.module, source_ref(cmd.span),
-                _qos(cmd.qos, sink))
+                _qos(cmd.qos, sink), _selects(cmd, iface, sink))
+    _declare_kinds_and_monitors([u for u, _ in decls], iface, first, sink)
     _check_topic_qos(iface, sink)
     # `where` filters are lowered once every event is known (they may read other events).
     for unit, _ in decls:
@@ -75,6 +76,51 @@ def build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Inte
             if prop is not None:
                 iface.properties.append(prop)
     return iface
+
+
+def _declare_kinds_and_monitors(units: list[ast.Interface], iface: Interface,
+                                first: dict[tuple[str, str], Span], sink: Sink) -> None:
+    """The element kinds and monitors the interfaces declare; a monitor answers with declared
+    events, and the commands that `select` a monitor learn the declared ones."""
+    for unit in {id(u): u for u in units}.values():
+        for decl in unit.element_kinds:
+            for kind in decl.names:
+                if not report_duplicate(("element kind", kind.name), kind.span, first, sink):
+                    iface.element_kinds[kind.name] = kind.span
+        for mon in unit.monitors:
+            if report_duplicate(("monitor", mon.name.name), mon.name.span, first, sink):
+                continue
+            for ev in mon.answers:
+                if ev.name not in iface.events:
+                    sink.add(make("unknown-event", ev.span, name=ev.name,
+                                  hint=hint_for(ev.name, list(iface.events), "events")))
+            iface.monitors[mon.name.name] = nm.Monitor(
+                mon.name.name, tuple(ev.name for ev in mon.answers if ev.name in iface.events),
+                source_ref(mon.span))
+    selecting = [c for c in iface.commands.values() if c.selects]
+    for name, declared in iface.monitors.items():
+        if not selecting and declared.source is not None:
+            sink.add(make("monitor-without-command", Span.point(
+                declared.source.file, declared.source.line, declared.source.col), name=name))
+    for c in selecting:
+        iface.commands[c.name] = dataclasses.replace(c, choices=tuple(iface.monitors))
+
+
+def _selects(cmd: ast.CommandDecl, iface: Interface, sink: Sink) -> tuple[str, ...]:
+    """The `selects FIELD` of a command: a string field of its message."""
+    if cmd.selects is None:
+        return ()
+    path = (cmd.selects.name,)
+    if not iface.schemas.knows(cmd.type.name):
+        return path
+    found = iface.schemas.resolve(cmd.type.name, path)
+    if isinstance(found, str) or found.kind != "string" or found.array:
+        sink.add(make("selects-not-a-field", cmd.selects.span, field=cmd.selects.name,
+                      type=cmd.type.name, hint=hint_for(
+                          cmd.selects.name, list(iface.schemas.fields(cmd.type.name)),
+                          "fields")))
+        return ()
+    return path
 
 
 def _system_property(p: ast.PropertyDecl, iface: Interface, sink: Sink

@@ -61,6 +61,15 @@ class Interface:
     # Properties of the whole executive, declared in the interface (checked on the composed
     # system by rulelang.analysis.system).
     properties: list[nm.Property] = field(default_factory=list)
+    # The declared kinds of regulatory element (where each is declared) and the monitors.
+    element_kinds: dict[str, Span] = field(default_factory=dict)
+    monitors: dict[str, nm.Monitor] = field(default_factory=dict)
+
+    def element_types(self) -> set[str]:
+        """Message types whose `kind` field is an element kind: those of the events declared
+        `about` an element that have a `kind` field."""
+        return {b.type for b in self.events.values() if b.about
+                and self.schemas.knows(b.type) and "kind" in self.schemas.fields(b.type)}
 
 
 @dataclass
@@ -222,6 +231,7 @@ class Lowerer:
                                        hint="compare it, e.g. `x > 0`"))
             return node, BOOL
         if e.op in ("==", "!="):
+            self._check_kind(e, left, right)
             if not (compatible(lt, rt) or compatible(rt, lt)):
                 self.sink.add(make("type-mismatch", e.span, op=f"'{e.op}'",
                                    expected="two values of one type",
@@ -238,6 +248,24 @@ class Lowerer:
         if e.op == "/" or "float" in (lt.kind, rt.kind):
             return node, FLOAT
         return node, INT if lt.kind == rt.kind == "int" else ANY
+
+    def _check_kind(self, e: ast.BinaryOp, left: nm.Expr, right: nm.Expr) -> None:
+        """`next_element.kind == "..."` must name a declared element kind."""
+        for ref, lit in ((left, e.right), (right, e.left)):
+            if not (isinstance(ref, nm.Ref) and ref.path == ("kind",)
+                    and isinstance(lit, ast.String)):
+                continue
+            iface = self.scope.iface
+            if ref.kind == "event" and ref.name in iface.events:
+                type_ = iface.events[ref.name].type
+            elif ref.kind == "input" and ref.name in self.scope.inputs:
+                type_ = self.scope.inputs[ref.name].message
+            else:
+                continue
+            if type_ in iface.element_types() and lit.value not in iface.element_kinds:
+                self.sink.add(make("unknown-element-kind", lit.span, name=lit.value,
+                                   hint=hint_for(lit.value, list(iface.element_kinds),
+                                                 "element kinds")))
 
     # ------------------------------------------------------------------ actions
 
@@ -260,6 +288,11 @@ class Lowerer:
                                    target=f"{binding.name}.{'.'.join(path)}",
                                    expected=target.describe(), got=got.describe()))
             fields.append((path, value))
+            if path == binding.selects and isinstance(f.value, ast.String) \
+                    and f.value.value not in binding.choices:
+                self.sink.add(make("unknown-monitor", f.value.span, name=f.value.value,
+                                   command=binding.name,
+                                   hint=hint_for(f.value.value, binding.choices, "monitors")))
         return nm.Publish(binding.name, binding.topic, binding.type, tuple(fields))
 
     def set_var(self, a: ast.SetVar) -> nm.SetGlobal:

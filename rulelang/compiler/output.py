@@ -44,7 +44,7 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
         nets.append(entry)
     events = {(e.name, e.topic, e.type, e.qos) for n in result.nets for e in n.events}
     commands = {(c.name, c.topic, c.type, c.qos) for n in result.nets for c in n.commands}
-    manifest = {
+    manifest: dict[str, Any] = {
         "format": MANIFEST_FORMAT,
         "compiler": f"rulelang {__version__}",
         "nets": nets,
@@ -52,6 +52,14 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
         "events": [_binding_entry(*b) for b in sorted(events, key=lambda b: b[:3])],
         "commands": [_binding_entry(*b) for b in sorted(commands, key=lambda b: b[:3])],
     }
+    # What the interface declares for run-time tools (a map bridge's kind table, the monitors
+    # a `watch` may name and the readings each answers): rulecore.manifest reads it back.
+    iface = result.interface
+    if iface.element_kinds:
+        manifest["element_kinds"] = sorted(iface.element_kinds)
+    if iface.monitors:
+        manifest["monitors"] = [{"name": m.name, "answers": list(m.answers)}
+                                for m in sorted(iface.monitors.values(), key=lambda m: m.name)]
     files[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=False) + "\n").encode("utf-8")
     return files
 

@@ -385,6 +385,28 @@ class CommandDecl:
     module: str
     span: Span
     qos: QosDecl | None = None
+    # `selects monitor`: the field of the message naming one of the declared monitors.
+    selects: Ident | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class MonitorDecl:
+    """`monitor pedestrians answers pedestrian, no_pedestrian`: a monitor a `selects` command
+    switches on, and the events it answers with."""
+
+    name: Ident
+    answers: tuple[Ident, ...]
+    module: str
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class ElementKindDecl:
+    """`element kind traffic_light, stop`: kinds of regulatory element the map reports."""
+
+    names: tuple[Ident, ...]
+    module: str
+    span: Span
 
 
 @dataclass(frozen=True, slots=True)
@@ -396,6 +418,8 @@ class Interface:
     span: Span
     # Properties of the whole executive (start task, selector and behaviours together).
     properties: tuple[PropertyDecl, ...] = ()
+    monitors: tuple[MonitorDecl, ...] = ()
+    element_kinds: tuple[ElementKindDecl, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

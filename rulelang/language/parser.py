@@ -245,8 +245,11 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
                 commands += [d for d in item if isinstance(d, ast.CommandDecl)]
         props = tuple(i for i in items
                       if isinstance(i, (ast.NeverProp, ast.NeverSendProp, ast.LeadsToProp)))
+        decls = [d for item in items if isinstance(item, tuple) for d in item]
         return ast.Interface(self._ident(name), sources, tuple(events), tuple(commands),
-                             self._span(meta), props)
+                             self._span(meta), props,
+                             tuple(d for d in decls if isinstance(d, ast.MonitorDecl)),
+                             tuple(d for d in decls if isinstance(d, ast.ElementKindDecl)))
 
     def messages_from(self, meta: Meta, path: Token) -> ast.String:
         return ast.String(_unquote(str(path)), _token_span(self.file, path))
@@ -273,9 +276,19 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
         return ast.ValidDecl(path, str(op), bound, self._span(meta))
 
     def command_decl(self, meta: Meta, name: Token, type_: Token, topic: Token,
-                     qos: ast.QosDecl | None) -> ast.CommandDecl:
+                     qos: ast.QosDecl | None, selects: ast.Ident | None) -> ast.CommandDecl:
         return ast.CommandDecl(self._ident(name), self._ident(type_), self._ident(topic), "",
-                               self._span(meta), qos)
+                               self._span(meta), qos, selects)
+
+    def selects(self, meta: Meta, field: Token) -> ast.Ident:
+        return self._ident(field)
+
+    def monitor_decl(self, meta: Meta, name: Token, *answers: Token) -> ast.MonitorDecl:
+        return ast.MonitorDecl(self._ident(name), tuple(self._ident(a) for a in answers), "",
+                               self._span(meta))
+
+    def element_kind(self, meta: Meta, *names: Token) -> ast.ElementKindDecl:
+        return ast.ElementKindDecl(tuple(self._ident(n) for n in names), "", self._span(meta))
 
     def qos(self, meta: Meta, *items: Any) -> ast.QosDecl:
         # `qos NAME [settings]` or `qos settings`: the profile token, if any, comes first.
