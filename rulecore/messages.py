@@ -189,6 +189,14 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                              "(`element kind {name}`)", "{hint}"),
     "unknown-monitor": ("error", "{command!r} names monitor {name!r}, which is not declared in "
                         "the interface (`monitor {name} answers EVENT, ...`)", "{hint}"),
+    "reading-without-about": ("error", "{name!r} is activated for one element but hears "
+                              "{event!r}, which does not say which element it is about: a "
+                              "report about any element would decide for this one",
+                              "declare the event `about FIELD` (the field naming its element) "
+                              "in the interface, at {decl}"),
+    "activation-shadowed": ("warning", "{low!r} does not start on a {event} report that also "
+                            "starts {high!r}{why}", "make the activations exclusive (a "
+                            "different kind or distance), or give one a different event"),
     "selects-not-a-field": ("error", "`selects {field}`: {type} has no such string field",
                             "{hint}"),
     "monitor-without-command": ("error", "monitor {name!r} is declared but no command "

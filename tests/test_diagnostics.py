@@ -425,3 +425,77 @@ def test_a_monitor_answering_an_unknown_event_is_reported_in_the_interface(rules
                                            "monitor left_lane answers left_lan"))
     found = diagnose(rules, "b", BASE.format(body="  state s {\n    on element_passed -> END\n  }"))
     assert [(d.code, d.help) for d in found] == [("unknown-event", "did you mean 'left_lane'?")]
+
+
+# ---------------------------------------------------------------- no silent holes
+
+
+def test_an_element_reading_without_about_is_an_error_where_it_is_heard(rules: Path) -> None:
+    car = rules / "car.rl"
+    car.write_text(car.read_text().replace(
+        "on event_monitor/pedestrian about element_id where present == true",
+        "on event_monitor/pedestrian where present == true"))
+    (d,) = diagnose(rules, "b", BASE.format(body="  state s {\n    on pedestrian -> END\n  }"))
+    assert where(d) == ("reading-without-about", 7, 8)
+    assert d.help is not None and "car.rl:" in d.help
+
+
+def test_a_behaviour_for_no_element_may_hear_readings_about_any(rules: Path) -> None:
+    car = rules / "car.rl"
+    car.write_text(car.read_text().replace(
+        "on event_monitor/pedestrian about element_id where present == true",
+        "on event_monitor/pedestrian where present == true"))
+    text = """import car
+behaviour b {
+  activate on velocity when velocity.data > 100.0
+  state s {
+    on pedestrian -> END
+  }
+}
+"""
+    assert [d.code for d in diagnose(rules, "b", text)] == []
+
+
+def test_a_mistake_in_the_imported_interface_is_reported_once(rules: Path) -> None:
+    car = rules / "car.rl"
+    car.write_text(car.read_text().replace("where present == true", "where present == 1"))
+    for name in ("b1", "b2", "b3"):
+        (rules / f"{name}.rl").write_text(BASE.replace("behaviour b ", f"behaviour {name} ")
+                                          .format(body="  state s {\n    on pedestrian -> END\n  }"))
+    found = [d for d in compile_paths([rules]).diagnostics if d.code == "type-mismatch"]
+    assert len(found) == 1 and found[0].span is not None and found[0].span.file.endswith("car.rl")
+
+
+def shadowing(rules: Path, guard: str) -> list[Diagnostic]:
+    from rulelang.analysis.checker import check_nets
+
+    shutil.copytree(ROOT / "rules", rules, dirs_exist_ok=True)
+    (rules / "zone.rl").write_text(f"""import car
+behaviour zone {{
+  activate on next_element when {guard}
+  priority 45
+  input element : rulelang_msgs/msg/RegulatoryElement
+  initial state inside {{ on element_passed -> END }}
+}}
+""")
+    result = compile_paths([rules])
+    assert result.ok, [str(d) for d in result.diagnostics]
+    return [d for d in check_nets(result.nets).diagnostics if d.code == "activation-shadowed"]
+
+
+def test_a_higher_priority_activation_covering_another_is_a_warning_with_a_witness(
+        rules: Path) -> None:
+    (d,) = shadowing(rules, 'next_element.kind == "crosswalk" and next_element.distance <= 4.0')
+    assert (d.severity, d.net) == ("warning", "zone")
+    assert "'crosswalk' holds on every report that starts 'zone'" in d.message
+    assert d.notes[0].startswith("crosswalk: activate on next_element when")
+    assert "next_element.kind = 'crosswalk'" in d.notes[-1]
+
+
+def test_a_partial_overlap_is_reported_without_claiming_cover(rules: Path) -> None:
+    (d,) = shadowing(rules, 'next_element.kind == "crosswalk" and next_element.distance < 50.0')
+    assert "holds on every report" not in d.message
+
+
+def test_activations_on_different_kinds_never_shadow(rules: Path) -> None:
+    assert shadowing(rules, 'next_element.kind == "school_zone"') == []

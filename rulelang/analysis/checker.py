@@ -35,6 +35,7 @@ from rulecore.netmodel import (
 )
 from rulelang.analysis.driving import driving_findings
 from rulelang.analysis.guards import Context, conditions, context_for, solve
+from rulelang.analysis.identity import activation_shadowing, once_per_file
 from rulelang.analysis.properties import check_properties
 from rulelang.analysis.reduction import Reduced, decide
 from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS, StateSpace, explore
@@ -139,6 +140,9 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
                                      red.seconds if red else None))
     result.diagnostics += topic_types(nets)
     result.diagnostics += driving_findings(nets)
+    # Element identity (issue 21): activations firing on one report; shared-file findings once.
+    result.diagnostics += activation_shadowing(nets)
+    result.diagnostics = once_per_file(result.diagnostics)
     for pkg in sorted(types.unavailable):
         result.diagnostics.append(messages.make("binding-unchecked", package=pkg))
     return result

@@ -63,6 +63,7 @@ class NetBuilder:
         # The input that holds the element the behaviour was activated for, and the field
         # naming it: (input, field path), or None (no activation about an element).
         self.element: tuple[str, tuple[str, ...]] | None = None
+        self.about_reported: set[str] = set()  # element readings without `about`, once each
 
     # ------------------------------------------------------------------ declarations
 
@@ -246,6 +247,12 @@ class NetBuilder:
         guard = self.lowerer.guard(c.guard) if c.guard is not None else None
         t = c.trigger
         if isinstance(t, ast.MessageTrig):
+            self._check_about(t.event.name, t.event.span)
+        if c.guard is not None:
+            for ref in nm.refs_in(guard):
+                if ref.kind == "event":
+                    self._check_about(ref.name, c.guard.span)
+        if isinstance(t, ast.MessageTrig):
             if t.event.name not in self.iface.events:
                 self.sink.add(make("unknown-event", t.event.span, name=t.event.name,
                                    hint=hint_for(t.event.name, list(self.iface.events),
@@ -262,6 +269,19 @@ class NetBuilder:
             self._check_net(t.net)
             return nm.EndedTrigger(t.net.name, guard), f"end_of_{t.net.name}"
         return nm.ImmediateTrigger(guard), "immediately"
+
+    def _check_about(self, event: str, span: Span) -> None:
+        """A behaviour activated for an element may hear an element reading (one a monitor
+        answers with, or of a message type another event declares `about`) only when the
+        reading says which element it is about: else a report about any element (another
+        crossing's "clear") decides for this one, and no guard can tell them apart."""
+        binding = self.iface.events.get(event)
+        if self.element is None or binding is None or binding.about \
+                or event in self.about_reported or not self.iface.is_element_reading(event):
+            return
+        self.about_reported.add(event)
+        self.sink.add(make("reading-without-about", span, name=self.name, event=event,
+                           decl=str(binding.source or "the interface")))
 
     def _own_element_only(self, guard: nm.Expr | None, event: str | None) -> nm.Expr | None:
         """The guard, and-ed first with `E.about == element.id` for the triggering event and

@@ -162,7 +162,10 @@ def compile_paths(paths: list[Path]) -> CompileResult:
     # Reading order within each file, files in the order given; file-less ones last.
     order = {f: i for i, f in enumerate(dict.fromkeys(
         d.span.file for d in sink.items if d.span is not None))}
-    result.diagnostics = sorted(sink.items, key=lambda d: (
+    # A diagnostic about a file that several rules import is kept once, whichever stage
+    # met it again through another importer.
+    unique = list({(d.code, d.span, d.message, d.net): d for d in sink.items}.values())
+    result.diagnostics = sorted(unique, key=lambda d: (
         (len(order), 0, 0) if d.span is None else (order[d.span.file], d.span.line, d.span.col)))
     return result
 

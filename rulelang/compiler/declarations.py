@@ -61,8 +61,9 @@ def build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Inte
                 _qos(cmd.qos, sink), _selects(cmd, iface, sink))
     _declare_kinds_and_monitors([u for u, _ in decls], iface, first, sink)
     _check_topic_qos(iface, sink)
-    # `where` filters are lowered once every event is known (they may read other events).
-    for unit, _ in decls:
+    # `where` filters are lowered once every event is known (they may read other events),
+    # once per interface however many files import it (a mistake there is reported once).
+    for unit in {id(u): u for u, _ in decls}.values():
         for ev in unit.events:
             binding = iface.events.get(ev.name.name)
             if ev.where is None or binding is None or binding.source != source_ref(ev.span):

@@ -65,6 +65,16 @@ class Interface:
     element_kinds: dict[str, Span] = field(default_factory=dict)
     monitors: dict[str, nm.Monitor] = field(default_factory=dict)
 
+    def is_element_reading(self, event: str) -> bool:
+        """A reading about one element: a declared monitor answers with it, or its message
+        type is that of an event declared `about` an element."""
+        binding = self.events.get(event)
+        if binding is None:
+            return False
+        if any(event in m.answers for m in self.monitors.values()):
+            return True
+        return any(b.about and b.type == binding.type for b in self.events.values())
+
     def element_types(self) -> set[str]:
         """Message types whose `kind` field is an element kind: those of the events declared
         `about` an element that have a `kind` field."""
