@@ -125,22 +125,39 @@ def test_after_red_then_green_the_car_is_told_to_go_again(bundle: Bundle) -> Non
 
 
 @pytest.mark.parametrize("doc, fragment", [
-    ({"steps": [{"at": -1, "topic": "/a"}]}, "steps[0]: 'at' must not be negative"),
-    ({"steps": [{"at": "soon", "topic": "/a"}]}, "steps[0]: 'at' must be a number"),
-    ({"steps": [{"at": 1, "topic": "a"}]}, "absolute topic name"),
-    ({"steps": [{"at": 1}]}, "a step is a message"),
-    ({"steps": [{"at": 1, "topic": "/a", "data": 3}]}, "'data' must be a mapping"),
-    ({"steps": [{"at": 0, "every": 0, "until": 1, "topic": "/a"}]}, "'every' must be > 0"),
+    ({"steps": [{"at": -1, "topic": "/a"}]}, "steps[0].at: -1 is less than the minimum of 0"),
+    ({"steps": [{"at": "soon", "topic": "/a"}]}, "steps[0].at: 'soon' is not of type 'number'"),
+    ({"steps": [{"at": 1, "topic": "a"}]}, "steps[0].topic: 'a' does not match '^/' (an "
+                                           "absolute topic name"),
+    ({"steps": [{"at": 1}]}, "steps[0]: 'topic' is a required property"),
+    ({"steps": [{"at": 1, "topic": "/a", "data": 3}]}, "steps[0].data: 3 is not of type"),
+    ({"steps": [{"at": 0, "every": 0, "until": 1, "topic": "/a"}]}, "steps[0].every: 0 is less"),
     ({"steps": [{"at": 0, "every": 1e-6, "until": 1e3, "topic": "/a"}]}, "the limit is"),
-    ({"steps": [{"expect_marking": {"at": 1}}]}, "needs 'net'"),
-    ({"stpes": []}, "unknown top-level key(s): stpes"),
-    ({"reactions": [{"after": 1}]}, "reactions[0].when must be a mapping"),
-    ([1, 2], "the scenario must be a mapping"),
+    ({"steps": [{"expect_marking": {"at": 1}}]},
+     "steps[0].expect_marking: 'net' is a required property"),
+    ({"steps": [{"expect": {"at": 1, "topic": "/a", "witin": 2}}]}, "'witin' was unexpected"),
+    ({"stpes": []}, "('stpes' was unexpected)"),
+    ({"reactions": [{"after": 1}]}, "reactions[0]: 'when' is a required property"),
+    ([1, 2], "the scenario: [1, 2] is not of type 'object'"),
 ])
 def test_a_bad_scenario_is_a_clear_error(doc: Any, fragment: str) -> None:
     with pytest.raises(ScenarioError) as err:
         parse_scenario(doc)
     assert fragment in str(err.value)
+
+
+def test_every_shipped_scenario_is_valid_under_the_documented_schema() -> None:
+    import jsonschema
+
+    schema = json.loads((ROOT / "dispatcher" / "sim" / "scenario.schema.json").read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    for path in sorted((ROOT / "scenarios").glob("*.yaml")):
+        jsonschema.validate(yaml.safe_load(path.read_text()), schema)
+
+
+def test_a_yaml_1_1_on_key_still_names_a_reactions_trigger() -> None:
+    sc = parse_scenario(yaml.safe_load("reactions:\n  - on: {topic: /a}\n    publish: {topic: /b}\n"))
+    assert sc.reactions[0].topic == "/a"
 
 
 def test_a_scenario_that_is_not_yaml_is_a_clear_error(tmp_path: Path) -> None:
@@ -209,6 +226,18 @@ def test_simulate_reports_failures_and_exits_1(tmp_path: Path,
     assert main(["simulate", str(NETS), str(sc), "--quiet"]) == 1
     out = capsys.readouterr().out
     assert "fails: FAILED (1)" in out and "it was never published" in out
+
+
+def test_simulate_quiet_still_writes_the_whole_trace_to_the_output_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run.jsonl"
+    sc = ROOT / "scenarios" / "stop_intersection.yaml"
+    assert main(["simulate", str(NETS), str(sc), "--quiet", "--format", "jsonl",
+                 "-o", str(out)]) == 0
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    assert records[0]["kind"] == "scenario"
+    assert any(r["kind"] == "fire" and r["net"] == "stop" for r in records)
+    assert capsys.readouterr().out.strip() == "intersection with stop (paper 7.1.1): passed"
 
 
 def test_simulate_rejects_a_bad_scenario_or_params_with_exit_2(

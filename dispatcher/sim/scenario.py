@@ -29,11 +29,13 @@ messages after the steps of that instant), then marking expectations.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import json
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -262,8 +264,59 @@ def _reaction(raw: Any, where: str) -> Reaction:
                           for p in pubs))
 
 
+SCHEMA_FILE = "scenario.schema.json"  # beside this module; docs/scenarios.md documents it
+
+
+@functools.cache
+def scenario_schema() -> dict[str, Any]:
+    """The JSON Schema of the scenario format (the one file the docs and the loader share)."""
+    text = (resources.files("dispatcher.sim") / SCHEMA_FILE).read_text(encoding="utf-8")
+    schema: dict[str, Any] = json.loads(text)
+    return schema
+
+
+def _yaml11_keys(doc: Any) -> Any:
+    """A YAML 1.1 reader turns an `on:` key into True: a reaction's `on` is its `when`."""
+    if isinstance(doc, dict) and isinstance(doc.get("reactions"), list):
+        doc = dict(doc, reactions=[
+            {("when" if k is True else k): v for k, v in r.items()} if isinstance(r, dict)
+            else r for r in doc["reactions"]])
+    return doc
+
+
+def _where(path: Iterable[Any]) -> str:
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "the scenario"
+
+
+def validate_document(doc: Any) -> None:
+    """Raise `ScenarioError` naming the first item of `doc` the JSON Schema refuses.
+
+    Uses the `jsonschema` package; without it (an environment that lacks it) only the
+    loader's own checks below run, which refuse the same documents less precisely."""
+    try:
+        import jsonschema
+    except ImportError:
+        return
+    validator = jsonschema.Draft202012Validator(scenario_schema())
+    error = jsonschema.exceptions.best_match(validator.iter_errors(doc))
+    # A step matches one of several shapes: name the branch that came closest.
+    while error is not None and error.context:
+        error = jsonschema.exceptions.best_match(error.context)
+    if error is None:
+        return
+    what = error.schema.get("description", "") if isinstance(error.schema, dict) else ""
+    shown = f" ({what[0].lower()}{what[1:].rstrip('.')})" if what else ""
+    raise ScenarioError(f"{_where(error.absolute_path)}: {error.message}{shown}")
+
+
 def parse_scenario(doc: Any, source: str = "") -> Scenario:
-    """A scenario from a parsed YAML document; raises `ScenarioError`."""
+    """A scenario from a parsed YAML document, checked against the JSON Schema first;
+    raises `ScenarioError`."""
+    doc = _yaml11_keys(doc)
+    validate_document(doc)
     top = _mapping(doc, "the scenario")
     unknown = set(top) - {"name", "description", "nets", "params", "until", "reactions", "steps"}
     if unknown:

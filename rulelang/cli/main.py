@@ -29,6 +29,8 @@ COMMANDS: dict[str, str] = {
     "drive": "rulelang.cli.drive",
     "keys": "rulelang.cli.keys",
     "log": "rulelang.cli.log",
+    # issue 21 (authoring): the scenario suite runner.
+    "test": "rulelang.cli.test",
 }
 
 

@@ -32,7 +32,8 @@ def register(sub: Any) -> None:
     p.add_argument("--params", type=Path, help="deployment YAML {net: {param: value}}; the "
                    "scenario's own params override it")
     p.add_argument("-o", "--output", type=Path, help="write the timeline/trace here")
-    p.add_argument("--quiet", action="store_true", help="print only the verdict")
+    p.add_argument("--quiet", action="store_true", help="print only the verdict (with -o the "
+                   "file still gets the whole timeline/trace)")
     p.set_defaults(func=run)
 
 
@@ -109,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             return errors.fail(args, f"cannot write {args.output}: {exc.strerror}")
     try:
-        if not args.quiet:
+        # --quiet keeps the terminal to the verdict; a file given with -o always gets the
+        # whole trace (it was written empty).
+        if not args.quiet or opened is not None:
             for rec in result.records:
                 line = trace_line(rec) if args.format == "jsonl" else format_record(rec)
                 if line is not None:
