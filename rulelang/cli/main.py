@@ -29,8 +29,9 @@ COMMANDS: dict[str, str] = {
     "drive": "rulelang.cli.drive",
     "keys": "rulelang.cli.keys",
     "log": "rulelang.cli.log",
-    # issue 21 (authoring): the scenario suite runner.
+    # issue 21 (authoring): the scenario suite runner and the language server.
     "test": "rulelang.cli.test",
+    "lsp": "rulelang.cli.lsp",
 }
 
 

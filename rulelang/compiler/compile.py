@@ -72,10 +72,12 @@ class _Loaded:
 class _Loader:
     """Reads and parses files once each, following imports."""
 
-    def __init__(self, sink: Sink, result: CompileResult) -> None:
+    def __init__(self, sink: Sink, result: CompileResult,
+                 overlay: dict[Path, str] | None = None) -> None:
         self.sink = sink
         self.result = result
         self.files: dict[Path, _Loaded] = {}
+        self.overlay = overlay or {}  # resolved path -> text not saved yet (an editor's)
 
     def load(self, path: Path) -> _Loaded:
         key = path.resolve()
@@ -83,7 +85,7 @@ class _Loader:
             return self.files[key]
         display = display_path(path)
         try:
-            text = path.read_text(encoding="utf-8")
+            text = self.overlay[key] if key in self.overlay else path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             self.sink.add(make("io-error", None, path=display, message=str(exc)))
             self.files[key] = _Loaded(path, display, None)
@@ -120,13 +122,15 @@ class _Loader:
 # =========================================================================== driver
 
 
-def compile_paths(paths: list[Path]) -> CompileResult:
-    """Compile every rule file under `paths` (files or folders) into nets + the selector."""
+def compile_paths(paths: list[Path], overlay: dict[Path, str] | None = None) -> CompileResult:
+    """Compile every rule file under `paths` (files or folders) into nets + the selector.
+    `overlay` gives the text of files by resolved path where it is not the saved one (a
+    language server compiles what the editor shows)."""
     from rulelang.compiler.selector import build_selector  # the selector stage builds on this one
 
     result = CompileResult()
     sink = Sink()
-    loader = _Loader(sink, result)
+    loader = _Loader(sink, result, overlay)
     units: list[tuple[ast.Behaviour, _Loaded]] = []
     interfaces: list[tuple[ast.Interface, Path]] = []
     for path in collect_rule_files(paths, sink):

@@ -1,0 +1,2 @@
+-- *.rl files are rule files (rulelang).
+vim.filetype.add({ extension = { rl = "rulelang" } })

@@ -1,0 +1,1 @@
+"""The language server of the rule language (`rulelang lsp`): documents, features, the server."""
