@@ -197,6 +197,8 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "activation-shadowed": ("warning", "{low!r} does not start on a {event} report that also "
                             "starts {high!r}{why}", "make the activations exclusive (a "
                             "different kind or distance), or give one a different event"),
+    "stay-in-join": ("error", "`stay` keeps one state marked; a join leaves several",
+                     "write the join with `-> TARGETS`, or a `stay` clause in each state"),
     "selects-not-a-field": ("error", "`selects {field}`: {type} has no such string field",
                             "{hint}"),
     "monitor-without-command": ("error", "monitor {name!r} is declared but no command "

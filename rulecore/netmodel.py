@@ -464,6 +464,10 @@ class Transition:
     source: SourceRef | None = None
     # Declared `abort`: it ends the legality of a manoeuvre (every state must handle it).
     abort: bool = False
+    # `on X stay { ... }`: an internal transition of its one state (inputs == outputs): the
+    # state is not left, so its entry actions do not run again and the timers its entry
+    # started keep running.
+    internal: bool = False
 
 
 NetKind = Literal["behaviour", "task", "selector", "plain"]

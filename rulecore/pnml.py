@@ -520,7 +520,8 @@ def _read_transitions(els: list[etree._Element], arcs: list[etree._Element],
         result.append(Transition(
             tid, _text_name(el), tuple(ins.get(tid, ())), tuple(outs.get(tid, ())),
             _read_trigger(_one(info, "trigger")), _read_actions(_one(info, "actions")),
-            priority, _read_source(info), info.get("abort") == "true"))
+            priority, _read_source(info), info.get("abort") == "true",
+            info.get("internal") == "true"))
     return result
 
 

@@ -283,6 +283,8 @@ def build_pnml(net: Net, layout: Mapping[str, Box] | None = None) -> etree._Elem
         info = _el(_toolspecific(el), "transition", priority=str(t.priority))
         if t.abort:
             info.set("abort", "true")
+        if t.internal:
+            info.set("internal", "true")
         _write_source(info, t.source)
         _write_trigger(info, t.trigger)
         _write_actions(info, "actions", t.actions)

@@ -18,7 +18,7 @@ task start {
 
   state wait_start {
     on start_button -> run_start
-    on go_to_point -> wait_start as new_goal {
+    on go_to_point stay as new_goal {       # a new destination while waiting: the state is not left
       send plan_route(header = go_to_point.header, pose = go_to_point.pose)
     }
     on manual_drive -> manual

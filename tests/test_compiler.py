@@ -527,3 +527,43 @@ def test_a_computed_monitor_name_can_be_judged_at_run_time(shipped: CompileResul
     assert why is not None and "level_crosing" in why
     assert nm.unknown_choice(_net(shipped, "stop").command("stop_at_line"),  # type: ignore[arg-type]
                              {("distance",): 3.0}) is None
+
+
+def _compile_task(tmp_path: Path, body: str) -> CompileResult:
+    rules = tmp_path / "rules"
+    rules.mkdir()
+    shutil.copy(RULES / "car.rl", rules / "car.rl")
+    (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
+    (rules / "t.rl").write_text(f"import car\ntask t {{\n  autostart\n{body}\n}}\n")
+    return compile_paths([rules / "t.rl"])
+
+
+def test_stay_compiles_to_an_internal_transition_that_pnml_and_the_checker_keep(
+        tmp_path: Path) -> None:
+    from rulelang.analysis.checker import check_nets
+
+    result = _compile_task(tmp_path, """  initial state s {
+    entry { start timer limit after 5.0 }
+    on velocity stay { send user_info(data = "slow") }
+    on timeout limit -> END
+  }""")
+    assert result.ok, [str(d) for d in result.diagnostics]
+    net = _net(result, "t")
+    stay = net.transition("t.t.s_velocity")
+    assert (stay.inputs, stay.outputs, stay.internal) == (("t.p.s",), ("t.p.s",), True)
+    assert not net.transition("t.t.s_timeout_limit").internal
+    (back,) = read_pnml(build_output(result)["t.pnml"])
+    assert back == net
+    assert [d.code for d in check_nets([net]).diagnostics] == []
+
+
+def test_stay_in_a_join_is_an_error(tmp_path: Path) -> None:
+    result = _compile_task(tmp_path, """  initial state a { on velocity -> b }
+  state b { on velocity -> END }
+  from a, b on pose stay""")
+    assert [d.code for d in result.diagnostics if d.severity == "error"] == ["stay-in-join"]
+
+
+def test_the_start_tasks_new_goal_stays_in_its_state(shipped: CompileResult) -> None:
+    new_goal = _net(shipped, "start").transition("start.t.new_goal")
+    assert new_goal.internal and new_goal.inputs == new_goal.outputs == ("start.p.wait_start",)

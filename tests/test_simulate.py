@@ -403,3 +403,65 @@ def test_overtaking_heads_back_at_exactly_the_return_margin(bundle: Bundle, past
          "data": {"data": margin + (EPS_M if past else 0.0)}},
         marked(ot, 6.0, "overtaking" if past else "return_right"))
     assert result.passed, result.failures
+
+
+# --------------------------------------------------------------------------- internal transitions
+
+WATCHDOG = """import car
+task watchdog {{
+  autostart
+  initial state slow {{
+    entry {{
+      send reduce_speed(data = 2.0)
+      start timer limit after 5.0
+    }}
+    on velocity {transfer} {{ send user_info(data = "still slow") }}
+    on timeout limit -> END
+  }}
+}}
+"""
+
+
+def watchdog(tmp_path: Path, transfer: str) -> Bundle:
+    """A task that slows the car on entry and reacts to every speed reading, with the
+    reaction either internal (`stay`) or a self-loop (`-> slow`)."""
+    from rulelang.compiler.compile import compile_paths
+    from rulelang.compiler.output import build_output, write_output
+
+    rules = tmp_path / transfer.replace(" ", "_").replace(">", "").replace("-", "") / "rules"
+    rules.mkdir(parents=True)
+    (rules / "car.rl").write_text((ROOT / "rules" / "car.rl").read_text())
+    (rules.parent / "interfaces").symlink_to(ROOT / "interfaces")
+    (rules / "watchdog.rl").write_text(WATCHDOG.format(transfer=transfer))
+    result = compile_paths([rules / "watchdog.rl"])
+    assert result.ok, [str(d) for d in result.diagnostics]
+    write_output(build_output(result), rules.parent / "nets")
+    return load_bundle(rules.parent / "nets")
+
+
+READINGS = {"until": 12, "steps": [
+    {"at": t, "topic": "/local_nav/velocity", "data": {"data": 2.0}} for t in (1.0, 2.0, 3.0, 4.0)]}
+
+
+def _commands(result: Result, command: str) -> list[float]:
+    return [r["t"] for r in result.records if r["kind"] == "command" and r["command"] == command]
+
+
+def _ended(result: Result) -> list[float]:
+    return [r["t"] for r in result.records if r["kind"] == "status" and r["net"] == "watchdog"
+            and r["status"] == "ended"]
+
+
+def test_an_internal_transition_neither_reruns_the_entry_nor_restarts_its_timers(
+        tmp_path: Path) -> None:
+    result = play(watchdog(tmp_path, "stay"), READINGS)
+    assert _commands(result, "user_info") == [1.0, 2.0, 3.0, 4.0]  # its own actions run
+    assert _commands(result, "reduce_speed") == [0.0]  # the entry ran once, at the start
+    assert _ended(result) == [5.0]  # the entry's timer ran on through every reading
+
+
+def test_a_self_loop_leaves_and_reenters_its_state(tmp_path: Path) -> None:
+    result = play(watchdog(tmp_path, "-> slow"), READINGS)
+    assert _commands(result, "user_info") == [1.0, 2.0, 3.0, 4.0]
+    assert _commands(result, "reduce_speed") == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert _ended(result) == [9.0]  # restarted by the last re-entry

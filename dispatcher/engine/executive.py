@@ -409,7 +409,8 @@ class Engine:
         before = set(inst.marking)
         for p in t.inputs:
             inst.marking.discard(p)
-            for timer in [k for k, v in inst.timer_place.items() if v == p]:
+            # An internal transition (`stay`) does not leave its state: its timers run on.
+            for timer in [k for k, v in inst.timer_place.items() if v == p and not t.internal]:
                 inst.cancel(timer)
         for p in t.outputs:
             if p in inst.marking:
@@ -422,7 +423,7 @@ class Engine:
         for a in t.actions:
             self._act(inst, a, None)
         for p in t.outputs:
-            if inst.alive and (p not in before or p in t.inputs):
+            if inst.alive and not t.internal and (p not in before or p in t.inputs):
                 self._entry(inst, p)
         if inst.alive and inst.marking & inst.prog.end_places:
             self._retire(inst, "ended")

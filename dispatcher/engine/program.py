@@ -133,6 +133,7 @@ class XTransition:
     reads: tuple[BindingKey, ...]  # event bindings the guard reads (immediate index)
     source: SourceRef | None
     current: bool = False  # message trigger that also takes the event's latest value
+    internal: bool = False  # `stay`: the state is not left (no exit, no re-entry)
 
 
 @dataclass(slots=True)
@@ -331,7 +332,7 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
         kind=kind, event=event, key=key, timer=timer, child=child, guard=guard,
         actions=tuple(c.action(a, where) for a in t.actions),
         order=(-t.priority, i), reads=tuple(dict.fromkeys(reads)), source=t.source,
-        current=isinstance(trig, MessageTrigger) and trig.current)
+        current=isinstance(trig, MessageTrigger) and trig.current, internal=t.internal)
 
 
 # =========================================================================== params

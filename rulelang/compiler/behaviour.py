@@ -6,6 +6,7 @@ interface it lowers against comes from `rulelang.compiler.declarations`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal
@@ -215,6 +216,10 @@ class NetBuilder:
         trigger, word = self.trigger(c)
         if isinstance(c.trigger, ast.TimeoutTrig):
             self.timeouts.append((c.trigger.timer, tuple(s.name for s in sources)))
+        if c.stay:  # an internal transition: back to its one state, which it never leaves
+            if len(sources) != 1:
+                self.sink.add(make("stay-in-join", c.span))
+            c = dataclasses.replace(c, targets=sources[:1])
         targets = []
         for t in c.targets:
             if t.name not in place_of:
@@ -233,15 +238,16 @@ class NetBuilder:
                                    name=c.name.name, first="an earlier clause"))
             name, n = f"{base}_{n}", n + 1
         self._add_transition(name, src_places, tuple(targets), trigger, self.actions(c.actions),
-                             c.priority or 0, source_ref(c.span), c.abort)
+                             c.priority or 0, source_ref(c.span), c.abort, c.stay)
 
     def _add_transition(self, name: str, inputs: tuple[str, ...], outputs: tuple[str, ...],
                         trigger: nm.Trigger, actions: tuple[nm.Action, ...], priority: int,
-                        source: nm.SourceRef | None, abort: bool = False) -> None:
+                        source: nm.SourceRef | None, abort: bool = False,
+                        internal: bool = False) -> None:
         self.transition_names.add(name)
         self.transitions.append(nm.Transition(nm.transition_id(self.name, name), name, inputs,
                                               outputs, trigger, actions, priority, source,
-                                              abort))
+                                              abort, internal))
 
     def trigger(self, c: ast.OnClause) -> tuple[nm.Trigger, str]:
         guard = self.lowerer.guard(c.guard) if c.guard is not None else None

@@ -183,6 +183,8 @@ class OnClause:
     span: Span
     # `abort on ...`: it ends the manoeuvre's legality.
     abort: bool = False
+    # `on X stay`: an internal transition (no targets; the state is not left).
+    stay: bool = False
 
 
 @dataclass(frozen=True, slots=True)

@@ -412,10 +412,14 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
         return _Entry(actions)
 
     def on_clause(self, meta: Meta, trigger: ast.Trigger, guard: ast.Expr | None,
-                  targets: tuple[ast.Ident, ...], priority: int | None,
+                  transfer: tuple[ast.Ident, ...] | _Stay, priority: int | None,
                   name: ast.Ident | None, actions: tuple[ast.Action, ...] | None) -> ast.OnClause:
-        return ast.OnClause(trigger, guard, targets, priority, name, actions or (),
-                            self._span(meta))
+        stay = isinstance(transfer, _Stay)
+        return ast.OnClause(trigger, guard, () if stay else transfer,  # type: ignore[arg-type]
+                            priority, name, actions or (), self._span(meta), stay=stay)
+
+    def stay(self, meta: Meta) -> _Stay:
+        return _Stay()
 
     def abort_clause(self, meta: Meta, clause: ast.OnClause) -> ast.OnClause:
         return dataclasses.replace(clause, abort=True, span=self._span(meta))
@@ -578,6 +582,11 @@ class _Single:
 
     def __iter__(self) -> Any:
         return iter((self.key, self.value, self.span))
+
+
+@dataclass(frozen=True, slots=True)
+class _Stay:
+    """`stay` in a clause, before the clause is assembled."""
 
 
 @dataclass(frozen=True, slots=True)
