@@ -567,3 +567,19 @@ def test_stay_in_a_join_is_an_error(tmp_path: Path) -> None:
 def test_the_start_tasks_new_goal_stays_in_its_state(shipped: CompileResult) -> None:
     new_goal = _net(shipped, "start").transition("start.t.new_goal")
     assert new_goal.internal and new_goal.inputs == new_goal.outputs == ("start.p.wait_start",)
+
+
+@pytest.mark.parametrize("transfer, holds", [("stay", True), ("-> s", False)])
+def test_the_checker_knows_an_internal_transition_does_not_rerun_the_entry(
+        tmp_path: Path, transfer: str, holds: bool) -> None:
+    from rulelang.analysis.checker import check_nets
+
+    result = _compile_task(tmp_path, f"""  initial state s {{
+    entry {{ send reduce_speed(data = 2.0) }}
+    on pedestrian {transfer}
+    on stop_button -> END
+  }}
+  property quiet: never send reduce_speed after pedestrian until no_pedestrian""")
+    assert result.ok, [str(d) for d in result.diagnostics]
+    found = [d.code for d in check_nets([_net(result, "t")]).diagnostics]
+    assert ("property-violated" not in found) is holds

@@ -100,8 +100,9 @@ def one_commanding(net: Net, behaviours: frozenset[str]) -> list[Diagnostic]:
                 now = tuple(r for r in now if r != trig.net)
             now, clash = _apply(now, t.actions, counts)
             after = (marking & ~pre[ti]) | post[ti]
-            for pi in range(len(net.places)):
-                if not clash and post[ti] >> pi & 1 and (not marking >> pi & 1 or pre[ti] >> pi & 1):
+            for pi in range(len(net.places)):  # (an internal transition enters no place)
+                if not clash and not t.internal and post[ti] >> pi & 1 and \
+                        (not marking >> pi & 1 or pre[ti] >> pi & 1):
                     now, clash = _apply(now, net.places[pi].entry, counts)
             key = (after, now)
             if clash:

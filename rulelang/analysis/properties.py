@@ -133,8 +133,9 @@ def _publishes(net: Net, command: str) -> list[bool]:
     """Per transition: does firing it publish `command` (actions or entered places)?"""
     entering = {p.id for p in net.places
                 if any(isinstance(a, Publish) and a.command == command for a in p.entry)}
+    # An internal transition (`stay`) enters no place: its state's entry does not run again.
     return [any(isinstance(a, Publish) and a.command == command for a in t.actions)
-            or bool(entering & set(t.outputs)) for t in net.transitions]
+            or (bool(entering & set(t.outputs)) and not t.internal) for t in net.transitions]
 
 
 def _event_of(net: Net) -> list[str | None]:
