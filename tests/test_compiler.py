@@ -583,3 +583,31 @@ def test_the_checker_knows_an_internal_transition_does_not_rerun_the_entry(
     assert result.ok, [str(d) for d in result.diagnostics]
     found = [d.code for d in check_nets([_net(result, "t")]).diagnostics]
     assert ("property-violated" not in found) is holds
+
+
+def test_run_time_tools_read_the_declarations_back_from_the_manifest(
+        shipped: CompileResult, tmp_path: Path) -> None:
+    from rulecore.manifest import read_manifest
+
+    write_output(build_output(shipped), tmp_path)
+    manifest = read_manifest(tmp_path)
+    assert set(manifest.element_kinds) == set(shipped.interface.element_kinds)
+    assert manifest.monitors["traffic_light"] == [
+        "red_light", "amber_light", "green_light", "unknown_light"]
+
+
+def test_a_net_file_naming_an_undeclared_monitor_is_refused_by_the_checker(
+        shipped: CompileResult) -> None:
+    import dataclasses
+
+    from rulelang.analysis.checker import check_nets
+
+    crosswalk = _net(shipped, "crosswalk")
+    wrong = nm.Publish("watch", "event_monitor/request", "rulelang_msgs/msg/MonitorRequest",
+                       ((("monitor",), nm.Const("pedestrain")), (("enable",), nm.Const(True))))
+    places = tuple(dataclasses.replace(p, entry=(wrong,)) if p.initial else p
+                   for p in crosswalk.places)
+    found = [d for d in check_nets([dataclasses.replace(crosswalk, places=places)]).diagnostics
+             if d.code == "unknown-monitor"]
+    assert len(found) == 1 and found[0].help == "did you mean 'pedestrians'?"
+    assert [d for d in check_nets([crosswalk]).diagnostics if d.code == "unknown-monitor"] == []

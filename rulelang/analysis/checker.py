@@ -35,7 +35,7 @@ from rulecore.netmodel import (
 )
 from rulelang.analysis.driving import driving_findings
 from rulelang.analysis.guards import Context, conditions, context_for, solve
-from rulelang.analysis.identity import activation_shadowing, once_per_file
+from rulelang.analysis.identity import activation_shadowing, once_per_file, undeclared_monitors
 from rulelang.analysis.properties import check_properties
 from rulelang.analysis.reduction import Reduced, decide
 from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS, StateSpace, explore
@@ -141,7 +141,7 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
     result.diagnostics += topic_types(nets)
     result.diagnostics += driving_findings(nets)
     # Element identity (issue 21): activations firing on one report; shared-file findings once.
-    result.diagnostics += activation_shadowing(nets)
+    result.diagnostics += activation_shadowing(nets) + undeclared_monitors(nets)
     result.diagnostics = once_per_file(result.diagnostics)
     for pkg in sorted(types.unavailable):
         result.diagnostics.append(messages.make("binding-unchecked", package=pkg))

@@ -14,7 +14,7 @@ from itertools import combinations
 from rulecore import messages
 from rulecore.diagnostics import Diagnostic, Span
 from rulecore.exprtext import expr_text
-from rulecore.netmodel import Binary, Call, Const, Expr, Net, Ref, Unary
+from rulecore.netmodel import Binary, Call, Const, Expr, Net, Publish, Ref, Unary
 from rulelang.analysis.guards import Cond, Context, context_for, solve
 
 
@@ -104,6 +104,30 @@ def _finding(high: Net, low: Net, witness: tuple[str, ...], ctx: Context) -> Dia
                          notes=notes + ("a report that starts both: "
                                                          + ", ".join(witness),),
                          low=low.name, high=high.name, event=lo.trigger.event, why=why)
+
+
+def undeclared_monitors(nets: list[Net]) -> list[Diagnostic]:
+    """`unknown-monitor` for a publish that gives a `selects` field a literal naming none of
+    the command's declared monitors: the compiler refuses it in a rule, this finds it in a
+    net file (written by another tool, or edited)."""
+    out = []
+    for net in nets:
+        bindings = {c.name: c for c in net.commands if c.selects}
+        actions = [(a, p.source) for p in net.places for a in p.entry]
+        actions += [(a, t.source) for t in net.transitions for a in t.actions]
+        for action, src in actions:
+            binding = bindings.get(getattr(action, "command", ""))
+            if binding is None or not isinstance(action, Publish):
+                continue
+            for path, value in action.fields:
+                if path == binding.selects and isinstance(value, Const) \
+                        and value.value not in binding.choices:
+                    span = None if src is None else Span.point(src.file, src.line, src.col)
+                    out.append(messages.make(
+                        "unknown-monitor", span, net=net.name, element=None,
+                        name=str(value.value), command=binding.name,
+                        hint=messages.hint_for(str(value.value), binding.choices, "monitors")))
+    return out
 
 
 def once_per_file(diagnostics: list[Diagnostic]) -> list[Diagnostic]:
