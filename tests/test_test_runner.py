@@ -113,3 +113,21 @@ def test_the_tutorials_scenario_passes_against_the_tutorials_rule(
     (rules / "school_zone.scenario.yaml").write_text(scenario)
     assert main(["test", str(rules)]) == 0, capsys.readouterr().out
     assert "1 passed, 0 failed" in capsys.readouterr().out
+
+
+def test_the_tutorials_level_crossing_scenario_passes_against_its_rules(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import re
+
+    text = (ROOT / "docs" / "tutorial.md").read_text()
+    rules = tmp_path / "rules"
+    shutil.copytree(ROOT / "rules", rules)
+    (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
+    for name, body in re.findall(r"```(?:rulelang|yaml) file=(\S+)\n(.*?)```", text,
+                                 flags=re.DOTALL):
+        (rules / name).write_text(body)
+    assert (rules / "level_crossing.scenario.yaml").is_file()
+    code = main(["test", str(rules / "level_crossing.scenario.yaml"), "--rules", str(rules)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "1 passed, 0 failed" in out
