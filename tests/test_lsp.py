@@ -150,14 +150,15 @@ def test_go_to_definition_reaches_states_the_interface_and_imports(rules: Path) 
         for line_has, word in (("on pedestrian -> stop", "stop"),
                                ("on pedestrian -> stop", "pedestrian"),
                                ("send reduce_speed(data", "reduce_speed"),
-                               ("import car", "car")):
+                               ("import car", "car"),
+                               ('monitor = "pedestrians", enable = true', "pedestrians")):
             found = await s.client.text_document_definition_async(lsp.DefinitionParams(
                 doc(uri), position(crosswalk, line_has, word)))
             assert isinstance(found, list)
             out.append(found)
         return out
 
-    state, event, command, imported = run_session(rules, body)
+    state, event, command, imported, monitor = run_session(rules, body)
     car = (rules / "car.rl").resolve().as_uri()
     lines = crosswalk.read_text().splitlines()
     assert "state stop {" in lines[state[0].range.start.line]
@@ -166,6 +167,8 @@ def test_go_to_definition_reaches_states_the_interface_and_imports(rules: Path) 
     assert car_lines[event[0].range.start.line].strip().startswith("event pedestrian :")
     assert car_lines[command[0].range.start.line].strip().startswith("command reduce_speed :")
     assert imported[0].uri == car
+    assert car_lines[monitor[0].range.start.line].strip().startswith(
+        "monitor pedestrians answers")
 
 
 def test_completion_offers_fields_commands_states_and_events(rules: Path) -> None:

@@ -124,6 +124,9 @@ def _walk(node: Any, out: list[Occurrence]) -> None:
         return
     if not dataclasses.is_dataclass(node) or isinstance(node, (ast.Ident, type)):
         return
+    if isinstance(node, ast.String):  # a monitor or an element kind is named by a string
+        out.append(Occurrence(ast.Ident(node.value, node.span), "string"))
+        return
     if isinstance(node, ast.Name):
         out.append(Occurrence(node.parts[0], "name"))
         names = tuple(p.name for p in node.parts)

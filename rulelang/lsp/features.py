@@ -197,8 +197,11 @@ def hover(an: Analysis, line: int, col: int) -> str | None:
     if occ.role == "monitor" and name in iface.monitors:
         answers = ", ".join(f"`{a}`" for a in iface.monitors[name].answers)
         return f"**monitor** `{name}` answers {answers}"
-    if occ.role == "kind":
-        return f"**element kind** `{name}`"
+    if occ.role == "kind" or (occ.role == "string" and name in iface.element_kinds):
+        return f"**element kind** `{name}` (declared in the interface)"
+    if occ.role == "string" and name in iface.monitors:
+        answers = ", ".join(f"`{a}`" for a in iface.monitors[name].answers)
+        return f"**monitor** `{name}` answers {answers}"
     if occ.role == "import":
         return f"**import** `{an.path.parent / (name + RULE_SUFFIX)}`"
     return None
@@ -222,6 +225,8 @@ def definition(an: Analysis, line: int, col: int) -> list[Location]:
         decl = _decl(an, name)
         if decl is not None:
             return [Location(an.path, decl.name.span)]
+    if occ.role == "string" or occ.role in ("monitor", "kind"):
+        return _declaration_of(an, name, "kind" if name in iface.element_kinds else "monitor")
     if occ.role == "timer" and an.behaviour is not None:
         starts = [o for o in an.occurrences if o.role == "timer" and o.ident.name == name]
         return [Location(an.path, starts[0].ident.span)] if starts else []
@@ -233,6 +238,18 @@ def definition(an: Analysis, line: int, col: int) -> list[Location]:
     if binding is None or binding.source is None:
         return []
     return [_declared(an, binding.name, binding.source)]
+
+
+def _declaration_of(an: Analysis, name: str, role: str) -> list[Location]:
+    """Where the interface declares monitor or element kind `name`."""
+    trees = [(an.path, an.tree), *an.trees.items()]
+    for path, tree in trees:
+        if tree is None:
+            continue
+        for occ in occurrences(tree):
+            if occ.role == role and occ.ident.name == name:
+                return [Location(path, occ.ident.span)]
+    return []
 
 
 def _declared(an: Analysis, name: str, src: nm.SourceRef) -> Location:
