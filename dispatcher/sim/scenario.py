@@ -3,24 +3,9 @@ that plays one against the engine on virtual time, producing a trace (docs/trace
 
 A scenario speaks only of the car modules' messages, so a separate simulated-car process can
 play the same file over ROS: it publishes the `steps` that carry a `topic` and applies the
-`reactions`; the expectations are for the simulator (and tests) only. Format::
-
-    name: Intersection with stop
-    nets: [start]                 # optional: the nets to run (default: the manifest's start)
-    params: {stop: {hold_time: 1.0}}   # optional deployment overrides {net: {param: value}}
-    until: 60                     # optional end (default: 5 s after the last step)
-    reactions:                    # optional simple car: a command causes a message later
-      - when: {topic: /local_nav/stop_at}        # optional data: {...} (a subset to match)
-        after: 12.0
-        publish: {topic: /local_nav/velocity, data: {data: 0.0}}
-    steps:
-      - {at: 1.0, topic: /user_gui/go_to_point, data: {pose: {position: {x: 5, y: 0}}}}
-      - {at: 2.0, every: 0.5, until: 4.0, topic: /localization/pose, data: {...}}
-      - expect: {at: 1.0, topic: /map_manager/plan_route, data: {...}, within: 0.0}
-      - expect_none: {from: 2.0, to: 9.0, topic: /local_nav/follow_path}
-      - expect_marking: {at: 5.0, net: stop, marked: [wait_safe_merge]}   # or running: false
-      - expect_order: {at: 7.0, first: overtaking, then: crosswalk}
-        # at that instant `first` ends (END or killed, its finally run) before `then` commands
+`reactions`; the expectations are for the simulator (and tests) only. The format is the JSON
+Schema beside this module (scenario.schema.json), documented in docs/scenarios.md; every file
+is validated against it before it is read.
 
 Message types come from the nets' bindings (give `type:` for a topic no net declares).
 At one instant the order is: engine timers due, then messages in file order (reaction
@@ -251,11 +236,8 @@ def _step(sc: Scenario, raw: Any, where: str) -> None:
 
 
 def _reaction(raw: Any, where: str) -> Reaction:
-    item = _mapping(raw, where)
-    # `when`; a YAML 1.1 reader turns an `on:` key into True, so that spelling works too.
-    loose: dict[Any, Any] = item
-    raw_when = loose["when"] if "when" in loose else loose.get(True)
-    on = _mapping(raw_when, f"{where}.when")
+    item = _mapping(raw, where)  # an `on:` key is already `when` (_yaml11_keys)
+    on = _mapping(item.get("when"), f"{where}.when")
     pubs = item.get("publish")
     pubs = pubs if isinstance(pubs, list) else [pubs]
     return Reaction(_topic(on, f"{where}.when"), _data(on, f"{where}.when"),
