@@ -130,6 +130,10 @@ def _play(path: str, traces: str | None) -> Outcome:
         result = Simulation(_BUNDLE, scenario).run()
     except (ScenarioError, ParamError) as exc:
         return Outcome(path, name, time.perf_counter() - started, error=str(exc))
+    except Exception as exc:  # noqa: BLE001 - one scenario's crash is that scenario's error,
+        # reported in the summary and the JUnit file; the rest of the suite still runs
+        return Outcome(path, name, time.perf_counter() - started,
+                       error=f"the simulation failed: {type(exc).__name__}: {exc}")
     if traces is not None:
         out = Path(traces) / f"{Path(path).name.removesuffix(SCENARIO_SUFFIX)}.jsonl"
         out.write_text("".join(trace_line(r) + "\n" for r in result.records),
