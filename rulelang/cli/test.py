@@ -130,7 +130,7 @@ def _play(path: str, traces: str | None) -> Outcome:
         result = Simulation(_BUNDLE, scenario).run()
     except (ScenarioError, ParamError) as exc:
         return Outcome(path, name, time.perf_counter() - started, error=str(exc))
-    except Exception as exc:  # one scenario's crash is that scenario's error,
+    except Exception as exc:  # noqa: BLE001 - a crash is that scenario's error,
         # reported in the summary and the JUnit file; the rest of the suite still runs
         return Outcome(path, name, time.perf_counter() - started,
                        error=f"the simulation failed: {type(exc).__name__}: {exc}")
