@@ -110,6 +110,13 @@ def test_a_clean_rule_gets_no_diagnostics_and_a_mistake_gets_its_code_and_help(
         assert "help: did you mean 'pedestrian'?" in d.message
         line = typo.splitlines()[d.range.start.line]
         assert line[d.range.start.character:d.range.end.character] == "pedestrain"
+        # The did-you-mean is a quick fix that puts the right name there.
+        actions = await s.client.text_document_code_action_async(lsp.CodeActionParams(
+            doc(uri), d.range, lsp.CodeActionContext([d])))
+        (fix,) = actions or []
+        assert isinstance(fix, lsp.CodeAction) and fix.edit is not None
+        assert fix.edit.changes is not None
+        assert list(fix.edit.changes[uri]) == [lsp.TextEdit(d.range, "pedestrian")]
         # The checker's findings come too: a state with no way out is a deadlock.
         await s.change(uri, crosswalk.read_text().replace(
             "    on no_pedestrian -> reduce_speed\n", ""))

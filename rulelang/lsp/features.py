@@ -351,6 +351,15 @@ def symbols(an: Analysis) -> list[Symbol]:
     return out
 
 
+_DID_YOU_MEAN = re.compile(r"did you mean '([A-Za-z_][A-Za-z0-9_]*)'\?")
+
+
+def quick_fix(help_text: str | None) -> str | None:
+    """The replacement a diagnostic's did-you-mean help proposes (None: it proposes none)."""
+    found = _DID_YOU_MEAN.search(help_text or "")
+    return None if found is None else found.group(1)
+
+
 class RenameError(ValueError):
     """Why a rename cannot be done (shown to the user)."""
 

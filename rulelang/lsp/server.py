@@ -184,6 +184,23 @@ def completion(st: RuleServer, params: lsp.CompletionParams) -> lsp.CompletionLi
     return lsp.CompletionList(is_incomplete=False, items=items)
 
 
+def code_action(st: RuleServer, params: lsp.CodeActionParams) -> list[lsp.CodeAction]:
+    """A quick fix per diagnostic whose help proposes a name (`did you mean 'pedestrian'?`):
+    replace what the diagnostic points at with it."""
+    uri = params.text_document.uri
+    out = []
+    for d in params.context.diagnostics:
+        if d.source != "rulelang":
+            continue
+        fix = features.quick_fix(d.message)
+        if fix is None:
+            continue
+        edit = lsp.WorkspaceEdit(changes={uri: [lsp.TextEdit(d.range, fix)]})
+        out.append(lsp.CodeAction(f"Change to '{fix}'", kind=lsp.CodeActionKind.QuickFix,
+                                  diagnostics=[d], edit=edit, is_preferred=True))
+    return out
+
+
 def _symbol(s: features.Symbol) -> lsp.DocumentSymbol:
     return lsp.DocumentSymbol(s.name, _SYMBOL_KIND.get(s.kind, lsp.SymbolKind.Variable),
                               to_range(s.span), to_range(s.selection), detail=s.detail or None,
@@ -228,6 +245,8 @@ def build_server() -> LanguageServer:
         _bound(completion, state))
     ls.feature(lsp.TEXT_DOCUMENT_DOCUMENT_SYMBOL)(_bound(document_symbol, state))
     ls.feature(lsp.TEXT_DOCUMENT_RENAME)(_bound(rename, state))
+    ls.feature(lsp.TEXT_DOCUMENT_CODE_ACTION, lsp.CodeActionOptions(
+        code_action_kinds=[lsp.CodeActionKind.QuickFix]))(_bound(code_action, state))
     return ls
 
 
