@@ -342,9 +342,12 @@ def _read_command(c: etree._Element) -> CommandBinding:
     if motion and motion not in MOTION_ROLES:
         raise PnmlError("pnml-ext", f"unknown motion role {motion!r}", line=_line(c))
     path = c.get("motion-field", "")
+    selects = c.get("selects", "")
     return CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
                           c.get("module", ""), _read_source(c), _read_qos(c),
-                          motion, tuple(path.split(".")) if path else ())  # type: ignore[arg-type]
+                          motion, tuple(path.split(".")) if path else (),  # type: ignore[arg-type]
+                          tuple(selects.split(".")) if selects else (),
+                          tuple(c.get("choices", "").split()))
 
 
 def _need(expr: Expr | None, el: etree._Element) -> Expr:
@@ -525,7 +528,8 @@ def _read_transitions(els: list[etree._Element], arcs: list[etree._Element],
         result.append(Transition(
             tid, _text_name(el), tuple(ins.get(tid, ())), tuple(outs.get(tid, ())),
             _read_trigger(_one(info, "trigger")), _read_actions(_one(info, "actions")),
-            priority, _read_source(info), info.get("abort") == "true"))
+            priority, _read_source(info), info.get("abort") == "true",
+            info.get("internal") == "true"))
     return result
 
 

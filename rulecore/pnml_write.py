@@ -232,6 +232,9 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
         if c.motion:
             node.set("motion", c.motion)
             node.set("motion-field", ".".join(c.motion_field))
+        if c.selects:
+            node.set("selects", ".".join(c.selects))
+            node.set("choices", " ".join(c.choices))
         _write_qos(node, c.qos)
         _write_source(node, c.source)
     for p in net.params:
@@ -291,6 +294,8 @@ def build_pnml(net: Net, layout: Mapping[str, Box] | None = None) -> etree._Elem
         info = _el(_toolspecific(el), "transition", priority=str(t.priority))
         if t.abort:
             info.set("abort", "true")
+        if t.internal:
+            info.set("internal", "true")
         _write_source(info, t.source)
         _write_trigger(info, t.trigger)
         _write_actions(info, "actions", t.actions)

@@ -232,13 +232,15 @@ def test_the_overtaking_net_is_the_papers_figure_9(shipped: CompileResult) -> No
         "priority", ("switch_left", "overtaking", "return_right"))
 
 
-def test_the_start_net_runs_the_selector_and_the_default_behaviour(
+def test_the_start_net_runs_the_selector_which_starts_the_default_behaviour(
         shipped: CompileResult) -> None:
     net = _net(shipped, "start")
     run = net.place(nm.place_id("start", "run_start"))
     assert nm.RunNet("selector", ()) in run.entry
-    assert [a.command for a in run.entry if isinstance(a, nm.Publish)] == [
-        "follow_path", "user_info"]
+    # the default behaviour is the selector's own request: start sends no motion of its own
+    assert [a.command for a in run.entry if isinstance(a, nm.Publish)] == ["user_info"]
+    select = _net(shipped, "selector").place(nm.place_id("selector", "select"))
+    assert [a.command for a in select.entry if isinstance(a, nm.Publish)] == ["follow_path"]
     assert structure(net)["wait_go_to_point"] == (["wait"], ["wait_start"], "on go_to_point")
     assert structure(net)["wait_start_start_button"] == (["wait_start"], ["run_start"],
                                                          "on start_button")
@@ -254,18 +256,27 @@ def test_the_selector_is_generated_from_the_activations(shipped: CompileResult) 
     assert [(t.name, t.priority) for t in acts] == [
         ("activate_traffic_light", 70), ("activate_stop", 60), ("activate_roundabout", 55),
         ("activate_crosswalk", 50), ("activate_yield", 40), ("activate_overtaking", 10)]
-    stop = net.transition(nm.transition_id("selector", "activate_stop")).trigger
-    assert stop == nm.MessageTrigger("next_element", nm.Binary(
-        "and", nm.Binary("==", nm.Ref("event", "next_element", ("kind",)), nm.Const("stop")),
-        nm.Binary("<=", nm.Ref("event", "next_element", ("distance",)),
-                  nm.Ref("param", "stop.activation_distance"))))
-    run_stop = net.place(nm.place_id("selector", "run_stop"))
-    assert nm.RunNet("stop", (("element", nm.Ref("event", "next_element")),)) in run_stop.entry
-    assert nm.StartTimer("stop_deadline", nm.Ref("param", "stop.end_timeout")) in run_stop.entry
+    activate = net.transition(nm.transition_id("selector", "activate_stop"))
+    stop = activate.trigger
+    assert isinstance(stop, nm.MessageTrigger) and stop.event == "next_element"
+    assert isinstance(stop.guard, nm.Binary) and stop.guard.op == "and"
+    # the behaviour's own activation, its parameters named stop.PARAM ...
+    own = stop.guard.left
+    assert nm.Ref("param", "stop.activation_distance") in nm.refs_in(own)
+    assert nm.Ref("event", "next_element", ("kind",)) in nm.refs_in(own)
+    # ... and not while it runs for this element: one instance per element
+    element = nm.Ref("event", "next_element", ("id",))
+    assert stop.guard.right == nm.Unary("not", nm.Call("running_for", (
+        nm.Const("stop"), element)))
+    (run,) = [a for a in activate.actions if isinstance(a, nm.RunNet)]
+    assert run == nm.RunNet("stop", (("element", nm.Ref("event", "next_element")),),
+                            key=element, deadline=nm.Ref("param", "stop.end_timeout"))
+    assert activate.inputs == activate.outputs and activate.internal
     timeout = net.transition(nm.transition_id("selector", "stop_timeout"))
-    assert timeout.actions[0] == nm.KillNet("stop")
-    assert isinstance(timeout.actions[1], nm.Publish)
-    assert timeout.actions[1].command == "user_error"
+    assert timeout.trigger == nm.EndedTrigger("stop", deadline=True)
+    assert [a.command for a in timeout.actions if isinstance(a, nm.Publish)] == ["user_error"]
+    # three transitions per behaviour, and the road's speed limit: linear in the behaviours
+    assert len(net.transitions) == 3 * len(acts) + 1
     params = {p.name: p.default for p in net.params}
     assert params["stop.activation_distance"] == 30.0 and params["default_speed"] == 9.0
 
@@ -491,7 +502,7 @@ def test_a_parameter_range_reaches_the_net_the_selector_copy_and_the_pnml(
     # the activations disjoint over it, the dispatcher enforces it on the copy too.
     selector = {p.name: p for p in _net(result, "selector").params}
     assert selector["overtaking.desired_speed"].range == (1.0, 40.0)
-    assert selector["default_speed"].range is None
+    assert selector["default_speed"].range == (0.5, 40.0)  # every parameter has a range
     write_output(build_output(result), tmp_path / "nets")
     for name in ("overtaking", "selector"):
         data = (tmp_path / "nets" / f"{name}.pnml").read_bytes()
@@ -502,3 +513,112 @@ def test_a_parameter_range_reaches_the_net_the_selector_copy_and_the_pnml(
     entry = next(n for n in manifest["nets"] if n["name"] == "overtaking")
     assert {"name": "desired_speed", "type": "float", "default": 9.0,
             "range": [1.0, 40.0]} in entry["params"]
+
+
+def test_the_declared_kinds_and_monitors_reach_the_manifest_and_the_nets(
+        shipped: CompileResult) -> None:
+    files = build_output(shipped)
+    manifest = json.loads(files["manifest.json"])
+    assert {"traffic_light", "level_crossing", "allway_stop"} <= set(manifest["element_kinds"])
+    monitors = {m["name"]: m["answers"] for m in manifest["monitors"]}
+    assert monitors["pedestrians"] == ["pedestrian", "no_pedestrian"]
+    watch = _net(shipped, "crosswalk").command("watch")
+    assert watch is not None and watch.selects == ("monitor",)
+    assert set(watch.choices) == set(monitors)
+    # The PNML keeps them, so the dispatcher has them without the rules.
+    (back,) = read_pnml(files["crosswalk.pnml"])
+    assert back.command("watch") == watch
+
+
+def test_a_computed_monitor_name_can_be_judged_at_run_time(shipped: CompileResult) -> None:
+    watch = _net(shipped, "crosswalk").command("watch")
+    assert watch is not None
+    assert nm.unknown_choice(watch, {("monitor",): "pedestrians"}) is None
+    why = nm.unknown_choice(watch, {("monitor",): "level_crosing"})
+    assert why is not None and "level_crosing" in why
+    assert nm.unknown_choice(_net(shipped, "stop").command("stop_at_line"),  # type: ignore[arg-type]
+                             {("distance",): 3.0}) is None
+
+
+def _compile_task(tmp_path: Path, body: str) -> CompileResult:
+    rules = tmp_path / "rules"
+    rules.mkdir()
+    shutil.copy(RULES / "car.rl", rules / "car.rl")
+    (tmp_path / "interfaces").symlink_to(ROOT / "interfaces")
+    (rules / "t.rl").write_text(f"import car\ntask t {{\n  autostart\n{body}\n}}\n")
+    return compile_paths([rules / "t.rl"])
+
+
+def test_stay_compiles_to_an_internal_transition_that_pnml_and_the_checker_keep(
+        tmp_path: Path) -> None:
+    from rulelang.analysis.checker import check_nets
+
+    result = _compile_task(tmp_path, """  initial state s {
+    entry { start timer limit after 5.0 }
+    on velocity stay { send user_info(data = "slow") }
+    on timeout limit -> END
+  }""")
+    assert result.ok, [str(d) for d in result.diagnostics]
+    net = _net(result, "t")
+    stay = net.transition("t.t.s_velocity")
+    assert (stay.inputs, stay.outputs, stay.internal) == (("t.p.s",), ("t.p.s",), True)
+    assert not net.transition("t.t.s_timeout_limit").internal
+    (back,) = read_pnml(build_output(result)["t.pnml"])
+    assert back == net
+    assert [d.code for d in check_nets([net]).diagnostics] == []
+
+
+def test_stay_in_a_join_is_an_error(tmp_path: Path) -> None:
+    result = _compile_task(tmp_path, """  initial state a { on velocity -> b }
+  state b { on velocity -> END }
+  from a, b on pose stay""")
+    assert [d.code for d in result.diagnostics if d.severity == "error"] == ["stay-in-join"]
+
+
+def test_the_start_tasks_new_goal_stays_in_its_state(shipped: CompileResult) -> None:
+    new_goal = _net(shipped, "start").transition("start.t.new_goal")
+    assert new_goal.internal and new_goal.inputs == new_goal.outputs == ("start.p.wait_start",)
+
+
+@pytest.mark.parametrize("transfer, holds", [("stay", True), ("-> s", False)])
+def test_the_checker_knows_an_internal_transition_does_not_rerun_the_entry(
+        tmp_path: Path, transfer: str, holds: bool) -> None:
+    from rulelang.analysis.checker import check_nets
+
+    result = _compile_task(tmp_path, f"""  initial state s {{
+    entry {{ send reduce_speed(data = 2.0) }}
+    on pedestrian {transfer}
+    on stop_button -> END
+  }}
+  property quiet: never send reduce_speed after pedestrian until no_pedestrian""")
+    assert result.ok, [str(d) for d in result.diagnostics]
+    found = [d.code for d in check_nets([_net(result, "t")]).diagnostics]
+    assert ("property-violated" not in found) is holds
+
+
+def test_run_time_tools_read_the_declarations_back_from_the_manifest(
+        shipped: CompileResult, tmp_path: Path) -> None:
+    from rulecore.manifest import read_manifest
+
+    write_output(build_output(shipped), tmp_path)
+    manifest = read_manifest(tmp_path)
+    assert set(manifest.element_kinds) == set(shipped.interface.element_kinds)
+    assert manifest.monitors["traffic_light"] == [
+        "red_light", "amber_light", "green_light", "unknown_light"]
+
+
+def test_a_net_file_naming_an_undeclared_monitor_is_refused_by_the_checker(
+        shipped: CompileResult) -> None:
+    import dataclasses
+
+    from rulelang.analysis.checker import check_nets
+
+    crosswalk = _net(shipped, "crosswalk")
+    wrong = nm.Publish("watch", "event_monitor/request", "rulelang_msgs/msg/MonitorRequest",
+                       ((("monitor",), nm.Const("pedestrain")), (("enable",), nm.Const(True))))
+    places = tuple(dataclasses.replace(p, entry=(wrong,)) if p.initial else p
+                   for p in crosswalk.places)
+    found = [d for d in check_nets([dataclasses.replace(crosswalk, places=places)]).diagnostics
+             if d.code == "unknown-monitor"]
+    assert len(found) == 1 and found[0].help == "did you mean 'pedestrians'?"
+    assert [d for d in check_nets([crosswalk]).diagnostics if d.code == "unknown-monitor"] == []

@@ -98,6 +98,7 @@ class _T:
     actions: tuple[Action, ...]
     order: tuple[int, int]
     current: bool = False
+    internal: bool = False  # `stay`: no exit (timers run on), no re-entry
 
 
 @dataclass
@@ -147,7 +148,7 @@ def _prepare(net: Net) -> _Net:
             trig.net if isinstance(trig, EndedTrigger) else "",
             isinstance(trig, EndedTrigger) and trig.deadline,
             _qualify(trig.guard, net.name), t.actions, (-t.priority, i),
-            isinstance(trig, MessageTrigger) and trig.current))
+            isinstance(trig, MessageTrigger) and trig.current, t.internal))
     sn = _Net(net, trans, [p.entry for p in net.places],
               sum(bit[p.id] for p in net.initial_places), sum(bit[p.id] for p in net.end_places))
     for xt in sorted(trans, key=lambda x: x.order):
@@ -552,7 +553,7 @@ class _Work:
         before = inst.marking
         for p in t.inputs:
             inst.marking &= ~(1 << p)
-            for timer in [k for k, (pl, _) in inst.timers.items() if pl == p]:
+            for timer in [k for k, (pl, _) in inst.timers.items() if pl == p and not t.internal]:
                 del inst.timers[timer]
         for p in t.outputs:
             if inst.marking >> p & 1:
@@ -563,7 +564,7 @@ class _Work:
         for a in t.actions:
             self.act(inst, a, -1)
         for p in t.outputs:
-            if inst.alive and (not before >> p & 1 or p in t.inputs):
+            if inst.alive and not t.internal and (not before >> p & 1 or p in t.inputs):
                 self.entry(inst, p)
         sn = self.s.nets[inst.net]
         if inst.alive and inst.marking & sn.end:

@@ -6,6 +6,7 @@ interface it lowers against comes from `rulelang.compiler.declarations`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal
@@ -63,6 +64,7 @@ class NetBuilder:
         # The input that holds the element the behaviour was activated for, and the field
         # naming it: (input, field path), or None (no activation about an element).
         self.element: tuple[str, tuple[str, ...]] | None = None
+        self.about_reported: set[str] = set()  # element readings without `about`, once each
 
     # ------------------------------------------------------------------ declarations
 
@@ -214,6 +216,10 @@ class NetBuilder:
         trigger, word = self.trigger(c)
         if isinstance(c.trigger, ast.TimeoutTrig):
             self.timeouts.append((c.trigger.timer, tuple(s.name for s in sources)))
+        if c.stay:  # an internal transition: back to its one state, which it never leaves
+            if len(sources) != 1:
+                self.sink.add(make("stay-in-join", c.span))
+            c = dataclasses.replace(c, targets=sources[:1])
         targets = []
         for t in c.targets:
             if t.name not in place_of:
@@ -232,19 +238,26 @@ class NetBuilder:
                                    name=c.name.name, first="an earlier clause"))
             name, n = f"{base}_{n}", n + 1
         self._add_transition(name, src_places, tuple(targets), trigger, self.actions(c.actions),
-                             c.priority or 0, source_ref(c.span), c.abort)
+                             c.priority or 0, source_ref(c.span), c.abort, c.stay)
 
     def _add_transition(self, name: str, inputs: tuple[str, ...], outputs: tuple[str, ...],
                         trigger: nm.Trigger, actions: tuple[nm.Action, ...], priority: int,
-                        source: nm.SourceRef | None, abort: bool = False) -> None:
+                        source: nm.SourceRef | None, abort: bool = False,
+                        internal: bool = False) -> None:
         self.transition_names.add(name)
         self.transitions.append(nm.Transition(nm.transition_id(self.name, name), name, inputs,
                                               outputs, trigger, actions, priority, source,
-                                              abort))
+                                              abort, internal))
 
     def trigger(self, c: ast.OnClause) -> tuple[nm.Trigger, str]:
         guard = self.lowerer.guard(c.guard) if c.guard is not None else None
         t = c.trigger
+        if isinstance(t, ast.MessageTrig):
+            self._check_about(t.event.name, t.event.span)
+        if c.guard is not None:
+            for ref in nm.refs_in(guard):
+                if ref.kind == "event":
+                    self._check_about(ref.name, c.guard.span)
         if isinstance(t, ast.MessageTrig):
             if t.event.name not in self.iface.events:
                 self.sink.add(make("unknown-event", t.event.span, name=t.event.name,
@@ -262,6 +275,19 @@ class NetBuilder:
             self._check_net(t.net)
             return nm.EndedTrigger(t.net.name, guard), f"end_of_{t.net.name}"
         return nm.ImmediateTrigger(guard), "immediately"
+
+    def _check_about(self, event: str, span: Span) -> None:
+        """A behaviour activated for an element may hear an element reading (one a monitor
+        answers with, or of a message type another event declares `about`) only when the
+        reading says which element it is about: else a report about any element (another
+        crossing's "clear") decides for this one, and no guard can tell them apart."""
+        binding = self.iface.events.get(event)
+        if self.element is None or binding is None or binding.about \
+                or event in self.about_reported or not self.iface.is_element_reading(event):
+            return
+        self.about_reported.add(event)
+        self.sink.add(make("reading-without-about", span, name=self.name, event=event,
+                           decl=str(binding.source or "the interface")))
 
     def _own_element_only(self, guard: nm.Expr | None, event: str | None) -> nm.Expr | None:
         """The guard, and-ed first with `E.about == element.id` for the triggering event and

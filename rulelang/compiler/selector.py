@@ -117,7 +117,7 @@ def _activation(b: nm.Net, behaviours: list[nm.Net], iface: Interface,
                     key=key, deadline=_prefixed(act.timeout, b.name))
     return nm.Transition(nm.transition_id(NAME, f"activate_{b.name}"), f"activate_{b.name}",
                          (select,), (select,), nm.MessageTrigger(act.trigger.event, guard),
-                         (*kills, run), act.priority, act.source)
+                         (*kills, run), act.priority, act.source, internal=True)
 
 
 def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm.Net | None:
@@ -147,7 +147,9 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
                       nm.Variable(LIMIT_KNOWN, "float", 0.0)]
     default = nm.Publish(follow.name, follow.topic, follow.type, ((("data",), speed),))
     # Always marked: its entry is the default behaviour's request, made in the step that
-    # starts the selector and renewed whenever it is re-entered.
+    # starts the selector. Its transitions do not leave it (internal): a behaviour starting or
+    # ending does not renew the default's request (the arbiter would see nothing new); a new
+    # speed limit does, with the limit as its speed.
     places = [nm.Place(select, "select", initial=True, entry=(default,))]
     transitions: list[nm.Transition] = []
     params = [nm.Param("default_speed", "float", DEFAULT_SPEED, None, DEFAULT_SPEED_RANGE)]
@@ -159,7 +161,8 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
             (select,), nm.MessageTrigger(LIMIT_EVENT, nm.Binary(
                 "or", nm.Binary("!=", reported, nm.Ref("global", ROAD_LIMIT)),
                 nm.Binary("==", nm.Ref("global", LIMIT_KNOWN), nm.Const(0.0)))),
-            (nm.SetGlobal(ROAD_LIMIT, reported), nm.SetGlobal(LIMIT_KNOWN, nm.Const(1.0)))))
+            (nm.SetGlobal(ROAD_LIMIT, reported), nm.SetGlobal(LIMIT_KNOWN, nm.Const(1.0)),
+             default), internal=True))
         events[LIMIT_EVENT] = limit
     # Highest priority first, so the selector reads in the order it decides.
     ordered = sorted(behaviours, key=lambda n: (-n.activation.priority, n.name))  # type: ignore[union-attr]
@@ -169,14 +172,15 @@ def build_selector(behaviours: list[nm.Net], iface: Interface, sink: Sink) -> nm
         transitions += [
             _activation(b, ordered, iface, select),
             nm.Transition(nm.transition_id(NAME, f"{b.name}_ended"), f"{b.name}_ended",
-                          (select,), (select,), nm.EndedTrigger(b.name), source=act.source),
+                          (select,), (select,), nm.EndedTrigger(b.name), source=act.source,
+                          internal=True),
             nm.Transition(nm.transition_id(NAME, f"{b.name}_timeout"), f"{b.name}_timeout",
                           (select,), (select,), nm.EndedTrigger(b.name, deadline=True),
                           (nm.Publish(error.name, error.topic, error.type, (
                               (("data",), nm.Const(
                                   f"behaviour {b.name} did not reach END before its "
                                   "deadline; it was killed and the others go on")),
-                          )),), source=act.source),
+                          )),), source=act.source, internal=True),
         ]
         read = _params_read([act.trigger.guard, act.timeout, *(v for _, v in act.args)])
         params += [nm.Param(f"{b.name}.{p.name}", p.type, p.default, p.source, p.range)
