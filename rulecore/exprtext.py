@@ -129,9 +129,13 @@ def action_text(action: Action) -> str:
         return f"cancel timer {action.timer}"
     if isinstance(action, RunNet):
         serial = " (serial)" if action.mode == "serial" else ""
-        return f"run {action.net}({_assignments(action.args)}){serial}"
+        key = "" if action.key is None else f" for {expr_text(action.key)}"
+        deadline = "" if action.deadline is None else \
+            f" within {seconds_text(action.deadline)}"
+        return f"run {action.net}({_assignments(action.args)}){key}{deadline}{serial}"
     if isinstance(action, KillNet):
-        return f"kill {action.net}"
+        unless = "" if action.unless is None else f" unless {expr_text(action.unless)}"
+        return f"kill {action.net}{unless}"
     raise TypeError(f"not an action: {action!r}")
 
 
@@ -142,7 +146,7 @@ def trigger_event_text(trigger: Trigger) -> str:
     if isinstance(trigger, TimeoutTrigger):
         return f"timeout {trigger.timer}"
     if isinstance(trigger, EndedTrigger):
-        return f"ended {trigger.net}"
+        return f"deadline of {trigger.net}" if trigger.deadline else f"ended {trigger.net}"
     if isinstance(trigger, ImmediateTrigger):
         return "immediately"
     raise TypeError(f"not a trigger: {trigger!r}")

@@ -123,7 +123,7 @@ def test_a_parameter_outside_its_declared_range_is_refused_at_deploy(tmp_path):
 
 @pytest.mark.parametrize(("yaml_text", "named"), [
     ("stop: {hold_time: 0}\n", "timer 'safety' waits 0 s (parameter hold_time = 0.0"),
-    ("crosswalk: {end_timeout: -1}\n", "timer 'crosswalk_deadline' waits -1 s"),
+    ("crosswalk: {end_timeout: -1}\n", "the deadline of 'crosswalk' waits -1 s"),
 ])
 def test_a_duration_set_to_zero_or_less_is_refused_naming_it(tmp_path, yaml_text, named):
     params = tmp_path / "p.yaml"

@@ -53,9 +53,9 @@ def test_the_tutorials_sub_net_task_and_preempting_behaviour_compile_and_check_c
     result = compile_paths([rules])
     assert result.ok, [str(d) for d in result.diagnostics]
     selector = next(n for n in result.nets if n.name == "selector")
-    interrupt = selector.transition(nm.transition_id("selector",
-                                                     "level_crossing_interrupts_overtaking"))
-    assert interrupt.actions == (nm.KillNet("overtaking"),)
+    activate = selector.transition(nm.transition_id("selector", "activate_level_crossing"))
+    (kill,) = [a for a in activate.actions if isinstance(a, nm.KillNet)]
+    assert kill.net == "overtaking" and kill.unless is not None
     assert "tell_user" not in [n.name for n in result.nets if n.autostart]
     found = check_nets(list(result.nets)).diagnostics
     assert [str(d) for d in found if d.severity in ("error", "warning")] == []

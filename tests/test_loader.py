@@ -245,7 +245,7 @@ def test_swapping_in_a_bundle_with_a_bad_file_keeps_running_instances(nets_dir: 
     rec.send(engine, 4.5, "/event_monitor/pedestrian",
              {"element_id": STOP_SIGN["id"], "present": True})
     assert engine.marking("crosswalk") == [("stop",)]
-    assert engine.marking("selector") == [("run_crosswalk",)]
+    assert engine.marking("selector") == [("select",)]  # always: behaviours run beside it
 
 
 def test_the_car_monitors_and_speed_commands_come_from_the_shipped_nets_bindings() -> None:

@@ -31,7 +31,7 @@ def write_sample(bag: Path, msgdefs: MsgDefs, n: int = 20) -> list[tuple[str, st
         for i in range(n):
             el = {"header": {"stamp": {"sec": i, "nanosec": 5}, "frame_id": "map"},
                   "kind": "stop", "id": i, "distance": 100.0 - i,
-                  "position": {"x": 1.0 * i, "y": 2.0, "z": 0.0}}
+                  "position": {"x": 1.0 * i, "y": 2.0, "z": 0.0}, "junction": ""}
             st = {"stamp": {"sec": i, "nanosec": 0}, "event": "evolve", "instance": 3,
                   "net": "stop", "owner": "selector#1", "parent": 1,
                   "marking": ["stop.p.a", "stop.p.b"], "transition": "stop.t.go",

@@ -52,8 +52,10 @@ def test_a_trace_gives_each_nets_states_over_time(trace: Path, nets: list[Net]) 
     assert run.name == "short stop"
     assert _segments(run, nets, "start") == [(0.0, "wait"), (1.0, "wait_start"),
                                              (2.0, "run_start")]
-    assert _segments(run, nets, "selector") == [(2.0, "select"), (4.0, "run_stop"),
-                                                (14.0, "select")]
+    # the selector stays in `select` (a behaviour starting and ending fires beside it): the
+    # behaviours run beside it, each in its own row
+    assert [(t, label) for t, label in _segments(run, nets, "selector")][0] == (2.0, "select")
+    assert {label for _, label in _segments(run, nets, "selector")} == {"select"}
     stop = _segments(run, nets, "stop")
     assert [label for _, label in stop] == [
         "stop", "wait_for_safety", "wait_safe_merge", "follow_path"]
@@ -112,7 +114,7 @@ def test_the_figure_is_written_as_png_and_as_svg_with_its_labels(trace: Path, ne
     timeline.render_timeline(tl, tmp_path / "t.svg")
     root = etree.parse(str(tmp_path / "t.svg"), etree.XMLParser(resolve_entities=False))
     text = " ".join("".join(t.itertext()) for t in root.iter("{http://www.w3.org/2000/svg}text"))
-    for label in ("start", "selector", "stop", "run_stop", "wait_safe_merge", "safe_merge",
+    for label in ("start", "selector", "stop", "select", "wait_safe_merge", "safe_merge",
                   "speed (m/s)"):
         assert label in text
 
