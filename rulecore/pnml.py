@@ -23,6 +23,7 @@ from lxml import etree
 
 from rulecore.netmodel import (
     MAX_QOS_DEPTH,
+    MOTION_ROLES,
     QOS_PROFILES,
     QOS_SETTINGS,
     RANGE_OPS,
@@ -38,7 +39,6 @@ from rulecore.netmodel import (
     Expr,
     FieldRange,
     ImmediateTrigger,
-    MOTION_ROLES,
     KillNet,
     LeadsTo,
     Marked,
@@ -345,7 +345,7 @@ def _read_command(c: etree._Element) -> CommandBinding:
     selects = c.get("selects", "")
     return CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
                           c.get("module", ""), _read_source(c), _read_qos(c),
-                          motion, tuple(path.split(".")) if path else (),  # type: ignore[arg-type]
+                          motion, tuple(path.split(".")) if path else (),
                           tuple(selects.split(".")) if selects else (),
                           tuple(c.get("choices", "").split()))
 

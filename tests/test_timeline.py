@@ -54,7 +54,7 @@ def test_a_trace_gives_each_nets_states_over_time(trace: Path, nets: list[Net]) 
                                              (2.0, "run_start")]
     # the selector stays in `select` (a behaviour starting and ending fires beside it): the
     # behaviours run beside it, each in its own row
-    assert [(t, label) for t, label in _segments(run, nets, "selector")][0] == (2.0, "select")
+    assert _segments(run, nets, "selector")[0] == (2.0, "select")
     assert {label for _, label in _segments(run, nets, "selector")} == {"select"}
     stop = _segments(run, nets, "stop")
     assert [label for _, label in stop] == [

@@ -731,7 +731,7 @@ class _Work:
             return False
         sn = self.s.nets[inst.net]
         for child in list(inst.pending):
-            taking = sn.by_child.get(child) or sn.by_child.get((child[0], False), ())
+            taking = sn.by_child.get(child) or sn.by_child.get((child[0], False)) or []
             for ti in taking:
                 t = sn.trans[ti]
                 if inst.marking & t.pre == t.pre and self.guard(inst, t, False):

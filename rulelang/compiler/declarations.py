@@ -56,10 +56,10 @@ def build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Inte
             if report_duplicate(("command", cmd.name.name), cmd.name.span, first, sink):
                 continue
             _check_binding(cmd.type, cmd.topic, iface, sink)
-            role, path = _motion(cmd, iface, sink)
+            role, compared = _motion(cmd, iface, sink)
             iface.commands[cmd.name.name] = nm.CommandBinding(
                 cmd.name.name, cmd.topic.name, cmd.type.name, cmd.module, source_ref(cmd.span),
-                _qos(cmd.qos, sink), role, path, _selects(cmd, iface, sink))
+                _qos(cmd.qos, sink), role, compared, _selects(cmd, iface, sink))
     _declare_kinds_and_monitors([u for u, _ in decls], iface, first, sink)
     _check_topic_qos(iface, sink)
     # `where` filters are lowered once every event is known (they may read other events),
@@ -193,7 +193,7 @@ def _motion(cmd: ast.CommandDecl, iface: Interface, sink: Sink
                           problem=f"{'.'.join(path)} is not a numeric field of "
                           f"{cmd.type.name}", hint=None))
             return "", ()
-    return role, path  # type: ignore[return-value]
+    return role, path
 
 
 def _qos(decl: ast.QosDecl | None, sink: Sink) -> nm.Qos | None:
