@@ -10,6 +10,9 @@ Measured in one run, so the figures compare with each other on the same machine:
       * `all_react`: every net reacts to every event (the work grows with the nets that fire);
       * `crosswalk_flicker`: instances of the compiled crosswalk (generated_nets/) in `stop`
         / `reduce_speed`, all flickering on pedestrian / no-pedestrian reports;
+      * `waiting_other_elements`: one crosswalk flickering on its own element's readings, the
+        other instances (one per element, 1 to 1,000 in all) waiting on the same topic for
+        theirs: the per-element index must keep the rate flat (`ratio_to_1` >= 1/1.2);
   - the reaction time of one event to its command (median/p95, microseconds), the figure the
     paper reports as 47 ms on average for RoboGraph;
   - the time from a run request to the initial marking, for a prepared net and including
@@ -124,6 +127,23 @@ def crosswalks(nets: int, events: int) -> float:
                 events)
 
 
+def waiting(nets: int, events: int) -> float:
+    """One crosswalk instance flickers on its element's readings; `nets - 1` others, each for
+    another element, wait on the same topic in `stop` for a reading about theirs."""
+    bundle = load_bundle(ROOT / "generated_nets")
+    clock = Clock()
+    engine = Engine([bundle.programs["crosswalk"]], clock=clock)
+    for i in range(nets):
+        element = {"kind": "crosswalk", "id": i, "distance": 20.0,
+                   "position": {"x": 0.0, "y": 0.0, "z": 0.0}}
+        engine.request_run("crosswalk", args={"element": element})
+        engine.on_message("/event_monitor/pedestrian", {"element_id": i, "present": True})
+    assert all(m == ("stop",) for m in engine.marking("crosswalk")), engine.marking("crosswalk")
+    return rate(engine, clock, "/event_monitor/pedestrian",
+                [{"element_id": 0, "present": False}, {"element_id": 0, "present": True}],
+                events)
+
+
 def reaction_us(samples: int) -> dict[str, float]:
     """Event in -> first command out, one net, microseconds."""
     clock = Clock()
@@ -188,19 +208,24 @@ def main() -> int:
     args = ap.parse_args()
     sizes = (1, 10, 100)
     results: dict[str, Any] = {}
-    for workload in ("one_busy_rest_idle", "all_react", "crosswalk_flicker"):
+    for workload in ("one_busy_rest_idle", "all_react", "crosswalk_flicker",
+                     "waiting_other_elements"):
         rows = {}
-        for n in sizes:
+        for n in (*sizes, 1000) if workload == "waiting_other_elements" else sizes:
             # where every net fires, fewer events give the same precision in bounded time
-            count = args.events if workload == "one_busy_rest_idle" else max(500, args.events // n)
+            flat = workload in ("one_busy_rest_idle", "waiting_other_elements")
+            count = args.events if flat else max(500, args.events // n)
             fn = (lambda n=n, c=count: crosswalks(n, c)) if workload == "crosswalk_flicker" \
+                else (lambda n=n, c=count: waiting(n, c)) \
+                if workload == "waiting_other_elements" \
                 else (lambda n=n, c=count, w=workload: synthetic(w, n, c))
             fn()  # warm-up
             rows[n] = max(fn() for _ in range(5))  # best of five: least disturbed by others
         base = rows[1]
         results[workload] = {str(n): {"events_per_s": round(r), "ratio_to_1": round(r / base, 3),
-                                      "firings_per_s": round(r * (1 if workload ==
-                                                                  "one_busy_rest_idle" else n))}
+                                      "firings_per_s": round(r * (1 if workload in (
+                                          "one_busy_rest_idle", "waiting_other_elements")
+                                          else n))}
                              for n, r in rows.items()}
     report = {
         "benchmark": "engine",

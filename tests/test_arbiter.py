@@ -172,3 +172,17 @@ def test_a_deadline_kills_one_instance_and_the_others_go_on(bundle: Bundle) -> N
     assert len(killed) == 1 and "deadline" in killed[0].detail
     errors = [e for e in car.effects if e.command == "user_error"]
     assert errors and "crosswalk" in errors[-1].fields["data"]
+
+
+def test_a_reading_about_one_element_evaluates_no_guard_of_the_instances_for_the_others(
+        bundle: Bundle) -> None:
+    car = Car(bundle)
+    for i in range(1, 201):
+        car.element(3.0, "crosswalk", i, 28.0)
+        car.send(3.0, PED, element_id=i, present=True)  # each waits in `stop` for its own
+    assert car.running("crosswalk") == 200
+    before = car.engine.stats["guards_evaluated"]
+    car.send(4.0, PED, element_id=7, present=False)
+    # only element 7's crosswalk is offered the reading (and the selector hears nothing)
+    assert car.engine.stats["guards_evaluated"] - before == 1
+    assert ("reduce_speed",) in car.engine.marking("crosswalk")

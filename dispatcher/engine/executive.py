@@ -117,6 +117,11 @@ class Engine:
         self._next_id = 1
         self._timers = TimerQueue()
         self._listen: dict[BindingKey, set[tuple[int, int]]] = {}
+        # Listeners that hear only the messages about their own element (`own_element`):
+        # binding -> element -> (instance, transition), so a reading about one crosswalk never
+        # visits the instances waiting for the others.
+        self._listen_about: dict[BindingKey, dict[Any, set[tuple[int, int]]]] = {}
+        self._about_slot: dict[tuple[int, int], Any] = {}
         self._imm_watch: dict[BindingKey, dict[int, int]] = {}
         self._imm: dict[int, set[int]] = {}  # instance -> enabled immediate transitions
         # binding -> (instance, input, element field): inputs that follow their element
@@ -239,6 +244,12 @@ class Engine:
             for iid, name, about in self._follow.get(key, ()):
                 self._follow_element(iid, name, about, data)
             candidates.update(self._listen.get(key, ()))
+            by_element = self._listen_about.get(key)
+            if by_element:
+                about = self._values.abouts.get(key, ())
+                element = at_path(data, about) if about else FAILED
+                if element is not FAILED and _hashable(element):
+                    candidates.update(by_element.get(element, ()))
             for iid in self._imm_watch.get(key, {}):
                 self._mark_dirty(iid)
         for iid, ti in self._ordered(candidates):
@@ -652,7 +663,13 @@ class Engine:
         if now and ti not in inst.enabled:
             inst.enabled.add(ti)
             if t.kind == "message" and t.key is not None:
-                self._listen.setdefault(t.key, set()).add((inst.id, ti))
+                element = self._own_element(inst, t)
+                if element is FAILED:
+                    self._listen.setdefault(t.key, set()).add((inst.id, ti))
+                else:
+                    self._about_slot[(inst.id, ti)] = element
+                    self._listen_about.setdefault(t.key, {}).setdefault(element, set()).add(
+                        (inst.id, ti))
                 self._receptive_count(t.key[1], +1)
                 if t.current:
                     inst.fresh.add(ti)
@@ -669,10 +686,20 @@ class Engine:
         inst.enabled.discard(t.index)
         inst.fresh.discard(t.index)
         if t.kind == "message" and t.key is not None:
-            listeners = self._listen[t.key]
-            listeners.discard((inst.id, t.index))
-            if not listeners:
-                del self._listen[t.key]
+            slot = (inst.id, t.index)
+            if slot in self._about_slot:
+                element = self._about_slot.pop(slot)
+                by_element = self._listen_about[t.key]
+                by_element[element].discard(slot)
+                if not by_element[element]:
+                    del by_element[element]
+                if not by_element:
+                    del self._listen_about[t.key]
+            else:
+                listeners = self._listen[t.key]
+                listeners.discard(slot)
+                if not listeners:
+                    del self._listen[t.key]
             self._receptive_count(t.key[1], -1)
         elif t.kind == "immediate":
             imm = self._imm[inst.id]
@@ -686,6 +713,14 @@ class Engine:
                     del w[inst.id]
                 if not w:
                     del self._imm_watch[k]
+
+    def _own_element(self, inst: Instance, t: XTransition) -> Any:
+        """The element a transition of `inst` hears messages about, or FAILED (any)."""
+        if t.own_element is None or t.key is None or t.key not in self._values.abouts:
+            return FAILED
+        name, path = t.own_element
+        element = at_path(inst.scope.inputs.get(name), path)
+        return element if element is not FAILED and _hashable(element) else FAILED
 
     def _receptive_count(self, topic: str, delta: int) -> None:
         n = self._receptive.get(topic, 0) + delta
@@ -819,6 +854,11 @@ class Engine:
         old_subs, old_listen = self._announced_subs, self._announced_listen
         self._announced_subs, self._announced_listen = subs, listen
         self._emit_recept(Receptivity.between(old_subs, subs, old_listen, listen, self._monitors))
+
+
+def _hashable(value: Any) -> bool:
+    return isinstance(value, (bool, int, float, str)) and not (
+        isinstance(value, float) and math.isnan(value))
 
 
 __all__ = ["Drop", "Effect", "Engine", "ParamError", "ProgramError", "Receptivity", "RunTicket",

@@ -17,6 +17,7 @@ from dispatcher.engine.expr import ExprError, Fn, Value, compile_expr, event_ref
 from rulecore.messages import make
 from rulecore.netmodel import (
     Action,
+    Binary,
     CancelTimer,
     EndedTrigger,
     EventBinding,
@@ -27,6 +28,7 @@ from rulecore.netmodel import (
     MessageTrigger,
     Net,
     Publish,
+    Ref,
     RunNet,
     Scalar,
     SetGlobal,
@@ -137,6 +139,10 @@ class XTransition:
     reads: tuple[BindingKey, ...]  # event bindings the guard reads (immediate index)
     source: SourceRef | None
     current: bool = False  # message trigger that also takes the event's latest value
+    # The guard's first conjunct is the compiler's `EVENT.about == INPUT.key` (a reading about
+    # this behaviour's own element): (input, key path), so the engine offers the transition
+    # only the messages about that element (an index, not a second semantics).
+    own_element: tuple[str, tuple[str, ...]] | None = None
     internal: bool = False  # `stay`: the state is not left (no exit, no re-entry)
 
 
@@ -337,6 +343,7 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
         raise ProgramError(f"{where}: unknown trigger {type(trig).__name__}")
     guard = None if trig.guard is None else c.expr(trig.guard, where)
     reads = tuple(k for k in (c.resolve(n) for n in event_refs(trig.guard)) if k is not None)
+    own = _own_element(trig.guard, event, c.events.get(event))
     return XTransition(
         index=i, id=t.id, name=t.name,
         inputs=tuple(index[p] for p in t.inputs), outputs=tuple(index[p] for p in t.outputs),
@@ -344,7 +351,25 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
         guard=guard,
         actions=tuple(c.action(a, where) for a in t.actions),
         order=(-t.priority, i), reads=tuple(dict.fromkeys(reads)), source=t.source,
-        current=isinstance(trig, MessageTrigger) and trig.current, internal=t.internal)
+        current=isinstance(trig, MessageTrigger) and trig.current, internal=t.internal,
+        own_element=own)
+
+
+def _own_element(guard: Expr | None, event: str, binding: EventBinding | None
+                 ) -> tuple[str, tuple[str, ...]] | None:
+    """(input, key) when `guard` is `EVENT.about == INPUT.key and ...` for the triggering
+    event: every message it can fire on is about the element that input names."""
+    if binding is None or not binding.about or guard is None:
+        return None
+    first = guard
+    while isinstance(first, Binary) and first.op == "and":
+        first = first.left
+    if isinstance(first, Binary) and first.op == "==" and isinstance(first.left, Ref) \
+            and isinstance(first.right, Ref) and first.left.kind == "event" \
+            and first.left.name == event and first.left.path == binding.about \
+            and first.right.kind == "input" and first.right.path:
+        return first.right.name, first.right.path
+    return None
 
 
 # =========================================================================== params
