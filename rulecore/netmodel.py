@@ -315,6 +315,9 @@ class CommandBinding:
     # `unknown_choice` is for whoever publishes a computed one.
     selects: tuple[str, ...] = ()
     choices: tuple[str, ...] = ()
+    # The command envelope (`motion go(data in 0..40)`): the values the car may be told; the
+    # arbiter brings every decision into it (Autoware's vehicle_cmd_gate limits).
+    motion_range: tuple[float, float] | None = None
 
 
 def unknown_choice(binding: CommandBinding,

@@ -343,11 +343,19 @@ def _read_command(c: etree._Element) -> CommandBinding:
         raise PnmlError("pnml-ext", f"unknown motion role {motion!r}", line=_line(c))
     path = c.get("motion-field", "")
     selects = c.get("selects", "")
+    bounds: tuple[float, float] | None = None
+    if c.get("motion-low") is not None or c.get("motion-high") is not None:
+        try:
+            bounds = (float(_req(c, "motion-low")), float(_req(c, "motion-high")))
+        except ValueError:
+            raise PnmlError("pnml-ext", "bad motion range", line=_line(c)) from None
+        if not all(math.isfinite(b) for b in bounds) or bounds[0] > bounds[1]:
+            raise PnmlError("pnml-ext", "bad motion range", line=_line(c))
     return CommandBinding(_req(c, "name"), _req(c, "topic"), _req(c, "type"),
                           c.get("module", ""), _read_source(c), _read_qos(c),
                           motion, tuple(path.split(".")) if path else (),
                           tuple(selects.split(".")) if selects else (),
-                          tuple(c.get("choices", "").split()))
+                          tuple(c.get("choices", "").split()), bounds)
 
 
 def _need(expr: Expr | None, el: etree._Element) -> Expr:

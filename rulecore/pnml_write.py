@@ -232,6 +232,9 @@ def _write_net_info(parent: etree._Element, net: Net) -> None:
         if c.motion:
             node.set("motion", c.motion)
             node.set("motion-field", ".".join(c.motion_field))
+            if c.motion_range is not None:
+                node.set("motion-low", repr(c.motion_range[0]))
+                node.set("motion-high", repr(c.motion_range[1]))
         if c.selects:
             node.set("selects", ".".join(c.selects))
             node.set("choices", " ".join(c.choices))

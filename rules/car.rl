@@ -12,8 +12,9 @@ interface car {
     # hears only the reports about that element.
     # An element ahead is 0 m away or more; a negative, NaN or infinite distance is a fault of
     # the map manager, dropped and reported by the dispatcher (never a reason to stop or go).
+    # Farther than the map's horizon (1 km) is implausible too: dropped and reported.
     event next_element : rulelang_msgs/msg/RegulatoryElement on map_manager/next_element about id
-      valid distance >= 0
+      valid distance >= 0, distance <= 1000
     # Once passed, the element may be behind the car: its distance is not restricted.
     event element_passed : rulelang_msgs/msg/RegulatoryElement on map_manager/element_passed about id
     # Remaining distance, in metres, in which overtaking is allowed (0 outside a legal zone).
@@ -21,8 +22,9 @@ interface car {
       valid data >= 0
     # The legal speed limit, m/s, of the road the car is on (the map's, for cars). The default
     # behaviour (the selector's) follows the path at it once reported; a limit of 0 or less,
-    # NaN or infinite is a fault of the map manager, dropped and reported.
-    event speed_limit : std_msgs/msg/Float64 on map_manager/speed_limit valid data > 0
+    # NaN or infinite is a fault of the map manager, dropped and reported; so is a limit above
+    # what any road has (50 m/s, 180 km/h) — the car is told no more than its envelope anyway.
+    event speed_limit : std_msgs/msg/Float64 on map_manager/speed_limit valid data > 0, data <= 50
     command plan_route : geometry_msgs/msg/PoseStamped on map_manager/plan_route
     # The kinds of regulatory element the map reports (`next_element.kind`): a rule may
     # compare a kind only with one declared here; the SUMO bridge maps network features to them.
@@ -41,17 +43,17 @@ interface car {
     event not_safe_merge : rulelang_msgs/msg/MergeReading on event_monitor/merge about element_id where safe == false
     # Traffic-light readings, split by colour (one topic), each about one light.
     event red_light : rulelang_msgs/msg/TrafficLight on event_monitor/traffic_light about element_id where color == "red"
-      valid distance >= 0
+      valid distance >= 0, distance <= 1000
     event amber_light : rulelang_msgs/msg/TrafficLight on event_monitor/traffic_light about element_id where color == "amber"
-      valid distance >= 0
+      valid distance >= 0, distance <= 1000
     event green_light : rulelang_msgs/msg/TrafficLight on event_monitor/traffic_light about element_id where color == "green"
-      valid distance >= 0
+      valid distance >= 0, distance <= 1000
     event unknown_light : rulelang_msgs/msg/TrafficLight on event_monitor/traffic_light about element_id where color != "red" and color != "amber" and color != "green"
-      valid distance >= 0
+      valid distance >= 0, distance <= 1000
     event left_lane : rulelang_msgs/msg/LaneInfo on event_monitor/left_lane valid free_distance >= 0
-    # Speed of the car in front, m/s.
+    # Speed of the car in front, m/s (100 m/s and more is a sensor fault).
     event front_car : std_msgs/msg/Float64 on event_monitor/front_car_speed qos sensor_data
-      valid data >= 0
+      valid data >= 0, data <= 100
     # Switches one monitor on or off for one element; `monitor` names it (`selects`).
     command watch : rulelang_msgs/msg/MonitorRequest on event_monitor/request selects monitor
     # The monitors `watch` may name, and the readings each answers with.
@@ -68,7 +70,7 @@ interface car {
   module local_nav {
     # The car's current speed, m/s.
     # Forward only: the executive never drives the car backwards, so a negative speed is a fault.
-    event velocity : std_msgs/msg/Float64 on local_nav/velocity qos sensor_data valid data >= 0
+    event velocity : std_msgs/msg/Float64 on local_nav/velocity qos sensor_data valid data >= 0, data <= 100
     # "left" or "right" once a lane change is complete.
     event lane_switched : std_msgs/msg/String on local_nav/lane_switched
     # The motion commands. Behaviours run concurrently (one per element ahead), and what each
@@ -76,10 +78,14 @@ interface car {
     # stop at the nearest line (by `distance`), else the lowest speed (`data`) any of them
     # allows — a cap on top of the lowest speed to follow the path at (docs/language.md).
     # Follow the planned path at up to `data` m/s.
-    command follow_path : std_msgs/msg/Float64 on local_nav/follow_path motion go(data)
+    # The envelope (`in LOW..HIGH`, Autoware's vehicle_cmd_gate limits): what the car is ever
+    # told — no speed above the vehicle's maximum (40 m/s) or below 0, no stop line beyond the
+    # map's horizon (1 km; one farther is brought to it). A value outside is brought into it
+    # and reported.
+    command follow_path : std_msgs/msg/Float64 on local_nav/follow_path motion go(data in 0..40)
     # No faster than `data` m/s.
-    command reduce_speed : std_msgs/msg/Float64 on local_nav/max_speed motion cap(data)
-    command stop_at_line : rulelang_msgs/msg/StopAt on local_nav/stop_at motion stop(distance)
+    command reduce_speed : std_msgs/msg/Float64 on local_nav/max_speed motion cap(data in 0..40)
+    command stop_at_line : rulelang_msgs/msg/StopAt on local_nav/stop_at motion stop(distance in 0..1000)
     command switch_lane : rulelang_msgs/msg/LaneChange on local_nav/switch_lane
     command emergency_stop : std_msgs/msg/Empty on local_nav/emergency_stop motion halt
     command manual_mode : std_msgs/msg/Bool on local_nav/manual_mode

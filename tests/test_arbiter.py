@@ -186,3 +186,34 @@ def test_a_reading_about_one_element_evaluates_no_guard_of_the_instances_for_the
     # only element 7's crosswalk is offered the reading (and the selector hears nothing)
     assert car.engine.stats["guards_evaluated"] - before == 1
     assert ("reduce_speed",) in car.engine.marking("crosswalk")
+
+
+# --------------------------------------------------------------------------- the envelope
+
+
+def test_an_implausible_speed_limit_or_distance_is_dropped_and_never_followed(
+        bundle: Bundle) -> None:
+    car = Car(bundle)
+    before = car.engine.stats["invalid_values"]
+    car.send(2.0, "/map_manager/speed_limit", data=1e308)
+    car.element(2.5, "crosswalk", 5, 1e308)
+    assert car.engine.stats["invalid_values"] - before == 2
+    assert car.motion(1.5) == [] and car.running("crosswalk") == 0
+
+
+def test_a_speed_above_the_vehicles_maximum_is_brought_into_the_envelope(
+        bundle: Bundle) -> None:
+    car = Car(bundle)
+    car.send(2.0, "/map_manager/speed_limit", data=45.0)  # a plausible map value, too fast
+    assert car.motion(1.5) == [("follow_path", 40.0)]
+    assert car.engine.stats["envelope"] == 1
+    assert any("outside its envelope 0..40" in s.detail for s in car.statuses)
+
+
+def test_a_deployment_cannot_set_the_default_speed_outside_its_range(bundle: Bundle) -> None:
+    from dispatcher.engine.program import ParamError
+
+    for bad in (50.0, -5.0):
+        with pytest.raises(ParamError, match="default_speed"):
+            Engine(bundle.programs.values(), clock=lambda: 0.0,
+                   params={"selector": {"default_speed": bad}})

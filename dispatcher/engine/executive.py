@@ -111,7 +111,8 @@ class Engine:
             "messages", "ignored_messages", "malformed_messages", "matched_messages",
             "fired", "effects", "timer_expiries", "dropped_expiries", "no_value",
             "missing_field", "type_error", "field_errors", "unsafe_markings", "livelocks",
-            "run_errors", "topic_type_conflicts", "guards_evaluated", "invalid_values"), 0)
+            "run_errors", "topic_type_conflicts", "guards_evaluated", "invalid_values",
+            "envelope"), 0)
         self._values = LatestValues(self.stats)
         self._instances: dict[int, Instance] = {}
         self._next_id = 1
@@ -560,13 +561,15 @@ class Engine:
     def _publish(self, inst: Instance, a: XPublish) -> None:
         fields = self._fields(inst, a)
         motion = inst.prog.motion.get(a.command)
+        if motion is not None:
+            self._envelope(inst, a.command, motion, fields)
         arbiter = self._arbiters.get(inst.group) if inst.group is not None else None
         if motion is not None and arbiter is not None:
             if inst.dying:
                 self._status("error", inst, detail=f"command {a.command!r} from its finally "
                              "is not sent: a behaviour's motion request ends with it")
                 return
-            role, path = motion
+            role, path, _ = motion
             value = at_path(fields, path) if path else 0.0
             if value is FAILED or isinstance(value, bool) or \
                     not isinstance(value, (int, float)):
@@ -579,6 +582,31 @@ class Engine:
         self.stats["effects"] += 1
         self._emit_effect(Effect(a.topic, a.type, fields, a.command, inst.prog.name, inst.id,
                                  self.now))
+
+    def _envelope(self, inst: Instance, command: str,
+                  motion: tuple[str, tuple[str, ...], tuple[float, float] | None],
+                  fields: dict[str, Any], quiet: bool = False) -> None:
+        """Bring a motion command's field into its declared envelope (car.rl `motion
+        go(data in 0..40)`): a speed above the vehicle's maximum or below 0, a stop line
+        beyond the map's horizon, as Autoware's vehicle_cmd_gate limits what it passes on."""
+        _, path, bounds = motion
+        if bounds is None or not path:
+            return
+        value = at_path(fields, path)
+        if value is FAILED or isinstance(value, bool) or not isinstance(value, (int, float)):
+            return
+        inside = min(max(float(value), bounds[0]), bounds[1])
+        if inside == value:
+            return
+        box = fields
+        for part in path[:-1]:
+            box = box[part]
+        box[path[-1]] = inside
+        if not quiet:
+            self.stats["envelope"] += 1
+            self._status("error", inst, detail=f"command {command!r}: {'.'.join(path)} = "
+                         f"{value!r} is outside its envelope {bounds[0]:g}..{bounds[1]:g}; "
+                         f"{inside!r} is sent")
 
     def _arbitrate(self) -> None:
         """Send what the arbitration of each selector's requests decided in this step."""
@@ -600,6 +628,7 @@ class Engine:
         if inst is None or cmd is None or motion is None:
             return r.value, r.fields
         fields = self._fields(inst, cmd, quiet=True)
+        self._envelope(inst, r.command, motion, fields, quiet=True)
         value = at_path(fields, motion[1])
         if value is FAILED or isinstance(value, bool) or not isinstance(value, (int, float)):
             return r.value, r.fields

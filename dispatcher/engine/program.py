@@ -171,7 +171,8 @@ class Program:
     follows: tuple[tuple[str, BindingKey, tuple[str, ...]], ...] = ()
     # Motion commands (car.rl `motion ROLE(field)`): command -> (role, field path). The
     # engine arbitrates them among the instances under one selector (arbiter.py).
-    motion: dict[str, tuple[str, tuple[str, ...]]] = field(default_factory=dict)
+    motion: dict[str, tuple[str, tuple[str, ...], tuple[float, float] | None]] = field(
+        default_factory=dict)
 
     def marking_names(self, marking: set[int]) -> tuple[str, ...]:
         return tuple(p.name for p in self.places if p.index in marking)
@@ -315,7 +316,8 @@ def prepare(net: Net) -> Program:
                  if v.kind == "global" and v.initial is not None},
         children=frozenset(runs),
         follows=tuple(follows),
-        motion={c.name: (c.motion, c.motion_field) for c in net.commands if c.motion},
+        motion={c.name: (c.motion, c.motion_field, c.motion_range)
+                for c in net.commands if c.motion},
     )
 
 

@@ -59,7 +59,8 @@ def build_interface(decls: list[tuple[ast.Interface, Path]], sink: Sink) -> Inte
             role, compared = _motion(cmd, iface, sink)
             iface.commands[cmd.name.name] = nm.CommandBinding(
                 cmd.name.name, cmd.topic.name, cmd.type.name, cmd.module, source_ref(cmd.span),
-                _qos(cmd.qos, sink), role, compared, _selects(cmd, iface, sink))
+                _qos(cmd.qos, sink), role, compared, _selects(cmd, iface, sink),
+                motion_range=_motion_range(cmd, sink) if role else None)
     _declare_kinds_and_monitors([u for u, _ in decls], iface, first, sink)
     _check_topic_qos(iface, sink)
     # `where` filters are lowered once every event is known (they may read other events),
@@ -194,6 +195,16 @@ def _motion(cmd: ast.CommandDecl, iface: Interface, sink: Sink
                           f"{cmd.type.name}", hint=None))
             return "", ()
     return role, path
+
+
+def _motion_range(cmd: ast.CommandDecl, sink: Sink) -> tuple[float, float] | None:
+    """The envelope of a motion command's field (`in LOW..HIGH`), checked as a parameter's
+    range is: numbers, LOW <= HIGH."""
+    m = cmd.motion
+    if m is None or m.range is None:
+        return None
+    probe = ast.ParamDecl(m.field[0] if m.field else m.role, m.range.low, m.span, m.range)
+    return param_of(probe, sink).range
 
 
 def _qos(decl: ast.QosDecl | None, sink: Sink) -> nm.Qos | None:

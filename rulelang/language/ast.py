@@ -386,6 +386,7 @@ class MotionDecl:
     role: Ident
     field: tuple[Ident, ...]
     span: Span
+    range: ParamRange | None = None  # the envelope: `in LOW..HIGH`
 
 
 @dataclass(frozen=True, slots=True)

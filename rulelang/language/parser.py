@@ -281,9 +281,9 @@ class _Build(Transformer[Token, Any]):  # type: ignore[type-arg]
         return ast.CommandDecl(self._ident(name), self._ident(type_), self._ident(topic), "",
                                self._span(meta), qos, motion, selects)
 
-    def motion(self, meta: Meta, role: Token,
-               path: tuple[ast.Ident, ...] | None) -> ast.MotionDecl:
-        return ast.MotionDecl(self._ident(role), path or (), self._span(meta))
+    def motion(self, meta: Meta, role: Token, path: tuple[ast.Ident, ...] | None,
+               range_: ast.ParamRange | None) -> ast.MotionDecl:
+        return ast.MotionDecl(self._ident(role), path or (), self._span(meta), range_)
 
     def selects(self, meta: Meta, field: Token) -> ast.Ident:
         return self._ident(field)
