@@ -428,8 +428,10 @@ def test_the_interfaces_valid_ranges_are_carried_into_the_nets_and_read_back(
     element = selector.event("next_element")  # the selector's activations read it
     velocity = stop.event("velocity")
     assert element is not None and velocity is not None
-    assert element.ranges == (nm.FieldRange(("distance",), ">=", 0.0),)
-    assert velocity.ranges == (nm.FieldRange(("data",), ">=", 0.0),)
+    assert element.ranges == (nm.FieldRange(("distance",), ">=", 0.0),
+                              nm.FieldRange(("distance",), "<=", 1000.0))
+    assert velocity.ranges == (nm.FieldRange(("data",), ">=", 0.0),
+                               nm.FieldRange(("data",), "<=", 100.0))
     passed = stop.event("element_passed")
     assert passed is not None and passed.ranges == ()  # behind the car once passed
     outputs = build_output(shipped)
