@@ -1,7 +1,10 @@
 """Cost curves: compile + check time against the number of behaviours, dispatch cost against
 the number of running nets, and net start time cold and warm. JSON on stdout.
 
-Three parts, each with its baseline measured in the same run:
+Four parts, each with its baseline measured in the same run:
+
+  cli       `rulelang --help`, `rulelang compile --help`, `rulelang check --help` as whole
+            processes (best of 5), against a bare interpreter (`python -c pass`).
 
   compile   rule sets of 7, 70 and 700 behaviours and tasks: the shipped rules, plus
             variants of the shipped behaviours written into a temporary folder (renamed, with
@@ -354,6 +357,37 @@ def measure_start(repeat: int) -> dict[str, Any]:
                 "worst_cold_start_vs_paper_reaction": round(worst_cold / PAPER_REACTION_MS, 4)}}
 
 
+# =========================================================================== cli
+
+CLI_RUNS = (["--help"], ["compile", "--help"], ["check", "--help"])
+
+
+def _process_seconds(argv: list[str], repeat: int) -> float:
+    """Best whole-process wall time of `argv` (the interpreter's start-up included)."""
+    import subprocess
+
+    best = math.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        subprocess.run(argv, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def measure_cli(repeat: int) -> dict[str, Any]:
+    """`rulelang --help` and friends as a user starts them, against a bare interpreter."""
+    bare = _process_seconds([sys.executable, "-c", "pass"], repeat)
+    entry = [sys.executable, "-m", "rulelang.cli.main"]
+    rows = []
+    for argv in CLI_RUNS:
+        s = _process_seconds(entry + argv, repeat)
+        rows.append({"command": "rulelang " + " ".join(argv), "seconds": round(s, 4),
+                     "vs_bare_interpreter": round(s / bare, 2), "goal_s": 0.3,
+                     "goal_met": s <= 0.3})
+    return {"baseline": "python -c pass", "bare_interpreter_s": round(bare, 4),
+            "repeat": repeat, "rows": rows}
+
+
 # =========================================================================== main
 
 def machine() -> dict[str, Any]:
@@ -378,7 +412,7 @@ def _ints(text: str) -> list[int]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("compile", "dispatch", "start"), action="append",
+    ap.add_argument("--only", choices=("cli", "compile", "dispatch", "start"), action="append",
                     help="run only these parts (repeatable); default: all")
     ap.add_argument("--sizes", type=_ints, default=[7, 70, 700],
                     help="behaviours and tasks per rule set (the first is the baseline)")
@@ -388,8 +422,9 @@ def main() -> int:
     ap.add_argument("--events", type=int, default=20_000, help="events per dispatch case")
     ap.add_argument("--start-repeat", type=int, default=200)
     args = ap.parse_args()
-    parts = args.only or ["compile", "dispatch", "start"]
+    parts = args.only or ["cli", "compile", "dispatch", "start"]
     runners: dict[str, Callable[[], dict[str, Any]]] = {
+        "cli": lambda: measure_cli(5),
         "compile": lambda: measure_compile(args.sizes, args.repeat),
         "dispatch": lambda: measure_dispatch(args.nets, args.events),
         "start": lambda: measure_start(args.start_repeat)}

@@ -37,7 +37,8 @@ from rulelang.analysis.driving import driving_findings
 from rulelang.analysis.guards import Context, conditions, context_for, solve
 from rulelang.analysis.properties import check_properties
 from rulelang.analysis.reduction import Reduced, decide
-from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS, StateSpace, explore
+from rulelang.analysis.space import DEFAULT_MAX_MARKINGS
+from rulelang.analysis.statespace import StateSpace, explore
 from rulelang.analysis.system import SystemResult, check_system
 
 # The conflict scan visits every marking for each candidate pair; above this many markings it

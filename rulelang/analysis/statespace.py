@@ -29,8 +29,7 @@ import numpy as np
 from rulecore.netmodel import Net, StartTimer, TimeoutTrigger
 from rulelang.analysis import fastspace
 from rulelang.analysis.fastspace import MAX_PLACES, bfs, reach_mask
-
-DEFAULT_MAX_MARKINGS = 1_000_000
+from rulelang.analysis.space import DEFAULT_MAX_MARKINGS
 
 
 @dataclass(frozen=True, slots=True)

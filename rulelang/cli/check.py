@@ -11,31 +11,18 @@ import argparse
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rulecore.bindings import MessageTypes, events_used, publishes
-from rulecore.diagnostics import (
-    Diagnostic,
-    SourceCache,
-    render_all,
-    source_name,
-    source_root,
-)
-from rulecore.messages import make
-from rulecore.netmodel import Net
-from rulecore.schemas import Schemas
-from rulelang.analysis.checker import (
-    CheckResult,
-    NetStats,
-    check_nets,
-    check_whole_system,
-    span_of,
-)
-from rulelang.analysis.sarif import build_sarif
-from rulelang.analysis.scenarios import scenario_of
-from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS
-from rulelang.analysis.system import SystemResult
-from rulelang.compiler.inputs import read_net_file, split_inputs
+from rulelang.analysis.space import DEFAULT_MAX_MARKINGS
+
+# The checker (z3, numpy, networkx) and the readers are imported where they are used, not
+# here: `rulelang --help` imports every command's module and must not pay for them.
+if TYPE_CHECKING:
+    from rulecore.diagnostics import Diagnostic
+    from rulecore.netmodel import Net
+    from rulecore.schemas import Schemas
+    from rulelang.analysis.checker import CheckResult, NetStats
+    from rulelang.analysis.system import SystemResult
 
 _IO_CODES = ("io-error", "no-rules", "no-input")
 
@@ -83,11 +70,19 @@ class Loaded:
     roots: dict[str, Path] = field(default_factory=dict)  # file as named -> its rules root
     # The message schemas the compiler used (with the interface's `messages from` folders),
     # so the checker judges field paths by the same definitions.
-    schemas: Schemas = field(default_factory=lambda: Schemas(search_installed=True))
+    schemas: Schemas = field(default_factory=lambda: _installed_schemas())
     properties: list[Any] = field(default_factory=list)  # the interface's system properties
 
 
+def _installed_schemas() -> Schemas:
+    from rulecore.schemas import Schemas
+
+    return Schemas(search_installed=True)
+
+
 def load(paths: list[Path]) -> Loaded:
+    from rulelang.compiler.inputs import split_inputs
+
     loaded = Loaded()
     rule_paths, net_paths = split_inputs(paths, loaded.diagnostics)
     if rule_paths:
@@ -114,6 +109,10 @@ def _compile(paths: list[Path], loaded: Loaded) -> None:
 
 def _unused_declarations(nets: list[Net], interface: Any) -> list[Diagnostic]:
     """Interface declarations that no compiled net uses (the nets keep only used ones)."""
+    from rulecore.bindings import events_used, publishes
+    from rulecore.messages import make
+    from rulelang.analysis.checker import span_of
+
     if not nets:
         return []
     used_events = set().union(*(events_used(n) for n in nets))
@@ -130,6 +129,10 @@ def _unused_declarations(nets: list[Net], interface: Any) -> list[Diagnostic]:
 
 def _read_net_file(path: Path, loaded: Loaded, compiled: dict[str, Net],
                    rule_paths: list[Path]) -> None:
+    from rulecore.diagnostics import source_name, source_root
+    from rulecore.messages import make
+    from rulelang.compiler.inputs import read_net_file
+
     for net in read_net_file(path, loaded.diagnostics):
         same = compiled.get(net.name)
         if same is not None:
@@ -161,6 +164,9 @@ def finding_json(d: Diagnostic, net_files: dict[str, str]) -> dict[str, Any]:
 
 
 def _render(loaded: Loaded, result: CheckResult, args: argparse.Namespace) -> str:
+    from rulecore.diagnostics import SourceCache, render_all
+    from rulelang.analysis.sarif import build_sarif
+
     diags = loaded.diagnostics + result.diagnostics
     if args.format == "json":
         findings = [finding_json(d, loaded.net_files) for d in diags]
@@ -179,6 +185,9 @@ def _render(loaded: Loaded, result: CheckResult, args: argparse.Namespace) -> st
 def write_scenarios(system: SystemResult, folder: Path) -> list[Diagnostic]:
     """One scenario file per counterexample (notes say where, or why one cannot be)."""
     import yaml
+
+    from rulecore.messages import make
+    from rulelang.analysis.scenarios import scenario_of
 
     out = []
     folder.mkdir(parents=True, exist_ok=True)
@@ -203,6 +212,9 @@ def stats_table(stats: list[NetStats]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rulecore.bindings import MessageTypes
+    from rulelang.analysis.checker import NetStats, check_nets, check_whole_system
+
     loaded = load(args.paths)
     result = check_nets(loaded.nets, max_markings=args.max_markings,
                         types=MessageTypes(loaded.schemas), reduction=not args.no_reduction)

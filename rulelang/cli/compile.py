@@ -6,12 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from rulecore.diagnostics import SourceCache, render_all, render_json
-from rulecore.messages import make
 from rulelang.cli import errors
-from rulelang.compiler.compile import compile_paths
-from rulelang.compiler.layout import DiagramError
-from rulelang.compiler.output import build_output, compare_output, write_output
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -32,6 +27,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # Imported here, not at the top: `rulelang --help` imports every command's module.
+    from rulecore.diagnostics import SourceCache, render_all, render_json
+    from rulecore.messages import make
+    from rulelang.compiler.compile import compile_paths
+    from rulelang.compiler.layout import DiagramError
+    from rulelang.compiler.output import build_output, compare_output, write_output
+
     if args.check is not None and (code := errors.missing([args.check])) is not None:
         return code
     result = compile_paths(args.rules)

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rulelang.cli import errors
-from rulelang.compiler.layout import DiagramError
-from rulelang.tools.diagram import Format, load_or_report, write_diagrams
+
+if TYPE_CHECKING:
+    from rulelang.tools.diagram import Format
 
 
 def register(subparsers: Any) -> None:
@@ -30,6 +31,10 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # Imported here, not at the top: `rulelang --help` imports every command's module.
+    from rulelang.compiler.layout import DiagramError
+    from rulelang.tools.diagram import load_or_report, write_diagrams
+
     if (code := errors.missing(args.inputs)) is not None:
         return code
     loaded = load_or_report(args.inputs)

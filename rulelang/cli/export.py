@@ -8,10 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rulecore.diagnostics import SourceCache, render_all
 from rulelang.cli import errors
-from rulelang.compiler.layout import DiagramError
-from rulelang.tools.export import export_nets, write_export
 
 
 def register(subparsers: Any) -> None:
@@ -27,6 +24,11 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # Imported here, not at the top: `rulelang --help` imports every command's module.
+    from rulecore.diagnostics import SourceCache, render_all
+    from rulelang.compiler.layout import DiagramError
+    from rulelang.tools.export import export_nets, write_export
+
     if (code := errors.missing(args.inputs)) is not None:
         return code
     try:

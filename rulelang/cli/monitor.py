@@ -9,13 +9,13 @@ import ipaddress
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rulelang.cli import errors
 from rulelang.cli.timeline import find_nets
-from rulelang.compiler.layout import DiagramError
-from rulelang.tools.monitor import LiveFeed, Playback, Source, make_server, net_views
-from rulelang.tools.timeline import RunError, read_run
+
+if TYPE_CHECKING:
+    from rulelang.tools.monitor import LiveFeed
 
 
 def register(subparsers: Any) -> None:
@@ -53,6 +53,11 @@ def _live_thread(feed: LiveFeed, stop: threading.Event) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # Imported here, not at the top: `rulelang --help` imports every command's module.
+    from rulelang.compiler.layout import DiagramError
+    from rulelang.tools.monitor import LiveFeed, Playback, Source, make_server, net_views
+    from rulelang.tools.timeline import RunError, read_run
+
     if (args.run is None) == (not args.live):
         return errors.fail(args, "give a trace or log to play back, or --live")
     if args.host not in ("localhost",):

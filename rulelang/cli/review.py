@@ -7,9 +7,6 @@ from pathlib import Path
 from typing import Any
 
 from rulelang.cli import errors
-from rulelang.compiler.layout import DiagramError
-from rulelang.tools.diagram import load_or_report
-from rulelang.tools.review import build_site, write_site
 
 
 def register(subparsers: Any) -> None:
@@ -25,6 +22,11 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # Imported here, not at the top: `rulelang --help` imports every command's module.
+    from rulelang.compiler.layout import DiagramError
+    from rulelang.tools.diagram import load_or_report
+    from rulelang.tools.review import build_site, write_site
+
     if (code := errors.missing([*args.inputs, *args.sources])) is not None:
         return code
     loaded = load_or_report(args.inputs)

@@ -13,13 +13,6 @@ import sys
 from pathlib import Path
 from typing import IO, Any
 
-import yaml
-
-from dispatcher.deploy.loader import load_bundle
-from dispatcher.engine.executive import ParamError
-from dispatcher.sim.scenario import ScenarioError, Simulation, load_scenario, trace_line
-from rulecore.diagnostics import render
-from rulecore.messages import make
 from rulelang.cli import errors
 
 
@@ -37,6 +30,10 @@ def register(sub: Any) -> None:
 
 
 def _params(path: Path | None) -> dict[str, dict[str, Any]]:
+    import yaml
+
+    from dispatcher.engine.executive import ParamError
+
     if path is None:
         return {}
     try:
@@ -84,6 +81,13 @@ def format_record(rec: dict[str, Any]) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # Imported here, not at the top: `rulelang --help` imports every command's module.
+    from dispatcher.deploy.loader import load_bundle
+    from dispatcher.engine.executive import ParamError
+    from dispatcher.sim.scenario import ScenarioError, Simulation, load_scenario, trace_line
+    from rulecore.diagnostics import render
+    from rulecore.messages import make
+
     if (code := errors.missing([args.nets_dir, args.scenario, args.params])) is not None:
         return code
     bundle = load_bundle(args.nets_dir)

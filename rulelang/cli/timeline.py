@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rulecore.netmodel import Net
 from rulelang.cli import errors
-from rulelang.tools.diagram import load_nets
-from rulelang.tools.timeline import RunError, build_timeline, read_run, render_timeline
+
+if TYPE_CHECKING:
+    from rulecore.netmodel import Net
 
 
 def register(subparsers: Any) -> None:
@@ -32,6 +32,8 @@ def find_nets(explicit: Path | None, from_run: str) -> tuple[list[Net], list[str
     """The nets to name a run's events with (and the monitor to draw): the folder given, else
     the run's own (a trace's nets folder, a log's bundle), else ./generated_nets; with the
     problems found, which always say so when no nets were found."""
+    from rulelang.tools.diagram import load_nets
+
     if explicit is not None:
         if not explicit.is_dir():
             return [], [f"{explicit}: no such folder"]
@@ -56,6 +58,9 @@ def find_nets(explicit: Path | None, from_run: str) -> tuple[list[Net], list[str
 
 
 def run(args: argparse.Namespace) -> int:
+    # Imported here, not at the top: `rulelang --help` imports every command's module.
+    from rulelang.tools.timeline import RunError, build_timeline, read_run, render_timeline
+
     if args.output.suffix not in (".png", ".svg"):
         return errors.fail(args, "the output must end in .png or .svg")
     if (code := errors.missing([args.run, args.nets])) is not None:
