@@ -8,11 +8,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rulecore.pnml import PnmlError, read_limited
+from rulecore.pnml import DEFAULT_LIMITS, PnmlError, ReadLimits, read_limited
 
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = 1
-MAX_MANIFEST_BYTES = 1024 * 1024
+# A 2,000-behaviour bundle's manifest is about 1 MB (one entry per net, with its parameters).
+MAX_MANIFEST_BYTES = 16 * 1024 * 1024
 
 
 class ManifestError(ValueError):
@@ -28,6 +29,8 @@ class Manifest:
     start: list[str] = field(default_factory=list)
     events: dict[str, tuple[str, str]] = field(default_factory=dict)  # name -> (topic, type)
     commands: dict[str, tuple[str, str]] = field(default_factory=dict)
+    # How large a net file of this bundle the readers accept (`limits`, rulecore.pnml).
+    limits: ReadLimits = DEFAULT_LIMITS
 
     @property
     def nets(self) -> list[Any]:
@@ -78,5 +81,9 @@ def read_manifest(directory: Path) -> Manifest:
     start = content.get("start", [])
     if not (isinstance(start, list) and all(isinstance(s, str) for s in start)):
         raise ManifestError(f"{MANIFEST}: 'start' must be a list of net names")
+    try:
+        limits = ReadLimits.from_json(content.get("limits"))
+    except ValueError as exc:
+        raise ManifestError(f"{MANIFEST}: {exc}") from None
     return Manifest(data, content, list(start), _interface(content.get("events"), "events"),
-                    _interface(content.get("commands"), "commands"))
+                    _interface(content.get("commands"), "commands"), limits)

@@ -71,8 +71,16 @@ PNML_NS = "http://www.pnml.org/version-2009/grammar/pnml"
 PTNET_TYPE = "http://www.pnml.org/version-2009/grammar/ptnet"
 NS = "urn:rulelang:pnml:1"
 TOOL = "rulelang"
-MAX_BYTES = 8 * 1024 * 1024  # far above any real net; a bound against hostile files
-MAX_ELEMENTS = 20_000  # the largest shipped net has a few hundred
+# Reader limits (docs/pnml-extension.md, "Reader limits"). The defaults cover every net of a
+# rulebook of ~100 behaviours; a bigger bundle declares the sizes it needs in its manifest
+# (`limits`, written by the compiler from the files it wrote: `ReadLimits.covering`), up to
+# the ceilings, which no file can raise: a bound against hostile files.
+MAX_BYTES = 8 * 1024 * 1024
+MAX_ELEMENTS = 200_000
+CEILING_BYTES = 256 * 1024 * 1024
+CEILING_ELEMENTS = 4_000_000
+# A page with more objects than this is validated in chunks of this many (see `validate`).
+VALIDATE_CHUNK = 500
 
 _P = f"{{{PNML_NS}}}"
 _R = f"{{{NS}}}"
@@ -88,6 +96,47 @@ class Box:
     width: float
     height: float
 
+
+
+@dataclass(frozen=True, slots=True)
+class ReadLimits:
+    """How large a net file the readers accept: bytes, and XML elements (parsed, validated
+    and read in time linear in them)."""
+
+    max_bytes: int = MAX_BYTES
+    max_elements: int = MAX_ELEMENTS
+
+    def covering(self, nbytes: int, elements: int) -> ReadLimits:
+        """These limits raised to admit a file of `nbytes` bytes and `elements` elements
+        (with a quarter of headroom, so a small edit of a rule does not need new limits),
+        never above the ceilings."""
+        def up(have: int, need: int, ceiling: int) -> int:
+            return have if need <= have else min(ceiling, need + need // 4)
+        return ReadLimits(up(self.max_bytes, nbytes, CEILING_BYTES),
+                          up(self.max_elements, elements, CEILING_ELEMENTS))
+
+    @classmethod
+    def from_json(cls, raw: Any) -> ReadLimits:
+        """The `limits` block of a manifest (`{"max_bytes": N, "max_elements": N}`, each
+        optional); raises ValueError for anything else or above the ceilings."""
+        if raw is None:
+            return cls()
+        if not isinstance(raw, dict) or set(raw) - {"max_bytes", "max_elements"}:
+            raise ValueError("'limits' must be an object with max_bytes and/or max_elements")
+        values = {}
+        for key, ceiling in (("max_bytes", CEILING_BYTES), ("max_elements", CEILING_ELEMENTS)):
+            value = raw.get(key, getattr(DEFAULT_LIMITS, key))
+            if not (isinstance(value, int) and not isinstance(value, bool)
+                    and 1 <= value <= ceiling):
+                raise ValueError(f"limits.{key} must be a whole number in 1..{ceiling}")
+            values[key] = value
+        return cls(**values)
+
+    def to_json(self) -> dict[str, int]:
+        return {"max_bytes": self.max_bytes, "max_elements": self.max_elements}
+
+
+DEFAULT_LIMITS = ReadLimits()
 
 
 @dataclass
@@ -117,10 +166,97 @@ def _safe_parser() -> etree.XMLParser:
 
 
 def validate(doc: etree._ElementTree) -> list[str]:
-    """Errors of `doc` against the official PNML P/T grammar (empty when valid)."""
+    """Errors of `doc` against the official PNML P/T grammar (empty when valid).
+
+    libxml2 validates a page's content (an interleave of any number of places, transitions,
+    arcs and pages) in time quadratic in its length: 5 s at 200,000 elements. The grammar
+    allows any number of each object in any order, so a big page is valid exactly when the
+    document with the page emptied is, and so is each chunk of its objects on a page of its
+    own, given the ids are unique across the page and every arc joins ids that exist: those
+    two are checked here (libxml2 checks them within one document), and a chunk's document
+    holds a bare stand-in (`<place id=".."/>`, valid PNML) for each node its arcs join that
+    another chunk holds. Linear time; a big page inside another is validated whole (the
+    element limit bounds it)."""
     schema = _schema()
-    if schema.validate(doc):
-        return []
+    objects = _chunked_pages(doc)
+    if objects is None:
+        return [] if schema.validate(doc) else _errors(schema)
+    errors = _id_problems(doc)
+    kinds = {el.get("id", ""): str(el.tag) for el in doc.iter(*_NODES)}
+    try:
+        for page, objs in objects.items():  # every big page emptied of its objects
+            for obj in objs:
+                page.remove(obj)
+        if not schema.validate(doc):
+            errors += _errors(schema)
+        for page, objs in objects.items():
+            for at in range(0, len(objs), VALIDATE_CHUNK):
+                errors += _validate_chunk(schema, page, objs[at:at + VALIDATE_CHUNK], kinds)
+    finally:
+        for page, objs in objects.items():
+            page.extend(objs)  # the objects keep their order, all that reading depends on
+    return errors
+
+
+_OBJECTS = {_P + t for t in ("place", "transition", "arc", "page", "referencePlace",
+                             "referenceTransition")}
+_NODES = tuple(t for t in _OBJECTS if t not in (_P + "arc", _P + "page"))
+
+
+def _chunked_pages(doc: etree._ElementTree) -> dict[etree._Element, list[etree._Element]] | None:
+    """Big pages -> their objects, or None to validate the document whole."""
+    big = [p for p in doc.iter(_P + "page") if len(p) > VALIDATE_CHUNK]
+    if not big or any(a in big for p in big for a in p.iterancestors(_P + "page")):
+        return None
+    return {page: [c for c in page if c.tag in _OBJECTS] for page in big}
+
+
+def _validate_chunk(schema: etree.RelaxNG, page: etree._Element,
+                    chunk: list[etree._Element], kinds: dict[str, str]) -> list[str]:
+    """Validate `chunk` (objects of `page`, moved here for the call) as the one page of a
+    document of its own, with stand-ins for the nodes its arcs join outside it."""
+    root = etree.Element(_P + "pnml", nsmap={None: PNML_NS})  # type: ignore[dict-item]
+    net = page.getparent()
+    while net is not None and net.tag != _P + "net":
+        net = net.getparent()
+    net_el = etree.SubElement(root, _P + "net", id="chunk",
+                              type=net.get("type", "") if net is not None else PTNET_TYPE)
+    page_el = etree.SubElement(net_el, _P + "page", id=page.get("id", "page"))
+    # Only a page object has objects inside it (lxml's tag-filtered iter is slow per call).
+    inner = [el for c in chunk if c.tag == _P + "page" for el in c.iter(*_OBJECTS)]
+    held = {c.get("id") for c in chunk} | {el.get("id") for el in inner}
+    arcs = [c for c in chunk if c.tag == _P + "arc"] + [el for el in inner
+                                                         if el.tag == _P + "arc"]
+    for arc in arcs:
+        for end in (arc.get("source"), arc.get("target")):
+            if end is not None and end not in held and end in kinds:
+                etree.SubElement(page_el, kinds[end], id=end)
+                held.add(end)
+    page_el.extend(chunk)
+    try:
+        return [] if schema.validate(root.getroottree()) else _errors(schema)
+    finally:
+        for obj in chunk:
+            page_el.remove(obj)
+
+
+def _id_problems(doc: etree._ElementTree) -> list[str]:
+    """Ids used twice, and arcs joining an id that is not a node (what libxml2 would say)."""
+    seen: set[str] = set()
+    out = []
+    for el in doc.iter(*_OBJECTS, _P + "net"):
+        i = el.get("id")
+        if i is not None and i in seen:
+            out.append(f"line {el.sourceline}: id {i!r} is used twice")
+        seen.add(i or "")
+    for arc in doc.iter(_P + "arc"):
+        for end in (arc.get("source"), arc.get("target")):
+            if end is not None and end not in seen:
+                out.append(f"line {arc.sourceline}: arc joins {end!r}, which no node has")
+    return out
+
+
+def _errors(schema: etree.RelaxNG) -> list[str]:
     return [f"line {e.line}: {e.message}" for e in schema.error_log]
 
 
@@ -189,7 +325,8 @@ def _declares_dtd(data: bytes) -> bool:
     return b"<!doctype" in lowered or b"<!entity" in lowered
 
 
-def parse_document(data: bytes, max_bytes: int = MAX_BYTES) -> etree._ElementTree:
+def parse_document(data: bytes, max_bytes: int = MAX_BYTES,
+                   max_elements: int = MAX_ELEMENTS) -> etree._ElementTree:
     """Parse PNML bytes safely; raise `PnmlError` for anything hostile or malformed."""
     if len(data) > max_bytes:
         raise PnmlError("pnml-too-large", f"file is {len(data)} bytes, the limit is {max_bytes}")
@@ -206,10 +343,10 @@ def parse_document(data: bytes, max_bytes: int = MAX_BYTES) -> etree._ElementTre
     if info.doctype or info.internalDTD is not None:
         raise PnmlError("pnml-dtd", "DTDs and entity declarations are not allowed in a net file")
     elements = sum(1 for _ in root.iter())
-    if elements > MAX_ELEMENTS:
-        # RELAX NG validation of a page's interleave is quadratic in libxml2: bound it first.
+    if elements > max_elements:
+        # Parsing, validation and reading are linear in them; the limit bounds memory.
         raise PnmlError("pnml-too-large", f"file has {elements} XML elements, the limit is "
-                        f"{MAX_ELEMENTS}")
+                        f"{max_elements}")
     return doc
 
 
@@ -633,10 +770,11 @@ def read_graphics(data: bytes, max_bytes: int = MAX_BYTES) -> dict[str, Box]:
     return out
 
 
-def read_pnml(data: bytes, *, check_grammar: bool = True,
-              max_bytes: int = MAX_BYTES) -> list[Net]:
+def read_pnml(data: bytes, *, check_grammar: bool = True, max_bytes: int | None = None,
+              limits: ReadLimits = DEFAULT_LIMITS) -> list[Net]:
     """Every net of a PNML document. Raises `PnmlError` on anything it cannot accept."""
-    doc = parse_document(data, max_bytes)
+    doc = parse_document(data, limits.max_bytes if max_bytes is None else max_bytes,
+                         limits.max_elements)
     root = doc.getroot()
     if root.tag != _P + "pnml":
         raise PnmlError("pnml-root", f"root element is <{etree.QName(root).localname}> in "

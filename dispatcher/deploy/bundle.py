@@ -57,7 +57,7 @@ from dispatcher.deploy.signing import (
 )
 from dispatcher.engine.executive import ParamError, resolve_params
 from rulecore.diagnostics import Diagnostic
-from rulecore.manifest import MANIFEST, Manifest, ManifestError, read_manifest
+from rulecore.manifest import MANIFEST, MAX_MANIFEST_BYTES, Manifest, ManifestError, read_manifest
 
 CURRENT = "current"
 BUNDLES = "bundles"
@@ -210,7 +210,7 @@ def _verify(directory: Path, info_bytes: bytes, info: dict[str, Any], trust: Tru
     files = info.get("files")
     if not isinstance(files, dict) or MANIFEST not in files or PARAMS not in files:
         raise DeployError(f"{BUNDLE_INFO} does not name the hashes of {MANIFEST} and {PARAMS}")
-    for name, limit in ((MANIFEST, 1024 * 1024), (PARAMS, MAX_PARAMS_BYTES)):
+    for name, limit in ((MANIFEST, MAX_MANIFEST_BYTES), (PARAMS, MAX_PARAMS_BYTES)):
         digest = hashlib.sha256(read_small(directory / name, limit)).hexdigest()
         if digest != files[name]:
             raise DeployError(f"{name} is not the file that was signed (sha256 {digest[:12]}, "

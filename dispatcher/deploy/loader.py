@@ -21,7 +21,7 @@ from rulecore.diagnostics import Diagnostic
 from rulecore.manifest import ManifestError, read_manifest
 from rulecore.messages import make
 from rulecore.netmodel import Net
-from rulecore.pnml import MAX_BYTES, PnmlError, read_limited, read_pnml
+from rulecore.pnml import DEFAULT_LIMITS, PnmlError, ReadLimits, read_limited, read_pnml
 
 
 class _Invalid(ValueError):
@@ -101,16 +101,16 @@ def _check_bindings(net: Net, events: dict[str, tuple[str, str]],
                                f"manifest says {want[0]} ({want[1]})")
 
 
-def _load_entry(bundle: Bundle, entry: Any) -> Program:
+def _load_entry(bundle: Bundle, entry: Any, limits: ReadLimits = DEFAULT_LIMITS) -> Program:
     if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
         raise _Invalid("a manifest entry needs a name")
     path = _safe_file(bundle.directory, entry.get("file"))
-    data = read_limited(path, MAX_BYTES)
+    data = read_limited(path, limits.max_bytes)
     expected = entry.get("sha256")
     actual = hashlib.sha256(data).hexdigest()
     if expected != actual:
         raise _HashMismatch(str(actual), str(expected))
-    nets = read_pnml(data)
+    nets = read_pnml(data, limits=limits)
     if len(nets) != 1:
         raise _Invalid(f"holds {len(nets)} nets, a net file holds one")
     net, relative = rooted(nets[0])
@@ -140,7 +140,7 @@ def load_bundle(directory: Path | str) -> Bundle:
         try:
             if name in bundle.programs:
                 raise _Invalid(f"a second net named {name!r}")
-            prog = _load_entry(bundle, entry)
+            prog = _load_entry(bundle, entry, manifest.limits)
         except _HashMismatch as exc:
             bundle.diagnostics.append(make("net-hash-mismatch", net=name, file=file,
                                            actual=exc.actual[:12], expected=exc.expected[:12]))

@@ -20,6 +20,7 @@ from rulelang.analysis.space import DEFAULT_MAX_MARKINGS
 if TYPE_CHECKING:
     from rulecore.diagnostics import Diagnostic
     from rulecore.netmodel import Net
+    from rulecore.pnml import ReadLimits
     from rulecore.schemas import Schemas
     from rulelang.analysis.checker import CheckResult, NetStats
     from rulelang.analysis.system import SystemResult
@@ -81,15 +82,18 @@ def _installed_schemas() -> Schemas:
 
 
 def load(paths: list[Path]) -> Loaded:
-    from rulelang.compiler.inputs import split_inputs
+    from rulelang.compiler.inputs import folder_limits, split_inputs
 
     loaded = Loaded()
     rule_paths, net_paths = split_inputs(paths, loaded.diagnostics)
     if rule_paths:
         _compile(rule_paths, loaded)
     compiled = {n.name: n for n in loaded.nets}
+    limits: dict[Path, ReadLimits] = {}  # per folder: its manifest read once, not per net
     for path in net_paths:
-        _read_net_file(path, loaded, compiled, rule_paths)
+        if path.parent not in limits:
+            limits[path.parent] = folder_limits(path.parent)
+        _read_net_file(path, loaded, compiled, rule_paths, limits[path.parent])
     return loaded
 
 
@@ -128,12 +132,12 @@ def _unused_declarations(nets: list[Net], interface: Any) -> list[Diagnostic]:
 
 
 def _read_net_file(path: Path, loaded: Loaded, compiled: dict[str, Net],
-                   rule_paths: list[Path]) -> None:
+                   rule_paths: list[Path], limits: ReadLimits) -> None:
     from rulecore.diagnostics import source_name, source_root
     from rulecore.messages import make
     from rulelang.compiler.inputs import read_net_file
 
-    for net in read_net_file(path, loaded.diagnostics):
+    for net in read_net_file(path, loaded.diagnostics, limits):
         same = compiled.get(net.name)
         if same is not None:
             # Rules and the nets compiled from them, checked together: check each net once

@@ -11,7 +11,7 @@ from rulecore.diagnostics import Diagnostic, Span
 from rulecore.manifest import MANIFEST, ManifestError, read_manifest
 from rulecore.messages import make
 from rulecore.netmodel import Net
-from rulecore.pnml import PnmlError, read_limited, read_pnml
+from rulecore.pnml import DEFAULT_LIMITS, PnmlError, ReadLimits, read_limited, read_pnml
 
 RULE_SUFFIX, NET_SUFFIX = ".rl", ".pnml"
 
@@ -52,10 +52,22 @@ def _check_manifest(folder: Path, diagnostics: list[Diagnostic]) -> None:
                                 dir=str(folder), reason=str(exc)))
 
 
-def read_net_file(path: Path, diagnostics: list[Diagnostic]) -> list[Net]:
-    """The nets of one PNML file (bounded read, safe parser); [] with a diagnostic if not."""
+def folder_limits(folder: Path) -> ReadLimits:
+    """The reader limits a compiled folder's manifest declares (the defaults without one, or
+    with one that cannot be read: `_check_manifest` reports that)."""
     try:
-        return read_pnml(read_limited(path))
+        return read_manifest(folder).limits if (folder / MANIFEST).exists() else DEFAULT_LIMITS
+    except ManifestError:
+        return DEFAULT_LIMITS
+
+
+def read_net_file(path: Path, diagnostics: list[Diagnostic],
+                  limits: ReadLimits | None = None) -> list[Net]:
+    """The nets of one PNML file (bounded read, safe parser); [] with a diagnostic if not.
+    Read within `limits`, by default those of the manifest beside it."""
+    limits = folder_limits(path.parent) if limits is None else limits
+    try:
+        return read_pnml(read_limited(path, limits.max_bytes), limits=limits)
     except OSError as exc:
         diagnostics.append(make("io-error", None, path=str(path),
                                 message=str(exc.strerror or exc)))

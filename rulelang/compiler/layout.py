@@ -12,7 +12,11 @@ entry actions are compact annotations beside the place, and sub-net runs link to
 net's diagram. `hierarchy_dot` draws which net starts which.
 
 Layout engine: the pip package `graphviz-pure` (a `dot` drop-in, installed into the venv by
-the project's set-up; see docs/diagrams.md for why), else a `dot` on PATH.
+the project's set-up; see docs/diagrams.md for why), else a `dot` on PATH. A net of more than
+`ENGINE_MAX_NODES` places and transitions (a selector of hundreds of behaviours) is laid out
+by `layered_boxes` instead, in time linear in its size: dot's crossing minimisation is not
+(the selector of 700 behaviours with a transition per preemption pair hit the 120 s timeout
+at 1.13 GB), and the `<graphics>` are only a convenience for PNML editors.
 """
 
 from __future__ import annotations
@@ -55,6 +59,11 @@ _CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 # The transition bar (in points): long side across the flow, short side along it.
 BAR_LONG, BAR_SHORT = 40.0, 6.0
 POINTS_PER_INCH = 72.0
+# Above this many places + transitions a net is laid out by `layered_boxes` (graphviz-pure
+# takes ~3 s for a star of 3,000 nodes, and more as crossings grow).
+ENGINE_MAX_NODES = 1_000
+LAYER_GAP, NODE_GAP, PLACE_SIZE = 90.0, 60.0, 36.0  # points
+ROW_NODES = 40  # a layer wider than this wraps onto several rows
 
 
 class DiagramError(Exception):
@@ -345,6 +354,10 @@ def positions(nets: Sequence[Net]) -> dict[str, dict[str, Box]]:
     One engine run lays out all the nets."""
     if not nets:
         return {}
+    big = {n.name: layered_boxes(n) for n in nets if is_big(n)}
+    nets = [n for n in nets if n.name not in big]
+    if not nets:
+        return big
     text = run_engine("".join(net_dot(n) for n in nets), "json").decode("utf-8")
     graphs: dict[str, dict[str, object]] = {}
     decoder, at = json.JSONDecoder(), 0
@@ -352,7 +365,63 @@ def positions(nets: Sequence[Net]) -> dict[str, dict[str, Box]]:
         at += len(text[at:]) - len(text[at:].lstrip())
         graph, at = decoder.raw_decode(text, at)
         graphs[str(graph["name"])] = graph
-    return {n.name: _boxes(n, graphs.get(n.name, {})) for n in nets}
+    return {**big, **{n.name: _boxes(n, graphs.get(n.name, {})) for n in nets}}
+
+
+def is_big(net: Net) -> bool:
+    """Laid out by `layered_boxes`, not the engine."""
+    return len(net.places) + len(net.transitions) > ENGINE_MAX_NODES
+
+
+def layered_boxes(net: Net) -> dict[str, Box]:
+    """A layered layout in linear time: each node's layer is its breadth-first distance from
+    the initial places along the arcs (nodes not reached start layers of their own after),
+    nodes in a layer in the order the search met them, a layer wider than `ROW_NODES` wrapped
+    onto several rows. Layers run top to bottom, or left to right for a wide net (`is_wide`),
+    as the engine's layout would. Hand-written: networkx's layouts (multipartite, spring)
+    are not linear or need the layers anyway, and the engine is what is being avoided."""
+    succ: dict[str, list[str]] = {p.id: [] for p in net.places}
+    for t in net.transitions:
+        succ[t.id] = list(t.outputs)
+        for src in t.inputs:
+            succ.setdefault(src, []).append(t.id)
+    layer: dict[str, int] = {}
+    order: list[list[str]] = []
+    roots = [p.id for p in net.places if p.initial] + list(succ)
+    for root in roots:
+        if root in layer:
+            continue
+        base = len(order)
+        layer[root] = base
+        frontier = [root]
+        while frontier:
+            depth = layer[frontier[0]]
+            while len(order) <= depth:
+                order.append([])
+            order[depth] += frontier
+            nxt = []
+            for node in frontier:
+                for dst in succ.get(node, ()):
+                    if dst not in layer:
+                        layer[dst] = depth + 1
+                        nxt.append(dst)
+            frontier = nxt
+    across = is_wide(net)
+    bars = {t.id for t in net.transitions}
+    out: dict[str, Box] = {}
+    row = 0
+    for nodes in order:
+        for i, node in enumerate(nodes):
+            r, col = row + i // ROW_NODES, i % ROW_NODES
+            along, side = LAYER_GAP * (r + 0.5), NODE_GAP * (col + 0.5)
+            x, y = (along, side) if across else (side, along)
+            if node in bars:
+                w, h = (BAR_SHORT, BAR_LONG) if across else (BAR_LONG, BAR_SHORT)
+            else:
+                w = h = PLACE_SIZE
+            out[node] = Box(round(x, 2), round(y, 2), w, h)
+        row += max(1, -(-len(nodes) // ROW_NODES))
+    return out
 
 
 def _boxes(net: Net, graph: dict[str, object]) -> dict[str, Box]:

@@ -15,6 +15,7 @@ from typing import Any
 from rulecore import __version__
 from rulecore import netmodel as nm
 from rulecore.manifest import MANIFEST, MANIFEST_FORMAT
+from rulecore.pnml import DEFAULT_LIMITS
 from rulecore.pnml_write import render_pnml
 from rulelang.compiler.compile import CompileResult
 from rulelang.compiler.layout import positions
@@ -30,6 +31,11 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
     layout = positions(result.nets)
     files: dict[str, bytes] = {f"{net.name}.pnml": render_pnml(net, layout[net.name])
                                for net in result.nets}
+    # The readers' limits follow from the largest file written (docs/pnml-extension.md).
+    limits = DEFAULT_LIMITS
+    for net in result.nets:
+        data = files[f"{net.name}.pnml"]
+        limits = limits.covering(len(data), _elements(data))
     nets = []
     for net in result.nets:
         entry = {"name": net.name, "file": f"{net.name}.pnml",
@@ -52,8 +58,16 @@ def build_output(result: CompileResult) -> dict[str, bytes]:
         "events": [_binding_entry(*b) for b in sorted(events, key=lambda b: b[:3])],
         "commands": [_binding_entry(*b) for b in sorted(commands, key=lambda b: b[:3])],
     }
+    if limits != DEFAULT_LIMITS:  # a bundle within the defaults needs no block
+        manifest["limits"] = limits.to_json()
     files[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=False) + "\n").encode("utf-8")
     return files
+
+
+def _elements(data: bytes) -> int:
+    """The XML elements of a file `render_pnml` wrote: one start tag each (text never holds a
+    raw `<`; it writes no comments, CDATA or DTD, one XML declaration)."""
+    return data.count(b"<") - data.count(b"</") - data.count(b"<?") - data.count(b"<!")
 
 
 def _actions(net: nm.Net) -> list[nm.Action]:
