@@ -851,3 +851,123 @@ def test_deadlock_and_termination_beyond_the_marking_limit_are_decided_by_the_re
     path.write_bytes(render_pnml(broken))
     code, out = run_cli(capsys, "--max-markings", "1000", "--no-reduction", "--stats", str(path))
     assert code == 1 and "error[deadlock]" not in out
+
+
+# --------------------------------------------------------------------------- pruned vs exhaustive
+
+
+def _exhaustive_guards(net: Net, ctx_: Context) -> frozenset[int]:
+    from rulelang.analysis.guards import conditions
+
+    return frozenset(i for i, t in enumerate(net.transitions)
+                     if not solve(conditions(net, t), ctx_, fast=False).sat)
+
+
+def _same_as_exhaustive(nets: list[Net]) -> int:
+    """Asserts the pruned guard and conflict analyses agree with the exhaustive ones on every
+    net; returns how many candidate pairs there were."""
+    from rulelang.analysis.checker import _At, candidate_pairs, unsatisfiable_guards
+    from rulelang.analysis.guards import context_for
+
+    pairs = 0
+    for net in nets:
+        c = context_for(net)
+        never, _ = unsatisfiable_guards(net, c, _At(net))
+        assert never == _exhaustive_guards(net, c), net.name
+        pruned = candidate_pairs(net, c)
+        assert pruned == candidate_pairs(net, c, prune=False), net.name
+        pairs += len(pruned)
+    return pairs
+
+
+def test_the_pruned_checker_finds_what_the_exhaustive_one_finds_on_the_shipped_rules() -> None:
+    from rulelang.compiler.compile import compile_paths
+
+    _same_as_exhaustive(compile_paths([ROOT / "rules"]).nets)
+
+
+def test_the_pruned_checker_finds_what_the_exhaustive_one_finds_on_a_generated_rulebook(
+        tmp_path: Path) -> None:
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import bench_scale
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    from rulelang.compiler.compile import compile_paths
+
+    bench_scale.write_rule_set(tmp_path / "rules", 20)
+    _same_as_exhaustive(compile_paths([tmp_path / "rules"]).nets)
+
+
+def _activations(guards: list[Binary | None]) -> Net:
+    """A selector-like net: one place, one event, a transition per guard."""
+    ev = EventBinding("e", "/e", "custom/msg/E")
+    places = (Place("idle", "idle", initial=True), Place("END", "END", end=True))
+    ts = tuple(Transition(f"t{i}", f"t{i}", ("idle",), ("END",), MessageTrigger("e", g))
+               for i, g in enumerate(guards))
+    params = tuple(Param(f"p{i}", "float", 10.0, range=(0.0, 50.0)) for i in range(4))
+    return Net("sel", "behaviour", places, ts, events=(ev,), params=params)
+
+
+KIND = Ref("event", "e", ("kind",))
+DIST = Ref("event", "e", ("distance",))
+
+
+def _random_guard(rng: object) -> Binary | None:
+    import random
+
+    assert isinstance(rng, random.Random)
+    atoms: list[Binary] = []
+    for _ in range(rng.randint(0, 3)):
+        pick = rng.random()
+        if pick < 0.4:
+            atoms.append(Binary(rng.choice(["==", "!="]), KIND,
+                                Const(rng.choice(["stop", "yield", "light"]))))
+        elif pick < 0.7:
+            atoms.append(Binary(rng.choice(["<", "<=", ">", ">=", "=="]), DIST,
+                                Const(float(rng.randint(-2, 60)))))
+        elif pick < 0.9:
+            atoms.append(Binary(rng.choice(["<", "<=", ">", ">="]), DIST,
+                                Ref("param", f"p{rng.randint(0, 3)}")))
+        else:
+            atoms.append(Binary("or", Binary("<", DIST, Const(5.0)),
+                                Binary("==", KIND, Const("stop"))))
+    if not atoms:
+        return None
+    out = atoms[0]
+    for a in atoms[1:]:
+        out = Binary("and", out, a)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_pruned_checker_finds_what_the_exhaustive_one_finds_on_random_guards(
+        seed: int) -> None:
+    # Guards over one message (its kind and distance), constants and ranged parameters: the
+    # bounds decide most, the solver the rest, the answers are the solver's on every one.
+    import random
+
+    rng = random.Random(seed)
+    _same_as_exhaustive([_activations([_random_guard(rng) for _ in range(14)])])
+
+
+def test_the_bounds_decide_without_the_solver_and_agree_with_it() -> None:
+    from rulelang.analysis.guards import quick_decide
+
+    decided = 0
+    for seed in range(300):
+        import random
+
+        rng = random.Random(seed)
+        net = _activations([_random_guard(rng), _random_guard(rng)])
+        from rulelang.analysis.guards import conditions, context_for
+
+        c = context_for(net)
+        conds = conditions(net, net.transitions[0]) + conditions(net, net.transitions[1])
+        verdict = quick_decide(conds, c)
+        if verdict is not None:
+            decided += 1
+            assert verdict == solve(conds, c, fast=False).sat, conds
+    assert decided > 150  # most pairs need no solver

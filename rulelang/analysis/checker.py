@@ -34,7 +34,15 @@ from rulecore.netmodel import (
     static_seconds,
 )
 from rulelang.analysis.driving import driving_findings
-from rulelang.analysis.guards import Context, conditions, context_for, solve
+from rulelang.analysis.guards import (
+    Context,
+    GuardSolver,
+    conditions,
+    context_for,
+    quick_decide,
+    solve,
+    summary_of,
+)
 from rulelang.analysis.properties import check_properties
 from rulelang.analysis.reduction import Reduced, decide
 from rulelang.analysis.space import DEFAULT_MAX_MARKINGS
@@ -126,13 +134,14 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
         result.diagnostics += [at.with_values(p.code, p.element, p.source, dict(p.values))
                                for p in binding_problems(net, types)]
         ctx = context_for(net)
-        never, found = unsatisfiable_guards(net, ctx, at)
+        guard_solver = GuardSolver(ctx)
+        never, found = unsatisfiable_guards(net, ctx, at, guard_solver)
         result.diagnostics += found
         red = decide(net, never_fire=never,
                      max_markings=min(max_markings, MAX_REDUCED)) if reduction else None
         ss = explore(net, max_markings=max_markings, never_fire=never)
         result.diagnostics += behavioural(ss, at, max_markings, max_conflict_states, ctx,
-                                          never, red)
+                                          never, red, guard_solver)
         result.stats.append(NetStats(net.name, len(net.places), len(net.transitions),
                                      ss.num_states, ss.num_edges,
                                      time.perf_counter() - started,
@@ -263,16 +272,24 @@ def _at_marking(ss: StateSpace, at: _At, code: str, state: int, **kw: Any) -> Di
     return at.place(code, i, **kw)
 
 
-def unsatisfiable_guards(net: Net, ctx: Context, at: _At) -> tuple[frozenset[int],
-                                                                   list[Diagnostic]]:
+def unsatisfiable_guards(net: Net, ctx: Context, at: _At,
+                         solver: GuardSolver | None = None) -> tuple[frozenset[int],
+                                                                     list[Diagnostic]]:
     """Transitions whose guard (with their event's filter) no values satisfy: they never
     fire, so the exploration leaves them out (a contradictory guard on the only way to END
-    then shows as the deadlock it is)."""
+    then shows as the deadlock it is). The guards' bounds decide most (`quick_decide`), the
+    solver the rest, one query each on the net's incremental solver."""
+    solver = solver or GuardSolver(ctx)
     never: set[int] = set()
     out: list[Diagnostic] = []
     for i, t in enumerate(net.transitions):
-        answer = solve(conditions(net, t), ctx)
-        if not answer.sat:
+        conds = conditions(net, t)
+        if all(c.expr is None for c in conds):
+            continue
+        sat = quick_decide(conds, ctx)
+        if sat is None:
+            sat = solver.sat([(i, conds)])
+        if not sat:
             never.add(i)
             out.append(at.transition("guard-never-true", i, name=t.name))
     return frozenset(never), out
@@ -282,7 +299,8 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
                 max_conflict_states: int = MAX_CONFLICT_STATES,
                 ctx: Context | None = None,
                 never: frozenset[int] = frozenset(),
-                reduced: Reduced | None = None) -> list[Diagnostic]:
+                reduced: Reduced | None = None,
+                solver: GuardSolver | None = None) -> list[Diagnostic]:
     """The findings of one state space. On an incomplete exploration (the marking limit was
     hit) only what the explored part proves is reported: a witness path that exists (a second
     token, a stuck marking, tokens left at END, an immediate loop, a conflict, a property
@@ -306,8 +324,8 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
     if net.kind != "plain":
         ctx = ctx or context_for(net)
         if ss.num_states <= max_conflict_states:
-            out += conflicts(ss, at, ctx)
-        elif candidate_pairs(net, ctx):
+            out += conflicts(ss, at, ctx, solver)
+        elif candidate_pairs(net, ctx, solver):
             out.append(at("conflicts-unchecked", None, net.source, name=net.name,
                           states=ss.num_states, limit=max_conflict_states))
     for v in check_properties(ss):
@@ -470,11 +488,38 @@ def _trigger_text(key: tuple[str, str]) -> str:
             "immediate": "nothing (immediate)"}[kind]
 
 
-def candidate_pairs(net: Net, ctx: Context) -> dict[tuple[int, int], str]:
+def candidate_pairs(net: Net, ctx: Context, solver: GuardSolver | None = None, *,
+                    prune: bool = True) -> dict[tuple[int, int], str]:
     """Pairs of transitions that could be a conflict if enabled together: one occurrence
     fires both, they share an input place, have one priority and guards that can both hold
     (the value is the solver's witness). Decided without the state space, so the scan over
-    markings looks only at these."""
+    markings looks only at these.
+
+    Pruned before it solves (`prune=False`: every pair to `solve`, the reference the tests
+    compare with): pairs come from an index by trigger, priority and shared input place, split
+    by the value the triggering message is compared equal with (`kind == "stop"` meets only
+    `kind == "stop"` and guards that do not say); the guards' bounds (`bounds.Summary`, with
+    the parameter ranges) rule out most of what is left, the net's incremental solver the
+    rest; a pair that may hold gets its witness from `solve`, so the findings are the
+    exhaustive ones."""
+    if not prune:
+        return _all_pairs(net, ctx)
+    solver = solver or GuardSolver(ctx)
+    conds = [conditions(net, t) for t in net.transitions]
+    summaries = [summary_of(c, ctx) for c in conds]
+    out: dict[tuple[int, int], str] = {}
+    for a, b in sorted(_indexed_pairs(net, ctx, summaries)):
+        if summaries[a].excludes(summaries[b]):
+            continue
+        if not solver.sat([(a, conds[a]), (b, conds[b])]):
+            continue
+        answer = solve(conds[a] + conds[b], ctx, isolated=True)
+        if answer.sat:
+            out[(a, b)] = answer.witness_text()
+    return out
+
+
+def _all_pairs(net: Net, ctx: Context) -> dict[tuple[int, int], str]:
     keys = [_trigger_key(net, t) for t in net.transitions]
     inputs = [set(t.inputs) for t in net.transitions]
     out: dict[tuple[int, int], str] = {}
@@ -483,19 +528,61 @@ def candidate_pairs(net: Net, ctx: Context) -> dict[tuple[int, int], str]:
             tb = net.transitions[b]
             if keys[a] != keys[b] or not inputs[a] & inputs[b] or ta.priority != tb.priority:
                 continue
-            answer = solve(conditions(net, ta) + conditions(net, tb), ctx)
+            answer = solve(conditions(net, ta) + conditions(net, tb), ctx, isolated=True)
             if answer.sat:
                 out[(a, b)] = answer.witness_text()
     return out
 
 
-def conflicts(ss: StateSpace, at: _At, ctx: Context) -> list[Diagnostic]:
+def _indexed_pairs(net: Net, ctx: Context, summaries: list[Any]) -> set[tuple[int, int]]:
+    """(a, b), a < b, with one trigger, one priority and a shared input place, less those
+    whose triggering message must equal two different constants."""
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for i, t in enumerate(net.transitions):
+        key = (_trigger_key(net, t), t.priority)
+        for place in set(t.inputs):
+            groups.setdefault((key, place), []).append(i)
+    out: set[tuple[int, int]] = set()
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        split = _equal_split(members, summaries)
+        for bucket in split.values():
+            out.update((a, b) if a < b else (b, a) for x, a in enumerate(bucket)
+                       for b in bucket[x + 1:])
+        wild = split.get(None, [])
+        others = [i for k, bucket in split.items() if k is not None for i in bucket]
+        out.update((min(a, b), max(a, b)) for a in wild for b in others)
+    return out
+
+
+def _equal_split(members: list[int], summaries: list[Any]) -> dict[object, list[int]]:
+    """`members` by the one constant the most of them compare one message value equal with
+    (None: the members that do not say); one bucket when no value splits them."""
+    counts: dict[tuple[object, ...], int] = {}
+    for i in members:
+        for key, bound in summaries[i].bounds.items():
+            if key[0] == "msg" and len(bound.eq) == 1:
+                counts[key] = counts.get(key, 0) + 1
+    if not counts:
+        return {None: members}
+    best = max(sorted(counts, key=repr), key=lambda k: counts[k])
+    out: dict[object, list[int]] = {}
+    for i in members:
+        bound = summaries[i].bounds.get(best)
+        value = next(iter(bound.eq)) if bound is not None and len(bound.eq) == 1 else None
+        out.setdefault(value, []).append(i)
+    return out
+
+
+def conflicts(ss: StateSpace, at: _At, ctx: Context,
+              solver: GuardSolver | None = None) -> list[Diagnostic]:
     """Pairs of transitions that one occurrence may fire, that take a token from one place,
     have one priority and guards that may both hold: which one fires is up to order. Each
     pair is reported at the first (closest) explored marking enabling both, with values for
     which both guards hold."""
     net = ss.net
-    pairs = candidate_pairs(net, ctx)
+    pairs = candidate_pairs(net, ctx, solver)
     if not pairs:
         return []
     keys = [_trigger_key(net, t) for t in net.transitions]

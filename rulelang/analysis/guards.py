@@ -21,6 +21,7 @@ What the values range over:
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -41,6 +42,7 @@ from rulecore.netmodel import (
     ValueType,
     refs_in,
 )
+from rulelang.analysis.bounds import Interval, Summary, add_condition, param_intervals
 
 SOLVER_TIMEOUT_MS = 2000  # per query; past it the answer is "may hold"
 
@@ -79,8 +81,20 @@ class Context:
     # behaviours has hundreds of ranges; a query takes only those of the parameters it reads)
     _ranges_of: dict[str, tuple[tuple[frozenset[str], Expr], ...]] = field(
         default_factory=dict, init=False, repr=False, compare=False)
+    # parameter -> its declared interval (`bounds.param_intervals`)
+    intervals: dict[str, Interval] = field(default_factory=dict, init=False, repr=False,
+                                           compare=False)
+
+    # Equal contexts (every field but the defaults, which only show beside a witness) share
+    # one number: the key of the verdicts `GuardSolver` caches across nets.
+    ident: int = field(default=0, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "intervals", param_intervals(self.param_ranges))
+        meaning = (tuple(self.topics.items()), tuple(self.wheres.items()),
+                   tuple(self.types.items()), tuple(self.field_ranges.items()),
+                   self.param_ranges)
+        object.__setattr__(self, "ident", _intern(meaning))
         index: dict[str, list[tuple[frozenset[str], Expr]]] = {}
         for r in self.param_ranges:
             names = frozenset(x.name for x in refs_in(r) if x.kind == "param")
@@ -96,6 +110,22 @@ class Context:
                 if names <= read:
                     seen.setdefault(id(r), r)
         return list(seen.values())
+
+
+_CONTEXTS: dict[object, int] = {}
+_VERDICTS: dict[tuple[int, str], bool] = {}  # (context, conditions) -> may hold
+_CACHE_LIMIT = 200_000
+_next_ident = itertools.count(1)
+
+
+def _intern(meaning: object) -> int:
+    if len(_CONTEXTS) > _CACHE_LIMIT // 10 or len(_VERDICTS) > _CACHE_LIMIT:
+        _CONTEXTS.clear()  # fresh numbers from here on: no stale verdict can match them
+        _VERDICTS.clear()
+    ident = _CONTEXTS.get(meaning)
+    if ident is None:
+        ident = _CONTEXTS[meaning] = next(_next_ident)
+    return ident
 
 
 @dataclass(frozen=True)
@@ -118,13 +148,25 @@ class _Unknown(Exception):
 
 
 class _Translation:
-    def __init__(self, ctx: Context) -> None:
+    def __init__(self, ctx: Context, z3ctx: z3.Context | None = None) -> None:
         self.ctx = ctx
+        self.z = z3ctx
         self.vars: dict[tuple[object, ...], tuple[z3.ExprRef, Sort, str]] = {}
         self.opaque: dict[tuple[object, ...], z3.ExprRef] = {}
-        self.side: list[z3.BoolRef] = []
+        self.side_of: dict[tuple[object, ...], z3.BoolRef] = {}  # a fresh term's definition
         self.latest: set[str] = set()  # events read at their latest value (their filter holds)
         self.shown: dict[str, str] = {}  # z3 name -> name in the witness
+        # What the formulas translated since `record()` read: variable keys and the fresh
+        # terms with a definition (a query must include the definitions of what it reads).
+        self.used: set[tuple[object, ...]] = set()
+        self.used_sides: set[tuple[object, ...]] = set()
+
+    @property
+    def side(self) -> list[z3.BoolRef]:
+        return list(self.side_of.values())
+
+    def record(self) -> None:
+        self.used, self.used_sides, self.latest = set(), set(), set()
 
     # ---- variables
 
@@ -139,6 +181,7 @@ class _Translation:
 
     def var(self, ref: Ref, trigger: str | None, sort: Sort | None) -> tuple[z3.ExprRef, Sort]:
         key, shown = self._key(ref, trigger)
+        self.used.add(key)
         if key in self.vars:
             v, s, _ = self.vars[key]
             return v, s
@@ -147,8 +190,8 @@ class _Translation:
         if sort is None:
             raise _Unknown
         name = f"v{len(self.vars)}"
-        v = z3.Bool(name) if sort == "bool" else z3.Real(name) if sort == "real" \
-            else z3.String(name)
+        v = z3.Bool(name, self.z) if sort == "bool" else z3.Real(name, self.z) \
+            if sort == "real" else z3.String(name, self.z)
         self.vars[key] = (v, sort, shown)
         self.shown[name] = shown
         return v, sort
@@ -157,7 +200,8 @@ class _Translation:
         key = (repr(expr), trigger, sort)
         if key not in self.opaque:
             name = f"o{len(self.opaque)}"
-            self.opaque[key] = z3.Bool(name) if sort == "bool" else z3.Real(name)
+            self.opaque[key] = z3.Bool(name, self.z) if sort == "bool" \
+                else z3.Real(name, self.z)
         return self.opaque[key]
 
     # ---- terms
@@ -174,7 +218,7 @@ class _Translation:
 
     def term(self, e: Expr, trig: str | None, want: Sort | None) -> tuple[z3.ExprRef, Sort]:
         if isinstance(e, Const):
-            return _const(e.value)
+            return _const(e.value, self.z)
         if isinstance(e, Ref):
             return self.var(e, trig, want)
         if isinstance(e, Unary):
@@ -225,6 +269,10 @@ class _Translation:
         b = self.term(right, trig, a[1])
         return _same_sort(a, b)
 
+    def _define(self, key: tuple[object, ...], definition: z3.BoolRef) -> None:
+        self.side_of.setdefault(key, definition)
+        self.used_sides.add(key)
+
     def call(self, e: Call, trig: str | None) -> tuple[z3.ExprRef, Sort]:
         if e.fn in ("abs", "sqrt", "min", "max"):
             args = [self.term(a, trig, "real") for a in e.args]
@@ -239,11 +287,11 @@ class _Translation:
                 return z3.If(x[0] >= x[1], x[0], x[1]), "real"
             root = self.fresh(e, trig, "real")
             # The engine's sqrt of a negative number fails the guard; a root is >= 0.
-            self.side.append(z3.And(root >= 0, root * root == x[0]))
+            self._define((repr(e), trig), z3.And(root >= 0, root * root == x[0]))
             return root, "real"
         if e.fn == "distance":
             d = self.fresh(e, trig, "real")
-            self.side.append(d >= 0)
+            self._define((repr(e), trig), d >= 0)
             return d, "real"
         raise _Unknown
 
@@ -252,12 +300,12 @@ def _path(path: tuple[str, ...]) -> str:
     return "".join(f".{p}" for p in path)
 
 
-def _const(v: Scalar) -> tuple[z3.ExprRef, Sort]:
+def _const(v: Scalar, z: z3.Context | None = None) -> tuple[z3.ExprRef, Sort]:
     if isinstance(v, bool):
-        return z3.BoolVal(v), "bool"
+        return z3.BoolVal(v, z), "bool"
     if isinstance(v, (int, float)):
-        return z3.RealVal(Fraction(v)), "real"
-    return z3.StringVal(v), "string"
+        return z3.RealVal(Fraction(v), z), "real"
+    return z3.StringVal(v, z), "string"
 
 
 def _same_sort(a: tuple[z3.ExprRef, Sort], b: tuple[z3.ExprRef, Sort]
@@ -308,75 +356,68 @@ def _trivial(conds: Iterable[Cond]) -> bool:
     return all(c.expr is None for c in conds)
 
 
-# --------------------------------------------------------------------------- a fast path
-
-_FLIP = {"<": ">", "<=": ">=", ">": "<", ">=": "<=", "==": "==", "!=": "!="}
+# --------------------------------------------------------------------------- without the solver
 
 
-def _conjuncts(e: Expr, trig: str | None, ctx: Context,
-               out: list[tuple[tuple[object, ...], str, Scalar]]) -> None:
-    """The `ref op constant` atoms among the top-level conjuncts of `e`."""
-    if isinstance(e, Binary) and e.op == "and":
-        _conjuncts(e.left, trig, ctx, out)
-        _conjuncts(e.right, trig, ctx, out)
-        return
-    if not (isinstance(e, Binary) and e.op in _CMP):
-        return
-    left, right, op = e.left, e.right, str(e.op)
-    if isinstance(right, Ref) and isinstance(left, Const):
-        left, right, op = right, left, _FLIP[op]
-    if not (isinstance(left, Ref) and isinstance(right, Const)):
-        return
-    if left.kind == "event" and left.name == trig:
-        key: tuple[object, ...] = ("msg", ctx.topics.get(left.name, left.name), left.path)
-    else:
-        key = ("latest" if left.kind == "event" else left.kind, left.name, left.path)
-    out.append((key, op, right.value))
+def summary_of(conds: Iterable[Cond], ctx: Context, *, closure: bool = True) -> Summary:
+    """The bounds (`rulelang.analysis.bounds`) of `conds`; with `closure`, of everything the
+    solver is given with them: the triggering events' valid ranges, the filters and ranges of
+    the latest values read, the ranges of the parameters read."""
+    out = Summary()
+    conds = list(conds)
+
+    def add(e: Expr, trigger: str | None) -> None:
+        add_condition(out, e, trigger, ctx.topics, ctx.intervals, ctx.types)
+
+    for c in conds:
+        if c.expr is not None:
+            add(c.expr, c.trigger)
+    if not closure:
+        return out
+    for ev in sorted({c.trigger for c in conds if c.trigger is not None}):
+        for r in ctx.field_ranges.get(ev, ()):
+            add(r, ev)
+    done: set[str] = set()
+    while True:
+        latest = {str(k[1]) for k in out.bounds if k[0] == "latest"} - done
+        if not latest:
+            break
+        for ev in sorted(latest):
+            done.add(ev)
+            where = ctx.wheres.get(ev)
+            for x in ((where,) if where is not None else ()) + ctx.field_ranges.get(ev, ()):
+                add(x, None)
+    read = {str(k[1]) for k in out.bounds if k[0] == "param"}
+    for r in ctx.ranges_for(read):
+        add(r, None)
+    return out
 
 
-def _contradiction(atoms: list[tuple[str, Scalar]]) -> bool:
-    """Do these `op constant` atoms on one value exclude each other? (A sound, partial test.)"""
-    eq = {v for op, v in atoms if op == "=="}
-    ne = {v for op, v in atoms if op == "!="}
-    if len(eq) > 1 or eq & ne:
-        return True
-    nums = [(op, float(v)) for op, v in atoms
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and op in _FLIP]
-    lo = max((v for op, v in nums if op in (">", ">=")), default=float("-inf"))
-    hi = min((v for op, v in nums if op in ("<", "<=")), default=float("inf"))
-    open_lo = any(op == ">" and v == lo for op, v in nums)
-    open_hi = any(op == "<" and v == hi for op, v in nums)
-    eqn = [v for op, v in nums if op == "=="]
-    if eqn and not (lo < eqn[0] < hi or (eqn[0] == lo and not open_lo)
-                    or (eqn[0] == hi and not open_hi)):
-        return True
-    return lo > hi or (lo == hi and (open_lo or open_hi))
+def quick_decide(conds: list[Cond], ctx: Context) -> bool | None:
+    """False when the bounds of `conds` prove them unsatisfiable, True when they prove them
+    satisfiable (every condition an exact bound), None when the solver must say."""
+    return summary_of(conds, ctx).decide()
 
 
 def quick_disjoint(conds: list[Cond], ctx: Context) -> bool:
-    """True when the top-level conjuncts of `conds` compare one value with constants that
-    exclude each other (`kind == "stop"` and `kind == "yield"`; `x < 10` and `x >= 20`).
-    Hand-written because a solver query costs milliseconds and a 700-behaviour selector has
-    tens of thousands of candidate pairs that such constants tell apart; anything else goes
-    to z3."""
-    atoms: list[tuple[tuple[object, ...], str, Scalar]] = []
-    for c in conds:
-        if c.expr is not None:
-            _conjuncts(c.expr, c.trigger, ctx, atoms)
-    by_key: dict[tuple[object, ...], list[tuple[str, Scalar]]] = {}
-    for key, op, value in atoms:
-        by_key.setdefault(key, []).append((op, value))
-    return any(_contradiction(a) for a in by_key.values() if len(a) > 1)
+    """True when the top-level conjuncts of `conds` bound one value with constants (or
+    ranged parameters) that exclude each other (`kind == "stop"` and `kind == "yield"`;
+    `x < 10` and `x >= 20`)."""
+    return summary_of(conds, ctx, closure=False).empty()
 
 
-def solve(conds: list[Cond], ctx: Context, *, fast: bool = True) -> Answer:
+def solve(conds: list[Cond], ctx: Context, *, fast: bool = True,
+          isolated: bool = False) -> Answer:
     """Can every condition of `conds` hold at one instant? With a witness when it can.
-    `fast=False` asks the solver even where `quick_disjoint` already knows."""
+    `fast=False` asks the solver even where the bounds already know. `isolated`: in a z3
+    context of its own, so the witness does not depend on the queries asked before (z3's
+    model of the same formulas varies with the terms its context already holds)."""
     if _trivial(conds):
         return Answer(True, True)
-    if fast and quick_disjoint(conds, ctx):
+    if fast and quick_decide(conds, ctx) is False:
         return Answer(False, True)
-    tr = _Translation(ctx)
+    z = z3.Context() if isolated else None
+    tr = _Translation(ctx, z)
     formulas = [tr.boolean(c.expr, c.trigger) for c in conds if c.expr is not None]
     for ev in sorted({c.trigger for c in conds if c.trigger is not None}):
         formulas += [tr.boolean(r, ev) for r in ctx.field_ranges.get(ev, ())]
@@ -389,7 +430,7 @@ def solve(conds: list[Cond], ctx: Context, *, fast: bool = True) -> Answer:
         formulas += [tr.boolean(x, None) for x in extra]
     read = {str(k[1]) for k in tr.vars if k[0] == "param"}
     formulas += [tr.boolean(r, None) for r in ctx.ranges_for(read)]
-    solver = z3.Solver()
+    solver = z3.Solver(ctx=z)
     solver.set("timeout", SOLVER_TIMEOUT_MS)
     solver.add(*formulas, *tr.side)
     verdict = solver.check()
@@ -411,6 +452,75 @@ def solve(conds: list[Cond], ctx: Context, *, fast: bool = True) -> Answer:
             value += f" (default {str(default).lower() if isinstance(default, bool) else default!r})"
         shown.append(f"{name} = {value}")
     return Answer(True, True, tuple(shown), tuple(values))
+
+
+_Part = tuple[list[z3.BoolRef], frozenset[tuple[object, ...]], frozenset[tuple[object, ...]],
+              frozenset[str]]  # formulas, variables read, definitions used, latest values read
+
+
+class GuardSolver:
+    """"Can these conditions hold together?" for many queries over one net's conditions: one
+    z3 solver and one translation, each condition translated once (cached by the caller's
+    key), each query a push/pop. Answers what `solve(...).sat` answers (the same formulas:
+    the conditions, the triggering events' ranges, the latest values' filters and ranges,
+    the parameters' ranges), without a witness: ask `solve` for one."""
+
+    def __init__(self, ctx: Context) -> None:
+        self.ctx = ctx
+        self.tr = _Translation(ctx)
+        self.solver = z3.Solver()
+        self.solver.set("timeout", SOLVER_TIMEOUT_MS)
+        self._parts: dict[object, _Part] = {}
+        self.queries = 0  # how many went to z3 (for the statistics)
+
+    def _part(self, key: object, exprs: list[tuple[Expr, str | None]]) -> _Part:
+        part = self._parts.get(key)
+        if part is None:
+            self.tr.record()
+            formulas = [self.tr.boolean(e, trig) for e, trig in exprs]
+            part = (formulas, frozenset(self.tr.used), frozenset(self.tr.used_sides),
+                    frozenset(self.tr.latest))
+            self._parts[key] = part
+        return part
+
+    def sat(self, conds: list[tuple[object, list[Cond]]]) -> bool:
+        """False only when the conditions (each list cached under its key) cannot hold
+        together; an undecided query ("unknown") counts as may hold. Verdicts are cached
+        across nets by context and conditions (copies of a behaviour ask the same)."""
+        # By repr, not by value: Const(True) == Const(1) as dataclasses, not to the solver.
+        verdict_key = (self.ctx.ident, repr([c for _, cs in conds for c in cs]))
+        verdict = _VERDICTS.get(verdict_key)
+        if verdict is None:
+            verdict = _VERDICTS[verdict_key] = self._solve(conds)
+        return verdict
+
+    def _solve(self, conds: list[tuple[object, list[Cond]]]) -> bool:
+        parts = [self._part(key, [(c.expr, c.trigger) for c in cs if c.expr is not None])
+                 for key, cs in conds]
+        for ev in sorted({c.trigger for _, cs in conds for c in cs if c.trigger is not None}):
+            parts.append(self._part(("ranges", ev), [(r, ev) for r in
+                                                     self.ctx.field_ranges.get(ev, ())]))
+        done: set[str] = set()
+        while True:
+            latest = set().union(*(p[3] for p in parts)) - done
+            if not latest:
+                break
+            ev = min(latest)
+            done.add(ev)
+            where = self.ctx.wheres.get(ev)
+            extra = ((where,) if where is not None else ()) + self.ctx.field_ranges.get(ev, ())
+            parts.append(self._part(("latest", ev), [(x, None) for x in extra]))
+        read = {str(k[1]) for p in parts for k in p[1] if k[0] == "param"}
+        parts += [self._part(("range", id(r)), [(r, None)]) for r in self.ctx.ranges_for(read)]
+        sides = set().union(*(p[2] for p in parts))
+        self.queries += 1
+        self.solver.push()
+        try:
+            self.solver.add(*[f for p in parts for f in p[0]],
+                            *[self.tr.side_of[k] for k in sorted(sides, key=repr)])
+            return bool(self.solver.check() != z3.unsat)
+        finally:
+            self.solver.pop()
 
 
 def may_both_hold(conds: list[Cond], ctx: Context) -> bool:
