@@ -45,8 +45,8 @@ from rulelang.analysis.guards import (
 )
 from rulelang.analysis.properties import check_properties
 from rulelang.analysis.reduction import Reduced, decide
-from rulelang.analysis.space import DEFAULT_MAX_MARKINGS
-from rulelang.analysis.statespace import StateSpace, explore
+from rulelang.analysis.space import DEFAULT_MAX_MARKINGS, StateSpace
+from rulelang.analysis.statespace import explore
 from rulelang.analysis.system import SystemResult, check_system
 
 # The conflict scan visits every marking for each candidate pair; above this many markings it

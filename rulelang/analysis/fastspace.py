@@ -18,12 +18,12 @@ are the working memory.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from rulelang.analysis.statespace import StateSpace
+from rulelang.analysis.space import StateSpace, Unsafe
 
 MAX_PLACES = 63  # a marking is one uint64 (the top bit kept free for the complement)
 PACK_BITS = 64  # (successor, key) pairs are sorted packed when they fit in this many bits
@@ -36,9 +36,63 @@ def _firable(ss: StateSpace) -> list[tuple[int, np.uint64, np.uint64, np.uint64]
             for t, (pre, post, ok) in enumerate(zip(ss.pre, ss.post, ss.can_fire)) if ok]
 
 
-def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
-    from rulelang.analysis.statespace import Unsafe
+def _empty(dtype: type) -> np.ndarray:
+    return np.zeros(0, dtype=dtype)
 
+
+@dataclass
+class ArraySpace(StateSpace):
+    """A state space explored in layers on numpy arrays: no edges, a sorted index instead."""
+
+    markings: np.ndarray = field(default_factory=lambda: _empty(np.uint64))
+    parent: np.ndarray = field(default_factory=lambda: _empty(np.int32))
+    via: np.ndarray = field(default_factory=lambda: _empty(np.int16))
+    seen: np.ndarray = field(default_factory=lambda: _empty(np.uint64))  # sorted markings
+    seen_id: np.ndarray = field(default_factory=lambda: _empty(np.int32))  # their states
+    stuck: np.ndarray = field(default_factory=lambda: _empty(np.int64))  # deadlocks, BFS order
+    edge_count: int = 0
+
+    @property
+    def num_states(self) -> int:
+        return len(self.markings)
+
+    @property
+    def num_edges(self) -> int:
+        return self.edge_count
+
+    def marking(self, state: int) -> int:
+        return int(self.markings[state])
+
+    def step_into(self, state: int) -> tuple[int, int]:
+        return int(self.parent[state]), int(self.via[state])
+
+    def state_of(self, marking: int) -> int | None:
+        if not 0 <= marking < 2 ** 64:
+            return None
+        hit = int(lookup(self, np.array([marking], dtype=np.uint64))[0])
+        return hit if hit >= 0 else None
+
+    def marking_array(self) -> np.ndarray:
+        return self.markings
+
+    def stuck_states(self) -> np.ndarray:
+        return self.stuck
+
+    def reach_mask(self, targets: Iterable[int]) -> np.ndarray:
+        goal = np.asarray(list(targets), dtype=np.int64)
+        if not self.unsafe:
+            return backward_reach(self, goal)
+        first, dst, _ = csr_edges(self)
+        return reach_mask(first, dst, self.num_states, goal)
+
+    def csr(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return csr_edges(self)  # recomputed: this explorer keeps no edges
+
+    def successors(self, state: int) -> Iterator[tuple[int, int]]:
+        yield from successors(self, state)
+
+
+def bfs(ss: ArraySpace, initial: int, max_markings: int) -> ArraySpace:
     u64 = np.uint64
     firable = _firable(ss)
     n_t = max(len(ss.pre), 1)
@@ -147,27 +201,27 @@ def bfs(ss: StateSpace, initial: int, max_markings: int) -> None:
         seen_id = np.insert(seen_id, pos[in_order], ids[in_order])
         frontier, f_ids = uniq[in_order], ids[in_order].astype(np.int64)
         n += keep
-    ss.markings = np.concatenate(marks)  # type: ignore[assignment]
+    ss.markings = np.concatenate(marks)
     del marks
-    ss.parent = np.concatenate(parents)  # type: ignore[assignment]
-    ss.via = np.concatenate(vias)  # type: ignore[assignment]
+    ss.parent = np.concatenate(parents)
+    ss.via = np.concatenate(vias)
     ss.seen, ss.seen_id = seen, seen_id
     ss.stuck = np.sort(np.concatenate(stuck)) if stuck else np.zeros(0, dtype=np.int64)
     ss.edge_count = edges
     ss.enabled_somewhere = enabled
     ss.ever_marked = int(np.bitwise_or.reduce(ss.markings)) if n else 0
     ss.unsafe_mask = unsafe_mask
+    return ss
 
 
-def lookup(ss: StateSpace, markings: np.ndarray) -> np.ndarray:
+def lookup(ss: ArraySpace, markings: np.ndarray) -> np.ndarray:
     """The state numbers of `markings` (uint64), -1 for those not reached."""
     seen, seen_id = ss.seen, ss.seen_id
-    assert seen is not None and seen_id is not None
     pos = np.minimum(np.searchsorted(seen, markings), len(seen) - 1)
     return np.where(seen[pos] == markings, seen_id[pos], -1)
 
 
-def successors(ss: StateSpace, state: int) -> list[tuple[int, int]]:
+def successors(ss: ArraySpace, state: int) -> list[tuple[int, int]]:
     """(transition, successor state) of every firing from `state`, in transition order."""
     m = int(ss.markings[state])
     if m & ss.end_mask:
@@ -180,7 +234,7 @@ def successors(ss: StateSpace, state: int) -> list[tuple[int, int]]:
     return [(t, int(d)) for (t, _), d in zip(fired, dst) if d >= 0]
 
 
-def backward_reach(ss: StateSpace, targets: np.ndarray) -> np.ndarray:
+def backward_reach(ss: ArraySpace, targets: np.ndarray) -> np.ndarray:
     """Which states can reach one of `targets` (indices), in a net where no firing doubles a
     token: then the marking before firing t into m is (m - post(t)) + pre(t), so a backward
     breadth-first search needs no stored edges — each layer's predecessors are computed per
@@ -237,7 +291,7 @@ def reach_mask(first: np.ndarray, dst: np.ndarray, n: int, targets: np.ndarray) 
         ok = grown
 
 
-def csr_edges(ss: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def csr_edges(ss: ArraySpace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The edges as compressed sparse rows (first, dst, transition), ordered by source then
     transition, recomputed from the markings: for the nets where `backward_reach` does not
     apply (a firing doubles a token)."""

@@ -35,7 +35,7 @@ from rulecore.netmodel import (
     StateNot,
     StateOr,
 )
-from rulelang.analysis.statespace import StateSpace
+from rulelang.analysis.space import StateSpace
 
 
 @dataclass(frozen=True)
