@@ -118,6 +118,10 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "unreachable-place": ("error", "place {name!r} is marked in no reachable marking", None),
     "state-space-limit": ("error", "the state space of {name!r} has more than {limit} markings; "
                           "it was not fully checked", "raise the limit with --max-markings"),
+    # issue 23 (helper C): a partial exploration whose every finding reduced spaces decided
+    "state-space-reduced": ("note", "the state space of {name!r} has more than {limit} "
+                            "markings; every analysis was decided on reduced state spaces "
+                            "(stubborn sets)", None),
     "guard-never-true": ("error", "transition {name!r} can never fire: no values make its "
                          "guard (with its event's filter) true", "the conditions contradict "
                          "each other; fix the comparison"),

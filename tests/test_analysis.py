@@ -309,3 +309,30 @@ def test_the_stubborn_set_reduction_decides_deadlock_and_termination_like_the_fu
                 t = next(i for i, x in enumerate(net.transitions) if x.name == name)
                 assert m & full.pre[t] == full.pre[t]
                 m = (m & ~full.pre[t]) | full.post[t]
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_reduced_search_reaches_exactly_what_the_full_space_reaches(seed: int) -> None:
+    """`reduction.Reacher` (stubborn sets with an up-set, as LoLA decides dead transitions)
+    against the full exploration, on random 1-safe nets with transitions added that may
+    never be enabled: the same transitions enabled somewhere, the same places marked."""
+    from rulelang.analysis.reduction import Reacher, decide_universal
+
+    rng = random.Random(seed)
+    base = block_net(rng, size=3 + seed % 3)
+    ids = [p.id for p in base.places if not p.end]
+    ghost = Place("ghost", "ghost")
+    extra = tuple(Transition(f"x{i}", f"x{i}", tuple(rng.sample(ids + ["ghost"], 2)),
+                             (rng.choice(ids),), ImmediateTrigger()) for i in range(3))
+    net = Net(base.name, base.kind, (*base.places, ghost), (*base.transitions, *extra))
+    full = explore(net)
+    if full.unsafe:  # the commutation the reduction relies on holds in 1-safe nets
+        return
+    reacher = Reacher(net)
+    for t in range(len(net.transitions)):
+        reached = reacher.find(full.pre[t], at_end=False)
+        assert (reached is not False) == bool(full.enabled_somewhere >> t & 1), t
+    uni = decide_universal(net)
+    assert uni.dead == {t for t in range(len(net.transitions))
+                        if not full.enabled_somewhere >> t & 1}
+    assert uni.unmarked == {i for i in range(len(net.places)) if not full.ever_marked >> i & 1}

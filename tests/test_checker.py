@@ -568,6 +568,7 @@ def test_an_unsupported_net_type_is_a_finding(capsys: pytest.CaptureFixture[str]
 
 
 def test_the_marking_limit_is_an_error(capsys: pytest.CaptureFixture[str]) -> None:
+    # The reduced spaces obey the limit too: at 2 markings they decide nothing either.
     code, out = run_cli(capsys, "--max-markings", "2", str(NETS / "clean.pnml"))
     assert code == 1 and "error[state-space-limit]" in out
 
@@ -666,8 +667,8 @@ def test_the_cli_marking_limit_on_parallel_branches_is_no_false_deadlock(
     path = tmp_path / "branches.pnml"
     path.write_bytes(render_pnml(three_state_branches(5)))
     code, out = run_cli(capsys, "--max-markings", "100", "--format", "json", str(path))
-    assert code == 1
-    assert [f["code"] for f in json.loads(out)] == ["state-space-limit"]
+    assert code == 0  # no false deadlock, and the reduced spaces decide the rest
+    assert [f["code"] for f in json.loads(out)] == ["state-space-reduced"]
 
 
 def test_skipped_conflict_analysis_is_said_in_the_output() -> None:
@@ -835,9 +836,11 @@ def test_deadlock_and_termination_beyond_the_marking_limit_are_decided_by_the_re
 
     net = three_state_branches(13)  # 3^13 + 2 = 1,594,325 markings
     result = check_nets([net], max_markings=1000)
-    (limit,) = only(result, "state-space-limit")
+    # Everything is decided on reduced spaces: a note, not an error.
+    assert codes(result) == ["state-space-reduced"]
+    (limit,) = result.diagnostics
+    assert limit.severity == "note"
     assert any("decided on the reduced state space" in n for n in limit.notes)
-    assert not {"deadlock", "no-termination"} & set(codes(result))
     (stats,) = result.stats
     assert stats.reduced_markings is not None and stats.reduced_markings < 100
     # A deadlock planted in one branch is found beyond the limit all the same.
@@ -971,3 +974,45 @@ def test_the_bounds_decide_without_the_solver_and_agree_with_it() -> None:
             decided += 1
             assert verdict == solve(conds, c, fast=False).sat, conds
     assert decided > 150  # most pairs need no solver
+
+
+def test_dead_transitions_unreachable_places_and_conflicts_beyond_the_limit_are_found() -> None:
+    # Parallel branches, then two transitions on one event from one place (a conflict the
+    # explored part never reaches), a transition that needs a place nothing marks (dead) and
+    # that place (unreachable): the partial exploration finds what the full one finds.
+    base = three_state_branches(8)
+    ev = EventBinding("go", "/go", "std_msgs/msg/Empty")
+    places = [p if p.id != "END" else Place("x", "x") for p in base.places]
+    places += [Place("END", "END", end=True), Place("ghost", "ghost")]
+    ts = [t if t.name != "join" else Transition("join", "join", t.inputs, ("x",), t.trigger)
+          for t in base.transitions]
+    ts += [Transition("left", "left", ("x",), ("END",), MessageTrigger("go")),
+           Transition("right", "right", ("x",), ("END",), MessageTrigger("go")),
+           Transition("never", "never", ("ghost", "x"), ("END",), MessageTrigger("go"))]
+    net = Net("late", "behaviour", tuple(places), tuple(ts), events=(ev,))
+
+    def found(result: CheckResult) -> set[tuple[str, str | None]]:
+        return {(d.code, d.element) for d in result.diagnostics
+                if d.code in ("conflict", "dead-transition", "unreachable-place")}
+
+    full, part = check_nets([net]), check_nets([net], max_markings=200)
+    assert found(full) == found(part) == {("conflict", "right"), ("dead-transition", "never"),
+                                          ("unreachable-place", "ghost")}
+    # What is left undecided is named: the branches are unguarded immediate transitions, and
+    # whether they shadow another speaks of every marking.
+    (limit,) = only(part, "state-space-limit")
+    assert limit.notes[0].startswith("not decided on a partial state space: shadowed")
+    assert "dead transitions, unreachable places and conflicts were decided" in limit.notes[2]
+    (conflict,) = only(part, "conflict")
+    assert conflict.witness is not None and conflict.witness[-1] == "join"
+
+
+def test_a_home_marking_beyond_the_limit_is_left_undecided_and_says_why() -> None:
+    base = three_state_branches(8)
+    loop = Transition("again", "again", ("END",), ("ini",), ImmediateTrigger())
+    places = [p if p.id != "END" else Place("END", "done") for p in base.places]
+    net = Net("loop", "behaviour", tuple(places), (*base.transitions, loop), forever=True)
+    result = check_nets([net], max_markings=200)
+    (limit,) = only(result, "state-space-limit")
+    assert "home marking" in limit.notes[0] and "every reachable marking" in limit.notes[0]
+    assert "dead transitions" not in limit.notes[0]  # those the reduced searches decided

@@ -44,7 +44,7 @@ from rulelang.analysis.guards import (
     summary_of,
 )
 from rulelang.analysis.properties import check_properties
-from rulelang.analysis.reduction import Reduced, decide
+from rulelang.analysis.reduction import Reacher, Reduced, decide, decide_universal
 from rulelang.analysis.space import DEFAULT_MAX_MARKINGS, StateSpace
 from rulelang.analysis.statespace import explore
 from rulelang.analysis.system import SystemResult, check_system
@@ -321,31 +321,20 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
                                marking=_marking_text(ss, s)))
     out += tokens_at_end(ss, at)
     out += immediate_livelock(ss, at)
+    unfound: dict[tuple[int, int], str] = {}  # candidate pairs the explored part lacks
     if net.kind != "plain":
         ctx = ctx or context_for(net)
         if ss.num_states <= max_conflict_states:
-            out += conflicts(ss, at, ctx, solver)
+            found, unfound = _scan_conflicts(ss, at, candidate_pairs(net, ctx, solver))
+            out += found
         elif candidate_pairs(net, ctx, solver):
             out.append(at("conflicts-unchecked", None, net.source, name=net.name,
                           states=ss.num_states, limit=max_conflict_states))
     for v in check_properties(ss):
         out.append(at.with_values(v.code, None, v.prop.source, dict(v.values), v.witness))
     if not ss.complete:
-        notes: tuple[str, ...] = (UNDECIDED_WHEN_INCOMPLETE,)
-        if reduced is not None and reduced.complete:
-            # The stubborn-set space was complete: deadlock and termination are decided.
-            notes = (UNDECIDED_WHEN_INCOMPLETE.replace("termination, ", ""),
-                     f"deadlock and termination were decided on the reduced state space "
-                     f"({reduced.states} markings, stubborn sets)")
-            if reduced.deadlock is not None and not deadlocks:
-                out.append(at("deadlock", None, net.source, witness=reduced.deadlock,
-                              marking="(see the witness)"))
-            if reduced.no_termination is not None and not net.forever:
-                out.append(at("no-termination", None, net.source,
-                              witness=reduced.no_termination, marking="(see the witness)"))
-        out.append(at("state-space-limit", None, net.source, name=net.name,
-                      limit=max_markings, notes=notes))
-        return out  # the rest needs every reachable marking
+        return out + beyond_the_limit(ss, at, max_markings, never, reduced, unfound,
+                                      deadlocks)
     out += _termination(ss, at, deadlocks)
     out += shadowed(ss, at)
     for i, t in enumerate(net.transitions):
@@ -357,10 +346,89 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
     return out
 
 
-UNDECIDED_WHEN_INCOMPLETE = (
-    "not decided on a partial state space: termination, home marking, dead transitions, "
-    "unreachable places, shadowed transitions, and properties that need every marking; what "
-    "is reported was found on the explored part and holds")
+def beyond_the_limit(ss: StateSpace, at: _At, max_markings: int, never: frozenset[int],
+                     reduced: Reduced | None, unfound: dict[tuple[int, int], str],
+                     deadlocks: list[int]) -> list[Diagnostic]:
+    """What a partial exploration leaves: decided on reduced state spaces where the theory
+    allows (`reduction`: deadlock and termination on the stubborn-set space; dead
+    transitions, unreachable places and conflicts by a reduced search for each), the rest
+    named, with why, in the `state-space-limit` error (a note when nothing is left)."""
+    net = ss.net
+    out: list[Diagnostic] = []
+    undecided: list[str] = []
+    decided: list[str] = []
+    if reduced is not None and reduced.complete:
+        decided.append(f"deadlock{'' if net.forever else ' and termination'} were decided on "
+                       f"the reduced state space ({reduced.states} markings, stubborn sets)")
+        if reduced.deadlock is not None and not deadlocks:
+            out.append(at("deadlock", None, net.source, witness=reduced.deadlock,
+                          marking="(see the witness)"))
+        if reduced.no_termination is not None and not net.forever:
+            out.append(at("no-termination", None, net.source,
+                          witness=reduced.no_termination, marking="(see the witness)"))
+    elif not net.forever and net.end_places:
+        undecided.append("termination")
+    if net.forever:
+        undecided.append("home marking (from every reachable marking: stubborn sets that keep "
+                         "one marking reachable do not keep that)")
+    if reduced is None:
+        undecided += ["dead transitions", "unreachable places"] + (
+            ["conflicts"] if unfound else [])
+    elif ss.unsafe:
+        undecided.append("dead transitions, unreachable places and conflicts (the reduced "
+                         "searches assume a 1-safe net, and this one is not)")
+    else:
+        out += _reached(ss, at, max_markings, never, unfound, undecided, decided)
+    if net.kind != "plain" and any(_unguarded_immediate(t) for t in net.transitions):
+        undecided.append("shadowed transitions (every marking that enables a transition)")
+    if net.properties:
+        undecided.append("properties that need every marking")
+    notes = tuple(decided)
+    if undecided:
+        notes = (f"not decided on a partial state space: {', '.join(undecided)}; what is "
+                 "reported was found on the explored part and holds",) + notes
+    code = "state-space-limit" if undecided else "state-space-reduced"
+    out.append(at(code, None, net.source, name=net.name, limit=max_markings, notes=notes))
+    return out
+
+
+def _reached(ss: StateSpace, at: _At, max_markings: int, never: frozenset[int],
+             unfound: dict[tuple[int, int], str], undecided: list[str],
+             decided: list[str]) -> list[Diagnostic]:
+    """Dead transitions, unreachable places and the conflicts the explored part lacks, by
+    reduced searches (`reduction.Reacher`), starting from what the explored part saw."""
+    net = ss.net
+    limit = min(max_markings, MAX_REDUCED)  # the reduced searches obey the limit too
+    uni = decide_universal(net, never_fire=never, enabled_known=ss.enabled_somewhere,
+                           marked_known=ss.ever_marked, max_markings=limit)
+    out = [at.transition("dead-transition", i, name=net.transitions[i].name)
+           for i in sorted(uni.dead) if i not in never]
+    out += [at.place("unreachable-place", i, name=net.places[i].name)
+            for i in sorted(uni.unmarked)]
+    if uni.unknown_transitions or uni.unknown_places:
+        undecided.append(f"dead transitions and unreachable places (the reduced search for "
+                         f"{len(uni.unknown_transitions)} transitions hit the limit)")
+    reacher = Reacher(net, never_fire=never, max_markings=limit)
+    open_pairs = 0
+    keys = [_trigger_key(net, t) for t in net.transitions]
+    for (a, b), witness in sorted(unfound.items()):
+        path = reacher.find(ss.pre[a] | ss.pre[b], at_end=False)
+        if path is None:
+            open_pairs += 1
+        elif isinstance(path, tuple):
+            out.append(_conflict_at(ss, at, path, a, b, _trigger_text(keys[a]), witness))
+    if open_pairs:
+        undecided.append(f"conflicts ({open_pairs} candidate pairs: the reduced search hit "
+                         "the limit)")
+    what = "dead transitions, unreachable places and conflicts" if unfound else \
+        "dead transitions and unreachable places"
+    decided.append(f"{what} were decided by reduced searches ({uni.states + reacher.states} "
+                   "markings in all)")
+    return out
+
+
+def _unguarded_immediate(t: Transition) -> bool:
+    return isinstance(t.trigger, ImmediateTrigger) and t.trigger.guard is None
 
 
 def tokens_at_end(ss: StateSpace, at: _At) -> list[Diagnostic]:
@@ -581,10 +649,16 @@ def conflicts(ss: StateSpace, at: _At, ctx: Context,
     have one priority and guards that may both hold: which one fires is up to order. Each
     pair is reported at the first (closest) explored marking enabling both, with values for
     which both guards hold."""
-    net = ss.net
-    pairs = candidate_pairs(net, ctx, solver)
+    return _scan_conflicts(ss, at, candidate_pairs(ss.net, ctx, solver))[0]
+
+
+def _scan_conflicts(ss: StateSpace, at: _At, pairs: dict[tuple[int, int], str]
+                    ) -> tuple[list[Diagnostic], dict[tuple[int, int], str]]:
+    """The conflicts among `pairs` in the explored markings, and the pairs enabled together
+    in none of them."""
     if not pairs:
-        return []
+        return [], {}
+    net = ss.net
     keys = [_trigger_key(net, t) for t in net.transitions]
     both = {(a, b): ss.pre[a] | ss.pre[b] for a, b in pairs}
     marks = ss.marking_array()
@@ -594,18 +668,24 @@ def conflicts(ss: StateSpace, at: _At, ctx: Context,
         hit = np.flatnonzero(live & ((marks & mask) == mask))
         if len(hit):
             found[pair] = int(hit[0])
-    return [_conflict(ss, at, found[p], p[0], p[1], _trigger_text(keys[p[0]]), pairs[p])
-            for p in sorted(found, key=lambda p: (found[p], p))]
+    out = [_conflict(ss, at, found[p], p[0], p[1], _trigger_text(keys[p[0]]), pairs[p])
+           for p in sorted(found, key=lambda p: (found[p], p))]
+    return out, {p: w for p, w in pairs.items() if p not in found}
 
 
 def _conflict(ss: StateSpace, at: _At, state: int, a: int, b: int, trigger: str,
               witness: str) -> Diagnostic:
+    return _conflict_at(ss, at, ss.witness(state), a, b, trigger, witness)
+
+
+def _conflict_at(ss: StateSpace, at: _At, path: tuple[str, ...], a: int, b: int, trigger: str,
+                 witness: str) -> Diagnostic:
     net = ss.net
     ta, tb = net.transitions[a], net.transitions[b]
     shared = ss.pre[a] & ss.pre[b]
     place = net.places[(shared & -shared).bit_length() - 1].name
     first = f"{ta.name!r} is at {span_of(ta.source) or f'{net.name}:{ta.id}'}"
     notes = (first,) + ((f"both guards hold for: {witness}",) if witness else ())
-    return at.transition("conflict", b, witness=ss.witness(state), notes=notes,
+    return at.transition("conflict", b, witness=path, notes=notes,
                          first=ta.name, second=tb.name, trigger=trigger, place=place)
 
