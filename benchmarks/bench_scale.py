@@ -1,18 +1,23 @@
-"""Cost curves: compile + check time against the number of behaviours, dispatch cost against
-the number of running nets, and net start time cold and warm. JSON on stdout.
+"""Cost curves: what a user runs against the number of behaviours, dispatch cost against the
+number of running nets, net start time cold and warm, the command line's start-up. JSON on
+stdout.
 
 Four parts, each with its baseline measured in the same run:
 
   cli       `rulelang --help`, `rulelang compile --help`, `rulelang check --help` as whole
             processes (best of 5), against a bare interpreter (`python -c pass`).
 
-  compile   rule sets of 7, 70 and 700 behaviours and tasks: the shipped rules, plus
-            variants of the shipped behaviours written into a temporary folder (renamed, with
-            activations that cannot overlap: their own `next_element.kind`, or for an
-            activation without a kind a band of its event's value). Time of
-            `compile_paths` and of `check_nets` (what `rulelang check` runs), and the growth
-            exponent b of t = a * n^b from a least-squares fit in log-log space. Baseline:
-            the shipped set (n = 7).
+  rulebook  rule sets of 7, 70, 700 and 2,000 behaviours and tasks (`write_rule_set`: the
+            shipped rules plus renamed variants of the shipped behaviours, each activation
+            reachable and disjoint from the others: its own `next_element.kind`, or for an
+            activation without a kind its own band of the front car's speed within the
+            parameter ranges, so the set checks clean). Whole-process times of `rulelang
+            compile`, `rulelang check` (of the compiled folder) and `rulelang deploy`, then
+            the bundle loaded as the dispatcher loads it and the dispatcher's start-up (a
+            process, until it runs the bundle), and the growth exponent b of t = a * n^b
+            from a least-squares fit in log-log space. Baseline: the shipped set (n = 7).
+            `write_defective_set` adds planted defects the checker must find
+            (tests/test_scale.py).
   dispatch  the engine with 1, 10, 100 and 1,000 running nets: one active net answering a
             ping with a pong, the others instances of the shipped behaviours waiting for
             their events. Events per second and reaction latency (on_message until the
@@ -63,8 +68,6 @@ from rulecore.netmodel import (
     Transition,
 )
 from rulecore.pnml import read_pnml
-from rulelang.analysis.checker import check_nets
-from rulelang.compiler.compile import compile_paths
 
 RULES = ROOT / "rules"
 NETS = ROOT / "generated_nets"
@@ -115,88 +118,199 @@ def behaviour_files() -> dict[str, str]:
     return out
 
 
-def variant(name: str, text: str, copy: int) -> tuple[str, str]:
-    """Copy `copy` of behaviour `name`: renamed, with an activation no other copy shares."""
+# The band of front-car speeds a banded activation takes (overtaking starts on a front car
+# slower than desired_speed - min_speed_gain; with `desired_speed in 1..40` and
+# `min_speed_gain in 0.5..10` that is below 39.5 m/s): the bands split [0, BAND_TOP), so each
+# is reachable and none overlaps another.
+BAND_TOP = 39.0
+
+
+def banded(text: str, low: float, high: float) -> str:
+    """`text` with its activation narrowed to the front car's speed in [low, high)."""
+    return _ACTIVATE.sub(lambda m: f"{m.group(1)}{m.group(2)}.data >= {low!r} and "
+                         f"{m.group(2)}.data < {high!r} and ({m.group(3).strip()})", text,
+                         count=1)
+
+
+def variant(name: str, text: str, copy: int, band: tuple[float, float] | None = None
+            ) -> tuple[str, str]:
+    """Copy `copy` of behaviour `name`: renamed, with an activation no other copy shares (its
+    own `next_element.kind`, or for an activation without a kind the speed band `band`)."""
     new = f"{name}_v{copy}"
     text = _UNIT.sub(lambda m: f"{m.group(1)}{m.group(2)} {new}" if m.group(3) == name
                      else m.group(0), text, count=1)
     if _KIND.search(text):
         text = _KIND.sub(lambda m: f"{m.group(1)}{m.group(2)}_v{copy}{m.group(3)}", text)
     else:
-        # No kind to rename (overtaking starts on a front car's speed): a band of the value
-        # per copy, so that the selector's activations stay mutually exclusive.
-        text = _ACTIVATE.sub(lambda m: f"{m.group(1)}{m.group(2)}.data >= {copy * 1000}.0 "
-                             f"and {m.group(2)}.data < {copy * 1000 + 1000}.0 and "
-                             f"({m.group(3).strip()})", text, count=1)
+        assert band is not None, f"{name} has no kind: it needs a band"
+        text = banded(text, *band)
     return new, text
 
 
+def _plan(size: int, shipped_units: int) -> list[tuple[str, int]]:
+    """(behaviour, copy number) of every variant a set of `size` units adds."""
+    shipped = sorted(behaviour_files())
+    return [(shipped[i % len(shipped)], i // len(shipped) + 1)
+            for i in range(max(0, size - shipped_units))]
+
+
 def write_rule_set(directory: Path, size: int) -> int:
-    """The shipped rules plus variants until `size` behaviours and tasks; returns how many
-    rule files hold a behaviour or task."""
+    """The shipped rules plus variants until `size` behaviours and tasks, a healthy rulebook:
+    every activation reachable and disjoint from every other (its own kind, or its own band
+    of the front car's speed within the parameter ranges), so it checks clean. Returns how
+    many rule files hold a behaviour or task."""
     directory.mkdir(parents=True)
     # car.rl reads the project's own message definitions relative to the rules folder.
     (directory.parent / "interfaces").symlink_to(ROOT / "interfaces")
     for path in RULES.glob("*.rl"):
         shutil.copy(path, directory / path.name)
     units = sum(1 for p in directory.glob("*.rl") if _UNIT.search(p.read_text()))
-    shipped = sorted(behaviour_files().items())
-    copy = 0
-    while units < size:
-        name, text = shipped[copy % len(shipped)]
-        new, body = variant(name, text, copy // len(shipped) + 1)
+    texts = behaviour_files()
+    plan = _plan(size, units)
+    unbanded = [n for n, t in sorted(texts.items()) if not _KIND.search(t)]
+    # every unit without a kind (the shipped one too) gets a band of its own
+    width = BAND_TOP / max(1, 1 + sum(1 for n, _ in plan if n in unbanded))
+    bands = iter((round(i * width, 6), round((i + 1) * width, 6)) for i in range(10 ** 6))
+    for name in unbanded:
+        (directory / f"{name}.rl").write_text(banded(texts[name], *next(bands)))
+    for name, copy in plan:
+        new, body = variant(name, texts[name], copy, next(bands) if name in unbanded else None)
         (directory / f"{new}.rl").write_text(body)
-        units += 1
-        copy += 1
-    return units
+    return units + len(plan)
 
 
-def measure_compile(sizes: list[int], repeat: int) -> dict[str, Any]:
+# What `write_defective_set` plants: file stem -> the finding `rulelang check` must report.
+DEFECTS = {
+    "overtaking_overlap": "conflict",  # a band overlapping another's: either may start
+    "overtaking_unreachable": "guard-never-true",  # a band above every reachable speed
+    "stop_twin": "conflict",  # a second behaviour on kind "stop"
+}
+
+
+def write_defective_set(directory: Path, size: int) -> dict[str, str]:
+    """A healthy set of `size` units (`write_rule_set`) plus the defects of `DEFECTS`, each in
+    a file of its own; returns `DEFECTS`."""
+    write_rule_set(directory, size)
+    texts = behaviour_files()
+    over = texts["overtaking"]
+    plants = {
+        "overtaking_overlap": banded(over, 0.0, BAND_TOP),
+        "overtaking_unreachable": banded(over, 1000.0, 2000.0),
+        "stop_twin": texts["stop"],
+    }
+    for stem, body in plants.items():
+        head = _UNIT.search(body)
+        assert head is not None
+        body = body[:head.start()] + f"{head.group(1)}{head.group(2)} {stem}" + body[head.end():]
+        (directory / f"{stem}.rl").write_text(body)
+    return dict(DEFECTS)
+
+
+BIN = Path(sys.executable).parent
+STAGES = ("compile", "check", "deploy", "load", "dispatcher_start")
+
+
+def _run(argv: list[str], timeout: float) -> tuple[float | None, int | None, str]:
+    """Whole-process wall time of `argv` (None past `timeout`), its exit code, its stderr."""
+    import subprocess
+
+    started = time.perf_counter()
+    try:
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout,
+                              check=False)
+    except subprocess.TimeoutExpired:
+        return None, None, f"timed out after {timeout:g} s"
+    return time.perf_counter() - started, done.returncode, done.stderr[-2000:]
+
+
+def _dispatcher_start(target: Path, timeout: float) -> float | None:
+    """Seconds from spawning `rulelang-dispatcher` on the bundle to its 'running bundle'
+    line (the node configured and active); it is stopped with SIGINT after."""
+    import signal
+    import subprocess
+
+    argv = [str(BIN / "rulelang-dispatcher"), "--ros-args", "-p", f"nets:={target}",
+            "-p", "log:=none", "-p", "insecure_dev_mode:=true",
+            "-r", f"__node:=bench_scale_{os.getpid()}"]
+    started = time.perf_counter()
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:  # the process ends its output when it exits
+            if "running bundle" in line:
+                return time.perf_counter() - started
+            if time.perf_counter() - started > timeout:
+                break
+        return None
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def measure_rulebook(sizes: list[int], timeout: float) -> dict[str, Any]:
+    """What a user runs, as whole processes, for rule sets of each size: `rulelang compile`,
+    `rulelang check` of the compiled folder, `rulelang deploy`, then loading the bundle as the
+    dispatcher does (in this process) and the dispatcher's start-up (a process, until it runs
+    the bundle). A stage past `timeout` is recorded as null and the later ones skipped."""
+    from dispatcher.deploy.bundle import load_for_dispatch
+
     rows = []
-    check_nets(compile_paths([RULES]).nets)  # warm-up: grammar, interface, message types
+    rulelang = str(BIN / "rulelang")
     with tempfile.TemporaryDirectory() as tmp:
         for size in sizes:
             rules = Path(tmp) / f"set{size}" / "rules"
+            nets, target = rules.parent / "nets", rules.parent / "deployed"
             units = write_rule_set(rules, size)
-            compile_s, check_s = [], []
-            for _ in range(repeat):
+            row: dict[str, Any] = {"behaviours_and_tasks": units}
+            steps = [("compile", [rulelang, "compile", str(rules), "-o", str(nets), "-q"]),
+                     ("check", [rulelang, "check", str(nets)]),
+                     ("deploy", [rulelang, "deploy", str(nets), str(target)])]
+            failed = False
+            for stage, argv in steps:
+                seconds, code, err = _run(argv, timeout)
+                row[f"{stage}_s"] = None if seconds is None else round(seconds, 3)
+                row[f"{stage}_exit"] = code
+                if code not in (0,):
+                    row[f"{stage}_error"] = err.strip().splitlines()[-3:]
+                    failed = stage != "check"  # a check with findings still deploys
+                if failed or seconds is None:
+                    break
+            if not failed and row.get("deploy_s") is not None:
                 gc.collect()
                 t = time.perf_counter()
-                result = compile_paths([rules])
-                compile_s.append(time.perf_counter() - t)
-                t = time.perf_counter()
-                checked = check_nets(result.nets)
-                check_s.append(time.perf_counter() - t)
-            errors = [d for d in result.diagnostics + checked.diagnostics
-                      if d.severity == "error"]
-            selector = next((s for s in checked.stats if s.net == "selector"), None)
-            rows.append({
-                "behaviours_and_tasks": units, "nets": len(result.nets),
-                "compile_errors": sum(d.severity == "error" for d in result.diagnostics),
-                "check_errors": len(errors),
-                "check_warnings": sum(d.severity == "warning" for d in checked.diagnostics),
-                "places": sum(s.places for s in checked.stats),
-                "transitions": sum(s.transitions for s in checked.stats),
-                "reachable_markings": sum(s.reachable_markings for s in checked.stats),
-                "selector_transitions": selector.transitions if selector else None,
-                "compile_s": round(min(compile_s), 4), "check_s": round(min(check_s), 4),
-                "total_s": round(min(compile_s) + min(check_s), 4)})
-            print(json.dumps(rows[-1]), file=sys.stderr)
-    base = rows[0]
-    for r in rows:
-        r["total_vs_baseline"] = round(r["total_s"] / base["total_s"], 2)
-        r["per_behaviour_ms"] = round(1000 * r["total_s"] / r["behaviours_and_tasks"], 3)
+                loaded = load_for_dispatch(target)
+                row["load_s"] = round(time.perf_counter() - t, 3)
+                row["load_errors"] = len(loaded.errors)
+                start = _dispatcher_start(target, timeout)
+                row["dispatcher_start_s"] = None if start is None else round(start, 3)
+            if (nets / "selector.pnml").is_file():
+                sel = (nets / "selector.pnml").read_bytes()
+                row["selector_transitions"] = sel.count(b"<transition ")
+                row["selector_bytes"] = len(sel)
+            done = [row.get(f"{k}_s") for k in ("compile", "check", "deploy")]
+            row["compile_check_deploy_s"] = round(sum(x for x in done if x is not None), 3) \
+                if None not in done else None
+            rows.append(row)
+            print(json.dumps(row), file=sys.stderr)
     n = [float(r["behaviours_and_tasks"]) for r in rows]
-    keys = ("compile_s", "check_s", "total_s")
-    # The fit over all sizes includes the fixed cost of a run (grammar, interface, message
-    # types), which flattens it; the exponent between neighbouring sizes shows the trend.
-    return {"baseline": f"the shipped rules ({base['behaviours_and_tasks']} behaviours and "
-                        "tasks)", "repeat": repeat, "rows": rows,
-            "growth_exponent": {k: loglog_exponent(n, [r[k] for r in rows]) for k in keys},
-            "growth_exponent_between_sizes": [
-                {"from": int(n[i]), "to": int(n[i + 1]),
-                 **{k: loglog_exponent(n[i:i + 2], [r[k] for r in rows[i:i + 2]])
-                    for k in keys}} for i in range(len(rows) - 1)]}
+
+    def exponent(key: str, lo: int = 0) -> float | None:
+        pts = [(x, r[key]) for x, r in zip(n, rows) if r.get(key)][lo:]
+        return loglog_exponent([x for x, _ in pts], [y for _, y in pts]) if len(pts) > 1 else None
+
+    keys = [f"{k}_s" for k in STAGES] + ["compile_check_deploy_s"]
+    return {"baseline": f"the shipped rules ({rows[0]['behaviours_and_tasks']} behaviours and "
+                        "tasks)", "timeout_s": timeout, "rows": rows,
+            "growth_exponent": {k: exponent(k) for k in keys},
+            # from the second size on: the fixed cost of a process (imports) flattens the rest
+            "growth_exponent_from_second_size": {k: exponent(k, 1) for k in keys},
+            "goals": {"compile_check_deploy_s_at_700": 15.0,
+                      "growth_exponent_70_to_2000": 1.2,
+                      "selector_transitions_per_behaviour": 3}}
 
 
 # =========================================================================== dispatch
@@ -321,7 +435,7 @@ def measure_dispatch(counts: list[int], events: int) -> dict[str, Any]:
 # =========================================================================== start
 
 def measure_start(repeat: int) -> dict[str, Any]:
-    rows = []
+    rows: list[dict[str, Any]] = []
     names = [p.stem for p in sorted(NETS.glob("*.pnml"))]
     read_pnml((NETS / f"{names[0]}.pnml").read_bytes())  # the grammar is loaded once
     for name in names:
@@ -412,20 +526,21 @@ def _ints(text: str) -> list[int]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("cli", "compile", "dispatch", "start"), action="append",
+    ap.add_argument("--only", choices=("cli", "rulebook", "dispatch", "start"), action="append",
                     help="run only these parts (repeatable); default: all")
-    ap.add_argument("--sizes", type=_ints, default=[7, 70, 700],
+    ap.add_argument("--sizes", type=_ints, default=[7, 70, 700, 2000],
                     help="behaviours and tasks per rule set (the first is the baseline)")
-    ap.add_argument("--repeat", type=int, default=3, help="compile/check runs per size (best)")
+    ap.add_argument("--stage-timeout", type=float, default=900.0,
+                    help="seconds a stage of the rulebook part may take (then null)")
     ap.add_argument("--nets", type=_ints, default=[1, 10, 100, 1000],
                     help="running nets in the dispatch part (the first is the baseline)")
     ap.add_argument("--events", type=int, default=20_000, help="events per dispatch case")
     ap.add_argument("--start-repeat", type=int, default=200)
     args = ap.parse_args()
-    parts = args.only or ["cli", "compile", "dispatch", "start"]
+    parts = args.only or ["cli", "rulebook", "dispatch", "start"]
     runners: dict[str, Callable[[], dict[str, Any]]] = {
         "cli": lambda: measure_cli(5),
-        "compile": lambda: measure_compile(args.sizes, args.repeat),
+        "rulebook": lambda: measure_rulebook(args.sizes, args.stage_timeout),
         "dispatch": lambda: measure_dispatch(args.nets, args.events),
         "start": lambda: measure_start(args.start_repeat)}
     report: dict[str, Any] = {"benchmark": "rulelang scale", "machine": machine(),

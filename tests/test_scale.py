@@ -8,11 +8,13 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from dispatcher.deploy.loader import load_bundle
 from rulecore import pnml
+from rulecore.diagnostics import Diagnostic
 from rulecore.manifest import read_manifest
 from rulecore.netmodel import ImmediateTrigger, Net, Place, Transition
 from rulecore.pnml import read_graphics, read_pnml
@@ -165,3 +167,46 @@ def test_a_manifest_cannot_raise_the_limits_past_the_ceilings(tmp_path: Path) ->
         with pytest.raises(ValueError):
             pnml.ReadLimits.from_json(bad)
     assert pnml.ReadLimits.from_json(None) == pnml.DEFAULT_LIMITS
+
+
+# --------------------------------------------------------------------------- the benchmark rulebook
+
+
+def _bench_scale() -> Any:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import bench_scale
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    return bench_scale
+
+
+def _findings(rules: Path) -> list[Diagnostic]:
+    from rulelang.analysis.checker import check_nets, check_whole_system
+
+    result = compile_paths([rules])
+    assert result.ok, [d.message for d in result.diagnostics]
+    found, _ = check_whole_system(result.nets, result.interface.properties)
+    return [d for d in check_nets(result.nets).diagnostics + found if d.severity != "note"]
+
+
+def test_the_generated_rulebook_checks_clean(tmp_path: Path) -> None:
+    # Every activation reachable and disjoint from the others (a kind of its own, or a band
+    # of the front car's speed inside the parameter ranges): no error, no warning.
+    bench = _bench_scale()
+    assert bench.write_rule_set(tmp_path / "rules", 16) == 16
+    assert [(d.code, d.message) for d in _findings(tmp_path / "rules")] == []
+
+
+def test_the_checker_finds_every_defect_planted_in_the_generated_rulebook(
+        tmp_path: Path) -> None:
+    bench = _bench_scale()
+    planted = bench.write_defective_set(tmp_path / "rules", 16)
+    found = _findings(tmp_path / "rules")
+    for stem, code in planted.items():
+        at = [d for d in found if d.code == code and d.span is not None
+              and Path(d.span.file).stem == stem]
+        assert at, f"{code} in {stem}.rl not found: {[(d.code, d.span) for d in found]}"
+    # and nothing but what the defects cause: every finding names a defect's behaviour
+    assert all(any(stem in d.message for stem in planted) for d in found), \
+        [d.message for d in found]
