@@ -9,6 +9,9 @@ Measured in one run on the same machine:
     executive's overhead as a ratio to SUMO's driver alone (the same simulation, no engine);
   - `batch` (with --batch N): the wall time of an N-seed batch of the town (3 runs per seed)
     on the local process pool, and per run.
+  - `log` (with --log-rounds N): the executive with and without its MCAP log (the closed
+    loop's log, as `rulelang drive` writes it), the same seeds interleaved, N rounds: the best
+    wall and CPU seconds per seed and mode, summed, and their ratio (goal <= 1.3);
   - `over_ros` (unless --ros-seeds 0): the same for the executive over ROS 2 — the real
     rulelang-dispatcher on sim time and the SUMO bridge node in lock-step, on a claimed
     loopback domain: simulated seconds per wall second of the bridge's loop (the processes'
@@ -65,15 +68,56 @@ def _over_ros(world_file: Path, nets: Path, seeds: int, until: float, offset: fl
             "seeds": seeds, "errors": errors}
 
 
+def _log_cost(world: object, nets: Path, seeds: int, rounds: int) -> dict[str, object]:
+    """The executive's run with its log against the same run without, interleaved."""
+    import resource
+    import tempfile
+
+    def cpu() -> float:
+        r = resource.getrusage(resource.RUSAGE_SELF)
+        return r.ru_utime + r.ru_stime
+
+    best: dict[tuple[int, bool], tuple[float, float]] = {}
+    with tempfile.TemporaryDirectory(prefix="bench-drive-log-") as tmp:
+        run(world, "executive", 1, nets=nets, samples=False,  # type: ignore[arg-type]
+            log_dir=Path(tmp) / "warm")  # imports and caches, as any run after the first
+        for k in range(rounds):
+            for seed in range(1, seeds + 1):
+                for logged in (False, True):
+                    log = Path(tmp) / f"r{k}s{seed}" if logged else None
+                    c, t0 = cpu(), time.perf_counter()
+                    run(world, "executive", seed, nets=nets, samples=False,  # type: ignore[arg-type]
+                        log_dir=log)
+                    got = (time.perf_counter() - t0, cpu() - c)
+                    have = best.get((seed, logged), (float("inf"), float("inf")))
+                    best[(seed, logged)] = (min(have[0], got[0]), min(have[1], got[1]))
+    sums = {logged: [sum(best[(s, logged)][i] for s in range(1, seeds + 1)) for i in (0, 1)]
+            for logged in (False, True)}
+    return {"baseline": "the same runs without the log, interleaved",
+            "seeds": seeds, "rounds": rounds,
+            "without_log_s": {"wall": round(sums[False][0], 3), "cpu": round(sums[False][1], 3)},
+            "with_log_s": {"wall": round(sums[True][0], 3), "cpu": round(sums[True][1], 3)},
+            "ratio_wall": round(sums[True][0] / sums[False][0], 3),
+            "ratio_cpu": round(sums[True][1] / sums[False][1], 3), "goal_ratio": 1.3}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3, help="seeds per mode for the rates")
     ap.add_argument("--batch", type=int, default=0, help="also time an N-seed batch")
     ap.add_argument("--ros-seeds", type=int, default=1, help="seeds over ROS 2 (0: none)")
+    ap.add_argument("--log-rounds", type=int, default=0,
+                    help="also compare runs with and without the MCAP log, N rounds")
+    ap.add_argument("--only-log", action="store_true", help="only the log comparison")
     args = ap.parse_args()
     world_file = ROOT / "worlds" / "town" / "world.yaml"
     world = load_world(world_file)
     nets = ROOT / "generated_nets"
+    if args.only_log:
+        print(json.dumps({"world": str(world_file.relative_to(ROOT)),
+                          "log": _log_cost(world, nets, args.seeds, max(args.log_rounds, 1))},
+                         indent=1))
+        return 0
     rates: dict[str, dict[str, float]] = {}
     for mode in MODES:
         sim = wall = 0.0
@@ -96,6 +140,8 @@ def main() -> int:
                               world.start + 0.5, rates["executive"]["sim_per_wall"])
         if args.ros_seeds else None,
     }
+    if args.log_rounds:
+        out["log"] = _log_cost(world, nets, args.seeds, args.log_rounds)
     if args.batch:
         tasks = tasks_for([str(world_file)], range(1, args.batch + 1), str(nets))
         t0 = time.perf_counter()

@@ -21,13 +21,14 @@ def msgdefs() -> MsgDefs:
     return MsgDefs()
 
 
-def write_sample(bag: Path, msgdefs: MsgDefs, n: int = 20) -> list[tuple[str, str, dict]]:
+def write_sample(bag: Path, msgdefs: MsgDefs, n: int = 20,
+                 crash_safe: bool = True) -> list[tuple[str, str, dict]]:
     """A log with an input topic of ours, a std type and a status topic; returns what went in."""
     written: list[tuple[str, str, dict]] = []
     enc_el = encoder("rulelang_msgs/msg/RegulatoryElement", msgdefs)
     enc_f = encoder("std_msgs/msg/Float64", msgdefs)
     enc_st = encoder("rulelang_msgs/msg/NetStatus", msgdefs)
-    with LogWriter(bag, msgdefs) as log:
+    with LogWriter(bag, msgdefs, crash_safe=crash_safe) as log:
         for i in range(n):
             el = {"header": {"stamp": {"sec": i, "nanosec": 5}, "frame_id": "map"},
                   "kind": "stop", "id": i, "distance": 100.0 - i,
@@ -260,3 +261,79 @@ def test_the_log_repair_command_reports_what_it_kept(tmp_path, msgdefs):
                             str(bag), "-o", str(tmp_path / "ok")], capture_output=True,
                            text=True, check=False, timeout=120)
     assert again.returncode == 2 and "already holds files" in again.stderr
+
+
+def test_a_simulations_log_is_written_indexed_as_it_goes_with_the_same_records(tmp_path,
+                                                                             msgdefs):
+    """`crash_safe=False` (a simulated run's log): chunked and indexed as it is written, no
+    second pass at close; the same records, readable by the standard readers."""
+    from mcap.reader import make_reader
+
+    write_sample(tmp_path / "safe", msgdefs, n=30)
+    write_sample(tmp_path / "fast", msgdefs, n=30, crash_safe=False)
+    safe, fast = read_log(tmp_path / "safe"), read_log(tmp_path / "fast")
+
+    def rows(log):
+        return [(r.topic, r.type, r.log_time_ns, r.sequence, r.data) for r in log.records]
+
+    assert rows(fast) == rows(safe) and len(rows(fast)) == 90 and not fast.truncated
+    assert _open_with_standard_readers(tmp_path / "fast") == (90, 90)
+    with open(tmp_path / "fast" / "fast_0.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.chunk_indexes
+    counted = yaml.safe_load((tmp_path / "fast" / "metadata.yaml").read_text())
+    assert counted["rosbag2_bagfile_information"]["message_count"] == 90
+
+
+def _random_value(rng, spec, specs, depth=0):
+    """A dict for a parsed message spec, with fields left out at random (the defaults)."""
+    out = {}
+    for f in spec.fields:
+        # mcap_ros2 reads a field left out whose name is a dict method (LaneInfo's `clear`)
+        # as that method, so true; the plan writes the default. Compared where both agree.
+        if rng.random() < 0.2 and not hasattr(dict, f.name):
+            continue
+        t = f.type
+        if not t.is_primitive_type():
+            sub = specs[f"{t.pkg_name}/{t.type}"]
+            out[f.name] = ([_random_value(rng, sub, specs, depth + 1)
+                            for _ in range(rng.randint(0, 2))] if t.is_array
+                           else _random_value(rng, sub, specs, depth + 1))
+            continue
+
+        def one(kind=t.type):
+            if kind == "string":
+                return rng.choice(["", "stop", "a longer string \u00e9", "x" * rng.randint(0, 9)])
+            if kind == "bool":
+                return rng.random() < 0.5
+            if kind.startswith("float"):
+                return rng.choice([0.0, -1.5, 3.25, 1e6, rng.randint(-5, 5)])
+            return rng.randint(0, 100)
+        out[f.name] = [one() for _ in range(rng.randint(0, 3))] if t.is_array else one()
+    return out
+
+
+def test_the_planned_encoder_writes_the_bytes_mcap_ros2_writes(msgdefs):
+    """The log's encoder (a plan per type) against mcap_ros2's, on every type the logs carry,
+    with random values and fields left out."""
+    import random
+
+    from mcap_ros2._dynamic import _for_each_msgdef, serialize_dynamic
+
+    from dispatcher.log.protocol import TOPIC_TYPES
+
+    types = set(TOPIC_TYPES.values()) | {
+        "rulelang_msgs/msg/RegulatoryElement", "rulelang_msgs/msg/MergeReading",
+        "rulelang_msgs/msg/TrafficLight", "rulelang_msgs/msg/PedestrianReading",
+        "rulelang_msgs/msg/StopAt", "geometry_msgs/msg/PoseStamped", "std_msgs/msg/Float64",
+        "std_msgs/msg/Empty", "std_msgs/msg/String", "rulelang_msgs/msg/LaneInfo"}
+    rng = random.Random(7)
+    for type_name in sorted(types):
+        text = msgdefs.definition(type_name)
+        specs = {}
+        _for_each_msgdef(type_name, text,
+                         lambda name, short, spec: specs.update({name: spec, short: spec}))
+        fast, slow = encoder(type_name, msgdefs), serialize_dynamic(type_name, text)[type_name]
+        for _ in range(40):
+            msg = _random_value(rng, specs[type_name], specs)
+            assert fast(msg) == slow(msg), (type_name, msg)

@@ -5,10 +5,12 @@ it): a folder `NAME/` holding `NAME_0.mcap` and `metadata.yaml`. Each record is 
 on a channel `topic` with the schema of its ROS 2 type (`ros2msg` text with nested definitions,
 made by the rosbags typestore, which also learns the project's own .msg files).
 
-Crash safety: the writer is *unchunked* and flushes after every record, so a SIGKILL loses at
-most the record being written (a chunked writer loses the open chunk; ROS2_NOTES has the
-measurement). `metadata.yaml` is rewritten when a topic is added, periodically (the node) and
-on close; after a crash its counts are up to one period stale until `regenerate_metadata`
+Crash safety: the dispatcher's writer is *unchunked* and flushes after every record, so a
+SIGKILL loses at most the record being written (a simulated run's log, `crash_safe=False`, is
+written chunked and indexed as it goes instead: a crashed simulation is run again) (a chunked writer loses the open chunk; ROS2_NOTES has the
+measurement). `metadata.yaml` is rewritten at the first record of a topic added (at most once
+per `METADATA_EVERY_S`: a run adding 30 topics in its first second rewrote it 30 times, 0.4 s),
+periodically (the node) and on close; after a crash its counts are up to one period stale until `regenerate_metadata`
 rewrites it from the MCAP (the next dispatcher does at start-up; `ros2 bag reindex` would too),
 and our reader ignores it (it reads the MCAP).
 Reading tolerates a cut file: the stream reader stops at the cut (`EndOfFile`) and reports
@@ -24,6 +26,7 @@ import fcntl
 import os
 import struct
 import sys
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,6 +65,9 @@ def qos_yaml(qos: LogQos | None) -> str:
 _QOS = qos_yaml(None)
 
 
+METADATA_EVERY_S = 1.0  # at most one metadata.yaml rewrite per this many seconds of writing
+
+
 class LogError(Exception):
     """A log that cannot be written or read (clear text, no traceback for the user)."""
 
@@ -79,16 +85,26 @@ def _msg_dirs() -> list[Path]:
     return dirs
 
 
+_SHARED_DEFS: dict[tuple[str, ...], tuple[Any, dict[str, str], dict[str, str]]] = {}
+
+
 class MsgDefs:
     """ros2msg schema texts for any ROS 2 type: the rosbags Jazzy store knows the standard
     packages; other types (ours, or any installed package) are registered from their .msg file
     on first use, with the types they nest."""
 
     def __init__(self) -> None:
-        from rosbags.typesys import Stores, get_typestore
+        # One type store per process (per set of .msg folders): building one takes ~0.2 s
+        # and describing a type ~5 ms, which every log paid again (a drive writes one log
+        # per run). The definitions of a type do not change while the folders do not.
+        dirs = tuple(str(d) for d in _msg_dirs())
+        shared = _SHARED_DEFS.get(dirs)
+        if shared is None:
+            from rosbags.typesys import Stores, get_typestore
 
-        self._store = get_typestore(Stores.ROS2_JAZZY)
-        self._cache: dict[str, str] = {}
+            shared = _SHARED_DEFS[dirs] = (get_typestore(Stores.ROS2_JAZZY), {}, {})
+        self._store: Any = shared[0]
+        self._cache, self._hashes = shared[1], shared[2]
 
     def _find_msg_file(self, type_name: str) -> Path | None:
         pkg, _, name = type_name.partition("/msg/")
@@ -121,17 +137,22 @@ class MsgDefs:
                 if missing is None or attempt == 33:
                     raise LogError(f"cannot describe message type {type_name!r}: {exc}") from None
                 self._register(missing)
-        self._cache[type_name] = text
-        return text
+        self._cache[type_name] = str(text)
+        return str(text)
 
     def type_hash(self, type_name: str) -> str:
         """The type's RIHS01 hash (what `ros2 topic info -v` shows and rosbag2 records as
         `type_description_hash`); "" if rosbags cannot compute it."""
+        known = self._hashes.get(type_name)
+        if known is not None:
+            return known
         try:
             self.definition(type_name)
-            return str(self._store.hash_rihs01(type_name))
+            value = str(self._store.hash_rihs01(type_name))
         except Exception:  # noqa: BLE001 - the hash is a convenience for readers
-            return ""
+            value = ""
+        self._hashes[type_name] = value
+        return value
 
 
 def _missing_type(exc: Exception, fallback: str) -> str | None:
@@ -191,9 +212,16 @@ class _Topic:
 
 
 class LogWriter:
-    """Appends CDR records to `bag_dir` (created; must not hold a bag already)."""
+    """Appends CDR records to `bag_dir` (created; must not hold a bag already).
 
-    def __init__(self, bag_dir: str | Path, msgdefs: MsgDefs | None = None) -> None:
+    `crash_safe` (the dispatcher's log): unchunked, flushed after every record, indexed at
+    close. Without (a simulation's log, `rulelang drive`: a run that crashes is run again),
+    the file is written chunked and indexed as it goes, buffered: the same file at close, for
+    a third of the cost (no flush per record, no second pass), and a crash loses the open
+    chunk."""
+
+    def __init__(self, bag_dir: str | Path, msgdefs: MsgDefs | None = None, *,
+                 crash_safe: bool = True) -> None:
         self.dir = Path(bag_dir)
         if self.dir.exists() and any(self.dir.iterdir()):
             raise LogError(f"log folder {str(self.dir)!r} already holds files; "
@@ -208,8 +236,9 @@ class LogWriter:
         except OSError as exc:
             raise LogError(f"cannot write the log {str(self.dir)!r}: {exc.strerror}") from None
         self._defs = msgdefs or MsgDefs()
+        self.crash_safe = crash_safe
         # Unchunked + no summary rewrite games: every record is final once flushed.
-        self._writer = Writer(self._file, use_chunking=False)
+        self._writer = Writer(self._file, use_chunking=not crash_safe)
         self._writer.start(profile="ros2", library="rulelang-dispatcher")
         self._file.flush()
         self._schemas: dict[str, int] = {}
@@ -218,6 +247,8 @@ class LogWriter:
         self._last_ns = 0
         self._seq = 0
         self._closed = False
+        self._metadata_stale = False  # a topic was added since metadata.yaml was written
+        self._metadata_at = 0.0
         self._write_metadata()
 
     @property
@@ -245,7 +276,8 @@ class LogWriter:
         self._topics[topic] = _Topic(channel_id, type_name, qos=offered,
                                      type_hash=self._defs.type_hash(type_name))
         self._file.flush()
-        self._write_metadata()
+        self._metadata_stale = True
+        self._maybe_write_metadata()
 
     def write(self, topic: str, type_name: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
@@ -256,12 +288,19 @@ class LogWriter:
         self._writer.add_message(channel_id=t.channel_id, log_time=log_time_ns, data=data,
                                  publish_time=log_time_ns if publish_time_ns is None
                                  else publish_time_ns, sequence=self._seq)
-        self._file.flush()
+        if self.crash_safe:
+            self._file.flush()
         self._seq += 1
         t.count += 1
         if self._first_ns is None:
             self._first_ns = log_time_ns
         self._last_ns = max(self._last_ns, log_time_ns)
+        if self._metadata_stale:
+            self._maybe_write_metadata()
+
+    def _maybe_write_metadata(self) -> None:
+        if time.monotonic() - self._metadata_at >= METADATA_EVERY_S:
+            self._write_metadata()
 
     def close(self) -> None:
         if self._closed:
@@ -270,7 +309,8 @@ class LogWriter:
         try:
             self._writer.finish()  # type: ignore[no-untyped-call]
             self._file.close()
-            self._index_in_place()
+            if self.crash_safe:  # otherwise it was written indexed
+                self._index_in_place()
         finally:
             self._write_metadata()
 
@@ -280,7 +320,8 @@ class LogWriter:
         now leaves the finished unchunked file, which every reader opens too."""
         tmp = self.dir / ".indexing"
         try:
-            _write_indexed(read_log(self.path), tmp / self.path.name)
+            hashes = {name: t.type_hash for name, t in self._topics.items()}
+            _write_indexed(read_log(self.path), tmp / self.path.name, hashes)
             os.replace(tmp / self.path.name, self.path)
         except (OSError, LogError) as exc:
             print(f"rulelang log: could not index {self.path}: {exc}", file=sys.stderr)
@@ -306,6 +347,7 @@ class LogWriter:
             self._write_metadata()
 
     def _write_metadata(self) -> None:
+        self._metadata_stale, self._metadata_at = False, time.monotonic()
         _write_metadata_file(self.dir, self.metadata())
 
 
@@ -500,9 +542,152 @@ def encoder(type_name: str, msgdefs: MsgDefs | None = None) -> Callable[[dict[st
     from mcap_ros2._dynamic import serialize_dynamic
 
     defs = msgdefs or MsgDefs()
-    fn: Callable[[dict[str, Any]], bytes] = serialize_dynamic(
-        type_name, defs.definition(type_name))[type_name]
+    text = defs.definition(type_name)
+    fn = _ENCODERS.get((type_name, text))  # built once per process: parsing it takes ms
+    if fn is None:
+        slow: Callable[[dict[str, Any]], bytes] = serialize_dynamic(type_name, text)[type_name]
+        fn = _ENCODERS[(type_name, text)] = _planned(type_name, text, slow) or slow
     return fn
+
+
+_ENCODERS: dict[tuple[str, str], Callable[[dict[str, Any]], bytes]] = {}
+
+# --------------------------------------------------------------------------- a faster encoder
+# mcap_ros2's encoder walks the parsed definition for every message (~30 us for a
+# RegulatoryElement, most of a drive log's cost). `_planned` walks it once into a list of
+# steps with precompiled structs: the same bytes (tests/test_mcaplog.py compares them on every
+# type the logs carry) for the types made of primitives, strings, nested messages and
+# unbounded sequences; anything else (fixed or bounded arrays, defaults, wstring, byte
+# strings, a value that is not a dict) is left to mcap_ros2.
+
+_PRIMITIVES: dict[str, tuple[struct.Struct, type]] = {
+    name: (struct.Struct("<" + code), conv) for name, code, conv in (
+        ("bool", "?", bool), ("byte", "B", int), ("char", "b", int), ("int8", "b", int),
+        ("uint8", "B", int), ("int16", "h", int), ("uint16", "H", int), ("int32", "i", int),
+        ("uint32", "I", int), ("int64", "q", int), ("uint64", "Q", int),
+        ("float32", "f", float), ("float64", "d", float))}
+_U32 = struct.Struct("<I")
+_Step = Callable[[dict[str, Any], bytearray], None]
+
+
+class _Unplanned(Exception):
+    """A message the plan does not cover: encode it with mcap_ros2."""
+
+
+def _planned(type_name: str, text: str, slow: Callable[[dict[str, Any]], bytes]
+             ) -> Callable[[dict[str, Any]], bytes] | None:
+    from mcap_ros2._dynamic import _for_each_msgdef
+
+    specs: dict[str, Any] = {}
+
+    def keep(name: str, short: str, spec: Any) -> None:
+        specs.setdefault(name, spec)
+        specs.setdefault(short, spec)
+
+    try:
+        _for_each_msgdef(type_name, text, keep)
+        steps = _plan(specs[type_name], specs, 0)
+    except (_Unplanned, KeyError, ValueError):
+        return None
+
+    def encode(msg: dict[str, Any]) -> bytes:
+        if type(msg) is not dict:
+            return slow(msg)
+        out = bytearray(b"\x00\x01\x00\x00")  # CDR, little endian
+        try:
+            for step in steps:
+                step(msg, out)
+        except (_Unplanned, TypeError, ValueError, struct.error, AttributeError):
+            return slow(msg)  # the library raises its own error, or copes
+        return bytes(out)
+
+    return encode
+
+
+def _pad(out: bytearray, size: int) -> None:
+    gap = -(len(out) - 4) % size  # the 4-byte header does not count for alignment
+    if gap:
+        out.extend(bytes(gap))
+
+
+def _plan(spec: Any, specs: dict[str, Any], depth: int) -> list[_Step]:
+    if depth > 32:
+        raise _Unplanned
+    if not spec.fields:  # ROS 2 gives an empty message one uint8
+        return [lambda msg, out: out.append(0)]
+    return [_field_step(f, specs, depth) for f in spec.fields]
+
+
+def _field_step(f: Any, specs: dict[str, Any], depth: int) -> _Step:
+    t, name = f.type, f.name
+    if f.default_value is not None or t.array_size is not None or (
+            t.is_array and t.is_fixed_size_array()) or t.type == "wstring":
+        raise _Unplanned
+    if not t.is_primitive_type():
+        inner = _plan(specs[f"{t.pkg_name}/{t.type}"], specs, depth + 1)
+        if t.is_array:
+            def items(msg: dict[str, Any], out: bytearray) -> None:
+                seq = msg.get(name)
+                seq = [] if seq is None else seq
+                if type(seq) is not list:
+                    raise _Unplanned
+                _pad(out, 4)
+                out.extend(_U32.pack(len(seq)))
+                for item in seq:
+                    if type(item) is not dict:
+                        raise _Unplanned
+                    for step in inner:
+                        step(item, out)
+            return items
+
+        def nested(msg: dict[str, Any], out: bytearray) -> None:
+            sub = msg.get(name) or {}
+            if type(sub) is not dict:
+                raise _Unplanned
+            for step in inner:
+                step(sub, out)
+        return nested
+    if t.type == "string":
+        def text(value: Any, out: bytearray) -> None:
+            data = ("" if value is None else str(value)).encode("utf-8")
+            _pad(out, 4)
+            out.extend(_U32.pack(len(data) + 1))
+            out.extend(data)
+            out.append(0)
+        if t.is_array:
+            def strings(msg: dict[str, Any], out: bytearray) -> None:
+                seq = msg.get(name)
+                seq = [] if seq is None else seq
+                if type(seq) not in (list, tuple) or any(v is None for v in seq):
+                    raise _Unplanned
+                _pad(out, 4)
+                out.extend(_U32.pack(len(seq)))
+                for v in seq:
+                    text(v, out)
+            return strings
+        return lambda msg, out: text(msg.get(name), out)
+    packer, conv = _PRIMITIVES[t.type]
+    size, zero = packer.size, conv(0)
+    if t.is_array:
+        def numbers(msg: dict[str, Any], out: bytearray) -> None:
+            seq = msg.get(name)
+            seq = [] if seq is None else seq
+            if type(seq) not in (list, tuple) or any(v is None for v in seq):
+                raise _Unplanned
+            _pad(out, 4)
+            out.extend(_U32.pack(len(seq)))
+            for v in seq:
+                if size > 1:
+                    _pad(out, size)
+                out.extend(packer.pack(conv(v)))
+        return numbers
+
+    def number(msg: dict[str, Any], out: bytearray) -> None:
+        v = msg.get(name)
+        if size > 1:
+            _pad(out, size)
+        out.extend(packer.pack(zero if v is None else conv(v)))
+    return number
 
 
 # --------------------------------------------------------------------------- repair
@@ -523,10 +708,14 @@ def repair(src: str | Path, dst: str | Path) -> LogContents:
     return contents
 
 
-def _write_indexed(contents: LogContents, file: Path) -> tuple[dict[str, _Topic], int, int]:
-    """`contents` as a chunked MCAP with index and summary; the topics, first and last time."""
+def _write_indexed(contents: LogContents, file: Path,
+                   type_hashes: dict[str, str] | None = None
+                   ) -> tuple[dict[str, _Topic], int, int]:
+    """`contents` as a chunked MCAP with index and summary; the topics, first and last time.
+    `type_hashes` (topic -> hash), when the caller knows them, spare a type store (building
+    one and describing every type took 0.3 s at the close of a drive's log)."""
     file.parent.mkdir(parents=True, exist_ok=True)
-    defs = MsgDefs()
+    defs = MsgDefs() if type_hashes is None else None
     topics: dict[str, _Topic] = {}
     first: int | None = None
     last = 0
@@ -543,7 +732,8 @@ def _write_indexed(contents: LogContents, file: Path) -> tuple[dict[str, _Topic]
             topics[topic] = _Topic(writer.register_channel(
                 topic=topic, message_encoding="cdr", schema_id=schema_ids[type_name],
                 metadata={"offered_qos_profiles": offered}), type_name, qos=offered,
-                type_hash=defs.type_hash(type_name))
+                type_hash=defs.type_hash(type_name) if defs is not None
+                else (type_hashes or {}).get(topic, ""))
         for r in contents.records:
             t = topics[r.topic]
             writer.add_message(channel_id=t.channel_id, log_time=r.log_time_ns, data=r.data,

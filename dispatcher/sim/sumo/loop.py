@@ -116,7 +116,8 @@ class _Log:
 
     def __init__(self, path: Path, bundle_dir: str, version: str,
                  params: dict[str, Any]) -> None:
-        self.writer = LogWriter(path)
+        # A simulated run that crashes is run again: its log needs no flush per record.
+        self.writer = LogWriter(path, crash_safe=False)
         self.defs = MsgDefs()
         self._enc: dict[str, Callable[[dict[str, Any]], bytes]] = {}
         for topic, type_ in TOPIC_TYPES.items():
