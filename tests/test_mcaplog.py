@@ -330,9 +330,12 @@ def test_the_planned_encoder_writes_the_bytes_mcap_ros2_writes(msgdefs):
     rng = random.Random(7)
     for type_name in sorted(types):
         text = msgdefs.definition(type_name)
-        specs = {}
-        _for_each_msgdef(type_name, text,
-                         lambda name, short, spec: specs.update({name: spec, short: spec}))
+        specs: dict = {}
+
+        def keep(name, short, spec, specs=specs):
+            specs.update({name: spec, short: spec})
+
+        _for_each_msgdef(type_name, text, keep)
         fast, slow = encoder(type_name, msgdefs), serialize_dynamic(type_name, text)[type_name]
         for _ in range(40):
             msg = _random_value(rng, specs[type_name], specs)

@@ -6,11 +6,12 @@ on a channel `topic` with the schema of its ROS 2 type (`ros2msg` text with nest
 made by the rosbags typestore, which also learns the project's own .msg files).
 
 Crash safety: the dispatcher's writer is *unchunked* and flushes after every record, so a
-SIGKILL loses at most the record being written (a simulated run's log, `crash_safe=False`, is
-written chunked and indexed as it goes instead: a crashed simulation is run again) (a chunked writer loses the open chunk; ROS2_NOTES has the
-measurement). `metadata.yaml` is rewritten at the first record of a topic added (at most once
-per `METADATA_EVERY_S`: a run adding 30 topics in its first second rewrote it 30 times, 0.4 s),
-periodically (the node) and on close; after a crash its counts are up to one period stale until `regenerate_metadata`
+SIGKILL loses at most the record being written (a chunked writer loses the open chunk;
+ROS2_NOTES has the measurement). A simulated run's log (`crash_safe=False`) is written chunked
+and indexed as it goes instead: a crashed simulation is run again. `metadata.yaml` is
+rewritten at the first record of a topic added (at most once per `METADATA_EVERY_S`: a run
+adding 30 topics in its first second rewrote it 30 times, 0.4 s), periodically (the node) and
+on close; after a crash its counts are up to one period stale until `regenerate_metadata`
 rewrites it from the MCAP (the next dispatcher does at start-up; `ros2 bag reindex` would too),
 and our reader ignores it (it reads the MCAP).
 Reading tolerates a cut file: the stream reader stops at the cut (`EndOfFile`) and reports
