@@ -138,11 +138,13 @@ class Path_:
                                  QOS)
         self.samples: list[float] = []
         self.lost = 0
+        self.of = name  # the path measured (a twin's is its original's)
 
     def twin(self, name: str) -> Path_:
-        """The same endpoints, its own samples (the same path timed in other conditions)."""
+        """The same endpoints, its own samples (the same path timed in other conditions);
+        `of` names the path it times."""
         other = copy.copy(self)
-        other.name, other.samples, other.lost = name, [], 0
+        other.name, other.samples, other.lost, other.of = name, [], 0, self.name
         return other
 
 
@@ -351,7 +353,9 @@ def main() -> int:
                 p.samples.clear()
                 p.lost = 0
             eid = 0
-            relay_idle = paths[2].twin("relay_after_pause")
+            # By name: the list has grown before (paths[2] became the dispatcher without
+            # parameter services, and the activations were compared with it).
+            relay_idle = next(p for p in paths if p.name == "relay").twin("relay_after_pause")
             for _ in range(10):
                 eid += 1
                 seq += 1
@@ -380,7 +384,9 @@ def main() -> int:
             node.destroy_node()
             rclpy.try_shutdown()
             stop(procs)
-    figures = {p.name: {**summary(p.samples), "lost": p.lost} for p in (*paths, relay_idle)}
+    figures = {p.name: {**summary(p.samples), "lost": p.lost, "path": p.of}
+               for p in (*paths, relay_idle)}
+    assert figures["relay_after_pause"]["path"] == "relay"
     figures["behaviour_first_command"] = {**summary(behaviour.first), "lost": behaviour.lost}
     figures["behaviour_stop_at"] = {**summary(behaviour.stops), "lost": behaviour.lost}
     relay = figures["relay"]
@@ -409,8 +415,11 @@ def main() -> int:
                      - figures["dispatcher_noparams"][f"{k}_ms"], 3)
             for k in ("p50", "p99", "mean")},
         # The activations come after a pause: compared with the relay after the same pause.
-        "ratio_to_relay_after_pause": {name: ratio(name, paused) for name in (
-            "behaviour_first_command", "behaviour_stop_at")},
+        "ratio_to_relay_after_pause": {
+            "baseline": f"path {paused['path']!r} timed {PAUSE} s after each activation's "
+                        "end, as the activation is",
+            **{name: ratio(name, paused) for name in (
+                "behaviour_first_command", "behaviour_stop_at")}},
         "goals": {"echo: dispatcher p50 within 1.5x of the relay":
                   ratio("dispatcher")["p50"] <= 1.5,
                   "activation -> the behaviour's first command, p50 within 2x of the relay "
