@@ -163,6 +163,28 @@ def measure_system() -> list[dict[str, Any]]:
     return out
 
 
+def measure_default(k: int, tmp: Path) -> dict[str, Any]:
+    """`rulelang check` of the k-branch net as a user runs it, default settings (the marking
+    limit below 3^k for k >= 13): whole-process wall and CPU seconds, exit code and findings.
+    Issue 23's goal: fully decided (no error) in < 2 s."""
+    import resource
+    import subprocess
+
+    path = tmp / f"default{k}.pnml"
+    path.write_bytes(render_pnml(parallel_net(k)))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    started = time.perf_counter()
+    done = subprocess.run([str(Path(sys.executable).parent / "rulelang"), "check", str(path),
+                           "--format", "json"], capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    findings = json.loads(done.stdout) if done.stdout.strip().startswith("[") else []
+    return {"k": k, "exit": done.returncode, "wall_seconds": round(wall, 3),
+            "cpu_seconds": round(cpu, 3),
+            "findings": sorted(f"{f['severity']}[{f['code']}]" for f in findings)}
+
+
 def ratio(measured: float | None, target: float, higher_is_better: bool) -> dict[str, Any]:
     if measured is None:
         return {"measured": None, "target": target, "ratio": None, "met": False}
@@ -218,6 +240,10 @@ def main() -> int:
     }
     if ref_rows:
         ratios["speedup_vs_pm4py (largest k pm4py finished)"]["k"] = ref_rows[-1]["k"]
+    with tempfile.TemporaryDirectory() as tmp:
+        default = measure_default(13, Path(tmp))
+    ratios["fully_decided_3^13_default_settings_wall_seconds"] = {
+        **ratio(default["wall_seconds"], 2.0, False), **default}
     system = [] if args.no_system else measure_system()
     print(json.dumps({
         "benchmark": "checker: whole check of k parallel 3-state branches, against pm4py",

@@ -1002,7 +1002,8 @@ def test_dead_transitions_unreachable_places_and_conflicts_beyond_the_limit_are_
     # whether they shadow another speaks of every marking.
     (limit,) = only(part, "state-space-limit")
     assert limit.notes[0].startswith("not decided on a partial state space: shadowed")
-    assert "dead transitions, unreachable places and conflicts were decided" in limit.notes[2]
+    assert any("dead transitions, unreachable places and conflicts were decided" in n
+               for n in limit.notes)
     (conflict,) = only(part, "conflict")
     assert conflict.witness is not None and conflict.witness[-1] == "join"
 
@@ -1016,3 +1017,17 @@ def test_a_home_marking_beyond_the_limit_is_left_undecided_and_says_why() -> Non
     (limit,) = only(result, "state-space-limit")
     assert "home marking" in limit.notes[0] and "every reachable marking" in limit.notes[0]
     assert "dead transitions" not in limit.notes[0]  # those the reduced searches decided
+
+
+def test_a_second_token_and_tokens_at_end_beyond_the_limit_are_found() -> None:
+    # The explored part never reaches them: a reduced search does, with a witness.
+    base = three_state_branches(8)
+    double = Transition("double", "double", ("c0",), ("b1",), ImmediateTrigger())
+    early = Transition("early", "early", ("c7",), ("END",), ImmediateTrigger())
+    for extra, code in ((double, "not-1-safe"), (early, "tokens-at-end")):
+        net = Net(base.name, base.kind, base.places, (*base.transitions, extra))
+        full = only(check_nets([net]), code)
+        part = only(check_nets([net], max_markings=100), code)
+        assert full and part, code
+        assert part[0].element == full[0].element
+        assert part[0].witness is not None and net.transitions[0].name == part[0].witness[0]

@@ -55,6 +55,8 @@ MAX_CONFLICT_STATES = 2_000_000
 # The reduced exploration runs one marking at a time: past this many markings (a net whose
 # branches are not independent) it gives up and only the full exploration counts.
 MAX_REDUCED = 200_000
+# The full exploration's first budget when the reduction is on (see `check_nets`).
+FIRST_LOOK = 100_000
 
 
 @dataclass(frozen=True)
@@ -139,9 +141,18 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
         result.diagnostics += found
         red = decide(net, never_fire=never,
                      max_markings=min(max_markings, MAX_REDUCED)) if reduction else None
-        ss = explore(net, max_markings=max_markings, never_fire=never)
-        result.diagnostics += behavioural(ss, at, max_markings, max_conflict_states, ctx,
-                                          never, red, guard_solver)
+        # With the reduction, a first look at FIRST_LOOK markings: a net bigger than that
+        # whose every analysis the reduced spaces decide needs no more (the 3^13 net: 1 s of
+        # a 1,000,000-marking exploration saved); otherwise it is explored to the limit.
+        look = min(max_markings, FIRST_LOOK) if red is not None else max_markings
+        ss = explore(net, max_markings=look, never_fire=never)
+        found = behavioural(ss, at, look, max_conflict_states, ctx, never, red, guard_solver)
+        if look < max_markings and not ss.complete and any(
+                d.code == "state-space-limit" for d in found):
+            ss = explore(net, max_markings=max_markings, never_fire=never)
+            found = behavioural(ss, at, max_markings, max_conflict_states, ctx, never, red,
+                                guard_solver)
+        result.diagnostics += found
         result.stats.append(NetStats(net.name, len(net.places), len(net.transitions),
                                      ss.num_states, ss.num_edges,
                                      time.perf_counter() - started,
@@ -334,7 +345,7 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
         out.append(at.with_values(v.code, None, v.prop.source, dict(v.values), v.witness))
     if not ss.complete:
         return out + beyond_the_limit(ss, at, max_markings, never, reduced, unfound,
-                                      deadlocks)
+                                      deadlocks, {d.code for d in out})
     out += _termination(ss, at, deadlocks)
     out += shadowed(ss, at)
     for i, t in enumerate(net.transitions):
@@ -348,7 +359,7 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
 
 def beyond_the_limit(ss: StateSpace, at: _At, max_markings: int, never: frozenset[int],
                      reduced: Reduced | None, unfound: dict[tuple[int, int], str],
-                     deadlocks: list[int]) -> list[Diagnostic]:
+                     deadlocks: list[int], found: set[str]) -> list[Diagnostic]:
     """What a partial exploration leaves: decided on reduced state spaces where the theory
     allows (`reduction`: deadlock and termination on the stubborn-set space; dead
     transitions, unreachable places and conflicts by a reduced search for each), the rest
@@ -372,9 +383,14 @@ def beyond_the_limit(ss: StateSpace, at: _At, max_markings: int, never: frozense
         undecided.append("home marking (from every reachable marking: stubborn sets that keep "
                          "one marking reachable do not keep that)")
     if reduced is None:
-        undecided += ["dead transitions", "unreachable places"] + (
-            ["conflicts"] if unfound else [])
-    elif ss.unsafe:
+        undecided += ["a second token", "tokens left at END", "dead transitions",
+                      "unreachable places"] + (["conflicts"] if unfound else [])
+    else:
+        out += _second_token_and_end(ss, at, max_markings, never, "tokens-at-end" in found,
+                                     decided, undecided)
+    if reduced is None:
+        pass  # named above
+    elif ss.unsafe or any(d.code == "not-1-safe" for d in out):
         undecided.append("dead transitions, unreachable places and conflicts (the reduced "
                          "searches assume a 1-safe net, and this one is not)")
     else:
@@ -389,6 +405,49 @@ def beyond_the_limit(ss: StateSpace, at: _At, max_markings: int, never: frozense
                  "reported was found on the explored part and holds",) + notes
     code = "state-space-limit" if undecided else "state-space-reduced"
     out.append(at(code, None, net.source, name=net.name, limit=max_markings, notes=notes))
+    return out
+
+
+def _second_token_and_end(ss: StateSpace, at: _At, max_markings: int, never: frozenset[int],
+                          end_found: bool, decided: list[str],
+                          undecided: list[str]) -> list[Diagnostic]:
+    """A second token and tokens left at END beyond the explored part, by reduced searches:
+    a firing of t doubles place p where p and t's input places are marked together; tokens
+    are left at END where END and another place are."""
+    net = ss.net
+    reacher = Reacher(net, never_fire=never, max_markings=min(max_markings, MAX_REDUCED))
+    out: list[Diagnostic] = []
+    limited = False
+    doubled = ss.unsafe_mask
+    for t in reacher.ts:
+        for i in range(len(net.places)):
+            if not (ss.post[t] & ~ss.pre[t]) >> i & 1 or doubled >> i & 1:
+                continue
+            path = reacher.find(ss.pre[t] | 1 << i, at_end=False)
+            limited |= path is None
+            if isinstance(path, tuple):
+                doubled |= 1 << i
+                name = net.transitions[t].name
+                out.append(at.transition("not-1-safe", t, witness=path + (name,),
+                                         transition=name, place=net.places[i].name))
+    if ss.end_mask and not end_found:
+        for i in range(len(net.places)):
+            if ss.end_mask >> i & 1:
+                continue
+            path = reacher.find(ss.end_mask | 1 << i, at_end=True)
+            limited |= path is None
+            if isinstance(path, tuple):
+                end = next(p.name for p in net.end_places)
+                out.append(at.place("tokens-at-end", i, witness=path,
+                                    marking=f"{{{end}, {net.places[i].name}, ...}}",
+                                    places=net.places[i].name))
+                break
+    if limited:
+        undecided.append("a second token or tokens left at END (a reduced search hit the "
+                         "limit)")
+    else:
+        decided.append(f"a second token and tokens left at END were searched for on reduced "
+                       f"spaces ({reacher.states} markings)")
     return out
 
 
