@@ -118,6 +118,11 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
     "unreachable-place": ("error", "place {name!r} is marked in no reachable marking", None),
     "state-space-limit": ("error", "the state space of {name!r} has more than {limit} markings; "
                           "it was not fully checked", "raise the limit with --max-markings"),
+    # issue 23 (helper C): a compile without a working layout engine still writes the nets
+    "layout-fallback": ("warning", "the layout engine failed ({reason}): the nets were laid "
+                        "out in layers instead, so their PNML <graphics> differ from a compile "
+                        "with the engine", "install the project (it brings graphviz-pure) or "
+                        "set RULELANG_DOT"),
     # issue 23 (helper C): a partial exploration whose every finding reduced spaces decided
     "state-space-reduced": ("note", "the state space of {name!r} has more than {limit} "
                             "markings; every analysis was decided on reduced state spaces "

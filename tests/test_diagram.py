@@ -298,11 +298,16 @@ def test_the_diagram_draws_every_node_where_the_pnml_puts_it(tmp_path: Path) -> 
             assert abs(got.height - box.height) <= AGREE_PT, (node, got, box)
 
 
-def test_a_compile_without_the_layout_engine_is_a_diagnostic_not_a_traceback(
+def test_a_compile_without_the_layout_engine_warns_and_lays_the_nets_out_in_layers(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
+    # The <graphics> are optional in PNML: a compile never fails on the layout (issue 23).
     monkeypatch.setenv("RULELANG_DOT", str(tmp_path / "no-dot"))
-    assert cli.main(["compile", str(REPO / "rules"), "-o", str(tmp_path / "out")]) == 2
+    assert cli.main(["compile", str(REPO / "rules"), "-o", str(tmp_path / "out")]) == 0
     err = capsys.readouterr().err
-    assert "error[layout-failed]" in err and "Traceback" not in err
-    assert not (tmp_path / "out").exists()
+    assert "warning[layout-fallback]" in err and "Traceback" not in err
+    for f in sorted((tmp_path / "out").glob("*.pnml")):
+        net = read_pnml(f.read_bytes())[0]
+        assert read_graphics(f.read_bytes()) == layout.layered_boxes(net), f.name
+    # and the drawing tools, which need the engine, still say so
+    assert cli.main(["diagram", str(tmp_path / "out"), "-o", str(tmp_path / "svg")]) == 2

@@ -46,11 +46,14 @@ def run(args: argparse.Namespace) -> int:
     if not result.ok:
         return 2 if all(d.code in ("io-error", "no-rules") for d in result.diagnostics
                         if d.severity == "error") else 1
+    problems: list[str] = []
     try:
-        files = build_output(result)
+        files = build_output(result, problems)
     except DiagramError as exc:
         print(render_all([make("layout-failed", None, reason=str(exc))]), file=sys.stderr)
         return 2
+    for reason in problems:  # laid out in layers instead: the compile goes on
+        print(render_all([make("layout-fallback", None, reason=reason)]), file=sys.stderr)
     if args.check is not None:
         diffs = compare_output(files, args.check)
         rules = " ".join(str(r) for r in args.rules)

@@ -347,17 +347,30 @@ def run_engine(dot: str, fmt: str) -> bytes:
 # =========================================================================== node positions
 
 
-def positions(nets: Sequence[Net]) -> dict[str, dict[str, Box]]:
+def positions(nets: Sequence[Net], *, fallback: list[str] | None = None
+              ) -> dict[str, dict[str, Box]]:
     """Net name -> node id -> where the engine puts that place's circle or transition's bar
     in the layout of `net_dot(net)`: the centre in points, from the top left of the drawing,
     y downwards (PNML's axes; the SVG diagram has the same numbers, shifted by its margin).
-    One engine run lays out all the nets."""
+    One engine run lays out all the nets. When the engine is missing or fails, raises
+    `DiagramError`, or with `fallback` appends why to it and lays them out in layers
+    (`layered_boxes`): a compile never fails on the layout, the `<graphics>` being optional."""
     if not nets:
         return {}
     big = {n.name: layered_boxes(n) for n in nets if is_big(n)}
     nets = [n for n in nets if n.name not in big]
     if not nets:
         return big
+    try:
+        return {**big, **_engine_positions(nets)}
+    except DiagramError as exc:
+        if fallback is None:
+            raise
+        fallback.append(str(exc))
+        return {**big, **{n.name: layered_boxes(n) for n in nets}}
+
+
+def _engine_positions(nets: Sequence[Net]) -> dict[str, dict[str, Box]]:
     text = run_engine("".join(net_dot(n) for n in nets), "json").decode("utf-8")
     graphs: dict[str, dict[str, object]] = {}
     decoder, at = json.JSONDecoder(), 0
@@ -365,7 +378,7 @@ def positions(nets: Sequence[Net]) -> dict[str, dict[str, Box]]:
         at += len(text[at:]) - len(text[at:].lstrip())
         graph, at = decoder.raw_decode(text, at)
         graphs[str(graph["name"])] = graph
-    return {**big, **{n.name: _boxes(n, graphs.get(n.name, {})) for n in nets}}
+    return {n.name: _boxes(n, graphs.get(n.name, {})) for n in nets}
 
 
 def is_big(net: Net) -> bool:

@@ -25,10 +25,12 @@ def _sha(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def build_output(result: CompileResult) -> dict[str, bytes]:
+def build_output(result: CompileResult, layout_problems: list[str] | None = None
+                 ) -> dict[str, bytes]:
     """File name -> bytes for every file of the output folder. The nets carry their diagram's
-    layout as PNML `<graphics>` (one engine run; raises `layout.DiagramError` without one)."""
-    layout = positions(result.nets)
+    layout as PNML `<graphics>` (one engine run; raises `layout.DiagramError` without one,
+    or with `layout_problems` appends why to it and lays the nets out in layers)."""
+    layout = positions(result.nets, fallback=layout_problems)
     files: dict[str, bytes] = {f"{net.name}.pnml": render_pnml(net, layout[net.name])
                                for net in result.nets}
     # The readers' limits follow from the largest file written (docs/pnml-extension.md).
