@@ -904,14 +904,22 @@ def test_the_pruned_checker_finds_what_the_exhaustive_one_finds_on_a_generated_r
     _same_as_exhaustive(compile_paths([tmp_path / "rules"]).nets)
 
 
-def _activations(guards: list[Binary | None]) -> Net:
-    """A selector-like net: one place, one event, a transition per guard."""
+LATEST = Ref("event", "w", ("data",))  # another event's latest value, under its filter
+FILTERS = (Binary(">", LATEST, Const(100.0)),
+           Binary("and", Binary(">", LATEST, Const(1.0)), Binary("<", LATEST, Const(0.0))))
+
+
+def _activations(guards: list[Binary | None], where: Binary | None = None) -> Net:
+    """A selector-like net: one place, one event, a transition per guard; `w`'s latest value
+    (with the filter `where`) and parameters p0..p3 in 0..50 and p4 without a range."""
     ev = EventBinding("e", "/e", "custom/msg/E")
+    other = EventBinding("w", "/w", "custom/msg/W", where=where)
     places = (Place("idle", "idle", initial=True), Place("END", "END", end=True))
     ts = tuple(Transition(f"t{i}", f"t{i}", ("idle",), ("END",), MessageTrigger("e", g))
                for i, g in enumerate(guards))
     params = tuple(Param(f"p{i}", "float", 10.0, range=(0.0, 50.0)) for i in range(4))
-    return Net("sel", "behaviour", places, ts, events=(ev,), params=params)
+    params += (Param("p4", "float", 10.0),)
+    return Net("sel", "behaviour", places, ts, events=(ev, other), params=params)
 
 
 KIND = Ref("event", "e", ("kind",))
@@ -931,9 +939,13 @@ def _random_guard(rng: object) -> Binary | None:
         elif pick < 0.7:
             atoms.append(Binary(rng.choice(["<", "<=", ">", ">=", "=="]), DIST,
                                 Const(float(rng.randint(-2, 60)))))
-        elif pick < 0.9:
+        elif pick < 0.8:
             atoms.append(Binary(rng.choice(["<", "<=", ">", ">="]), DIST,
-                                Ref("param", f"p{rng.randint(0, 3)}")))
+                                Ref("param", f"p{rng.randint(0, 4)}")))
+        elif pick < 0.9:
+            atoms.append(Binary(rng.choice(["<", "<=", ">="]), LATEST,
+                                rng.choice([Ref("param", "p4"), Ref("param", "p1"),
+                                            Const(float(rng.randint(-5, 150)))])))
         else:
             atoms.append(Binary("or", Binary("<", DIST, Const(5.0)),
                                 Binary("==", KIND, Const("stop"))))
@@ -953,7 +965,8 @@ def test_the_pruned_checker_finds_what_the_exhaustive_one_finds_on_random_guards
     import random
 
     rng = random.Random(seed)
-    _same_as_exhaustive([_activations([_random_guard(rng) for _ in range(14)])])
+    _same_as_exhaustive([_activations([_random_guard(rng) for _ in range(14)],
+                                      FILTERS[seed % 2] if seed % 3 else None)])
 
 
 def test_the_bounds_decide_without_the_solver_and_agree_with_it() -> None:
@@ -964,7 +977,8 @@ def test_the_bounds_decide_without_the_solver_and_agree_with_it() -> None:
         import random
 
         rng = random.Random(seed)
-        net = _activations([_random_guard(rng), _random_guard(rng)])
+        net = _activations([_random_guard(rng), _random_guard(rng)],
+                           FILTERS[seed % 2] if seed % 3 else None)
         from rulelang.analysis.guards import conditions, context_for
 
         c = context_for(net)

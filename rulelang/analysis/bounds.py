@@ -224,9 +224,12 @@ def add_condition(summary: Summary, e: Expr, trigger: str | None, topics: dict[s
     if not isinstance(left, Ref) or _is_param(left):
         summary.exact = False
         return
+    key = value_key(left, trigger, topics)
+    summary.bound(key)  # read: its event's filter and ranges join the closure
     if (isinstance(right, Ref) and _is_param(right) and op != "!="
             and _KIND_OF_TYPE.get(types.get(f"param:{right.name}", "any")) == "num"):
-        summary.links.append((value_key(left, trigger, topics), op, right.name))
+        summary.links.append((key, op, right.name))
+        summary.bound(("param", right.name, ()))  # read: its declared range joins too
     else:
         summary.exact = False
     box = interval(right, params)
