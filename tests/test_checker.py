@@ -456,11 +456,12 @@ def _unranged(net: Net) -> Net:
 def test_parameter_ranges_decide_activations_that_read_parameters(tmp_path: Path) -> None:
     from rulelang.compiler.compile import compile_paths
 
-    nets = compile_paths([_with_band(tmp_path, "front_car.data >= 1000.0")]).nets
+    nets = compile_paths([_with_band(tmp_path, "front_car.data >= 60.0")]).nets
     # desired_speed in 1..40, min_speed_gain in 0.5..10: overtaking starts below 39.5 m/s,
-    # the copy at 1000 m/s or more: disjoint, proven over the ranges.
+    # the copy at 60 m/s or more (a car ahead is at most 100 m/s: car.rl's valid range):
+    # disjoint, proven over the ranges.
     assert not only(check_nets(nets), "conflict")
-    # Without the ranges a deployment could set desired_speed above 1000: both may fire.
+    # Without the ranges a deployment could set desired_speed above 60: both may fire.
     (d,) = only(check_nets([_unranged(n) for n in nets]), "conflict")
     assert "overtaking.desired_speed = " in " ".join(d.notes)
 
@@ -568,6 +569,7 @@ def test_an_unsupported_net_type_is_a_finding(capsys: pytest.CaptureFixture[str]
 
 
 def test_the_marking_limit_is_an_error(capsys: pytest.CaptureFixture[str]) -> None:
+    # The reduced spaces obey the limit too: at 2 markings they decide nothing either.
     code, out = run_cli(capsys, "--max-markings", "2", str(NETS / "clean.pnml"))
     assert code == 1 and "error[state-space-limit]" in out
 
@@ -666,8 +668,8 @@ def test_the_cli_marking_limit_on_parallel_branches_is_no_false_deadlock(
     path = tmp_path / "branches.pnml"
     path.write_bytes(render_pnml(three_state_branches(5)))
     code, out = run_cli(capsys, "--max-markings", "100", "--format", "json", str(path))
-    assert code == 1
-    assert [f["code"] for f in json.loads(out)] == ["state-space-limit"]
+    assert code == 0  # no false deadlock, and the reduced spaces decide the rest
+    assert [f["code"] for f in json.loads(out)] == ["state-space-reduced"]
 
 
 def test_skipped_conflict_analysis_is_said_in_the_output() -> None:
@@ -835,9 +837,11 @@ def test_deadlock_and_termination_beyond_the_marking_limit_are_decided_by_the_re
 
     net = three_state_branches(13)  # 3^13 + 2 = 1,594,325 markings
     result = check_nets([net], max_markings=1000)
-    (limit,) = only(result, "state-space-limit")
+    # Everything is decided on reduced spaces: a note, not an error.
+    assert codes(result) == ["state-space-reduced"]
+    (limit,) = result.diagnostics
+    assert limit.severity == "note"
     assert any("decided on the reduced state space" in n for n in limit.notes)
-    assert not {"deadlock", "no-termination"} & set(codes(result))
     (stats,) = result.stats
     assert stats.reduced_markings is not None and stats.reduced_markings < 100
     # A deadlock planted in one branch is found beyond the limit all the same.
@@ -851,3 +855,194 @@ def test_deadlock_and_termination_beyond_the_marking_limit_are_decided_by_the_re
     path.write_bytes(render_pnml(broken))
     code, out = run_cli(capsys, "--max-markings", "1000", "--no-reduction", "--stats", str(path))
     assert code == 1 and "error[deadlock]" not in out
+
+
+# --------------------------------------------------------------------------- pruned vs exhaustive
+
+
+def _exhaustive_guards(net: Net, ctx_: Context) -> frozenset[int]:
+    from rulelang.analysis.guards import conditions
+
+    return frozenset(i for i, t in enumerate(net.transitions)
+                     if not solve(conditions(net, t), ctx_, fast=False).sat)
+
+
+def _same_as_exhaustive(nets: list[Net]) -> int:
+    """Asserts the pruned guard and conflict analyses agree with the exhaustive ones on every
+    net; returns how many candidate pairs there were."""
+    from rulelang.analysis.checker import _At, candidate_pairs, unsatisfiable_guards
+    from rulelang.analysis.guards import context_for
+
+    pairs = 0
+    for net in nets:
+        c = context_for(net)
+        never, _ = unsatisfiable_guards(net, c, _At(net))
+        assert never == _exhaustive_guards(net, c), net.name
+        pruned = candidate_pairs(net, c)
+        assert pruned == candidate_pairs(net, c, prune=False), net.name
+        pairs += len(pruned)
+    return pairs
+
+
+def test_the_pruned_checker_finds_what_the_exhaustive_one_finds_on_the_shipped_rules() -> None:
+    from rulelang.compiler.compile import compile_paths
+
+    _same_as_exhaustive(compile_paths([ROOT / "rules"]).nets)
+
+
+def test_the_pruned_checker_finds_what_the_exhaustive_one_finds_on_a_generated_rulebook(
+        tmp_path: Path) -> None:
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import bench_scale
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    from rulelang.compiler.compile import compile_paths
+
+    bench_scale.write_rule_set(tmp_path / "rules", 20)
+    _same_as_exhaustive(compile_paths([tmp_path / "rules"]).nets)
+
+
+LATEST = Ref("event", "w", ("data",))  # another event's latest value, under its filter
+FILTERS = (Binary(">", LATEST, Const(100.0)),
+           Binary("and", Binary(">", LATEST, Const(1.0)), Binary("<", LATEST, Const(0.0))))
+
+
+def _activations(guards: list[Binary | None], where: Binary | None = None) -> Net:
+    """A selector-like net: one place, one event, a transition per guard; `w`'s latest value
+    (with the filter `where`) and parameters p0..p3 in 0..50 and p4 without a range."""
+    ev = EventBinding("e", "/e", "custom/msg/E")
+    other = EventBinding("w", "/w", "custom/msg/W", where=where)
+    places = (Place("idle", "idle", initial=True), Place("END", "END", end=True))
+    ts = tuple(Transition(f"t{i}", f"t{i}", ("idle",), ("END",), MessageTrigger("e", g))
+               for i, g in enumerate(guards))
+    params = tuple(Param(f"p{i}", "float", 10.0, range=(0.0, 50.0)) for i in range(4))
+    params += (Param("p4", "float", 10.0),)
+    return Net("sel", "behaviour", places, ts, events=(ev, other), params=params)
+
+
+KIND = Ref("event", "e", ("kind",))
+DIST = Ref("event", "e", ("distance",))
+
+
+def _random_guard(rng: object) -> Binary | None:
+    import random
+
+    assert isinstance(rng, random.Random)
+    atoms: list[Binary] = []
+    for _ in range(rng.randint(0, 3)):
+        pick = rng.random()
+        if pick < 0.4:
+            atoms.append(Binary(rng.choice(["==", "!="]), KIND,
+                                Const(rng.choice(["stop", "yield", "light"]))))
+        elif pick < 0.7:
+            atoms.append(Binary(rng.choice(["<", "<=", ">", ">=", "=="]), DIST,
+                                Const(float(rng.randint(-2, 60)))))
+        elif pick < 0.8:
+            atoms.append(Binary(rng.choice(["<", "<=", ">", ">="]), DIST,
+                                Ref("param", f"p{rng.randint(0, 4)}")))
+        elif pick < 0.9:
+            atoms.append(Binary(rng.choice(["<", "<=", ">="]), LATEST,
+                                rng.choice([Ref("param", "p4"), Ref("param", "p1"),
+                                            Const(float(rng.randint(-5, 150)))])))
+        else:
+            atoms.append(Binary("or", Binary("<", DIST, Const(5.0)),
+                                Binary("==", KIND, Const("stop"))))
+    if not atoms:
+        return None
+    out = atoms[0]
+    for a in atoms[1:]:
+        out = Binary("and", out, a)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_pruned_checker_finds_what_the_exhaustive_one_finds_on_random_guards(
+        seed: int) -> None:
+    # Guards over one message (its kind and distance), constants and ranged parameters: the
+    # bounds decide most, the solver the rest, the answers are the solver's on every one.
+    import random
+
+    rng = random.Random(seed)
+    _same_as_exhaustive([_activations([_random_guard(rng) for _ in range(14)],
+                                      FILTERS[seed % 2] if seed % 3 else None)])
+
+
+def test_the_bounds_decide_without_the_solver_and_agree_with_it() -> None:
+    from rulelang.analysis.guards import quick_decide
+
+    decided = 0
+    for seed in range(300):
+        import random
+
+        rng = random.Random(seed)
+        net = _activations([_random_guard(rng), _random_guard(rng)],
+                           FILTERS[seed % 2] if seed % 3 else None)
+        from rulelang.analysis.guards import conditions, context_for
+
+        c = context_for(net)
+        conds = conditions(net, net.transitions[0]) + conditions(net, net.transitions[1])
+        verdict = quick_decide(conds, c)
+        if verdict is not None:
+            decided += 1
+            assert verdict == solve(conds, c, fast=False).sat, conds
+    assert decided > 150  # most pairs need no solver
+
+
+def test_dead_transitions_unreachable_places_and_conflicts_beyond_the_limit_are_found() -> None:
+    # Parallel branches, then two transitions on one event from one place (a conflict the
+    # explored part never reaches), a transition that needs a place nothing marks (dead) and
+    # that place (unreachable): the partial exploration finds what the full one finds.
+    base = three_state_branches(8)
+    ev = EventBinding("go", "/go", "std_msgs/msg/Empty")
+    places = [p if p.id != "END" else Place("x", "x") for p in base.places]
+    places += [Place("END", "END", end=True), Place("ghost", "ghost")]
+    ts = [t if t.name != "join" else Transition("join", "join", t.inputs, ("x",), t.trigger)
+          for t in base.transitions]
+    ts += [Transition("left", "left", ("x",), ("END",), MessageTrigger("go")),
+           Transition("right", "right", ("x",), ("END",), MessageTrigger("go")),
+           Transition("never", "never", ("ghost", "x"), ("END",), MessageTrigger("go"))]
+    net = Net("late", "behaviour", tuple(places), tuple(ts), events=(ev,))
+
+    def found(result: CheckResult) -> set[tuple[str, str | None]]:
+        return {(d.code, d.element) for d in result.diagnostics
+                if d.code in ("conflict", "dead-transition", "unreachable-place")}
+
+    full, part = check_nets([net]), check_nets([net], max_markings=200)
+    assert found(full) == found(part) == {("conflict", "right"), ("dead-transition", "never"),
+                                          ("unreachable-place", "ghost")}
+    # What is left undecided is named: the branches are unguarded immediate transitions, and
+    # whether they shadow another speaks of every marking.
+    (limit,) = only(part, "state-space-limit")
+    assert limit.notes[0].startswith("not decided on a partial state space: shadowed")
+    assert any("dead transitions, unreachable places and conflicts were decided" in n
+               for n in limit.notes)
+    (conflict,) = only(part, "conflict")
+    assert conflict.witness is not None and conflict.witness[-1] == "join"
+
+
+def test_a_home_marking_beyond_the_limit_is_left_undecided_and_says_why() -> None:
+    base = three_state_branches(8)
+    loop = Transition("again", "again", ("END",), ("ini",), ImmediateTrigger())
+    places = [p if p.id != "END" else Place("END", "done") for p in base.places]
+    net = Net("loop", "behaviour", tuple(places), (*base.transitions, loop), forever=True)
+    result = check_nets([net], max_markings=200)
+    (limit,) = only(result, "state-space-limit")
+    assert "home marking" in limit.notes[0] and "every reachable marking" in limit.notes[0]
+    assert "dead transitions" not in limit.notes[0]  # those the reduced searches decided
+
+
+def test_a_second_token_and_tokens_at_end_beyond_the_limit_are_found() -> None:
+    # The explored part never reaches them: a reduced search does, with a witness.
+    base = three_state_branches(8)
+    double = Transition("double", "double", ("c0",), ("b1",), ImmediateTrigger())
+    early = Transition("early", "early", ("c7",), ("END",), ImmediateTrigger())
+    for extra, code in ((double, "not-1-safe"), (early, "tokens-at-end")):
+        net = Net(base.name, base.kind, base.places, (*base.transitions, extra))
+        full = only(check_nets([net]), code)
+        part = only(check_nets([net], max_markings=100), code)
+        assert full and part, code
+        assert part[0].element == full[0].element
+        assert part[0].witness is not None and net.transitions[0].name == part[0].witness[0]

@@ -34,11 +34,20 @@ from rulecore.netmodel import (
     static_seconds,
 )
 from rulelang.analysis.driving import driving_findings
-from rulelang.analysis.guards import Context, conditions, context_for, solve
+from rulelang.analysis.guards import (
+    Context,
+    GuardSolver,
+    conditions,
+    context_for,
+    quick_decide,
+    solve,
+    summary_of,
+)
 from rulelang.analysis.identity import activation_shadowing, once_per_file, undeclared_monitors
 from rulelang.analysis.properties import check_properties
-from rulelang.analysis.reduction import Reduced, decide
-from rulelang.analysis.statespace import DEFAULT_MAX_MARKINGS, StateSpace, explore
+from rulelang.analysis.reduction import Reacher, Reduced, decide, decide_universal
+from rulelang.analysis.space import DEFAULT_MAX_MARKINGS, StateSpace
+from rulelang.analysis.statespace import explore
 from rulelang.analysis.system import SystemResult, check_system
 
 # The conflict scan visits every marking for each candidate pair; above this many markings it
@@ -47,6 +56,8 @@ MAX_CONFLICT_STATES = 2_000_000
 # The reduced exploration runs one marking at a time: past this many markings (a net whose
 # branches are not independent) it gives up and only the full exploration counts.
 MAX_REDUCED = 200_000
+# The full exploration's first budget when the reduction is on (see `check_nets`).
+FIRST_LOOK = 100_000
 
 
 @dataclass(frozen=True)
@@ -126,13 +137,23 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
         result.diagnostics += [at.with_values(p.code, p.element, p.source, dict(p.values))
                                for p in binding_problems(net, types)]
         ctx = context_for(net)
-        never, found = unsatisfiable_guards(net, ctx, at)
+        guard_solver = GuardSolver(ctx)
+        never, found = unsatisfiable_guards(net, ctx, at, guard_solver)
         result.diagnostics += found
         red = decide(net, never_fire=never,
                      max_markings=min(max_markings, MAX_REDUCED)) if reduction else None
-        ss = explore(net, max_markings=max_markings, never_fire=never)
-        result.diagnostics += behavioural(ss, at, max_markings, max_conflict_states, ctx,
-                                          never, red)
+        # With the reduction, a first look at FIRST_LOOK markings: a net bigger than that
+        # whose every analysis the reduced spaces decide needs no more (the 3^13 net: 1 s of
+        # a 1,000,000-marking exploration saved); otherwise it is explored to the limit.
+        look = min(max_markings, FIRST_LOOK) if red is not None else max_markings
+        ss = explore(net, max_markings=look, never_fire=never)
+        found = behavioural(ss, at, look, max_conflict_states, ctx, never, red, guard_solver)
+        if look < max_markings and not ss.complete and any(
+                d.code == "state-space-limit" for d in found):
+            ss = explore(net, max_markings=max_markings, never_fire=never)
+            found = behavioural(ss, at, max_markings, max_conflict_states, ctx, never, red,
+                                guard_solver)
+        result.diagnostics += found
         result.stats.append(NetStats(net.name, len(net.places), len(net.transitions),
                                      ss.num_states, ss.num_edges,
                                      time.perf_counter() - started,
@@ -266,16 +287,24 @@ def _at_marking(ss: StateSpace, at: _At, code: str, state: int, **kw: Any) -> Di
     return at.place(code, i, **kw)
 
 
-def unsatisfiable_guards(net: Net, ctx: Context, at: _At) -> tuple[frozenset[int],
-                                                                   list[Diagnostic]]:
+def unsatisfiable_guards(net: Net, ctx: Context, at: _At,
+                         solver: GuardSolver | None = None) -> tuple[frozenset[int],
+                                                                     list[Diagnostic]]:
     """Transitions whose guard (with their event's filter) no values satisfy: they never
     fire, so the exploration leaves them out (a contradictory guard on the only way to END
-    then shows as the deadlock it is)."""
+    then shows as the deadlock it is). The guards' bounds decide most (`quick_decide`), the
+    solver the rest, one query each on the net's incremental solver."""
+    solver = solver or GuardSolver(ctx)
     never: set[int] = set()
     out: list[Diagnostic] = []
     for i, t in enumerate(net.transitions):
-        answer = solve(conditions(net, t), ctx)
-        if not answer.sat:
+        conds = conditions(net, t)
+        if all(c.expr is None for c in conds):
+            continue
+        sat = quick_decide(conds, ctx)
+        if sat is None:
+            sat = solver.sat([(i, conds)])
+        if not sat:
             never.add(i)
             out.append(at.transition("guard-never-true", i, name=t.name))
     return frozenset(never), out
@@ -285,7 +314,8 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
                 max_conflict_states: int = MAX_CONFLICT_STATES,
                 ctx: Context | None = None,
                 never: frozenset[int] = frozenset(),
-                reduced: Reduced | None = None) -> list[Diagnostic]:
+                reduced: Reduced | None = None,
+                solver: GuardSolver | None = None) -> list[Diagnostic]:
     """The findings of one state space. On an incomplete exploration (the marking limit was
     hit) only what the explored part proves is reported: a witness path that exists (a second
     token, a stuck marking, tokens left at END, an immediate loop, a conflict, a property
@@ -306,31 +336,20 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
                                marking=_marking_text(ss, s)))
     out += tokens_at_end(ss, at)
     out += immediate_livelock(ss, at)
+    unfound: dict[tuple[int, int], str] = {}  # candidate pairs the explored part lacks
     if net.kind != "plain":
         ctx = ctx or context_for(net)
         if ss.num_states <= max_conflict_states:
-            out += conflicts(ss, at, ctx)
-        elif candidate_pairs(net, ctx):
+            found, unfound = _scan_conflicts(ss, at, candidate_pairs(net, ctx, solver))
+            out += found
+        elif candidate_pairs(net, ctx, solver):
             out.append(at("conflicts-unchecked", None, net.source, name=net.name,
                           states=ss.num_states, limit=max_conflict_states))
     for v in check_properties(ss):
         out.append(at.with_values(v.code, None, v.prop.source, dict(v.values), v.witness))
     if not ss.complete:
-        notes: tuple[str, ...] = (UNDECIDED_WHEN_INCOMPLETE,)
-        if reduced is not None and reduced.complete:
-            # The stubborn-set space was complete: deadlock and termination are decided.
-            notes = (UNDECIDED_WHEN_INCOMPLETE.replace("termination, ", ""),
-                     f"deadlock and termination were decided on the reduced state space "
-                     f"({reduced.states} markings, stubborn sets)")
-            if reduced.deadlock is not None and not deadlocks:
-                out.append(at("deadlock", None, net.source, witness=reduced.deadlock,
-                              marking="(see the witness)"))
-            if reduced.no_termination is not None and not net.forever:
-                out.append(at("no-termination", None, net.source,
-                              witness=reduced.no_termination, marking="(see the witness)"))
-        out.append(at("state-space-limit", None, net.source, name=net.name,
-                      limit=max_markings, notes=notes))
-        return out  # the rest needs every reachable marking
+        return out + beyond_the_limit(ss, at, max_markings, never, reduced, unfound,
+                                      deadlocks, {d.code for d in out})
     out += _termination(ss, at, deadlocks)
     out += shadowed(ss, at)
     for i, t in enumerate(net.transitions):
@@ -342,10 +361,137 @@ def behavioural(ss: StateSpace, at: _At, max_markings: int,
     return out
 
 
-UNDECIDED_WHEN_INCOMPLETE = (
-    "not decided on a partial state space: termination, home marking, dead transitions, "
-    "unreachable places, shadowed transitions, and properties that need every marking; what "
-    "is reported was found on the explored part and holds")
+def beyond_the_limit(ss: StateSpace, at: _At, max_markings: int, never: frozenset[int],
+                     reduced: Reduced | None, unfound: dict[tuple[int, int], str],
+                     deadlocks: list[int], found: set[str]) -> list[Diagnostic]:
+    """What a partial exploration leaves: decided on reduced state spaces where the theory
+    allows (`reduction`: deadlock and termination on the stubborn-set space; dead
+    transitions, unreachable places and conflicts by a reduced search for each), the rest
+    named, with why, in the `state-space-limit` error (a note when nothing is left)."""
+    net = ss.net
+    out: list[Diagnostic] = []
+    undecided: list[str] = []
+    decided: list[str] = []
+    if reduced is not None and reduced.complete:
+        decided.append(f"deadlock{'' if net.forever else ' and termination'} were decided on "
+                       f"the reduced state space ({reduced.states} markings, stubborn sets)")
+        if reduced.deadlock is not None and not deadlocks:
+            out.append(at("deadlock", None, net.source, witness=reduced.deadlock,
+                          marking="(see the witness)"))
+        if reduced.no_termination is not None and not net.forever:
+            out.append(at("no-termination", None, net.source,
+                          witness=reduced.no_termination, marking="(see the witness)"))
+    elif not net.forever and net.end_places:
+        undecided.append("termination")
+    if net.forever:
+        undecided.append("home marking (from every reachable marking: stubborn sets that keep "
+                         "one marking reachable do not keep that)")
+    if reduced is None:
+        undecided += ["a second token", "tokens left at END", "dead transitions",
+                      "unreachable places"] + (["conflicts"] if unfound else [])
+    else:
+        out += _second_token_and_end(ss, at, max_markings, never, "tokens-at-end" in found,
+                                     decided, undecided)
+    if reduced is None:
+        pass  # named above
+    elif ss.unsafe or any(d.code == "not-1-safe" for d in out):
+        undecided.append("dead transitions, unreachable places and conflicts (the reduced "
+                         "searches assume a 1-safe net, and this one is not)")
+    else:
+        out += _reached(ss, at, max_markings, never, unfound, undecided, decided)
+    if net.kind != "plain" and any(_unguarded_immediate(t) for t in net.transitions):
+        undecided.append("shadowed transitions (every marking that enables a transition)")
+    if net.properties:
+        undecided.append("properties that need every marking")
+    notes = tuple(decided)
+    if undecided:
+        notes = (f"not decided on a partial state space: {', '.join(undecided)}; what is "
+                 "reported was found on the explored part and holds",) + notes
+    code = "state-space-limit" if undecided else "state-space-reduced"
+    out.append(at(code, None, net.source, name=net.name, limit=max_markings, notes=notes))
+    return out
+
+
+def _second_token_and_end(ss: StateSpace, at: _At, max_markings: int, never: frozenset[int],
+                          end_found: bool, decided: list[str],
+                          undecided: list[str]) -> list[Diagnostic]:
+    """A second token and tokens left at END beyond the explored part, by reduced searches:
+    a firing of t doubles place p where p and t's input places are marked together; tokens
+    are left at END where END and another place are."""
+    net = ss.net
+    reacher = Reacher(net, never_fire=never, max_markings=min(max_markings, MAX_REDUCED))
+    out: list[Diagnostic] = []
+    limited = False
+    doubled = ss.unsafe_mask
+    for t in reacher.ts:
+        for i in range(len(net.places)):
+            if not (ss.post[t] & ~ss.pre[t]) >> i & 1 or doubled >> i & 1:
+                continue
+            path = reacher.find(ss.pre[t] | 1 << i, at_end=False)
+            limited |= path is None
+            if isinstance(path, tuple):
+                doubled |= 1 << i
+                name = net.transitions[t].name
+                out.append(at.transition("not-1-safe", t, witness=path + (name,),
+                                         transition=name, place=net.places[i].name))
+    if ss.end_mask and not end_found:
+        for i in range(len(net.places)):
+            if ss.end_mask >> i & 1:
+                continue
+            path = reacher.find(ss.end_mask | 1 << i, at_end=True)
+            limited |= path is None
+            if isinstance(path, tuple):
+                end = next(p.name for p in net.end_places)
+                out.append(at.place("tokens-at-end", i, witness=path,
+                                    marking=f"{{{end}, {net.places[i].name}, ...}}",
+                                    places=net.places[i].name))
+                break
+    if limited:
+        undecided.append("a second token or tokens left at END (a reduced search hit the "
+                         "limit)")
+    else:
+        decided.append(f"a second token and tokens left at END were searched for on reduced "
+                       f"spaces ({reacher.states} markings)")
+    return out
+
+
+def _reached(ss: StateSpace, at: _At, max_markings: int, never: frozenset[int],
+             unfound: dict[tuple[int, int], str], undecided: list[str],
+             decided: list[str]) -> list[Diagnostic]:
+    """Dead transitions, unreachable places and the conflicts the explored part lacks, by
+    reduced searches (`reduction.Reacher`), starting from what the explored part saw."""
+    net = ss.net
+    limit = min(max_markings, MAX_REDUCED)  # the reduced searches obey the limit too
+    uni = decide_universal(net, never_fire=never, enabled_known=ss.enabled_somewhere,
+                           marked_known=ss.ever_marked, max_markings=limit)
+    out = [at.transition("dead-transition", i, name=net.transitions[i].name)
+           for i in sorted(uni.dead) if i not in never]
+    out += [at.place("unreachable-place", i, name=net.places[i].name)
+            for i in sorted(uni.unmarked)]
+    if uni.unknown_transitions or uni.unknown_places:
+        undecided.append(f"dead transitions and unreachable places (the reduced search for "
+                         f"{len(uni.unknown_transitions)} transitions hit the limit)")
+    reacher = Reacher(net, never_fire=never, max_markings=limit)
+    open_pairs = 0
+    keys = [_trigger_key(net, t) for t in net.transitions]
+    for (a, b), witness in sorted(unfound.items()):
+        path = reacher.find(ss.pre[a] | ss.pre[b], at_end=False)
+        if path is None:
+            open_pairs += 1
+        elif isinstance(path, tuple):
+            out.append(_conflict_at(ss, at, path, a, b, _trigger_text(keys[a]), witness))
+    if open_pairs:
+        undecided.append(f"conflicts ({open_pairs} candidate pairs: the reduced search hit "
+                         "the limit)")
+    what = "dead transitions, unreachable places and conflicts" if unfound else \
+        "dead transitions and unreachable places"
+    decided.append(f"{what} were decided by reduced searches ({uni.states + reacher.states} "
+                   "markings in all)")
+    return out
+
+
+def _unguarded_immediate(t: Transition) -> bool:
+    return isinstance(t.trigger, ImmediateTrigger) and t.trigger.guard is None
 
 
 def tokens_at_end(ss: StateSpace, at: _At) -> list[Diagnostic]:
@@ -474,11 +620,38 @@ def _trigger_text(key: tuple[str, str]) -> str:
             "immediate": "nothing (immediate)"}[kind]
 
 
-def candidate_pairs(net: Net, ctx: Context) -> dict[tuple[int, int], str]:
+def candidate_pairs(net: Net, ctx: Context, solver: GuardSolver | None = None, *,
+                    prune: bool = True) -> dict[tuple[int, int], str]:
     """Pairs of transitions that could be a conflict if enabled together: one occurrence
     fires both, they share an input place, have one priority and guards that can both hold
     (the value is the solver's witness). Decided without the state space, so the scan over
-    markings looks only at these."""
+    markings looks only at these.
+
+    Pruned before it solves (`prune=False`: every pair to `solve`, the reference the tests
+    compare with): pairs come from an index by trigger, priority and shared input place, split
+    by the value the triggering message is compared equal with (`kind == "stop"` meets only
+    `kind == "stop"` and guards that do not say); the guards' bounds (`bounds.Summary`, with
+    the parameter ranges) rule out most of what is left, the net's incremental solver the
+    rest; a pair that may hold gets its witness from `solve`, so the findings are the
+    exhaustive ones."""
+    if not prune:
+        return _all_pairs(net, ctx)
+    solver = solver or GuardSolver(ctx)
+    conds = [conditions(net, t) for t in net.transitions]
+    summaries = [summary_of(c, ctx) for c in conds]
+    out: dict[tuple[int, int], str] = {}
+    for a, b in sorted(_indexed_pairs(net, ctx, summaries)):
+        if summaries[a].excludes(summaries[b]):
+            continue
+        if not solver.sat([(a, conds[a]), (b, conds[b])]):
+            continue
+        answer = solve(conds[a] + conds[b], ctx, isolated=True)
+        if answer.sat:
+            out[(a, b)] = answer.witness_text()
+    return out
+
+
+def _all_pairs(net: Net, ctx: Context) -> dict[tuple[int, int], str]:
     keys = [_trigger_key(net, t) for t in net.transitions]
     inputs = [set(t.inputs) for t in net.transitions]
     out: dict[tuple[int, int], str] = {}
@@ -487,21 +660,69 @@ def candidate_pairs(net: Net, ctx: Context) -> dict[tuple[int, int], str]:
             tb = net.transitions[b]
             if keys[a] != keys[b] or not inputs[a] & inputs[b] or ta.priority != tb.priority:
                 continue
-            answer = solve(conditions(net, ta) + conditions(net, tb), ctx)
+            answer = solve(conditions(net, ta) + conditions(net, tb), ctx, isolated=True)
             if answer.sat:
                 out[(a, b)] = answer.witness_text()
     return out
 
 
-def conflicts(ss: StateSpace, at: _At, ctx: Context) -> list[Diagnostic]:
+def _indexed_pairs(net: Net, ctx: Context, summaries: list[Any]) -> set[tuple[int, int]]:
+    """(a, b), a < b, with one trigger, one priority and a shared input place, less those
+    whose triggering message must equal two different constants."""
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for i, t in enumerate(net.transitions):
+        key = (_trigger_key(net, t), t.priority)
+        for place in set(t.inputs):
+            groups.setdefault((key, place), []).append(i)
+    out: set[tuple[int, int]] = set()
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        split = _equal_split(members, summaries)
+        for bucket in split.values():
+            out.update((a, b) if a < b else (b, a) for x, a in enumerate(bucket)
+                       for b in bucket[x + 1:])
+        wild = split.get(None, [])
+        others = [i for k, bucket in split.items() if k is not None for i in bucket]
+        out.update((min(a, b), max(a, b)) for a in wild for b in others)
+    return out
+
+
+def _equal_split(members: list[int], summaries: list[Any]) -> dict[object, list[int]]:
+    """`members` by the one constant the most of them compare one message value equal with
+    (None: the members that do not say); one bucket when no value splits them."""
+    counts: dict[tuple[object, ...], int] = {}
+    for i in members:
+        for key, bound in summaries[i].bounds.items():
+            if key[0] == "msg" and len(bound.eq) == 1:
+                counts[key] = counts.get(key, 0) + 1
+    if not counts:
+        return {None: members}
+    best = max(sorted(counts, key=repr), key=lambda k: counts[k])
+    out: dict[object, list[int]] = {}
+    for i in members:
+        bound = summaries[i].bounds.get(best)
+        value = next(iter(bound.eq)) if bound is not None and len(bound.eq) == 1 else None
+        out.setdefault(value, []).append(i)
+    return out
+
+
+def conflicts(ss: StateSpace, at: _At, ctx: Context,
+              solver: GuardSolver | None = None) -> list[Diagnostic]:
     """Pairs of transitions that one occurrence may fire, that take a token from one place,
     have one priority and guards that may both hold: which one fires is up to order. Each
     pair is reported at the first (closest) explored marking enabling both, with values for
     which both guards hold."""
-    net = ss.net
-    pairs = candidate_pairs(net, ctx)
+    return _scan_conflicts(ss, at, candidate_pairs(ss.net, ctx, solver))[0]
+
+
+def _scan_conflicts(ss: StateSpace, at: _At, pairs: dict[tuple[int, int], str]
+                    ) -> tuple[list[Diagnostic], dict[tuple[int, int], str]]:
+    """The conflicts among `pairs` in the explored markings, and the pairs enabled together
+    in none of them."""
     if not pairs:
-        return []
+        return [], {}
+    net = ss.net
     keys = [_trigger_key(net, t) for t in net.transitions]
     both = {(a, b): ss.pre[a] | ss.pre[b] for a, b in pairs}
     marks = ss.marking_array()
@@ -511,18 +732,24 @@ def conflicts(ss: StateSpace, at: _At, ctx: Context) -> list[Diagnostic]:
         hit = np.flatnonzero(live & ((marks & mask) == mask))
         if len(hit):
             found[pair] = int(hit[0])
-    return [_conflict(ss, at, found[p], p[0], p[1], _trigger_text(keys[p[0]]), pairs[p])
-            for p in sorted(found, key=lambda p: (found[p], p))]
+    out = [_conflict(ss, at, found[p], p[0], p[1], _trigger_text(keys[p[0]]), pairs[p])
+           for p in sorted(found, key=lambda p: (found[p], p))]
+    return out, {p: w for p, w in pairs.items() if p not in found}
 
 
 def _conflict(ss: StateSpace, at: _At, state: int, a: int, b: int, trigger: str,
               witness: str) -> Diagnostic:
+    return _conflict_at(ss, at, ss.witness(state), a, b, trigger, witness)
+
+
+def _conflict_at(ss: StateSpace, at: _At, path: tuple[str, ...], a: int, b: int, trigger: str,
+                 witness: str) -> Diagnostic:
     net = ss.net
     ta, tb = net.transitions[a], net.transitions[b]
     shared = ss.pre[a] & ss.pre[b]
     place = net.places[(shared & -shared).bit_length() - 1].name
     first = f"{ta.name!r} is at {span_of(ta.source) or f'{net.name}:{ta.id}'}"
     notes = (first,) + ((f"both guards hold for: {witness}",) if witness else ())
-    return at.transition("conflict", b, witness=ss.witness(state), notes=notes,
+    return at.transition("conflict", b, witness=path, notes=notes,
                          first=ta.name, second=tb.name, trigger=trigger, place=place)
 

@@ -70,12 +70,15 @@ MAX_DEPTH = 16  # the engine's nesting bound of sub-net runs
 # Two instances of one net started by one parent at once is already a flaw the properties
 # show; more than this many instances alive at once are not explored further (incomplete).
 MAX_INSTANCES = 8
-# Behaviours run at once under the selector (one per element ahead); the model follows every
-# pair of them running together, not triples: what the properties speak of — the arbiter's
-# fold of requests, a kill's `finally`, a preemption — is decided between two instances (a
-# stop held by one against a command of another), and pairs keep the model small enough to
-# prove on every `rulelang check` (docs/checker.md, "Concurrent behaviours").
-MAX_CONCURRENT = 2
+# Behaviours run at once under the selector (one per element ahead), their motion commands
+# arbitrated by the engine. The model follows each behaviour running alone under the start
+# task and the selector, and each pair where one may interrupt the other (the preempted one
+# in a state it may not be interrupted in, or dying): what the properties speak of — a motion
+# command from outside the arbitration against a held stop, a deadline, a kill's `finally`
+# before the preempting behaviour commands — is decided within those; the arbiter's fold of
+# requests is the engine's (dispatcher/engine/arbiter.py, tests/test_arbiter.py). It keeps
+# the model linear in the behaviours, so a rulebook of hundreds checks on every `rulelang
+# check` (docs/checker.md, "Concurrent behaviours").
 DEFAULT_MAX_STATES = 1_000_000
 
 # --------------------------------------------------------------------------- prepared nets
@@ -263,6 +266,18 @@ class System:
         self._free: dict[tuple[str, int, bool], bool] = {}
         self.durations = {(n.name, a.timer): _duration(a.seconds, n) for n in nets
                           for a in all_actions(n) if isinstance(a, StartTimer)}
+        # Behaviour -> the behaviours its activation may kill (it may run beside them while
+        # they are in a state that may not be interrupted).
+        # (As the behaviours declare it, whatever the selector does with it: a selector that
+        # kills late is what the model must show.)
+        self.preempts: dict[str, set[str]] = {}
+        acts = {n.name: n.activation for n in nets if n.activation is not None}
+        for victim, va in acts.items():
+            for name, a in acts.items():
+                if name != victim and ((va.interruptible == "priority" and a.priority >
+                                        va.priority) or (va.interruptible == "listed"
+                                                         and name in va.by)):
+                    self.preempts.setdefault(name, set()).add(victim)
         # The command each motion role is told to the car with (car.rl `motion ...`).
         self.role_commands: dict[str, str] = {}
         for n in nets:
@@ -658,11 +673,12 @@ class _Work:
             # The engine would run a second one beside the first; the model reports it and
             # does not follow it (a run per parent and net is what every property assumes).
             self.labels.append(("double-run", parent.net if parent else "", net))
-        if sn.net.kind == "behaviour" and sum(
-                1 for i in self.insts if i.alive and self.s.nets[i.net].net.kind ==
-                "behaviour") >= MAX_CONCURRENT:
-            self.feasible = False  # beyond the pairs the model follows
-            return
+        if sn.net.kind == "behaviour":
+            others = {i.net for i in self.insts if i.alive
+                      and self.s.nets[i.net].net.kind == "behaviour"}
+            if others and not others <= self.s.preempts.get(net, set()):
+                self.feasible = False  # beyond what the model follows (above)
+                return
         inst = _I(net, parent, sn.initial)
         if deadline:  # the engine kills the run at its deadline: any step may be that one
             inst.timers[DEADLINE_TIMER] = (-1, False)

@@ -6,12 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from rulecore.diagnostics import SourceCache, render_all, render_json
-from rulecore.messages import make
 from rulelang.cli import errors
-from rulelang.compiler.compile import compile_paths
-from rulelang.compiler.layout import DiagramError
-from rulelang.compiler.output import build_output, compare_output, write_output
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -32,6 +27,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # Imported here, not at the top: `rulelang --help` imports every command's module.
+    from rulecore.diagnostics import SourceCache, render_all, render_json
+    from rulecore.messages import make
+    from rulelang.compiler.compile import compile_paths
+    from rulelang.compiler.layout import DiagramError
+    from rulelang.compiler.output import build_output, compare_output, write_output
+
     if args.check is not None and (code := errors.missing([args.check])) is not None:
         return code
     result = compile_paths(args.rules)
@@ -44,11 +46,14 @@ def run(args: argparse.Namespace) -> int:
     if not result.ok:
         return 2 if all(d.code in ("io-error", "no-rules") for d in result.diagnostics
                         if d.severity == "error") else 1
+    problems: list[str] = []
     try:
-        files = build_output(result)
+        files = build_output(result, problems)
     except DiagramError as exc:
         print(render_all([make("layout-failed", None, reason=str(exc))]), file=sys.stderr)
         return 2
+    for reason in problems:  # laid out in layers instead: the compile goes on
+        print(render_all([make("layout-fallback", None, reason=reason)]), file=sys.stderr)
     if args.check is not None:
         diffs = compare_output(files, args.check)
         rules = " ".join(str(r) for r in args.rules)
