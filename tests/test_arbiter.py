@@ -169,7 +169,7 @@ def test_a_deadline_kills_one_instance_and_the_others_go_on(bundle: Bundle) -> N
     car.engine.advance()
     assert car.running("crosswalk") == 1
     killed = [s for s in car.statuses if s.kind == "killed" and s.net == "crosswalk"]
-    assert len(killed) == 1 and "deadline" in killed[0].detail
+    assert len(killed) == 1 and "deadline" in killed[0].detail and "selector" in killed[0].detail
     errors = [e for e in car.effects if e.command == "user_error"]
     assert errors and "crosswalk" in errors[-1].fields["data"]
 

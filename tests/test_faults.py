@@ -334,11 +334,10 @@ def test_a_behaviour_that_never_ends_is_killed_on_its_deadline_and_driving_goes_
     assert error is not None and error["data"], "the user is told"
     resumed = car.wait("/local_nav/follow_path", lambda m: m["data"] == 9.0, after=follow_before)
     assert resumed is not None
-    # The selector is back to selecting (its firing is reported just before the kill).
-    since_start = car.got("/rulelang/status")
-    since_start = since_start[since_start.index(started):]
-    assert any(m["net"] == "selector" and m["event"] == "evolved" and m["marking"] == ["select"]
-               for m in since_start), since_start
+    # The selector took the kill at the deadline (its firing is reported just after it).
+    assert car.wait("/rulelang/status", lambda m: m["net"] == "selector"
+                    and m["event"] == "evolved" and m["marking"] == ["select"]
+                    and m["transition"].endswith("crosswalk_timeout")) is not None
     # The pedestrian leaves after all: too late, the crosswalk is gone, nothing restarts it.
     statuses_before = len(car.got("/rulelang/status"))
     car.probe.publisher("/event_monitor/pedestrian", M + "PedestrianReading")(

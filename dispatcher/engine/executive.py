@@ -778,8 +778,9 @@ class Engine:
         inst.cancel(timer)
         self.stats["timer_expiries"] += 1
         if timer == DEADLINE_TIMER:
-            self._retire(inst, "killed", "its deadline passed", notify_parent=True,
-                         deadline=True)
+            runner = inst.parent.label if inst.parent is not None else inst.owner
+            self._retire(inst, "killed", f"killed by {runner}: the deadline of its run "
+                         "passed", notify_parent=True, deadline=True)
             return
         ready = [ti for ti in inst.prog.timeouts.get(timer, ()) if ti in inst.enabled]
         if not ready:
