@@ -204,6 +204,21 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                           "by car", "{hint}"),
     "world-no-elements": ("note", "the route passes no regulatory element: the car only "
                           "follows its path", None),
+    # ---- closed-loop driving: what the map cannot say about a route (issue 19, helper A)
+    "world-junction-unclassified": ("warning", "junction {junction!r} (SUMO type {type}, "
+                                    "the route's link state {state!r}) matches no rule of "
+                                    "the kinds table: no element is reported there",
+                                    "add a rule to the world's `kinds:` (docs/drive.md, "
+                                    "\"Element kinds\")"),
+    "world-junction-no-element": ("warning", "the route must give way at junction "
+                                  "{junction!r} (SUMO type {type}, link state {state!r}), "
+                                  "but the kinds table names no element there",
+                                  "a `kinds:` rule with kind none matches it; name a kind"),
+    "world-kind-unhandled": ("warning", "no behaviour of the nets handles element kind "
+                             "{kind!r} ({count} on the route, e.g. SUMO {sumo_id!r}): the "
+                             "executive is told about it and nothing starts",
+                             "a behaviour whose activation names the kind, or a `fallback:` "
+                             "for it in the world's `kinds:`"),
 }
 
 

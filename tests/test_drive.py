@@ -81,7 +81,7 @@ def sim() -> Iterator[Any]:
 
 
 @pytest.mark.parametrize(("name", "kinds"), [
-    ("traffic_light", ["traffic_light"]), ("stop", ["stop"]), ("allway_stop", ["stop"]),
+    ("traffic_light", ["traffic_light"]), ("stop", ["stop"]), ("allway_stop", ["allway_stop"]),
     ("yield", ["yield"]), ("crosswalk", ["crosswalk"]), ("roundabout", ["roundabout"]),
     ("plain_road", [])])
 def test_each_element_kind_is_found_on_the_route_with_a_stable_id(name: str,
@@ -103,10 +103,16 @@ def test_next_element_is_reported_at_the_distance_to_its_stop_line(sim: Any, nam
     lane_end = ts.lane.getLength(ts.vehicle.getLaneID(EGO))
     reports = dict(s.map.update(ts, EGO, 0.1))
     nxt = reports[NEXT_ELEMENT]
-    assert nxt["kind"] == s.map.elements[0].kind and nxt["id"] == s.map.elements[0].id
-    assert nxt["distance"] == pytest.approx(lane_end - ts.vehicle.getLanePosition(EGO), abs=0.2)
+    first = s.map.elements[0]
+    assert nxt["kind"] == first.kind and nxt["id"] == first.id
+    # A crossing over the road after the junction has its own line, where the ego's path
+    # meets it (`beyond` the junction's stop line); every other element's line is the
+    # junction's stop line, the end of the ego's lane.
+    assert nxt["distance"] == pytest.approx(
+        lane_end - ts.vehicle.getLanePosition(EGO) + first.beyond, abs=0.2)
     x, y = ts.lane.getShape(ts.vehicle.getLaneID(EGO))[-1]
-    assert (nxt["position"]["x"], nxt["position"]["y"]) == pytest.approx((x, y), abs=0.5)
+    assert (nxt["position"]["x"], nxt["position"]["y"]) == pytest.approx(
+        (x, y), abs=0.5 + first.beyond)
 
 
 def test_an_element_is_passed_when_the_front_crosses_its_line(sim: Any) -> None:
@@ -313,6 +319,7 @@ COMMANDED_EVIDENCE = {
     "illegal_overtaking": "test_the_overtaking_detector_catches_a_car_still_left_where_the_zone_ends",
     "user_error": "test_the_user_error_detector_catches_a_behaviour_killed_at_its_deadline",
     "not_arrived": "test_the_not_arrived_detector_catches_the_car_held_up_for_good",
+    "element_missed": "test_an_element_the_executive_was_not_told_about_is_element_missed",
 }
 
 
@@ -372,6 +379,28 @@ def test_the_user_error_detector_catches_a_behaviour_killed_at_its_deadline() ->
             params={"stop": {"end_timeout": 3.0}})
     errors = [v for v in r.violations if v.kind == "user_error"]
     assert errors and "stop did not reach END" in errors[0].detail
+
+
+def test_an_element_the_executive_was_not_told_about_is_element_missed(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # The bug of issue 19: a map manager that never reports the crossing after the
+    # junction. The detectors' own view of the route still has it: a failure of its own.
+    from dispatcher.sim.sumo import mapmanager
+
+    update = mapmanager.MapManager.update
+
+    def without_crossings(self: Any, ts: Any, ego: str, t: float) -> Any:
+        out = [(topic, f) for topic, f in update(self, ts, ego, t)
+               if not (topic == NEXT_ELEMENT and f["kind"] == "crosswalk")]
+        self.told -= {e.id for e in self.elements if e.kind == "crosswalk"}
+        return out
+
+    monkeypatch.setattr(mapmanager.MapManager, "update", without_crossings)
+    r = run(world("crosswalk"), "executive", 1, nets=NETS, samples=False)
+    assert [v.where for v in r.violations if v.kind == "element_missed"] == ["crosswalk::C_c0"]
+    monkeypatch.undo()
+    again = run(world("crosswalk"), "executive", 1, nets=NETS, samples=False)
+    assert again.told == ["crosswalk::C_c0"] and not again.violations
 
 
 def _drive(s: Any, steps: int) -> Any:

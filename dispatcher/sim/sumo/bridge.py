@@ -58,9 +58,12 @@ class Bridge:
     """The car's modules for the ego; `reports` once per report period, `command` for each
     command the executive sends."""
 
-    def __init__(self, ts: Any, world: World, net: Network) -> None:
+    def __init__(self, ts: Any, world: World, net: Network,
+                 handled: frozenset[str] | None = None) -> None:
         self.ts, self.world, self.net = ts, world, net
-        self.map = MapManager(net, [world.ego_from])
+        # `handled`: the element kinds the nets' behaviours start for (a kind none handles is
+        # sent as its fallback in the kinds table, if it has one)
+        self.map = MapManager(net, [world.ego_from], world.kinds, handled)
         self.monitors = Monitors(self.map)
         self.nav = Navigator(ts, EGO, self.map)
         self.user_errors: list[tuple[float, str]] = []

@@ -27,7 +27,24 @@ FRONT_FREE = 30.0  # m: nothing in front within this
 OPPOSITE_LANE = -1  # the ego's lane while it passes on the opposite lane
 VIOLATIONS = ("collision", "red_light", "amber_light", "stop_sign", "failure_to_yield",
               "crosswalk", "illegal_overtaking", "hard_braking", "stuck", "not_arrived",
-              "user_error")
+              "user_error", "element_missed")
+STOP_STATES = frozenset("sw")  # SUMO link states of a stop sign and an all-way stop
+GIVE_WAY_STATES = frozenset("swm=")  # ... and of a minor road, right before left
+
+
+def judged_as(e: Element) -> str:
+    """Which rule the detectors judge an element by, from the network's features rather
+    than its kind (a kind a user adds to the kinds table is judged too): a crossing, a
+    signal (traffic lights, level crossings), a stop line, or a give-way."""
+    if e.crossing:
+        return "crossing"
+    if e.tls:
+        return "signal"
+    if e.link_state in STOP_STATES:
+        return "stop"
+    if e.link_state in GIVE_WAY_STATES or e.kind == "roundabout":
+        return "give_way"
+    return ""
 
 
 @dataclass(frozen=True)
@@ -73,6 +90,8 @@ class Detectors:
         self._opposite_end = False  # reported being on the opposite lane at the zone's end
         self._route_index = 0
         self._lane = 0
+        self._lane_needed = True  # the lane the ego is in continues the route on a lane of
+        #                           its own (getBestLanes), last seen on its edge
         self._edge = ""
         self.odometer = 0.0
 
@@ -107,7 +126,7 @@ class Detectors:
             if e.id in self._judged:
                 continue
             if self.map.is_passed(e, idx, road):
-                if e.kind == "crosswalk" and e.beyond > 0:
+                if e.crossing and e.beyond > 0:
                     # Judged where the ego's front reaches the crossing, past the line.
                     line = self._line_odometer.setdefault(e.id, self.odometer)
                     if self.odometer < line + e.beyond:
@@ -123,6 +142,9 @@ class Detectors:
         self._edge = road
         if not road.startswith(":"):
             self._lane = OPPOSITE_LANE if opposite else int(ts.vehicle.getLaneIndex(ego))
+            lanes = self.map.net.car_lanes(road) if not opposite else []
+            self._lane_needed = not opposite and (not lanes or self._lane == lanes[0]
+                                                  or lane_needed(ts, ego, self._lane))
         if opposite and not self._opposite_end and self.map.zone_remaining(ts, ego) < 1.0:
             # At the end of the zone on the opposite lane (SUMO does not let it on past a
             # junction there): not back in time.
@@ -137,34 +159,36 @@ class Detectors:
     def _observe(self, ts: Any, e: Element, speed: float) -> None:
         a = self._approach.setdefault(e.id, _Approach())
         d = self.map.distance_to(ts, self.ego, e)
-        if e.kind == "stop" and 0 <= d <= STOP_NEAR and speed <= STOP_SPEED:
+        rule = judged_as(e)
+        if rule == "stop" and 0 <= d <= STOP_NEAR and speed <= STOP_SPEED:
             a.stopped_near = True
-        elif e.kind == "traffic_light":
+        elif rule == "signal":
             reading = signal(ts, self.ego, e)
             if reading is not None:
                 colour, dist = reading
                 if colour == "amber" and a.last_colour != "amber":
                     a.amber_room = dist >= speed * speed / (2 * AMBER_DECEL)
                 a.last_colour = colour
-        elif e.kind in ("yield", "roundabout") or e.kind == "stop":
+        if rule in ("stop", "give_way"):
             a.foes = [(str(f[0]), float(f[2]), float(f[4]), float(ts.vehicle.getSpeed(f[0])),
                        float(f[1]), float(f[3]), speed,
                        str(ts.vehicle.getRoadID(f[0])).startswith(f":{e.node}_"))
                       for f in junction_foes(ts, self.ego, e)]
-        if e.kind == "crosswalk":
+        if rule == "crossing":
             a.pedestrian = self._in_the_way(ts, e)
 
     def _judge(self, ts: Any, e: Element, t: float) -> None:
         a = self._approach.get(e.id, _Approach())
-        if e.kind == "traffic_light":
+        rule = judged_as(e)
+        if rule == "signal":
             if a.last_colour in ("red", "unknown") and a.last_colour:
                 self._add("red_light", t, e.key, f"entered on {a.last_colour}")
             elif a.last_colour == "amber" and a.amber_room:
                 self._add("amber_light", t, e.key,
                           "entered on amber although it could have stopped comfortably")
-        if e.kind == "stop" and not a.stopped_near:
+        if rule == "stop" and not a.stopped_near:
             self._add("stop_sign", t, e.key, f"no full stop within {STOP_NEAR:g} m of the line")
-        if e.kind in ("stop", "yield", "roundabout"):
+        if rule in ("stop", "give_way"):
             for fid, foe_dist, foe_exit, v, ego_dist, ego_exit, ego_v, inside in a.foes:
                 if e.link_state == "w" and not inside:
                     continue  # all-way stop: first come, first served; a foe still
@@ -175,7 +199,7 @@ class Detectors:
                               f"entered with {fid} {foe_dist:.1f} m from the conflict at "
                               f"{v:.1f} m/s: {max(pet, 0.0):.1f} s apart in the conflict area")
                     break
-        if e.kind == "crosswalk" and (a.pedestrian or self._in_the_way(ts, e)):
+        if rule == "crossing" and (a.pedestrian or self._in_the_way(ts, e)):
             self._add("crosswalk", t, e.key, "entered while a person was on or stepping onto "
                       "the crossing")
 
@@ -183,7 +207,7 @@ class Detectors:
         """A person stepping onto the crossing, or on it and not yet past the ego's lane:
         within the lane (plus a margin) or walking toward it. Someone who has crossed the
         ego's half and walks away is not hindered by the car passing behind them."""
-        if pedestrian_at(ts, e.crossing, STEPPING_ONTO, on_crossing=False):
+        if pedestrian_at(ts, self.map.net, e.crossing, STEPPING_ONTO, on_crossing=False):
             return True
         people = ts.edge.getLastStepPersonIDs(e.crossing) if e.crossing else []
         if not people:
@@ -209,12 +233,14 @@ class Detectors:
 
     def _left_edge(self, t: float) -> None:
         """The ego left a route edge: it must have been back in the rightmost car lane
-        unless the overtaking zone goes on."""
+        unless the overtaking zone goes on or the route needs the lane it was in (it goes on
+        into a lane of its own: a turn lane, or one of several lanes the route continues
+        on, where a car may choose its lane — StVO §7(3))."""
         i = self._route_index
         if not (0 <= i < len(self.map.route)) or self._edge.startswith(":"):
             return
         lanes = self.map.net.car_lanes(self.map.route[i])
-        if not lanes or self._lane == lanes[0]:
+        if not lanes or self._lane == lanes[0] or self._lane_needed:
             return
         nxt = i + 1
         at_line = any(e.route_index == i for e in self.map.elements)
@@ -249,6 +275,25 @@ class Detectors:
         if not self._stuck:
             self._stuck = True
             self._add("stuck", t, "", "SUMO teleported the ego (it was jammed)")
+
+
+def lane_needed(ts: Any, ego: str, lane: int) -> bool:
+    """The route needs the ego's lane: SUMO's best lanes say it continues the route, into a
+    next lane no lane to its right leads into (at a lane drop both lanes lead into the one
+    that goes on: the left one is not needed)."""
+    best = list(ts.vehicle.getBestLanes(ego))
+    mine = next((b for b in best if str(b[0]).endswith(f"_{lane}")
+                 and str(b[0]).rsplit("_", 1)[0] == str(ts.vehicle.getRoadID(ego))), None)
+    if mine is None or not mine[4]:
+        return False
+    onward = tuple(mine[5])
+    if len(onward) < 2:
+        return True  # the route ends on this edge
+    for b in best:
+        index = int(str(b[0]).rsplit("_", 1)[1])
+        if index < lane and b[4] and len(b[5]) >= 2 and b[5][1] == onward[1]:
+            return False
+    return True
 
 
 def _encroachment(foe_dist: float, foe_exit: float, foe_v: float, ego_dist: float,

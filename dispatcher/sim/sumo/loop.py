@@ -21,6 +21,7 @@ from dispatcher.log.mcaplog import LogWriter, MsgDefs, encoder
 from dispatcher.log.protocol import T_CONFIG, T_RUN, T_STATUS, TOPIC_TYPES
 from dispatcher.sim.sumo.bridge import EGO, REPORT_PERIOD, Bridge, add_ego
 from dispatcher.sim.sumo.detectors import STOP_SPEED, Detectors, Violation
+from dispatcher.sim.sumo.kinds import handled_kinds, reported_kind
 from dispatcher.sim.sumo.mapmanager import MapManager
 from dispatcher.sim.sumo.navigator import LANE_CHANGE_MODE_SUMO, SPEED_MODE_SUMO
 from dispatcher.sim.sumo.network import read_network
@@ -73,6 +74,8 @@ class RunResult:
     # before, up to an element's line or the destination), its seconds and the seconds of
     # it spent standing (<= 0.1 m/s).
     legs: list[tuple[str, float, float]] = field(default_factory=list)
+    told: list[str] = field(default_factory=list)  # keys of the elements the executive heard of
+    diagnostics: list[dict[str, str]] = field(default_factory=list)  # world-* notes
 
     @property
     def collisions(self) -> int:
@@ -83,7 +86,8 @@ class RunResult:
                 "seed": self.seed, "arrived": self.arrived, "travel_time": self.travel_time,
                 "distance": round(self.distance, 2), "collisions": self.collisions,
                 "violations": [v.to_json() for v in self.violations],
-                "elements": self.elements, "log": self.log,
+                "elements": self.elements, "told": self.told,
+                "diagnostics": self.diagnostics, "log": self.log,
                 "passed": [list(p) for p in self.passed],
                 "legs": [{"to": k, "time": t, "standing": st} for k, t, st in self.legs]}
 
@@ -97,6 +101,35 @@ class RunResult:
                 out.append([s.t, s.speed, s.odometer, list(s.behaviours), s.element])
                 next_t = s.t + every
         return out
+
+
+def world_notes(world: World, mapman: MapManager,
+                handled: frozenset[str] | None) -> list[dict[str, str]]:
+    """What the map could not say about the route, as world-* diagnostics with the file and
+    SUMO's id: junctions the kinds table does not classify, junctions where the ego must
+    give way but the table names no element, and element kinds no behaviour handles (the
+    run goes on: they are said, never skipped silently)."""
+    from rulecore.diagnostics import render
+
+    out: list[dict[str, str]] = []
+    for f in mapman.findings:
+        d = make(f.code, None, file=str(world.network), junction=f.sumo_id,
+                 type=f.values.get("type", ""), state=f.values.get("state", ""))
+        out.append({"code": f.code, "sumo_id": f.sumo_id, "file": str(world.network),
+                    "message": render(d)})
+    if handled is not None:
+        fallbacks = world.kinds.fallbacks()
+        unhandled: dict[str, list[str]] = {}
+        for e in mapman.elements:
+            sent = reported_kind(e.kind, handled, fallbacks)
+            if sent not in handled:
+                unhandled.setdefault(sent, []).append(e.node if not e.crossing else e.crossing)
+        for kind, ids in sorted(unhandled.items()):
+            d = make("world-kind-unhandled", None, file=str(world.path), kind=kind,
+                     count=len(ids), sumo_id=ids[0])
+            out.append({"code": "world-kind-unhandled", "sumo_id": ids[0],
+                        "file": str(world.path), "message": render(d)})
+    return out
 
 
 def sumo_args(world: World, seed: int) -> list[str]:
@@ -194,6 +227,9 @@ class InProcess:
                                 + "; ".join(loaded.errors), hint=""))
         self.loaded = loaded
         self.topics = loaded.bundle.event_topics()  # the interface: event name -> topic
+        # The element kinds some behaviour starts for (the bridge's map sends a kind none
+        # handles as its fallback, and the report names it).
+        self.handled = handled_kinds(loaded.bundle.programs.values())
         self.t = 0.0
         self.effects: list[Effect] = []
         self.running: dict[int, str] = {}
@@ -297,7 +333,7 @@ class _Run:
                                 reason=f"SUMO could not put the ego on {world.ego_from!r}",
                                 hint="check ego.depart_pos and the edge's lanes"))
         route = self.net.route(world.ego_from, world.ego_to)
-        bridge = Bridge(ts, world, self.net)
+        bridge = Bridge(ts, world, self.net, getattr(self.exe, "handled", None))
         self.bridge = bridge
         if self.exe is not None:
             bridge.begin()
@@ -310,7 +346,7 @@ class _Run:
             else:
                 ts.vehicle.setSpeed(EGO, 0.0)
         # The detectors' own view of the route, independent of the bridge's map manager.
-        self.detectors = Detectors(EGO, MapManager(self.net, route))
+        self.detectors = Detectors(EGO, MapManager(self.net, route, world.kinds))
         self.result.elements = [e.key for e in self.detectors.map.elements]
         started = False
         next_report = ts.simulation.getTime()
@@ -358,8 +394,23 @@ class _Run:
             self.result.violations.append(Violation("user_error", round(t, 3), "", text,
                                                     round(self.detectors.odometer, 2)))
         if self.exe is not None:
+            self._missed(bridge)
+        self.result.diagnostics = world_notes(world, self.detectors.map,
+                                              getattr(self.exe, "handled", None))
+        if self.exe is not None:
             self.exe.close()
         return self.result
+
+    def _missed(self, bridge: Bridge) -> None:
+        """Every element the ego passed must have been reported to the executive before
+        (`next_element`): one that was not is a failure of its own (`element_missed`)."""
+        told = {e.key for e in bridge.map.elements if e.id in bridge.map.told}
+        self.result.told = sorted(told)
+        for t, odometer, key in self.detectors.passed:
+            if key not in told:
+                self.result.violations.append(Violation(
+                    "element_missed", t, key, "passed without the executive having been "
+                    "told about it (next_element)", odometer))
 
     def _leg(self, t: float, end: str = "") -> None:
         """Account the step just simulated to the current leg; close it at an element's

@@ -1,26 +1,32 @@
 """The map manager from a SUMO network: the regulatory elements along the ego's route (kind,
-stable id, stop line, position), the next one with its live distance, the one just passed,
-the overtaking zone ahead, and the route planner that answers `plan_route`.
+stable id, junction, stop line, position), each one within the horizon ahead with its live
+distance, each one passed, the overtaking zone ahead, and the route planner that answers
+`plan_route`.
 
-Everything is derived from the network, for any network: the kind of a junction element from
-the ego's link at that junction (SUMO's link state and signal), a crosswalk from a pedestrian
-crossing over an edge of the route, a roundabout from netconvert's roundabouts, an overtaking
-zone from a stretch of route with a second car lane to the left.
+Everything is derived from the network, for any network: the features of the ego's link at
+each junction of the route (SUMO's node type, link state and signal, roundabouts, foes) and of
+each pedestrian crossing over a road of the route, named by the kinds table (kinds.py: the
+shipped default plus a world's own rules).
 """
 
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
+from dispatcher.sim.sumo.kinds import NONE, KindTable, classify, default_table, reported_kind
 from dispatcher.sim.sumo.network import Network
 from rulecore.car import ELEMENT_PASSED, NEXT_ELEMENT, OVERTAKING_ZONE, SPEED_LIMIT
 
-# A link state at the ego's junction -> the element (SUMO "link state" letters:
-# s stop sign, w all-way stop, m minor road, = right before left; M major: no element).
-LINK_KIND = {"s": "stop", "w": "stop", "m": "yield", "=": "yield"}
 INVALID = -1e9  # libsumo's INVALID_DOUBLE_VALUE is -2^30; anything below this is "not ahead"
+HORIZON_MIN = 150.0  # m: every element this near is reported, whatever the speed
+HORIZON_DECEL = 2.5  # m/s^2: the comfortable deceleration the horizon must cover ...
+HORIZON_REACTION = 1.0  # s of reaction at the road's limit ...
+HORIZON_MARGIN = 50.0  # m ... plus this margin
+# Node types that regulate even a single road through them (a signal for a crossing).
+REGULATED = frozenset({"traffic_light", "traffic_light_right_on_red", "rail_crossing",
+                       "rail_signal", "allway_stop", "priority_stop"})
 
 
 def element_id(key: str) -> int:
@@ -28,27 +34,55 @@ def element_id(key: str) -> int:
     return zlib.crc32(key.encode()) & 0x7FFFFFFF
 
 
+def horizon(limit: float, minimum: float = HORIZON_MIN) -> float:
+    """How far ahead elements are reported at a road limit of `limit` m/s: at least the
+    comfortable stopping distance from it, a reaction time and a margin."""
+    v = max(limit, 0.0)
+    return max(minimum, v * v / (2 * HORIZON_DECEL) + HORIZON_REACTION * v + HORIZON_MARGIN)
+
+
 @dataclass(frozen=True)
 class Element:
-    kind: str  # traffic_light, stop, yield, crosswalk, roundabout
+    kind: str  # the kinds table's name: traffic_light, stop, allway_stop, yield, crosswalk, ...
     key: str  # its SUMO identity: "traffic_light:J", "crosswalk::J_c1", ...
     id: int
-    node: str  # the junction
-    edge: str  # the route edge whose end is the stop line
+    node: str  # the junction (SUMO node id)
+    edge: str  # the route edge whose end is the junction's stop line
     route_index: int  # that edge's index in the route
     length: float  # of that edge: the stop line's position on it
-    position: tuple[float, float]  # the stop line
+    position: tuple[float, float]  # the element's line
     link_state: str  # the ego's link at the junction
     tls: str = ""  # the signal controlling the ego's link
     crossing: str = ""  # the pedestrian crossing of a crosswalk
-    beyond: float = 0.0  # m from the stop line to where the ego's path meets the crossing
+    # m from the junction's stop line to where the ego's path meets the crossing: > 0 for a
+    # crossing on the exit side, whose own line is there
+    beyond: float = 0.0
     path: tuple[tuple[float, float], ...] = ()  # the ego's lane through the junction
+    junction: str = ""  # the junction or signal cluster the element belongs to
+    reported: str = ""  # the kind sent (the kind, or its fallback while unhandled)
+    via_length: float = 0.0  # m of the ego's lane through the junction
+    junction_type: str = ""  # SUMO's node type
+    exit_edge: str = ""  # the route edge after the junction
+
+    @property
+    def exit_side(self) -> bool:
+        return self.beyond > 0
 
     def fields(self, distance: float, stamp: dict[str, int]) -> dict[str, Any]:
         """rulelang_msgs/msg/RegulatoryElement fields."""
-        return {"header": {"stamp": stamp, "frame_id": "map"}, "kind": self.kind,
-                "id": self.id, "distance": float(distance),
+        return {"header": {"stamp": stamp, "frame_id": "map"},
+                "kind": self.reported or self.kind, "id": self.id,
+                "distance": float(distance), "junction": self.junction,
                 "position": {"x": self.position[0], "y": self.position[1], "z": 0.0}}
+
+
+@dataclass(frozen=True)
+class Finding:
+    """Something the map could not say about a junction of the route (world-* notes)."""
+
+    code: str  # world-junction-unclassified, world-junction-no-element
+    sumo_id: str
+    values: dict[str, str] = field(default_factory=dict)
 
 
 def _car_lane(net: Network, edge: str) -> Any:
@@ -57,57 +91,121 @@ def _car_lane(net: Network, edge: str) -> Any:
     return lanes[0] if lanes else e.getLanes()[0]
 
 
-def route_elements(net: Network, route: list[str]) -> list[Element]:
-    """The regulatory elements the route passes, in route order (at one stop line: the
-    crosswalk before the junction, the junction's own element, the crosswalk after it)."""
+def route_elements(net: Network, route: list[str], table: KindTable | None = None,
+                   handled: frozenset[str] | None = None) -> list[Element]:
+    """The regulatory elements the route passes, in route order (at one junction: the
+    crossings over the incoming road, the junction's own element, the crossings over the
+    outgoing road)."""
+    return route_survey(net, route, table, handled)[0]
+
+
+def route_survey(net: Network, route: list[str], table: KindTable | None = None,
+                 handled: frozenset[str] | None = None) -> tuple[list[Element], list[Finding]]:
+    """The route's elements and what the kinds table could not say about its junctions."""
+    table = table or default_table()
+    fallbacks = table.fallbacks()
     out: list[Element] = []
-    seen: set[str] = set()
+    findings: list[Finding] = []
+    seen: dict[str, int] = {}
     for i, edge_id in enumerate(route[:-1]):
         edge, nxt = net.sumo.getEdge(edge_id), net.sumo.getEdge(route[i + 1])
-        node = edge.getToNode().getID()
+        node_obj = edge.getToNode()
+        node = node_obj.getID()
         lane = _car_lane(net, edge_id)
         x, y = lane.getShape()[-1]
         conns = [c for c in edge.getConnections(nxt) if c.getFromLane().allows("passenger")]
         state = conns[0].getState() if conns else ""
         tls = conns[0].getTLSID() if conns else ""
+        path, via = _junction_path(net, conns[0]) if conns else ([], 0.0)
+        junction = _junction_of(node_obj, conns)
 
-        def add(kind: str, key: str, crossing: str = "", tls_id: str = "",
-                *, _i: int = i, _e: str = edge_id, _n: str = node, _l: float = edge.getLength(),
-                _p: tuple[float, float] = (x, y), _s: str = state, _c: Any = conns) -> None:
-            if key not in seen:
-                seen.add(key)
-                path = _junction_path(net, _c[0]) if _c else []
-                beyond = _crossing_offset(net, path, crossing) if crossing else 0.0
-                out.append(Element(kind, key, element_id(key), _n, _e, _i, _l, _p, _s,
-                                   tls_id, crossing, beyond, tuple(path)))
+        def add(kind: str, name: str, crossing: str = "", tls_id: str = "",
+                beyond: float = 0.0, pos: tuple[float, float] | None = None, *,
+                _i: int = i, _e: str = edge_id, _n: str = node, _l: float = edge.getLength(),
+                _p: tuple[float, float] = (x, y), _s: str = state, _path: Any = path,
+                _via: float = via, _j: str = junction, _t: str = node_obj.getType(),
+                _x: str = route[i + 1]) -> None:
+            key = f"{kind}:{name}"
+            # A junction the route passes again is another element (its own id).
+            n = seen.get(key, 0)
+            seen[key] = n + 1
+            key = key if n == 0 else f"{key}#{n + 1}"
+            out.append(Element(kind, key, element_id(key), _n, _e, _i, _l, pos or _p, _s,
+                               tls_id, crossing, beyond, tuple(_path), _j,
+                               reported_kind(kind, handled, fallbacks), _via, _t, _x))
 
         for c in net.crossings_over(edge_id, node):
-            add("crosswalk", f"crosswalk:{c}", crossing=c)
-        if tls:
-            add("traffic_light", f"traffic_light:{node}", tls_id=tls)
-        elif node in net.roundabout_nodes and edge_id not in net.roundabout_edges:
-            add("roundabout", f"roundabout:{node}")
-        elif state in LINK_KIND and conns and _vehicle_foe(edge, conns[0]):
-            add(LINK_KIND[state], f"{LINK_KIND[state]}:{node}")
+            rule = classify(table.crossings, _crossing_features(net, c, "entry"))
+            if rule is not None and rule.kind != NONE:
+                add(rule.kind, c, crossing=c)
+        features = {"junction_type": node_obj.getType(), "link_state": state,
+                    "signal": bool(tls), "car_foe": bool(conns) and _vehicle_foe(edge, conns[0]),
+                    "roundabout_entry": node in net.roundabout_nodes
+                    and edge_id not in net.roundabout_edges}
+        if conns and _is_junction(node_obj):
+            rule = classify(table.junctions, features)
+            if rule is None:
+                findings.append(Finding("world-junction-unclassified", node, {
+                    "type": node_obj.getType(), "state": state}))
+            elif rule.kind != NONE:
+                add(rule.kind, node, tls_id=tls)
+            elif features["car_foe"] and state not in ("M", "O"):
+                findings.append(Finding("world-junction-no-element", node, {
+                    "type": node_obj.getType(), "state": state}))
         for c in net.crossings_over(route[i + 1], node):
-            add("crosswalk", f"crosswalk:{c}", crossing=c)
-    return out
+            rule = classify(table.crossings, _crossing_features(net, c, "exit"))
+            if rule is None or rule.kind == NONE:
+                continue
+            beyond = _crossing_offset(net, path, c) if path else 0.0
+            add(rule.kind, c, crossing=c, beyond=max(beyond, 0.01) if path else 0.0,
+                pos=_point_at(path, beyond) if path else None)
+    return out, findings
 
 
-def _junction_path(net: Network, conn: Any) -> list[tuple[float, float]]:
-    """The ego's lane through the junction: the internal lanes of its connection, chained
-    (SUMO splits them where the car may have to wait, e.g. before a crossing)."""
+def _is_junction(node: Any) -> bool:
+    """A node where roads meet (not a mere change of the road's lanes or a dead end)."""
+    cars = [e for e in node.getIncoming() if e.allows("passenger") and e.getFunction() == ""]
+    outs = [e for e in node.getOutgoing() if e.allows("passenger") and e.getFunction() == ""]
+    return node.getType() != "dead_end" and bool(cars) and bool(outs) and (
+        len(cars) > 1 or node.getType() in REGULATED)
+
+
+def _junction_of(node: Any, conns: list[Any]) -> str:
+    """The junction an element belongs to: the signal program controlling the ego's link
+    (one program may control a cluster of stop lines), else the node."""
+    tls = conns[0].getTLSID() if conns else ""
+    return str(tls or node.getID())
+
+
+def _crossing_features(net: Network, crossing: str, side: str) -> dict[str, Any]:
+    return {"priority": net.crossing_priority.get(crossing, False),
+            "signal": bool(net.crossing_signal.get(crossing)), "side": side}
+
+
+def _point_at(path: list[tuple[float, float]], offset: float) -> tuple[float, float]:
+    from sumolib.geomhelper import positionAtShapeOffset
+
+    x, y = positionAtShapeOffset(path, offset)
+    return float(x), float(y)
+
+
+def _junction_path(net: Network, conn: Any) -> tuple[list[tuple[float, float]], float]:
+    """The ego's lane through the junction, and its length: the internal lanes of its
+    connection, chained (SUMO splits them where the car may have to wait, e.g. before a
+    crossing)."""
     shape: list[tuple[float, float]] = []
+    length = 0.0
     lane_id = conn.getViaLaneID()
     for _ in range(8):
         if not lane_id:
             break
         lane = net.sumo.getLane(lane_id)
         shape += [(float(p[0]), float(p[1])) for p in lane.getShape()]
+        length += float(lane.getLength())
         outs = [c for c in lane.getOutgoing() if c.getViaLaneID()]
         nxt = outs[0].getViaLaneID() if outs else ""
         lane_id = nxt if nxt.startswith(":") and nxt != lane_id else ""
-    return shape
+    return shape, length
 
 
 def _crossing_offset(net: Network, path: list[tuple[float, float]], crossing: str) -> float:
@@ -158,11 +256,18 @@ def stamp_of(t: float) -> dict[str, int]:
 
 
 class MapManager:
-    """The live map manager for one ego; `update` is called on every report cycle."""
+    """The live map manager for one ego; `update` is called on every report cycle.
+    `table`: the kinds table (default: the shipped one); `handled`: the kinds the nets'
+    behaviours start for (None: report every kind as it is); `reach`: the least horizon."""
 
-    def __init__(self, net: Network, route: list[str]) -> None:
+    def __init__(self, net: Network, route: list[str], table: KindTable | None = None,
+                 handled: frozenset[str] | None = None, reach: float = HORIZON_MIN) -> None:
         self.net = net
+        self.table = table
+        self.handled = handled
+        self.reach = reach
         self.limit = 0.0  # the last legal limit seen (m/s)
+        self.told: set[int] = set()  # elements reported in next_element at least once
         self.set_route(route)
 
     def speed_limit(self, ts: Any, ego: str) -> float:
@@ -180,7 +285,8 @@ class MapManager:
 
     def set_route(self, route: list[str]) -> None:
         self.route = list(route)
-        self.elements = route_elements(self.net, self.route)
+        self.elements, self.findings = route_survey(self.net, self.route, self.table,
+                                                    self.handled)
         self.by_id = {e.id: e for e in self.elements}
         self.zone = zone_edges(self.net, self.route)
         self.passed: set[int] = set()
@@ -188,11 +294,26 @@ class MapManager:
     # ---- where the ego is
 
     def is_passed(self, e: Element, route_index: int, road: str) -> bool:
+        """The ego's front is past the junction's stop line (for an exit-side crossing:
+        past the line of the junction it belongs to)."""
         return route_index > e.route_index or (route_index == e.route_index
                                                 and road.startswith(":"))
 
+    def line_passed(self, ts: Any, ego: str, e: Element, route_index: int, road: str) -> bool:
+        """The ego's front is past the element's own line."""
+        if not e.exit_side or route_index > e.route_index:
+            return self.is_passed(e, route_index, road)
+        return road.startswith(":") and self.distance_to(ts, ego, e) <= 0.0
+
     def distance_to(self, ts: Any, ego: str, e: Element) -> float:
-        """Along the route from the ego's front to the stop line (negative once past)."""
+        """Along the route from the ego's front to the element's line (negative once past;
+        -1 once past the junction's line, for an element at it)."""
+        road = str(ts.vehicle.getRoadID(ego))
+        if e.exit_side and road.startswith(":"):
+            # Inside the junction: to the start of the road after it, less the part of
+            # the junction beyond the crossing.
+            d = float(ts.vehicle.getDrivingDistance(ego, e.exit_edge, 0.0))
+            return d - (e.via_length - e.beyond) if d > INVALID else -1.0
         if self.opposite(ts, ego):
             # SUMO has no driving distance from the opposite lane: from the same place on
             # the ego's own edge (opposite edges have the same length).
@@ -202,19 +323,30 @@ class MapManager:
             d = float(ts.simulation.getDistanceRoad(edge, here, e.edge, e.length, True))
         else:
             d = float(ts.vehicle.getDrivingDistance(ego, e.edge, e.length))
-        return d if d > INVALID else -1.0
+        return d + e.beyond if d > INVALID else -1.0
 
     def opposite(self, ts: Any, ego: str) -> bool:
         return on_opposite(self.net, self.route, ts, ego)
 
-    def upcoming(self, ts: Any, ego: str) -> list[tuple[Element, float]]:
-        """Not yet passed elements with their distances, nearest first."""
+    def upcoming(self, ts: Any, ego: str,
+                 within: float | None = None) -> list[tuple[Element, float]]:
+        """Elements whose line the ego has not passed, with their distances, nearest first
+        (only those within `within` metres, if given)."""
         idx, road = int(ts.vehicle.getRouteIndex(ego)), str(ts.vehicle.getRoadID(ego))
         out = []
         for e in self.elements:
-            if e.id in self.passed or self.is_passed(e, idx, road):
+            if e.route_index < idx or e.id in self.passed:
                 continue
-            out.append((e, self.distance_to(ts, ego, e)))
+            if not e.exit_side and self.is_passed(e, idx, road):
+                continue
+            d = self.distance_to(ts, ego, e)
+            if e.exit_side and road.startswith(":") and d <= 0.0:
+                continue
+            if within is not None and d > within + 100.0:
+                break  # in route order: the rest are farther still
+            if within is None or d <= within:
+                out.append((e, d))
+        out.sort(key=lambda ed: ed[1])
         return out
 
     def zone_remaining(self, ts: Any, ego: str) -> float:
@@ -238,23 +370,30 @@ class MapManager:
     # ---- the reports
 
     def update(self, ts: Any, ego: str, t: float) -> list[tuple[str, dict[str, Any]]]:
-        """next_element (the nearest element ahead), element_passed (each element passed
-        since the last call), the overtaking distance and the speed limit, as (topic,
+        """element_passed (each element whose line the front crossed since the last call),
+        next_element for every element within the horizon (nearest first; the nearest one
+        whatever its distance), the overtaking distance and the speed limit, as (topic,
         fields)."""
         out: list[tuple[str, dict[str, Any]]] = []
         stamp = stamp_of(t)
         idx, road = int(ts.vehicle.getRouteIndex(ego)), str(ts.vehicle.getRoadID(ego))
         for e in self.elements:
-            if e.id not in self.passed and self.is_passed(e, idx, road):
+            if e.id not in self.passed and e.route_index <= idx \
+                    and self.line_passed(ts, ego, e, idx, road):
                 self.passed.add(e.id)
                 out.append((ELEMENT_PASSED, e.fields(0.0, stamp)))
-        ahead = self.upcoming(ts, ego)
-        if ahead:
-            e, d = ahead[0]
+        limit = self.speed_limit(ts, ego)
+        reach = horizon(limit, self.reach)
+        ahead = self.upcoming(ts, ego, None if not self.elements else reach)
+        if not ahead:
+            # Nothing within the horizon: the nearest element all the same, at whatever
+            # distance (as the map has always said what comes next).
+            ahead = self.upcoming(ts, ego)[:1]
+        for e, d in ahead:
+            self.told.add(e.id)
             out.append((NEXT_ELEMENT, e.fields(max(d, 0.0), stamp)))
         out.append((OVERTAKING_ZONE,
                     {"data": self.zone_remaining(ts, ego)}))
-        limit = self.speed_limit(ts, ego)
         if limit > 0:
             out.append((SPEED_LIMIT, {"data": limit}))
         return out

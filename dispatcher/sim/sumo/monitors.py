@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from dispatcher.sim.sumo.mapmanager import Element, MapManager, stamp_of
+from dispatcher.sim.sumo.network import Network
 from rulecore.car import FRONT_CAR, LEFT_LANE, LIGHT_READING, MERGE_READING, PEDESTRIAN_READING
 
 MERGE_GAP = 4.0  # s: a foe with priority arriving sooner makes the merge not safe
@@ -89,20 +90,43 @@ def clear_time(dist: float, v0: float, accel: float = EGO_ACCEL,
     return (top - v0) / accel + (d - ramp) / top
 
 
-def pedestrian_at(ts: Any, crossing: str, near: float | None = None,
+def pedestrians_have_priority(ts: Any, net: Network, crossing: str) -> bool:
+    """Pedestrians have the right of way on the crossing now: the map gives it to them (a
+    zebra crossing, SUMO priority="true", or a crossing at a signal) and, where a pedestrian
+    signal controls it, it shows them green (a link of the junction's signal program)."""
+    if not net.crossing_priority.get(crossing, False):
+        return False
+    links = net.crossing_signal.get(crossing, ())
+    if not links:
+        return True
+    for tls, index in links:
+        state = str(ts.trafficlight.getRedYellowGreenState(tls))
+        if index < len(state) and state[index] in "gG":
+            return True
+    return False
+
+
+def pedestrian_at(ts: Any, net: Network, crossing: str, near: float | None = None,
                   on_crossing: bool = True) -> bool:
-    """Someone on the crossing (unless `on_crossing` is false), or on its walking area
-    heading onto it — anywhere on it (the monitor), or within `near` metres of the crossing
-    (the detector's "stepping onto")."""
+    """Someone on the crossing (unless `on_crossing` is false), or, where pedestrians have
+    the right of way now (`pedestrians_have_priority`), on its walking area heading onto it
+    — anywhere on it (the monitor), or within `near` metres of the crossing (the
+    detector's "stepping onto"). Someone waiting at the curb of a crossing where they must
+    give way, or at a red pedestrian signal, is not crossing."""
     if not crossing:
         return False
     if on_crossing and ts.edge.getLastStepPersonIDs(crossing):
         return True
     node = crossing[1:crossing.rfind("_")]
     shape: list[tuple[float, float]] | None = None
+    priority: bool | None = None
     for p in ts.person.getIDList():
         road = str(ts.person.getRoadID(p))
         if road.startswith(f":{node}_w") and str(ts.person.getNextEdge(p)) == crossing:
+            if priority is None:
+                priority = pedestrians_have_priority(ts, net, crossing)
+            if not priority:
+                return False
             if near is None:
                 return True
             if shape is None:
@@ -268,7 +292,8 @@ class Monitors:
             if w.monitor == "pedestrians" and e is not None:
                 out.append((T_PED, {"header": {"stamp": stamp, "frame_id": "map"},
                                     "element_id": e.id,
-                                    "present": pedestrian_at(ts, e.crossing)}))
+                                    "present": pedestrian_at(ts, self.map.net,
+                                                           e.crossing)}))
             elif w.monitor in ("merge", "roundabout") and e is not None:
                 if e.id not in self.map.passed:
                     out.append((T_MERGE, {"header": {"stamp": stamp, "frame_id": "map"},

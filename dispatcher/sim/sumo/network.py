@@ -1,5 +1,6 @@
 """A SUMO network as the bridge reads it: sumolib's net plus what sumolib 1.28 leaves out
-(which edges a pedestrian crossing crosses), roundabout membership, and car routes."""
+(which edges a pedestrian crossing crosses, whether pedestrians have priority on it and the
+signal links controlling it), roundabout membership, and car routes."""
 
 from __future__ import annotations
 
@@ -30,6 +31,11 @@ class Network:
     # leftmost car lane has that neighbour (netconvert --opposites.guess, or <neigh> in the
     # edge sources): where a car may pass on the opposite lane.
     opposite: dict[str, str] = field(default_factory=dict)
+    # crossing edge id -> pedestrians have priority on it (SUMO: its links are major, `M`;
+    # netconvert sets it at signals and where a crossing says priority="true")
+    crossing_priority: dict[str, bool] = field(default_factory=dict)
+    # crossing edge id -> the signal links controlling it, (tls id, link index) per side
+    crossing_signal: dict[str, tuple[tuple[str, int], ...]] = field(default_factory=dict)
 
     def route(self, start: str, dest: str) -> list[str]:
         """The fastest car route as edge ids (empty: unreachable)."""
@@ -72,14 +78,23 @@ def read_network(path: Path) -> Network:
                                               hint="build it with SUMO's netconvert").message) from None
     crossings: dict[str, tuple[str, ...]] = {}
     nodes: dict[str, str] = {}
-    # sumolib reads crossingEdges but does not link them (1.28): read the attribute here.
-    for _, el in etree.iterparse(str(path), events=("end",), tag="edge",
+    links: dict[str, list[tuple[str, str, int]]] = {}  # crossing -> (state, tls, index)
+    # sumolib reads crossingEdges but does not link them (1.28), nor a crossing's links
+    # from the walking areas: read the attributes here.
+    for _, el in etree.iterparse(str(path), events=("end",), tag=("edge", "connection"),
                                  resolve_entities=False, no_network=True):
-        if el.get("function") == "crossing":
+        if el.tag == "edge" and el.get("function") == "crossing":
             edge_id = el.get("id", "")
             crossings[edge_id] = tuple((el.get("crossingEdges") or "").split())
             nodes[edge_id] = edge_id[1:edge_id.rfind("_")]
+        elif el.tag == "connection" and "_c" in el.get("to", "") \
+                and el.get("from", "").startswith(":"):
+            links.setdefault(el.get("to", ""), []).append(
+                (el.get("state", ""), el.get("tl", ""), int(el.get("linkIndex", "-1"))))
         el.clear()
+    priority = {c: any(st == "M" or tl for st, tl, _ in links.get(c, [])) for c in crossings}
+    signals = {c: tuple((tl, i) for _, tl, i in links.get(c, []) if tl and i >= 0)
+               for c in crossings}
     r_nodes: set[str] = set()
     r_edges: set[str] = set()
     for r in net.getRoundabouts():
@@ -93,4 +108,4 @@ def read_network(path: Path) -> Network:
             lane = net.getLane(neigh) if isinstance(neigh, str) else neigh
             opposite[edge.getID()] = lane.getEdge().getID()
     return Network(path, net, crossings, nodes, frozenset(r_nodes), frozenset(r_edges),
-                   opposite)
+                   opposite, priority, signals)

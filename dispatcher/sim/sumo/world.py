@@ -35,6 +35,7 @@ from typing import Any
 
 import yaml
 
+from dispatcher.sim.sumo.kinds import KindTable, KindTableError, default_table, parse_table
 from rulecore.diagnostics import Diagnostic, Span
 from rulecore.messages import hint_for, make
 
@@ -42,7 +43,8 @@ MAX_WORLD_BYTES = 256 * 1024
 SOURCE_KEYS = ("nodes", "edges", "connections", "types")
 _NETCONVERT_FLAG = {"nodes": "-n", "edges": "-e", "connections": "-x", "types": "-t"}
 _OPTION = re.compile(r"^[a-z][a-z0-9.-]*$")
-TOP_KEYS = {"name", "situation", "network", "traffic", "ego", "start", "until", "description"}
+TOP_KEYS = {"name", "situation", "network", "traffic", "ego", "start", "until", "description",
+            "kinds"}
 EGO_KEYS = {"from", "to", "depart_pos"}
 
 
@@ -67,6 +69,8 @@ class World:
     start: float
     until: float
     spans: dict[str, Span] = field(default_factory=dict, compare=False, repr=False)
+    # the kinds table: the world's own rules (`kinds:`) before the shipped default
+    kinds: KindTable = field(default_factory=default_table, compare=False, repr=False)
 
 
 # --------------------------------------------------------------------------- YAML with places
@@ -105,6 +109,39 @@ def _text(file: str, node: yaml.Node, what: str) -> str:
     if not isinstance(value, str) or not value.strip():
         raise _fail("world-invalid", _span(file, node), reason=f"{what} must be a name")
     return value
+
+
+def _edge(file: str, node: yaml.Node, what: str) -> str:
+    """An edge id. OpenStreetMap imports and netgenerate number their edges (-1386): YAML
+    reads a bare number as one, which is taken as the id it spells; a float or anything
+    else that is no name is refused with the hint to quote it."""
+    value = _scalar(file, node, what)
+    if isinstance(value, int) and not isinstance(value, bool):
+        return str(node.value)
+    if not isinstance(value, str) or not value.strip():
+        raise _fail("world-invalid", _span(file, node), reason=f"{what} must be an edge id",
+                    hint=f"quote the id as the network spells it: {what.split('.')[-1]}: "
+                         f"\"{node.value}\"" if isinstance(node, yaml.ScalarNode) else "")
+    return value
+
+
+def _kinds(file: str, node: yaml.Node) -> KindTable:
+    """A world's `kinds:` rules (the format of dispatcher/sim/sumo/kinds.yaml), before the
+    shipped default table."""
+    data = yaml.safe_load(yaml.serialize(node))
+    try:
+        own = parse_table(data, file)
+    except KindTableError as exc:
+        span = _span(file, node)
+        if exc.where and isinstance(node, yaml.MappingNode):
+            section, index = exc.where
+            for k, v in node.value:
+                if k.value == section and isinstance(v, yaml.SequenceNode) \
+                        and index < len(v.value):
+                    span = _span(file, v.value[index])
+        raise _fail("world-invalid", span, reason=f"kinds: {exc}",
+                    hint="see dispatcher/sim/sumo/kinds.yaml for the format") from None
+    return own.before(default_table())
 
 
 def _number(file: str, node: yaml.Node, what: str, low: float = 0.0) -> float:
@@ -239,12 +276,13 @@ def load_world(path: Path | str) -> World:
         situation=_text(file, top["situation"], "situation") if "situation" in top
         else base.name,
         path=path, network=network, traffic=traffic,
-        ego_from=_text(file, ego["from"], "ego.from"), ego_to=_text(file, ego["to"], "ego.to"),
+        ego_from=_edge(file, ego["from"], "ego.from"), ego_to=_edge(file, ego["to"], "ego.to"),
         depart_pos=_number(file, ego["depart_pos"], "ego.depart_pos")
         if "depart_pos" in ego else 0.0,
         start=_number(file, top["start"], "start") if "start" in top else 1.0,
         until=_number(file, top["until"], "until", low=1.0) if "until" in top else 300.0,
-        spans=spans)
+        spans=spans,
+        kinds=_kinds(file, top["kinds"]) if "kinds" in top else default_table())
     check_route(world)
     if traffic is not None:
         _check_xml(traffic, "world-traffic-rejected")
