@@ -50,6 +50,12 @@ class KindTable:
         """This table's rules first, then `other`'s (a world's rules before the default)."""
         return KindTable(self.junctions + other.junctions, self.crossings + other.crossings)
 
+    def signature(self) -> str:
+        """A text that is the same for the same rules in every process (for cache keys)."""
+        return ";".join(f"{r.kind}/{r.fallback}/" + ",".join(
+            f"{k}={sorted(v) if isinstance(v, frozenset) else v}" for k, v in r.conditions)
+            for r in self.junctions + self.crossings)
+
     def kinds(self) -> set[str]:
         return {r.kind for r in self.junctions + self.crossings if r.kind != NONE}
 

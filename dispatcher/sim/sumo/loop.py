@@ -138,8 +138,9 @@ def sumo_args(world: World, seed: int) -> list[str]:
             "--collision.check-junctions", "true", "--collision.action", "warn",
             "--time-to-teleport", "300", "--pedestrian.model", "striping",
             "--default.action-step-length", str(STEP)]
-    if world.traffic is not None:
-        args += ["-r", str(world.traffic)]
+    traffic = world.traffic_files(seed)  # random trips: this seed's
+    if traffic:
+        args += ["-r", ",".join(str(p) for p in traffic)]
     return args
 
 
@@ -179,11 +180,13 @@ def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
     import libsumo as ts
 
     net = read_network(world.network)
+    args = sumo_args(world, seed)
     try:
-        ts.start(sumo_args(world, seed))
+        ts.start(args)
     except Exception as exc:  # noqa: BLE001 - libsumo raises its own error types
-        what = "world-traffic-rejected" if world.traffic else "world-network-rejected"
-        path = world.traffic if world.traffic else world.network
+        traffic = world.traffic_files(seed)
+        what = "world-traffic-rejected" if traffic else "world-network-rejected"
+        path = traffic[0] if traffic else world.network
         raise RunError(make(what, Span.point(str(path), 1, 1), reason=str(exc).strip() or "SUMO failed",
                             hint="")) from None
     try:

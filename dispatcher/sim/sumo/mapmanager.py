@@ -229,9 +229,18 @@ def _vehicle_foe(edge: Any, conn: Any) -> bool:
             continue
         for others in inc.getOutgoing().values():
             for other in others:
-                if other.getFromLane().allows("passenger") and node.forbids(other, conn):
+                if other.getFromLane().allows("passenger") and _forbids(node, other, conn):
                     return True
     return False
+
+
+def _forbids(node: Any, other: Any, conn: Any) -> bool:
+    """`other` has priority over `conn` at the node; where sumolib cannot say (1.28 loses
+    the request of some links at junctions with crossings: KeyError), a foe is assumed."""
+    try:
+        return bool(node.forbids(other, conn))
+    except (KeyError, IndexError):
+        return True
 
 
 def zone_edges(net: Network, route: list[str]) -> list[bool]:

@@ -11,8 +11,13 @@ A world file (YAML)::
       connections: tl.con.xml         # optional
       options: {crossings.guess: true}   # netconvert options (name: value)
     # network: city.net.xml           # ... or a network SUMO already built (OSM imports)
+    # network: {generate: {grid: true, grid.number: 5, tls.guess: true}}  # ... or netgenerate's
     traffic: tl.rou.xml               # optional: SUMO's own vehicles, flows and persons
+    # traffic: {random: {cars: {period: 2}, pedestrians: {period: 4}}}  # randomTrips.py,
+    #                                 # its --seed the run's seed (the traffic varies per seed)
     ego: {from: w_in, to: e_out, depart_pos: 5.0}
+    # ego: {pick: {candidates: 400, min_length: 1000}}  # a long route through the most kinds
+    # kinds: {junctions: [...], crossings: [...]}      # rules before kinds.yaml's
     start: 1.0                        # s: the user gives the destination and presses start
     until: 120                        # s of simulated time at most
 
@@ -45,7 +50,9 @@ _NETCONVERT_FLAG = {"nodes": "-n", "edges": "-e", "connections": "-x", "types": 
 _OPTION = re.compile(r"^[a-z][a-z0-9.-]*$")
 TOP_KEYS = {"name", "situation", "network", "traffic", "ego", "start", "until", "description",
             "kinds"}
-EGO_KEYS = {"from", "to", "depart_pos"}
+EGO_KEYS = {"from", "to", "depart_pos", "pick"}
+PICK_KEYS = {"candidates", "min_length", "max_length"}
+TRAFFIC_KEYS = {"cars", "pedestrians"}
 
 
 class WorldError(Exception):
@@ -71,6 +78,25 @@ class World:
     spans: dict[str, Span] = field(default_factory=dict, compare=False, repr=False)
     # the kinds table: the world's own rules (`kinds:`) before the shipped default
     kinds: KindTable = field(default_factory=default_table, compare=False, repr=False)
+    # random traffic (randomTrips.py options per kind), made per traffic seed
+    random_traffic: dict[str, dict[str, str]] = field(default_factory=dict, compare=False)
+
+    def traffic_files(self, seed: int) -> list[Path]:
+        """The route files SUMO loads for a run with this seed: the world's own, and the
+        random trips of this traffic seed (built on first use, cached)."""
+        from dispatcher.sim.sumo.generate import GenerateError, random_traffic
+
+        files = [self.traffic] if self.traffic is not None else []
+        if self.random_traffic:
+            try:
+                files += random_traffic(self.path, self.network, self.random_traffic, seed,
+                                        self.until)
+            except GenerateError as exc:
+                raise _fail("world-traffic-rejected", self.spans.get("traffic"),
+                            reason=f"randomTrips.py: {exc}",
+                            hint="check the traffic options against randomTrips.py --help"
+                            ) from None
+        return files
 
 
 # --------------------------------------------------------------------------- YAML with places
@@ -263,30 +289,93 @@ def load_world(path: Path | str) -> World:
             raise _fail("world-invalid", Span.point(file, 1, 1),
                         reason=f"the world has no {need!r}")
     network = _network(file, base, path, top["network"])
-    traffic = _file(file, base, top["traffic"], "traffic") if "traffic" in top else None
+    kinds = _kinds(file, top["kinds"]) if "kinds" in top else default_table()
+    traffic, random_traffic = _traffic(file, base, top["traffic"]) if "traffic" in top \
+        else (None, {})
     ego = _mapping(file, top["ego"], "ego")
     _unknown(file, ego, EGO_KEYS, "ego")
-    for need in ("from", "to"):
-        if need not in ego:
-            raise _fail("world-invalid", _span(file, top["ego"]), reason=f"ego has no {need!r}",
-                        hint="ego: {from: START_EDGE, to: DESTINATION_EDGE}")
+    if "pick" in ego:
+        if "from" in ego or "to" in ego:
+            raise _fail("world-invalid", _span(file, ego["pick"]),
+                        reason="ego: pick chooses from and to; give either")
+        ego_from, ego_to = _pick(file, path, network, ego["pick"], kinds)
+    else:
+        for need in ("from", "to"):
+            if need not in ego:
+                raise _fail("world-invalid", _span(file, top["ego"]),
+                            reason=f"ego has no {need!r}",
+                            hint="ego: {from: START_EDGE, to: DESTINATION_EDGE}, or "
+                                 "ego: {pick: {}} for a long route through the most kinds")
+        ego_from, ego_to = (_edge(file, ego["from"], "ego.from"),
+                            _edge(file, ego["to"], "ego.to"))
     spans.update({f"ego.{k}": _span(file, v) for k, v in ego.items()})
     world = World(
         name=_text(file, top["name"], "name") if "name" in top else base.name,
         situation=_text(file, top["situation"], "situation") if "situation" in top
         else base.name,
         path=path, network=network, traffic=traffic,
-        ego_from=_edge(file, ego["from"], "ego.from"), ego_to=_edge(file, ego["to"], "ego.to"),
+        ego_from=ego_from, ego_to=ego_to,
         depart_pos=_number(file, ego["depart_pos"], "ego.depart_pos")
         if "depart_pos" in ego else 0.0,
         start=_number(file, top["start"], "start") if "start" in top else 1.0,
         until=_number(file, top["until"], "until", low=1.0) if "until" in top else 300.0,
         spans=spans,
-        kinds=_kinds(file, top["kinds"]) if "kinds" in top else default_table())
+        kinds=kinds,
+        random_traffic=random_traffic)
     check_route(world)
     if traffic is not None:
         _check_xml(traffic, "world-traffic-rejected")
     return world
+
+
+def _options(file: str, node: yaml.Node, what: str,
+             forbidden: frozenset[str] | set[str] = frozenset()) -> dict[str, str]:
+    """SUMO tool options (name: value) as command-line values."""
+    options: dict[str, str] = {}
+    for k, v in _mapping(file, node, what).items():
+        if not _OPTION.match(k) or k in forbidden:
+            raise _fail("world-invalid", _span(file, v),
+                        reason=f"{k!r} is not an option this file may set")
+        value = _scalar(file, v, f"{what}.{k}")
+        options[k] = str(value).lower() if isinstance(value, bool) else str(value)
+    return options
+
+
+def _traffic(file: str, base: Path,
+             node: yaml.Node) -> tuple[Path | None, dict[str, dict[str, str]]]:
+    """A route file, or `random: {cars: {...}, pedestrians: {...}}` (randomTrips.py options)."""
+    if isinstance(node, yaml.ScalarNode):
+        return _file(file, base, node, "traffic"), {}
+    spec = _mapping(file, node, "traffic")
+    _unknown(file, spec, {"random", "routes"}, "traffic")
+    routes = _file(file, base, spec["routes"], "traffic.routes") if "routes" in spec else None
+    random: dict[str, dict[str, str]] = {}
+    if "random" in spec:
+        kinds = _mapping(file, spec["random"], "traffic.random")
+        _unknown(file, kinds, TRAFFIC_KEYS, "traffic.random")
+        from dispatcher.sim.sumo.generate import TRIPS_FORBIDDEN
+
+        for k, v in kinds.items():
+            random[k] = _options(file, v, f"traffic.random.{k}", TRIPS_FORBIDDEN)
+    return routes, random
+
+
+def _pick(file: str, world_file: Path, network: Path, node: yaml.Node,
+          table: KindTable) -> tuple[str, str]:
+    """ego: pick — the start and destination of a long route through the most element
+    kinds (dispatcher/sim/sumo/picker.py), cached beside the network."""
+    spec = _mapping(file, node, "ego.pick")
+    _unknown(file, spec, PICK_KEYS, "ego.pick")
+    opts = {k: _number(file, v, f"ego.pick.{k}") for k, v in spec.items()}
+    # The picker reads the route's elements (a later stage than world files): imported here.
+    from dispatcher.sim.sumo.picker import pick_route
+
+    found = pick_route(network, world_file, opts.get("candidates", 400),
+                       opts.get("min_length", 800.0), opts.get("max_length", 5000.0), table)
+    if found is None:
+        raise _fail("world-unreachable", _span(file, node), to="(any)", frm="(any)",
+                    hint="the network has no car route between two of its edges")
+    return found
 
 
 def _network(file: str, base: Path, world_file: Path, node: yaml.Node) -> Path:
@@ -295,6 +384,17 @@ def _network(file: str, base: Path, world_file: Path, node: yaml.Node) -> Path:
         _check_xml(built, "world-network-rejected")
         return built
     spec = _mapping(file, node, "network")
+    if "generate" in spec:
+        _unknown(file, spec, {"generate"}, "network")
+        from dispatcher.sim.sumo.generate import FORBIDDEN, GenerateError, generate_network
+
+        generate = _options(file, spec["generate"], "network.generate", FORBIDDEN)
+        try:
+            return generate_network(world_file, generate, sumo_binary("netgenerate"))
+        except GenerateError as exc:
+            raise _fail("world-network-rejected", _span(file, spec["generate"]),
+                        reason=f"netgenerate: {exc}",
+                        hint="check the options against netgenerate --help") from None
     _unknown(file, spec, set(SOURCE_KEYS) | {"options"}, "network")
     for need in ("nodes", "edges"):
         if need not in spec:
@@ -306,12 +406,8 @@ def _network(file: str, base: Path, world_file: Path, node: yaml.Node) -> Path:
         _check_xml(src, "world-network-rejected")
     options: dict[str, str] = {}
     if "options" in spec:
-        for k, v in _mapping(file, spec["options"], "network.options").items():
-            if not _OPTION.match(k) or k in ("output-file", "o", "configuration-file", "c"):
-                raise _fail("world-invalid", _span(file, v),
-                            reason=f"{k!r} is not a netconvert option this file may set")
-            value = _scalar(file, v, f"network.options.{k}")
-            options[k] = str(value).lower() if isinstance(value, bool) else str(value)
+        options = _options(file, spec["options"], "network.options",
+                           {"output-file", "o", "configuration-file", "c"})
     return build_network(world_file, sources, options, _span(file, node))
 
 
