@@ -12,6 +12,7 @@ from typing import Any
 import yaml
 
 NONE = "none"  # a rule's kind meaning: no element at this junction
+UNKNOWN = "unknown"  # ... meaning: the map cannot classify the junction (said in the report)
 DEFAULT_TABLE = Path(__file__).with_name("kinds.yaml")
 SECTIONS = ("junctions", "crossings")
 # condition -> the type its value has (a list of names, or a flag)
@@ -57,7 +58,7 @@ class KindTable:
             for r in self.junctions + self.crossings)
 
     def kinds(self) -> set[str]:
-        return {r.kind for r in self.junctions + self.crossings if r.kind != NONE}
+        return {r.kind for r in self.junctions + self.crossings if r.kind not in (NONE, UNKNOWN)}
 
     def fallbacks(self) -> dict[str, str]:
         return {r.kind: r.fallback for r in self.junctions + self.crossings if r.fallback}

@@ -10,7 +10,9 @@
 #   signal         the ego's link is controlled by a signal program
 #   roundabout_entry  the junction is on a roundabout and the route comes from outside it
 #   car_foe        some car link from another road has priority over the ego's link
-#   kind           the element's kind; `none` means: no element here (the route has priority)
+#   kind           the element's kind; `none` means: no element here (the route has priority);
+#                  `unknown`: the map cannot classify the junction (no element, and the
+#                  report says so: world-junction-unclassified)
 #   fallback       the kind reported instead while no behaviour of the nets handles `kind`
 # crossings: one per pedestrian crossing over the route's incoming road (side entry) or
 #   outgoing road (side exit) at a junction.
@@ -18,6 +20,7 @@
 #   signal         a pedestrian signal (a link of the junction's signal program) controls it
 #   side           entry or exit
 junctions:
+  - {kind: unknown, junction_type: [unregulated, internal, zipper]}
   - {kind: level_crossing, junction_type: [rail_crossing, rail_signal]}
   - {kind: traffic_light, signal: true}
   - {kind: roundabout, roundabout_entry: true}

@@ -15,7 +15,14 @@ import zlib
 from dataclasses import dataclass, field
 from typing import Any
 
-from dispatcher.sim.sumo.kinds import NONE, KindTable, classify, default_table, reported_kind
+from dispatcher.sim.sumo.kinds import (
+    NONE,
+    UNKNOWN,
+    KindTable,
+    classify,
+    default_table,
+    reported_kind,
+)
 from dispatcher.sim.sumo.network import Network
 from rulecore.car import ELEMENT_PASSED, NEXT_ELEMENT, OVERTAKING_ZONE, SPEED_LIMIT
 
@@ -144,7 +151,7 @@ def route_survey(net: Network, route: list[str], table: KindTable | None = None,
                     and edge_id not in net.roundabout_edges}
         if conns and _is_junction(node_obj):
             rule = classify(table.junctions, features)
-            if rule is None:
+            if rule is None or rule.kind == UNKNOWN:
                 findings.append(Finding("world-junction-unclassified", node, {
                     "type": node_obj.getType(), "state": state}))
             elif rule.kind != NONE:
@@ -355,7 +362,9 @@ class MapManager:
                 break  # in route order: the rest are farther still
             if within is None or d <= within:
                 out.append((e, d))
-        out.sort(key=lambda ed: ed[1])
+        # Nearest first; at one line, the junction's own element before its crossings (the
+        # more restrictive rule: a stop or a signal holds the car at the line).
+        out.sort(key=lambda ed: (round(ed[1], 1), bool(ed[0].crossing)))
         return out
 
     def zone_remaining(self, ts: Any, ego: str) -> float:

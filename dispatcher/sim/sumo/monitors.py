@@ -47,6 +47,15 @@ def junction_foes(ts: Any, ego: str, e: Element, lookahead: float = 200.0) -> li
     """SUMO's foes of the ego at the element's junction that the ego must yield to:
     (id, egoDist, foeDist, egoExitDist, foeExitDist, egoLane, foeLane, egoResp, foeResp)."""
     prefix = f":{e.node}_"
+    if str(ts.vehicle.getRoadID(ego)) != e.edge:
+        # Only from the element's own approach, and no farther than its junction: libsumo
+        # 1.28 crashes (SIGSEGV) in getJunctionFoes when the look-ahead reaches into some
+        # junctions (seen at netgenerate's 35-arm `unregulated` spider centre).
+        return []
+    reach = float(ts.vehicle.getDrivingDistance(ego, e.edge, e.length))
+    if reach < 0:
+        return []
+    lookahead = min(lookahead, reach + e.via_length + 1.0)
     return [f for f in ts.vehicle.getJunctionFoes(ego, lookahead)
             if str(f[5]).startswith(prefix) and f[7]]
 

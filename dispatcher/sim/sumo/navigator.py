@@ -1,7 +1,8 @@
 """The local navigator on the ego in SUMO: executes every command the executive sends (follow
 the path at a speed, limit the speed, stop at a line, switch lane, emergency stop, manual mode)
-and nothing else; SUMO's speed and lane-change modes are set so it obeys no traffic rule of
-its own (it still keeps its distance to the car in front, as any path follower does).
+and, as any path planner, keeps the ego on a lane that continues its route; SUMO's speed and
+lane-change modes are set so it obeys no traffic rule of its own (it still keeps its distance
+to the car in front, as any path follower does).
 """
 
 from __future__ import annotations
@@ -36,6 +37,12 @@ STANDSTILL_GAP = 2.5  # m to a stopped car in front
 STOP_MARGIN = 0.3  # m before the line the front bumper aims at
 LANE_CHANGE_TIME = 3.0  # s a commanded lane change takes at most in SUMO
 OPPOSITE_SIDE, OWN_SIDE = -1, -2  # lane targets: onto the opposite lane, back from it
+ROUTE_LOOKAHEAD = 300.0  # m: a lane that stops following the route within this is left
+ROUTE_SLACK = 1.0  # m: lanes that follow the route as far as the best (within this) will do
+ACCEPT_LEAD = 1.0  # s to the leader in the target lane (at the ego's speed) ...
+ACCEPT_LAG = 1.5  # s the follower in the target lane needs (at its speed) ...
+ACCEPT_MIN = 5.0  # m ... and at least this, both
+LANE_CHECK_EVERY = 5  # steps between looks at the route's lanes (getBestLanes)
 
 
 @dataclass
@@ -59,6 +66,11 @@ class Navigator:
         # comfortable deceleration and stay stopped, whatever was commanded.
         self.halt = False
         self.lane_target: tuple[str, int] | None = None  # (direction, lane index)
+        # A lane the executive commanded (overtaking) holds until it commands the way back:
+        # the route's lanes are not followed meanwhile.
+        self.hold = False
+        self._steps = 0
+        self._own_change: int | None = None  # the step the navigator's own change began
         self.events: list[tuple[str, dict[str, Any]]] = []
 
     def take_control(self) -> None:
@@ -91,6 +103,8 @@ class Navigator:
             self.ts.vehicle.setSpeed(self.ego, -1.0 if self.manual else 0.0)
 
     def _switch(self, direction: str) -> None:
+        self.hold = direction == "left"
+        self._own_change = None  # the executive's change replaces the navigator's
         lane = int(self.ts.vehicle.getLaneIndex(self.ego))
         road = str(self.ts.vehicle.getRoadID(self.ego))
         lanes = [] if road.startswith(":") else self.map.net.car_lanes(road)
@@ -152,12 +166,62 @@ class Navigator:
             target = min(target, safe)
         return max(0.0, min(target, v + self.accel * dt))
 
+    # ---- the route's lanes
+
+    def keep_route_lane(self) -> None:
+        """Change toward a lane that follows the route as far as the best one does (SUMO's
+        best lanes), one lane at a time, once the ego's lane stops following it within
+        ROUTE_LOOKAHEAD and the target lane has the gaps; not while a commanded lane holds."""
+        ts, ego = self.ts, self.ego
+        road = str(ts.vehicle.getRoadID(ego))
+        if self.hold or self.lane_target is not None or road.startswith(":") \
+                or self.map.opposite(ts, ego):
+            return
+        reach: dict[int, float] = {}
+        for b in ts.vehicle.getBestLanes(ego):
+            edge, _, index = str(b[0]).rpartition("_")
+            if edge == road:
+                reach[int(index)] = float(b[1]) if b[4] else 0.0
+        lane = int(ts.vehicle.getLaneIndex(ego))
+        if lane not in reach or not reach:
+            return
+        top = max(reach.values())
+        here = float(ts.vehicle.getLanePosition(ego))
+        if reach[lane] >= top - ROUTE_SLACK or reach[lane] - here > ROUTE_LOOKAHEAD:
+            return
+        good = [i for i, r in reach.items() if r >= top - ROUTE_SLACK]
+        goal = min(good, key=lambda i: (abs(i - lane), i))
+        target = lane + (1 if goal > lane else -1)
+        direction = "left" if target > lane else "right"
+        if self._gap_accepted(direction):
+            self.lane_target = (direction, target)
+            self._own_change = self._steps
+            ts.vehicle.changeLane(ego, target, LANE_CHANGE_TIME)
+
+    def _gap_accepted(self, direction: str) -> bool:
+        """The target lane has room: its leader at least ACCEPT_LEAD s ahead at the ego's
+        speed, its follower ACCEPT_LAG s behind at its own, and ACCEPT_MIN m both."""
+        ts, ego = self.ts, self.ego
+        v = float(ts.vehicle.getSpeed(ego))
+        left = direction == "left"
+        leaders = ts.vehicle.getLeftLeaders(ego) if left else ts.vehicle.getRightLeaders(ego)
+        followers = ts.vehicle.getLeftFollowers(ego) if left \
+            else ts.vehicle.getRightFollowers(ego)
+        if any(float(d) < max(ACCEPT_MIN, ACCEPT_LEAD * v) for _, d in leaders):
+            return False
+        return all(float(d) >= max(ACCEPT_MIN, ACCEPT_LAG * float(ts.vehicle.getSpeed(f)))
+                   for f, d in followers)
+
     def step(self, dt: float) -> list[tuple[str, dict[str, Any]]]:
-        """Set the ego's speed for the next step; report a finished lane change."""
+        """Set the ego's speed for the next step; keep a lane that follows the route;
+        report a finished lane change."""
         out: list[tuple[str, dict[str, Any]]] = []
         if self.manual:
             return out
         self.ts.vehicle.setSpeed(self.ego, self.desired_speed(dt))
+        self._steps += 1
+        if self._steps % LANE_CHECK_EVERY == 0 and not self.halt and not self.emergency:
+            self.keep_route_lane()
         if self.lane_target is not None:
             direction, target = self.lane_target
             if target in (OPPOSITE_SIDE, OWN_SIDE):
@@ -166,8 +230,15 @@ class Navigator:
                     target == OPPOSITE_SIDE)
             else:
                 done = int(self.ts.vehicle.getLaneIndex(self.ego)) == target
-            if done:
-                self.lane_target = None
+            late = self._own_change is not None and (
+                self._steps - self._own_change) * dt > LANE_CHANGE_TIME + 1.0
+            if not done and late:
+                # SUMO did not carry the navigator's own change out: look again later.
+                self.lane_target = self._own_change = None
+            elif done:
+                self.lane_target = self._own_change = None
+                if target == OWN_SIDE or (direction == "right" and self.hold):
+                    self.hold = False  # back from the commanded lane
                 out.append((LANE_SWITCHED, {"data": direction}))
         return out
 
