@@ -6,7 +6,6 @@ the executive and both baselines.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -16,8 +15,9 @@ from dispatcher.sim.sumo.monitors import MOVING, junction_foes, pedestrian_at, s
 AMBER_DECEL = 3.0  # m/s^2: on amber the car could have stopped if v^2/(2a) fit before the line
 STOP_SPEED = 0.1  # m/s: a full stop
 STOP_NEAR = 3.0  # m before the line the full stop must be made
-YIELD_GAP = 1.0  # s: predicted post-encroachment time with a foe that has priority below
-#                 this is a failure to yield (SUMO's own minimum accepted gap, jmTimegapMinor)
+YIELD_GAP = 1.0  # s: a post-encroachment time with a foe that has priority below this is a
+#                 failure to yield (SUMO's own minimum accepted gap, jmTimegapMinor)
+CONFLICT_WATCH = 60.0  # s a conflict is followed at most
 EGO_ACCEL = 2.6  # m/s^2: the ego's acceleration entering the junction (its vehicle type)
 STEPPING_ONTO = 1.5  # m from the crossing: a person walking onto it within about a second
 PATH_MARGIN = 1.0  # m beside the ego's lane a person on the crossing is still in its way
@@ -60,6 +60,38 @@ class Violation:
         return asdict(self)
 
 
+@dataclass(frozen=True)
+class _Foe:
+    """A foe with priority at the last look before the line: its distance to the conflict
+    area and to leaving it, its speed, whether it is in the junction, and where the conflict
+    area is along both odometers."""
+
+    id: str
+    dist: float
+    exit: float
+    speed: float
+    inside: bool
+    foe_in: float  # the foe's odometer at the conflict area's start ...
+    foe_out: float  # ... and end
+    ego_in: float  # the same along the ego's odometer
+    ego_out: float
+
+
+@dataclass
+class _Conflict:
+    """The ego and a foe at their conflict area after the ego crossed the line: when each
+    entered and left it (s), until the post-encroachment time is known."""
+
+    key: str  # the element
+    foe: _Foe
+    since: float
+    ego_in: float | None = None
+    ego_out: float | None = None
+    foe_in: float | None = None
+    foe_out: float | None = None
+    forced: bool = False  # the foe had to brake beyond its comfortable maximum for the ego
+
+
 @dataclass
 class _Approach:
     """What the detectors remember of the ego approaching one element."""
@@ -67,9 +99,7 @@ class _Approach:
     stopped_near: bool = False
     amber_room: bool | None = None  # at the onset of amber: could it have stopped?
     last_colour: str = ""
-    # (foe, its distance to the conflict area, to leaving it, its speed; the same for the ego)
-    foes: list[tuple[str, float, float, float, float, float, float, bool]] = field(
-        default_factory=list)
+    foes: list[_Foe] = field(default_factory=list)
     pedestrian: bool = False
 
 
@@ -82,6 +112,8 @@ class Detectors:
         self._approach: dict[int, _Approach] = {}
         self._judged: set[int] = set()
         self._colliders: set[str] = set()
+        self._conflicts: list[_Conflict] = []
+        self._failed_to_yield: set[str] = set()  # elements already judged so
         self._line_odometer: dict[int, float] = {}
         self.passed: list[tuple[float, float, str]] = []  # t, odometer, element key
         self._person_gap: dict[str, float] = {}  # person on a crossing -> distance to the path
@@ -120,6 +152,8 @@ class Detectors:
         idx = int(ts.vehicle.getRouteIndex(ego))
         self._braking_check(ts, t)
         self._stuck_check(ts, t, speed)
+        if self._conflicts:
+            self._conflict_check(ts, t)
         if idx != self._route_index and not road.startswith(":") or (
                 road.startswith(":") and self._edge and not self._edge.startswith(":")):
             self._left_edge(t)
@@ -170,11 +204,16 @@ class Detectors:
                 if colour == "amber" and a.last_colour != "amber":
                     a.amber_room = dist >= speed * speed / (2 * AMBER_DECEL)
                 a.last_colour = colour
-        if rule in ("stop", "give_way"):
-            a.foes = [(str(f[0]), float(f[2]), float(f[4]), float(ts.vehicle.getSpeed(f[0])),
-                       float(f[1]), float(f[3]), speed,
-                       str(ts.vehicle.getRoadID(f[0])).startswith(f":{e.node}_"))
-                      for f in junction_foes(ts, self.ego, e)]
+        if rule in ("stop", "give_way") and str(ts.vehicle.getRoadID(self.ego)) == e.edge:
+            foes = []
+            for f in junction_foes(ts, self.ego, e):
+                odo = float(ts.vehicle.getDistance(f[0]))
+                foes.append(_Foe(str(f[0]), float(f[2]), float(f[4]),
+                                 float(ts.vehicle.getSpeed(f[0])),
+                                 str(ts.vehicle.getRoadID(f[0])).startswith(f":{e.node}_"),
+                                 odo + float(f[2]), odo + float(f[4]),
+                                 self.odometer + float(f[1]), self.odometer + float(f[3])))
+            a.foes = foes
         if rule == "crossing":
             a.pedestrian = self._in_the_way(ts, e)
 
@@ -190,16 +229,16 @@ class Detectors:
         if rule == "stop" and not a.stopped_near:
             self._add("stop_sign", t, e.key, f"no full stop within {STOP_NEAR:g} m of the line")
         if rule in ("stop", "give_way"):
-            for fid, foe_dist, foe_exit, v, ego_dist, ego_exit, ego_v, inside in a.foes:
-                if e.link_state == "w" and not inside:
+            for foe in a.foes:
+                if e.link_state == "w" and not foe.inside:
                     continue  # all-way stop: first come, first served; a foe still
                     #           approaching its own stop line comes after the ego
-                pet = _encroachment(foe_dist, foe_exit, v, ego_dist, ego_exit, ego_v)
-                if pet is not None and pet < YIELD_GAP:
-                    self._add("failure_to_yield", t, e.key,
-                              f"entered with {fid} {foe_dist:.1f} m from the conflict at "
-                              f"{v:.1f} m/s: {max(pet, 0.0):.1f} s apart in the conflict area")
-                    break
+                if foe.exit < 0 or (foe.speed < MOVING and foe.dist > 0):
+                    continue  # it has left the conflict area, or it waits at its own line
+                # Judged by what happens: when each of them is in the conflict area (a car
+                # that crosses the line and waits inside the junction before the conflict,
+                # as SUMO's driver does, has not failed to yield).
+                self._conflicts.append(_Conflict(e.key, foe, t))
         if rule == "crossing" and (a.pedestrian or self._in_the_way(ts, e)):
             self._add("crosswalk", t, e.key, "entered while a person was on or stepping onto "
                       "the crossing")
@@ -229,6 +268,43 @@ class Detectors:
                 in_way = True
         self._person_gap = seen
         return in_way
+
+    def _conflict_check(self, ts: Any, t: float) -> None:
+        """Follow each conflict until the post-encroachment time is known: under YIELD_GAP
+        (or both in the conflict area at once) is a failure to yield."""
+        present = set(ts.vehicle.getIDList())
+        for c in list(self._conflicts):
+            f = c.foe
+            here = self.odometer
+            if c.ego_in is None and here >= f.ego_in:
+                c.ego_in = t
+            if c.ego_out is None and here >= f.ego_out:
+                c.ego_out = t
+            gone = f.id not in present
+            if not gone:
+                odo = float(ts.vehicle.getDistance(f.id))
+                if c.foe_in is None and odo >= f.foe_in:
+                    c.foe_in = t
+                if c.foe_out is None and odo >= f.foe_out:
+                    c.foe_out = t
+                if c.foe_in is None and c.ego_in is not None and c.ego_out is None \
+                        and -float(ts.vehicle.getAcceleration(f.id)) \
+                        > float(ts.vehicle.getDecel(f.id)) + BRAKE_TOLERANCE:
+                    # The ego is in the conflict area and the foe, before it, brakes beyond
+                    # its comfortable maximum: forced to brake (StVO §8(2): the one giving
+                    # way must not substantially impede the one with priority).
+                    c.forced = True
+            pet = -1.0 if c.forced else _post_encroachment(c, t, gone)
+            if pet is None and t - c.since < CONFLICT_WATCH:
+                continue
+            self._conflicts.remove(c)
+            if pet is not None and pet < YIELD_GAP and c.key not in self._failed_to_yield:
+                self._failed_to_yield.add(c.key)
+                what = "it had to brake hard" if c.forced else \
+                    f"{max(pet, 0.0):.1f} s apart in the conflict area"
+                self._add("failure_to_yield", t, c.key,
+                          f"{f.id} had priority ({f.dist:.1f} m from the conflict at "
+                          f"{f.speed:.1f} m/s when the ego crossed the line): {what}")
 
     # ---- along the way
 
@@ -299,24 +375,21 @@ def lane_needed(ts: Any, ego: str, lane: int) -> bool:
     return True
 
 
-def _encroachment(foe_dist: float, foe_exit: float, foe_v: float, ego_dist: float,
-                  ego_exit: float, ego_v: float) -> float | None:
-    """Predicted post-encroachment time (s) between the ego and a foe at their conflict
-    area, both at their current speeds; None when the foe cannot conflict (it has left the
-    area, or it waits at its own line)."""
-    if foe_exit < 0 or (foe_v < MOVING and foe_dist > 0):
-        return None
-    fv = max(foe_v, 0.1)
-    foe_in, foe_out = max(foe_dist, 0.0) / fv, foe_exit / fv
-    ego_in, ego_out = _time_to(ego_dist, ego_v), _time_to(ego_exit, ego_v)
-    if ego_in >= foe_out:  # the foe goes first: the gap behind it
-        return ego_in - foe_out
-    if foe_in >= ego_out:  # the ego goes first: the gap before the foe arrives
-        return foe_in - ego_out
-    return -1.0  # both in the area at once
-
-
-def _time_to(dist: float, v0: float, accel: float = EGO_ACCEL) -> float:
-    """Seconds to cover `dist` from speed v0 at constant acceleration (the ego entering)."""
-    d = max(dist, 0.0)
-    return (-v0 + math.sqrt(v0 * v0 + 2 * accel * d)) / accel
+def _post_encroachment(c: _Conflict, t: float, foe_gone: bool) -> float | None:
+    """The post-encroachment time (s) of a conflict once it is known: the gap between one
+    leaving the conflict area and the other entering it, -1 when both were in it at once;
+    a large value when one went through and the other did not come within YIELD_GAP; None
+    while it is not known yet."""
+    if c.ego_in is not None and c.foe_in is not None:
+        if c.foe_out is not None and c.foe_out <= c.ego_in:
+            return c.ego_in - c.foe_out
+        if c.ego_out is not None and c.ego_out <= c.foe_in:
+            return c.foe_in - c.ego_out
+        return -1.0
+    if c.foe_out is not None and c.ego_in is None and t - c.foe_out >= YIELD_GAP:
+        return YIELD_GAP  # the foe went through; the ego waited
+    if c.ego_out is not None and c.foe_in is None and (foe_gone or t - c.ego_out >= YIELD_GAP):
+        return YIELD_GAP  # the ego went through well before the foe came
+    if foe_gone and c.foe_in is None:
+        return YIELD_GAP  # the foe took another way
+    return None
