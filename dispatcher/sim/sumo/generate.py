@@ -89,7 +89,8 @@ def random_traffic(world_file: Path, network: Path, spec: dict[str, dict[str, st
     pedestrians, each as `randomTrips.py` makes them from the world's options."""
     tool = os.path.join(sumo_home(), "tools", "randomTrips.py")
     out: list[Path] = []
-    net_key = digest(str(network), str(network.stat().st_size), str(network.stat().st_mtime_ns))
+    stat = network.stat()
+    net_key = digest(str(network.resolve()), str(stat.st_size), str(stat.st_mtime_ns))
     for kind in TRAFFIC_KINDS:
         if kind not in spec:
             continue
@@ -103,8 +104,9 @@ def random_traffic(world_file: Path, network: Path, spec: dict[str, dict[str, st
                    "--prefix", "ped" if _kind == "pedestrians" else "veh",
                    *option_args(_opts)]
             if _kind == "pedestrians":
-                return [*cmd, "--pedestrians", "-o", tmp]
-            # The trips through duarouter (--validate drops the unroutable ones); the trips
+                cmd.append("--pedestrians")
+            # The trips through duarouter (--validate drops the unroutable ones; without -r
+            # randomTrips writes routes.rou.xml into the working folder); the trips
             # themselves are kept beside the routes.
             return [*cmd, "--validate", "-o", f"{_path}.trips.xml", "-r", tmp]
 
