@@ -219,6 +219,10 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
                              "executive is told about it and nothing starts",
                              "a behaviour whose activation names the kind, or a `fallback:` "
                              "for it in the world's `kinds:`"),
+    "world-signal-long-red": ("warning", "signal {tls!r} keeps the route's link {link} red "
+                              "for {seconds} s at a stretch (more than {limit} s)",
+                              "the network's signal program may be made for a game or a "
+                              "test; check it before blaming the rules"),
 }
 
 

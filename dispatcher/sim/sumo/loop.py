@@ -132,6 +132,48 @@ def world_notes(world: World, mapman: MapManager,
     return out
 
 
+LONG_RED = 120.0  # s: a link of the route red longer than this at a stretch is suspicious
+
+
+def longest_red(phases: list[tuple[float, str]], index: int) -> float:
+    """The longest stretch (s) a link is red in a cyclic signal program of (duration,
+    state) phases (red: r, or s for a stop at red)."""
+    if not phases or all(index >= len(st) or st[index] in "rs" for _, st in phases):
+        return sum(d for d, _ in phases)
+    best = run_ = 0.0
+    for d, st in phases + phases:  # twice round: a red stretch across the cycle's end
+        if index < len(st) and st[index] in "rs":
+            run_ += d
+            best = max(best, run_)
+        else:
+            run_ = 0.0
+    return best
+
+
+def signal_notes(ts: Any, world: World, mapman: MapManager) -> list[dict[str, str]]:
+    """Signals that keep a link of the route red absurdly long (networks made for games
+    and tests do: check before blaming the rules), from SUMO's programs
+    (trafficlight.getAllProgramLogics), as world-signal-long-red."""
+    from rulecore.diagnostics import render
+
+    out: list[dict[str, str]] = []
+    for e in mapman.elements:
+        if not e.tls or e.link_index < 0:
+            continue
+        program = str(ts.trafficlight.getProgram(e.tls))
+        for logic in ts.trafficlight.getAllProgramLogics(e.tls):
+            if str(logic.programID) != program:
+                continue
+            red = longest_red([(float(p.duration), str(p.state)) for p in logic.phases],
+                              e.link_index)
+            if red > LONG_RED:
+                d = make("world-signal-long-red", None, file=str(world.network), tls=e.tls,
+                         link=e.link_index, seconds=f"{red:.0f}", limit=f"{LONG_RED:.0f}")
+                out.append({"code": "world-signal-long-red", "sumo_id": e.tls,
+                            "file": str(world.network), "message": render(d)})
+    return out
+
+
 def sumo_args(world: World, seed: int) -> list[str]:
     args = [sumo_binary("sumo"), "-n", str(world.network), "--seed", str(seed),
             "--step-length", str(STEP), "--no-step-log", "true", "--no-warnings", "true",
@@ -400,6 +442,7 @@ class _Run:
             self._missed(bridge)
         self.result.diagnostics = world_notes(world, self.detectors.map,
                                               getattr(self.exe, "handled", None))
+        self.result.diagnostics += signal_notes(ts, world, self.detectors.map)
         if self.exe is not None:
             self.exe.close()
         return self.result

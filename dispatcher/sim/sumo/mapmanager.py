@@ -70,6 +70,7 @@ class Element:
     via_length: float = 0.0  # m of the ego's lane through the junction
     junction_type: str = ""  # SUMO's node type
     exit_edge: str = ""  # the route edge after the junction
+    link_index: int = -1  # the ego's link in the signal program (tls)
 
     @property
     def exit_side(self) -> bool:
@@ -131,7 +132,8 @@ def route_survey(net: Network, route: list[str], table: KindTable | None = None,
                 _i: int = i, _e: str = edge_id, _n: str = node, _l: float = edge.getLength(),
                 _p: tuple[float, float] = (x, y), _s: str = state, _path: Any = path,
                 _via: float = via, _j: str = junction, _t: str = node_obj.getType(),
-                _x: str = route[i + 1]) -> None:
+                _x: str = route[i + 1],
+                _k: int = int(conns[0].getTLLinkIndex()) if conns else -1) -> None:
             key = f"{kind}:{name}"
             # A junction the route passes again is another element (its own id).
             n = seen.get(key, 0)
@@ -139,7 +141,8 @@ def route_survey(net: Network, route: list[str], table: KindTable | None = None,
             key = key if n == 0 else f"{key}#{n + 1}"
             out.append(Element(kind, key, element_id(key), _n, _e, _i, _l, pos or _p, _s,
                                tls_id, crossing, beyond, tuple(_path), _j,
-                               reported_kind(kind, handled, fallbacks), _via, _t, _x))
+                               reported_kind(kind, handled, fallbacks), _via, _t, _x,
+                               _k if tls_id else -1))
 
         for c in net.crossings_over(edge_id, node):
             rule = classify(table.crossings, _crossing_features(net, c, "entry"))
