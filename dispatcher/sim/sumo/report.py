@@ -34,6 +34,7 @@ def build_report(rows: list[dict[str, Any]]) -> dict[str, Any]:
     ratio = (total["travel_time"] / peer_total["travel_time"]
              if total["travel_time"] and peer_total["travel_time"] else None)
     return {"situations": situations, "runs": rows, "errors": errors,
+            "world_diagnostics": world_diagnostics(rows),
             "executive": total, "sumo": peer_total,
             "time_ratio": None if ratio is None else round(ratio, 3),
             "passed": not errors and total["violations"] == 0 and total["collisions"] == 0,
@@ -43,6 +44,18 @@ def build_report(rows: list[dict[str, Any]]) -> dict[str, Any]:
                              and ratio <= GOAL_TIME_RATIO)}}
 
 
+def world_diagnostics(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The world-* notes of the runs (what the map could not say about a route), each once
+    with the runs that met it."""
+    seen: dict[tuple[str, str, str], dict[str, Any]] = {}
+    for r in rows:
+        for d in r.get("diagnostics", []):
+            key = (d["code"], d["file"], d["sumo_id"])
+            entry = seen.setdefault(key, {**d, "runs": 0})
+            entry["runs"] += 1
+    return [seen[k] for k in sorted(seen)]
+
+
 def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     km = sum(r["distance"] for r in runs) / 1000.0
     violations = [v for r in runs for v in r["violations"] if v["kind"] != "collision"]
@@ -50,7 +63,13 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     for v in violations:
         kinds[v["kind"]] += 1
     times = [r["travel_time"] for r in runs if r["travel_time"] is not None]
+    passed = sum(len(r.get("passed", [])) for r in runs)
+    told = sum(len({p[2] for p in r.get("passed", [])} & set(r.get("told", [])))
+               for r in runs)
     return {"runs": len(runs), "km": round(km, 3), "violations": len(violations),
+            # the elements the route passed, and of them those the executive was told about
+            # before (only the executive's runs are told anything)
+            "elements_passed": passed, "elements_told": told,
             "violations_per_km": round(len(violations) / km, 3) if km else 0.0,
             "by_kind": dict(sorted(kinds.items())),
             "collisions": sum(r["collisions"] for r in runs),
@@ -112,6 +131,10 @@ def render_table(report: dict[str, Any]) -> str:
     lines += ["", f"executive: {ex['runs']} runs, {ex['km']:.1f} km, {ex['violations']} "
               f"violations ({kinds}), {ex['collisions']} collisions, travel time {ratio} "
               "SUMO's driver"]
+    lines.append(f"elements: the executive was told about {ex['elements_told']} of the "
+                 f"{ex['elements_passed']} its routes passed")
+    for d in report.get("world_diagnostics", []):
+        lines.append(f"{d['message']}  [{d['runs']} runs]")
     for e in report["errors"]:
         lines.append(f"error: {e['world']} ({e['mode']}, seed {e['seed']}): {e['error']}")
     lines.append("PASSED" if report["passed"] else "FAILED: the executive violated a rule or "
