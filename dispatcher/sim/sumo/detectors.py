@@ -101,6 +101,7 @@ class _Approach:
     last_colour: str = ""
     foes: list[_Foe] = field(default_factory=list)
     pedestrian: bool = False
+    minor_green: bool = False  # the ego's link shows a green without priority (SUMO `g`)
 
 
 class Detectors:
@@ -204,7 +205,9 @@ class Detectors:
                 if colour == "amber" and a.last_colour != "amber":
                     a.amber_room = dist >= speed * speed / (2 * AMBER_DECEL)
                 a.last_colour = colour
-        if rule in ("stop", "give_way") and str(ts.vehicle.getRoadID(self.ego)) == e.edge:
+                a.minor_green = minor_green(ts, self.ego, e)
+        if (rule in ("stop", "give_way") or a.minor_green) \
+                and str(ts.vehicle.getRoadID(self.ego)) == e.edge:
             foes = []
             for f in junction_foes(ts, self.ego, e):
                 odo = float(ts.vehicle.getDistance(f[0]))
@@ -228,7 +231,10 @@ class Detectors:
                           "entered on amber although it could have stopped comfortably")
         if rule == "stop" and not a.stopped_near:
             self._add("stop_sign", t, e.key, f"no full stop within {STOP_NEAR:g} m of the line")
-        if rule in ("stop", "give_way"):
+        # A green that gives no priority (SUMO `g`: a left turn against oncoming traffic,
+        # StVO §9(3)/(4)) is judged as a give-way too.
+        if rule in ("stop", "give_way") or (rule == "signal" and a.minor_green
+                                            and a.last_colour == "green"):
             for foe in a.foes:
                 if e.link_state == "w" and not foe.inside:
                     continue  # all-way stop: first come, first served; a foe still
@@ -354,6 +360,12 @@ class Detectors:
         if not self._stuck:
             self._stuck = True
             self._add("stuck", t, "", "SUMO teleported the ego (it was jammed)")
+
+
+def minor_green(ts: Any, ego: str, e: Element) -> bool:
+    """The ego's link at the element's signal shows a green that must yield (SUMO `g`)."""
+    return any(tls == e.tls and str(state) == "g"
+               for tls, _link, _dist, state in ts.vehicle.getNextTLS(ego))
 
 
 def lane_needed(ts: Any, ego: str, lane: int) -> bool:
