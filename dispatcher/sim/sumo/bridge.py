@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from dispatcher.sim.sumo.mapmanager import MapManager, edge_end, stamp_of
+from dispatcher.sim.sumo.mapmanager import HORIZON_MIN, MapManager, edge_end, stamp_of
 from dispatcher.sim.sumo.monitors import Monitors
 from dispatcher.sim.sumo.navigator import Navigator
 from dispatcher.sim.sumo.network import Network
@@ -63,7 +63,8 @@ class Bridge:
         self.ts, self.world, self.net = ts, world, net
         # `handled`: the element kinds the nets' behaviours start for (a kind none handles is
         # sent as its fallback in the kinds table, if it has one)
-        self.map = MapManager(net, [world.ego_from], world.kinds, handled)
+        self.map = MapManager(net, [world.ego_from], world.kinds, handled,
+                              world.horizon if world.horizon is not None else HORIZON_MIN)
         self.monitors = Monitors(self.map)
         self.nav = Navigator(ts, EGO, self.map)
         self.user_errors: list[tuple[float, str]] = []

@@ -18,6 +18,7 @@ A world file (YAML)::
     ego: {from: w_in, to: e_out, depart_pos: 5.0}
     # ego: {pick: {candidates: 400, min_length: 1000}}  # a long route through the most kinds
     # kinds: {junctions: [...], crossings: [...]}      # rules before kinds.yaml's
+    # horizon: 200                    # m: every element this near is reported (default 150)
     start: 1.0                        # s: the user gives the destination and presses start
     until: 120                        # s of simulated time at most
 
@@ -49,7 +50,7 @@ SOURCE_KEYS = ("nodes", "edges", "connections", "types")
 _NETCONVERT_FLAG = {"nodes": "-n", "edges": "-e", "connections": "-x", "types": "-t"}
 _OPTION = re.compile(r"^[a-z][a-z0-9.-]*$")
 TOP_KEYS = {"name", "situation", "network", "traffic", "ego", "start", "until", "description",
-            "kinds"}
+            "kinds", "horizon"}
 EGO_KEYS = {"from", "to", "depart_pos", "pick"}
 PICK_KEYS = {"candidates", "min_length", "max_length"}
 TRAFFIC_KEYS = {"cars", "pedestrians"}
@@ -78,6 +79,9 @@ class World:
     spans: dict[str, Span] = field(default_factory=dict, compare=False, repr=False)
     # the kinds table: the world's own rules (`kinds:`) before the shipped default
     kinds: KindTable = field(default_factory=default_table, compare=False, repr=False)
+    # m: the least distance ahead within which the map reports every element (None: the
+    # map manager's default)
+    horizon: float | None = None
     # random traffic (randomTrips.py options per kind), made per traffic seed
     random_traffic: dict[str, dict[str, str]] = field(default_factory=dict, compare=False)
 
@@ -321,6 +325,7 @@ def load_world(path: Path | str) -> World:
         until=_number(file, top["until"], "until", low=1.0) if "until" in top else 300.0,
         spans=spans,
         kinds=kinds,
+        horizon=_number(file, top["horizon"], "horizon", low=1.0) if "horizon" in top else None,
         random_traffic=random_traffic)
     check_route(world)
     if traffic is not None:
