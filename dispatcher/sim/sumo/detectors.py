@@ -10,7 +10,13 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from dispatcher.sim.sumo.mapmanager import Element, MapManager
-from dispatcher.sim.sumo.monitors import MOVING, junction_foes, pedestrian_at, signal
+from dispatcher.sim.sumo.monitors import (
+    MOVING,
+    junction_foes,
+    pedestrian_at,
+    pedestrians_have_priority,
+    signal,
+)
 
 AMBER_DECEL = 3.0  # m/s^2: on amber the car could have stopped if v^2/(2a) fit before the line
 STOP_SPEED = 0.1  # m/s: a full stop
@@ -23,6 +29,8 @@ STEPPING_ONTO = 1.5  # m from the crossing: a person walking onto it within abou
 PATH_MARGIN = 1.0  # m beside the ego's lane a person on the crossing is still in its way
 HARD_BRAKE = 4.5  # m/s^2: braking beyond the car's comfortable maximum (SUMO's `decel`)
 BRAKE_TOLERANCE = 0.01  # m/s^2
+HARD_BRAKE_LOSS = 2.0  # m/s a hard-braking episode takes off at least
+STEPPED_OUT = 2.0  # s: a person this recently on a give-way crossing stepped out in front
 STUCK_TIME = 60.0  # s without moving, with nothing in front, is stuck
 FRONT_FREE = 30.0  # m: nothing in front within this
 OPPOSITE_LANE = -1  # the ego's lane while it passes on the opposite lane
@@ -121,6 +129,9 @@ class Detectors:
         self._still_since: float | None = None
         self._stuck = False
         self._braking = False
+        self._brake_from = self._brake_t = self._brake_hardest = self._prev_speed = 0.0
+        self._brake_forced = self._brake_flagged = False
+        self._on_crossing: dict[str, tuple[float, str]] = {}  # person -> since, crossing
         self._opposite_end = False  # reported being on the opposite lane at the zone's end
         self._route_index = 0
         self._lane = 0
@@ -335,13 +346,48 @@ class Detectors:
                   f"still {where} where the overtaking zone ends")
 
     def _braking_check(self, ts: Any, t: float) -> None:
-        # SUMO's driver brakes at exactly its maximum at times; with float rounding that
-        # reads 4.5000001 (seen on generated towns): beyond means by more than 0.01 m/s^2.
-        hard = float(ts.vehicle.getAcceleration(self.ego)) < -HARD_BRAKE - BRAKE_TOLERANCE
+        """Hard braking: an episode of deceleration beyond HARD_BRAKE (by more than float
+        noise: SUMO's driver brakes at exactly its maximum at times, 4.5000001 after
+        rounding) that takes off at least HARD_BRAKE_LOSS — not a jolt at walking pace —
+        unless a person stepped onto a crossing ahead where pedestrians must give way
+        (forced: the person broke the rule, StVO §25(3))."""
+        ego = self.ego
+        speed = float(ts.vehicle.getSpeed(ego))
+        self._watch_crossings(ts, t)
+        hard = float(ts.vehicle.getAcceleration(ego)) < -HARD_BRAKE - BRAKE_TOLERANCE
         if hard and not self._braking:
-            self._add("hard_braking", t, str(ts.vehicle.getRoadID(self.ego)),
-                      f"braked at {-float(ts.vehicle.getAcceleration(self.ego)):.1f} m/s^2")
+            self._brake_from = max(self._prev_speed, speed)
+            self._brake_t = t
+            self._brake_hardest = 0.0
+            self._brake_forced = self._stepped_out(ts, t)
+            self._brake_flagged = False
+        if hard:
+            self._brake_hardest = max(self._brake_hardest, -float(ts.vehicle.getAcceleration(ego)))
+            if not self._brake_flagged and not self._brake_forced \
+                    and self._brake_from - speed >= HARD_BRAKE_LOSS:
+                self._brake_flagged = True
+                self._add("hard_braking", self._brake_t, str(ts.vehicle.getRoadID(ego)),
+                          f"braked at {self._brake_hardest:.1f} m/s^2 from "
+                          f"{self._brake_from:.1f} m/s")
         self._braking = hard
+        self._prev_speed = speed
+
+    def _watch_crossings(self, ts: Any, t: float) -> None:
+        """When each person on a crossing of the next elements stepped onto it."""
+        idx = int(ts.vehicle.getRouteIndex(self.ego))
+        on: dict[str, tuple[float, str]] = {}
+        for e in self.map.elements:
+            if e.crossing and idx <= e.route_index <= idx + 1:
+                for p in ts.edge.getLastStepPersonIDs(e.crossing):
+                    on[str(p)] = (self._on_crossing.get(str(p), (t, e.crossing))[0], e.crossing)
+        self._on_crossing = on
+
+    def _stepped_out(self, ts: Any, t: float) -> bool:
+        """Someone stepped onto a crossing ahead within the last STEPPED_OUT seconds where
+        pedestrians do not have the right of way now."""
+        return any(t - since <= STEPPED_OUT
+                   and not pedestrians_have_priority(ts, self.map.net, crossing)
+                   for since, crossing in self._on_crossing.values())
 
     def _stuck_check(self, ts: Any, t: float, speed: float) -> None:
         leader = ts.vehicle.getLeader(self.ego, FRONT_FREE)  # a minimum look-ahead
