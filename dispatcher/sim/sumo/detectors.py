@@ -220,7 +220,7 @@ class Detectors:
         if (rule in ("stop", "give_way") or a.minor_green) \
                 and str(ts.vehicle.getRoadID(self.ego)) == e.edge:
             foes = []
-            for f in junction_foes(ts, self.ego, e):
+            for f in junction_foes(ts, self.ego, e) or []:
                 odo = float(ts.vehicle.getDistance(f[0]))
                 foes.append(_Foe(str(f[0]), float(f[2]), float(f[4]),
                                  float(ts.vehicle.getSpeed(f[0])),

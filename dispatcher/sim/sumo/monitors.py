@@ -43,18 +43,20 @@ class Watch:
     passing: str | None = None  # right_gap: the car being passed, once known
 
 
-def junction_foes(ts: Any, ego: str, e: Element, lookahead: float = 200.0) -> list[Any]:
+def junction_foes(ts: Any, ego: str, e: Element,
+                  lookahead: float = 200.0) -> list[Any] | None:
     """SUMO's foes of the ego at the element's junction that the ego must yield to:
-    (id, egoDist, foeDist, egoExitDist, foeExitDist, egoLane, foeLane, egoResp, foeResp)."""
+    (id, egoDist, foeDist, egoExitDist, foeExitDist, egoLane, foeLane, egoResp, foeResp);
+    None where they cannot be asked: only from the element's own approach, and no farther
+    than its junction — libsumo 1.28 crashes (SIGSEGV) in getJunctionFoes when the
+    look-ahead reaches into some junctions (seen at netgenerate's 35-arm `unregulated`
+    spider centre)."""
     prefix = f":{e.node}_"
     if str(ts.vehicle.getRoadID(ego)) != e.edge:
-        # Only from the element's own approach, and no farther than its junction: libsumo
-        # 1.28 crashes (SIGSEGV) in getJunctionFoes when the look-ahead reaches into some
-        # junctions (seen at netgenerate's 35-arm `unregulated` spider centre).
-        return []
+        return None
     reach = float(ts.vehicle.getDrivingDistance(ego, e.edge, e.length))
     if reach < 0:
-        return []
+        return None
     lookahead = min(lookahead, reach + e.via_length + 1.0)
     return [f for f in ts.vehicle.getJunctionFoes(ego, lookahead)
             if str(f[5]).startswith(prefix) and f[7]]
@@ -63,9 +65,13 @@ def junction_foes(ts: Any, ego: str, e: Element, lookahead: float = 200.0) -> li
 def merge_safe(ts: Any, ego: str, e: Element, gap: float = MERGE_GAP) -> bool:
     """No foe with priority is inside the junction, or arrives at the conflict area before
     the ego could have cleared it (crossing at CROSS_SPEED at most) plus a margin, or within
-    `gap` seconds at all; foes waiting at their own line do not count."""
+    `gap` seconds at all; foes waiting at their own line do not count. Not safe before the
+    ego is on the element's approach (the foes cannot be asked from farther)."""
     v_ego = float(ts.vehicle.getSpeed(ego))
-    for f in junction_foes(ts, ego, e):
+    foes = junction_foes(ts, ego, e)
+    if foes is None:
+        return False  # not on its approach yet: not known to be safe
+    for f in foes:
         foe, foe_dist, foe_exit = f[0], float(f[2]), float(f[4])
         if foe_exit < 0:  # already beyond the conflict
             continue
