@@ -50,6 +50,13 @@ def run_task(task: Task) -> dict[str, Any]:
     except (WorldError, RunError) as exc:
         return {"error": str(exc.diagnostic.message), "world": task.world, "mode": task.mode,
                 "seed": task.seed}
+    except Exception as exc:  # noqa: BLE001 - one run's bug must not lose a whole batch
+        import traceback
+
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        return {"error": f"internal error {type(exc).__name__}: {exc} "
+                         f"({Path(where.filename).name}:{where.lineno})",
+                "world": task.world, "mode": task.mode, "seed": task.seed}
     row = result.to_json()
     if task.samples:
         row["samples"] = result.samples_json()

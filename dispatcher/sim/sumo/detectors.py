@@ -187,7 +187,7 @@ class Detectors:
                 self._observe(ts, e, speed)
         self._route_index = idx
         self._edge = road
-        if not road.startswith(":"):
+        if road and not road.startswith(":"):  # "" while SUMO teleports it
             self._lane = OPPOSITE_LANE if opposite else int(ts.vehicle.getLaneIndex(ego))
             lanes = self.map.net.car_lanes(road) if not opposite else []
             self._lane_needed = not opposite and (not lanes or self._lane == lanes[0]

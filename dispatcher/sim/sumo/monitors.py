@@ -322,8 +322,9 @@ class Monitors:
                                           "distance": reading[1]}))
             elif w.monitor == "left_lane":
                 road = str(ts.vehicle.getRoadID(ego))
-                lanes = [] if road.startswith(":") else self.map.net.car_lanes(road)
-                if road.startswith(":"):
+                inside = road.startswith(":") or not road  # "" while SUMO teleports it
+                lanes = [] if inside else self.map.net.car_lanes(road)
+                if inside:
                     clear, free = False, 0.0
                 elif self.map.opposite(ts, ego) or (
                         len(lanes) == 1 and self.map.net.opposite_lane(road)):

@@ -107,7 +107,7 @@ class Navigator:
         self._own_change = None  # the executive's change replaces the navigator's
         lane = int(self.ts.vehicle.getLaneIndex(self.ego))
         road = str(self.ts.vehicle.getRoadID(self.ego))
-        lanes = [] if road.startswith(":") else self.map.net.car_lanes(road)
+        lanes = [] if road.startswith(":") or not road else self.map.net.car_lanes(road)
         target = lane + 1 if direction == "left" else lane - 1
         opposite = self.map.opposite(self.ts, self.ego)
         if direction == "right" and opposite:
@@ -174,7 +174,7 @@ class Navigator:
         ROUTE_LOOKAHEAD and the target lane has the gaps; not while a commanded lane holds."""
         ts, ego = self.ts, self.ego
         road = str(ts.vehicle.getRoadID(ego))
-        if self.hold or self.lane_target is not None or road.startswith(":") \
+        if self.hold or self.lane_target is not None or road.startswith(":") or not road \
                 or self.map.opposite(ts, ego):
             return
         reach: dict[int, float] = {}
