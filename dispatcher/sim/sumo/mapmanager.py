@@ -31,6 +31,8 @@ HORIZON_MIN = 150.0  # m: every element this near is reported, whatever the spee
 HORIZON_DECEL = 2.5  # m/s^2: the comfortable deceleration the horizon must cover ...
 HORIZON_REACTION = 1.0  # s of reaction at the road's limit ...
 HORIZON_MARGIN = 50.0  # m ... plus this margin
+# Node types libsumo's getJunctionFoes must not be asked from inside (it crashed there)
+ASK_NOT_FROM = frozenset({"unregulated"})
 # Node types that regulate even a single road through them (a signal for a crossing).
 REGULATED = frozenset({"traffic_light", "traffic_light_right_on_red", "rail_crossing",
                        "rail_signal", "allway_stop", "priority_stop"})
@@ -71,6 +73,9 @@ class Element:
     junction_type: str = ""  # SUMO's node type
     exit_edge: str = ""  # the route edge after the junction
     link_index: int = -1  # the ego's link in the signal program (tls)
+    # the junction the approach starts at, where its foes may be asked from inside it too
+    # ("" where libsumo cannot be asked from there: an unregulated junction)
+    before: str = ""
 
     @property
     def exit_side(self) -> bool:
@@ -126,6 +131,8 @@ def route_survey(net: Network, route: list[str], table: KindTable | None = None,
         tls = conns[0].getTLSID() if conns else ""
         path, via = _junction_path(net, conns[0]) if conns else ([], 0.0)
         junction = _junction_of(node_obj, conns)
+        start = edge.getFromNode()
+        before = "" if start.getType() in ASK_NOT_FROM else str(start.getID())
 
         def add(kind: str, name: str, crossing: str = "", tls_id: str = "",
                 beyond: float = 0.0, pos: tuple[float, float] | None = None, *,
@@ -133,7 +140,8 @@ def route_survey(net: Network, route: list[str], table: KindTable | None = None,
                 _p: tuple[float, float] = (x, y), _s: str = state, _path: Any = path,
                 _via: float = via, _j: str = junction, _t: str = node_obj.getType(),
                 _x: str = route[i + 1],
-                _k: int = int(conns[0].getTLLinkIndex()) if conns else -1) -> None:
+                _k: int = int(conns[0].getTLLinkIndex()) if conns else -1,
+                _b: str = before) -> None:
             key = f"{kind}:{name}"
             # A junction the route passes again is another element (its own id).
             n = seen.get(key, 0)
@@ -142,7 +150,7 @@ def route_survey(net: Network, route: list[str], table: KindTable | None = None,
             out.append(Element(kind, key, element_id(key), _n, _e, _i, _l, pos or _p, _s,
                                tls_id, crossing, beyond, tuple(_path), _j,
                                reported_kind(kind, handled, fallbacks), _via, _t, _x,
-                               _k if tls_id else -1))
+                               _k if tls_id else -1, _b))
 
         for c in net.crossings_over(edge_id, node):
             rule = classify(table.crossings, _crossing_features(net, c, "entry"))
@@ -374,8 +382,9 @@ class MapManager:
         """Metres of overtaking zone ahead of the ego (0 outside a zone)."""
         road = str(ts.vehicle.getRoadID(ego))
         idx = int(ts.vehicle.getRouteIndex(ego))
-        if road.startswith(":") or not (0 <= idx < len(self.route)) or not self.zone[idx]:
-            return 0.0
+        if not road or road.startswith(":") or not (0 <= idx < len(self.route)) \
+                or not self.zone[idx]:
+            return 0.0  # "" while SUMO teleports the ego
         pos = float(ts.vehicle.getLanePosition(ego))
         # On the opposite lane the ego drives toward that lane's start.
         remaining = pos if self.opposite(ts, ego) else float(

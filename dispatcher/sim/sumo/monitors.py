@@ -47,12 +47,14 @@ def junction_foes(ts: Any, ego: str, e: Element,
                   lookahead: float = 200.0) -> list[Any] | None:
     """SUMO's foes of the ego at the element's junction that the ego must yield to:
     (id, egoDist, foeDist, egoExitDist, foeExitDist, egoLane, foeLane, egoResp, foeResp);
-    None where they cannot be asked: only from the element's own approach, and no farther
-    than its junction — libsumo 1.28 crashes (SIGSEGV) in getJunctionFoes when the
+    None where they cannot be asked: only from the element's own approach (or from inside
+    the junction just before it, whose exit may be the approach's whole length), and no
+    farther than its junction — libsumo 1.28 crashes (SIGSEGV) in getJunctionFoes when the
     look-ahead reaches into some junctions (seen at netgenerate's 35-arm `unregulated`
     spider centre)."""
     prefix = f":{e.node}_"
-    if str(ts.vehicle.getRoadID(ego)) != e.edge:
+    road = str(ts.vehicle.getRoadID(ego))
+    if road != e.edge and not (e.before and road.startswith(f":{e.before}_")):
         return None
     reach = float(ts.vehicle.getDrivingDistance(ego, e.edge, e.length))
     if reach < 0:
