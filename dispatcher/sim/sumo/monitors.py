@@ -134,12 +134,13 @@ def pedestrian_at(ts: Any, net: Network, crossing: str, near: float | None = Non
         return False
     if on_crossing and ts.edge.getLastStepPersonIDs(crossing):
         return True
-    node = crossing[1:crossing.rfind("_")]
     shape: list[tuple[float, float]] | None = None
     priority: bool | None = None
-    for p in ts.person.getIDList():
-        road = str(ts.person.getRoadID(p))
-        if road.startswith(f":{node}_w") and str(ts.person.getNextEdge(p)) == crossing:
+    # Only the walking areas leading onto the crossing (not every person of the town).
+    for area in net.crossing_approaches.get(crossing, ()):
+        for p in ts.edge.getLastStepPersonIDs(area):
+            if str(ts.person.getNextEdge(p)) != crossing:
+                continue
             if priority is None:
                 priority = pedestrians_have_priority(ts, net, crossing)
             if not priority:

@@ -36,6 +36,8 @@ class Network:
     crossing_priority: dict[str, bool] = field(default_factory=dict)
     # crossing edge id -> the signal links controlling it, (tls id, link index) per side
     crossing_signal: dict[str, tuple[tuple[str, int], ...]] = field(default_factory=dict)
+    # crossing edge id -> the walking areas leading onto it (where people wait at the curb)
+    crossing_approaches: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def route(self, start: str, dest: str) -> list[str]:
         """The fastest car route as edge ids (empty: unreachable)."""
@@ -79,6 +81,7 @@ def read_network(path: Path) -> Network:
     crossings: dict[str, tuple[str, ...]] = {}
     nodes: dict[str, str] = {}
     links: dict[str, list[tuple[str, str, int]]] = {}  # crossing -> (state, tls, index)
+    approaches: dict[str, list[str]] = {}  # crossing -> the walking areas onto it
     # sumolib reads crossingEdges but does not link them (1.28), nor a crossing's links
     # from the walking areas: read the attributes here.
     for _, el in etree.iterparse(str(path), events=("end",), tag=("edge", "connection"),
@@ -91,6 +94,11 @@ def read_network(path: Path) -> Network:
                 and el.get("from", "").startswith(":"):
             links.setdefault(el.get("to", ""), []).append(
                 (el.get("state", ""), el.get("tl", ""), int(el.get("linkIndex", "-1"))))
+            approaches.setdefault(el.get("to", ""), []).append(el.get("from", ""))
+        elif el.tag == "connection" and "_c" in el.get("from", "") \
+                and el.get("to", "").startswith(":"):
+            # People walk a crossing both ways: the walking area at its other end too.
+            approaches.setdefault(el.get("from", ""), []).append(el.get("to", ""))
         el.clear()
     priority = {c: any(st == "M" or tl for st, tl, _ in links.get(c, [])) for c in crossings}
     signals = {c: tuple((tl, i) for _, tl, i in links.get(c, []) if tl and i >= 0)
@@ -108,4 +116,5 @@ def read_network(path: Path) -> Network:
             lane = net.getLane(neigh) if isinstance(neigh, str) else neigh
             opposite[edge.getID()] = lane.getEdge().getID()
     return Network(path, net, crossings, nodes, frozenset(r_nodes), frozenset(r_edges),
-                   opposite, priority, signals)
+                   opposite, priority, signals,
+                   {c: tuple(sorted(set(approaches.get(c, [])))) for c in crossings})
