@@ -256,3 +256,16 @@ def test_a_netgenerate_option_it_rejects_is_reported_at_the_generate_section(
     d = err.value.diagnostic
     assert d.code == "world-network-rejected" and d.span is not None and d.span.line == 2
     assert not list((tmp_path / ".build").glob("*.net.xml"))
+
+
+def test_an_unexpected_error_in_one_run_is_that_runs_error_row(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from dispatcher.sim.sumo import batch
+
+    def broken(*args: Any, **kwargs: Any) -> Any:
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(batch, "run", broken)
+    row = batch.run_task(batch.Task(str(WORLDS / "stop"), "sumo", 1, str(NETS)))
+    assert row["error"].startswith("internal error RuntimeError: a bug")
+    assert (row["world"], row["mode"], row["seed"]) == (str(WORLDS / "stop"), "sumo", 1)
