@@ -269,3 +269,14 @@ def test_an_unexpected_error_in_one_run_is_that_runs_error_row(
     row = batch.run_task(batch.Task(str(WORLDS / "stop"), "sumo", 1, str(NETS)))
     assert row["error"].startswith("internal error RuntimeError: a bug")
     assert (row["world"], row["mode"], row["seed"]) == (str(WORLDS / "stop"), "sumo", 1)
+
+
+def test_a_left_turn_on_a_green_without_priority_in_front_of_oncoming_traffic_is_caught() -> None:
+    # SUMO's getJunctionFoes lists no foes at signals; the detector finds the links with
+    # priority over the ego's green `g` from the junction's logic and the paths' crossing.
+    w = load_world(WORLDS / "left_turn")
+    for seed in (1, 2):
+        blind = run(w, "no_executive", seed, samples=False)
+        assert [(v.kind, v.where) for v in blind.violations] == [
+            ("failure_to_yield", "traffic_light:C")]
+        assert run(w, "sumo", seed, samples=False).violations == []

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from dispatcher.sim.sumo.mapmanager import Element, MapManager
+from dispatcher.sim.sumo.mapmanager import Element, MapManager, conflicts_with
 from dispatcher.sim.sumo.monitors import (
     MOVING,
     junction_foes,
@@ -122,6 +122,8 @@ class Detectors:
         self._judged: set[int] = set()
         self._colliders: set[str] = set()
         self._conflicts: list[_Conflict] = []
+        # element -> the links with priority over the ego's at its signal (from the network)
+        self._signal_conflicts: dict[int, list[tuple[str, str, float, float]]] = {}
         self._failed_to_yield: set[str] = set()  # elements already judged so
         self._line_odometer: dict[int, float] = {}
         self.passed: list[tuple[float, float, str]] = []  # t, odometer, element key
@@ -217,8 +219,9 @@ class Detectors:
                     a.amber_room = dist >= speed * speed / (2 * AMBER_DECEL)
                 a.last_colour = colour
                 a.minor_green = minor_green(ts, self.ego, e)
-        if (rule in ("stop", "give_way") or a.minor_green) \
-                and str(ts.vehicle.getRoadID(self.ego)) == e.edge:
+        if a.minor_green and str(ts.vehicle.getRoadID(self.ego)) == e.edge:
+            a.foes = self._signal_foes(ts, e)
+        elif rule in ("stop", "give_way") and str(ts.vehicle.getRoadID(self.ego)) == e.edge:
             foes = []
             for f in junction_foes(ts, self.ego, e) or []:
                 odo = float(ts.vehicle.getDistance(f[0]))
@@ -230,6 +233,31 @@ class Detectors:
             a.foes = foes
         if rule == "crossing":
             a.pedestrian = self._in_the_way(ts, e)
+
+    def _signal_foes(self, ts: Any, e: Element) -> list[_Foe]:
+        """At a green without priority: the cars coming on a green of their own on a link
+        with priority over the ego's (SUMO's getJunctionFoes lists none at signals), with
+        their conflict areas where the paths cross (a car length either side)."""
+        line = self.odometer + max(0.0, self.map.distance_to(ts, self.ego, e))
+        if e.id not in self._signal_conflicts:
+            self._signal_conflicts[e.id] = conflicts_with(self.map.net, e)
+        foes = []
+        for lane, to, ego_s, foe_s in self._signal_conflicts[e.id]:
+            for v in ts.lane.getLastStepVehicleIDs(lane):
+                route, here = ts.vehicle.getRoute(v), int(ts.vehicle.getRouteIndex(v))
+                signal_now = ts.vehicle.getNextTLS(v)
+                if here + 1 >= len(route) or route[here + 1] != to or not signal_now \
+                        or str(signal_now[0][3]) != "G":
+                    continue  # it goes elsewhere, or it has no green with priority
+                to_line = float(ts.lane.getLength(lane)) - float(ts.vehicle.getLanePosition(v))
+                odo = float(ts.vehicle.getDistance(v))
+                half = float(ts.vehicle.getLength(v))
+                foes.append(_Foe(str(v), to_line + foe_s - half, to_line + foe_s + half,
+                                 float(ts.vehicle.getSpeed(v)), False,
+                                 odo + to_line + foe_s - half, odo + to_line + foe_s + half,
+                                 line + ego_s - half, line + ego_s + half
+                                 + float(ts.vehicle.getLength(self.ego))))
+        return foes
 
     def _judge(self, ts: Any, e: Element, t: float) -> None:
         a = self._approach.get(e.id, _Approach())

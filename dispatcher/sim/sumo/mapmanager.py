@@ -207,6 +207,36 @@ def _point_at(path: list[tuple[float, float]], offset: float) -> tuple[float, fl
     return float(x), float(y)
 
 
+def conflicts_with(net: Network, e: Element) -> list[tuple[str, str, float, float]]:
+    """The links at the element's junction that have priority over the ego's (SUMO's
+    request and response of the junction, which at a signal say whom a green without
+    priority, `g`, must let go first), with where the two paths cross: (the foe's lane,
+    the road it goes to, metres along the ego's path, metres along the foe's)."""
+    from sumolib.geomhelper import intersectsAtLengths2D
+
+    edge = net.sumo.getEdge(e.edge)
+    nxt = net.sumo.getEdge(e.exit_edge)
+    mine = [c for c in edge.getConnections(nxt) if c.getFromLane().allows("passenger")]
+    if not mine or not e.path:
+        return []
+    node = edge.getToNode()
+    out = []
+    for inc in node.getIncoming():
+        if inc is edge or inc.getFunction() != "" or not inc.allows("passenger"):
+            continue
+        for conns in inc.getOutgoing().values():
+            for c in conns:
+                if not c.getFromLane().allows("passenger") or not _forbids(node, c, mine[0]):
+                    continue
+                path, _ = _junction_path(net, c)
+                ego_at = intersectsAtLengths2D(list(e.path), path) if path else []
+                foe_at = intersectsAtLengths2D(path, list(e.path)) if path else []
+                if ego_at and foe_at:
+                    out.append((c.getFromLane().getID(), c.getTo().getID(),
+                                float(min(ego_at)), float(min(foe_at))))
+    return out
+
+
 def _junction_path(net: Network, conn: Any) -> tuple[list[tuple[float, float]], float]:
     """The ego's lane through the junction, and its length: the internal lanes of its
     connection, chained (SUMO splits them where the car may have to wait, e.g. before a
