@@ -280,3 +280,18 @@ def test_a_left_turn_on_a_green_without_priority_in_front_of_oncoming_traffic_is
         assert [(v.kind, v.where) for v in blind.violations] == [
             ("failure_to_yield", "traffic_light:C")]
         assert run(w, "sumo", seed, samples=False).violations == []
+
+
+def test_the_stop_lines_of_one_joined_signal_program_are_each_an_element_of_it(
+        tmp_path: Path) -> None:
+    # netgenerate --tls.join: one signal program for the junctions of a small grid; the
+    # route crosses several of its stop lines, each an element of its own (a junction the
+    # route passes twice is another element), all with the program as their junction.
+    (tmp_path / "world.yaml").write_text(
+        "network:\n  generate: {grid: true, grid.number: 3, grid.length: 60,"
+        " default-junction-type: traffic_light, tls.join: true, tls.join-dist: 100}\n"
+        "ego: {pick: {candidates: 50, min_length: 100}}\n")
+    lights = [e for e in elements_of(load_world(tmp_path)) if e.kind == "traffic_light"]
+    assert len(lights) >= 3 and len({e.node for e in lights}) >= 3
+    assert len({e.junction for e in lights}) == 1 and lights[0].junction == lights[0].tls
+    assert len({e.id for e in lights}) == len(lights)
