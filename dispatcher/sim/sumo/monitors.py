@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from dispatcher.sim.sumo.mapmanager import Element, MapManager, stamp_of
+from dispatcher.sim.sumo.network import Network
 from rulecore.car import FRONT_CAR, LEFT_LANE, LIGHT_READING, MERGE_READING, PEDESTRIAN_READING
 
 MERGE_GAP = 4.0  # s: a foe with priority arriving sooner makes the merge not safe
@@ -42,10 +43,23 @@ class Watch:
     passing: str | None = None  # right_gap: the car being passed, once known
 
 
-def junction_foes(ts: Any, ego: str, e: Element, lookahead: float = 200.0) -> list[Any]:
+def junction_foes(ts: Any, ego: str, e: Element,
+                  lookahead: float = 200.0) -> list[Any] | None:
     """SUMO's foes of the ego at the element's junction that the ego must yield to:
-    (id, egoDist, foeDist, egoExitDist, foeExitDist, egoLane, foeLane, egoResp, foeResp)."""
+    (id, egoDist, foeDist, egoExitDist, foeExitDist, egoLane, foeLane, egoResp, foeResp);
+    None where they cannot be asked: only from the element's own approach (or from inside
+    the junction just before it, whose exit may be the approach's whole length), and no
+    farther than its junction — libsumo 1.28 crashes (SIGSEGV) in getJunctionFoes when the
+    look-ahead reaches into some junctions (seen at netgenerate's 35-arm `unregulated`
+    spider centre)."""
     prefix = f":{e.node}_"
+    road = str(ts.vehicle.getRoadID(ego))
+    if road != e.edge and not (e.before and road.startswith(f":{e.before}_")):
+        return None
+    reach = float(ts.vehicle.getDrivingDistance(ego, e.edge, e.length))
+    if reach < 0:
+        return None
+    lookahead = min(lookahead, reach + e.via_length + 1.0)
     return [f for f in ts.vehicle.getJunctionFoes(ego, lookahead)
             if str(f[5]).startswith(prefix) and f[7]]
 
@@ -53,9 +67,13 @@ def junction_foes(ts: Any, ego: str, e: Element, lookahead: float = 200.0) -> li
 def merge_safe(ts: Any, ego: str, e: Element, gap: float = MERGE_GAP) -> bool:
     """No foe with priority is inside the junction, or arrives at the conflict area before
     the ego could have cleared it (crossing at CROSS_SPEED at most) plus a margin, or within
-    `gap` seconds at all; foes waiting at their own line do not count."""
+    `gap` seconds at all; foes waiting at their own line do not count. Not safe before the
+    ego is on the element's approach (the foes cannot be asked from farther)."""
     v_ego = float(ts.vehicle.getSpeed(ego))
-    for f in junction_foes(ts, ego, e):
+    foes = junction_foes(ts, ego, e)
+    if foes is None:
+        return False  # not on its approach yet: not known to be safe
+    for f in foes:
         foe, foe_dist, foe_exit = f[0], float(f[2]), float(f[4])
         if foe_exit < 0:  # already beyond the conflict
             continue
@@ -89,20 +107,44 @@ def clear_time(dist: float, v0: float, accel: float = EGO_ACCEL,
     return (top - v0) / accel + (d - ramp) / top
 
 
-def pedestrian_at(ts: Any, crossing: str, near: float | None = None,
+def pedestrians_have_priority(ts: Any, net: Network, crossing: str) -> bool:
+    """Pedestrians have the right of way on the crossing now: the map gives it to them (a
+    zebra crossing, SUMO priority="true", or a crossing at a signal) and, where a pedestrian
+    signal controls it, it shows them green (a link of the junction's signal program)."""
+    if not net.crossing_priority.get(crossing, False):
+        return False
+    links = net.crossing_signal.get(crossing, ())
+    if not links:
+        return True
+    for tls, index in links:
+        state = str(ts.trafficlight.getRedYellowGreenState(tls))
+        if index < len(state) and state[index] in "gG":
+            return True
+    return False
+
+
+def pedestrian_at(ts: Any, net: Network, crossing: str, near: float | None = None,
                   on_crossing: bool = True) -> bool:
-    """Someone on the crossing (unless `on_crossing` is false), or on its walking area
-    heading onto it — anywhere on it (the monitor), or within `near` metres of the crossing
-    (the detector's "stepping onto")."""
+    """Someone on the crossing (unless `on_crossing` is false), or, where pedestrians have
+    the right of way now (`pedestrians_have_priority`), on its walking area heading onto it
+    — anywhere on it (the monitor), or within `near` metres of the crossing (the
+    detector's "stepping onto"). Someone waiting at the curb of a crossing where they must
+    give way, or at a red pedestrian signal, is not crossing."""
     if not crossing:
         return False
     if on_crossing and ts.edge.getLastStepPersonIDs(crossing):
         return True
-    node = crossing[1:crossing.rfind("_")]
     shape: list[tuple[float, float]] | None = None
-    for p in ts.person.getIDList():
-        road = str(ts.person.getRoadID(p))
-        if road.startswith(f":{node}_w") and str(ts.person.getNextEdge(p)) == crossing:
+    priority: bool | None = None
+    # Only the walking areas leading onto the crossing (not every person of the town).
+    for area in net.crossing_approaches.get(crossing, ()):
+        for p in ts.edge.getLastStepPersonIDs(area):
+            if str(ts.person.getNextEdge(p)) != crossing:
+                continue
+            if priority is None:
+                priority = pedestrians_have_priority(ts, net, crossing)
+            if not priority:
+                return False
             if near is None:
                 return True
             if shape is None:
@@ -268,7 +310,8 @@ class Monitors:
             if w.monitor == "pedestrians" and e is not None:
                 out.append((T_PED, {"header": {"stamp": stamp, "frame_id": "map"},
                                     "element_id": e.id,
-                                    "present": pedestrian_at(ts, e.crossing)}))
+                                    "present": pedestrian_at(ts, self.map.net,
+                                                           e.crossing)}))
             elif w.monitor in ("merge", "roundabout") and e is not None:
                 if e.id not in self.map.passed:
                     out.append((T_MERGE, {"header": {"stamp": stamp, "frame_id": "map"},
@@ -282,8 +325,9 @@ class Monitors:
                                           "distance": reading[1]}))
             elif w.monitor == "left_lane":
                 road = str(ts.vehicle.getRoadID(ego))
-                lanes = [] if road.startswith(":") else self.map.net.car_lanes(road)
-                if road.startswith(":"):
+                inside = road.startswith(":") or not road  # "" while SUMO teleports it
+                lanes = [] if inside else self.map.net.car_lanes(road)
+                if inside:
                     clear, free = False, 0.0
                 elif self.map.opposite(ts, ego) or (
                         len(lanes) == 1 and self.map.net.opposite_lane(road)):
