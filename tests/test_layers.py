@@ -7,6 +7,17 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+PRODUCT = ("rulecore", "rulelang", "dispatcher")
+
+
+def product_modules() -> list[str]:
+    """Every module of the product, by dotted name (packages included)."""
+    names = []
+    for package in PRODUCT:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    return names
 
 
 def test_every_layer_contract_is_kept() -> None:
@@ -34,6 +45,24 @@ def test_a_planted_rclpy_import_in_the_engine_breaks_the_contracts(tmp_path: Pat
     assert "dispatcher.engine.expr -> rclpy" in result.stdout
 
 
+def test_a_planted_import_circle_breaks_the_contracts(tmp_path: Path) -> None:
+    """The no-circles contract can fail: the expression stage importing the executive
+    (which imports it) is refused."""
+    import shutil
+    for package in PRODUCT:
+        shutil.copytree(ROOT / package, tmp_path / package,
+                        ignore=shutil.ignore_patterns("__pycache__", "static", "templates"))
+    engine = tmp_path / "dispatcher" / "engine" / "expr.py"
+    engine.write_text(engine.read_text(encoding="utf-8")
+                      + "\nimport dispatcher.engine.executive  # planted\n", encoding="utf-8")
+    lint = Path(sys.executable).parent / "lint-imports"
+    result = subprocess.run([str(lint), "--config", str(ROOT / ".importlinter"), "--no-cache"],
+                            cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False,
+                            env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(tmp_path)})
+    assert result.returncode != 0
+    assert "No cycles are allowed in dispatcher.engine" in result.stdout, result.stdout
+
+
 def test_the_tools_replay_and_deploy_load_without_rclpy() -> None:
     """At run time too: the simulated car, replay, deploy and the log load without rclpy."""
     code = ("import sys, dispatcher.ros.simcar, dispatcher.log.replay, dispatcher.deploy.bundle, "
@@ -59,3 +88,46 @@ def test_importing_the_ros_modules_changes_nothing_and_never_re_executes() -> No
     out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "clean", out.stdout + out.stderr
+
+
+# One interpreter imports each module first, the product's modules forgotten before each one:
+# an import circle that only works in one order (a module reached first through the other end
+# of the circle finds it partially initialised) fails here. One process, not one per module:
+# the ROS wheels re-execute every interpreter at start, 130 of them would take a minute.
+IMPORT_EACH = """
+import importlib, sys, traceback
+failed = []
+for name in sys.argv[1:]:
+    for loaded in [m for m in sys.modules if m.split('.')[0] in {product}]:
+        del sys.modules[loaded]
+    try:
+        importlib.import_module(name)
+    except Exception:
+        failed.append(name + ': ' + traceback.format_exc().strip().splitlines()[-1])
+print('\\n'.join(failed))
+"""
+
+
+def test_every_module_of_the_product_imports_on_its_own() -> None:
+    modules = product_modules()
+    assert "dispatcher.ros.resume" in modules and len(modules) > 100
+    out = subprocess.run([sys.executable, "-c", IMPORT_EACH.format(product=set(PRODUCT)),
+                          *modules], check=False, capture_output=True, text=True, timeout=300,
+                         cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "", out.stdout
+
+
+def test_a_module_that_imports_only_in_one_order_is_found(tmp_path: Path) -> None:
+    """The check above can fail: two modules importing a name from each other."""
+    pkg = tmp_path / "rulecore"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("", encoding="utf-8")
+    (pkg / "a.py").write_text("from rulecore.b import B\nA = 1\n", encoding="utf-8")
+    (pkg / "b.py").write_text("from rulecore.a import A\nB = 2\n", encoding="utf-8")
+    out = subprocess.run([sys.executable, "-c", IMPORT_EACH.format(product=set(PRODUCT)),
+                          "rulecore.a", "rulecore.b"], check=False, capture_output=True,
+                         text=True, timeout=60, cwd=tmp_path,
+                         env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(tmp_path)})
+    assert "rulecore.a: ImportError" in out.stdout, out.stdout + out.stderr
+    assert "rulecore.b: ImportError" in out.stdout

@@ -10,7 +10,6 @@ from dispatcher.log.protocol import T_SNAPSHOT
 from dispatcher.ros import convert
 from dispatcher.ros import diagnostics as ros_diag
 from dispatcher.ros import qos as ros_qos
-from dispatcher.ros.resume import RESUMED
 
 if TYPE_CHECKING:
     from dispatcher.ros.node import Dispatcher
@@ -47,7 +46,7 @@ def publish_snapshot(disp: Dispatcher) -> None:
         stats["insecure_dev_mode"] = 1
     if disp.heartbeat_state == SAFE_STATE:  # the latched snapshot tells a late joiner too
         stats["safe_state"] = 1
-    if disp.resume is not None and disp.resume.kind == RESUMED:
+    if disp.resume is not None and disp.resume.resumed:
         stats["resumed_instances"] = len(disp.resume.instances)
     fields = records.snapshot_fields(disp.engine.instances(), disp._versions, disp.version,
                                      disp._t_ns / 1e9, stats)

@@ -43,6 +43,11 @@ class ResumeOutcome:
     instances: list[dict[str, Any]] = field(default_factory=list)
     inputs: int = 0
 
+    @property
+    def resumed(self) -> bool:
+        """The state was rebuilt (not the safe state)."""
+        return self.kind == RESUMED
+
     def to_json(self) -> dict[str, Any]:
         return {"outcome": self.kind, "from": self.source, "reason": self.reason,
                 "inputs": self.inputs,
