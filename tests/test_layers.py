@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 from pathlib import Path
@@ -131,3 +132,58 @@ def test_a_module_that_imports_only_in_one_order_is_found(tmp_path: Path) -> Non
                          env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(tmp_path)})
     assert "rulecore.a: ImportError" in out.stdout, out.stdout + out.stderr
     assert "rulecore.b: ImportError" in out.stdout
+
+
+# ------------------------------------------------------------------ no private reach-ins
+
+
+def private_names(tree: ast.AST) -> set[str]:
+    """The private names a module defines: functions, classes, module variables and the
+    attributes its classes set on `self`/`cls`."""
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            names.add(node.name)
+        elif isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
+                and node.value.id in ("self", "cls"):
+            names.add(node.attr)
+        elif isinstance(node, ast.Assign | ast.AnnAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            names.update(t.id for t in targets if isinstance(t, ast.Name))
+    return {n for n in names if n.startswith("_") and not n.startswith("__")}
+
+
+def reach_ins(sources: dict[str, str]) -> list[str]:
+    """`x._name` (a read or a write) where `x` is not `self`/`cls` and `_name` is private to
+    another module of `sources` (path -> text): one module reaching into another's state.
+    Privates of libraries (lxml's `etree._Element`, the public name of its element type)
+    are not the product's to keep."""
+    trees = {path: ast.parse(text) for path, text in sources.items()}
+    own = {path: private_names(tree) for path, tree in trees.items()}
+    everyone = set().union(*own.values())
+    found = []
+    for path, tree in trees.items():
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and node.attr in everyone
+                    and node.attr not in own[path]
+                    and not (isinstance(node.value, ast.Name)
+                             and node.value.id in ("self", "cls"))):
+                found.append(f"{path}:{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_no_module_reads_or_writes_another_modules_private_attribute() -> None:
+    sources = {str(p.relative_to(ROOT)): p.read_text(encoding="utf-8")
+               for folder in (*PRODUCT, "tests", "benchmarks")
+               for p in sorted((ROOT / folder).rglob("*.py"))}
+    assert len(sources) > 150
+    assert reach_ins(sources) == []
+
+
+def test_a_reach_into_another_modules_private_state_is_found() -> None:
+    node = ("class Node:\n    def __init__(self):\n        self._queue = []\n"
+            "    def _step(self):\n        self._queue.clear()\n")
+    part = ("def on_run(disp):\n    disp._queue.append(1)\n    disp._step()\n"
+            "    disp.public()\n    etree._Element\n")
+    assert sorted(reach_ins({"node.py": node, "part.py": part})) == [
+        "part.py:2: disp._queue", "part.py:3: disp._step"]

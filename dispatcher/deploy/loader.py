@@ -65,6 +65,14 @@ class Bundle:
                 out.setdefault(e.name, e.topic)
         return out
 
+    def command_topics(self) -> dict[str, str]:
+        """Every topic the nets send on, with its type: the interface's commands, then the
+        nets' own (the one place this is computed: node, simulated car, replay, bridge)."""
+        out = dict(self.commands.values())
+        for prog in self.programs.values():
+            out.update({c.topic: c.type for c in prog.net.commands})
+        return out
+
     def topic_types(self) -> dict[str, str]:
         """Every topic the nets hear or send, with its type (for a simulator or a host)."""
         out = {topic: type_ for topic, type_ in self.events.values()}

@@ -16,39 +16,59 @@ stays unconfigured and says why in its log. Parameters are declared at construct
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, Protocol
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from dispatcher.ros import params as ros_params
+from dispatcher.ros.startup import StartupError
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-class ManagedDispatcher(LifecycleNode):  # type: ignore[misc]  # rclpy has no type hints
-    """A lifecycle node owning at most one `Dispatcher` (between configure and cleanup)."""
+class Managed(Protocol):
+    """What the lifecycle node drives (dispatcher/ros/node.py `Dispatcher`)."""
 
-    def __init__(self, name: str, **kwargs: Any) -> None:
+    active: bool
+
+    def activate(self) -> None: ...
+
+    def deactivate(self) -> None: ...
+
+    def close(self) -> None: ...
+
+    def destroy(self) -> None: ...
+
+
+class ManagedDispatcher(LifecycleNode):  # type: ignore[misc]  # rclpy has no type hints
+    """A lifecycle node owning at most one dispatcher (between configure and cleanup), made
+    at configure by `factory` (the node module passes its `Dispatcher`: this module never
+    imports the node)."""
+
+    def __init__(self, name: str, factory: Callable[[Any], Managed], **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         ros_params.declare(self)
-        self.dispatcher: Any = None  # node.Dispatcher; imported late (node imports us)
+        self.factory = factory
+        self.dispatcher: Managed | None = None
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        from dispatcher.ros.node import Dispatcher
-        from dispatcher.ros.startup import StartupError
-
         try:
-            self.dispatcher = Dispatcher(self)
+            self.dispatcher = self.factory(self)
         except StartupError as exc:
             self.get_logger().error(f"configure failed: {exc}")
             return FAILURE
         return SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.dispatcher is None:  # the lifecycle state machine configures first
+            return FAILURE
         self.dispatcher.activate()
         return SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.dispatcher is None:
+            return FAILURE
         self.dispatcher.deactivate()
         return SUCCESS
 

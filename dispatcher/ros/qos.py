@@ -8,6 +8,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from rulecore.netmodel import Net, Qos
@@ -18,6 +19,14 @@ STATUS_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# No QoS-event callbacks at all (rclpy's default adds one waitable per endpoint to every
+# executor wait, which costs more than the rest of a reaction); the car's endpoints have their
+# incompatible-QoS and message-lost events polled instead (PolledEvents below), because a
+# mismatch or a loss there silently starves a net. Every node of the project makes its
+# endpoints with these.
+PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 _RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE,
                 "best_effort": ReliabilityPolicy.BEST_EFFORT}

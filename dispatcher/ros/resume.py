@@ -17,22 +17,41 @@ ours left unclosed) and seeding the replay guard from the logs beside ours.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
+from dispatcher.deploy.policy import Gatekeeper
 from dispatcher.engine import records
 from dispatcher.engine.heartbeat import RESUMED as HB_RESUMED
 from dispatcher.engine.heartbeat import SAFE_STATE
 from dispatcher.log.mcaplog import LogError, bag_file, in_use, regenerate_metadata, was_finished
 from dispatcher.log.protocol import T_STATUS, accepted_stamps, read_dispatcher_log
 from dispatcher.log.replay import ReplayError, ReplayResult, chain_start_ns, restore
-from dispatcher.ros import reports
-
-if TYPE_CHECKING:
-    from dispatcher.ros.node import Dispatcher
+from dispatcher.ros.host import Host
+from dispatcher.ros.reports import Reports
 
 RESUMED, SAFE = "resumed", "safe_state"
+
+
+class Resumable(Host, Protocol):
+    """What a resume needs of the node beyond its parts' common surface: an engine it can
+    replace and drive on the logged clock, with the node's outputs silenced."""
+
+    restoring: ReplayResult | None  # set while a resume drives the engine: outputs recorded
+
+    def set_engine_time(self, seconds: float) -> None:
+        """The engine's clock: the logged time of the dead dispatcher."""
+
+    def fresh_engine(self, seconds: float) -> None:
+        """A new, empty engine whose clock starts at `seconds`."""
+
+    def reset_engine(self) -> None:
+        """A new, empty engine at the node clock; nothing of the old one's work survives."""
+
+    def heartbeat(self) -> None:
+        """One heartbeat now (the state just changed)."""
 
 
 @dataclass
@@ -56,40 +75,37 @@ class ResumeOutcome:
                               for i in self.instances]}
 
 
-def rebuild(dispatcher: Any, predecessor: str) -> ResumeOutcome:
-    """Drive `dispatcher.engine` through `predecessor`'s log (the node's callbacks stay quiet
-    while `dispatcher.restoring` is set) and judge the result."""
-    result = ReplayResult(Path(predecessor), dispatcher.version)
+def rebuild(host: Resumable, predecessor: str) -> ResumeOutcome:
+    """Drive `host.engine` through `predecessor`'s log (the node's callbacks stay quiet
+    while `host.restoring` is set) and judge the result."""
+    result = ReplayResult(Path(predecessor), host.version)
     try:
         t0 = chain_start_ns(read_dispatcher_log(predecessor))
     except LogError as exc:
         return ResumeOutcome(SAFE, predecessor, f"the state cannot be rebuilt: {exc}")
     # An engine that begins where the dead one began (an engine's clock never goes back).
-    dispatcher.fresh_engine(t0 / 1e9)
-    dispatcher.restoring = result
-
-    def set_clock(t: float) -> None:
-        dispatcher.set_engine_time(t)
-
+    host.fresh_engine(t0 / 1e9)
+    host.restoring = result
+    set_clock: Callable[[float], None] = host.set_engine_time
     try:
-        restore(predecessor, dispatcher.engine, dispatcher.bundle, set_clock, result)
+        restore(predecessor, host.engine, host.bundle, set_clock, result)
     except (ReplayError, OSError, ValueError, KeyError) as exc:
         return ResumeOutcome(SAFE, predecessor, f"the state cannot be rebuilt: {exc}")
     finally:
-        dispatcher.restoring = None
+        host.restoring = None
     if not result.same:
         return ResumeOutcome(SAFE, predecessor, "the state cannot be rebuilt: the log's "
                              "decisions are not made again (" + "; ".join(result.mismatches[:2])
                              + ")")
-    return ResumeOutcome(RESUMED, predecessor, "", dispatcher.engine.instances(), result.inputs)
+    return ResumeOutcome(RESUMED, predecessor, "", host.engine.instances(), result.inputs)
 
 
-def crashed_predecessor(disp: Dispatcher) -> str:
-    """The newest other log beside ours, if its dispatcher died without closing it: this
-    start is then a restart after a crash, and the log says so."""
-    if disp.log is None:
+def crashed_predecessor(log_dir: Path | None, logger: Any) -> str:
+    """The newest other log beside ours (`log_dir`), if its dispatcher died without closing
+    it: this start is then a restart after a crash, and the log says so."""
+    if log_dir is None:
         return ""
-    here = disp.log.dir.resolve()
+    here = log_dir.resolve()
     # A log another running dispatcher holds is not a predecessor (its writer is alive).
     others = [d for d in here.parent.iterdir()
               if d.is_dir() and d.resolve() != here and bag_file(d).is_file()
@@ -99,26 +115,26 @@ def crashed_predecessor(disp: Dispatcher) -> str:
     newest = max(others, key=lambda d: bag_file(d).stat().st_mtime)
     if was_finished(newest):
         return ""
-    disp.log_.warning(f"restarting after a crash: the previous log {newest} was not closed")
+    logger.warning(f"restarting after a crash: the previous log {newest} was not closed")
     try:  # its metadata.yaml was as stale as its last refresh: current from the MCAP now
         regenerate_metadata(newest)
     except LogError as exc:
-        disp.log_.warning(f"cannot bring {newest}/metadata.yaml up to date: {exc}")
+        logger.warning(f"cannot bring {newest}/metadata.yaml up to date: {exc}")
     return str(newest)
 
 
-def restore_replay_guard(disp: Dispatcher) -> list[str]:
+def restore_replay_guard(gate: Gatekeeper, log_dir: Path | None, logger: Any) -> list[str]:
     """Seed the replay guard with the newest stamp per key that the logs beside ours
     recorded as accepted, so a request replayed across a restart (a crash or not) is
     still a replay. Only logs written to within two replay windows can matter: a stamp
     is at most one window ahead of the dispatcher that accepted it, and a replay is
     refused anyway once its stamp is one window behind now. Without a log
     (`log:=none`) there is nothing to rebuild from (docs/security.md)."""
-    guard = disp.gate.guard
-    if guard is None or disp.log is None:
+    guard = gate.guard
+    if guard is None or log_dir is None:
         return []
     since = time.time() - 2 * guard.policy.window_s
-    here = disp.log.dir.resolve()
+    here = log_dir.resolve()
     used: list[str] = []
     for d in sorted(here.parent.iterdir()):
         try:
@@ -130,49 +146,47 @@ def restore_replay_guard(disp: Dispatcher) -> list[str]:
         guard.remember(stamps)
         used.append(str(d))
     if used:
-        disp.log_.info(f"replay guard: the newest accepted stamps of {len(guard.last_stamp)}"
-                       f" keys rebuilt from {', '.join(used)}")
+        logger.info(f"replay guard: the newest accepted stamps of {len(guard.last_stamp)}"
+                    f" keys rebuilt from {', '.join(used)}")
     return used
 
 
-def resume(disp: Dispatcher, predecessor: str) -> ResumeOutcome:
-    outcome = rebuild(disp, predecessor)
-    disp._tick()  # back to the node clock
+def resume(host: Resumable, predecessor: str) -> ResumeOutcome:
+    outcome = rebuild(host, predecessor)
+    host.tick()  # back to the node clock
     if outcome.kind != RESUMED:
         # Nothing of a half-rebuilt state survives: a fresh engine, no subscriptions.
-        disp._queue.clear()
-        disp._versions.clear()
-        disp.engine = disp._make_engine()
+        host.reset_engine()
     return outcome
 
 
-def announce_resume(disp: Dispatcher, outcome: ResumeOutcome) -> None:
+def announce_resume(host: Resumable, outcome: ResumeOutcome, reports: Reports) -> None:
     """Say what the resume did (log, status, heartbeat), then carry on."""
-    disp._tick()
+    host.tick()
     if outcome.kind == RESUMED:
-        disp.heartbeat_state = HB_RESUMED
+        host.heartbeat_state = HB_RESUMED
         running = ", ".join(f"{i['net']}#{i['instance']} {i['marking']}"
                             for i in outcome.instances) or "no net"
-        disp.log_.warning(f"resumed after a crash from {outcome.source}: {running}")
+        host.logger.warning(f"resumed after a crash from {outcome.source}: {running}")
         for i in outcome.instances:
-            disp._publish_own(T_STATUS, node_status(disp, 
-                "resumed", i["net"], i["instance"], i["marking"],
-                f"rebuilt from {outcome.source}", i.get("owner", "")))
+            host.publish(T_STATUS, node_status(host, "resumed", i["net"], i["instance"],
+                                               i["marking"], f"rebuilt from {outcome.source}",
+                                               i.get("owner", "")))
         # Subscriptions of the rebuilt nets, then timers that expired meanwhile fire.
-        disp._step(disp.engine.advance)
+        host.step(host.engine.advance)
     else:
-        disp.heartbeat_state = SAFE_STATE
-        disp.log_.error(f"SAFE STATE after a crash: {outcome.reason}; no net runs until "
-                        "an authorised run request")
-        disp._publish_own(T_STATUS, node_status(disp, 
-            "safe_state", "dispatcher", 0, [], records.clip(outcome.reason)))
-    disp._heartbeat()
-    reports.publish_snapshot(disp)
+        host.heartbeat_state = SAFE_STATE
+        host.logger.error(f"SAFE STATE after a crash: {outcome.reason}; no net runs until "
+                          "an authorised run request")
+        host.publish(T_STATUS, node_status(host, "safe_state", "dispatcher", 0, [],
+                                           records.clip(outcome.reason)))
+    host.heartbeat()
+    reports.publish_snapshot()
 
 
-def node_status(disp: Dispatcher, event: str, net: str, instance: int, marking: list[str],
-                 detail: str, owner: str = "") -> dict[str, Any]:
-    return {"stamp": records.time_fields(disp._t_ns / 1e9), "event": event,
+def node_status(host: Host, event: str, net: str, instance: int, marking: list[str],
+                detail: str, owner: str = "") -> dict[str, Any]:
+    return {"stamp": records.time_fields(host.seconds()), "event": event,
             "instance": instance, "net": net, "owner": owner, "parent": 0,
             "marking": list(marking), "transition": "", "cause": "resume",
-            "detail": detail, "bundle_version": disp.version}
+            "detail": detail, "bundle_version": host.version}

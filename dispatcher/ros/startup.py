@@ -5,55 +5,46 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
+from dispatcher.deploy.bundle import LoadedBundle, Trust, load_for_dispatch
+from dispatcher.deploy.loader import Bundle
 from dispatcher.log.mcaplog import LogError, LogWriter
 from dispatcher.log.protocol import T_SNAPSHOT, TOPIC_TYPES
 from dispatcher.ros import params as ros_params
-
-if TYPE_CHECKING:
-    from dispatcher.ros.node import Dispatcher
+from dispatcher.ros.recorder import log_qos
 
 
 class StartupError(Exception):
     """The node cannot start (bad parameters, no nets); the text is for the user."""
 
 
-def log_qos(qos: Any) -> tuple[str, str, int] | None:
-    """A binding's declared QoS (rulecore.netmodel.Qos) as the log records it."""
-    if qos is None:
-        return None
-    reliability, durability, depth = qos.resolved()
-    return str(reliability), str(durability), int(depth)
-
-
-def safe_command(disp: Dispatcher, name: str) -> tuple[str, str, str] | None:
+def safe_command(bundle: Bundle, name: str, logger: Any) -> tuple[str, str, str] | None:
     """(command, topic, type) of the `safe_command` parameter; None for ''."""
     if not name:
-        disp.log_.warning("safe_command is empty: deactivation sends no command")
+        logger.warning("safe_command is empty: deactivation sends no command")
         return None
-    binding = disp.bundle.bundle.commands.get(name)
+    binding = bundle.commands.get(name)
     if binding is None and name == ros_params.DEFAULT_SAFE_COMMAND:
-        disp.log_.warning(f"the bundle has no command {name!r}: deactivation sends no "
+        logger.warning(f"the bundle has no command {name!r}: deactivation sends no "
                           "command (set safe_command to one of its commands)")
         return None
     if binding is None:
         raise StartupError(f"safe_command {name!r} is not a command of the bundle (known: "
-                           f"{', '.join(sorted(disp.bundle.bundle.commands)) or 'none'})")
+                           f"{', '.join(sorted(bundle.commands)) or 'none'})")
     return name, binding[0], binding[1]
 
 
-def load_initial(disp: Dispatcher, nets: str, params: str) -> LoadedBundle:
-    loaded = load_for_dispatch(nets, params or None, trust=disp.gate.trust)
-    if disp.gate.trust is not None and loaded.problems and not loaded.bundle.programs:
+def load_initial(trust: Trust | None, nets: str, params: str, logger: Any) -> LoadedBundle:
+    loaded = load_for_dispatch(nets, params or None, trust=trust)
+    if trust is not None and loaded.problems and not loaded.bundle.programs:
         raise StartupError(f"cannot load the nets from {nets!r}: "
                            + "; ".join(loaded.problems))
     for text in loaded.errors:
-        disp.log_.error(text)
+        logger.error(text)
     for d in loaded.bundle.diagnostics:
         if d.severity != "error":
-            disp.log_.warning(f"{d.location}: {d.message}")
+            logger.warning(f"{d.location}: {d.message}")
     # A bad net file is reported and the others run (the loader's promise); a bundle
     # without nets, or parameters that do not fit, cannot run at all.
     if loaded.problems or not loaded.bundle.programs:
@@ -62,7 +53,9 @@ def load_initial(disp: Dispatcher, nets: str, params: str) -> LoadedBundle:
     return loaded
 
 
-def open_log(disp: Dispatcher, value: str) -> LogWriter | None:
+def open_log(value: str, commands: list[tuple[str, str, Any]]) -> LogWriter | None:
+    """The log folder of the `log` parameter, its topic table written: the protocol's
+    topics and `commands` (topic, type, declared QoS)."""
     if value == "none":
         return None
     path = Path(value) if value else Path("rulelang_logs") / (
@@ -74,15 +67,15 @@ def open_log(disp: Dispatcher, value: str) -> LogWriter | None:
         for topic, type_ in TOPIC_TYPES.items():
             log.add_topic(topic, type_, ("reliable", "transient_local", 1)
                           if topic == T_SNAPSHOT else None)
-        for topic, (type_, _) in sorted(disp._pubs.items()):
-            log.add_topic(topic, type_, log_qos(disp._command_qos.get(topic)))
+        for topic, type_, qos in commands:
+            log.add_topic(topic, type_, log_qos(qos))
     except LogError as exc:
         raise StartupError(str(exc)) from None
     return log
 
 
-def start_list(disp: Dispatcher, names: list[str]) -> list[str]:
-    unknown = [n for n in names if n not in disp.bundle.bundle.programs]
+def start_list(bundle: Bundle, names: list[str]) -> list[str]:
+    unknown = [n for n in names if n not in bundle.programs]
     if unknown:
         raise StartupError(f"cannot start {', '.join(unknown)}: not in the bundle")
     return names
