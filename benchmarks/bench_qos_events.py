@@ -40,7 +40,7 @@ sys.path.insert(1, str(ROOT / "tests"))
 
 EVENTS, COMMANDS = 21, 10  # the shipped bundle's bound topics (generated_nets/manifest.json)
 MODES = ("none", "polled", "qos", "qos+lost", "default")
-POLL_PERIOD = 1.0  # s, as the dispatcher polls (dispatcher/ros/node.py WIRE_CHECK_PERIOD)
+POLL_PERIOD = 1.0  # s, as the dispatcher polls (dispatcher/ros/reports.py WIRE_CHECK_PERIOD)
 
 
 def callbacks(mode: str) -> tuple[Any, Any]:

@@ -47,7 +47,7 @@ Topics (car topics as the bundle binds them: relative names resolve in the node'
                joiners), rulelang/reload_result (ReloadResult), rulelang/dropped (Dropped:
                malformed messages, impossible values (NaN, infinities, outside a `valid`
                range), unknown nets, bad requests, incompatible QoS, endpoints of another
-               type on a bound topic — the ROS graph —, messages DDS lost; every WIRE_CHECK_PERIOD);
+               type on a bound topic — the ROS graph —, messages DDS lost; every reports.WIRE_CHECK_PERIOD);
                rulelang/heartbeat (std_msgs/Header, every heartbeat_period from the
                executor thread; frame_id: the state); /diagnostics
                (diagnostic_msgs/DiagnosticArray: bundle, drops, running nets, log health,
