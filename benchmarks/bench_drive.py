@@ -41,7 +41,7 @@ def _over_ros(world_file: Path, nets: Path, seeds: int, until: float, offset: fl
     """The executive over ROS 2: simulated seconds per wall second of the bridge's loop."""
     import tempfile
 
-    from dispatcher.ros.sumo_run import RosDrive
+    from dispatcher.car.sumo_run import RosDrive
 
     sim = wall = start_up = 0.0
     errors = []

@@ -70,9 +70,9 @@ sys.path.insert(1, str(ROOT / "tests"))
 # and keeps DDS on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) before any node exists.
 from conftest import BIN, Proc, dispatcher_argv, start_dispatcher
 
+from dispatcher.car.simcar import command_topics
 from dispatcher.deploy.loader import load_bundle
 from dispatcher.log.mcaplog import Decoder, read_log
-from dispatcher.ros.simcar import command_topics
 from dispatcher.sim.scenario import Message, Scenario, load_scenario, subset
 
 PING, PONG = "/soak/ping", "/soak/pong"

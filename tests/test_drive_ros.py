@@ -13,14 +13,14 @@ from typing import Any
 
 import pytest
 import reaper
-from conftest import ROOT, wait_for
+from conftest import BIN, ROOT, Proc, wait_for
 
 pytestmark = pytest.mark.ros
 
 pytest.importorskip("libsumo", reason="needs the sim extra (make setup installs it)")
 
+from dispatcher.car.sumo_run import RosDrive
 from dispatcher.log.replay import logged_decisions, replay
-from dispatcher.ros.sumo_run import RosDrive
 from dispatcher.sim.sumo.loop import STEP, run
 from dispatcher.sim.sumo.world import load_world
 from rulecore.netmodel import Qos
@@ -124,3 +124,24 @@ def test_rulelang_drive_ros_reports_the_run_with_its_figure_and_the_dispatchers_
     assert any("running bundle" in p.read_text() for p in config)
     result = replay(ex["log"])
     assert result.same and result.recorded_commands
+
+
+
+def test_sigint_ends_a_waiting_bridge_with_130_and_its_report_not_a_traceback(tmp_path, probe):
+    """The bridge's signal handler only sets a flag (tests/test_layers.py: no handler
+    raises); the bridge looks at it while it waits and between steps, so one waiting for a
+    dispatcher that never comes still ends at the signal, exit 130, with its report."""
+    report = tmp_path / "run.json"
+    clock = "/sigint_bridge/clock"  # its /clock, where nobody else publishes
+    bridge = Proc("bridge", [str(BIN / "rulelang-sumo-bridge"), str(ROOT / "worlds" / "town"),
+                             "--nets", str(NETS), "--wait", "120", "--report", str(report),
+                             "--dispatcher", "/nobody_here", "--ros-args", "-r",
+                             f"/clock:={clock}"], tmp_path)
+    try:
+        # Publishing its clock: it waits for the dispatcher (its stop request is installed).
+        assert probe.spin_until(lambda: probe.node.count_publishers(clock) > 0, 60), bridge.err
+    finally:
+        code = bridge.stop(timeout=30)
+    assert code == 130, bridge.err
+    assert "Traceback" not in bridge.err
+    assert json.loads(report.read_text())["error"] == "the run did not finish"

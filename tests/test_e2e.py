@@ -16,9 +16,9 @@ import pytest
 import yaml
 from conftest import BIN, ROOT, Proc, simcar_argv, start_dispatcher, wait_for
 
+from dispatcher.car.simcar import command_topics
 from dispatcher.deploy.loader import load_bundle
 from dispatcher.log.mcaplog import Decoder, read_log
-from dispatcher.ros.simcar import command_topics
 from dispatcher.sim.scenario import Scenario, Simulation, load_scenario, subset
 
 pytestmark = pytest.mark.ros

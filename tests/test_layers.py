@@ -66,7 +66,7 @@ def test_a_planted_import_circle_breaks_the_contracts(tmp_path: Path) -> None:
 
 def test_the_tools_replay_and_deploy_load_without_rclpy() -> None:
     """At run time too: the simulated car, replay, deploy and the log load without rclpy."""
-    code = ("import sys, dispatcher.ros.simcar, dispatcher.log.replay, dispatcher.deploy.bundle, "
+    code = ("import sys, dispatcher.car.simcar, dispatcher.log.replay, dispatcher.deploy.bundle, "
             "dispatcher.ros.convert, dispatcher.log.mcaplog, rulelang.cli.deploy, "
             "rulelang.cli.replay; print('rclpy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True,
@@ -83,7 +83,7 @@ def test_importing_the_ros_modules_changes_nothing_and_never_re_executes() -> No
             "    print('activate called at import'); sys.exit(3)\n"
             "env.activate = refuse\n"
             "before = (dict(os.environ), list(sys.path))\n"
-            "import dispatcher.ros.node, dispatcher.ros.client, dispatcher.ros.simcar\n"
+            "import dispatcher.ros.node, dispatcher.ros.client, dispatcher.car.simcar\n"
             "assert (dict(os.environ), list(sys.path)) == before, 'import changed the process'\n"
             "print('clean')\n")
     out = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True,
@@ -187,3 +187,49 @@ def test_a_reach_into_another_modules_private_state_is_found() -> None:
             "    disp.public()\n    etree._Element\n")
     assert sorted(reach_ins({"node.py": node, "part.py": part})) == [
         "part.py:2: disp._queue", "part.py:3: disp._step"]
+
+
+# ------------------------------------------------------------------ signal handlers
+
+
+def raising_signal_handlers(sources: dict[str, str]) -> list[str]:
+    """Signal handlers (`signal.signal(SIG, handler)`: a function of the module, or `self`
+    — its class's `__call__`) that raise: Python runs a handler between any two bytecodes,
+    so its exception would cut whatever runs then (dispatcher/ros/process.py says why)."""
+    found = []
+    for path, text in sources.items():
+        tree = ast.parse(text)
+        functions = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+        classes = [n for n in ast.walk(tree) if isinstance(n, ast.ClassDef)]
+        for call in ast.walk(tree):
+            if not (isinstance(call, ast.Call) and ast.unparse(call.func) == "signal.signal"
+                    and len(call.args) == 2):
+                continue
+            handler = call.args[1]
+            bodies: list[ast.AST] = []
+            if isinstance(handler, ast.Name) and handler.id in functions:
+                bodies.append(functions[handler.id])
+            elif isinstance(handler, ast.Name) and handler.id == "self":
+                bodies += [f for c in classes if any(m is call for m in ast.walk(c))
+                           for f in c.body
+                           if isinstance(f, ast.FunctionDef) and f.name == "__call__"]
+            if any(isinstance(n, ast.Raise) for body in bodies for n in ast.walk(body)):
+                found.append(f"{path}:{call.lineno}: {ast.unparse(handler)}")
+    return found
+
+
+def test_no_signal_handler_of_the_product_raises() -> None:
+    sources = {str(p.relative_to(ROOT)): p.read_text(encoding="utf-8")
+               for folder in PRODUCT for p in sorted((ROOT / folder).rglob("*.py"))}
+    assert any("signal.signal(signal.SIGTERM, self)" in t for t in sources.values())
+    assert raising_signal_handlers(sources) == []
+
+
+def test_a_signal_handler_that_raises_is_found() -> None:
+    bridge = ("import signal\nclass Stopped(Exception): ...\n"
+              "def _interrupt(signum, frame):\n    raise Stopped\n"
+              "def main():\n    signal.signal(signal.SIGINT, _interrupt)\n")
+    flag = ("import signal\nclass Stop:\n    def __call__(self, s, f):\n        self.s = s\n"
+            "    def install(self):\n        signal.signal(signal.SIGINT, self)\n")
+    assert raising_signal_handlers({"bridge.py": bridge, "flag.py": flag}) == [
+        "bridge.py:6: _interrupt"]

@@ -119,7 +119,7 @@ def _over_ros(tasks: list[Any], args: argparse.Namespace, out: Path,
               progress: Any) -> list[dict[str, Any]]:
     """The executive's runs over ROS 2 (dispatcher and bridge processes, one run at a time,
     on a claimed loopback domain), the baselines in-process; rows in the order of `tasks`."""
-    from dispatcher.ros.sumo_run import RosDrive
+    from dispatcher.car.sumo_run import RosDrive
     from dispatcher.sim.sumo.batch import run_batch
 
     local = [i for i, t in enumerate(tasks) if t.mode != "executive"]
