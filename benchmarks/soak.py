@@ -70,7 +70,6 @@ sys.path.insert(1, str(ROOT / "tests"))
 # and keeps DDS on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) before any node exists.
 from conftest import BIN, Proc, dispatcher_argv, start_dispatcher
 
-from dispatcher.car.simcar import command_topics
 from dispatcher.deploy.loader import load_bundle
 from dispatcher.log.mcaplog import Decoder, read_log
 from dispatcher.sim.scenario import Message, Scenario, load_scenario, subset
@@ -302,7 +301,7 @@ class Soak:
         self.echoing = False
         self.stream_pings = 0
         self.stream_pongs = 0
-        self.command_topics = command_topics(bundle)
+        self.command_topics = bundle.command_topics()
         for topic, type_ in sorted(self.command_topics.items()):
             ros.subscribe(topic, type_, lambda d, t=topic: self.on_command(t, d))
 

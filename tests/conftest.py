@@ -6,7 +6,6 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -18,6 +17,7 @@ from typing import Any
 import pytest
 import reaper
 
+from dispatcher.car import processes
 from dispatcher.ros import env as ros_env
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -76,13 +76,7 @@ def pytest_make_collect_report(collector: Any) -> Iterator[None]:
 
 def ros_child_env() -> dict[str, str]:
     """The environment for a ROS child process: loopback, our domain, the message package."""
-    from dispatcher.ros.env import environment
-
-    env = environment()
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(_DOMAIN)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
+    return processes.ros_environment(_DOMAIN)
 
 
 # --------------------------------------------------------------------------- processes
@@ -99,53 +93,22 @@ def wait_for(predicate: Callable[[], bool], timeout: float, interval: float = 0.
         time.sleep(interval)
 
 
-class Proc:
-    """A child process with its output in files (read them any time, no pipe deadlocks)."""
+class Proc(processes.Proc):
+    """The product's process wrapper (dispatcher/car/processes.py) in a test's folder, on this
+    session's domain, tracked by the reaper and tied to our life (pdeathsig): a test that
+    fails before its stop() cannot leave a dispatcher running past the session."""
 
     def __init__(self, name: str, argv: list[str], workdir: Path) -> None:
-        self.name = name
+        super().__init__(name, argv, workdir, ros_child_env(), launch=tracked, cwd=workdir)
         self.node_name = ""
-        self.out_path = workdir / f"{name}.out"
-        self.err_path = workdir / f"{name}.err"
-        self._out = open(self.out_path, "w")  # noqa: SIM115 - closed in stop()
-        self._err = open(self.err_path, "w")  # noqa: SIM115
-        # Tracked by the reaper and tied to our life (pdeathsig): a test that fails before
-        # its stop() cannot leave a dispatcher running past the session.
-        self.popen = reaper.track(subprocess.Popen(
-            [*reaper.pdeathsig_prefix(), *argv], stdout=self._out, stderr=self._err,
-            env=ros_child_env(), cwd=workdir, start_new_session=True))
-
-    @property
-    def out(self) -> str:
-        return self.out_path.read_text(errors="replace")
-
-    @property
-    def err(self) -> str:
-        return self.err_path.read_text(errors="replace")
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def wait(self, timeout: float) -> int | None:
-        try:
-            return self.popen.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def kill9(self) -> None:
-        if self.alive():
-            os.kill(self.popen.pid, signal.SIGKILL)
-        self.popen.wait()
 
     def stop(self, timeout: float = 15.0) -> int:
-        """SIGINT (a clean shutdown closes the log), SIGKILL if it hangs."""
-        if self.alive():
-            self.popen.send_signal(signal.SIGINT)
-            if self.wait(timeout) is None:
-                self.kill9()
-        self._out.close()
-        self._err.close()
-        return int(self.popen.returncode)
+        return super().stop(timeout)
+
+
+def tracked(argv: list[str], kwargs: dict[str, Any]) -> subprocess.Popen[Any]:
+    """Launch a child tied to this session's life (tests/reaper.py): every test's processes."""
+    return reaper.track(subprocess.Popen([*reaper.pdeathsig_prefix(), *argv], **kwargs))
 
 
 # --------------------------------------------------------------------------- keys and policy

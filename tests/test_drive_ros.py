@@ -12,8 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import reaper
-from conftest import BIN, ROOT, Proc, wait_for
+from conftest import BIN, ROOT, Proc, tracked, wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -28,16 +27,11 @@ from rulecore.netmodel import Qos
 NETS = ROOT / "generated_nets"
 
 
-def _tracked(argv: list[str], kwargs: dict[str, Any]) -> subprocess.Popen[Any]:
-    """Tied to this session's life, as every process a test starts (tests/reaper.py)."""
-    return reaper.track(subprocess.Popen([*reaper.pdeathsig_prefix(), *argv], **kwargs))
-
-
 @pytest.fixture(scope="module")
 def ros_drive(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosDrive]:
     """The shipped nets deployed as a signed bundle; runs on this session's domain."""
     with RosDrive(NETS, tmp_path_factory.mktemp("drive") / "car",
-                  domain=int(os.environ["ROS_DOMAIN_ID"]), launch=_tracked) as drive:
+                  domain=int(os.environ["ROS_DOMAIN_ID"]), launch=tracked) as drive:
         yield drive
 
 

@@ -16,7 +16,6 @@ import pytest
 import yaml
 from conftest import BIN, ROOT, Proc, simcar_argv, start_dispatcher, wait_for
 
-from dispatcher.car.simcar import command_topics
 from dispatcher.deploy.loader import load_bundle
 from dispatcher.log.mcaplog import Decoder, read_log
 from dispatcher.sim.scenario import Scenario, Simulation, load_scenario, subset
@@ -59,7 +58,7 @@ def logged_commands(log_dir: Path) -> list[tuple[str, dict[str, Any]]]:
     (the nets' `finally` actions, the safe command) comes after the scenario."""
     log = read_log(log_dir)
     dec = Decoder(log.schemas)
-    topics = command_topics(load_bundle(NETS))
+    topics = load_bundle(NETS).command_topics()
     out = []
     for r in log.records:
         if r.topic == "/rulelang/lifecycle" and "deactivate" in dec.decode(r.type, r.data)["data"]:
@@ -266,7 +265,7 @@ def test_rulelang_replay_of_the_log_reproduces_the_same_command_sequence(paper_r
         result = json.loads(out.stdout)
         # What the car got, then what the dispatcher sent as it shut down (the safe command).
         log = read_log(run.log)
-        shutdown = sum(r.topic in command_topics(load_bundle(NETS))
+        shutdown = sum(r.topic in load_bundle(NETS).command_topics()
                        for r in log.records) - len(run.issued)
         assert shutdown == 1, name
         assert result["same"] and result["commands"] == len(run.commands) + shutdown, name

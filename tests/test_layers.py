@@ -233,3 +233,29 @@ def test_a_signal_handler_that_raises_is_found() -> None:
             "    def install(self):\n        signal.signal(signal.SIGINT, self)\n")
     assert raising_signal_handlers({"bridge.py": bridge, "flag.py": flag}) == [
         "bridge.py:6: _interrupt"]
+
+
+# ------------------------------------------------------------------ the architecture page
+
+
+def unnamed_modules(doc: str, modules: list[Path]) -> list[str]:
+    """The modules whose file name (`stem.py`) the page never mentions."""
+    import re
+
+    return [str(m) for m in modules
+            if not re.search(r"(?<![\w.])" + re.escape(m.name) + r"(?![\w])", doc)]
+
+
+def test_docs_architecture_names_every_module_of_the_product() -> None:
+    modules = [p.relative_to(ROOT) for package in PRODUCT
+               for p in sorted((ROOT / package).rglob("*.py")) if p.name != "__init__.py"]
+    doc = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    assert unnamed_modules(doc, modules) == []
+
+
+def test_a_module_the_architecture_page_omits_is_found() -> None:
+    doc = "  engine/   expr.py -> program.py; sumo/ world.py -> loop (the processes)\n"
+    modules = [Path(p) for p in ("a/expr.py", "a/program.py", "s/world.py", "s/loop.py",
+                                 "a/fastspace.py", "a/space.py", "c/processes.py")]
+    assert unnamed_modules(doc, modules) == ["s/loop.py", "a/fastspace.py", "a/space.py",
+                                             "c/processes.py"]

@@ -69,6 +69,16 @@ def test_the_compiled_rules_load_without_a_diagnostic() -> None:
     assert bundle.topic_types()["/event_monitor/merge"] == "rulelang_msgs/msg/MergeReading"
 
 
+def test_a_bundles_command_topics_are_the_interfaces_and_every_nets_commands() -> None:
+    bundle = load_bundle(NETS)
+    commands = bundle.command_topics()
+    assert commands["/local_nav/emergency_stop"] == "std_msgs/msg/Empty"
+    for prog in bundle.programs.values():
+        assert {c.topic: c.type for c in prog.net.commands}.items() <= commands.items()
+    assert set(dict(bundle.commands.values())) <= set(commands)
+    assert "/event_monitor/merge" not in commands  # an event, not a command
+
+
 @pytest.mark.parametrize("data, code, fragment", [
     (BILLION_LAUGHS, "net-rejected", "DTDs and entity declarations are not allowed"),
     (EXTERNAL_ENTITY, "net-rejected", "DTDs and entity declarations are not allowed"),

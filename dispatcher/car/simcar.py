@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dispatcher.deploy.loader import Bundle, load_bundle
+from dispatcher.deploy.loader import load_bundle
 from dispatcher.engine.heartbeat import (
     HEARTBEAT_TYPE,
     SAFE_STOP_TOPIC,
@@ -226,14 +226,6 @@ class SimCar:
         return self.report
 
 
-def command_topics(bundle: Bundle) -> dict[str, str]:
-    """Every topic the nets publish on, with its type."""
-    out = dict(bundle.commands.values())
-    for prog in bundle.programs.values():
-        out.update({c.topic: c.type for c in prog.net.commands})
-    return out
-
-
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rulelang-simcar", description=__doc__.splitlines()[0])
     p.add_argument("scenario", type=Path)
@@ -275,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     report: Report | None = None
     car: SimCar | None = None
     try:
-        car = SimCar(scenario, bundle.topic_types(), command_topics(bundle), ros, modules,
+        car = SimCar(scenario, bundle.topic_types(), bundle.command_topics(), ros, modules,
                      max(args.rate, 0.01), args.clock, topic_modules=known,
                      relative=bundle.relative)
         if not car.wait_ready(args.wait):

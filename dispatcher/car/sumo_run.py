@@ -9,16 +9,14 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, Self
+from typing import Any, Self
 
+from dispatcher.car.processes import Launcher, Proc, launch, ros_environment
 from dispatcher.deploy import signing
 from dispatcher.deploy.bundle import deploy
 from dispatcher.ros import env as ros_env
@@ -31,79 +29,13 @@ class RosRunError(Exception):
     """A process of the run failed; the text says which and shows its stderr."""
 
 
-def ros_environment(domain: int) -> dict[str, str]:
-    """A child's environment: loopback DDS, the domain, the message package."""
-    env = ros_env.environment()
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
-Launcher = Callable[[list[str], dict[str, Any]], "subprocess.Popen[Any]"]
-
-
-def _die_with_parent() -> None:
-    """In the child before exec: the kernel SIGKILLs it when the process that started it dies
-    (prctl PR_SET_PDEATHSIG), so no dispatcher or bridge outlives a killed `rulelang drive`."""
-    import ctypes
-
-    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
-
-
-def _launch(argv: list[str], kwargs: dict[str, Any]) -> subprocess.Popen[Any]:
-    return subprocess.Popen(argv, preexec_fn=_die_with_parent, **kwargs)  # noqa: PLW1509
-
-
-class Proc:
-    """A child process with its output in files (no pipe to fill up)."""
-
-    def __init__(self, name: str, argv: list[str], folder: Path, env: dict[str, str],
-                 launch: Launcher = _launch) -> None:
-        folder.mkdir(parents=True, exist_ok=True)
-        self.name = name
-        self.out_path, self.err_path = folder / f"{name}.out", folder / f"{name}.err"
-        self._files: list[IO[str]] = [open(self.out_path, "w"), open(self.err_path, "w")]  # noqa: SIM115
-        self.popen = launch(argv, {"stdout": self._files[0], "stderr": self._files[1],
-                                   "env": env, "start_new_session": True})
-
-    @property
-    def out(self) -> str:
-        return self.out_path.read_text(errors="replace")
-
-    @property
-    def err(self) -> str:
-        return self.err_path.read_text(errors="replace")
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def wait(self, timeout: float) -> int | None:
-        try:
-            return self.popen.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def stop(self, timeout: float = 20.0) -> int:
-        """SIGINT (the dispatcher closes its log, sends its safe command), SIGKILL if hung."""
-        if self.alive():
-            self.popen.send_signal(signal.SIGINT)
-            if self.wait(timeout) is None:
-                self.popen.kill()
-                self.popen.wait()
-        for f in self._files:
-            f.close()
-        return int(self.popen.returncode)
-
-
 class RosDrive:
     """A deployed bundle, and runs against it over ROS 2 (a context manager: the keys are
     temporary; the bundle target stays, since the logs name it for `rulelang replay`)."""
 
     def __init__(self, nets: str | Path, target: str | Path,
                  params_file: str | Path | None = None, domain: int | None = None,
-                 launch: Launcher = _launch) -> None:
+                 launch: Launcher = launch) -> None:
         """`launch` starts each process (tests tie them to their own life with it)."""
         self.launch = launch
         self._keys = tempfile.TemporaryDirectory(prefix="rulelang-drive-keys-")

@@ -26,7 +26,7 @@ carries a valid signature of a trusted key and whose manifest and parameters are
 them): anything else is refused with the reason. Every file is read with a size limit and a
 regular-file check (a FIFO never blocks the reader).
 
-No ROS here: the node (`ros_node`) and the CLI (`rulelang deploy`) both use this module.
+No ROS here: the node (`dispatcher.ros.node`) and the CLI (`rulelang deploy`) both use this module.
 """
 
 from __future__ import annotations

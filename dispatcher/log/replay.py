@@ -136,18 +136,38 @@ def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult
 
 
 def chain_start_ns(log: DispatcherLog) -> int:
-    """The first log time of a log and the predecessors its crash resumes continue."""
-    t0 = log.t0_ns
-    for _ in range(MAX_RESUME_CHAIN):
-        prior = str(log.configs[0].raw.get("resumed_from") or "") if log.configs else ""
+    """The first log time of a log and the predecessors its crash resumes continue (the log's
+    own when the chain cannot be followed: `drive` then refuses it anyway)."""
+    try:
+        chain = resume_chain(log)
+    except ReplayError:
+        return log.t0_ns
+    return min([log.t0_ns] + [one.t0_ns for one in chain[:-1] if one.records])
+
+
+def resume_chain(log: DispatcherLog) -> list[DispatcherLog]:
+    """`log` and the predecessors its crash resumes continue (`resumed_from` in a log's first
+    config), the oldest first: the one walk back replay, resume and their clock share.
+    ReplayError when a predecessor is unreadable or the chain is longer than
+    MAX_RESUME_CHAIN."""
+    chain = [log]
+    for _ in range(MAX_RESUME_CHAIN + 1):
+        prior = str(chain[0].configs[0].raw.get("resumed_from") or "") if chain[0].configs \
+            else ""
         if not prior:
             break
+        if len(chain) > MAX_RESUME_CHAIN:
+            # Fed from the middle, the engine would not be in the state the chain left:
+            # refuse (a resume then declares its safe state) instead of comparing wrongly.
+            raise ReplayError(f"the log continues a chain of more than {MAX_RESUME_CHAIN} "
+                              "crash resumes; it is not followed further back than "
+                              f"{str(chain[0].path)!r}")
         try:
-            log = read_dispatcher_log(prior)
-        except LogError:
-            break
-        t0 = min(t0, log.t0_ns) if log.records else t0
-    return t0
+            chain.insert(0, read_dispatcher_log(prior))
+        except LogError as exc:
+            raise ReplayError(f"the log continues {prior!r} after a crash, which is "
+                              f"unreadable: {exc}") from None
+    return chain
 
 
 def record_effect(result: ReplayResult, e: Effect) -> None:
@@ -186,23 +206,7 @@ def drive(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
     definition replay and crash resume share). A log that begins with a crash resume
     (`resumed_from` in its first config) continues its predecessor: that one is fed first,
     into the same engine and the same result, so the chain is compared as one run."""
-    chain = [log]
-    for _ in range(MAX_RESUME_CHAIN + 1):
-        prior = str(chain[0].configs[0].raw.get("resumed_from") or "") if chain[0].configs \
-            else ""
-        if not prior:
-            break
-        if len(chain) > MAX_RESUME_CHAIN:
-            # Fed from the middle, the engine would not be in the state the chain left:
-            # refuse (a resume then declares its safe state) instead of comparing wrongly.
-            raise ReplayError(f"the log continues a chain of more than {MAX_RESUME_CHAIN} "
-                              "crash resumes; it is not followed further back than "
-                              f"{str(chain[0].path)!r}")
-        try:
-            chain.insert(0, read_dispatcher_log(prior))
-        except LogError as exc:
-            raise ReplayError(f"the log continues {prior!r} after a crash, which is "
-                              f"unreadable: {exc}") from None
+    chain = resume_chain(log)
     for one in chain:
         _feed(one, engine, loaded, result, set_clock)
     result.truncated = log.truncated
@@ -216,7 +220,7 @@ def _feed(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
     def rel(t: float) -> float:
         return t - t0 / 1e9
 
-    commands = _command_topics(loaded)
+    commands = set(loaded.bundle.command_topics())
     speeds = speed_commands(loaded.bundle.nets.values())  # topic -> command (rules/car.rl)
     first = True
     # Replayed counts before the latest engine call that decided anything: a log cut by a
@@ -244,7 +248,7 @@ def _feed(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
             if not first and cfg is not None:
                 loaded = _load(cfg, None)
                 engine.swap(loaded.bundle.programs.values(), cfg.params)
-                commands |= _command_topics(loaded)
+                commands |= set(loaded.bundle.command_topics())
                 speeds.update(speed_commands(loaded.bundle.nets.values()))
                 result.timeline.append(Row(rel(now), "note",
                                            f"bundle {loaded.version} active for new runs"))
@@ -293,13 +297,8 @@ def logged_decisions(log_path: str | Path, step: float | None = None) -> Decisio
     simulation clock when given (an engine fires a timer at its deadline, a node in the
     callback that saw the deadline pass). Ends where the node ends the run (its
     deactivation's kills and safe command are not decisions of the nets)."""
-    try:
-        log = read_dispatcher_log(log_path)
-    except LogError as exc:
-        raise ReplayError(str(exc)) from None
-    if not log.configs:
-        raise ReplayError(f"{str(log_path)!r} has no {T_CONFIG} record: not a dispatcher log?")
-    commands = _command_topics(_load(log.configs[0], None))
+    log = _read(log_path)
+    commands = set(_load(log.configs[0], None).bundle.command_topics())
     out = Decisions([], [])
 
     def when(ns: int) -> float:
@@ -333,13 +332,6 @@ def _trim_cut_step(result: ReplayResult, step_start: tuple[int, int]) -> None:
     if step_start[1] <= rs < len(result.replayed_status):
         result.cut_decisions += len(result.replayed_status) - rs
         del result.replayed_status[rs:]
-
-
-def _command_topics(loaded: LoadedBundle) -> set[str]:
-    topics = {topic for topic, _ in loaded.bundle.commands.values()}
-    for prog in loaded.bundle.programs.values():
-        topics |= {c.topic for c in prog.net.commands}
-    return topics
 
 
 def _replay_run(engine: Engine, data: dict[str, Any], result: ReplayResult, t: float) -> None:

@@ -2,7 +2,8 @@
 
 Side-effect free: no node, no rclpy import (message classes are imported lazily by name, and
 only for types an ament index lists as installed interfaces, so a net cannot make us import
-an arbitrary module). The ROS node calls these; serialization stays in `ros_node`.
+an arbitrary module). The ROS node calls these; serialization stays in the node and its
+parts (rclpy.serialization).
 """
 
 from __future__ import annotations
