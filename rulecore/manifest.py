@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rulecore.errors import InputError
 from rulecore.pnml import PnmlError, read_limited
 
 MANIFEST = "manifest.json"
@@ -15,7 +16,7 @@ MANIFEST_FORMAT = 1
 MAX_MANIFEST_BYTES = 1024 * 1024
 
 
-class ManifestError(ValueError):
+class ManifestError(InputError, ValueError):
     """A manifest that is missing, too large, not JSON or not a format-1 manifest."""
 
 

@@ -21,6 +21,7 @@ from typing import Any
 
 from lxml import etree
 
+from rulecore.errors import InputError
 from rulecore.netmodel import (
     MAX_QOS_DEPTH,
     QOS_PROFILES,
@@ -91,7 +92,7 @@ class Box:
 
 
 @dataclass
-class PnmlError(Exception):
+class PnmlError(InputError):
     """A PNML file that cannot be read: `code` is stable, `where` names the element."""
 
     code: str

@@ -88,6 +88,7 @@ from dispatcher.sim.sumo.bridge import Bridge
 from dispatcher.sim.sumo.loop import STEP
 from rulecore.bindings import endpoint_name
 from rulecore.car import SPEED_COMMANDS, VELOCITY_EVENT
+from rulecore.errors import Interrupted
 
 Commands = list[tuple[str, dict[str, Any]]]
 # No QoS-event handlers (dispatcher/ros/qos.py PUB_EVENTS, SUB_EVENTS): each is one more
@@ -95,7 +96,7 @@ Commands = list[tuple[str, dict[str, Any]]]
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclpy reads it
 
 
-class Stopped(Exception):
+class Stopped(Interrupted):
     """The bridge was asked to end (SIGINT/SIGTERM): raised by the executive between two
     steps, or while it waits for the dispatcher, never from the signal handler (which only
     sets the StopRequest: an exception there could cut a step anywhere, a message published

@@ -20,12 +20,13 @@ from dispatcher.car.processes import Launcher, Proc, launch, ros_environment
 from dispatcher.deploy import signing
 from dispatcher.deploy.bundle import deploy
 from dispatcher.ros import env as ros_env
+from rulecore.errors import RulelangError
 
 BIN = Path(sys.executable).parent
 START_TIMEOUT = 60.0  # s for a dispatcher to come up on a loaded machine
 
 
-class RosRunError(Exception):
+class RosRunError(RulelangError):
     """A process of the run failed; the text says which and shows its stderr."""
 
 

@@ -57,6 +57,7 @@ from dispatcher.deploy.signing import (
 )
 from dispatcher.engine.executive import ParamError, resolve_params
 from rulecore.diagnostics import Diagnostic
+from rulecore.errors import InputError
 from rulecore.manifest import MANIFEST, Manifest, ManifestError, read_manifest
 
 CURRENT = "current"
@@ -68,7 +69,7 @@ MAX_PARAMS_BYTES = 256 * 1024
 MAX_INFO_BYTES = 256 * 1024
 
 
-class DeployError(Exception):
+class DeployError(InputError):
     """A bundle that cannot be written or read; the text says why."""
 
 

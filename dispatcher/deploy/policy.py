@@ -43,6 +43,7 @@ from dispatcher.deploy.signing import (
     read_small,
     verify_request,
 )
+from rulecore.errors import RulelangError
 from rulecore.manifest import MANIFEST
 
 Action = Literal["run", "kill", "reload"]
@@ -52,11 +53,11 @@ ANY = "*"
 MAX_OWNER = 64
 
 
-class PolicyError(Exception):
+class PolicyError(RulelangError):
     """A policy file that cannot be used; the text says why."""
 
 
-class Refused(Exception):
+class Refused(RulelangError):
     """A request the dispatcher does not carry out; the text is the reason (logged, dropped)."""
 
 

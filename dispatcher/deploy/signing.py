@@ -27,6 +27,7 @@ from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
+from rulecore.errors import RulelangError
 from rulecore.pnml import PnmlError, read_limited
 
 SIGNATURE_FILE = "bundle.sig"
@@ -38,7 +39,7 @@ MAX_SIGNATURE_FILE_BYTES = 4 * 1024
 UNSIGNED_FIELDS = frozenset({"signature"})
 
 
-class SigningError(Exception):
+class SigningError(RulelangError):
     """A key or signature that cannot be read, made or verified; the text says why."""
 
 

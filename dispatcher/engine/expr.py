@@ -18,6 +18,7 @@ from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
+from rulecore.errors import InputError
 from rulecore.netmodel import FUNCTIONS, Binary, Call, Const, Expr, Ref, Unary, refs_in
 
 Value = Any  # bool | int | float | str | dict (a message) | list; messages are plain dicts
@@ -26,7 +27,7 @@ Fn = Callable[["Scope"], Value]
 BindingKey = Hashable
 
 
-class EvalError(Exception):
+class EvalError(InputError):
     """A guard or value that cannot be computed now; `reason` is a stats bucket."""
 
     def __init__(self, reason: str, message: str) -> None:
@@ -34,7 +35,7 @@ class EvalError(Exception):
         self.reason = reason
 
 
-class ExprError(Exception):
+class ExprError(InputError):
     """An expression that can never be computed (found at load time)."""
 
 

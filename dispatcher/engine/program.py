@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from dispatcher.engine.expr import ExprError, Fn, Value, compile_expr, event_refs
+from rulecore.errors import InputError
 from rulecore.messages import make
 from rulecore.netmodel import (
     Action,
@@ -45,7 +46,7 @@ from rulecore.netmodel import (
 BindingKey = tuple[str, str, str, Expr | None, tuple[FieldRange, ...]]
 
 
-class ProgramError(Exception):
+class ProgramError(InputError):
     """A net the engine cannot run; the message names the element."""
 
 
@@ -337,7 +338,7 @@ def _transition(c: _Compiler, i: int, t: Transition, index: dict[str, int]) -> X
 # =========================================================================== params
 
 
-class ParamError(ValueError):
+class ParamError(InputError, ValueError):
     """Deployment parameters that do not fit the nets (unknown name, wrong type, outside the
     parameter's declared range)."""
 

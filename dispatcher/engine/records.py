@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
+from rulecore.errors import InputError
+
 if TYPE_CHECKING:
     from dispatcher.engine.outputs import Status
 
@@ -31,7 +33,7 @@ def name_of(value: object) -> str:
     return repr(clip(str(value), MAX_NAME))
 
 
-class ConvertError(ValueError):
+class ConvertError(InputError, ValueError):
     """A value that does not fit a message type or a request (the text names the field)."""
 
 

@@ -36,6 +36,8 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
+from rulecore.errors import RulelangError
+
 ROS_DISTRO = "jazzy"
 BAG_VERSION = 9  # rosbag2 metadata version of Jazzy
 # rosbag2 stores the publisher QoS per channel (rmw enums: history 1 keep_last, reliability
@@ -62,7 +64,7 @@ def qos_yaml(qos: LogQos | None) -> str:
 _QOS = qos_yaml(None)
 
 
-class LogError(Exception):
+class LogError(RulelangError):
     """A log that cannot be written or read (clear text, no traceback for the user)."""
 
 

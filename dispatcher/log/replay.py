@@ -38,13 +38,14 @@ from dispatcher.log.protocol import (
     read_dispatcher_log,
 )
 from rulecore.car import SPEED_COMMANDS, STOP_COMMANDS, speed_commands
+from rulecore.errors import RulelangError
 
 # Status records the node writes about itself (a crash resume), not decisions of the engine.
 NODE_EVENTS = frozenset({"resumed", "safe_state"})
 MAX_RESUME_CHAIN = 20  # crash resumes followed back through predecessor logs
 
 
-class ReplayError(Exception):
+class ReplayError(RulelangError):
     """A log that cannot be replayed (no bundle record, bundle gone, unreadable)."""
 
 

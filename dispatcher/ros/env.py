@@ -30,6 +30,8 @@ import os
 import sys
 from pathlib import Path
 
+from rulecore.errors import RulelangError
+
 _GUARD = "_RULELANG_MSGS_REEXEC"
 
 
@@ -93,7 +95,7 @@ def environment(prefix: str | Path | None = None,
     return env
 
 
-class MessagesMissing(RuntimeError):
+class MessagesMissing(RulelangError, RuntimeError):
     """rulelang_msgs cannot be imported: the set-up has not built it."""
 
 

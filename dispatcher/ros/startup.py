@@ -13,9 +13,10 @@ from dispatcher.log.mcaplog import LogError, LogWriter
 from dispatcher.log.protocol import T_SNAPSHOT, TOPIC_TYPES
 from dispatcher.ros import params as ros_params
 from dispatcher.ros.recorder import log_qos
+from rulecore.errors import RulelangError
 
 
-class StartupError(Exception):
+class StartupError(RulelangError):
     """The node cannot start (bad parameters, no nets); the text is for the user."""
 
 

@@ -42,13 +42,14 @@ import yaml
 from dispatcher.deploy.loader import Bundle
 from dispatcher.engine.executive import Drop, Effect, Engine, Receptivity, Status
 from dispatcher.log.protocol import strict_json
+from rulecore.errors import InputError
 
 MAX_SCENARIO_BYTES = 1024 * 1024
 MAX_REPEATS = 100_000  # messages one `every` step may expand to
 EPS = 1e-6
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError, ValueError):
     """A scenario file that cannot be played; the message names the item."""
 
 

@@ -34,19 +34,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dispatcher.deploy.bundle import DeployError, deploy
-    from dispatcher.deploy.signing import SigningError, load_private
+    from dispatcher.deploy.bundle import deploy
+    from dispatcher.deploy.signing import load_private
 
     if (code := errors.missing([args.nets, args.params])) is not None:
         return code
-    try:
-        key = load_private(args.key) if args.key else None
-    except SigningError as exc:
-        return errors.fail(args, str(exc))
-    try:
-        done = deploy(args.nets, args.target, args.params, check=args.check, key=key)
-    except DeployError as exc:
-        return errors.fail(args, str(exc), errors.INPUT_ERRORS)
+    key = load_private(args.key) if args.key else None
+    done = deploy(args.nets, args.target, args.params, check=args.check, key=key)
     if key is None:
         errors.warn(args, "the bundle is unsigned (no --key); only a dispatcher in development "
                     "mode loads it")

@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import Any
 
 from rulelang.cli import errors
-from rulelang.compiler.layout import DiagramError
 from rulelang.tools.diagram import Format, load_or_report, write_diagrams
 
 
@@ -41,8 +40,6 @@ def run(args: argparse.Namespace) -> int:
         formats = list(dict.fromkeys(args.formats + (["png"] if args.png else [])))
     try:
         written = write_diagrams(loaded.nets, args.output, formats, start=loaded.start)
-    except DiagramError as exc:
-        return errors.fail(args, str(exc))
     except OSError as exc:
         return errors.fail(args, f"cannot write to {args.output}: {exc.strerror or exc}")
     print(f"wrote {len(written)} files for {len(loaded.nets)} nets to {args.output}")

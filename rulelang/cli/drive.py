@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         from dispatcher.sim.sumo.batch import run_batch, tasks_for
         from dispatcher.sim.sumo.report import build_report, render_table
-        from dispatcher.sim.sumo.world import WorldError, load_world
+        from dispatcher.sim.sumo.world import load_world
     except ImportError as exc:
         # Only SUMO's and Dask's modules come with the extra; anything else missing means the
         # install itself is out of date (a venv set up before a dependency was added).
@@ -182,11 +182,7 @@ def run(args: argparse.Namespace) -> int:
                     f"`rulelang compile rules -o {args.nets_dir}`")
     notes = []
     for w in args.worlds:  # every world checked before any run starts: nothing half-done
-        try:
-            world = load_world(w)
-        except WorldError as exc:
-            print(render(exc.diagnostic), file=sys.stderr)
-            return 1
+        world = load_world(w)
         from dispatcher.sim.sumo.mapmanager import route_elements
         from dispatcher.sim.sumo.network import read_network
 

@@ -13,10 +13,11 @@ import sys
 from collections.abc import Iterable
 from pathlib import Path
 
-from rulecore.diagnostics import render_all
+from rulecore.diagnostics import render, render_all
+from rulecore.errors import INPUT_ERRORS, OK, USAGE_OR_IO, RulelangError
 from rulecore.messages import make
 
-OK, INPUT_ERRORS, USAGE_OR_IO = 0, 1, 2
+__all__ = ["INPUT_ERRORS", "OK", "USAGE_OR_IO", "fail", "missing", "report", "warn"]
 
 
 def _name(args: argparse.Namespace) -> str:
@@ -28,6 +29,16 @@ def fail(args: argparse.Namespace, message: str, code: int = USAGE_OR_IO) -> int
     """Say what went wrong on stderr; the exit code to return (2 unless told)."""
     print(f"{_name(args)}: error: {message}", file=sys.stderr)
     return code
+
+
+def report(args: argparse.Namespace, exc: RulelangError) -> int:
+    """An error of the product (rulecore/errors.py) a command did not handle itself: its
+    diagnostics when it has them (file:line:col), else its text; its exit code."""
+    diagnostics = exc.diagnostics()
+    if diagnostics:
+        print("\n\n".join(render(d) for d in diagnostics), file=sys.stderr)
+        return exc.exit_code
+    return fail(args, str(exc), exc.exit_code)
 
 
 def warn(args: argparse.Namespace, message: str) -> None:

@@ -10,7 +10,6 @@ from typing import Any
 
 from rulecore.diagnostics import SourceCache, render_all
 from rulelang.cli import errors
-from rulelang.compiler.layout import DiagramError
 from rulelang.tools.export import export_nets, write_export
 
 
@@ -29,10 +28,7 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     if (code := errors.missing(args.inputs)) is not None:
         return code
-    try:
-        exported = export_nets(args.inputs, args.format)
-    except DiagramError as exc:
-        return errors.fail(args, str(exc))
+    exported = export_nets(args.inputs, args.format)
     if exported.diagnostics:
         print(render_all(exported.diagnostics, SourceCache(exported.sources)), file=sys.stderr)
     failed = any(d.severity == "error" for d in exported.diagnostics)

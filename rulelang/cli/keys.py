@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run_generate(args: argparse.Namespace) -> int:
-    from dispatcher.deploy.signing import SigningError, generate
+    from dispatcher.deploy.signing import generate
 
     name = str(args.name)
     if not name or "/" in name or name.startswith("."):
@@ -40,7 +40,7 @@ def run_generate(args: argparse.Namespace) -> int:
     try:
         args.out.mkdir(parents=True, exist_ok=True)
         key = generate(args.out / f"{name}.key", args.out / f"{name}.pub")
-    except (SigningError, OSError) as exc:
+    except OSError as exc:
         return errors.fail(args, str(exc))
     print(f"key {key.key_id}: private {args.out / (name + '.key')} (keep it secret), "
           f"public {args.out / (name + '.pub')}")
@@ -48,10 +48,7 @@ def run_generate(args: argparse.Namespace) -> int:
 
 
 def run_id(args: argparse.Namespace) -> int:
-    from dispatcher.deploy.signing import SigningError, load_public
+    from dispatcher.deploy.signing import load_public
 
-    try:
-        print(load_public(args.file).key_id)
-    except SigningError as exc:
-        return errors.fail(args, str(exc))
+    print(load_public(args.file).key_id)
     return 0

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rulelang.cli import errors
-
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("log", help="dispatcher logs: repair a log cut by a crash",
@@ -29,12 +27,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run_repair(args: argparse.Namespace) -> int:
-    from dispatcher.log.mcaplog import LogError, repair
+    from dispatcher.log.mcaplog import repair
 
-    try:
-        contents = repair(args.log, args.out)
-    except LogError as exc:
-        return errors.fail(args, str(exc))
+    contents = repair(args.log, args.out)
     state = "cut by a crash" if contents.truncated else "complete"
     print(f"{len(contents.records)} records of {len(contents.topics)} topics ({state}) "
           f"written to {args.out}")

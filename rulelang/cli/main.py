@@ -1,7 +1,9 @@
 """The `rulelang` command line: one subcommand per module of this package (`rulelang.cli.check`, ...).
 
 Exit codes, for every subcommand: 0 success (warnings allowed), 1 findings or errors in the
-input, 2 usage or I/O errors. Bad input never produces a traceback.
+input, 2 usage or I/O errors. Bad input never produces a traceback: an error of the product
+(rulecore/errors.py) a subcommand does not handle itself is reported here, once, with the exit
+code its class carries.
 """
 
 from __future__ import annotations
@@ -11,6 +13,9 @@ import importlib
 import sys
 from collections.abc import Sequence
 from typing import Protocol
+
+from rulecore.errors import INTERRUPTED, RulelangError
+from rulelang.cli import errors
 
 # Each module defines `register(subparsers)`, which adds its subparser and sets `func`
 # (a callable taking the parsed args and returning the exit code). Imported lazily so that
@@ -61,8 +66,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return func(args)
+    except RulelangError as exc:
+        return errors.report(args, exc)
     except KeyboardInterrupt:
-        return 130
+        return INTERRUPTED
     except BrokenPipeError:
         return 0
 

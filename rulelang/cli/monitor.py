@@ -13,9 +13,8 @@ from typing import Any
 
 from rulelang.cli import errors
 from rulelang.cli.timeline import find_nets
-from rulelang.compiler.layout import DiagramError
 from rulelang.tools.monitor import LiveFeed, Playback, Source, make_server, net_views
-from rulelang.tools.timeline import RunError, read_run
+from rulelang.tools.timeline import read_run
 
 
 def register(subparsers: Any) -> None:
@@ -81,10 +80,6 @@ def run(args: argparse.Namespace) -> int:
             threading.Thread(target=_live_thread, args=(feed, stop), daemon=True).start()
             source, title = Source(live=feed), "live"
         server = make_server(source, views, args.host, args.port, title)
-    except RunError as exc:
-        return errors.fail(args, str(exc), errors.INPUT_ERRORS)
-    except DiagramError as exc:
-        return errors.fail(args, str(exc))
     except OSError as exc:
         return errors.fail(args, f"cannot listen on {args.host}:{args.port}: "
                            f"{exc.strerror or exc}")

@@ -25,14 +25,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dispatcher.log.replay import ReplayError, render_timeline, replay
+    from dispatcher.log.replay import render_timeline, replay
 
     if (code := errors.missing([args.log, args.nets])) is not None:
         return code
-    try:
-        result = replay(args.log, args.nets)
-    except ReplayError as exc:
-        return errors.fail(args, str(exc))
+    result = replay(args.log, args.nets)
     if args.format == "json":
         print(json.dumps({
             "log": str(result.log), "bundle_version": result.bundle_version,

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any
 
 from rulelang.cli import errors
-from rulelang.compiler.layout import DiagramError
 from rulelang.tools.diagram import load_or_report
 from rulelang.tools.review import build_site, write_site
 
@@ -37,8 +36,6 @@ def run(args: argparse.Namespace) -> int:
         site = build_site(loaded.nets, start=loaded.start, source_roots=roots,
                           sources=loaded.sources)
         written = write_site(site, args.output)
-    except DiagramError as exc:
-        return errors.fail(args, str(exc))
     except OSError as exc:
         return errors.fail(args, f"cannot write to {args.output}: {exc.strerror or exc}")
     print(f"wrote {len(written)} pages to {args.output} (open {args.output / 'index.html'})")

@@ -10,7 +10,7 @@ from typing import Any
 from rulecore.netmodel import Net
 from rulelang.cli import errors
 from rulelang.tools.diagram import load_nets
-from rulelang.tools.timeline import RunError, build_timeline, read_run, render_timeline
+from rulelang.tools.timeline import build_timeline, read_run, render_timeline
 
 
 def register(subparsers: Any) -> None:
@@ -60,14 +60,11 @@ def run(args: argparse.Namespace) -> int:
         return errors.fail(args, "the output must end in .png or .svg")
     if (code := errors.missing([args.run, args.nets])) is not None:
         return code
-    try:
-        first = read_run(args.run)  # once without nets: learn where its nets are
-        nets, problems = find_nets(args.nets, first.nets_dir)
-        for problem in problems:
-            errors.warn(args, problem)
-        runlog = read_run(args.run, nets) if nets else first
-    except RunError as exc:
-        return errors.fail(args, str(exc), errors.INPUT_ERRORS)
+    first = read_run(args.run)  # once without nets: learn where its nets are
+    nets, problems = find_nets(args.nets, first.nets_dir)
+    for problem in problems:
+        errors.warn(args, problem)
+    runlog = read_run(args.run, nets) if nets else first
     if not runlog.items:
         return errors.fail(args, f"{args.run}: no messages, commands or status records in it",
                            errors.INPUT_ERRORS)

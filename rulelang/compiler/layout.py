@@ -28,6 +28,7 @@ import textwrap
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
+from rulecore.errors import RulelangError
 from rulecore.exprtext import action_text, seconds_text, trigger_text
 from rulecore.netmodel import (
     Action,
@@ -57,7 +58,7 @@ BAR_LONG, BAR_SHORT = 40.0, 6.0
 POINTS_PER_INCH = 72.0
 
 
-class DiagramError(Exception):
+class DiagramError(RulelangError):
     """The layout engine is missing or failed; the message says what to do."""
 
 

@@ -37,6 +37,7 @@ import jinja2
 
 from dispatcher.log.protocol import strict_json
 from rulecore import __version__
+from rulecore.errors import RulelangError
 from rulecore.netmodel import Net
 from rulelang.compiler.layout import net_dot, timer_durations, transition_label_lines
 from rulelang.tools.diagram import inline_svg, render_dot
@@ -309,7 +310,7 @@ class Source:
         return self.playback.state(int(_float(query.get("step", ["0"])[0])))
 
 
-class BadRequest(ValueError):
+class BadRequest(RulelangError, ValueError):
     pass
 
 

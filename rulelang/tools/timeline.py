@@ -27,13 +27,14 @@ from dispatcher.engine.records import cause_of
 from dispatcher.log.protocol import INTERNAL_PREFIX, T_SNAPSHOT, T_STATUS, TOPIC_TYPES
 from rulecore.bindings import root_resolved
 from rulecore.car import SPEED_COMMANDS, STOP_COMMANDS, VELOCITY_EVENT
+from rulecore.errors import InputError
 from rulecore.netmodel import EventBinding, Net
 
 MAX_TRACE_BYTES = 256 * 1024 * 1024
 MODULE_ORDER = ("event_monitor", "local_nav", "map_manager", "localization", "user_gui")
 
 
-class RunError(Exception):
+class RunReadError(InputError):
     """A trace or log that cannot be read; the message says where."""
 
 
@@ -164,7 +165,7 @@ def _topic_module(topic: str) -> str:
 
 def _num(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise RunError(f"{where}: 't' must be a number of seconds")
+        raise RunReadError(f"{where}: 't' must be a number of seconds")
     return float(value)
 
 
@@ -191,7 +192,7 @@ def _trace_item(rec: dict[str, Any], where: str, namer: EventNamer) -> Item | No
                        _str(rec, "type"), rec.get("data"), _opt_int(rec.get("instance")))
     marking = rec.get("marking") or []
     if not isinstance(marking, list):
-        raise RunError(f"{where}: 'marking' must be a list of place names")
+        raise RunReadError(f"{where}: 'marking' must be a list of place names")
     return Change(t, _str(rec, "net"), _opt_int(rec.get("instance")),
                   "evolved" if kind == "fire" else _str(rec, "status"),
                   tuple(str(m) for m in marking), _str(rec, "transition"),
@@ -203,10 +204,10 @@ def read_trace(path: Path, nets: Sequence[Net] = ()) -> Run:
     """A JSON-lines trace; a line that is not JSON or not a record is an error naming it."""
     try:
         if path.stat().st_size > MAX_TRACE_BYTES:
-            raise RunError(f"{path}: larger than {MAX_TRACE_BYTES} bytes")
+            raise RunReadError(f"{path}: larger than {MAX_TRACE_BYTES} bytes")
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise RunError(f"{path}: cannot read it ({exc})") from None
+        raise RunReadError(f"{path}: cannot read it ({exc})") from None
     namer = EventNamer(nets)
     run = Run(name=path.stem, source=str(path), kind="trace")
     for no, line in enumerate(text.splitlines(), start=1):
@@ -216,9 +217,9 @@ def read_trace(path: Path, nets: Sequence[Net] = ()) -> Run:
         try:
             rec = json.loads(line)
         except ValueError as exc:
-            raise RunError(f"{where}: not a JSON record ({exc.args[0]})") from None
+            raise RunReadError(f"{where}: not a JSON record ({exc.args[0]})") from None
         if not isinstance(rec, dict):
-            raise RunError(f"{where}: a record must be a JSON object")
+            raise RunReadError(f"{where}: a record must be a JSON object")
         if rec.get("kind") == "scenario":
             run.name = _str(rec, "name") or run.name
             run.nets_dir = _str(rec, "nets_dir")
@@ -248,7 +249,7 @@ def read_log(path: Path, nets: Sequence[Net] = ()) -> Run:
     try:
         log = read_dispatcher_log(path)
     except LogError as exc:
-        raise RunError(str(exc)) from None
+        raise RunReadError(str(exc)) from None
     namer = EventNamer(nets)
     run = Run(name=path.name, source=str(path), kind="log", truncated=log.truncated,
               nets_dir=log.bundle)
@@ -285,7 +286,7 @@ def read_run(path: Path, nets: Sequence[Net] = ()) -> Run:
     if path.is_dir() or path.suffix == ".mcap":
         return read_log(path, nets)
     if not path.is_file():
-        raise RunError(f"{path}: no such file or folder")
+        raise RunReadError(f"{path}: no such file or folder")
     return read_trace(path, nets)
 
 

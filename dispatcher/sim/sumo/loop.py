@@ -27,6 +27,7 @@ from dispatcher.sim.sumo.network import read_network
 from dispatcher.sim.sumo.world import World, sumo_binary
 from rulecore.car import FOLLOW_PATH
 from rulecore.diagnostics import Span
+from rulecore.errors import DiagnosticError
 from rulecore.messages import make
 
 Mode = Literal["executive", "sumo", "no_executive"]
@@ -37,12 +38,8 @@ STEP = 0.1  # s of simulated time per SUMO step
 CRUISE = 9.0
 
 
-class RunError(Exception):
+class RunError(DiagnosticError):
     """The world cannot be run (SUMO rejected it); `diagnostic` says why."""
-
-    def __init__(self, diagnostic: Any) -> None:
-        super().__init__(diagnostic.message)
-        self.diagnostic = diagnostic
 
 
 @dataclass

@@ -9,12 +9,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rulecore.errors import InputError
 from rulecore.messages import make
 
 CAR = "passenger"
 
 
-class NetworkError(Exception):
+class NetworkError(InputError):
     """A network file sumolib cannot read (the text names the file)."""
 
 

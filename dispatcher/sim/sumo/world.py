@@ -35,7 +35,8 @@ from typing import Any
 
 import yaml
 
-from rulecore.diagnostics import Diagnostic, Span
+from rulecore.diagnostics import Span
+from rulecore.errors import DiagnosticError
 from rulecore.messages import hint_for, make
 
 MAX_WORLD_BYTES = 256 * 1024
@@ -46,12 +47,8 @@ TOP_KEYS = {"name", "situation", "network", "traffic", "ego", "start", "until", 
 EGO_KEYS = {"from", "to", "depart_pos"}
 
 
-class WorldError(Exception):
+class WorldError(DiagnosticError):
     """A world that cannot be driven; `diagnostic` names the file and line."""
-
-    def __init__(self, diagnostic: Diagnostic) -> None:
-        super().__init__(diagnostic.message)
-        self.diagnostic = diagnostic
 
 
 @dataclass(frozen=True)
