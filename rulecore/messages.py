@@ -6,9 +6,39 @@ of the interface (tests, CI annotations, suppressions), so they never change mea
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from rulecore.diagnostics import Diagnostic, Severity, Span
+
+# ---- the codes, as a type: mypy refuses a misspelt code at a `make()` call site;
+# tests/test_diagnostics.py checks that these are exactly the codes of MESSAGES (which stays
+# keyed by str: readers such as SARIF look codes up by the name a diagnostic carries). A new
+# diagnostic adds its code here and its text below.
+Code = Literal[
+    "syntax-error", "unterminated-string", "bad-character", "import-not-found", "import-cycle",
+    "duplicate-name", "unknown-event", "unknown-command", "unknown-state", "unknown-name",
+    "unknown-timer", "unknown-net", "unknown-function", "unknown-field",
+    "unknown-message-type", "bad-msg-file", "bad-message-type", "bad-topic", "bad-qos",
+    "one-behaviour-per-file", "file-name-mismatch", "no-states", "missing-end",
+    "forever-with-end", "system-property-kind", "finally-on-forever", "end-is-reserved",
+    "activation-on-task", "no-activation", "self-run", "autostart-on-behaviour",
+    "interrupt-on-task", "interrupt-by-unknown", "uninterruptible-without-interrupt",
+    "about-not-a-field", "timer-never-started", "duration-not-positive", "timer-not-running",
+    "bad-valid-range", "type-mismatch", "guard-not-bool", "bad-arity", "bad-param-value",
+    "bad-param-range", "field-on-scalar", "assign-type", "expression-too-deep", "io-error",
+    "no-rules", "layout-failed", "generated-stale", "not-1-safe", "deadlock", "no-termination",
+    "no-home-marking", "immediate-livelock", "shadowed-transition", "dead-transition",
+    "unreachable-place", "state-space-limit", "guard-never-true", "system-property-violated",
+    "system-state-limit", "scenario-written", "scenario-not-written", "tokens-at-end",
+    "conflicts-unchecked", "no-end-place", "conflict", "property-violated", "property-unknown",
+    "property-vacuous", "timer-without-timeout", "ended-never-run", "unbound-event",
+    "unbound-command", "unused-event", "unused-command", "binding", "binding-unchecked",
+    "unreadable-net", "two-behaviours-commanding", "net-never-started", "element-not-matched",
+    "command-reads-any-element", "manoeuvre-ignores-abort", "no-input", "manifest-unreadable",
+    "net-rejected", "net-hash-mismatch", "net-not-loaded", "start-not-loaded",
+    "scenario-invalid", "world-invalid", "world-network-rejected", "world-traffic-rejected",
+    "world-unreachable", "world-no-elements"
+]
 
 # code -> (severity, message template, help template or None)
 MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
@@ -207,7 +237,15 @@ MESSAGES: dict[str, tuple[Severity, str, str | None]] = {
 }
 
 
-def make(code: str, span: Span | None = None, *, net: str | None = None,
+def known(code: str) -> Code:
+    """A code computed at run time (a finding's kind, a table of codes), as the type `make`
+    takes: KeyError for a code without a text, as `make` would raise."""
+    if code not in MESSAGES:
+        raise KeyError(code)
+    return code  # type: ignore[return-value]  # checked against MESSAGES just above
+
+
+def make(code: Code, span: Span | None = None, *, net: str | None = None,
          element: str | None = None, witness: tuple[str, ...] | None = None,
          notes: tuple[str, ...] = (), **values: Any) -> Diagnostic:
     """Build the diagnostic `code` with its message filled in from `values`. Without a span,

@@ -380,3 +380,40 @@ def test_a_timer_started_by_the_transition_or_in_a_parallel_branch_may_be_awaite
   state right_done
   from left_done, right_done on immediately -> END"""))
     assert [d.code for d in ds if d.severity == "error"] == []
+
+
+# ------------------------------------------------------------------ codes as a type
+
+
+def test_the_code_type_lists_exactly_the_codes_that_have_a_text() -> None:
+    from typing import get_args
+
+    from rulecore.messages import MESSAGES, Code
+
+    codes = get_args(Code)
+    assert len(codes) == len(set(codes))
+    assert set(codes) == set(MESSAGES)
+
+
+def test_mypy_refuses_a_misspelt_diagnostic_code(tmp_path: Path) -> None:
+    import os
+
+    source = tmp_path / "caller.py"
+    source.write_text("from rulecore.messages import make\n"
+                      "ok = make('unknown-event', None, name='x', hint='')\n"
+                      "bad = make('unknwon-event', None, name='x', hint='')\n", encoding="utf-8")
+    mypy = Path(sys.executable).parent / "mypy"
+    out = subprocess.run([str(mypy), "--strict", "--cache-dir=/dev/null", "--no-incremental",
+                          str(source)], capture_output=True, text=True, timeout=300,
+                         check=False, cwd=ROOT, env={**os.environ, "MYPYPATH": str(ROOT)})
+    assert out.returncode == 1, out.stdout + out.stderr
+    errors = [line for line in out.stdout.splitlines() if ": error:" in line]
+    assert len(errors) == 1 and "caller.py:3:" in errors[0], out.stdout
+
+
+def test_a_code_computed_at_run_time_is_checked_against_the_texts() -> None:
+    from rulecore.messages import known
+
+    assert known("deadlock") == "deadlock"
+    with pytest.raises(KeyError):
+        known("deadlok")

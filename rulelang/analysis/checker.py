@@ -93,14 +93,15 @@ class _At:
     def __call__(self, code: str, element: str | None, source: SourceRef | None, *,
                  witness: tuple[str, ...] | None = None, notes: tuple[str, ...] = (),
                  **values: Any) -> Diagnostic:
-        return messages.make(code, span_of(source), net=self.net.name, element=element,
-                             witness=witness, notes=notes, **values)
+        return messages.make(messages.known(code), span_of(source), net=self.net.name,
+                             element=element, witness=witness, notes=notes, **values)
 
     def with_values(self, code: str, element: str | None, source: SourceRef | None,
                     values: dict[str, str], witness: tuple[str, ...] | None = None
                     ) -> Diagnostic:
-        return messages.make(code, span_of(source), net=self.net.name, element=element,
-                             witness=witness, **values)  # type: ignore[arg-type]
+        return messages.make(messages.known(code), span_of(source), net=self.net.name,
+                             element=element, witness=witness,
+                             **values)  # type: ignore[arg-type]
 
     def place(self, code: str, index: int, **kw: Any) -> Diagnostic:
         p = self.net.places[index]

@@ -28,7 +28,7 @@ from dispatcher.sim.sumo.world import World, sumo_binary
 from rulecore.car import FOLLOW_PATH
 from rulecore.diagnostics import Span
 from rulecore.errors import DiagnosticError
-from rulecore.messages import make
+from rulecore.messages import Code, make
 
 Mode = Literal["executive", "sumo", "no_executive"]
 MODES: tuple[Mode, ...] = ("executive", "sumo", "no_executive")
@@ -146,7 +146,7 @@ def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
     try:
         ts.start(sumo_args(world, seed))
     except Exception as exc:  # noqa: BLE001 - libsumo raises its own error types
-        what = "world-traffic-rejected" if world.traffic else "world-network-rejected"
+        what: Code = "world-traffic-rejected" if world.traffic else "world-network-rejected"
         path = world.traffic if world.traffic else world.network
         raise RunError(make(what, Span.point(str(path), 1, 1), reason=str(exc).strip() or "SUMO failed",
                             hint="")) from None

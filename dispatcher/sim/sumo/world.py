@@ -37,7 +37,7 @@ import yaml
 
 from rulecore.diagnostics import Span
 from rulecore.errors import DiagnosticError
-from rulecore.messages import hint_for, make
+from rulecore.messages import hint_for, known, make
 
 MAX_WORLD_BYTES = 256 * 1024
 SOURCE_KEYS = ("nodes", "edges", "connections", "types")
@@ -77,7 +77,7 @@ def _span(file: str, node: yaml.Node) -> Span:
 
 def _fail(code: str, span: Span | None, **values: Any) -> WorldError:
     values.setdefault("hint", "")
-    return WorldError(make(code, span, **values))
+    return WorldError(make(known(code), span, **values))
 
 
 def _mapping(file: str, node: yaml.Node, what: str) -> dict[str, yaml.Node]:
