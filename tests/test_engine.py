@@ -447,6 +447,20 @@ def test_a_sub_net_reaching_end_notifies_its_parent() -> None:
     assert h.commands() == [(1.0, "user_info", {"data": "child ended"})]
 
 
+def test_the_typed_view_of_the_running_instances_has_their_parent_marking_and_timers() -> None:
+    from dispatcher.engine.instance import InstanceView, views
+
+    h = Harness(parent_and_child())
+    h.engine.request_run("parent")
+    h.at(0.3)
+    running = views(h.engine.instances())
+    assert [type(i) for i in running] == [InstanceView, InstanceView]
+    parent, child = running
+    assert (parent.net, parent.parent, child.net, child.parent) == ("parent", None, "child", 1)
+    assert child.owner == "parent#1" and child.marking == tuple(h.engine.marking("child")[0])
+    assert child.timers == h.engine.instances()[1]["timers"]
+
+
 def test_kill_net_stops_the_child_and_its_children() -> None:
     grandchild = make_net("grandchild", ini("x"), place("x"), forever=True)
     nets = parent_and_child()

@@ -51,6 +51,32 @@ class Instance:
                 "globals": dict(self.scope.globals)}
 
 
+@dataclass(frozen=True, slots=True)
+class InstanceView:
+    """A running instance as a host sees it: `Engine.instances()` typed (`of` reads one of its
+    snapshots; the host code reads fields, never string keys)."""
+
+    instance: int
+    net: str
+    owner: str
+    priority: int
+    parent: int | None  # the instance that started it; None: started from outside
+    marking: tuple[str, ...]  # the marked places
+    timers: dict[str, float]  # running timer -> its deadline on the engine clock
+    globals: dict[str, Value]
+
+    @classmethod
+    def of(cls, snapshot: Mapping[str, Any]) -> InstanceView:
+        return cls(int(snapshot["instance"]), str(snapshot["net"]), str(snapshot["owner"]),
+                   int(snapshot["priority"]), snapshot["parent"], tuple(snapshot["marking"]),
+                   dict(snapshot["timers"]), dict(snapshot["globals"]))
+
+
+def views(snapshots: list[dict[str, Any]]) -> list[InstanceView]:
+    """`Engine.instances()`, typed."""
+    return [InstanceView.of(s) for s in snapshots]
+
+
 @dataclass(slots=True)
 class Run:
     net: str

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from rulecore.errors import InputError
 
 if TYPE_CHECKING:
+    from dispatcher.engine.instance import InstanceView
     from dispatcher.engine.outputs import Status
 
 MAX_ARGS_JSON = 64 * 1024
@@ -75,7 +76,7 @@ def status_fields(status: Status, bundle_version: str) -> dict[str, Any]:
             "detail": status.detail, "bundle_version": bundle_version}
 
 
-def snapshot_fields(instances: list[dict[str, Any]], versions: dict[int, str],
+def snapshot_fields(instances: list[InstanceView], versions: dict[int, str],
                     bundle_version: str, now: float,
                     stats: dict[str, int] | None = None) -> dict[str, Any]:
     """rulelang_msgs/msg/Snapshot fields of `Engine.instances()`; `versions` maps an
@@ -83,10 +84,10 @@ def snapshot_fields(instances: list[dict[str, Any]], versions: dict[int, str],
     stamp = time_fields(now)
     return {"stamp": stamp, "bundle_version": bundle_version,
             "stats_json": json.dumps(stats or {}, sort_keys=True), "instances": [
-        {"stamp": stamp, "event": "running", "instance": i["instance"], "net": i["net"],
-         "owner": i.get("owner", ""), "parent": i.get("parent") or 0,
-         "marking": list(i["marking"]), "transition": "", "cause": "", "detail": "",
-         "bundle_version": versions.get(i["instance"], bundle_version)}
+        {"stamp": stamp, "event": "running", "instance": i.instance, "net": i.net,
+         "owner": i.owner, "parent": i.parent or 0,
+         "marking": list(i.marking), "transition": "", "cause": "", "detail": "",
+         "bundle_version": versions.get(i.instance, bundle_version)}
         for i in instances]}
 
 

@@ -22,6 +22,7 @@ from typing import Any, NamedTuple
 from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
 from dispatcher.engine import records
 from dispatcher.engine.executive import Effect, Engine, ParamError, ProgramError, Status
+from dispatcher.engine.instance import views
 from dispatcher.log.mcaplog import LogError
 from dispatcher.log.protocol import (
     INTERNAL_PREFIX,
@@ -365,7 +366,7 @@ def _replay_kill(engine: Engine, data: dict[str, Any]) -> None:
         order = records.kill_order(data)
     except records.ConvertError:
         return
-    running = {i["instance"] for i in engine.instances()}
+    running = {i.instance for i in views(engine.instances())}
     if (isinstance(order.target, str) and order.target in engine.nets) or order.target in running:
         engine.request_kill(order.target, owner=order.owner, priority=order.priority)
 

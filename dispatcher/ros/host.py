@@ -15,6 +15,7 @@ from typing import Any, Protocol
 from dispatcher.deploy.bundle import LoadedBundle
 from dispatcher.deploy.policy import Gatekeeper
 from dispatcher.engine.executive import Engine
+from dispatcher.engine.instance import InstanceView
 
 
 class Host(Protocol):
@@ -29,6 +30,9 @@ class Host(Protocol):
     active: bool  # lifecycle: reacting to inputs
     heartbeat_state: str  # what the heartbeat says (dispatcher.engine.heartbeat)
     instance_versions: dict[int, str]  # instance -> bundle version it started on
+
+    def running(self) -> list[InstanceView]:
+        """The running instances, in start order."""
 
     def tick(self) -> None:
         """Read the node clock (once per callback)."""

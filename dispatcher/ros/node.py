@@ -105,6 +105,7 @@ from dispatcher.engine.executive import (
     Status,
 )
 from dispatcher.engine.heartbeat import RUNNING
+from dispatcher.engine.instance import InstanceView, views
 from dispatcher.log.protocol import (
     LIFECYCLE_OWNER,
     T_CONFIG,
@@ -204,6 +205,9 @@ class Dispatcher:
 
     # ------------------------------------------------------------------ the parts' surface
 
+    def running(self) -> list[InstanceView]:
+        return views(self.engine.instances())
+
     def tick(self) -> None:
         self.stepper.tick()
 
@@ -261,8 +265,8 @@ class Dispatcher:
         # The nets nothing started first (the start task): their sub-nets go with them, as
         # killed by their parent. Killing the selector on its own first would be a kill from
         # outside, which the start task answers with its own safe state and a user error.
-        running = sorted(self.engine.instances(), key=lambda i: i["parent"] is not None)
-        names = list(dict.fromkeys(i["net"] for i in running))
+        running = sorted(self.running(), key=lambda i: i.parent is not None)
+        names = list(dict.fromkeys(i.net for i in running))
         self.step(lambda: self._kill_all(names))
         self._log_lifecycle("deactivate")  # after the kills' own commands, before the safe one
         self._send_safe_command()

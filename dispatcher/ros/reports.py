@@ -134,7 +134,7 @@ class Reports:
             stats["safe_state"] = 1
         if self.resumed_instances is not None:
             stats["resumed_instances"] = self.resumed_instances
-        fields = records.snapshot_fields(host.engine.instances(), host.instance_versions,
+        fields = records.snapshot_fields(host.running(), host.instance_versions,
                                          host.version, self.stepper.seconds(), stats)
         self.publish(T_SNAPSHOT, fields)
 
@@ -158,7 +158,7 @@ class Reports:
             node=host.node.get_fully_qualified_name(),
             state="active" if host.active else "inactive",
             bundle_version=host.version, bundle_dir=str(host.bundle.directory),
-            running=[i["net"] for i in host.engine.instances()], drops=self.drops,
+            running=[i.net for i in host.running()], drops=self.drops,
             qos_incompatible=sum(self.qos_incompatible.values()),
             log_dir=str(self.recorder.dir or ""), log_failed=self.recorder.failed,
             stats=dict(host.engine.stats))

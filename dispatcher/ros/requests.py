@@ -72,7 +72,7 @@ def on_kill(host: Host, topic: str, fields: dict[str, Any]) -> None:
     if isinstance(order.target, str) and order.target not in host.engine.nets:
         host.drop(topic, f"kill request for unknown net {records.name_of(order.target)}")
         return
-    running = {i["instance"]: i["net"] for i in host.engine.instances()}
+    running = {i.instance: i.net for i in host.running()}
     if isinstance(order.target, int) and order.target not in running:
         host.drop(topic, f"kill request for instance {order.target}, which is not running")
         return

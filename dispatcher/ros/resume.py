@@ -26,6 +26,7 @@ from dispatcher.deploy.policy import Gatekeeper
 from dispatcher.engine import records
 from dispatcher.engine.heartbeat import RESUMED as HB_RESUMED
 from dispatcher.engine.heartbeat import SAFE_STATE
+from dispatcher.engine.instance import InstanceView
 from dispatcher.log.mcaplog import LogError, bag_file, in_use, regenerate_metadata, was_finished
 from dispatcher.log.protocol import T_STATUS, accepted_stamps, read_dispatcher_log
 from dispatcher.log.replay import ReplayError, ReplayResult, chain_start_ns, restore
@@ -59,7 +60,7 @@ class ResumeOutcome:
     kind: str  # RESUMED or SAFE
     source: str  # the predecessor's log
     reason: str = ""
-    instances: list[dict[str, Any]] = field(default_factory=list)
+    instances: list[InstanceView] = field(default_factory=list)
     inputs: int = 0
 
     @property
@@ -70,8 +71,8 @@ class ResumeOutcome:
     def to_json(self) -> dict[str, Any]:
         return {"outcome": self.kind, "from": self.source, "reason": self.reason,
                 "inputs": self.inputs,
-                "instances": [{"instance": i["instance"], "net": i["net"],
-                               "marking": i["marking"], "timers": i["timers"]}
+                "instances": [{"instance": i.instance, "net": i.net,
+                               "marking": list(i.marking), "timers": i.timers}
                               for i in self.instances]}
 
 
@@ -97,7 +98,7 @@ def rebuild(host: Resumable, predecessor: str) -> ResumeOutcome:
         return ResumeOutcome(SAFE, predecessor, "the state cannot be rebuilt: the log's "
                              "decisions are not made again (" + "; ".join(result.mismatches[:2])
                              + ")")
-    return ResumeOutcome(RESUMED, predecessor, "", host.engine.instances(), result.inputs)
+    return ResumeOutcome(RESUMED, predecessor, "", host.running(), result.inputs)
 
 
 def crashed_predecessor(log_dir: Path | None, logger: Any) -> str:
@@ -165,13 +166,13 @@ def announce_resume(host: Resumable, outcome: ResumeOutcome, reports: Reports) -
     host.tick()
     if outcome.kind == RESUMED:
         host.heartbeat_state = HB_RESUMED
-        running = ", ".join(f"{i['net']}#{i['instance']} {i['marking']}"
+        running = ", ".join(f"{i.net}#{i.instance} {list(i.marking)}"
                             for i in outcome.instances) or "no net"
         host.logger.warning(f"resumed after a crash from {outcome.source}: {running}")
         for i in outcome.instances:
-            host.publish(T_STATUS, node_status(host, "resumed", i["net"], i["instance"],
-                                               i["marking"], f"rebuilt from {outcome.source}",
-                                               i.get("owner", "")))
+            host.publish(T_STATUS, node_status(host, "resumed", i.net, i.instance,
+                                               list(i.marking), f"rebuilt from {outcome.source}",
+                                               i.owner))
         # Subscriptions of the rebuilt nets, then timers that expired meanwhile fire.
         host.step(host.engine.advance)
     else:
