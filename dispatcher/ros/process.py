@@ -1,4 +1,4 @@
-"""The dispatcher process's set-up: SIGINT/SIGTERM as a stop request, and its own flags."""
+"""A ROS process's set-up: SIGINT/SIGTERM as a stop request (the node and the car-side programs), and the node's own flags."""
 
 from __future__ import annotations
 
@@ -11,11 +11,12 @@ class StopRequest:
 
     Not an exception raised from the handler (KeyboardInterrupt): Python runs a handler
     between any two bytecodes, so the exception would end whatever callback runs at that
-    moment — a step whose commands went out but whose queued log writes (`_step`) did not,
-    an engine firing between a state's entry and its command, a half-written log record.
+    moment — a step whose commands went out but whose queued log writes (`Stepper.step`) did
+    not, an engine firing between a state's entry and its command, a half-written log record.
     The log of such a run lacks a command the car got, and its replay differs (seen as an
     entry command missing right before a stop). A callback always finishes; the loop wakes at
-    least every SPIN_TIMEOUT (dispatcher/ros/node.py), so the shutdown is still prompt."""
+    least every SPIN_TIMEOUT (dispatcher/ros/node.py; the SUMO bridge between two steps), so
+    the shutdown is still prompt."""
 
     def __init__(self) -> None:
         self.signal: int | None = None
