@@ -58,7 +58,10 @@ def gone(pid: int) -> bool:
 
 
 def child_pytest(test_file: Path, tmp: Path) -> subprocess.Popen[str]:
-    env = dict(os.environ, PYTHONPATH=str(TESTS))
+    # The tests' folder first, the product where this session finds it (a worktree's
+    # PYTHONPATH, or the venv's install).
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(TESTS), str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
     return subprocess.Popen([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                              "-p", "reaper", "--rootdir", str(tmp), str(test_file)],
                             cwd=tmp, env=env, stdout=subprocess.PIPE,
