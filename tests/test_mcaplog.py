@@ -71,6 +71,30 @@ def test_the_log_is_in_rosbag2_layout_with_metadata(tmp_path, msgdefs):
         "/map_manager/next_element": 4, "/local_nav/max_speed": 4, "/rulelang/status": 4}
 
 
+def test_a_refreshed_metadata_file_is_what_yaml_writes_for_the_current_counts(tmp_path,
+                                                                               msgdefs):
+    """The refresh fills the numbers into a template dumped once per set of topics: the
+    file is still exactly YAML's dump of `metadata()`, after records and after a new topic."""
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+    enc_f = encoder("std_msgs/msg/Float64", msgdefs)
+    log = LogWriter(tmp_path / "run", msgdefs)
+    try:
+        for i in range(30):
+            if i == 17:
+                log.add_topic("/late/topic", "std_msgs/msg/Float64", ("best_effort",
+                                                                      "volatile", 5))
+            topic = ("/a", "/b", "/late/topic")[i % 3] if i >= 17 else ("/a", "/b")[i % 2]
+            log.write(topic, "std_msgs/msg/Float64", enc_f({"data": float(i)}),
+                      log_time_ns=1_797_000_000_000_000_000 + i * 7_000_001)
+            log.refresh_metadata()
+            text = (tmp_path / "run" / "metadata.yaml").read_text()
+            assert text == yaml.dump(log.metadata(), Dumper=dumper, sort_keys=False)
+        meta = yaml.safe_load(text)["rosbag2_bagfile_information"]
+        assert meta["message_count"] == 30 and meta["duration"]["nanoseconds"] == 29 * 7_000_001
+    finally:
+        log.close()
+
+
 def test_the_standard_mcap_reader_with_the_ros2_decoder_opens_the_log(tmp_path, msgdefs):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

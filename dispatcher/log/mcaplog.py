@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import re
 import struct
 import sys
 from collections.abc import Callable, Iterator
@@ -220,6 +221,8 @@ class LogWriter:
         self._last_ns = 0
         self._seq = 0
         self._closed = False
+        # (topics, metadata.yaml as text pieces and placeholder numbers, alternating)
+        self._template: tuple[int, list[str | int]] | None = None
         self._write_metadata()
 
     @property
@@ -308,7 +311,22 @@ class LogWriter:
             self._write_metadata()
 
     def _write_metadata(self) -> None:
-        _write_metadata_file(self.dir, self.metadata())
+        _write_metadata_file(self.dir, self._metadata_text())
+
+    def _metadata_text(self) -> str:
+        """metadata.yaml exactly as yaml.dump writes `metadata()`, from a template with
+        placeholders for its numbers, dumped again only when a topic is added. Why not a dump
+        each time: the node refreshes the metadata periodically on its executor thread, and
+        the dump of ~40 topics takes 5 ms (30-40 ms under load) where filling in the numbers
+        takes microseconds."""
+        if self._template is None or self._template[0] != len(self._topics):
+            self._template = (len(self._topics), _metadata_template(self.path.name,
+                                                                    self._topics))
+        start = self._first_ns or 0
+        numbers = [max(0, self._last_ns - start), start,
+                   sum(t.count for t in self._topics.values())]
+        numbers += [t.count for _, t in sorted(self._topics.items())]
+        return "".join(p if isinstance(p, str) else str(numbers[p]) for p in self._template[1])
 
 
 # libyaml's dumper where PyYAML has it: the metadata of a dispatcher's ~40 topics takes ~30 ms
@@ -316,11 +334,40 @@ class LogWriter:
 _DUMPER: Any = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
-def _write_metadata_file(bag_dir: Path, meta: dict[str, Any]) -> None:
+# Placeholders for the numbers of a metadata template: integers no log holds (21 digits; a
+# time in ns since 1970 has 19), dumped by YAML like any number and found again by a regex.
+_FIRST_PLACEHOLDER = 987_654_321_987_654_321_000
+_PLACEHOLDER = re.compile(r"\b(987654321987654321\d{3})\b")
+
+
+def _metadata_template(name: str, topics: dict[str, _Topic]) -> list[str | int]:
+    """metadata.yaml as text pieces and, between them, which number goes there: 0 duration,
+    1 start, 2 total count, 3... each topic's count (sorted by topic)."""
+    first = _FIRST_PLACEHOLDER
+    meta = _bag_metadata(name, {t: _Topic(v.channel_id, v.type, first + 3 + k, v.qos,
+                                          v.type_hash)
+                                for k, (t, v) in enumerate(sorted(topics.items()))}, 0, 0)
+    info = meta["rosbag2_bagfile_information"]
+    for where in (info, info["files"][0]):
+        where["duration"]["nanoseconds"] = first
+        where["message_count"] = first + 2
+    info["starting_time"]["nanoseconds_since_epoch"] = first + 1
+    info["files"][0]["starting_time"]["nanoseconds_since_epoch"] = first + 1
+    pieces: list[str | int] = []
+    for k, piece in enumerate(_PLACEHOLDER.split(_dump(meta))):
+        pieces.append(int(piece) - first if k % 2 else piece)
+    return pieces
+
+
+def _dump(meta: dict[str, Any]) -> str:
+    return yaml.dump(meta, Dumper=_DUMPER, sort_keys=False)
+
+
+def _write_metadata_file(bag_dir: Path, text: str) -> None:
     # Written beside the MCAP via a temp file + rename, so it is never half-written.
     tmp = bag_dir / ".metadata.yaml.tmp"
     try:
-        tmp.write_text(yaml.dump(meta, Dumper=_DUMPER, sort_keys=False), encoding="utf-8")
+        tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, bag_dir / "metadata.yaml")
     except OSError:
         pass  # the MCAP is the log; the metadata is a convenience for ros2 bag
@@ -339,7 +386,7 @@ def regenerate_metadata(bag_dir: str | Path) -> dict[str, Any]:
         topics[r.topic].count += 1
     times = [r.log_time_ns for r in contents.records]
     meta = _bag_metadata(bag_file(d).name, topics, min(times, default=0), max(times, default=0))
-    _write_metadata_file(d, meta)
+    _write_metadata_file(d, _dump(meta))
     return meta
 
 
