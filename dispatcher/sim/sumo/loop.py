@@ -159,7 +159,7 @@ def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
 
 class Executive(Protocol):
     """Where the executive runs for a closed-loop run: in this process (`InProcess`) or a
-    dispatcher over ROS 2 (dispatcher/ros/sumo_bridge.py). The loop hands it the step's time,
+    dispatcher over ROS 2 (dispatcher/car/sumo_bridge.py). The loop hands it the step's time,
     each car message (car.rl event name, fields) and the end of the step; it answers with
     the commands the nets sent
     (car.rl name, fields), in the order they sent them, which the loop gives the bridge."""
