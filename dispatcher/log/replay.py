@@ -122,29 +122,32 @@ def _read(log_path: str | Path) -> DispatcherLog:
 
 def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult:
     """Re-run a log through the engine and compare its decisions with the logged ones."""
-    log = _read(log_path)
+    chain = read_chain(log_path)
+    log = chain[-1]
     loaded = _load(log.configs[0], nets)
     params = log.configs[0].params
     result = ReplayResult(Path(log_path), loaded.version, truncated=log.truncated)
-    clock = [chain_start_ns(log) / 1e9]  # an engine's clock never goes back
+    clock = [chain_start_ns(chain) / 1e9]  # an engine's clock never goes back
     try:
         engine = Engine(loaded.bundle.programs.values(), clock=lambda: clock[0],
                         on_effect=lambda e: record_effect(result, e),
                         on_status=lambda s: record_status(result, s), params=params)
     except (ParamError, ProgramError) as exc:
         raise ReplayError(f"the logged bundle does not run: {exc}") from None
-    drive(log, engine, loaded, result, lambda t: clock.__setitem__(0, t))
+    drive(chain, engine, loaded, result, lambda t: clock.__setitem__(0, t))
     return result
 
 
-def chain_start_ns(log: DispatcherLog) -> int:
-    """The first log time of a log and the predecessors its crash resumes continue (the log's
-    own when the chain cannot be followed: `drive` then refuses it anyway)."""
-    try:
-        chain = resume_chain(log)
-    except ReplayError:
-        return log.t0_ns
-    return min([log.t0_ns] + [one.t0_ns for one in chain[:-1] if one.records])
+def read_chain(log_path: str | Path) -> list[DispatcherLog]:
+    """The dispatcher log at `log_path` and the predecessors it continues, each read once
+    (replay and crash resume read nothing else); ReplayError if they cannot be used."""
+    return resume_chain(_read(log_path))
+
+
+def chain_start_ns(chain: list[DispatcherLog]) -> int:
+    """The first log time of a resume chain (`read_chain`): its last log's, or an earlier
+    one's that holds records."""
+    return min([chain[-1].t0_ns] + [one.t0_ns for one in chain[:-1] if one.records])
 
 
 def resume_chain(log: DispatcherLog) -> list[DispatcherLog]:
@@ -183,35 +186,36 @@ def record_status(result: ReplayResult, s: Status) -> None:
                                               s.marking))
 
 
-def restore(log_path: str | Path, engine: Engine, loaded: LoadedBundle,
+def restore(chain: list[DispatcherLog], engine: Engine, loaded: LoadedBundle,
             set_clock: Callable[[float], None], result: ReplayResult) -> ReplayResult:
     """Crash resume: drive a host's fresh `engine` (built on `loaded`, the bundle the dead
-    dispatcher ran) through its predecessor's log, exactly as a replay does, so it ends in the
+    dispatcher ran) through its predecessor's log (`chain`, from `read_chain`: that log last,
+    after the ones it continues), exactly as a replay does, so it ends in the
     same markings with its timers at the recorded times. The host's engine callbacks must
     hand the decisions to `record_effect` / `record_status` with `result` (and publish
     nothing); `result.same` says whether every logged decision was made again — only then is
     the state trusted. Raises ReplayError for a log that cannot be used."""
-    log = _read(log_path)
+    log = chain[-1]
     versions = {c.version for c in log.configs}
     if versions != {loaded.version}:
         raise ReplayError(f"the log ran bundle(s) {', '.join(sorted(versions))}, this "
                           f"dispatcher runs {loaded.version}")
     result.truncated = log.truncated
-    drive(log, engine, loaded, result, set_clock)
+    drive(chain, engine, loaded, result, set_clock)
     return result
 
 
-def drive(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: ReplayResult,
-          set_clock: Callable[[float], None]) -> None:
-    """Feed `engine` the log's inputs, requests and bundle changes at their logged times and
+def drive(chain: list[DispatcherLog], engine: Engine, loaded: LoadedBundle,
+          result: ReplayResult, set_clock: Callable[[float], None]) -> None:
+    """Feed `engine` the logs' inputs, requests and bundle changes at their logged times and
     collect the logged decisions beside the replayed ones, then compare them (the one
     definition replay and crash resume share). A log that begins with a crash resume
-    (`resumed_from` in its first config) continues its predecessor: that one is fed first,
-    into the same engine and the same result, so the chain is compared as one run."""
-    chain = resume_chain(log)
+    (`resumed_from` in its first config) continues its predecessor (`read_chain`): that one
+    is fed first, into the same engine and the same result, so the chain is compared as one
+    run."""
     for one in chain:
         _feed(one, engine, loaded, result, set_clock)
-    result.truncated = log.truncated
+    result.truncated = chain[-1].truncated
     _compare(result)
 
 

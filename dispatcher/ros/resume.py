@@ -29,7 +29,7 @@ from dispatcher.engine.heartbeat import SAFE_STATE
 from dispatcher.engine.instance import InstanceView
 from dispatcher.log.mcaplog import LogError, bag_file, in_use, regenerate_metadata, was_finished
 from dispatcher.log.protocol import T_STATUS, accepted_stamps, read_dispatcher_log
-from dispatcher.log.replay import ReplayError, ReplayResult, chain_start_ns, restore
+from dispatcher.log.replay import ReplayError, ReplayResult, chain_start_ns, read_chain, restore
 from dispatcher.ros.host import Host
 from dispatcher.ros.reports import Reports
 
@@ -81,15 +81,15 @@ def rebuild(host: Resumable, predecessor: str) -> ResumeOutcome:
     while `host.restoring` is set) and judge the result."""
     result = ReplayResult(Path(predecessor), host.version)
     try:
-        t0 = chain_start_ns(read_dispatcher_log(predecessor))
-    except LogError as exc:
+        chain = read_chain(predecessor)  # each log of the chain read once
+    except (ReplayError, OSError) as exc:
         return ResumeOutcome(SAFE, predecessor, f"the state cannot be rebuilt: {exc}")
     # An engine that begins where the dead one began (an engine's clock never goes back).
-    host.fresh_engine(t0 / 1e9)
+    host.fresh_engine(chain_start_ns(chain) / 1e9)
     host.restoring = result
     set_clock: Callable[[float], None] = host.set_engine_time
     try:
-        restore(predecessor, host.engine, host.bundle, set_clock, result)
+        restore(chain, host.engine, host.bundle, set_clock, result)
     except (ReplayError, OSError, ValueError, KeyError) as exc:
         return ResumeOutcome(SAFE, predecessor, f"the state cannot be rebuilt: {exc}")
     finally:
