@@ -72,7 +72,6 @@ from conftest import BIN, Proc, dispatcher_argv, start_dispatcher
 
 from dispatcher.deploy.loader import load_bundle
 from dispatcher.log.mcaplog import Decoder, read_log
-from dispatcher.ros.simcar import command_topics
 from dispatcher.sim.scenario import Message, Scenario, load_scenario, subset
 
 PING, PONG = "/soak/ping", "/soak/pong"
@@ -302,7 +301,7 @@ class Soak:
         self.echoing = False
         self.stream_pings = 0
         self.stream_pongs = 0
-        self.command_topics = command_topics(bundle)
+        self.command_topics = bundle.command_topics()
         for topic, type_ in sorted(self.command_topics.items()):
             ros.subscribe(topic, type_, lambda d, t=topic: self.on_command(t, d))
 

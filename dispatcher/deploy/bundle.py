@@ -26,7 +26,7 @@ carries a valid signature of a trusted key and whose manifest and parameters are
 them): anything else is refused with the reason. Every file is read with a size limit and a
 regular-file check (a FIFO never blocks the reader).
 
-No ROS here: the node (`ros_node`) and the CLI (`rulelang deploy`) both use this module.
+No ROS here: the node (`dispatcher.ros.node`) and the CLI (`rulelang deploy`) both use this module.
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ from dispatcher.deploy.signing import (
 )
 from dispatcher.engine.executive import ParamError, resolve_params
 from rulecore.diagnostics import Diagnostic
+from rulecore.errors import InputError
 from rulecore.manifest import MANIFEST, MAX_MANIFEST_BYTES, Manifest, ManifestError, read_manifest
 
 CURRENT = "current"
@@ -68,7 +69,7 @@ MAX_PARAMS_BYTES = 256 * 1024
 MAX_INFO_BYTES = 256 * 1024
 
 
-class DeployError(Exception):
+class DeployError(InputError):
     """A bundle that cannot be written or read; the text says why."""
 
 

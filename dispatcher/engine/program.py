@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from dispatcher.engine.expr import ExprError, Fn, Value, compile_expr, event_refs
+from rulecore.errors import InputError
 from rulecore.messages import make
 from rulecore.netmodel import (
     Action,
@@ -47,7 +48,7 @@ from rulecore.netmodel import (
 BindingKey = tuple[str, str, str, Expr | None, tuple[FieldRange, ...]]
 
 
-class ProgramError(Exception):
+class ProgramError(InputError):
     """A net the engine cannot run; the message names the element."""
 
 
@@ -377,7 +378,7 @@ def _own_element(guard: Expr | None, event: str, binding: EventBinding | None
 # =========================================================================== params
 
 
-class ParamError(ValueError):
+class ParamError(InputError, ValueError):
     """Deployment parameters that do not fit the nets (unknown name, wrong type, outside the
     parameter's declared range)."""
 

@@ -22,6 +22,7 @@ from typing import Any, NamedTuple
 from dispatcher.deploy.bundle import LoadedBundle, load_for_dispatch
 from dispatcher.engine import records
 from dispatcher.engine.executive import Effect, Engine, ParamError, ProgramError, Status
+from dispatcher.engine.instance import views
 from dispatcher.log.mcaplog import LogError
 from dispatcher.log.protocol import (
     INTERNAL_PREFIX,
@@ -38,13 +39,14 @@ from dispatcher.log.protocol import (
     read_dispatcher_log,
 )
 from rulecore.car import SPEED_COMMANDS, STOP_COMMANDS, speed_commands
+from rulecore.errors import RulelangError
 
 # Status records the node writes about itself (a crash resume), not decisions of the engine.
 NODE_EVENTS = frozenset({"resumed", "safe_state"})
 MAX_RESUME_CHAIN = 20  # crash resumes followed back through predecessor logs
 
 
-class ReplayError(Exception):
+class ReplayError(RulelangError):
     """A log that cannot be replayed (no bundle record, bundle gone, unreadable)."""
 
 
@@ -120,72 +122,39 @@ def _read(log_path: str | Path) -> DispatcherLog:
 
 def replay(log_path: str | Path, nets: str | Path | None = None) -> ReplayResult:
     """Re-run a log through the engine and compare its decisions with the logged ones."""
-    log = _read(log_path)
+    chain = read_chain(log_path)
+    log = chain[-1]
     loaded = _load(log.configs[0], nets)
     params = log.configs[0].params
     result = ReplayResult(Path(log_path), loaded.version, truncated=log.truncated)
-    clock = [chain_start_ns(log) / 1e9]  # an engine's clock never goes back
+    clock = [chain_start_ns(chain) / 1e9]  # an engine's clock never goes back
     try:
         engine = Engine(loaded.bundle.programs.values(), clock=lambda: clock[0],
                         on_effect=lambda e: record_effect(result, e),
                         on_status=lambda s: record_status(result, s), params=params)
     except (ParamError, ProgramError) as exc:
         raise ReplayError(f"the logged bundle does not run: {exc}") from None
-    drive(log, engine, loaded, result, lambda t: clock.__setitem__(0, t))
+    drive(chain, engine, loaded, result, lambda t: clock.__setitem__(0, t))
     return result
 
 
-def chain_start_ns(log: DispatcherLog) -> int:
-    """The first log time of a log and the predecessors its crash resumes continue."""
-    t0 = log.t0_ns
-    for _ in range(MAX_RESUME_CHAIN):
-        prior = str(log.configs[0].raw.get("resumed_from") or "") if log.configs else ""
-        if not prior:
-            break
-        try:
-            log = read_dispatcher_log(prior)
-        except LogError:
-            break
-        t0 = min(t0, log.t0_ns) if log.records else t0
-    return t0
+def read_chain(log_path: str | Path) -> list[DispatcherLog]:
+    """The dispatcher log at `log_path` and the predecessors it continues, each read once
+    (replay and crash resume read nothing else); ReplayError if they cannot be used."""
+    return resume_chain(_read(log_path))
 
 
-def record_effect(result: ReplayResult, e: Effect) -> None:
-    """What an engine driven by `drive` decided: a command (the host's on_effect)."""
-    result.replayed_commands.append((e.topic, e.fields))
+def chain_start_ns(chain: list[DispatcherLog]) -> int:
+    """The first log time of a resume chain (`read_chain`): its last log's, or an earlier
+    one's that holds records."""
+    return min([chain[-1].t0_ns] + [one.t0_ns for one in chain[:-1] if one.records])
 
 
-def record_status(result: ReplayResult, s: Status) -> None:
-    """What an engine driven by `drive` decided: a status record (the host's on_status)."""
-    result.replayed_status.append(_status_key(s.kind, s.net, s.instance or 0, s.transition,
-                                              s.marking))
-
-
-def restore(log_path: str | Path, engine: Engine, loaded: LoadedBundle,
-            set_clock: Callable[[float], None], result: ReplayResult) -> ReplayResult:
-    """Crash resume: drive a host's fresh `engine` (built on `loaded`, the bundle the dead
-    dispatcher ran) through its predecessor's log, exactly as a replay does, so it ends in the
-    same markings with its timers at the recorded times. The host's engine callbacks must
-    hand the decisions to `record_effect` / `record_status` with `result` (and publish
-    nothing); `result.same` says whether every logged decision was made again — only then is
-    the state trusted. Raises ReplayError for a log that cannot be used."""
-    log = _read(log_path)
-    versions = {c.version for c in log.configs}
-    if versions != {loaded.version}:
-        raise ReplayError(f"the log ran bundle(s) {', '.join(sorted(versions))}, this "
-                          f"dispatcher runs {loaded.version}")
-    result.truncated = log.truncated
-    drive(log, engine, loaded, result, set_clock)
-    return result
-
-
-def drive(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: ReplayResult,
-          set_clock: Callable[[float], None]) -> None:
-    """Feed `engine` the log's inputs, requests and bundle changes at their logged times and
-    collect the logged decisions beside the replayed ones, then compare them (the one
-    definition replay and crash resume share). A log that begins with a crash resume
-    (`resumed_from` in its first config) continues its predecessor: that one is fed first,
-    into the same engine and the same result, so the chain is compared as one run."""
+def resume_chain(log: DispatcherLog) -> list[DispatcherLog]:
+    """`log` and the predecessors its crash resumes continue (`resumed_from` in a log's first
+    config), the oldest first: the one walk back replay, resume and their clock share.
+    ReplayError when a predecessor is unreadable or the chain is longer than
+    MAX_RESUME_CHAIN."""
     chain = [log]
     for _ in range(MAX_RESUME_CHAIN + 1):
         prior = str(chain[0].configs[0].raw.get("resumed_from") or "") if chain[0].configs \
@@ -203,9 +172,50 @@ def drive(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
         except LogError as exc:
             raise ReplayError(f"the log continues {prior!r} after a crash, which is "
                               f"unreadable: {exc}") from None
+    return chain
+
+
+def record_effect(result: ReplayResult, e: Effect) -> None:
+    """What an engine driven by `drive` decided: a command (the host's on_effect)."""
+    result.replayed_commands.append((e.topic, e.fields))
+
+
+def record_status(result: ReplayResult, s: Status) -> None:
+    """What an engine driven by `drive` decided: a status record (the host's on_status)."""
+    result.replayed_status.append(_status_key(s.kind, s.net, s.instance or 0, s.transition,
+                                              s.marking))
+
+
+def restore(chain: list[DispatcherLog], engine: Engine, loaded: LoadedBundle,
+            set_clock: Callable[[float], None], result: ReplayResult) -> ReplayResult:
+    """Crash resume: drive a host's fresh `engine` (built on `loaded`, the bundle the dead
+    dispatcher ran) through its predecessor's log (`chain`, from `read_chain`: that log last,
+    after the ones it continues), exactly as a replay does, so it ends in the
+    same markings with its timers at the recorded times. The host's engine callbacks must
+    hand the decisions to `record_effect` / `record_status` with `result` (and publish
+    nothing); `result.same` says whether every logged decision was made again — only then is
+    the state trusted. Raises ReplayError for a log that cannot be used."""
+    log = chain[-1]
+    versions = {c.version for c in log.configs}
+    if versions != {loaded.version}:
+        raise ReplayError(f"the log ran bundle(s) {', '.join(sorted(versions))}, this "
+                          f"dispatcher runs {loaded.version}")
+    result.truncated = log.truncated
+    drive(chain, engine, loaded, result, set_clock)
+    return result
+
+
+def drive(chain: list[DispatcherLog], engine: Engine, loaded: LoadedBundle,
+          result: ReplayResult, set_clock: Callable[[float], None]) -> None:
+    """Feed `engine` the logs' inputs, requests and bundle changes at their logged times and
+    collect the logged decisions beside the replayed ones, then compare them (the one
+    definition replay and crash resume share). A log that begins with a crash resume
+    (`resumed_from` in its first config) continues its predecessor (`read_chain`): that one
+    is fed first, into the same engine and the same result, so the chain is compared as one
+    run."""
     for one in chain:
         _feed(one, engine, loaded, result, set_clock)
-    result.truncated = log.truncated
+    result.truncated = chain[-1].truncated
     _compare(result)
 
 
@@ -216,7 +226,7 @@ def _feed(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
     def rel(t: float) -> float:
         return t - t0 / 1e9
 
-    commands = _command_topics(loaded)
+    commands = set(loaded.bundle.command_topics())
     speeds = speed_commands(loaded.bundle.nets.values())  # topic -> command (rules/car.rl)
     first = True
     # Replayed counts before the latest engine call that decided anything: a log cut by a
@@ -244,7 +254,7 @@ def _feed(log: DispatcherLog, engine: Engine, loaded: LoadedBundle, result: Repl
             if not first and cfg is not None:
                 loaded = _load(cfg, None)
                 engine.swap(loaded.bundle.programs.values(), cfg.params)
-                commands |= _command_topics(loaded)
+                commands |= set(loaded.bundle.command_topics())
                 speeds.update(speed_commands(loaded.bundle.nets.values()))
                 result.timeline.append(Row(rel(now), "note",
                                            f"bundle {loaded.version} active for new runs"))
@@ -293,13 +303,8 @@ def logged_decisions(log_path: str | Path, step: float | None = None) -> Decisio
     simulation clock when given (an engine fires a timer at its deadline, a node in the
     callback that saw the deadline pass). Ends where the node ends the run (its
     deactivation's kills and safe command are not decisions of the nets)."""
-    try:
-        log = read_dispatcher_log(log_path)
-    except LogError as exc:
-        raise ReplayError(str(exc)) from None
-    if not log.configs:
-        raise ReplayError(f"{str(log_path)!r} has no {T_CONFIG} record: not a dispatcher log?")
-    commands = _command_topics(_load(log.configs[0], None))
+    log = _read(log_path)
+    commands = set(_load(log.configs[0], None).bundle.command_topics())
     out = Decisions([], [])
 
     def when(ns: int) -> float:
@@ -335,13 +340,6 @@ def _trim_cut_step(result: ReplayResult, step_start: tuple[int, int]) -> None:
         del result.replayed_status[rs:]
 
 
-def _command_topics(loaded: LoadedBundle) -> set[str]:
-    topics = {topic for topic, _ in loaded.bundle.commands.values()}
-    for prog in loaded.bundle.programs.values():
-        topics |= {c.topic for c in prog.net.commands}
-    return topics
-
-
 def _replay_run(engine: Engine, data: dict[str, Any], result: ReplayResult, t: float) -> None:
     try:
         order = records.run_order(data)
@@ -372,7 +370,7 @@ def _replay_kill(engine: Engine, data: dict[str, Any]) -> None:
         order = records.kill_order(data)
     except records.ConvertError:
         return
-    running = {i["instance"] for i in engine.instances()}
+    running = {i.instance for i in views(engine.instances())}
     if (isinstance(order.target, str) and order.target in engine.nets) or order.target in running:
         engine.request_kill(order.target, owner=order.owner, priority=order.priority)
 

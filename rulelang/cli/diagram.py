@@ -32,7 +32,6 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # Imported here, not at the top: `rulelang --help` imports every command's module.
-    from rulelang.compiler.layout import DiagramError
     from rulelang.tools.diagram import load_or_report, write_diagrams
 
     if (code := errors.missing(args.inputs)) is not None:
@@ -46,8 +45,6 @@ def run(args: argparse.Namespace) -> int:
         formats = list(dict.fromkeys(args.formats + (["png"] if args.png else [])))
     try:
         written = write_diagrams(loaded.nets, args.output, formats, start=loaded.start)
-    except DiagramError as exc:
-        return errors.fail(args, str(exc))
     except OSError as exc:
         return errors.fail(args, f"cannot write to {args.output}: {exc.strerror or exc}")
     print(f"wrote {len(written)} files for {len(loaded.nets)} nets to {args.output}")

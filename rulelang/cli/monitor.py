@@ -54,9 +54,8 @@ def _live_thread(feed: LiveFeed, stop: threading.Event) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # Imported here, not at the top: `rulelang --help` imports every command's module.
-    from rulelang.compiler.layout import DiagramError
     from rulelang.tools.monitor import LiveFeed, Playback, Source, make_server, net_views
-    from rulelang.tools.timeline import RunError, read_run
+    from rulelang.tools.timeline import read_run
 
     if (args.run is None) == (not args.live):
         return errors.fail(args, "give a trace or log to play back, or --live")
@@ -86,10 +85,6 @@ def run(args: argparse.Namespace) -> int:
             threading.Thread(target=_live_thread, args=(feed, stop), daemon=True).start()
             source, title = Source(live=feed), "live"
         server = make_server(source, views, args.host, args.port, title)
-    except RunError as exc:
-        return errors.fail(args, str(exc), errors.INPUT_ERRORS)
-    except DiagramError as exc:
-        return errors.fail(args, str(exc))
     except OSError as exc:
         return errors.fail(args, f"cannot listen on {args.host}:{args.port}: "
                            f"{exc.strerror or exc}")

@@ -23,7 +23,6 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     # Imported here, not at the top: `rulelang --help` imports every command's module.
-    from rulelang.compiler.layout import DiagramError
     from rulelang.tools.diagram import load_or_report
     from rulelang.tools.review import build_site, write_site
 
@@ -39,8 +38,6 @@ def run(args: argparse.Namespace) -> int:
         site = build_site(loaded.nets, start=loaded.start, source_roots=roots,
                           sources=loaded.sources)
         written = write_site(site, args.output)
-    except DiagramError as exc:
-        return errors.fail(args, str(exc))
     except OSError as exc:
         return errors.fail(args, f"cannot write to {args.output}: {exc.strerror or exc}")
     print(f"wrote {len(written)} pages to {args.output} (open {args.output / 'index.html'})")

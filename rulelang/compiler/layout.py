@@ -32,6 +32,7 @@ import textwrap
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
+from rulecore.errors import RulelangError
 from rulecore.exprtext import action_text, seconds_text, trigger_text
 from rulecore.netmodel import (
     Action,
@@ -66,7 +67,7 @@ LAYER_GAP, NODE_GAP, PLACE_SIZE = 90.0, 60.0, 36.0  # points
 ROW_NODES = 40  # a layer wider than this wraps onto several rows
 
 
-class DiagramError(Exception):
+class DiagramError(RulelangError):
     """The layout engine is missing or failed; the message says what to do."""
 
 

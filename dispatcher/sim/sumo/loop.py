@@ -28,7 +28,8 @@ from dispatcher.sim.sumo.network import read_network
 from dispatcher.sim.sumo.world import World, sumo_binary
 from rulecore.car import FOLLOW_PATH
 from rulecore.diagnostics import Span
-from rulecore.messages import make
+from rulecore.errors import DiagnosticError
+from rulecore.messages import Code, known, make
 
 Mode = Literal["executive", "sumo", "no_executive"]
 MODES: tuple[Mode, ...] = ("executive", "sumo", "no_executive")
@@ -38,12 +39,8 @@ STEP = 0.1  # s of simulated time per SUMO step
 CRUISE = 9.0
 
 
-class RunError(Exception):
+class RunError(DiagnosticError):
     """The world cannot be run (SUMO rejected it); `diagnostic` says why."""
-
-    def __init__(self, diagnostic: Any) -> None:
-        super().__init__(diagnostic.message)
-        self.diagnostic = diagnostic
 
 
 @dataclass
@@ -113,7 +110,7 @@ def world_notes(world: World, mapman: MapManager,
 
     out: list[dict[str, str]] = []
     for f in mapman.findings:
-        d = make(f.code, None, file=str(world.network), junction=f.sumo_id,
+        d = make(known(f.code), None, file=str(world.network), junction=f.sumo_id,
                  type=f.values.get("type", ""), state=f.values.get("state", ""))
         out.append({"code": f.code, "sumo_id": f.sumo_id, "file": str(world.network),
                     "message": render(d)})
@@ -228,7 +225,7 @@ def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
         ts.start(args)
     except Exception as exc:  # noqa: BLE001 - libsumo raises its own error types
         traffic = world.traffic_files(seed)
-        what = "world-traffic-rejected" if traffic else "world-network-rejected"
+        what: Code = "world-traffic-rejected" if traffic else "world-network-rejected"
         path = traffic[0] if traffic else world.network
         raise RunError(make(what, Span.point(str(path), 1, 1), reason=str(exc).strip() or "SUMO failed",
                             hint="")) from None
@@ -241,7 +238,7 @@ def run(world: World, mode: Mode, seed: int, nets: str | Path | None = None,
 
 class Executive(Protocol):
     """Where the executive runs for a closed-loop run: in this process (`InProcess`) or a
-    dispatcher over ROS 2 (dispatcher/ros/sumo_bridge.py). The loop hands it the step's time,
+    dispatcher over ROS 2 (dispatcher/car/sumo_bridge.py). The loop hands it the step's time,
     each car message (car.rl event name, fields) and the end of the step; it answers with
     the commands the nets sent
     (car.rl name, fields), in the order they sent them, which the loop gives the bridge."""

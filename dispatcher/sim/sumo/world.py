@@ -42,8 +42,9 @@ from typing import Any
 import yaml
 
 from dispatcher.sim.sumo.kinds import KindTable, KindTableError, default_table, parse_table
-from rulecore.diagnostics import Diagnostic, Span
-from rulecore.messages import hint_for, make
+from rulecore.diagnostics import Span
+from rulecore.errors import DiagnosticError
+from rulecore.messages import hint_for, known, make
 
 MAX_WORLD_BYTES = 256 * 1024
 SOURCE_KEYS = ("nodes", "edges", "connections", "types")
@@ -56,12 +57,8 @@ PICK_KEYS = {"candidates", "min_length", "max_length"}
 TRAFFIC_KEYS = {"cars", "pedestrians"}
 
 
-class WorldError(Exception):
+class WorldError(DiagnosticError):
     """A world that cannot be driven; `diagnostic` names the file and line."""
-
-    def __init__(self, diagnostic: Diagnostic) -> None:
-        super().__init__(diagnostic.message)
-        self.diagnostic = diagnostic
 
 
 @dataclass(frozen=True)
@@ -114,7 +111,7 @@ def _span(file: str, node: yaml.Node) -> Span:
 
 def _fail(code: str, span: Span | None, **values: Any) -> WorldError:
     values.setdefault("hint", "")
-    return WorldError(make(code, span, **values))
+    return WorldError(make(known(code), span, **values))
 
 
 def _mapping(file: str, node: yaml.Node, what: str) -> dict[str, yaml.Node]:
