@@ -98,17 +98,17 @@ def random_traffic(world_file: Path, network: Path, spec: dict[str, dict[str, st
         key = digest(net_key, kind, str(seed), *(f"{k}={v}" for k, v in sorted(opts.items())))
         path = world_file.parent / ".build" / f"{world_file.stem}-{kind}-s{seed}-{key}.rou.xml"
 
-        def command(tmp: str, _kind: str = kind, _opts: dict[str, str] = opts,
-                    _path: Path = path) -> list[str]:
+        def command(tmp: str, _kind: str = kind, _opts: dict[str, str] = opts) -> list[str]:
             cmd = [sys.executable, tool, "-n", str(network), "--seed", str(seed),
                    "--prefix", "ped" if _kind == "pedestrians" else "veh",
                    *option_args(_opts)]
             if _kind == "pedestrians":
                 cmd.append("--pedestrians")
             # The trips through duarouter (--validate drops the unroutable ones; without -r
-            # randomTrips writes routes.rou.xml into the working folder); the trips
-            # themselves are kept beside the routes.
-            return [*cmd, "--validate", "-o", f"{_path}.trips.xml", "-r", tmp]
+            # randomTrips writes routes.rou.xml into the working folder). The trips go beside
+            # this process's temporary file: the baselines of one seed build the same routes
+            # at once, and a shared trips file was written by two randomTrips at a time.
+            return [*cmd, "--validate", "-o", f"{tmp}.trips.xml", "-r", tmp]
 
         out.append(cached(path, command))
     return out
