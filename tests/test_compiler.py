@@ -51,9 +51,9 @@ def entry_commands(net: nm.Net) -> dict[str, list[str]]:
             for p in net.places if any(isinstance(a, nm.Publish) for a in p.entry)}
 
 
-def test_the_seven_behaviours_and_the_selector_are_compiled(shipped: CompileResult) -> None:
+def test_the_shipped_behaviours_and_the_selector_are_compiled(shipped: CompileResult) -> None:
     assert sorted(n.name for n in shipped.nets) == [
-        "crosswalk", "overtaking", "roundabout", "selector", "start", "stop",
+        "crosswalk", "level_crossing", "overtaking", "roundabout", "selector", "start", "stop",
         "traffic_light", "yield"]
     kinds = {n.name: n.kind for n in shipped.nets}
     assert kinds["start"] == "task" and kinds["selector"] == "selector"
@@ -66,7 +66,8 @@ def test_every_net_starts_in_its_initial_states_with_no_start_delay(
     in the step that starts the net."""
     first = {"crosswalk": "watch_for_pedestrians", "stop": "stop", "yield": "check_merge",
              "traffic_light": "check_traffic_light", "roundabout": "approach",
-             "overtaking": "evaluate", "start": "wait", "selector": "select"}
+             "overtaking": "evaluate", "start": "wait", "selector": "select",
+             "level_crossing": "check_crossing"}
     for net in shipped.nets:
         assert [p.name for p in net.initial_places] == [first[net.name]]
         assert all(p.name != "ini" for p in net.places)
@@ -254,7 +255,8 @@ def test_the_selector_is_generated_from_the_activations(shipped: CompileResult) 
     acts = [t for t in net.transitions if t.name.startswith("activate_")]
     # highest priority first, each with the behaviour's priority
     assert [(t.name, t.priority) for t in acts] == [
-        ("activate_traffic_light", 70), ("activate_stop", 60), ("activate_roundabout", 55),
+        ("activate_level_crossing", 75), ("activate_traffic_light", 70), ("activate_stop", 60),
+        ("activate_roundabout", 55),
         ("activate_crosswalk", 50), ("activate_yield", 40), ("activate_overtaking", 10)]
     activate = net.transition(nm.transition_id("selector", "activate_stop"))
     stop = activate.trigger
@@ -464,8 +466,8 @@ def test_the_manifest_records_which_net_runs_which(shipped: CompileResult) -> No
     manifest = json.loads(build_output(shipped)["manifest.json"])
     runs = {e["name"]: e["runs"] for e in manifest["nets"]}
     assert runs["start"] == ["selector"]
-    assert set(runs["selector"]) == {"crosswalk", "overtaking", "roundabout", "stop",
-                                     "traffic_light", "yield"}
+    assert set(runs["selector"]) == {"crosswalk", "level_crossing", "overtaking", "roundabout",
+                                     "stop", "traffic_light", "yield"}
     assert runs["stop"] == []
 
 
@@ -475,7 +477,7 @@ def test_every_rulelang_payload_validates_against_the_extension_grammar(
 
     files = build_output(shipped)
     nets = [name for name in files if name.endswith(".pnml")]
-    assert len(nets) == 8
+    assert len(nets) == len(list(RULES.glob("*.rl")))  # every unit and the selector (car.rl is no net)
     for name in nets:
         doc = parse_document(files[name])
         assert validate(doc) == [] and validate_extension(doc) == [], name

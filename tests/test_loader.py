@@ -114,7 +114,7 @@ def test_a_file_changed_after_compiling_fails_its_hash(nets_dir: Path) -> None:
     bundle = load_bundle(nets_dir)
     assert codes(bundle) == [("net-hash-mismatch", "stop"), ("net-not-loaded", "selector")]
     assert "sha256" in bundle.errors[0].message
-    assert "stop" not in bundle.programs and len(bundle.programs) == 7
+    assert "stop" not in bundle.programs and len(bundle.programs) == len(list(nets_dir.glob("*.pnml"))) - 1
 
 
 def test_wrong_bindings_are_rejected(nets_dir: Path) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import shutil
+import sys
 from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
@@ -69,8 +70,8 @@ def run_session(rules: Path, body: Callable[[Session], Awaitable[Any]]) -> Any:
                 session.diagnostics[params.uri] = params.diagnostics
                 session.arrived.notify_all()
 
-        rulelang = shutil.which("rulelang")
-        assert rulelang is not None
+        # The venv's command, whatever PATH says (make runs the tests without the venv on it).
+        rulelang = str(Path(sys.executable).parent / "rulelang")
         await client.start_io(rulelang, "lsp", cwd=str(rules.parent))
         await asyncio.wait_for(client.initialize_async(lsp.InitializeParams(
             capabilities=lsp.ClientCapabilities(), root_uri=rules.parent.as_uri())), TIMEOUT)

@@ -121,7 +121,7 @@ def test_the_grammar_check_of_a_big_page_finds_what_the_whole_check_finds() -> N
     net = _star(pnml.VALIDATE_CHUNK)
     doc = pnml.parse_document(render_pnml(net))
     assert pnml.validate(doc) == []
-    nodes = list(doc.getroot().iter(pnml._P + "transition"))
+    nodes = list(doc.getroot().iter(f"{{{pnml.PNML_NS}}}transition"))
     nodes[-1].set("id", nodes[0].get("id", ""))
     assert any("used twice" in e for e in pnml.validate(doc))
     nodes[-1].set("id", f"e{pnml.VALIDATE_CHUNK - 1}")

@@ -133,7 +133,9 @@ def test_the_kinds_the_nets_handle_are_read_from_their_activations() -> None:
     table = default_table()
     # An all-way stop goes to the nets as a stop while none of them handles allway_stop,
     # and as itself once one does (or when no nets are known).
-    assert reported_kind("allway_stop", frozenset(handled), table.fallbacks()) == "stop"
+    assert "allway_stop" in handled  # the stop behaviour takes both
+    assert reported_kind("allway_stop", frozenset(handled - {"allway_stop"}),
+                         table.fallbacks()) == "stop"
     assert reported_kind("allway_stop", frozenset({"allway_stop"}), table.fallbacks()) \
         == "allway_stop"
     assert reported_kind("allway_stop", None, table.fallbacks()) == "allway_stop"
@@ -171,15 +173,22 @@ def test_a_bad_kinds_rule_is_reported_at_its_line(tmp_path: Path) -> None:
     assert "unknown condition 'colour'" in d.message
 
 
-def test_an_element_kind_no_behaviour_handles_is_said_and_the_run_goes_on() -> None:
-    r = run(load_world(WORLDS / "level_crossing"), "executive", 1, nets=NETS, samples=False)
+def test_an_element_kind_no_behaviour_handles_is_said_and_the_run_goes_on(
+        tmp_path: Path) -> None:
+    # The shipped rules handle level crossings: a world that calls its rail crossing a kind
+    # of its own (no fallback) gets one no behaviour handles.
+    world = load_world(_world(tmp_path, (
+        "network: {nodes: lc.nod.xml, edges: lc.edg.xml}\ntraffic: lc.rou.xml\n"
+        "ego: {from: w_in, to: e_out, depart_pos: 5}\nuntil: 120\n"
+        "kinds:\n  junctions:\n    - {kind: railway, junction_type: [rail_crossing]}\n")))
+    r = run(world, "executive", 1, nets=NETS, samples=False)
     assert r.arrived
     codes = [(d["code"], d["sumo_id"]) for d in r.diagnostics]
     assert codes == [("world-kind-unhandled", "X")]
-    assert "level_crossing" in r.diagnostics[0]["message"]
+    assert "railway" in r.diagnostics[0]["message"]
     assert "lc.nod.xml" not in r.diagnostics[0]["message"]  # the world file, not a source
     # Told about it all the same: no element_missed; nothing stopped it at the red barrier.
-    assert r.told == ["level_crossing:X"]
+    assert r.told == ["railway:X"]
     assert [v.kind for v in r.violations] == ["red_light"]
 
 
