@@ -58,9 +58,20 @@ def scenario_of(v: Violation, result: SystemResult) -> tuple[dict[str, Any] | No
             t += gap
             _, topic, subset = ext
             values: dict[tuple[str, ...], Any] = {p: 0.0 for p in _reads(nets, set(subset))}
+            latest: dict[str, dict[tuple[str, ...], Any]] = {}
             for key, value in (o.answer.values if o.answer else ()):
                 if key[0] == "msg" and key[1] == topic and key[2]:
                     values[key[2]] = value  # type: ignore[index]
+                elif key[0] == "latest" and key[2]:
+                    latest.setdefault(str(key[1]), {})[key[2]] = value  # type: ignore[index]
+            # The latest values the guards read (a speed-aware activation reads the car's
+            # speed): published just before, on their events' topics (unfiltered ones only:
+            # a filtered event's value is not the scenario's to choose).
+            for event, fields in sorted(latest.items()):
+                binding = sysm.events.get(event)
+                if binding is not None and binding.where is None:
+                    steps.append({"at": round(t - gap / 2, 6), "topic": binding.topic,
+                                  "data": _nested(fields)})
             step: dict[str, Any] = {"at": round(t, 6), "topic": topic}
             if values:
                 step["data"] = _nested(values)
