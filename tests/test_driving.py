@@ -153,11 +153,13 @@ def test_a_more_urgent_activation_kills_an_interruptible_behaviour_and_runs_in_o
     killers = {t.name for t in selector.transitions
                if any(isinstance(a, nm.KillNet) for a in t.actions)}
     assert killers == {f"activate_{b}" for b in
-                       ("traffic_light", "stop", "roundabout", "crosswalk", "yield")}
+                       ("level_crossing", "traffic_light", "stop", "roundabout", "crosswalk",
+                        "yield")}
     # and overtaking does not start while one of them runs
     overtaking = selector.transition(nm.transition_id("selector", "activate_overtaking"))
     waits = {c.args[0].value for c in _calls(overtaking.trigger.guard) if c.fn == "running"}
-    assert waits == {"traffic_light", "stop", "roundabout", "crosswalk", "yield", "overtaking"}
+    assert waits == {"level_crossing", "traffic_light", "stop", "roundabout", "crosswalk",
+                     "yield", "overtaking"}
 
 
 def _calls(expr: nm.Expr | None) -> list[nm.Call]:

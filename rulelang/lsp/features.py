@@ -12,6 +12,7 @@ from pathlib import Path
 
 from rulecore import netmodel as nm
 from rulecore.diagnostics import Span
+from rulecore.errors import InputError
 from rulecore.exprtext import expr_text
 from rulecore.schemas import FieldType
 from rulelang.compiler.inputs import RULE_SUFFIX
@@ -360,7 +361,7 @@ def quick_fix(help_text: str | None) -> str | None:
     return None if found is None else found.group(1)
 
 
-class RenameError(ValueError):
+class RenameError(InputError):
     """Why a rename cannot be done (shown to the user)."""
 
 

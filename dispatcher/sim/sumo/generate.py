@@ -13,6 +13,8 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from rulecore.errors import InputError
+
 # netgenerate options a world may not set (the output is ours; no configuration files)
 FORBIDDEN = frozenset({"output-file", "o", "configuration-file", "c", "save-configuration",
                        "plain-output-prefix", "output.street-names"})
@@ -23,7 +25,7 @@ TRIPS_FORBIDDEN = frozenset({"n", "net-file", "o", "output-trip-file", "r", "rou
 TIMEOUT = 300  # s a SUMO tool may take
 
 
-class GenerateError(Exception):
+class GenerateError(InputError):
     """A SUMO tool refused (the text is its first error line)."""
 
 

@@ -11,6 +11,8 @@ from typing import Any
 
 import yaml
 
+from rulecore.errors import InputError
+
 NONE = "none"  # a rule's kind meaning: no element at this junction
 UNKNOWN = "unknown"  # ... meaning: the map cannot classify the junction (said in the report)
 DEFAULT_TABLE = Path(__file__).with_name("kinds.yaml")
@@ -64,7 +66,7 @@ class KindTable:
         return {r.kind: r.fallback for r in self.junctions + self.crossings if r.fallback}
 
 
-class KindTableError(ValueError):
+class KindTableError(InputError):
     """A rule of a kinds table that cannot be read; `where` is (section, index) or ()."""
 
     def __init__(self, text: str, where: tuple[str, int] | tuple[()] = ()) -> None:

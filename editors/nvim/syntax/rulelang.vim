@@ -2,7 +2,7 @@
 if exists("b:current_syntax") | finish | endif
 syntax keyword rulelangDecl behaviour task interface module event command monitor param var input property import element kind
 syntax keyword rulelangState state initial
-syntax keyword rulelangKeyword on current timeout end of immediately when entry finally stay abort set start cancel timer after activate with priority deadline forever autostart interruptible uninterruptible by in doc do messages from about where valid qos answers selects as serial parallel never until reach before or and not send run kill
+syntax keyword rulelangKeyword on current timeout end of immediately when entry finally stay abort set start cancel timer after activate with priority deadline forever autostart interruptible uninterruptible by in doc do messages from about where valid qos answers selects motion as serial parallel never until reach before or and not send run kill
 syntax keyword rulelangConstant true false END
 syntax match rulelangComment "#.*$"
 syntax region rulelangString start=+"+ skip=+\\.+ end=+"\|$+
