@@ -697,8 +697,11 @@ def _equal_split(members: list[int], summaries: list[Any]) -> dict[object, list[
     out: dict[object, list[int]] = {}
     for i in members:
         bound = summaries[i].bounds.get(best)
-        value = next(iter(bound.eq)) if bound is not None and len(bound.eq) == 1 else None
+        one = bound is not None and len(bound.eq) == 1 and len(bound.kinds) == 1
+        value = next(iter(bound.eq)) if one and bound is not None else None
         out.setdefault(value, []).append(i)
+    if len({v[0] for v in out if isinstance(v, tuple)}) > 1:
+        return {None: members}  # constants of two kinds: the solver may not tell them apart
     return out
 
 
