@@ -56,7 +56,7 @@ MAX_CONFLICT_STATES = 2_000_000
 # branches are not independent) it gives up and only the full exploration counts.
 MAX_REDUCED = 200_000
 # The full exploration's first budget when the reduction is on (see `check_nets`).
-FIRST_LOOK = 100_000
+FIRST_LOOK = 250_000
 
 
 @dataclass(frozen=True)
@@ -143,7 +143,8 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
                      max_markings=min(max_markings, MAX_REDUCED)) if reduction else None
         # With the reduction, a first look at FIRST_LOOK markings: a net bigger than that
         # whose every analysis the reduced spaces decide needs no more (the 3^13 net: 1 s of
-        # a 1,000,000-marking exploration saved); otherwise it is explored to the limit.
+        # a 1,000,000-marking exploration saved); otherwise it is explored to the limit. A
+        # quarter of the default limit: nets below it are explored in full as before.
         look = min(max_markings, FIRST_LOOK) if red is not None else max_markings
         ss = explore(net, max_markings=look, never_fire=never)
         found = behavioural(ss, at, look, max_conflict_states, ctx, never, red, guard_solver)
