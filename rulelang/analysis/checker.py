@@ -57,7 +57,7 @@ MAX_CONFLICT_STATES = 2_000_000
 # branches are not independent) it gives up and only the full exploration counts.
 MAX_REDUCED = 200_000
 # The full exploration's first budget when the reduction is on (see `check_nets`).
-FIRST_LOOK = 100_000
+FIRST_LOOK = 250_000
 
 
 @dataclass(frozen=True)
@@ -145,7 +145,8 @@ def check_nets(nets: list[Net], *, max_markings: int = DEFAULT_MAX_MARKINGS,
                      max_markings=min(max_markings, MAX_REDUCED)) if reduction else None
         # With the reduction, a first look at FIRST_LOOK markings: a net bigger than that
         # whose every analysis the reduced spaces decide needs no more (the 3^13 net: 1 s of
-        # a 1,000,000-marking exploration saved); otherwise it is explored to the limit.
+        # a 1,000,000-marking exploration saved); otherwise it is explored to the limit. A
+        # quarter of the default limit: nets below it are explored in full as before.
         look = min(max_markings, FIRST_LOOK) if red is not None else max_markings
         ss = explore(net, max_markings=look, never_fire=never)
         found = behavioural(ss, at, look, max_conflict_states, ctx, never, red, guard_solver)
@@ -703,8 +704,11 @@ def _equal_split(members: list[int], summaries: list[Any]) -> dict[object, list[
     out: dict[object, list[int]] = {}
     for i in members:
         bound = summaries[i].bounds.get(best)
-        value = next(iter(bound.eq)) if bound is not None and len(bound.eq) == 1 else None
+        one = bound is not None and len(bound.eq) == 1 and len(bound.kinds) == 1
+        value = next(iter(bound.eq)) if one and bound is not None else None
         out.setdefault(value, []).append(i)
+    if len({v[0] for v in out if isinstance(v, tuple)}) > 1:
+        return {None: members}  # constants of two kinds: the solver may not tell them apart
     return out
 
 
