@@ -132,7 +132,10 @@ from dispatcher.ros.wiring import Wiring
 
 NODE_NAME = "rulelang_dispatcher"
 LIFECYCLE_PRIORITY = 2**31 - 1  # above any request: a deactivation kills every instance
-SAFE_ACK_TIMEOUT = 0.5  # s a deactivation waits for reliable subscribers to get the command
+SAFE_ACK_TIMEOUT = 2.0  # s a deactivation waits for reliable subscribers to get the command
+# s it waits for a first subscriber when none is matched yet: the car's navigator exists, and
+# under load DDS may match it (or even list it in the graph) only after the signal came.
+SAFE_FIRST_MATCH = 1.0
 SPIN_TIMEOUT = 0.25  # s: the executor wakes this often, so a signal is handled promptly
 
 
@@ -298,14 +301,31 @@ class Dispatcher:
         # On shutdown the process ends next: a subscriber the graph lists but DDS has not
         # matched yet (discovery is not symmetric) would never get it, nor would one whose
         # acknowledgement is still out. Both waits share SAFE_ACK_TIMEOUT.
-        until = time.monotonic() + SAFE_ACK_TIMEOUT
+        start = time.monotonic()
+        until = start + SAFE_ACK_TIMEOUT
         resolved = pub.topic_name
-        while (pub.get_subscription_count() < self.node.count_subscribers(resolved)
-               and time.monotonic() < until):
+
+        def unmatched() -> bool:
+            matched = pub.get_subscription_count()
+            return matched < self.node.count_subscribers(resolved) or (
+                matched == 0 and time.monotonic() < start + SAFE_FIRST_MATCH)
+
+        while unmatched() and time.monotonic() < until:
             time.sleep(0.01)
+        sent_to = pub.get_subscription_count()
         pub.publish(data)
         self.recorder.write(topic, type_, data)
         pub.wait_for_all_acked(Duration(seconds=max(0.05, until - time.monotonic())))
+        # A subscriber matched after the command went out (volatile: it never got it) gets
+        # it again, within the same budget: an emergency stop twice is harmless.
+        while time.monotonic() < until:
+            if pub.get_subscription_count() > sent_to:
+                sent_to = pub.get_subscription_count()
+                pub.publish(data)
+                pub.wait_for_all_acked(Duration(seconds=max(0.05, until - time.monotonic())))
+            elif not unmatched():
+                break
+            time.sleep(0.01)
 
     def _log_lifecycle(self, transition: str) -> None:
         """A lifecycle record: replay then knows that the safe command after a deactivate
